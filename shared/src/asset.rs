@@ -1,0 +1,419 @@
+//! Asset metadata: the `asset.json` contract of `DESIGN.md` §4.
+
+use std::fmt;
+use std::str::FromStr;
+
+use glam::{Mat3, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// One signed coordinate axis of a model file's own frame (`"y"` means `+y`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Axis {
+    PosX,
+    NegX,
+    PosY,
+    NegY,
+    PosZ,
+    NegZ,
+}
+
+impl Axis {
+    pub fn vector(self) -> Vec3 {
+        match self {
+            Axis::PosX => Vec3::X,
+            Axis::NegX => Vec3::NEG_X,
+            Axis::PosY => Vec3::Y,
+            Axis::NegY => Vec3::NEG_Y,
+            Axis::PosZ => Vec3::Z,
+            Axis::NegZ => Vec3::NEG_Z,
+        }
+    }
+}
+
+impl FromStr for Axis {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Ok(match s.trim().to_ascii_lowercase().as_str() {
+            "x" | "+x" => Axis::PosX,
+            "-x" => Axis::NegX,
+            "y" | "+y" => Axis::PosY,
+            "-y" => Axis::NegY,
+            "z" | "+z" => Axis::PosZ,
+            "-z" => Axis::NegZ,
+            other => {
+                return Err(Error::invalid(
+                    "axis",
+                    format!("'{other}' is not one of x, +x, -x, y, +y, -y, z, +z, -z"),
+                ));
+            }
+        })
+    }
+}
+
+impl fmt::Display for Axis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Axis::PosX => "+x",
+            Axis::NegX => "-x",
+            Axis::PosY => "+y",
+            Axis::NegY => "-y",
+            Axis::PosZ => "+z",
+            Axis::NegZ => "-z",
+        })
+    }
+}
+
+impl Serialize for Axis {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Axis {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// The rotation that takes a model file's frame to the canonical asset frame (+Z up, front −Y).
+///
+/// Row-wise the matrix is `[(up × front)ᵀ; −frontᵀ; upᵀ]`: `up` lands on +Z, `front` on −Y and the
+/// third axis follows from right-handedness. Fails when the two axes are parallel.
+pub fn canonical_rotation(up: Axis, front: Axis) -> Result<Mat3> {
+    let (u, f) = (up.vector(), front.vector());
+    if u.dot(f).abs() > 0.5 {
+        return Err(Error::invalid(
+            "front_axis",
+            format!("front axis {front} is parallel to up axis {up}"),
+        ));
+    }
+    let r = u.cross(f);
+    // glam matrices are column-major: build the transpose from columns and transpose it.
+    Ok(Mat3::from_cols(r, -f, u).transpose())
+}
+
+/// How an asset may be resized to fit an observed box (`DESIGN.md` §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "SCREAMING_SNAKE_CASE")]
+pub enum ScalingStrategy {
+    /// One factor for all axes (sculptures, vases).
+    Isotropic,
+    /// x and y share one factor, z is free (round tables, lamps).
+    Radial,
+    /// x, y, z independent, matched axis to axis under the estimated pose (boxes, cabinets).
+    AlignedAnisotropic,
+    /// Independent, matched long-to-long by sorted extents (pictures, boards, monitors).
+    SortedAnisotropic,
+}
+
+impl ScalingStrategy {
+    pub const ALL: [ScalingStrategy; 4] = [
+        ScalingStrategy::Isotropic,
+        ScalingStrategy::Radial,
+        ScalingStrategy::AlignedAnisotropic,
+        ScalingStrategy::SortedAnisotropic,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ScalingStrategy::Isotropic => "ISOTROPIC",
+            ScalingStrategy::Radial => "RADIAL",
+            ScalingStrategy::AlignedAnisotropic => "ALIGNED_ANISOTROPIC",
+            ScalingStrategy::SortedAnisotropic => "SORTED_ANISOTROPIC",
+        }
+    }
+}
+
+impl FromStr for ScalingStrategy {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let wanted = s.trim().to_ascii_uppercase().replace([' ', '-'], "_");
+        Self::ALL
+            .into_iter()
+            .find(|v| v.as_str() == wanted)
+            .ok_or_else(|| {
+                Error::invalid(
+                    "scaling_strategy",
+                    format!(
+                        "'{s}' is not one of ISOTROPIC, RADIAL, ALIGNED_ANISOTROPIC, SORTED_ANISOTROPIC"
+                    ),
+                )
+            })
+    }
+}
+
+/// Rotational symmetry about +Z, used by pose estimation and by the rotation metric.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Symmetry {
+    #[default]
+    None,
+    /// Unchanged by a half turn.
+    Z2,
+    /// Unchanged by a quarter turn.
+    Z4,
+    /// Unchanged by any turn (a round table, a vase).
+    Zinf,
+}
+
+impl Symmetry {
+    /// The smallest non-trivial yaw (radians) that maps the asset onto itself; `None` for no
+    /// symmetry, `Some(0.0)` for continuous symmetry.
+    pub fn period(self) -> Option<f32> {
+        match self {
+            Symmetry::None => None,
+            Symmetry::Z2 => Some(std::f32::consts::PI),
+            Symmetry::Z4 => Some(std::f32::consts::FRAC_PI_2),
+            Symmetry::Zinf => Some(0.0),
+        }
+    }
+}
+
+impl FromStr for Symmetry {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        serde_json::from_value(serde_json::Value::String(s.trim().to_ascii_lowercase())).map_err(
+            |_| {
+                Error::invalid(
+                    "symmetry",
+                    format!("'{s}' is not one of none, z2, z4, zinf"),
+                )
+            },
+        )
+    }
+}
+
+/// Where an asset may stand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Placement {
+    Floor,
+    Wall,
+    Ceiling,
+    /// On top of another object's surface.
+    On,
+    /// Inside a container's subspace.
+    Inside,
+}
+
+impl FromStr for Placement {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        serde_json::from_value(serde_json::Value::String(s.trim().to_ascii_lowercase())).map_err(
+            |_| {
+                Error::invalid(
+                    "placement",
+                    format!("'{s}' is not one of floor, wall, ceiling, on, inside"),
+                )
+            },
+        )
+    }
+}
+
+/// A placeable internal space of a container, in the asset's canonical frame (metres).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Subspace {
+    pub name: String,
+    pub center: [f32; 3],
+    pub size: [f32; 3],
+}
+
+/// Metadata of one asset, as written in `asset.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AssetMeta {
+    pub id: String,
+    /// Model file, relative to the `asset.json` (or to the library root for CSV catalogs).
+    pub model: String,
+    pub category: String,
+    pub retrieval_class: String,
+    #[serde(default)]
+    pub caption: String,
+    /// Real bounding-box size (x width, y depth, z height) the model is rescaled to.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size_m: Option<[f32; 3]>,
+    #[serde(default = "default_up")]
+    pub up_axis: Axis,
+    #[serde(default = "default_front")]
+    pub front_axis: Axis,
+    pub scaling_strategy: ScalingStrategy,
+    #[serde(default)]
+    pub symmetry: Symmetry,
+    #[serde(default = "default_placement")]
+    pub placement: Vec<Placement>,
+    #[serde(default)]
+    pub align_to_wall: bool,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub subspaces: Vec<Subspace>,
+    #[serde(default)]
+    pub license: String,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub source: String,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub author: String,
+}
+
+fn default_up() -> Axis {
+    Axis::PosY
+}
+fn default_front() -> Axis {
+    Axis::PosZ
+}
+fn default_placement() -> Vec<Placement> {
+    vec![Placement::Floor]
+}
+
+impl AssetMeta {
+    /// Checks what serde cannot: id alphabet, sizes, axes and subspaces.
+    pub fn validate(&self) -> Result<()> {
+        validate_id(&self.id)?;
+        if self.model.trim().is_empty() {
+            return Err(Error::invalid("model", "empty model path"));
+        }
+        if self.category.trim().is_empty() {
+            return Err(Error::invalid("category", "empty category"));
+        }
+        if self.retrieval_class.trim().is_empty() {
+            return Err(Error::invalid("retrieval_class", "empty retrieval class"));
+        }
+        if let Some(size) = self.size_m
+            && size.iter().any(|v| !v.is_finite() || *v <= 0.0)
+        {
+            return Err(Error::invalid(
+                "size_m",
+                format!("{size:?} must be three finite positive sizes in metres"),
+            ));
+        }
+        canonical_rotation(self.up_axis, self.front_axis)?;
+        if self.placement.is_empty() {
+            return Err(Error::invalid(
+                "placement",
+                "at least one placement is needed",
+            ));
+        }
+        for s in &self.subspaces {
+            if s.center.iter().chain(&s.size).any(|v| !v.is_finite())
+                || s.size.iter().any(|v| *v <= 0.0)
+            {
+                return Err(Error::invalid(
+                    "subspaces",
+                    format!(
+                        "subspace '{}' needs a finite centre and positive size",
+                        s.name
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A catalog row: the metadata plus what ingestion measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AssetRecord {
+    pub meta: AssetMeta,
+    /// The normalised model (canonical frame, metres), relative to the catalog directory.
+    pub mesh_path: String,
+    /// The original model file, as found in the library.
+    pub source_model: String,
+    pub triangle_count: u64,
+    pub vertex_count: u64,
+    /// Bounding-box size after normalisation (x width, y depth, z height), metres.
+    pub extent_m: [f32; 3],
+    /// blake3 of the model file(s) and the metadata: what decides whether to re-index.
+    pub content_hash: String,
+}
+
+/// Asset ids are the library's own and must be `[a-z0-9_-]+` so they are safe as file names.
+pub fn validate_id(id: &str) -> Result<()> {
+    if id.is_empty() || id.len() > 128 {
+        return Err(Error::invalid(
+            "id",
+            format!("'{id}' must be 1 to 128 characters"),
+        ));
+    }
+    if let Some(c) = id
+        .chars()
+        .find(|c| !(c.is_ascii_lowercase() || c.is_ascii_digit() || *c == '_' || *c == '-'))
+    {
+        return Err(Error::invalid(
+            "id",
+            format!("'{id}' has '{c}'; ids use only a-z, 0-9, '_' and '-'"),
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gltf_frame_maps_y_up_and_z_front_to_canonical() {
+        let r = canonical_rotation(Axis::PosY, Axis::PosZ).unwrap();
+        assert!((r * Vec3::Y - Vec3::Z).length() < 1e-6);
+        assert!((r * Vec3::Z - Vec3::NEG_Y).length() < 1e-6);
+        assert!((r * Vec3::X - Vec3::X).length() < 1e-6);
+        assert!((r.determinant() - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn every_perpendicular_axis_pair_is_a_proper_rotation() {
+        let axes = [
+            Axis::PosX,
+            Axis::NegX,
+            Axis::PosY,
+            Axis::NegY,
+            Axis::PosZ,
+            Axis::NegZ,
+        ];
+        for up in axes {
+            for front in axes {
+                match canonical_rotation(up, front) {
+                    Ok(r) => {
+                        assert!((r.determinant() - 1.0).abs() < 1e-6);
+                        assert!((r * up.vector() - Vec3::Z).length() < 1e-6);
+                        assert!((r * front.vector() + Vec3::Y).length() < 1e-6);
+                    }
+                    Err(_) => assert!(up.vector().dot(front.vector()).abs() > 0.5),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn parses_design_example() {
+        let json = r#"{ "id": "dining_chair_03", "model": "model.glb", "category": "dining_chair",
+          "retrieval_class": "seating", "caption": "A wooden dining chair with a slatted back",
+          "size_m": [0.45, 0.52, 0.90], "up_axis": "y", "front_axis": "+z",
+          "scaling_strategy": "ALIGNED_ANISOTROPIC", "symmetry": "none",
+          "placement": ["floor"], "align_to_wall": false,
+          "subspaces": [ { "name": "shelf_0", "center": [0, 0, 0.4], "size": [0.8, 0.3, 0.3] } ],
+          "license": "CC0-1.0", "source": "...", "author": "..." }"#;
+        let meta: AssetMeta = serde_json::from_str(json).unwrap();
+        meta.validate().unwrap();
+        assert_eq!(meta.up_axis, Axis::PosY);
+        assert_eq!(meta.scaling_strategy, ScalingStrategy::AlignedAnisotropic);
+        assert_eq!(meta.subspaces[0].size, [0.8, 0.3, 0.3]);
+    }
+
+    #[test]
+    fn rejects_unknown_enum_values_and_bad_ids() {
+        let bad = r#"{ "id": "a", "model": "m.glb", "category": "c", "retrieval_class": "r",
+            "scaling_strategy": "STRETCHY" }"#;
+        let err = serde_json::from_str::<AssetMeta>(bad)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("STRETCHY"), "{err}");
+        assert!(validate_id("Chair 1").is_err());
+        assert!(validate_id("chair_1-b").is_ok());
+        assert!("wobbly".parse::<Symmetry>().is_err());
+        assert_eq!(
+            "Sorted-Anisotropic".parse::<ScalingStrategy>().unwrap(),
+            ScalingStrategy::SortedAnisotropic
+        );
+    }
+}

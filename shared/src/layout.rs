@@ -1,0 +1,133 @@
+//! Layouts: what one scene is (`layout.json`, `DESIGN.md` §4).
+
+use std::collections::BTreeMap;
+
+use glam::{Quat, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::rotation::wxyz;
+use crate::geometry::{CameraPose, Intrinsics, Plane};
+
+pub const LAYOUT_VERSION: u32 = 1;
+
+/// How an object is held up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Relation {
+    Floor,
+    On,
+    Inside,
+    Ceiling,
+    Wall,
+}
+
+/// A wall: its plane (normal pointing into the room) and its extent along the floor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Wall {
+    pub plane: Plane,
+    /// Wall segment end points on the floor.
+    pub start: Vec3,
+    pub end: Vec3,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Room {
+    pub floor: Plane,
+    pub walls: Vec<Wall>,
+    pub ceiling_height: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraRecord {
+    pub intrinsics: Intrinsics,
+    pub pose: CameraPose,
+}
+
+/// One library asset placed in the scene. The object's world transform is
+/// `translation · rotation · scale` applied to the asset's canonical frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlacedObject {
+    pub id: String,
+    pub asset_id: String,
+    pub category: String,
+    #[serde(with = "wxyz")]
+    pub rotation: Quat,
+    pub translation: Vec3,
+    pub scale: Vec3,
+    pub parent: Option<String>,
+    pub relation: Relation,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subspace: Option<String>,
+}
+
+/// One edge of the scene graph: `child` is held by `parent` (`None` = floor, ceiling or a wall).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GraphEdge {
+    pub child: String,
+    pub parent: Option<String>,
+    pub relation: Relation,
+    /// Index into `Room::walls` for `against_wall` and wall-hung objects.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall: Option<usize>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneGraph {
+    pub edges: Vec<GraphEdge>,
+    /// Objects standing against a wall (by wall index), whatever holds them up.
+    #[serde(default)]
+    pub against_wall: Vec<(String, usize)>,
+}
+
+/// Where a layout came from, so any result can be traced and replayed.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    pub job_id: String,
+    pub seed: u64,
+    pub guide_hash: String,
+    /// Backend chosen per stage (`guide`, `features`, ...).
+    pub backends: BTreeMap<String, String>,
+    pub versions: BTreeMap<String, String>,
+    /// Wall-clock milliseconds per stage.
+    pub stage_timings_ms: BTreeMap<String, f64>,
+    /// Constraints a refinement could not satisfy, in words.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub violations: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Layout {
+    pub version: u32,
+    pub room: Room,
+    pub camera: CameraRecord,
+    pub objects: Vec<PlacedObject>,
+    pub scene_graph: SceneGraph,
+    pub provenance: Provenance,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_json_round_trip_keeps_wxyz() {
+        let obj = PlacedObject {
+            id: "o1".into(),
+            asset_id: "bed_01".into(),
+            category: "bed".into(),
+            rotation: Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+            translation: Vec3::new(1.0, 2.0, 0.0),
+            scale: Vec3::ONE,
+            parent: None,
+            relation: Relation::Floor,
+            subspace: None,
+        };
+        let json = serde_json::to_value(&obj).unwrap();
+        let r = json["rotation"].as_array().unwrap();
+        assert!((r[0].as_f64().unwrap() - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-6);
+        assert!((r[3].as_f64().unwrap() - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-6);
+        assert_eq!(json["relation"], "floor");
+        let back: PlacedObject = serde_json::from_value(json).unwrap();
+        assert!(back.rotation.abs_diff_eq(obj.rotation, 1e-6));
+    }
+}

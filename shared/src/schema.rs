@@ -1,0 +1,284 @@
+//! Arrow schemas of the Parquet files other crates and tools read, with conversions.
+
+use std::sync::Arc;
+
+use arrow::array::{
+    Array, ArrayRef, BooleanArray, FixedSizeListArray, FixedSizeListBuilder, Float32Array,
+    Float32Builder, ListArray, ListBuilder, RecordBatch, StringArray, StringBuilder, UInt64Array,
+};
+use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+
+use crate::asset::{AssetMeta, AssetRecord, Placement};
+use crate::{Error, Result};
+
+fn vec3_type() -> DataType {
+    DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, false)), 3)
+}
+
+/// `assets.parquet`: one row per ingested asset.
+pub fn assets_schema() -> SchemaRef {
+    Arc::new(Schema::new(vec![
+        Field::new("id", DataType::Utf8, false),
+        Field::new("category", DataType::Utf8, false),
+        Field::new("retrieval_class", DataType::Utf8, false),
+        Field::new("caption", DataType::Utf8, false),
+        Field::new("model", DataType::Utf8, false),
+        Field::new("source_model", DataType::Utf8, false),
+        Field::new("mesh_path", DataType::Utf8, false),
+        Field::new("size_m", vec3_type(), true),
+        Field::new("extent_m", vec3_type(), false),
+        Field::new("up_axis", DataType::Utf8, false),
+        Field::new("front_axis", DataType::Utf8, false),
+        Field::new("scaling_strategy", DataType::Utf8, false),
+        Field::new("symmetry", DataType::Utf8, false),
+        Field::new(
+            "placement",
+            DataType::List(Arc::new(Field::new("item", DataType::Utf8, true))),
+            false,
+        ),
+        Field::new("align_to_wall", DataType::Boolean, false),
+        Field::new("subspaces_json", DataType::Utf8, false),
+        Field::new("license", DataType::Utf8, false),
+        Field::new("source", DataType::Utf8, false),
+        Field::new("author", DataType::Utf8, false),
+        Field::new("triangle_count", DataType::UInt64, false),
+        Field::new("vertex_count", DataType::UInt64, false),
+        Field::new("content_hash", DataType::Utf8, false),
+    ]))
+}
+
+fn strings<'a>(rows: &'a [AssetRecord], f: impl Fn(&'a AssetRecord) -> &'a str) -> ArrayRef {
+    Arc::new(StringArray::from_iter_values(rows.iter().map(f)))
+}
+
+fn vec3s(values: impl Iterator<Item = Option<[f32; 3]>>) -> ArrayRef {
+    let mut b = FixedSizeListBuilder::new(Float32Builder::new(), 3)
+        .with_field(Arc::new(Field::new("item", DataType::Float32, false)));
+    for v in values {
+        match v {
+            Some(v) => {
+                b.values().append_slice(&v);
+                b.append(true);
+            }
+            None => {
+                b.values().append_slice(&[0.0; 3]);
+                b.append(false);
+            }
+        }
+    }
+    Arc::new(b.finish())
+}
+
+pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
+    let mut placement = ListBuilder::new(StringBuilder::new());
+    for r in rows {
+        for p in &r.meta.placement {
+            placement.values().append_value(
+                serde_json::to_value(p)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_owned))
+                    .unwrap_or_default(),
+            );
+        }
+        placement.append(true);
+    }
+    let subspaces: Vec<String> = rows
+        .iter()
+        .map(|r| serde_json::to_string(&r.meta.subspaces))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|source| Error::Json {
+            what: "subspaces".into(),
+            source,
+        })?;
+    let columns: Vec<ArrayRef> = vec![
+        strings(rows, |r| &r.meta.id),
+        strings(rows, |r| &r.meta.category),
+        strings(rows, |r| &r.meta.retrieval_class),
+        strings(rows, |r| &r.meta.caption),
+        strings(rows, |r| &r.meta.model),
+        strings(rows, |r| &r.source_model),
+        strings(rows, |r| &r.mesh_path),
+        vec3s(rows.iter().map(|r| r.meta.size_m)),
+        vec3s(rows.iter().map(|r| Some(r.extent_m))),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.meta.up_axis.to_string()),
+        )),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.meta.front_axis.to_string()),
+        )),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.meta.scaling_strategy.as_str()),
+        )),
+        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| {
+            serde_json::to_value(r.meta.symmetry)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_default()
+        }))),
+        Arc::new(placement.finish()),
+        Arc::new(BooleanArray::from_iter(
+            rows.iter().map(|r| Some(r.meta.align_to_wall)),
+        )),
+        Arc::new(StringArray::from_iter_values(subspaces)),
+        strings(rows, |r| &r.meta.license),
+        strings(rows, |r| &r.meta.source),
+        strings(rows, |r| &r.meta.author),
+        Arc::new(UInt64Array::from_iter_values(
+            rows.iter().map(|r| r.triangle_count),
+        )),
+        Arc::new(UInt64Array::from_iter_values(
+            rows.iter().map(|r| r.vertex_count),
+        )),
+        strings(rows, |r| &r.content_hash),
+    ];
+    Ok(RecordBatch::try_new(assets_schema(), columns)?)
+}
+
+/// Typed column access with errors that name the column.
+pub fn column<'a, T: 'static>(batch: &'a RecordBatch, name: &str) -> Result<&'a T> {
+    batch
+        .column_by_name(name)
+        .ok_or_else(|| Error::invalid(name, "column is missing"))?
+        .as_any()
+        .downcast_ref::<T>()
+        .ok_or_else(|| Error::invalid(name, "column has the wrong type"))
+}
+
+fn vec3_at(list: &FixedSizeListArray, row: usize) -> Result<Option<[f32; 3]>> {
+    if list.is_null(row) {
+        return Ok(None);
+    }
+    let values = list.value(row);
+    let v = values
+        .as_any()
+        .downcast_ref::<Float32Array>()
+        .ok_or_else(|| Error::invalid("vec3", "items are not float32"))?;
+    if v.len() != 3 {
+        return Err(Error::invalid("vec3", format!("has {} items", v.len())));
+    }
+    Ok(Some([v.value(0), v.value(1), v.value(2)]))
+}
+
+pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
+    let s = |name: &str| column::<StringArray>(batch, name);
+    let (id, category, class, caption, model, source_model, mesh_path) = (
+        s("id")?,
+        s("category")?,
+        s("retrieval_class")?,
+        s("caption")?,
+        s("model")?,
+        s("source_model")?,
+        s("mesh_path")?,
+    );
+    let (up, front, scaling, symmetry, subspaces) = (
+        s("up_axis")?,
+        s("front_axis")?,
+        s("scaling_strategy")?,
+        s("symmetry")?,
+        s("subspaces_json")?,
+    );
+    let (license, source, author, hash) = (
+        s("license")?,
+        s("source")?,
+        s("author")?,
+        s("content_hash")?,
+    );
+    let size = column::<FixedSizeListArray>(batch, "size_m")?;
+    let extent = column::<FixedSizeListArray>(batch, "extent_m")?;
+    let placement = column::<ListArray>(batch, "placement")?;
+    let align = column::<BooleanArray>(batch, "align_to_wall")?;
+    let tris = column::<UInt64Array>(batch, "triangle_count")?;
+    let verts = column::<UInt64Array>(batch, "vertex_count")?;
+    (0..batch.num_rows())
+        .map(|i| {
+            let places = placement.value(i);
+            let places = places
+                .as_any()
+                .downcast_ref::<StringArray>()
+                .ok_or_else(|| Error::invalid("placement", "items are not strings"))?;
+            let placement: Vec<Placement> = places
+                .iter()
+                .map(|p| p.unwrap_or_default().parse())
+                .collect::<Result<_>>()?;
+            let meta = AssetMeta {
+                id: id.value(i).to_owned(),
+                model: model.value(i).to_owned(),
+                category: category.value(i).to_owned(),
+                retrieval_class: class.value(i).to_owned(),
+                caption: caption.value(i).to_owned(),
+                size_m: vec3_at(size, i)?,
+                up_axis: up.value(i).parse()?,
+                front_axis: front.value(i).parse()?,
+                scaling_strategy: scaling.value(i).parse()?,
+                symmetry: symmetry.value(i).parse()?,
+                placement,
+                align_to_wall: align.value(i),
+                subspaces: serde_json::from_str(subspaces.value(i)).map_err(|source| {
+                    Error::Json {
+                        what: format!("subspaces of {}", id.value(i)),
+                        source,
+                    }
+                })?,
+                license: license.value(i).to_owned(),
+                source: source.value(i).to_owned(),
+                author: author.value(i).to_owned(),
+            };
+            Ok(AssetRecord {
+                meta,
+                mesh_path: mesh_path.value(i).to_owned(),
+                source_model: source_model.value(i).to_owned(),
+                triangle_count: tris.value(i),
+                vertex_count: verts.value(i),
+                extent_m: vec3_at(extent, i)?
+                    .ok_or_else(|| Error::invalid("extent_m", "is null"))?,
+                content_hash: hash.value(i).to_owned(),
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::asset::{Axis, ScalingStrategy, Subspace, Symmetry};
+
+    #[test]
+    fn assets_round_trip_through_arrow() {
+        let rec = AssetRecord {
+            meta: AssetMeta {
+                id: "shelf_01".into(),
+                model: "model.glb".into(),
+                category: "bookshelf".into(),
+                retrieval_class: "storage".into(),
+                caption: "tall shelf".into(),
+                size_m: Some([0.8, 0.3, 1.8]),
+                up_axis: Axis::PosY,
+                front_axis: Axis::PosZ,
+                scaling_strategy: ScalingStrategy::AlignedAnisotropic,
+                symmetry: Symmetry::None,
+                placement: vec![Placement::Floor, Placement::Wall],
+                align_to_wall: true,
+                subspaces: vec![Subspace {
+                    name: "shelf_0".into(),
+                    center: [0.0, 0.0, 0.4],
+                    size: [0.7, 0.25, 0.3],
+                }],
+                license: "CC0-1.0".into(),
+                source: String::new(),
+                author: String::new(),
+            },
+            mesh_path: "meshes/shelf_01.glb".into(),
+            source_model: "shelf_01/model.glb".into(),
+            triangle_count: 120,
+            vertex_count: 240,
+            extent_m: [0.8, 0.3, 1.8],
+            content_hash: "abc".into(),
+        };
+        let mut no_size = rec.clone();
+        no_size.meta.id = "other".into();
+        no_size.meta.size_m = None;
+        let batch = assets_to_batch(&[rec.clone(), no_size.clone()]).unwrap();
+        let back = assets_from_batch(&batch).unwrap();
+        assert_eq!(back, vec![rec, no_size]);
+    }
+}

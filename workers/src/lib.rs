@@ -1,0 +1,1 @@
+//! The generation pipeline (scene analysis, retrieval, pose, refinement) and the queue consumer.
