@@ -1,0 +1,39 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use imaginarium_indexer::ingest::{IngestOptions, REPORT_FILE, ingest};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The library: a folder of asset folders with asset.json, a folder with catalog.csv, or a CSV.
+    library: PathBuf,
+    /// The catalog folder to write (assets.parquet, meshes/, ingest-report.json).
+    #[arg(long)]
+    out: PathBuf,
+    /// Reject models with more triangles than this.
+    #[arg(long, default_value_t = IngestOptions::default().max_triangles)]
+    max_triangles: usize,
+    /// Exit non-zero if any asset failed, not only when none was ingested.
+    #[arg(long)]
+    strict: bool,
+}
+
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let options = IngestOptions { max_triangles: a.max_triangles };
+    let report = ingest(&a.library, &a.out, &options).with_context(|| format!("ingesting {}", a.library.display()))?;
+    for f in &report.failures {
+        eprintln!("skipped {}: {}: {}", f.asset.as_deref().unwrap_or("?"), f.file.display(), f.reason);
+    }
+    println!(
+        "ingested {} assets ({} triangles) in {:.2} s ({:.1} assets/s); {} failed; report: {}",
+        report.ingested.len(),
+        report.triangles,
+        report.seconds,
+        report.assets_per_second(),
+        report.failures.len(),
+        a.out.join(REPORT_FILE).display()
+    );
+    let failed = report.ingested.is_empty() || (a.strict && !report.failures.is_empty());
+    Ok(if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS })
+}
