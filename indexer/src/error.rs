@@ -44,13 +44,22 @@ pub enum IndexerError {
 
 impl IndexerError {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        IndexerError::Io { path: path.into(), source }
+        IndexerError::Io {
+            path: path.into(),
+            source,
+        }
     }
     pub fn model(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
-        IndexerError::Model { path: path.into(), reason: reason.into() }
+        IndexerError::Model {
+            path: path.into(),
+            reason: reason.into(),
+        }
     }
     pub fn metadata(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
-        IndexerError::Metadata { path: path.into(), reason: reason.into() }
+        IndexerError::Metadata {
+            path: path.into(),
+            reason: reason.into(),
+        }
     }
 }
 

@@ -8,14 +8,23 @@ use imaginarium_shared::mesh::Mesh;
 
 /// Tiles laid out row by row, `cols` wide, with a 2-pixel grey gutter.
 pub fn grid(tiles: &[RgbImage], cols: u32) -> RgbImage {
-    let Some(first) = tiles.first() else { return RgbImage::new(1, 1) };
+    let Some(first) = tiles.first() else {
+        return RgbImage::new(1, 1);
+    };
     let (tw, th) = (first.width(), first.height());
     let cols = cols.max(1);
     let rows = (tiles.len() as u32).div_ceil(cols);
     let gap = 2;
-    let mut sheet = RgbImage::from_pixel(cols * (tw + gap) + gap, rows * (th + gap) + gap, image::Rgb([170, 170, 170]));
+    let mut sheet = RgbImage::from_pixel(
+        cols * (tw + gap) + gap,
+        rows * (th + gap) + gap,
+        image::Rgb([170, 170, 170]),
+    );
     for (i, t) in tiles.iter().enumerate() {
-        let (x, y) = ((i as u32 % cols) * (tw + gap) + gap, (i as u32 / cols) * (th + gap) + gap);
+        let (x, y) = (
+            (i as u32 % cols) * (tw + gap) + gap,
+            (i as u32 / cols) * (th + gap) + gap,
+        );
         image::imageops::replace(&mut sheet, t, i64::from(x), i64::from(y));
     }
     sheet
@@ -25,15 +34,32 @@ pub fn grid(tiles: &[RgbImage], cols: u32) -> RgbImage {
 pub const CATALOGUE_VIEW: Vec3 = Vec3::new(-0.55, -1.0, 0.55);
 
 /// One catalogue-view render per mesh, in order.
-pub fn render_catalogue(ctx: &GpuContext, renderer: &mut Renderer, meshes: &[&Mesh], framing: &Framing) -> Result<Vec<RgbImage>, RenderError> {
+pub fn render_catalogue(
+    ctx: &GpuContext,
+    renderer: &mut Renderer,
+    meshes: &[&Mesh],
+    framing: &Framing,
+) -> Result<Vec<RgbImage>, RenderError> {
     meshes
         .iter()
         .map(|mesh| {
             let gpu = renderer.upload(ctx, mesh);
             let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
             let cam = framing.camera(extent, CATALOGUE_VIEW);
-            let views = renderer.render(ctx, &[SceneInstance { mesh: &gpu, transform: Mat4::IDENTITY, instance_id: 1 }], &[cam])?;
-            Ok(views.into_iter().next().map(|v| v.rgb_image()).unwrap_or_default())
+            let views = renderer.render(
+                ctx,
+                &[SceneInstance {
+                    mesh: &gpu,
+                    transform: Mat4::IDENTITY,
+                    instance_id: 1,
+                }],
+                &[cam],
+            )?;
+            Ok(views
+                .into_iter()
+                .next()
+                .map(|v| v.rgb_image())
+                .unwrap_or_default())
         })
         .collect()
 }

@@ -47,7 +47,11 @@ impl Builder {
     }
 
     fn floats<const N: usize>(&mut self, data: &[[f32; N]], kind: &str, bounds: bool) -> usize {
-        let bytes: Vec<u8> = data.iter().flatten().flat_map(|f| f.to_le_bytes()).collect();
+        let bytes: Vec<u8> = data
+            .iter()
+            .flatten()
+            .flat_map(|f| f.to_le_bytes())
+            .collect();
         let view = self.view(&bytes, Some(ARRAY_BUFFER));
         let mut a = json!({ "bufferView": view, "componentType": FLOAT, "count": data.len(), "type": kind });
         if bounds {
@@ -75,11 +79,20 @@ impl Builder {
 }
 
 fn encode_png(t: &Texture) -> Result<Vec<u8>> {
-    let img = image::RgbaImage::from_raw(t.width, t.height, t.rgba.clone())
-        .ok_or_else(|| IndexerError::Other(format!("texture {}×{} has {} bytes", t.width, t.height, t.rgba.len())))?;
+    let img = image::RgbaImage::from_raw(t.width, t.height, t.rgba.clone()).ok_or_else(|| {
+        IndexerError::Other(format!(
+            "texture {}×{} has {} bytes",
+            t.width,
+            t.height,
+            t.rgba.len()
+        ))
+    })?;
     let mut out = Cursor::new(Vec::new());
     img.write_to(&mut out, image::ImageFormat::Png)
-        .map_err(|source| IndexerError::Image { path: "texture".into(), source })?;
+        .map_err(|source| IndexerError::Image {
+            path: "texture".into(),
+            source,
+        })?;
     Ok(out.into_inner())
 }
 
@@ -108,7 +121,8 @@ pub fn write_glb(nodes: &[GlbNode<'_>]) -> Result<Vec<u8>> {
                 }
                 let mut prims = vec![];
                 for p in &node.mesh.primitives {
-                    let mut attributes = json!({ "POSITION": b.floats(&p.positions, "VEC3", true) });
+                    let mut attributes =
+                        json!({ "POSITION": b.floats(&p.positions, "VEC3", true) });
                     if !p.normals.is_empty() {
                         attributes["NORMAL"] = json!(b.floats(&p.normals, "VEC3", false));
                     }
@@ -151,9 +165,11 @@ pub fn write_glb(nodes: &[GlbNode<'_>]) -> Result<Vec<u8>> {
     if !textures.is_empty() {
         doc["textures"] = json!(textures);
         doc["images"] = json!(images);
-        doc["samplers"] = json!([{ "magFilter": 9729, "minFilter": 9729, "wrapS": 10497, "wrapT": 10497 }]);
+        doc["samplers"] =
+            json!([{ "magFilter": 9729, "minFilter": 9729, "wrapS": 10497, "wrapT": 10497 }]);
     }
-    let mut json_bytes = serde_json::to_vec(&doc).map_err(|e| IndexerError::Other(format!("glb json: {e}")))?;
+    let mut json_bytes =
+        serde_json::to_vec(&doc).map_err(|e| IndexerError::Other(format!("glb json: {e}")))?;
     while json_bytes.len() % 4 != 0 {
         json_bytes.push(b' ');
     }
@@ -177,5 +193,9 @@ pub fn write_glb(nodes: &[GlbNode<'_>]) -> Result<Vec<u8>> {
 
 /// One mesh at the origin, as a GLB file.
 pub fn mesh_to_glb(mesh: &Mesh, name: &str) -> Result<Vec<u8>> {
-    write_glb(&[GlbNode { name: name.to_owned(), mesh, transform: Mat4::IDENTITY }])
+    write_glb(&[GlbNode {
+        name: name.to_owned(),
+        mesh,
+        transform: Mat4::IDENTITY,
+    }])
 }

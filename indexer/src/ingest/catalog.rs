@@ -28,7 +28,10 @@ pub struct Discovery {
 /// A catalog CSV is used when `library` is a `.csv` file or holds `catalog.csv`; otherwise every
 /// `asset.json` below `library` is read, in path order.
 pub fn discover(library: &Path) -> Discovery {
-    let csv = if library.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv")) {
+    let csv = if library
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
+    {
         Some(library.to_path_buf())
     } else {
         Some(library.join("catalog.csv")).filter(|p| p.is_file())
@@ -40,7 +43,11 @@ pub fn discover(library: &Path) -> Discovery {
 }
 
 fn failure(asset: Option<&str>, file: &Path, reason: impl Into<String>) -> IngestFailure {
-    IngestFailure { asset: asset.map(str::to_owned), file: file.to_path_buf(), reason: reason.into() }
+    IngestFailure {
+        asset: asset.map(str::to_owned),
+        file: file.to_path_buf(),
+        reason: reason.into(),
+    }
 }
 
 fn read_sidecars(library: &Path) -> Discovery {
@@ -51,7 +58,8 @@ fn read_sidecars(library: &Path) -> Discovery {
         let entries = match std::fs::read_dir(&dir) {
             Ok(e) => e,
             Err(e) => {
-                out.failures.push(failure(None, &dir, format!("cannot list directory: {e}")));
+                out.failures
+                    .push(failure(None, &dir, format!("cannot list directory: {e}")));
                 continue;
             }
         };
@@ -69,16 +77,23 @@ fn read_sidecars(library: &Path) -> Discovery {
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) => {
-                out.failures.push(failure(None, &path, format!("cannot read: {e}")));
+                out.failures
+                    .push(failure(None, &path, format!("cannot read: {e}")));
                 continue;
             }
         };
         match serde_json::from_str::<AssetMeta>(&text) {
             Ok(meta) => {
                 let model_path = path.parent().unwrap_or(library).join(&meta.model);
-                out.entries.push(CatalogEntry { meta, model_path, meta_source: path.display().to_string() });
+                out.entries.push(CatalogEntry {
+                    meta,
+                    model_path,
+                    meta_source: path.display().to_string(),
+                });
             }
-            Err(e) => out.failures.push(failure(None, &path, format!("invalid asset.json: {e}"))),
+            Err(e) => out
+                .failures
+                .push(failure(None, &path, format!("invalid asset.json: {e}"))),
         }
     }
     out
@@ -93,7 +108,11 @@ fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
         .split(|c: char| c == ',' || c == '*' || c == 'x' || c == ';' || c.is_whitespace())
         .filter(|p| !p.is_empty())
         .collect();
-    let vals: Vec<f32> = parts.iter().map(|p| p.parse::<f32>()).collect::<Result<_, _>>().map_err(|_| format!("'{s}' is not three numbers"))?;
+    let vals: Vec<f32> = parts
+        .iter()
+        .map(|p| p.parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("'{s}' is not three numbers"))?;
     <[f32; 3]>::try_from(vals).map_err(|_| format!("'{s}' is not three numbers"))
 }
 
@@ -113,7 +132,9 @@ fn parse_placement(s: &str) -> Result<Vec<Placement>, String> {
     if s.starts_with('[') {
         return serde_json::from_str(s).map_err(|e| format!("placement '{s}': {e}"));
     }
-    s.split([';', '|', ',']).map(|p| p.parse::<Placement>().map_err(|e| e.to_string())).collect()
+    s.split([';', '|', ','])
+        .map(|p| p.parse::<Placement>().map_err(|e| e.to_string()))
+        .collect()
 }
 
 /// The authors' `inner_placement`: empty or false for none; true for "the whole inside"; or a JSON
@@ -124,11 +145,16 @@ fn parse_subspaces(s: &str, size: Option<[f32; 3]>) -> Result<Vec<Subspace>, Str
         if let Ok(v) = serde_json::from_str::<Vec<Subspace>>(s) {
             return Ok(v);
         }
-        let arrays: Vec<[f32; 6]> = serde_json::from_str(s).map_err(|e| format!("inner_placement '{s}': {e}"))?;
+        let arrays: Vec<[f32; 6]> =
+            serde_json::from_str(s).map_err(|e| format!("inner_placement '{s}': {e}"))?;
         return Ok(arrays
             .into_iter()
             .enumerate()
-            .map(|(i, a)| Subspace { name: format!("space_{i}"), center: [a[0], a[1], a[2]], size: [a[3], a[4], a[5]] })
+            .map(|(i, a)| Subspace {
+                name: format!("space_{i}"),
+                center: [a[0], a[1], a[2]],
+                size: [a[3], a[4], a[5]],
+            })
             .collect());
     }
     if parse_bool(s)? {
@@ -158,7 +184,11 @@ fn find_model(root: &Path, id: &str) -> Option<PathBuf> {
         .ok()?
         .flatten()
         .map(|e| e.path())
-        .filter(|p| p.extension().and_then(|e| e.to_str()).is_some_and(|e| exts.contains(&e.to_ascii_lowercase().as_str())))
+        .filter(|p| {
+            p.extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| exts.contains(&e.to_ascii_lowercase().as_str()))
+        })
         .collect();
     found.sort();
     found.into_iter().next()
@@ -167,28 +197,53 @@ fn find_model(root: &Path, id: &str) -> Option<PathBuf> {
 fn read_csv(path: &Path) -> Discovery {
     let mut out = Discovery::default();
     let root = path.parent().unwrap_or(Path::new("."));
-    let mut reader = match csv::ReaderBuilder::new().trim(csv::Trim::All).flexible(true).from_path(path) {
+    let mut reader = match csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_path(path)
+    {
         Ok(r) => r,
         Err(e) => {
-            out.failures.push(failure(None, path, format!("cannot read catalog: {e}")));
+            out.failures
+                .push(failure(None, path, format!("cannot read catalog: {e}")));
             return out;
         }
     };
     let headers: Vec<String> = match reader.headers() {
         Ok(h) => h.iter().map(|s| s.trim().to_owned()).collect(),
         Err(e) => {
-            out.failures.push(failure(None, path, format!("catalog has no header row: {e}")));
+            out.failures.push(failure(
+                None,
+                path,
+                format!("catalog has no header row: {e}"),
+            ));
             return out;
         }
     };
     let authors_shape = headers.iter().any(|h| h == "class_en");
     let required: &[&str] = if authors_shape {
-        &["id", "bbx", "class_en", "retrieval_class_en", "scaling_strategy"]
+        &[
+            "id",
+            "bbx",
+            "class_en",
+            "retrieval_class_en",
+            "scaling_strategy",
+        ]
     } else {
-        &["id", "model", "category", "retrieval_class", "scaling_strategy"]
+        &[
+            "id",
+            "model",
+            "category",
+            "retrieval_class",
+            "scaling_strategy",
+        ]
     };
     if let Some(missing) = required.iter().find(|r| !headers.iter().any(|h| h == *r)) {
-        out.failures.push(failure(None, path, format!("catalog header lacks column '{missing}'")));
+        out.failures.push(failure(
+            None,
+            path,
+            format!("catalog header lacks column '{missing}'"),
+        ));
         return out;
     }
     for (row_index, record) in reader.records().enumerate() {
@@ -197,18 +252,30 @@ fn read_csv(path: &Path) -> Discovery {
         let record = match record {
             Ok(r) => r,
             Err(e) => {
-                out.failures.push(failure(None, path, format!("row {row}: {e}")));
+                out.failures
+                    .push(failure(None, path, format!("row {row}: {e}")));
                 continue;
             }
         };
-        let row_fields = Row(headers.iter().cloned().zip(record.iter().map(str::to_owned)).collect());
+        let row_fields = Row(headers
+            .iter()
+            .cloned()
+            .zip(record.iter().map(str::to_owned))
+            .collect());
         let get = |k: &str| row_fields.get(k);
-        let parsed = if authors_shape { authors_row(&row_fields) } else { own_row(&row_fields) };
+        let parsed = if authors_shape {
+            authors_row(&row_fields)
+        } else {
+            own_row(&row_fields)
+        };
         match parsed {
-            Ok(meta) => {
+            Ok(mut meta) => {
                 let model_path = if authors_shape {
                     match find_model(root, &meta.id) {
-                        Some(p) => p,
+                        Some(p) => {
+                            meta.model = p.strip_prefix(root).unwrap_or(&p).display().to_string();
+                            p
+                        }
                         None => {
                             out.failures.push(failure(
                                 Some(&meta.id),
@@ -221,11 +288,19 @@ fn read_csv(path: &Path) -> Discovery {
                 } else {
                     root.join(&meta.model)
                 };
-                out.entries.push(CatalogEntry { meta, model_path, meta_source: source });
+                out.entries.push(CatalogEntry {
+                    meta,
+                    model_path,
+                    meta_source: source,
+                });
             }
             Err(reason) => {
                 let id = get("id");
-                out.failures.push(failure((!id.is_empty()).then_some(id), path, format!("row {row}: {reason}")));
+                out.failures.push(failure(
+                    (!id.is_empty()).then_some(id),
+                    path,
+                    format!("row {row}: {reason}"),
+                ));
             }
         }
     }
@@ -244,10 +319,19 @@ impl Row {
 fn own_row(row: &Row) -> Result<AssetMeta, String> {
     let get = |k: &str| row.get(k);
     let size = get("size_m");
-    let size_m = if size.is_empty() { None } else { Some(parse_vec3(size).map_err(|e| format!("size_m: {e}"))?) };
+    let size_m = if size.is_empty() {
+        None
+    } else {
+        Some(parse_vec3(size).map_err(|e| format!("size_m: {e}"))?)
+    };
     let axis = |k: &str, default: Axis| -> Result<Axis, String> {
         let v = get(k);
-        if v.is_empty() { Ok(default) } else { v.parse().map_err(|e: imaginarium_shared::Error| format!("{k}: {e}")) }
+        if v.is_empty() {
+            Ok(default)
+        } else {
+            v.parse()
+                .map_err(|e: imaginarium_shared::Error| format!("{k}: {e}"))
+        }
     };
     let symmetry = get("symmetry");
     Ok(AssetMeta {
@@ -259,11 +343,24 @@ fn own_row(row: &Row) -> Result<AssetMeta, String> {
         size_m,
         up_axis: axis("up_axis", Axis::PosY)?,
         front_axis: axis("front_axis", Axis::PosZ)?,
-        scaling_strategy: get("scaling_strategy").parse().map_err(|e: imaginarium_shared::Error| e.to_string())?,
-        symmetry: if symmetry.is_empty() { Symmetry::None } else { symmetry.parse().map_err(|e: imaginarium_shared::Error| e.to_string())? },
+        scaling_strategy: get("scaling_strategy")
+            .parse()
+            .map_err(|e: imaginarium_shared::Error| e.to_string())?,
+        symmetry: if symmetry.is_empty() {
+            Symmetry::None
+        } else {
+            symmetry
+                .parse()
+                .map_err(|e: imaginarium_shared::Error| e.to_string())?
+        },
         placement: parse_placement(get("placement"))?,
-        align_to_wall: parse_bool(get("align_to_wall")).map_err(|e| format!("align_to_wall: {e}"))?,
-        subspaces: if get("subspaces").is_empty() { Vec::new() } else { parse_subspaces(get("subspaces"), size_m)? },
+        align_to_wall: parse_bool(get("align_to_wall"))
+            .map_err(|e| format!("align_to_wall: {e}"))?,
+        subspaces: if get("subspaces").is_empty() {
+            Vec::new()
+        } else {
+            parse_subspaces(get("subspaces"), size_m)?
+        },
         license: get("license").to_owned(),
         source: get("source").to_owned(),
         author: get("author").to_owned(),
@@ -280,14 +377,21 @@ fn authors_row(row: &Row) -> Result<AssetMeta, String> {
         model: String::new(),
         category: class.to_owned(),
         retrieval_class: get("retrieval_class_en").to_owned(),
-        caption: if get("caption_en").is_empty() { name.to_owned() } else { get("caption_en").to_owned() },
+        caption: if get("caption_en").is_empty() {
+            name.to_owned()
+        } else {
+            get("caption_en").to_owned()
+        },
         size_m,
         up_axis: Axis::PosY,
         front_axis: Axis::PosZ,
-        scaling_strategy: get("scaling_strategy").parse().map_err(|e: imaginarium_shared::Error| e.to_string())?,
+        scaling_strategy: get("scaling_strategy")
+            .parse()
+            .map_err(|e: imaginarium_shared::Error| e.to_string())?,
         symmetry: Symmetry::None,
         placement: vec![Placement::Floor],
-        align_to_wall: parse_bool(get("alignToWallNormal")).map_err(|e| format!("alignToWallNormal: {e}"))?,
+        align_to_wall: parse_bool(get("alignToWallNormal"))
+            .map_err(|e| format!("alignToWallNormal: {e}"))?,
         subspaces: parse_subspaces(get("inner_placement"), size_m)?,
         license: get("license").to_owned(),
         source: String::new(),
@@ -314,7 +418,8 @@ mod tests {
         assert!(parse_subspaces("False", None).unwrap().is_empty());
         let whole = parse_subspaces("true", Some([1.0, 0.5, 2.0])).unwrap();
         assert_eq!(whole[0].center, [0.0, 0.0, 1.0]);
-        let arrays = parse_subspaces("[[0,0,0.4,0.8,0.3,0.3],[0,0,1.2,0.8,0.3,0.3]]", None).unwrap();
+        let arrays =
+            parse_subspaces("[[0,0,0.4,0.8,0.3,0.3],[0,0,1.2,0.8,0.3,0.3]]", None).unwrap();
         assert_eq!(arrays.len(), 2);
         assert_eq!(arrays[1].center[2], 1.2);
         assert!(parse_subspaces("maybe", None).is_err());

@@ -36,11 +36,20 @@ pub fn loaders() -> [&'static dyn ModelLoader; 2] {
 
 /// Loads a model with the loader its extension names.
 pub fn load_model(path: &Path) -> Result<LoadedModel> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     let loader = loaders()
         .into_iter()
         .find(|l| l.extensions().contains(&ext.as_str()))
-        .ok_or_else(|| IndexerError::model(path, format!("unsupported model format '.{ext}' (glb, gltf and obj are read)")))?;
+        .ok_or_else(|| {
+            IndexerError::model(
+                path,
+                format!("unsupported model format '.{ext}' (glb, gltf and obj are read)"),
+            )
+        })?;
     if !path.is_file() {
         return Err(IndexerError::model(path, "file does not exist"));
     }
@@ -60,7 +69,11 @@ fn limit_texture(width: u32, height: u32, rgba: Vec<u8>) -> Option<Texture> {
     } else {
         img
     };
-    Some(Texture { width: img.width(), height: img.height(), rgba: img.into_raw() })
+    Some(Texture {
+        width: img.width(),
+        height: img.height(),
+        rgba: img.into_raw(),
+    })
 }
 
 fn gltf_texture(data: &gltf::image::Data) -> Option<Texture> {
@@ -68,11 +81,23 @@ fn gltf_texture(data: &gltf::image::Data) -> Option<Texture> {
     let px = data.pixels.as_slice();
     let rgba: Vec<u8> = match data.format {
         Format::R8G8B8A8 => px.to_vec(),
-        Format::R8G8B8 => px.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect(),
-        Format::R8G8 => px.chunks_exact(2).flat_map(|c| [c[0], c[0], c[0], c[1]]).collect(),
+        Format::R8G8B8 => px
+            .chunks_exact(3)
+            .flat_map(|c| [c[0], c[1], c[2], 255])
+            .collect(),
+        Format::R8G8 => px
+            .chunks_exact(2)
+            .flat_map(|c| [c[0], c[0], c[0], c[1]])
+            .collect(),
         Format::R8 => px.iter().flat_map(|&c| [c, c, c, 255]).collect(),
-        Format::R16G16B16A16 => px.chunks_exact(8).flat_map(|c| [c[1], c[3], c[5], c[7]]).collect(),
-        Format::R16G16B16 => px.chunks_exact(6).flat_map(|c| [c[1], c[3], c[5], 255]).collect(),
+        Format::R16G16B16A16 => px
+            .chunks_exact(8)
+            .flat_map(|c| [c[1], c[3], c[5], c[7]])
+            .collect(),
+        Format::R16G16B16 => px
+            .chunks_exact(6)
+            .flat_map(|c| [c[1], c[3], c[5], 255])
+            .collect(),
         _ => return None,
     };
     limit_texture(data.width, data.height, rgba)
@@ -88,7 +113,8 @@ impl ModelLoader for GltfLoader {
     }
 
     fn load(&self, path: &Path) -> Result<LoadedModel> {
-        let (doc, buffers, images) = gltf::import(path).map_err(|e| IndexerError::model(path, e.to_string()))?;
+        let (doc, buffers, images) =
+            gltf::import(path).map_err(|e| IndexerError::model(path, e.to_string()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut files = vec![path.to_path_buf()];
         for b in doc.buffers() {
@@ -111,7 +137,8 @@ impl ModelLoader for GltfLoader {
         let Some(scene) = scene else {
             return Err(IndexerError::model(path, "file has no scene"));
         };
-        let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
+        let mut stack: Vec<(gltf::Node, Mat4)> =
+            scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
         while let Some((node, parent)) = stack.pop() {
             let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
             stack.extend(node.children().map(|c| (c, world)));
@@ -122,12 +149,18 @@ impl ModelLoader for GltfLoader {
                     continue;
                 }
                 let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
-                let Some(positions) = reader.read_positions() else { continue };
-                let positions: Vec<[f32; 3]> =
-                    positions.map(|p| world.transform_point3(Vec3::from(p)).to_array()).collect();
+                let Some(positions) = reader.read_positions() else {
+                    continue;
+                };
+                let positions: Vec<[f32; 3]> = positions
+                    .map(|p| world.transform_point3(Vec3::from(p)).to_array())
+                    .collect();
                 let normals: Vec<[f32; 3]> = reader
                     .read_normals()
-                    .map(|n| n.map(|n| (normal_m * Vec3::from(n)).normalize_or_zero().to_array()).collect())
+                    .map(|n| {
+                        n.map(|n| (normal_m * Vec3::from(n)).normalize_or_zero().to_array())
+                            .collect()
+                    })
                     .unwrap_or_default();
                 let indices: Vec<u32> = match reader.read_indices() {
                     Some(i) => i.into_u32().collect(),
@@ -150,11 +183,20 @@ impl ModelLoader for GltfLoader {
                 });
                 let has_texture = mesh.materials[material].texture.is_some();
                 let uvs: Vec<[f32; 2]> = if has_texture {
-                    reader.read_tex_coords(0).map(|t| t.into_f32().collect()).unwrap_or_default()
+                    reader
+                        .read_tex_coords(0)
+                        .map(|t| t.into_f32().collect())
+                        .unwrap_or_default()
                 } else {
                     Vec::new()
                 };
-                let mut p = Primitive { positions, normals, uvs, indices, material };
+                let mut p = Primitive {
+                    positions,
+                    normals,
+                    uvs,
+                    indices,
+                    material,
+                };
                 if p.uvs.len() != p.positions.len() {
                     p.uvs.clear();
                 }
@@ -178,8 +220,13 @@ impl ModelLoader for ObjLoader {
     }
 
     fn load(&self, path: &Path) -> Result<LoadedModel> {
-        let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-        let (models, materials) = tobj::load_obj(path, &options).map_err(|e| IndexerError::model(path, e.to_string()))?;
+        let options = tobj::LoadOptions {
+            triangulate: true,
+            single_index: true,
+            ..Default::default()
+        };
+        let (models, materials) =
+            tobj::load_obj(path, &options).map_err(|e| IndexerError::model(path, e.to_string()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut files = vec![path.to_path_buf()];
         let text = std::fs::read_to_string(path).unwrap_or_default();
@@ -216,20 +263,36 @@ impl ModelLoader for ObjLoader {
             });
         }
         let default_material = mesh.materials.len();
-        mesh.materials.push(Material::colored("default", [0.8, 0.8, 0.8]));
+        mesh.materials
+            .push(Material::colored("default", [0.8, 0.8, 0.8]));
         for model in models {
             let m = model.mesh;
-            let positions: Vec<[f32; 3]> = m.positions.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-            let material = m.material_id.filter(|&i| i < obj_materials.len()).unwrap_or(default_material);
+            let positions: Vec<[f32; 3]> = m
+                .positions
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]])
+                .collect();
+            let material = m
+                .material_id
+                .filter(|&i| i < obj_materials.len())
+                .unwrap_or(default_material);
             let mut p = Primitive {
                 normals: if m.normals.len() == m.positions.len() {
-                    m.normals.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+                    m.normals
+                        .chunks_exact(3)
+                        .map(|c| [c[0], c[1], c[2]])
+                        .collect()
                 } else {
                     Vec::new()
                 },
                 // OBJ's v runs bottom-up, glTF's (and ours) top-down.
-                uvs: if mesh.materials[material].texture.is_some() && m.texcoords.len() / 2 == positions.len() {
-                    m.texcoords.chunks_exact(2).map(|c| [c[0], 1.0 - c[1]]).collect()
+                uvs: if mesh.materials[material].texture.is_some()
+                    && m.texcoords.len() / 2 == positions.len()
+                {
+                    m.texcoords
+                        .chunks_exact(2)
+                        .map(|c| [c[0], 1.0 - c[1]])
+                        .collect()
                 } else {
                     Vec::new()
                 },

@@ -31,7 +31,9 @@ pub struct IngestOptions {
 
 impl Default for IngestOptions {
     fn default() -> Self {
-        IngestOptions { max_triangles: 500_000 }
+        IngestOptions {
+            max_triangles: 500_000,
+        }
     }
 }
 
@@ -66,7 +68,11 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
     let mesh_dir = out.join(MESH_DIR);
     std::fs::create_dir_all(&mesh_dir).map_err(|e| IndexerError::io(&mesh_dir, e))?;
     let discovery = discover(library);
-    let mut report = IngestReport { library: library.to_path_buf(), failures: discovery.failures, ..Default::default() };
+    let mut report = IngestReport {
+        library: library.to_path_buf(),
+        failures: discovery.failures,
+        ..Default::default()
+    };
     let mut seen = HashSet::new();
     let mut records = Vec::new();
     for entry in discovery.entries {
@@ -92,22 +98,35 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
             }),
         }
     }
-    let batch = assets_to_batch(&records).map_err(|source| IndexerError::Arrow { path: out.join(ASSETS_FILE), source })?;
+    let batch = assets_to_batch(&records).map_err(|source| IndexerError::Arrow {
+        path: out.join(ASSETS_FILE),
+        source,
+    })?;
     write_parquet(&out.join(ASSETS_FILE), &[batch], assets_schema())?;
     report.seconds = start.elapsed().as_secs_f64();
-    let json = serde_json::to_vec_pretty(&report).map_err(|e| IndexerError::Other(e.to_string()))?;
+    let json =
+        serde_json::to_vec_pretty(&report).map_err(|e| IndexerError::Other(e.to_string()))?;
     write_atomic(&out.join(REPORT_FILE), &json)?;
     Ok(report)
 }
 
 /// Ingests one asset; the error string says what was wrong with it.
-fn ingest_one(entry: &CatalogEntry, library: &Path, out: &Path, options: &IngestOptions) -> Result<AssetRecord, String> {
+fn ingest_one(
+    entry: &CatalogEntry,
+    library: &Path,
+    out: &Path,
+    options: &IngestOptions,
+) -> Result<AssetRecord, String> {
     let meta = &entry.meta;
-    meta.validate().map_err(|e| format!("metadata {}: {e}", entry.meta_source))?;
+    meta.validate()
+        .map_err(|e| format!("metadata {}: {e}", entry.meta_source))?;
     let loaded = load::load_model(&entry.model_path).map_err(|e| e.to_string())?;
     let triangles = loaded.mesh.triangle_count();
     if triangles > options.max_triangles {
-        return Err(format!("{triangles} triangles is more than the limit of {}", options.max_triangles));
+        return Err(format!(
+            "{triangles} triangles is more than the limit of {}",
+            options.max_triangles
+        ));
     }
     loaded.mesh.validate("mesh").map_err(|e| e.to_string())?;
     let normalized = normalize::normalize(loaded.mesh, meta).map_err(|e| e.to_string())?;
@@ -121,7 +140,12 @@ fn ingest_one(entry: &CatalogEntry, library: &Path, out: &Path, options: &Ingest
     let glb = mesh_to_glb(&normalized.mesh, &meta.id).map_err(|e| e.to_string())?;
     let mesh_path = format!("{MESH_DIR}/{}.glb", meta.id);
     write_atomic(&out.join(&mesh_path), &glb).map_err(|e| e.to_string())?;
-    let source_model = entry.model_path.strip_prefix(library).unwrap_or(&entry.model_path).display().to_string();
+    let source_model = entry
+        .model_path
+        .strip_prefix(library)
+        .unwrap_or(&entry.model_path)
+        .display()
+        .to_string();
     Ok(AssetRecord {
         meta: meta.clone(),
         mesh_path,
@@ -138,13 +162,21 @@ pub fn read_catalog(catalog: &Path) -> Result<Vec<AssetRecord>> {
     let path = catalog.join(ASSETS_FILE);
     let mut out = Vec::new();
     for batch in read_parquet(&path)? {
-        out.extend(assets_from_batch(&batch).map_err(|source| IndexerError::Arrow { path: path.clone(), source })?);
+        out.extend(
+            assets_from_batch(&batch).map_err(|source| IndexerError::Arrow {
+                path: path.clone(),
+                source,
+            })?,
+        );
     }
     Ok(out)
 }
 
 /// Loads an ingested asset's canonical mesh.
-pub fn load_canonical_mesh(catalog: &Path, record: &AssetRecord) -> Result<imaginarium_shared::mesh::Mesh> {
+pub fn load_canonical_mesh(
+    catalog: &Path,
+    record: &AssetRecord,
+) -> Result<imaginarium_shared::mesh::Mesh> {
     let path = catalog.join(&record.mesh_path);
     let mut mesh = load::load_model(&path)?.mesh;
     // The GLB holds the canonical mesh under a +Z-up → +Y-up root node, which the loader applied.
@@ -152,7 +184,10 @@ pub fn load_canonical_mesh(catalog: &Path, record: &AssetRecord) -> Result<imagi
         imaginarium_shared::asset::Axis::PosY,
         imaginarium_shared::asset::Axis::PosZ,
     )
-    .map_err(|source| IndexerError::Invalid { what: record.meta.id.clone(), source })?;
+    .map_err(|source| IndexerError::Invalid {
+        what: record.meta.id.clone(),
+        source,
+    })?;
     mesh.transform(glam::Mat4::from_mat3(back));
     Ok(mesh)
 }

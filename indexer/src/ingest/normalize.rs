@@ -15,10 +15,16 @@ pub struct Normalized {
 }
 
 pub fn normalize(mut mesh: Mesh, meta: &AssetMeta) -> Result<Normalized> {
-    let invalid = |source| IndexerError::Invalid { what: format!("asset {}", meta.id), source };
-    let rotation = Mat4::from_mat3(canonical_rotation(meta.up_axis, meta.front_axis).map_err(invalid)?);
+    let invalid = |source| IndexerError::Invalid {
+        what: format!("asset {}", meta.id),
+        source,
+    };
+    let rotation =
+        Mat4::from_mat3(canonical_rotation(meta.up_axis, meta.front_axis).map_err(invalid)?);
     mesh.transform(rotation);
-    let bounds = mesh.bounds().ok_or_else(|| IndexerError::Other(format!("asset {}: mesh is empty", meta.id)))?;
+    let bounds = mesh
+        .bounds()
+        .ok_or_else(|| IndexerError::Other(format!("asset {}: mesh is empty", meta.id)))?;
     let to_origin = Mat4::from_translation(-bounds.bottom_center());
     let size = bounds.size();
     let scale = match meta.size_m {
@@ -29,5 +35,9 @@ pub fn normalize(mut mesh: Mesh, meta: &AssetMeta) -> Result<Normalized> {
     let scale = Vec3::select(size.cmplt(Vec3::splat(1e-6)), Vec3::ONE, scale);
     let rest = Mat4::from_scale(scale) * to_origin;
     mesh.transform(rest);
-    Ok(Normalized { mesh, transform: rest * rotation, extent: size * scale })
+    Ok(Normalized {
+        mesh,
+        transform: rest * rotation,
+        extent: size * scale,
+    })
 }

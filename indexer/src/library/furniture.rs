@@ -22,7 +22,12 @@ pub struct Made {
 
 impl Made {
     fn new(b: MeshBuilder, caption: impl Into<String>) -> Made {
-        Made { mesh: b.finish(), caption: caption.into(), subspaces: Vec::new(), symmetry: None }
+        Made {
+            mesh: b.finish(),
+            caption: caption.into(),
+            subspaces: Vec::new(),
+            symmetry: None,
+        }
     }
     fn with_subspaces(mut self, s: Vec<Subspace>) -> Made {
         self.subspaces = s;
@@ -71,23 +76,50 @@ fn jitter(rng: &mut ChaCha8Rng, v: f32, frac: f32) -> f32 {
 }
 
 fn sub(name: &str, center: Vec3, size: Vec3) -> Subspace {
-    Subspace { name: name.into(), center: center.to_array(), size: size.to_array() }
+    Subspace {
+        name: name.into(),
+        center: center.to_array(),
+        size: size.to_array(),
+    }
 }
 
 /// Four legs under a rectangle of size `w × d`, inset by `inset`, `h` tall.
 fn four_legs(b: &mut MeshBuilder, m: usize, w: f32, d: f32, h: f32, t: f32, inset: f32) {
     for sx in [-1.0, 1.0] {
         for sy in [-1.0, 1.0] {
-            let c = vec3(sx * (0.5 * w - inset - 0.5 * t), sy * (0.5 * d - inset - 0.5 * t), 0.5 * h);
+            let c = vec3(
+                sx * (0.5 * w - inset - 0.5 * t),
+                sy * (0.5 * d - inset - 0.5 * t),
+                0.5 * h,
+            );
             b.cuboid(m, c, vec3(t, t, h));
         }
     }
 }
 
 /// Drawer front with a knob, on the −Y face at `y_front`.
-fn drawer(b: &mut MeshBuilder, front: usize, knob: usize, x: f32, z: f32, w: f32, h: f32, y_front: f32) {
-    b.cuboid(front, vec3(x, y_front - 0.01, z), vec3(w - 0.02, 0.02, h - 0.02));
-    b.rod(knob, vec3(x, y_front - 0.02, z), vec3(x, y_front - 0.045, z), 0.012, 8);
+fn drawer(
+    b: &mut MeshBuilder,
+    front: usize,
+    knob: usize,
+    x: f32,
+    z: f32,
+    w: f32,
+    h: f32,
+    y_front: f32,
+) {
+    b.cuboid(
+        front,
+        vec3(x, y_front - 0.01, z),
+        vec3(w - 0.02, 0.02, h - 0.02),
+    );
+    b.rod(
+        knob,
+        vec3(x, y_front - 0.02, z),
+        vec3(x, y_front - 0.045, z),
+        0.012,
+        8,
+    );
 }
 
 pub fn bed(v: usize, rng: &mut ChaCha8Rng) -> Made {
@@ -105,39 +137,100 @@ pub fn bed(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let t = 0.06;
     match v {
         0 => {
-            b.block(frame, vec3(-w / 2.0, -l / 2.0, 0.1), vec3(w / 2.0, l / 2.0, frame_h));
-            b.block(frame, vec3(-w / 2.0, l / 2.0 - t, 0.0), vec3(w / 2.0, l / 2.0, head_h));
-            b.block(frame, vec3(-w / 2.0, -l / 2.0, 0.0), vec3(w / 2.0, -l / 2.0 + t, 0.55));
+            b.block(
+                frame,
+                vec3(-w / 2.0, -l / 2.0, 0.1),
+                vec3(w / 2.0, l / 2.0, frame_h),
+            );
+            b.block(
+                frame,
+                vec3(-w / 2.0, l / 2.0 - t, 0.0),
+                vec3(w / 2.0, l / 2.0, head_h),
+            );
+            b.block(
+                frame,
+                vec3(-w / 2.0, -l / 2.0, 0.0),
+                vec3(w / 2.0, -l / 2.0 + t, 0.55),
+            );
             four_legs(&mut b, frame, w, l, 0.1, 0.07, 0.0);
         }
         1 => {
             let legs = b.material("legs", DARK_METAL);
-            b.block(blanket, vec3(-w / 2.0, -l / 2.0, 0.12), vec3(w / 2.0, l / 2.0 - 0.1, frame_h));
-            b.block(blanket, vec3(-w / 2.0 - 0.04, l / 2.0 - 0.12, 0.12), vec3(w / 2.0 + 0.04, l / 2.0, head_h - 0.1));
-            b.ellipsoid(blanket, vec3(0.0, l / 2.0 - 0.06, head_h - 0.1), vec3(w / 2.0 + 0.04, 0.06, 0.1), 16);
+            b.block(
+                blanket,
+                vec3(-w / 2.0, -l / 2.0, 0.12),
+                vec3(w / 2.0, l / 2.0 - 0.1, frame_h),
+            );
+            b.block(
+                blanket,
+                vec3(-w / 2.0 - 0.04, l / 2.0 - 0.12, 0.12),
+                vec3(w / 2.0 + 0.04, l / 2.0, head_h - 0.1),
+            );
+            b.ellipsoid(
+                blanket,
+                vec3(0.0, l / 2.0 - 0.06, head_h - 0.1),
+                vec3(w / 2.0 + 0.04, 0.06, 0.1),
+                16,
+            );
             four_legs(&mut b, legs, w, l - 0.1, 0.12, 0.04, 0.05);
         }
         _ => {
-            b.block(frame, vec3(-w / 2.0 - 0.1, -l / 2.0 - 0.05, 0.0), vec3(w / 2.0 + 0.1, l / 2.0, frame_h));
+            b.block(
+                frame,
+                vec3(-w / 2.0 - 0.1, -l / 2.0 - 0.05, 0.0),
+                vec3(w / 2.0 + 0.1, l / 2.0, frame_h),
+            );
             let slats = 7;
             for i in 0..slats {
                 let x = -w / 2.0 + (i as f32 + 0.5) * w / slats as f32;
-                b.block(frame, vec3(x - 0.04, l / 2.0 - 0.05, frame_h), vec3(x + 0.04, l / 2.0, head_h));
+                b.block(
+                    frame,
+                    vec3(x - 0.04, l / 2.0 - 0.05, frame_h),
+                    vec3(x + 0.04, l / 2.0, head_h),
+                );
             }
-            b.block(frame, vec3(-w / 2.0 - 0.1, l / 2.0 - 0.05, head_h - 0.05), vec3(w / 2.0 + 0.1, l / 2.0, head_h));
+            b.block(
+                frame,
+                vec3(-w / 2.0 - 0.1, l / 2.0 - 0.05, head_h - 0.05),
+                vec3(w / 2.0 + 0.1, l / 2.0, head_h),
+            );
         }
     }
     let top = frame_h + 0.22;
-    b.block(mattress, vec3(-w / 2.0 + 0.02, -l / 2.0 + 0.04, frame_h), vec3(w / 2.0 - 0.02, l / 2.0 - 0.1, top));
-    b.block(blanket, vec3(-w / 2.0, -l / 2.0 + 0.02, top - 0.12), vec3(w / 2.0, l / 2.0 - 0.7, top + 0.03));
+    b.block(
+        mattress,
+        vec3(-w / 2.0 + 0.02, -l / 2.0 + 0.04, frame_h),
+        vec3(w / 2.0 - 0.02, l / 2.0 - 0.1, top),
+    );
+    b.block(
+        blanket,
+        vec3(-w / 2.0, -l / 2.0 + 0.02, top - 0.12),
+        vec3(w / 2.0, l / 2.0 - 0.7, top + 0.03),
+    );
     let pillows = if v == 0 { 1 } else { 2 };
     for i in 0..pillows {
-        let x = if pillows == 1 { 0.0 } else { (i as f32 - 0.5) * w * 0.48 };
-        b.ellipsoid(pillow, vec3(x, l / 2.0 - 0.35, top + 0.06), vec3(w / pillows as f32 * 0.4, 0.2, 0.07), 14);
+        let x = if pillows == 1 {
+            0.0
+        } else {
+            (i as f32 - 0.5) * w * 0.48
+        };
+        b.ellipsoid(
+            pillow,
+            vec3(x, l / 2.0 - 0.35, top + 0.06),
+            vec3(w / pillows as f32 * 0.4, 0.2, 0.07),
+            14,
+        );
     }
     let size = ["single", "double", "king-size"][v];
-    let style = ["panel bed with a footboard", "upholstered bed with a rounded headboard", "low platform bed with a slatted headboard"][v];
-    Made::new(b, format!("A {size} {wood_name} {style} and a {fab_name} blanket"))
+    let style = [
+        "panel bed with a footboard",
+        "upholstered bed with a rounded headboard",
+        "low platform bed with a slatted headboard",
+    ][v];
+    Made::new(
+        b,
+        format!("A {size} {wood_name} {style} and a {fab_name} blanket"),
+    )
 }
 
 pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
@@ -151,41 +244,112 @@ pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut spaces = Vec::new();
     match v {
         0 => {
-            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.05), vec3(w / 2.0, d / 2.0, h));
+            b.block(
+                body,
+                vec3(-w / 2.0, -d / 2.0, 0.05),
+                vec3(w / 2.0, d / 2.0, h),
+            );
             four_legs(&mut b, body, w, d, 0.05, 0.04, 0.01);
             let dh = (h - 0.05) / 2.0;
             for k in 0..2 {
-                drawer(&mut b, front, knob, 0.0, 0.05 + dh * (k as f32 + 0.5), w, dh, y_front);
+                drawer(
+                    &mut b,
+                    front,
+                    knob,
+                    0.0,
+                    0.05 + dh * (k as f32 + 0.5),
+                    w,
+                    dh,
+                    y_front,
+                );
             }
         }
         1 => {
             // A drawer on top, an open shelf below.
-            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(-w / 2.0 + 0.02, d / 2.0, h));
-            b.block(body, vec3(w / 2.0 - 0.02, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, h));
-            b.block(body, vec3(-w / 2.0, d / 2.0 - 0.02, 0.0), vec3(w / 2.0, d / 2.0, h));
-            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, 0.06));
-            b.block(body, vec3(-w / 2.0, -d / 2.0, h * 0.6), vec3(w / 2.0, d / 2.0, h));
+            b.block(
+                body,
+                vec3(-w / 2.0, -d / 2.0, 0.0),
+                vec3(-w / 2.0 + 0.02, d / 2.0, h),
+            );
+            b.block(
+                body,
+                vec3(w / 2.0 - 0.02, -d / 2.0, 0.0),
+                vec3(w / 2.0, d / 2.0, h),
+            );
+            b.block(
+                body,
+                vec3(-w / 2.0, d / 2.0 - 0.02, 0.0),
+                vec3(w / 2.0, d / 2.0, h),
+            );
+            b.block(
+                body,
+                vec3(-w / 2.0, -d / 2.0, 0.0),
+                vec3(w / 2.0, d / 2.0, 0.06),
+            );
+            b.block(
+                body,
+                vec3(-w / 2.0, -d / 2.0, h * 0.6),
+                vec3(w / 2.0, d / 2.0, h),
+            );
             drawer(&mut b, front, knob, 0.0, h * 0.8, w, h * 0.4, y_front);
-            spaces.push(sub("shelf_0", vec3(0.0, 0.0, 0.06 + (h * 0.6 - 0.06) / 2.0), vec3(w - 0.04, d - 0.04, h * 0.6 - 0.06)));
+            spaces.push(sub(
+                "shelf_0",
+                vec3(0.0, 0.0, 0.06 + (h * 0.6 - 0.06) / 2.0),
+                vec3(w - 0.04, d - 0.04, h * 0.6 - 0.06),
+            ));
         }
         _ => {
             // Tapered legs, one drawer, an open cubby above it.
             let legs = b.material("legs", shade(wood, 0.7));
             for sx in [-1.0, 1.0] {
                 for sy in [-1.0, 1.0] {
-                    b.rod(legs, vec3(sx * (w / 2.0 - 0.03), sy * (d / 2.0 - 0.03), 0.0), vec3(sx * (w / 2.0 - 0.05), sy * (d / 2.0 - 0.05), 0.2), 0.015, 8);
+                    b.rod(
+                        legs,
+                        vec3(sx * (w / 2.0 - 0.03), sy * (d / 2.0 - 0.03), 0.0),
+                        vec3(sx * (w / 2.0 - 0.05), sy * (d / 2.0 - 0.05), 0.2),
+                        0.015,
+                        8,
+                    );
                 }
             }
-            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.2), vec3(w / 2.0, d / 2.0, 0.36));
+            b.block(
+                body,
+                vec3(-w / 2.0, -d / 2.0, 0.2),
+                vec3(w / 2.0, d / 2.0, 0.36),
+            );
             drawer(&mut b, front, knob, 0.0, 0.28, w, 0.16, y_front);
-            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.36), vec3(-w / 2.0 + 0.02, d / 2.0, h));
-            b.block(body, vec3(w / 2.0 - 0.02, -d / 2.0, 0.36), vec3(w / 2.0, d / 2.0, h));
-            b.block(body, vec3(-w / 2.0, d / 2.0 - 0.02, 0.36), vec3(w / 2.0, d / 2.0, h));
-            b.block(body, vec3(-w / 2.0, -d / 2.0, h - 0.02), vec3(w / 2.0, d / 2.0, h));
-            spaces.push(sub("cubby_0", vec3(0.0, 0.0, (0.36 + h - 0.02) / 2.0), vec3(w - 0.04, d - 0.04, h - 0.38)));
+            b.block(
+                body,
+                vec3(-w / 2.0, -d / 2.0, 0.36),
+                vec3(-w / 2.0 + 0.02, d / 2.0, h),
+            );
+            b.block(
+                body,
+                vec3(w / 2.0 - 0.02, -d / 2.0, 0.36),
+                vec3(w / 2.0, d / 2.0, h),
+            );
+            b.block(
+                body,
+                vec3(-w / 2.0, d / 2.0 - 0.02, 0.36),
+                vec3(w / 2.0, d / 2.0, h),
+            );
+            b.block(
+                body,
+                vec3(-w / 2.0, -d / 2.0, h - 0.02),
+                vec3(w / 2.0, d / 2.0, h),
+            );
+            spaces.push(sub(
+                "cubby_0",
+                vec3(0.0, 0.0, (0.36 + h - 0.02) / 2.0),
+                vec3(w - 0.04, d - 0.04, h - 0.38),
+            ));
         }
     }
-    let style = ["with two drawers", "with a drawer over an open shelf", "on tapered legs with a drawer and an open cubby"][v];
+    let style = [
+        "with two drawers",
+        "with a drawer over an open shelf",
+        "on tapered legs with a drawer and an open cubby",
+    ][v];
     Made::new(b, format!("A {wood_name} nightstand {style}")).with_subspaces(spaces)
 }
 
@@ -197,18 +361,40 @@ pub fn wardrobe(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let handle = b.material("handle", if v == 1 { DARK_METAL } else { STEEL });
     let (w, d, h) = ([1.0, 1.2, 1.6][v], 0.6, [1.9, 2.0, 2.1][v]);
     let base = 0.08;
-    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.02, base), vec3(w / 2.0, d / 2.0, h));
-    b.block(body, vec3(-w / 2.0 + 0.03, -d / 2.0 + 0.04, 0.0), vec3(w / 2.0 - 0.03, d / 2.0 - 0.02, base));
+    b.block(
+        body,
+        vec3(-w / 2.0, -d / 2.0 + 0.02, base),
+        vec3(w / 2.0, d / 2.0, h),
+    );
+    b.block(
+        body,
+        vec3(-w / 2.0 + 0.03, -d / 2.0 + 0.04, 0.0),
+        vec3(w / 2.0 - 0.03, d / 2.0 - 0.02, base),
+    );
     let doors = [2, 2, 3][v];
     let door_bottom = base;
     let door_top = if v == 2 { h - 0.35 } else { h - 0.02 };
     let dw = w / doors as f32;
     for k in 0..doors {
         let x = -w / 2.0 + dw * (k as f32 + 0.5);
-        b.block(door, vec3(x - dw / 2.0 + 0.005, -d / 2.0, door_bottom + 0.01), vec3(x + dw / 2.0 - 0.005, -d / 2.0 + 0.02, door_top));
-        let hx = if k % 2 == 0 { x + dw / 2.0 - 0.06 } else { x - dw / 2.0 + 0.06 };
+        b.block(
+            door,
+            vec3(x - dw / 2.0 + 0.005, -d / 2.0, door_bottom + 0.01),
+            vec3(x + dw / 2.0 - 0.005, -d / 2.0 + 0.02, door_top),
+        );
+        let hx = if k % 2 == 0 {
+            x + dw / 2.0 - 0.06
+        } else {
+            x - dw / 2.0 + 0.06
+        };
         let zc = (door_bottom + door_top) / 2.0;
-        b.rod(handle, vec3(hx, -d / 2.0 - 0.03, zc - 0.15), vec3(hx, -d / 2.0 - 0.03, zc + 0.15), 0.01, 8);
+        b.rod(
+            handle,
+            vec3(hx, -d / 2.0 - 0.03, zc - 0.15),
+            vec3(hx, -d / 2.0 - 0.03, zc + 0.15),
+            0.01,
+            8,
+        );
     }
     if v == 2 {
         for k in 0..3 {
@@ -217,17 +403,29 @@ pub fn wardrobe(v: usize, rng: &mut ChaCha8Rng) -> Made {
         }
     }
     if v == 1 {
-        b.block(body, vec3(-w / 2.0 - 0.02, -d / 2.0, h - 0.02), vec3(w / 2.0 + 0.02, d / 2.0, h + 0.03));
+        b.block(
+            body,
+            vec3(-w / 2.0 - 0.02, -d / 2.0, h - 0.02),
+            vec3(w / 2.0 + 0.02, d / 2.0, h + 0.03),
+        );
     }
     let inner_h = door_top - door_bottom;
     let shelves = 3;
     let spaces = (0..shelves)
         .map(|k| {
             let zc = door_bottom + inner_h * (k as f32 + 0.5) / shelves as f32;
-            sub(&format!("shelf_{k}"), vec3(0.0, 0.02, zc), vec3(w - 0.08, d - 0.1, inner_h / shelves as f32 - 0.03))
+            sub(
+                &format!("shelf_{k}"),
+                vec3(0.0, 0.02, zc),
+                vec3(w - 0.08, d - 0.1, inner_h / shelves as f32 - 0.03),
+            )
         })
         .collect();
-    let style = ["two-door", "two-door with a crown top", "three-door with top drawers"][v];
+    let style = [
+        "two-door",
+        "two-door with a crown top",
+        "three-door with top drawers",
+    ][v];
     Made::new(b, format!("A {wood_name} {style} wardrobe")).with_subspaces(spaces)
 }
 
@@ -235,31 +433,66 @@ pub fn bookshelf(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
     let (wood_name, wood) = pick(&WOODS, rng);
     let body = b.material("body", wood);
-    let back = b.material("back", if v == 1 { pick(&FABRICS, rng).1 } else { shade(wood, 0.8) });
+    let back = b.material(
+        "back",
+        if v == 1 {
+            pick(&FABRICS, rng).1
+        } else {
+            shade(wood, 0.8)
+        },
+    );
     let (w, d, h) = ([0.8, 1.0, 1.2][v], 0.32, [1.8, 2.0, 1.1][v]);
     let t = 0.025;
-    b.block(body, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(-w / 2.0 + t, d / 2.0, h));
-    b.block(body, vec3(w / 2.0 - t, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, h));
-    b.block(back, vec3(-w / 2.0 + t, d / 2.0 - 0.01, 0.0), vec3(w / 2.0 - t, d / 2.0, h));
+    b.block(
+        body,
+        vec3(-w / 2.0, -d / 2.0, 0.0),
+        vec3(-w / 2.0 + t, d / 2.0, h),
+    );
+    b.block(
+        body,
+        vec3(w / 2.0 - t, -d / 2.0, 0.0),
+        vec3(w / 2.0, d / 2.0, h),
+    );
+    b.block(
+        back,
+        vec3(-w / 2.0 + t, d / 2.0 - 0.01, 0.0),
+        vec3(w / 2.0 - t, d / 2.0, h),
+    );
     let shelves = [5, 6, 3][v];
     let columns = if v == 2 { 2 } else { 1 };
     let gap = (h - t) / shelves as f32;
     let mut spaces = Vec::new();
     for k in 0..=shelves {
         let z = k as f32 * gap;
-        b.block(body, vec3(-w / 2.0 + t, -d / 2.0, z), vec3(w / 2.0 - t, d / 2.0 - 0.01, z + t));
+        b.block(
+            body,
+            vec3(-w / 2.0 + t, -d / 2.0, z),
+            vec3(w / 2.0 - t, d / 2.0 - 0.01, z + t),
+        );
         if k < shelves {
             let inner_w = (w - 2.0 * t - (columns - 1) as f32 * t) / columns as f32;
             for c in 0..columns {
                 let x = -w / 2.0 + t + inner_w * (c as f32 + 0.5) + c as f32 * t;
-                spaces.push(sub(&format!("shelf_{k}_{c}"), vec3(x, -0.005, z + t + (gap - t) / 2.0), vec3(inner_w - 0.01, d - 0.03, gap - t - 0.01)));
+                spaces.push(sub(
+                    &format!("shelf_{k}_{c}"),
+                    vec3(x, -0.005, z + t + (gap - t) / 2.0),
+                    vec3(inner_w - 0.01, d - 0.03, gap - t - 0.01),
+                ));
             }
         }
     }
     if columns == 2 {
-        b.block(body, vec3(-t / 2.0, -d / 2.0, 0.0), vec3(t / 2.0, d / 2.0 - 0.01, h));
+        b.block(
+            body,
+            vec3(-t / 2.0, -d / 2.0, 0.0),
+            vec3(t / 2.0, d / 2.0 - 0.01, h),
+        );
     }
-    let style = ["five-shelf", "tall six-shelf with a coloured back", "low two-column"][v];
+    let style = [
+        "five-shelf",
+        "tall six-shelf with a coloured back",
+        "low two-column",
+    ][v];
     Made::new(b, format!("A {wood_name} {style} bookshelf")).with_subspaces(spaces)
 }
 
@@ -267,33 +500,100 @@ pub fn desk(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
     let (wood_name, wood) = pick(&WOODS, rng);
     let top = b.material("top", wood);
-    let frame = b.material("frame", if v == 2 { DARK_METAL } else { shade(wood, 0.85) });
+    let frame = b.material(
+        "frame",
+        if v == 2 {
+            DARK_METAL
+        } else {
+            shade(wood, 0.85)
+        },
+    );
     let knob = b.material("knob", STEEL);
     let (w, d, h) = ([1.2, 1.4, 1.0][v], [0.6, 0.7, 0.55][v], 0.75);
     let t = [0.03, 0.04, 0.02][v];
-    b.block(top, vec3(-w / 2.0, -d / 2.0, h - t), vec3(w / 2.0, d / 2.0, h));
+    b.block(
+        top,
+        vec3(-w / 2.0, -d / 2.0, h - t),
+        vec3(w / 2.0, d / 2.0, h),
+    );
     match v {
         0 => four_legs(&mut b, frame, w, d, h - t, 0.05, 0.02),
         1 => {
-            b.block(frame, vec3(-w / 2.0, -d / 2.0 + 0.02, 0.0), vec3(-w / 2.0 + 0.03, d / 2.0 - 0.02, h - t));
-            b.block(frame, vec3(w / 2.0 - 0.45, -d / 2.0 + 0.02, 0.0), vec3(w / 2.0, d / 2.0 - 0.02, h - t));
-            b.block(frame, vec3(-w / 2.0 + 0.03, d / 2.0 - 0.05, 0.3), vec3(w / 2.0 - 0.45, d / 2.0 - 0.03, h - t));
+            b.block(
+                frame,
+                vec3(-w / 2.0, -d / 2.0 + 0.02, 0.0),
+                vec3(-w / 2.0 + 0.03, d / 2.0 - 0.02, h - t),
+            );
+            b.block(
+                frame,
+                vec3(w / 2.0 - 0.45, -d / 2.0 + 0.02, 0.0),
+                vec3(w / 2.0, d / 2.0 - 0.02, h - t),
+            );
+            b.block(
+                frame,
+                vec3(-w / 2.0 + 0.03, d / 2.0 - 0.05, 0.3),
+                vec3(w / 2.0 - 0.45, d / 2.0 - 0.03, h - t),
+            );
             for k in 0..3 {
-                drawer(&mut b, top, knob, w / 2.0 - 0.225, 0.12 + 0.22 * k as f32 + 0.11, 0.45, 0.22, -d / 2.0 + 0.02);
+                drawer(
+                    &mut b,
+                    top,
+                    knob,
+                    w / 2.0 - 0.225,
+                    0.12 + 0.22 * k as f32 + 0.11,
+                    0.45,
+                    0.22,
+                    -d / 2.0 + 0.02,
+                );
             }
         }
         _ => {
             for sx in [-1.0f32, 1.0] {
                 let x = sx * (w / 2.0 - 0.03);
-                b.rod(frame, vec3(x, -d / 2.0 + 0.03, 0.0), vec3(x, -d / 2.0 + 0.03, h - t), 0.015, 8);
-                b.rod(frame, vec3(x, d / 2.0 - 0.03, 0.0), vec3(x, d / 2.0 - 0.03, h - t), 0.015, 8);
-                b.rod(frame, vec3(x, -d / 2.0 + 0.03, 0.02), vec3(x, d / 2.0 - 0.03, 0.02), 0.012, 8);
+                b.rod(
+                    frame,
+                    vec3(x, -d / 2.0 + 0.03, 0.0),
+                    vec3(x, -d / 2.0 + 0.03, h - t),
+                    0.015,
+                    8,
+                );
+                b.rod(
+                    frame,
+                    vec3(x, d / 2.0 - 0.03, 0.0),
+                    vec3(x, d / 2.0 - 0.03, h - t),
+                    0.015,
+                    8,
+                );
+                b.rod(
+                    frame,
+                    vec3(x, -d / 2.0 + 0.03, 0.02),
+                    vec3(x, d / 2.0 - 0.03, 0.02),
+                    0.012,
+                    8,
+                );
             }
-            b.block(frame, vec3(-w / 2.0 + 0.05, d / 2.0 - 0.05, h - t - 0.2), vec3(w / 2.0 - 0.05, d / 2.0 - 0.03, h - t));
-            drawer(&mut b, top, knob, -w / 4.0, h - t - 0.05, w * 0.4, 0.08, -d / 2.0 + 0.04);
+            b.block(
+                frame,
+                vec3(-w / 2.0 + 0.05, d / 2.0 - 0.05, h - t - 0.2),
+                vec3(w / 2.0 - 0.05, d / 2.0 - 0.03, h - t),
+            );
+            drawer(
+                &mut b,
+                top,
+                knob,
+                -w / 4.0,
+                h - t - 0.05,
+                w * 0.4,
+                0.08,
+                -d / 2.0 + 0.04,
+            );
         }
     }
-    let style = ["four-legged", "pedestal with three drawers", "metal-frame writing"][v];
+    let style = [
+        "four-legged",
+        "pedestal with three drawers",
+        "metal-frame writing",
+    ][v];
     Made::new(b, format!("A {wood_name} {style} desk"))
 }
 
@@ -313,23 +613,57 @@ pub fn office_chair(v: usize, rng: &mut ChaCha8Rng) -> Made {
     }
     b.cylinder(metal, vec3(0.0, 0.0, 0.06), 0.03, seat_h - 0.12, 10);
     let (sw, sd) = ([0.5, 0.48, 0.54][v], 0.48);
-    b.block(seat, vec3(-sw / 2.0, -sd / 2.0, seat_h - 0.08), vec3(sw / 2.0, sd / 2.0, seat_h));
+    b.block(
+        seat,
+        vec3(-sw / 2.0, -sd / 2.0, seat_h - 0.08),
+        vec3(sw / 2.0, sd / 2.0, seat_h),
+    );
     let back_top = [0.95, 0.9, 1.25][v];
     let tilt = Quat::from_rotation_x(-0.12);
     let back_h = back_top - seat_h - 0.05;
-    b.cuboid_rot(seat, vec3(0.0, sd / 2.0 + 0.02, seat_h + 0.05 + back_h / 2.0), vec3(sw * 0.95, 0.07, back_h), tilt);
-    b.rod(metal, vec3(0.0, sd / 2.0 - 0.05, seat_h - 0.06), vec3(0.0, sd / 2.0 + 0.02, seat_h + 0.12), 0.02, 6);
+    b.cuboid_rot(
+        seat,
+        vec3(0.0, sd / 2.0 + 0.02, seat_h + 0.05 + back_h / 2.0),
+        vec3(sw * 0.95, 0.07, back_h),
+        tilt,
+    );
+    b.rod(
+        metal,
+        vec3(0.0, sd / 2.0 - 0.05, seat_h - 0.06),
+        vec3(0.0, sd / 2.0 + 0.02, seat_h + 0.12),
+        0.02,
+        6,
+    );
     if v == 2 {
-        b.cuboid_rot(seat, vec3(0.0, sd / 2.0 + 0.1, back_top + 0.05), vec3(0.3, 0.08, 0.14), tilt);
+        b.cuboid_rot(
+            seat,
+            vec3(0.0, sd / 2.0 + 0.1, back_top + 0.05),
+            vec3(0.3, 0.08, 0.14),
+            tilt,
+        );
     }
     if v != 1 {
         for sx in [-1.0f32, 1.0] {
             let x = sx * (sw / 2.0 + 0.02);
-            b.rod(plastic, vec3(x, 0.0, seat_h - 0.05), vec3(x, 0.0, seat_h + 0.2), 0.015, 6);
-            b.block(plastic, vec3(x - 0.03, -0.18, seat_h + 0.2), vec3(x + 0.03, 0.12, seat_h + 0.23));
+            b.rod(
+                plastic,
+                vec3(x, 0.0, seat_h - 0.05),
+                vec3(x, 0.0, seat_h + 0.2),
+                0.015,
+                6,
+            );
+            b.block(
+                plastic,
+                vec3(x - 0.03, -0.18, seat_h + 0.2),
+                vec3(x + 0.03, 0.12, seat_h + 0.23),
+            );
         }
     }
-    let style = ["task chair with armrests", "armless chrome-base chair", "high-back chair with a headrest"][v];
+    let style = [
+        "task chair with armrests",
+        "armless chrome-base chair",
+        "high-back chair with a headrest",
+    ][v];
     Made::new(b, format!("A {fab_name} office {style}"))
 }
 
@@ -345,29 +679,61 @@ pub fn dining_chair(v: usize, rng: &mut ChaCha8Rng) -> Made {
     // Front legs to seat height, back legs up to the top of the back.
     for sx in [-1.0f32, 1.0] {
         let x = sx * (w / 2.0 - t / 2.0);
-        b.block(frame, vec3(x - t / 2.0, -d / 2.0, 0.0), vec3(x + t / 2.0, -d / 2.0 + t, seat_h - 0.04));
-        b.block(frame, vec3(x - t / 2.0, d / 2.0 - t, 0.0), vec3(x + t / 2.0, d / 2.0, back_top));
+        b.block(
+            frame,
+            vec3(x - t / 2.0, -d / 2.0, 0.0),
+            vec3(x + t / 2.0, -d / 2.0 + t, seat_h - 0.04),
+        );
+        b.block(
+            frame,
+            vec3(x - t / 2.0, d / 2.0 - t, 0.0),
+            vec3(x + t / 2.0, d / 2.0, back_top),
+        );
     }
-    b.block(cushion, vec3(-w / 2.0, -d / 2.0, seat_h - 0.05), vec3(w / 2.0, d / 2.0, seat_h));
+    b.block(
+        cushion,
+        vec3(-w / 2.0, -d / 2.0, seat_h - 0.05),
+        vec3(w / 2.0, d / 2.0, seat_h),
+    );
     let by = d / 2.0 - t / 2.0;
     match v {
         0 => {
             for k in 0..5 {
                 let x = -w / 2.0 + t + (k as f32 + 0.5) * (w - 2.0 * t) / 5.0;
-                b.block(frame, vec3(x - 0.015, by - 0.01, seat_h), vec3(x + 0.015, by + 0.01, back_top - 0.06));
+                b.block(
+                    frame,
+                    vec3(x - 0.015, by - 0.01, seat_h),
+                    vec3(x + 0.015, by + 0.01, back_top - 0.06),
+                );
             }
-            b.block(frame, vec3(-w / 2.0, by - 0.015, back_top - 0.08), vec3(w / 2.0, by + 0.015, back_top));
+            b.block(
+                frame,
+                vec3(-w / 2.0, by - 0.015, back_top - 0.08),
+                vec3(w / 2.0, by + 0.015, back_top),
+            );
         }
         1 => {
-            b.block(cushion, vec3(-w / 2.0 + t, by - 0.03, seat_h + 0.08), vec3(w / 2.0 - t, by + 0.02, back_top - 0.02));
+            b.block(
+                cushion,
+                vec3(-w / 2.0 + t, by - 0.03, seat_h + 0.08),
+                vec3(w / 2.0 - t, by + 0.02, back_top - 0.02),
+            );
         }
         _ => {
             for k in 0..4 {
                 let z = seat_h + 0.12 + k as f32 * (back_top - seat_h - 0.14) / 3.0;
-                b.block(frame, vec3(-w / 2.0, by - 0.012, z - 0.025), vec3(w / 2.0, by + 0.012, z + 0.025));
+                b.block(
+                    frame,
+                    vec3(-w / 2.0, by - 0.012, z - 0.025),
+                    vec3(w / 2.0, by + 0.012, z + 0.025),
+                );
             }
             for sy in [-1.0f32, 1.0] {
-                b.block(frame, vec3(-w / 2.0, sy * (d / 2.0 - t / 2.0) - 0.01, 0.15), vec3(w / 2.0, sy * (d / 2.0 - t / 2.0) + 0.01, 0.18));
+                b.block(
+                    frame,
+                    vec3(-w / 2.0, sy * (d / 2.0 - t / 2.0) - 0.01, 0.15),
+                    vec3(w / 2.0, sy * (d / 2.0 - t / 2.0) + 0.01, 0.18),
+                );
             }
         }
     }
@@ -386,28 +752,68 @@ pub fn dining_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let base = b.material("base", if v == 2 { DARK_METAL } else { shade(wood, 0.8) });
     let (w, d, h) = ([1.6, 1.9, 1.4][v], [0.9, 1.0, 0.8][v], 0.76);
     let t = 0.04;
-    b.block(top, vec3(-w / 2.0, -d / 2.0, h - t), vec3(w / 2.0, d / 2.0, h));
+    b.block(
+        top,
+        vec3(-w / 2.0, -d / 2.0, h - t),
+        vec3(w / 2.0, d / 2.0, h),
+    );
     match v {
         0 => {
             four_legs(&mut b, base, w, d, h - t, 0.07, 0.05);
-            b.block(base, vec3(-w / 2.0 + 0.06, -d / 2.0 + 0.06, h - t - 0.1), vec3(w / 2.0 - 0.06, -d / 2.0 + 0.08, h - t));
-            b.block(base, vec3(-w / 2.0 + 0.06, d / 2.0 - 0.08, h - t - 0.1), vec3(w / 2.0 - 0.06, d / 2.0 - 0.06, h - t));
+            b.block(
+                base,
+                vec3(-w / 2.0 + 0.06, -d / 2.0 + 0.06, h - t - 0.1),
+                vec3(w / 2.0 - 0.06, -d / 2.0 + 0.08, h - t),
+            );
+            b.block(
+                base,
+                vec3(-w / 2.0 + 0.06, d / 2.0 - 0.08, h - t - 0.1),
+                vec3(w / 2.0 - 0.06, d / 2.0 - 0.06, h - t),
+            );
         }
         1 => {
             for sx in [-1.0f32, 1.0] {
                 let x = sx * (w / 2.0 - 0.25);
-                b.block(base, vec3(x - 0.05, -d / 2.0 + 0.12, h - t - 0.08), vec3(x + 0.05, d / 2.0 - 0.12, h - t));
-                b.block(base, vec3(x - 0.04, -0.06, 0.08), vec3(x + 0.04, 0.06, h - t - 0.08));
-                b.block(base, vec3(x - 0.06, -d / 2.0 + 0.1, 0.0), vec3(x + 0.06, d / 2.0 - 0.1, 0.08));
+                b.block(
+                    base,
+                    vec3(x - 0.05, -d / 2.0 + 0.12, h - t - 0.08),
+                    vec3(x + 0.05, d / 2.0 - 0.12, h - t),
+                );
+                b.block(
+                    base,
+                    vec3(x - 0.04, -0.06, 0.08),
+                    vec3(x + 0.04, 0.06, h - t - 0.08),
+                );
+                b.block(
+                    base,
+                    vec3(x - 0.06, -d / 2.0 + 0.1, 0.0),
+                    vec3(x + 0.06, d / 2.0 - 0.1, 0.08),
+                );
             }
-            b.block(base, vec3(-w / 2.0 + 0.25, -0.03, 0.25), vec3(w / 2.0 - 0.25, 0.03, 0.31));
+            b.block(
+                base,
+                vec3(-w / 2.0 + 0.25, -0.03, 0.25),
+                vec3(w / 2.0 - 0.25, 0.03, 0.31),
+            );
         }
         _ => {
             for sx in [-1.0f32, 1.0] {
                 for sy in [-1.0f32, 1.0] {
                     let foot = vec3(sx * (w / 2.0 - 0.06), sy * (d / 2.0 - 0.06), 0.0);
-                    b.rod(base, foot, vec3(sx * (w / 2.0 - 0.16), sy * (d / 2.0 - 0.12), h - t), 0.012, 6);
-                    b.rod(base, foot, vec3(sx * (w / 2.0 - 0.10), sy * (d / 2.0 - 0.22), h - t), 0.012, 6);
+                    b.rod(
+                        base,
+                        foot,
+                        vec3(sx * (w / 2.0 - 0.16), sy * (d / 2.0 - 0.12), h - t),
+                        0.012,
+                        6,
+                    );
+                    b.rod(
+                        base,
+                        foot,
+                        vec3(sx * (w / 2.0 - 0.10), sy * (d / 2.0 - 0.22), h - t),
+                        0.012,
+                        6,
+                    );
                 }
             }
         }
@@ -433,7 +839,11 @@ pub fn round_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
             for k in 0..4 {
                 let a = k as f32 * std::f32::consts::FRAC_PI_2 + std::f32::consts::FRAC_PI_4;
                 let p = vec3(r * 0.6 * a.cos(), r * 0.6 * a.sin(), 0.0);
-                b.block(base, p - vec3(0.03, 0.03, 0.0), p + vec3(0.03, 0.03, h - 0.035));
+                b.block(
+                    base,
+                    p - vec3(0.03, 0.03, 0.0),
+                    p + vec3(0.03, 0.03, h - 0.035),
+                );
             }
             Symmetry::Z4
         }
@@ -441,7 +851,13 @@ pub fn round_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
             for k in 0..3 {
                 let a = k as f32 / 3.0 * std::f32::consts::TAU - std::f32::consts::FRAC_PI_2;
                 let foot = vec3(r * 0.85 * a.cos(), r * 0.85 * a.sin(), 0.0);
-                b.rod(base, foot, vec3(r * 0.45 * a.cos(), r * 0.45 * a.sin(), h - 0.035), 0.02, 8);
+                b.rod(
+                    base,
+                    foot,
+                    vec3(r * 0.45 * a.cos(), r * 0.45 * a.sin(), h - 0.035),
+                    0.02,
+                    8,
+                );
             }
             Symmetry::None
         }
@@ -450,22 +866,55 @@ pub fn round_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
     Made::new(b, format!("A round {wood_name} {style} table")).with_symmetry(symmetry)
 }
 
-fn sofa_body(b: &mut MeshBuilder, v: usize, w: f32, d: f32, fabric: usize, cushion: usize, legs: usize, seats: usize) {
+fn sofa_body(
+    b: &mut MeshBuilder,
+    v: usize,
+    w: f32,
+    d: f32,
+    fabric: usize,
+    cushion: usize,
+    legs: usize,
+    seats: usize,
+) {
     let (seat_h, back_h) = ([0.45, 0.4, 0.44][v], [0.85, 0.75, 0.82][v]);
     let arm_w = [0.18, 0.08, 0.15][v];
     let arm_h = [0.65, 0.55, 0.6][v];
     let leg_h = if v == 1 { 0.15 } else { 0.08 };
     four_legs(b, legs, w, d, leg_h, 0.05, 0.04);
-    b.block(fabric, vec3(-w / 2.0, -d / 2.0, leg_h), vec3(w / 2.0, d / 2.0, seat_h - 0.12));
-    b.block(fabric, vec3(-w / 2.0, d / 2.0 - 0.2, seat_h - 0.12), vec3(w / 2.0, d / 2.0, back_h));
-    b.block(fabric, vec3(-w / 2.0, -d / 2.0, leg_h), vec3(-w / 2.0 + arm_w, d / 2.0, arm_h));
-    b.block(fabric, vec3(w / 2.0 - arm_w, -d / 2.0, leg_h), vec3(w / 2.0, d / 2.0, arm_h));
+    b.block(
+        fabric,
+        vec3(-w / 2.0, -d / 2.0, leg_h),
+        vec3(w / 2.0, d / 2.0, seat_h - 0.12),
+    );
+    b.block(
+        fabric,
+        vec3(-w / 2.0, d / 2.0 - 0.2, seat_h - 0.12),
+        vec3(w / 2.0, d / 2.0, back_h),
+    );
+    b.block(
+        fabric,
+        vec3(-w / 2.0, -d / 2.0, leg_h),
+        vec3(-w / 2.0 + arm_w, d / 2.0, arm_h),
+    );
+    b.block(
+        fabric,
+        vec3(w / 2.0 - arm_w, -d / 2.0, leg_h),
+        vec3(w / 2.0, d / 2.0, arm_h),
+    );
     let inner = w - 2.0 * arm_w;
     let cw = inner / seats as f32;
     for k in 0..seats {
         let x = -inner / 2.0 + cw * (k as f32 + 0.5);
-        b.block(cushion, vec3(x - cw / 2.0 + 0.01, -d / 2.0 + 0.02, seat_h - 0.12), vec3(x + cw / 2.0 - 0.01, d / 2.0 - 0.2, seat_h));
-        b.block(cushion, vec3(x - cw / 2.0 + 0.02, d / 2.0 - 0.32, seat_h), vec3(x + cw / 2.0 - 0.02, d / 2.0 - 0.2, back_h - 0.05));
+        b.block(
+            cushion,
+            vec3(x - cw / 2.0 + 0.01, -d / 2.0 + 0.02, seat_h - 0.12),
+            vec3(x + cw / 2.0 - 0.01, d / 2.0 - 0.2, seat_h),
+        );
+        b.block(
+            cushion,
+            vec3(x - cw / 2.0 + 0.02, d / 2.0 - 0.32, seat_h),
+            vec3(x + cw / 2.0 - 0.02, d / 2.0 - 0.2, back_h - 0.05),
+        );
     }
 }
 
@@ -482,11 +931,27 @@ pub fn sofa(v: usize, rng: &mut ChaCha8Rng) -> Made {
         // A chaise on the right (+x) reaching forward: the sofa is no longer mirror-symmetric.
         let arm_w = 0.15;
         let cw = (w - 2.0 * arm_w) / 3.0;
-        b.block(fabric, vec3(w / 2.0 - arm_w - cw, -d / 2.0 - 0.7, 0.08), vec3(w / 2.0, -d / 2.0, 0.32));
-        b.block(cushion, vec3(w / 2.0 - arm_w - cw + 0.01, -d / 2.0 - 0.68, 0.32), vec3(w / 2.0 - arm_w - 0.01, -d / 2.0, 0.44));
-        b.block(fabric, vec3(w / 2.0 - arm_w, -d / 2.0 - 0.7, 0.32), vec3(w / 2.0, -d / 2.0, 0.6));
+        b.block(
+            fabric,
+            vec3(w / 2.0 - arm_w - cw, -d / 2.0 - 0.7, 0.08),
+            vec3(w / 2.0, -d / 2.0, 0.32),
+        );
+        b.block(
+            cushion,
+            vec3(w / 2.0 - arm_w - cw + 0.01, -d / 2.0 - 0.68, 0.32),
+            vec3(w / 2.0 - arm_w - 0.01, -d / 2.0, 0.44),
+        );
+        b.block(
+            fabric,
+            vec3(w / 2.0 - arm_w, -d / 2.0 - 0.7, 0.32),
+            vec3(w / 2.0, -d / 2.0, 0.6),
+        );
     }
-    let style = ["three-seat sofa with rolled arms", "low two-seat sofa on tall legs", "sectional sofa with a right-hand chaise"][v];
+    let style = [
+        "three-seat sofa with rolled arms",
+        "low two-seat sofa on tall legs",
+        "sectional sofa with a right-hand chaise",
+    ][v];
     Made::new(b, format!("A {fab_name} {style}"))
 }
 
@@ -509,15 +974,32 @@ pub fn armchair(v: usize, rng: &mut ChaCha8Rng) -> Made {
             // A lounge chair: wooden frame arms, slung seat and back.
             for sx in [-1.0f32, 1.0] {
                 let x = sx * 0.36;
-                b.block(wood, vec3(x - 0.025, -0.4, 0.0), vec3(x + 0.025, -0.35, 0.55));
+                b.block(
+                    wood,
+                    vec3(x - 0.025, -0.4, 0.0),
+                    vec3(x + 0.025, -0.35, 0.55),
+                );
                 b.block(wood, vec3(x - 0.025, 0.3, 0.0), vec3(x + 0.025, 0.35, 0.55));
-                b.block(wood, vec3(x - 0.035, -0.42, 0.55), vec3(x + 0.035, 0.37, 0.58));
+                b.block(
+                    wood,
+                    vec3(x - 0.035, -0.42, 0.55),
+                    vec3(x + 0.035, 0.37, 0.58),
+                );
             }
             b.block(cushion, vec3(-0.33, -0.38, 0.28), vec3(0.33, 0.3, 0.4));
-            b.cuboid_rot(cushion, vec3(0.0, 0.3, 0.62), vec3(0.66, 0.1, 0.55), Quat::from_rotation_x(-0.3));
+            b.cuboid_rot(
+                cushion,
+                vec3(0.0, 0.3, 0.62),
+                vec3(0.66, 0.1, 0.55),
+                Quat::from_rotation_x(-0.3),
+            );
         }
     }
-    let style = ["club armchair", "wingback armchair", "lounge chair with a wooden frame"][v];
+    let style = [
+        "club armchair",
+        "wingback armchair",
+        "lounge chair with a wooden frame",
+    ][v];
     Made::new(b, format!("A {fab_name} {style}"))
 }
 
@@ -527,27 +1009,73 @@ pub fn coffee_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let top = b.material("top", wood);
     let frame = b.material("frame", if v == 1 { DARK_METAL } else { shade(wood, 0.8) });
     let knob = b.material("knob", BRASS);
-    let (w, d, h) = ([1.1, 1.2, 1.0][v], [0.6, 0.55, 0.6][v], [0.42, 0.38, 0.45][v]);
-    b.block(top, vec3(-w / 2.0, -d / 2.0, h - 0.04), vec3(w / 2.0, d / 2.0, h));
+    let (w, d, h) = (
+        [1.1, 1.2, 1.0][v],
+        [0.6, 0.55, 0.6][v],
+        [0.42, 0.38, 0.45][v],
+    );
+    b.block(
+        top,
+        vec3(-w / 2.0, -d / 2.0, h - 0.04),
+        vec3(w / 2.0, d / 2.0, h),
+    );
     let mut spaces = Vec::new();
     match v {
         0 => {
             four_legs(&mut b, frame, w, d, h - 0.04, 0.05, 0.03);
-            b.block(top, vec3(-w / 2.0 + 0.05, -d / 2.0 + 0.05, 0.1), vec3(w / 2.0 - 0.05, d / 2.0 - 0.05, 0.13));
-            spaces.push(sub("shelf_0", vec3(0.0, 0.0, 0.13 + (h - 0.17) / 2.0), vec3(w - 0.2, d - 0.12, h - 0.18)));
+            b.block(
+                top,
+                vec3(-w / 2.0 + 0.05, -d / 2.0 + 0.05, 0.1),
+                vec3(w / 2.0 - 0.05, d / 2.0 - 0.05, 0.13),
+            );
+            spaces.push(sub(
+                "shelf_0",
+                vec3(0.0, 0.0, 0.13 + (h - 0.17) / 2.0),
+                vec3(w - 0.2, d - 0.12, h - 0.18),
+            ));
         }
         1 => {
             for sx in [-1.0f32, 1.0] {
-                b.block(frame, vec3(sx * w / 2.0 - 0.015 * (1.0 + sx), -d / 2.0, 0.0), vec3(sx * w / 2.0 + 0.015 * (1.0 - sx), d / 2.0, h - 0.04));
+                b.block(
+                    frame,
+                    vec3(sx * w / 2.0 - 0.015 * (1.0 + sx), -d / 2.0, 0.0),
+                    vec3(sx * w / 2.0 + 0.015 * (1.0 - sx), d / 2.0, h - 0.04),
+                );
             }
         }
         _ => {
-            b.block(frame, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, h - 0.04));
-            drawer(&mut b, top, knob, -w / 4.0, h - 0.14, w / 2.0, 0.16, -d / 2.0);
-            drawer(&mut b, top, knob, w / 4.0, h - 0.14, w / 2.0, 0.16, -d / 2.0);
+            b.block(
+                frame,
+                vec3(-w / 2.0, -d / 2.0, 0.0),
+                vec3(w / 2.0, d / 2.0, h - 0.04),
+            );
+            drawer(
+                &mut b,
+                top,
+                knob,
+                -w / 4.0,
+                h - 0.14,
+                w / 2.0,
+                0.16,
+                -d / 2.0,
+            );
+            drawer(
+                &mut b,
+                top,
+                knob,
+                w / 4.0,
+                h - 0.14,
+                w / 2.0,
+                0.16,
+                -d / 2.0,
+            );
         }
     }
-    let style = ["coffee table with a lower shelf", "sled coffee table", "block coffee table with drawers at the front"][v];
+    let style = [
+        "coffee table with a lower shelf",
+        "sled coffee table",
+        "block coffee table with drawers at the front",
+    ][v];
     Made::new(b, format!("A {wood_name} {style}")).with_subspaces(spaces)
 }
 
@@ -560,13 +1088,29 @@ pub fn tv_stand(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let (w, d, h) = ([1.6, 1.8, 1.4][v], 0.42, [0.5, 0.45, 0.6][v]);
     let base = if v == 2 { 0.15 } else { 0.05 };
     let mut spaces = Vec::new();
-    b.block(body, vec3(-w / 2.0, -d / 2.0, h - 0.03), vec3(w / 2.0, d / 2.0, h));
-    b.block(body, vec3(-w / 2.0, -d / 2.0, base), vec3(w / 2.0, d / 2.0, base + 0.03));
-    b.block(body, vec3(-w / 2.0, d / 2.0 - 0.02, base), vec3(w / 2.0, d / 2.0, h));
+    b.block(
+        body,
+        vec3(-w / 2.0, -d / 2.0, h - 0.03),
+        vec3(w / 2.0, d / 2.0, h),
+    );
+    b.block(
+        body,
+        vec3(-w / 2.0, -d / 2.0, base),
+        vec3(w / 2.0, d / 2.0, base + 0.03),
+    );
+    b.block(
+        body,
+        vec3(-w / 2.0, d / 2.0 - 0.02, base),
+        vec3(w / 2.0, d / 2.0, h),
+    );
     let parts = 3;
     for k in 0..=parts {
         let x = -w / 2.0 + k as f32 * w / parts as f32;
-        b.block(body, vec3((x - 0.015).max(-w / 2.0), -d / 2.0, base), vec3((x + 0.015).min(w / 2.0), d / 2.0, h));
+        b.block(
+            body,
+            vec3((x - 0.015).max(-w / 2.0), -d / 2.0, base),
+            vec3((x + 0.015).min(w / 2.0), d / 2.0, h),
+        );
     }
     let cw = w / parts as f32;
     for k in 0..parts {
@@ -578,21 +1122,52 @@ pub fn tv_stand(v: usize, rng: &mut ChaCha8Rng) -> Made {
         };
         if closed {
             if v == 2 {
-                drawer(&mut b, door, knob, x, (base + h) / 2.0, cw, h - base - 0.04, -d / 2.0);
+                drawer(
+                    &mut b,
+                    door,
+                    knob,
+                    x,
+                    (base + h) / 2.0,
+                    cw,
+                    h - base - 0.04,
+                    -d / 2.0,
+                );
             } else {
-                b.block(door, vec3(x - cw / 2.0 + 0.02, -d / 2.0 - 0.015, base + 0.035), vec3(x + cw / 2.0 - 0.02, -d / 2.0, h - 0.035));
-                b.rod(knob, vec3(x, -d / 2.0 - 0.02, h - 0.08), vec3(x, -d / 2.0 - 0.04, h - 0.08), 0.01, 6);
+                b.block(
+                    door,
+                    vec3(x - cw / 2.0 + 0.02, -d / 2.0 - 0.015, base + 0.035),
+                    vec3(x + cw / 2.0 - 0.02, -d / 2.0, h - 0.035),
+                );
+                b.rod(
+                    knob,
+                    vec3(x, -d / 2.0 - 0.02, h - 0.08),
+                    vec3(x, -d / 2.0 - 0.04, h - 0.08),
+                    0.01,
+                    6,
+                );
             }
         } else {
-            spaces.push(sub(&format!("compartment_{k}"), vec3(x, 0.0, (base + h) / 2.0), vec3(cw - 0.05, d - 0.05, h - base - 0.07)));
+            spaces.push(sub(
+                &format!("compartment_{k}"),
+                vec3(x, 0.0, (base + h) / 2.0),
+                vec3(cw - 0.05, d - 0.05, h - base - 0.07),
+            ));
         }
     }
     if base > 0.1 {
         four_legs(&mut b, door, w, d, base, 0.04, 0.05);
     } else {
-        b.block(body, vec3(-w / 2.0 + 0.03, -d / 2.0 + 0.03, 0.0), vec3(w / 2.0 - 0.03, d / 2.0 - 0.03, base));
+        b.block(
+            body,
+            vec3(-w / 2.0 + 0.03, -d / 2.0 + 0.03, 0.0),
+            vec3(w / 2.0 - 0.03, d / 2.0 - 0.03, base),
+        );
     }
-    let style = ["with two doors and an open middle", "with three open compartments", "on legs with three drawers"][v];
+    let style = [
+        "with two doors and an open middle",
+        "with three open compartments",
+        "on legs with three drawers",
+    ][v];
     Made::new(b, format!("A {wood_name} TV stand {style}")).with_subspaces(spaces)
 }
 
@@ -621,19 +1196,40 @@ pub fn floor_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
                 b.rod(metal, w[0], w[1], 0.015, 8);
             }
             let end = *pts.last().unwrap_or(&Vec3::ZERO);
-            b.lathe(shade_m, vec3(end.x, end.y, end.z - 0.3), &[(0.0, 0.0), (0.25, 0.0), (0.22, 0.12), (0.08, 0.28), (0.0, 0.3)], 24);
+            b.lathe(
+                shade_m,
+                vec3(end.x, end.y, end.z - 0.3),
+                &[
+                    (0.0, 0.0),
+                    (0.25, 0.0),
+                    (0.22, 0.12),
+                    (0.08, 0.28),
+                    (0.0, 0.3),
+                ],
+                24,
+            );
             Symmetry::None
         }
         _ => {
             for k in 0..3 {
                 let a = k as f32 / 3.0 * std::f32::consts::TAU + std::f32::consts::FRAC_PI_2;
-                b.rod(metal, vec3(0.3 * a.cos(), 0.3 * a.sin(), 0.0), vec3(0.0, 0.0, 1.1), 0.014, 6);
+                b.rod(
+                    metal,
+                    vec3(0.3 * a.cos(), 0.3 * a.sin(), 0.0),
+                    vec3(0.0, 0.0, 1.1),
+                    0.014,
+                    6,
+                );
             }
             b.frustum(shade_m, vec3(0.0, 0.0, 1.08), 0.25, 0.12, 0.35, 24);
             Symmetry::None
         }
     };
-    let style = ["brass floor lamp with a drum shade", "arc floor lamp", "tripod floor lamp"][v];
+    let style = [
+        "brass floor lamp with a drum shade",
+        "arc floor lamp",
+        "tripod floor lamp",
+    ][v];
     Made::new(b, format!("A {style}, {fab_name} shade")).with_symmetry(symmetry)
 }
 
@@ -650,7 +1246,19 @@ pub fn table_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
             Symmetry::Zinf
         }
         1 => {
-            b.lathe(body, Vec3::ZERO, &[(0.0, 0.0), (0.06, 0.0), (0.11, 0.08), (0.1, 0.2), (0.03, 0.28), (0.0, 0.28)], 20);
+            b.lathe(
+                body,
+                Vec3::ZERO,
+                &[
+                    (0.0, 0.0),
+                    (0.06, 0.0),
+                    (0.11, 0.08),
+                    (0.1, 0.2),
+                    (0.03, 0.28),
+                    (0.0, 0.28),
+                ],
+                20,
+            );
             b.frustum(shade_m, vec3(0.0, 0.0, 0.28), 0.18, 0.08, 0.2, 24);
             Symmetry::Zinf
         }
@@ -659,11 +1267,20 @@ pub fn table_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
             b.cylinder(body, vec3(0.0, 0.05, 0.0), 0.08, 0.025, 20);
             b.rod(body, vec3(0.0, 0.05, 0.025), vec3(0.0, 0.12, 0.3), 0.01, 8);
             b.rod(body, vec3(0.0, 0.12, 0.3), vec3(0.0, -0.12, 0.42), 0.01, 8);
-            b.lathe(shade_m, vec3(0.0, -0.14, 0.32), &[(0.0, 0.0), (0.07, 0.0), (0.04, 0.08), (0.0, 0.1)], 16);
+            b.lathe(
+                shade_m,
+                vec3(0.0, -0.14, 0.32),
+                &[(0.0, 0.0), (0.07, 0.0), (0.04, 0.08), (0.0, 0.1)],
+                16,
+            );
             Symmetry::None
         }
     };
-    let style = ["stem table lamp", "ceramic table lamp", "articulated desk lamp"][v];
+    let style = [
+        "stem table lamp",
+        "ceramic table lamp",
+        "articulated desk lamp",
+    ][v];
     Made::new(b, format!("A {style} in {fab_name} tones")).with_symmetry(symmetry)
 }
 
@@ -675,7 +1292,18 @@ pub fn pendant_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let cord = 0.6;
     let symmetry = match v {
         0 => {
-            b.lathe(shade_m, Vec3::ZERO, &[(0.0, 0.02), (0.2, 0.0), (0.17, 0.12), (0.06, 0.22), (0.0, 0.24)], 24);
+            b.lathe(
+                shade_m,
+                Vec3::ZERO,
+                &[
+                    (0.0, 0.02),
+                    (0.2, 0.0),
+                    (0.17, 0.12),
+                    (0.06, 0.22),
+                    (0.0, 0.24),
+                ],
+                24,
+            );
             b.cylinder(metal, vec3(0.0, 0.0, 0.24), 0.006, cord, 6);
             Symmetry::Zinf
         }
@@ -696,7 +1324,11 @@ pub fn pendant_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
             Symmetry::Z4
         }
     };
-    let style = ["dome pendant lamp", "drum pendant lamp", "four-arm chandelier"][v];
+    let style = [
+        "dome pendant lamp",
+        "drum pendant lamp",
+        "four-arm chandelier",
+    ][v];
     Made::new(b, format!("A {style}")).with_symmetry(symmetry)
 }
 
@@ -714,11 +1346,19 @@ pub fn rug(v: usize, rng: &mut ChaCha8Rng) -> Made {
         Symmetry::Zinf
     } else {
         let (w, d) = ([2.0, 2.4][v], [1.4, 1.7][v]);
-        b.block(edge, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, t * 0.9));
+        b.block(
+            edge,
+            vec3(-w / 2.0, -d / 2.0, 0.0),
+            vec3(w / 2.0, d / 2.0, t * 0.9),
+        );
         b.panel(tex, vec3(0.0, 0.0, t), Vec2::new(w, d), Vec3::Z);
         Symmetry::Z2
     };
-    let style = ["striped rectangular rug", "bordered rug with a medallion", "round rug with rings"][v];
+    let style = [
+        "striped rectangular rug",
+        "bordered rug with a medallion",
+        "round rug with rings",
+    ][v];
     Made::new(b, format!("A {a_name} {style}")).with_symmetry(symmetry)
 }
 
@@ -730,14 +1370,43 @@ pub fn picture(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let (w, h) = ([0.6, 0.9, 0.5][v], [0.8, 0.6, 0.5][v]);
     let (d, f) = (0.035, 0.04);
     // Frame bars, the canvas set back a little on the front (−y).
-    b.block(frame, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, f));
-    b.block(frame, vec3(-w / 2.0, -d / 2.0, h - f), vec3(w / 2.0, d / 2.0, h));
-    b.block(frame, vec3(-w / 2.0, -d / 2.0, f), vec3(-w / 2.0 + f, d / 2.0, h - f));
-    b.block(frame, vec3(w / 2.0 - f, -d / 2.0, f), vec3(w / 2.0, d / 2.0, h - f));
+    b.block(
+        frame,
+        vec3(-w / 2.0, -d / 2.0, 0.0),
+        vec3(w / 2.0, d / 2.0, f),
+    );
+    b.block(
+        frame,
+        vec3(-w / 2.0, -d / 2.0, h - f),
+        vec3(w / 2.0, d / 2.0, h),
+    );
+    b.block(
+        frame,
+        vec3(-w / 2.0, -d / 2.0, f),
+        vec3(-w / 2.0 + f, d / 2.0, h - f),
+    );
+    b.block(
+        frame,
+        vec3(w / 2.0 - f, -d / 2.0, f),
+        vec3(w / 2.0, d / 2.0, h - f),
+    );
     let back = b.material("back", [0.55, 0.45, 0.35]);
-    b.block(back, vec3(-w / 2.0 + f, 0.0, f), vec3(w / 2.0 - f, d / 2.0, h - f));
-    b.panel(art, vec3(0.0, -0.001, h / 2.0), Vec2::new(w - 2.0 * f, h - 2.0 * f), Vec3::NEG_Y);
-    let style = ["portrait landscape painting in a black frame", "colour-field print in a brass frame", "square abstract print in a birch frame"][v];
+    b.block(
+        back,
+        vec3(-w / 2.0 + f, 0.0, f),
+        vec3(w / 2.0 - f, d / 2.0, h - f),
+    );
+    b.panel(
+        art,
+        vec3(0.0, -0.001, h / 2.0),
+        Vec2::new(w - 2.0 * f, h - 2.0 * f),
+        Vec3::NEG_Y,
+    );
+    let style = [
+        "portrait landscape painting in a black frame",
+        "colour-field print in a brass frame",
+        "square abstract print in a birch frame",
+    ][v];
     Made::new(b, format!("A {style}"))
 }
 
@@ -749,25 +1418,43 @@ pub fn mirror(v: usize, rng: &mut ChaCha8Rng) -> Made {
         0 => {
             let (w, h) = (0.6, 1.6);
             b.block(frame, vec3(-w / 2.0, -0.02, 0.0), vec3(w / 2.0, 0.02, h));
-            b.block(glass, vec3(-w / 2.0 + 0.05, -0.025, 0.05), vec3(w / 2.0 - 0.05, -0.02, h - 0.05));
+            b.block(
+                glass,
+                vec3(-w / 2.0 + 0.05, -0.025, 0.05),
+                vec3(w / 2.0 - 0.05, -0.02, h - 0.05),
+            );
             Symmetry::None
         }
         1 => {
             let r = 0.4;
             b.rod(frame, vec3(0.0, 0.02, r), vec3(0.0, -0.02, r), r, 32);
-            b.rod(glass, vec3(0.0, -0.02, r), vec3(0.0, -0.025, r), r - 0.04, 32);
+            b.rod(
+                glass,
+                vec3(0.0, -0.02, r),
+                vec3(0.0, -0.025, r),
+                r - 0.04,
+                32,
+            );
             Symmetry::None
         }
         _ => {
             let (w, h) = (0.8, 0.6);
             b.block(frame, vec3(-w / 2.0, -0.02, 0.1), vec3(w / 2.0, 0.02, h));
-            b.block(glass, vec3(-w / 2.0 + 0.04, -0.025, 0.14), vec3(w / 2.0 - 0.04, -0.02, h - 0.04));
+            b.block(
+                glass,
+                vec3(-w / 2.0 + 0.04, -0.025, 0.14),
+                vec3(w / 2.0 - 0.04, -0.02, h - 0.04),
+            );
             b.block(frame, vec3(-w / 2.0, -0.12, 0.0), vec3(w / 2.0, 0.02, 0.03));
             b.block(frame, vec3(-w / 2.0, -0.02, 0.0), vec3(w / 2.0, 0.02, 0.1));
             Symmetry::None
         }
     };
-    let style = ["tall rectangular wall mirror", "round wall mirror", "wall mirror with a shelf"][v];
+    let style = [
+        "tall rectangular wall mirror",
+        "round wall mirror",
+        "wall mirror with a shelf",
+    ][v];
     Made::new(b, format!("A {style}")).with_symmetry(symmetry)
 }
 
@@ -775,35 +1462,74 @@ pub fn potted_plant(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
     let pot_c = [[0.7, 0.4, 0.28], [0.9, 0.9, 0.88], [0.2, 0.22, 0.25]][v];
     let pot = b.material("pot", pot_c);
-    let leaf = b.material("leaves", [[0.2, 0.5, 0.2], [0.15, 0.4, 0.18], [0.35, 0.55, 0.3]][v]);
+    let leaf = b.material(
+        "leaves",
+        [[0.2, 0.5, 0.2], [0.15, 0.4, 0.18], [0.35, 0.55, 0.3]][v],
+    );
     let soil = b.material("soil", [0.25, 0.18, 0.12]);
     let (pr, ph) = ([0.15, 0.12, 0.1][v], [0.3, 0.35, 0.18][v]);
-    b.lathe(pot, Vec3::ZERO, &[(0.0, 0.0), (pr * 0.75, 0.0), (pr, ph), (pr * 0.92, ph), (pr * 0.92, ph - 0.02), (0.0, ph - 0.02)], 20);
+    b.lathe(
+        pot,
+        Vec3::ZERO,
+        &[
+            (0.0, 0.0),
+            (pr * 0.75, 0.0),
+            (pr, ph),
+            (pr * 0.92, ph),
+            (pr * 0.92, ph - 0.02),
+            (0.0, ph - 0.02),
+        ],
+        20,
+    );
     b.cylinder(soil, vec3(0.0, 0.0, ph - 0.03), pr * 0.9, 0.01, 16);
     match v {
         0 => {
             for _ in 0..9 {
-                let c = vec3(rng.random_range(-0.15..0.15), rng.random_range(-0.15..0.15), ph + rng.random_range(0.1..0.4));
+                let c = vec3(
+                    rng.random_range(-0.15..0.15),
+                    rng.random_range(-0.15..0.15),
+                    ph + rng.random_range(0.1..0.4),
+                );
                 b.ellipsoid(leaf, c, Vec3::splat(rng.random_range(0.1..0.16)), 10);
             }
         }
         1 => {
             let stem = b.material("stem", [0.4, 0.3, 0.2]);
-            b.rod(stem, vec3(0.0, 0.0, ph - 0.02), vec3(0.02, 0.0, ph + 1.0), 0.015, 6);
+            b.rod(
+                stem,
+                vec3(0.0, 0.0, ph - 0.02),
+                vec3(0.02, 0.0, ph + 1.0),
+                0.015,
+                6,
+            );
             for k in 0..12 {
                 let z = ph + 0.4 + k as f32 * 0.05;
                 let a = k as f32 * 2.4;
                 let dir = vec3(a.cos(), a.sin(), 0.4).normalize();
-                b.cuboid_rot(leaf, vec3(0.0, 0.0, z) + dir * 0.15, vec3(0.28, 0.1, 0.01), Quat::from_rotation_arc(Vec3::X, dir));
+                b.cuboid_rot(
+                    leaf,
+                    vec3(0.0, 0.0, z) + dir * 0.15,
+                    vec3(0.28, 0.1, 0.01),
+                    Quat::from_rotation_arc(Vec3::X, dir),
+                );
             }
         }
         _ => {
             b.ellipsoid(leaf, vec3(0.0, 0.0, ph + 0.18), vec3(0.06, 0.06, 0.2), 12);
             b.ellipsoid(leaf, vec3(0.07, 0.0, ph + 0.2), vec3(0.03, 0.03, 0.08), 10);
-            b.ellipsoid(leaf, vec3(-0.06, 0.02, ph + 0.12), vec3(0.03, 0.03, 0.07), 10);
+            b.ellipsoid(
+                leaf,
+                vec3(-0.06, 0.02, ph + 0.12),
+                vec3(0.03, 0.03, 0.07),
+                10,
+            );
         }
     }
-    let style = ["bushy potted plant in a terracotta pot", "tall leafy plant in a white pot", "small cactus in a dark pot"][v];
+    let style = [
+        "bushy potted plant in a terracotta pot",
+        "tall leafy plant in a white pot",
+        "small cactus in a dark pot",
+    ][v];
     Made::new(b, format!("A {style}"))
 }
 
@@ -812,9 +1538,30 @@ pub fn vase(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let (name, c) = pick(&FABRICS, rng);
     let m = b.material("ceramic", c);
     let profile: &[(f32, f32)] = match v {
-        0 => &[(0.0, 0.0), (0.05, 0.0), (0.09, 0.08), (0.08, 0.18), (0.035, 0.26), (0.045, 0.3), (0.0, 0.3)],
-        1 => &[(0.0, 0.0), (0.06, 0.0), (0.07, 0.3), (0.06, 0.45), (0.0, 0.45)],
-        _ => &[(0.0, 0.0), (0.04, 0.0), (0.12, 0.1), (0.1, 0.16), (0.05, 0.18), (0.0, 0.18)],
+        0 => &[
+            (0.0, 0.0),
+            (0.05, 0.0),
+            (0.09, 0.08),
+            (0.08, 0.18),
+            (0.035, 0.26),
+            (0.045, 0.3),
+            (0.0, 0.3),
+        ],
+        1 => &[
+            (0.0, 0.0),
+            (0.06, 0.0),
+            (0.07, 0.3),
+            (0.06, 0.45),
+            (0.0, 0.45),
+        ],
+        _ => &[
+            (0.0, 0.0),
+            (0.04, 0.0),
+            (0.12, 0.1),
+            (0.1, 0.16),
+            (0.05, 0.18),
+            (0.0, 0.18),
+        ],
     };
     b.lathe(m, Vec3::ZERO, profile, 24);
     let style = ["bottle vase", "tall cylinder vase", "squat bowl vase"][v];
@@ -828,10 +1575,26 @@ pub fn book(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let pages = b.material("pages", [0.95, 0.93, 0.85]);
     let spine_band = b.material("band", BRASS);
     // Standing on a shelf: thickness along x, spine facing front (−y).
-    let (t, d, h) = ([0.03, 0.045, 0.06][v], [0.16, 0.2, 0.24][v], [0.22, 0.26, 0.31][v]);
-    b.block(cover, vec3(-t / 2.0, -d / 2.0, 0.0), vec3(t / 2.0, d / 2.0 - 0.005, h));
-    b.block(pages, vec3(-t / 2.0 + 0.003, -d / 2.0 + 0.01, 0.005), vec3(t / 2.0 - 0.003, d / 2.0, h - 0.005));
-    b.block(spine_band, vec3(-t / 2.0 - 0.001, -d / 2.0 - 0.001, h * 0.8), vec3(t / 2.0 + 0.001, -d / 2.0 + 0.01, h * 0.85));
+    let (t, d, h) = (
+        [0.03, 0.045, 0.06][v],
+        [0.16, 0.2, 0.24][v],
+        [0.22, 0.26, 0.31][v],
+    );
+    b.block(
+        cover,
+        vec3(-t / 2.0, -d / 2.0, 0.0),
+        vec3(t / 2.0, d / 2.0 - 0.005, h),
+    );
+    b.block(
+        pages,
+        vec3(-t / 2.0 + 0.003, -d / 2.0 + 0.01, 0.005),
+        vec3(t / 2.0 - 0.003, d / 2.0, h - 0.005),
+    );
+    b.block(
+        spine_band,
+        vec3(-t / 2.0 - 0.001, -d / 2.0 - 0.001, h * 0.8),
+        vec3(t / 2.0 + 0.001, -d / 2.0 + 0.01, h * 0.85),
+    );
     let style = ["slim paperback", "hardback", "thick hardback"][v];
     Made::new(b, format!("A {name} {style} book"))
 }
@@ -842,7 +1605,19 @@ pub fn mug(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let m = b.material("ceramic", c);
     let symmetry = match v {
         0 => {
-            b.lathe(m, Vec3::ZERO, &[(0.0, 0.0), (0.04, 0.0), (0.042, 0.1), (0.038, 0.1), (0.036, 0.01), (0.0, 0.01)], 20);
+            b.lathe(
+                m,
+                Vec3::ZERO,
+                &[
+                    (0.0, 0.0),
+                    (0.04, 0.0),
+                    (0.042, 0.1),
+                    (0.038, 0.1),
+                    (0.036, 0.01),
+                    (0.0, 0.01),
+                ],
+                20,
+            );
             b.rod(m, vec3(0.04, 0.0, 0.08), vec3(0.07, 0.0, 0.07), 0.008, 6);
             b.rod(m, vec3(0.07, 0.0, 0.07), vec3(0.07, 0.0, 0.03), 0.008, 6);
             b.rod(m, vec3(0.07, 0.0, 0.03), vec3(0.04, 0.0, 0.02), 0.008, 6);
@@ -850,15 +1625,36 @@ pub fn mug(v: usize, rng: &mut ChaCha8Rng) -> Made {
         }
         1 => {
             let saucer = b.material("saucer", [0.95, 0.95, 0.93]);
-            b.lathe(saucer, Vec3::ZERO, &[(0.0, 0.0), (0.06, 0.0), (0.075, 0.012), (0.0, 0.012)], 24);
-            b.lathe(m, vec3(0.0, 0.0, 0.012), &[(0.0, 0.0), (0.025, 0.0), (0.045, 0.055), (0.04, 0.055), (0.0, 0.01)], 20);
+            b.lathe(
+                saucer,
+                Vec3::ZERO,
+                &[(0.0, 0.0), (0.06, 0.0), (0.075, 0.012), (0.0, 0.012)],
+                24,
+            );
+            b.lathe(
+                m,
+                vec3(0.0, 0.0, 0.012),
+                &[
+                    (0.0, 0.0),
+                    (0.025, 0.0),
+                    (0.045, 0.055),
+                    (0.04, 0.055),
+                    (0.0, 0.01),
+                ],
+                20,
+            );
             b.rod(m, vec3(0.04, 0.0, 0.055), vec3(0.06, 0.0, 0.045), 0.006, 6);
             b.rod(m, vec3(0.06, 0.0, 0.045), vec3(0.035, 0.0, 0.025), 0.006, 6);
             Symmetry::None
         }
         _ => {
             let lid = b.material("lid", DARK_METAL);
-            b.lathe(m, Vec3::ZERO, &[(0.0, 0.0), (0.03, 0.0), (0.042, 0.16), (0.0, 0.16)], 20);
+            b.lathe(
+                m,
+                Vec3::ZERO,
+                &[(0.0, 0.0), (0.03, 0.0), (0.042, 0.16), (0.0, 0.16)],
+                20,
+            );
             b.cylinder(lid, vec3(0.0, 0.0, 0.16), 0.044, 0.02, 20);
             Symmetry::Zinf
         }
@@ -869,22 +1665,43 @@ pub fn mug(v: usize, rng: &mut ChaCha8Rng) -> Made {
 
 pub fn laptop(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
-    let shell_c = [[0.75, 0.75, 0.78], [0.15, 0.15, 0.17], pick(&FABRICS, rng).1][v];
+    let shell_c = [
+        [0.75, 0.75, 0.78],
+        [0.15, 0.15, 0.17],
+        pick(&FABRICS, rng).1,
+    ][v];
     let shell = b.material("shell", shell_c);
     let keys = b.material("keys", [0.08, 0.08, 0.09]);
     let screen = b.textured("screen", [1.0; 3], Some(textures::screen()));
     let (w, d) = ([0.32, 0.36, 0.3][v], [0.22, 0.25, 0.21][v]);
     let t = 0.018;
-    b.block(shell, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, t));
-    b.block(keys, vec3(-w / 2.0 + 0.02, -0.01, t), vec3(w / 2.0 - 0.02, d / 2.0 - 0.02, t + 0.002));
-    b.block(keys, vec3(-0.05, -d / 2.0 + 0.015, t), vec3(0.05, -0.03, t + 0.001));
+    b.block(
+        shell,
+        vec3(-w / 2.0, -d / 2.0, 0.0),
+        vec3(w / 2.0, d / 2.0, t),
+    );
+    b.block(
+        keys,
+        vec3(-w / 2.0 + 0.02, -0.01, t),
+        vec3(w / 2.0 - 0.02, d / 2.0 - 0.02, t + 0.002),
+    );
+    b.block(
+        keys,
+        vec3(-0.05, -d / 2.0 + 0.015, t),
+        vec3(0.05, -0.03, t + 0.001),
+    );
     // The lid stands at the back, leaning back by 15° to 25°; the screen faces the user at −y.
     let lean = [0.26, 0.35, 0.44][v];
     let rot = Quat::from_rotation_x(-lean);
     let hinge = vec3(0.0, d / 2.0, t);
     let centre = hinge + rot * vec3(0.0, 0.006, d / 2.0);
     b.cuboid_rot(shell, centre, vec3(w, 0.008, d), rot);
-    b.panel(screen, hinge + rot * vec3(0.0, -0.0015, d / 2.0), Vec2::new(w - 0.03, d - 0.03), rot * Vec3::NEG_Y);
+    b.panel(
+        screen,
+        hinge + rot * vec3(0.0, -0.0015, d / 2.0),
+        Vec2::new(w - 0.03, d - 0.03),
+        rot * Vec3::NEG_Y,
+    );
     let style = ["silver laptop", "black laptop", "coloured laptop"][v];
     Made::new(b, format!("An open {style}"))
 }
@@ -906,11 +1723,21 @@ pub fn cushion(v: usize, rng: &mut ChaCha8Rng) -> Made {
         }
         _ => {
             b.rod(m, vec3(0.0, -0.06, 0.2), vec3(0.0, 0.06, 0.2), 0.2, 24);
-            b.rod(piping, vec3(0.0, -0.065, 0.2), vec3(0.0, -0.06, 0.2), 0.04, 12);
+            b.rod(
+                piping,
+                vec3(0.0, -0.065, 0.2),
+                vec3(0.0, -0.06, 0.2),
+                0.04,
+                12,
+            );
             Symmetry::None
         }
     };
-    let style = ["square cushion with a button", "lumbar cushion", "round cushion"][v];
+    let style = [
+        "square cushion with a button",
+        "lumbar cushion",
+        "round cushion",
+    ][v];
     Made::new(b, format!("A {name} {style}")).with_symmetry(symmetry)
 }
 
@@ -922,28 +1749,61 @@ pub fn curtain(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let (w, h) = ([1.4, 1.8, 2.2][v], [2.2, 2.4, 1.6][v]);
     let folds = [10, 14, 18][v];
     let panels = if v == 2 { 1 } else { 2 };
-    b.rod(rod_m, vec3(-w / 2.0 - 0.05, 0.04, h), vec3(w / 2.0 + 0.05, 0.04, h), 0.015, 8);
+    b.rod(
+        rod_m,
+        vec3(-w / 2.0 - 0.05, 0.04, h),
+        vec3(w / 2.0 + 0.05, 0.04, h),
+        0.015,
+        8,
+    );
     for p in 0..panels {
-        let (x0, x1) = if panels == 1 { (-w / 2.0, w / 2.0) } else if p == 0 { (-w / 2.0, -w * 0.1) } else { (w * 0.1, w / 2.0) };
+        let (x0, x1) = if panels == 1 {
+            (-w / 2.0, w / 2.0)
+        } else if p == 0 {
+            (-w / 2.0, -w * 0.1)
+        } else {
+            (w * 0.1, w / 2.0)
+        };
         let fw = (x1 - x0) / folds as f32;
         for k in 0..folds {
             let x = x0 + fw * (k as f32 + 0.5);
             let y = if k % 2 == 0 { -0.03 } else { 0.03 };
-            b.cuboid_rot(cloth, vec3(x, y, h / 2.0 - 0.02), vec3(fw * 1.15, 0.01, h - 0.04), Quat::from_rotation_z(if k % 2 == 0 { 0.5 } else { -0.5 }));
+            b.cuboid_rot(
+                cloth,
+                vec3(x, y, h / 2.0 - 0.02),
+                vec3(fw * 1.15, 0.01, h - 0.04),
+                Quat::from_rotation_z(if k % 2 == 0 { 0.5 } else { -0.5 }),
+            );
         }
     }
-    let style = ["pair of curtains", "pair of long curtains", "single wide curtain"][v];
+    let style = [
+        "pair of curtains",
+        "pair of long curtains",
+        "single wide curtain",
+    ][v];
     Made::new(b, format!("A {name} {style} on a rod"))
 }
 
 pub fn television(v: usize, _rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
-    let body = b.material("body", [[0.08, 0.08, 0.09], [0.2, 0.2, 0.22], [0.7, 0.7, 0.72]][v]);
+    let body = b.material(
+        "body",
+        [[0.08, 0.08, 0.09], [0.2, 0.2, 0.22], [0.7, 0.7, 0.72]][v],
+    );
     let screen = b.textured("screen", [1.0; 3], Some(textures::screen()));
     let (w, h) = ([1.0, 1.25, 0.8][v], [0.58, 0.72, 0.47][v]);
     let lift = 0.08;
-    b.block(body, vec3(-w / 2.0, -0.02, lift), vec3(w / 2.0, 0.03, lift + h));
-    b.panel(screen, vec3(0.0, -0.021, lift + h / 2.0), Vec2::new(w - 0.03, h - 0.03), Vec3::NEG_Y);
+    b.block(
+        body,
+        vec3(-w / 2.0, -0.02, lift),
+        vec3(w / 2.0, 0.03, lift + h),
+    );
+    b.panel(
+        screen,
+        vec3(0.0, -0.021, lift + h / 2.0),
+        Vec2::new(w - 0.03, h - 0.03),
+        Vec3::NEG_Y,
+    );
     match v {
         0 => {
             b.block(body, vec3(-0.15, -0.1, 0.0), vec3(0.15, 0.1, 0.015));
@@ -953,7 +1813,11 @@ pub fn television(v: usize, _rng: &mut ChaCha8Rng) -> Made {
             for sx in [-1.0f32, 1.0] {
                 let x = sx * (w / 2.0 - 0.1);
                 b.block(body, vec3(x - 0.02, -0.12, 0.0), vec3(x + 0.02, 0.1, 0.015));
-                b.block(body, vec3(x - 0.015, 0.0, 0.015), vec3(x + 0.015, 0.02, lift));
+                b.block(
+                    body,
+                    vec3(x - 0.015, 0.0, 0.015),
+                    vec3(x + 0.015, 0.02, lift),
+                );
             }
         }
     }
@@ -965,66 +1829,164 @@ pub fn kitchen_cabinet(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
     let (name, c) = pick(&WOODS, rng);
     let body = b.material("body", c);
-    let top = b.material("counter", [[0.9, 0.9, 0.88], [0.2, 0.2, 0.22], [0.6, 0.55, 0.5]][v]);
+    let top = b.material(
+        "counter",
+        [[0.9, 0.9, 0.88], [0.2, 0.2, 0.22], [0.6, 0.55, 0.5]][v],
+    );
     let handle = b.material("handle", STEEL);
     let (w, d, h) = ([0.6, 0.9, 1.2][v], 0.6, 0.9);
     let kick = 0.1;
-    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.06, 0.0), vec3(w / 2.0, d / 2.0, kick));
-    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.02, kick), vec3(w / 2.0, d / 2.0, h - 0.04));
-    b.block(top, vec3(-w / 2.0, -d / 2.0 - 0.02, h - 0.04), vec3(w / 2.0, d / 2.0, h));
+    b.block(
+        body,
+        vec3(-w / 2.0, -d / 2.0 + 0.06, 0.0),
+        vec3(w / 2.0, d / 2.0, kick),
+    );
+    b.block(
+        body,
+        vec3(-w / 2.0, -d / 2.0 + 0.02, kick),
+        vec3(w / 2.0, d / 2.0, h - 0.04),
+    );
+    b.block(
+        top,
+        vec3(-w / 2.0, -d / 2.0 - 0.02, h - 0.04),
+        vec3(w / 2.0, d / 2.0, h),
+    );
     let front = -d / 2.0 + 0.02;
     match v {
         0 => {
             drawer(&mut b, body, handle, 0.0, h - 0.14, w, 0.16, front);
-            b.block(body, vec3(-w / 2.0 + 0.01, front - 0.02, kick + 0.01), vec3(w / 2.0 - 0.01, front, h - 0.23));
-            b.rod(handle, vec3(w / 2.0 - 0.06, front - 0.03, h - 0.3), vec3(w / 2.0 - 0.06, front - 0.03, h - 0.45), 0.008, 6);
+            b.block(
+                body,
+                vec3(-w / 2.0 + 0.01, front - 0.02, kick + 0.01),
+                vec3(w / 2.0 - 0.01, front, h - 0.23),
+            );
+            b.rod(
+                handle,
+                vec3(w / 2.0 - 0.06, front - 0.03, h - 0.3),
+                vec3(w / 2.0 - 0.06, front - 0.03, h - 0.45),
+                0.008,
+                6,
+            );
         }
         1 => {
             for k in 0..3 {
                 let hh = (h - 0.04 - kick) / 3.0;
-                drawer(&mut b, body, handle, 0.0, kick + hh * (k as f32 + 0.5), w, hh, front);
+                drawer(
+                    &mut b,
+                    body,
+                    handle,
+                    0.0,
+                    kick + hh * (k as f32 + 0.5),
+                    w,
+                    hh,
+                    front,
+                );
             }
         }
         _ => {
             for sx in [-1.0f32, 1.0] {
                 let x = sx * w / 4.0;
-                b.block(body, vec3(x - w / 4.0 + 0.01, front - 0.02, kick + 0.01), vec3(x + w / 4.0 - 0.01, front, h - 0.06));
-                b.rod(handle, vec3(-sx * 0.04, front - 0.03, h - 0.15), vec3(-sx * 0.04, front - 0.03, h - 0.3), 0.008, 6);
+                b.block(
+                    body,
+                    vec3(x - w / 4.0 + 0.01, front - 0.02, kick + 0.01),
+                    vec3(x + w / 4.0 - 0.01, front, h - 0.06),
+                );
+                b.rod(
+                    handle,
+                    vec3(-sx * 0.04, front - 0.03, h - 0.15),
+                    vec3(-sx * 0.04, front - 0.03, h - 0.3),
+                    0.008,
+                    6,
+                );
             }
             let sink = b.material("sink", STEEL);
             b.block(sink, vec3(-0.3, -0.2, h - 0.001), vec3(0.3, 0.2, h + 0.002));
             b.rod(sink, vec3(0.0, 0.25, h), vec3(0.0, 0.25, h + 0.3), 0.012, 8);
-            b.rod(sink, vec3(0.0, 0.25, h + 0.3), vec3(0.0, 0.08, h + 0.3), 0.012, 8);
+            b.rod(
+                sink,
+                vec3(0.0, 0.25, h + 0.3),
+                vec3(0.0, 0.08, h + 0.3),
+                0.012,
+                8,
+            );
         }
     }
-    let style = ["single base cabinet with a drawer", "three-drawer base cabinet", "double sink cabinet"][v];
+    let style = [
+        "single base cabinet with a drawer",
+        "three-drawer base cabinet",
+        "double sink cabinet",
+    ][v];
     Made::new(b, format!("A {name} kitchen {style}"))
 }
 
 pub fn refrigerator(v: usize, _rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
-    let body = b.material("body", [[0.92, 0.92, 0.92], [0.7, 0.7, 0.72], [0.15, 0.15, 0.16]][v]);
-    let door_c = b.material("door", [[0.95, 0.95, 0.95], [0.75, 0.75, 0.77], [0.2, 0.2, 0.21]][v]);
+    let body = b.material(
+        "body",
+        [[0.92, 0.92, 0.92], [0.7, 0.7, 0.72], [0.15, 0.15, 0.16]][v],
+    );
+    let door_c = b.material(
+        "door",
+        [[0.95, 0.95, 0.95], [0.75, 0.75, 0.77], [0.2, 0.2, 0.21]][v],
+    );
     let handle = b.material("handle", if v == 2 { STEEL } else { DARK_METAL });
     let (w, d, h) = ([0.6, 0.9, 0.7][v], 0.65, [1.8, 1.85, 1.95][v]);
-    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.05, 0.0), vec3(w / 2.0, d / 2.0, h));
+    b.block(
+        body,
+        vec3(-w / 2.0, -d / 2.0 + 0.05, 0.0),
+        vec3(w / 2.0, d / 2.0, h),
+    );
     let front = -d / 2.0 + 0.05;
     match v {
         0 | 2 => {
             let split = if v == 0 { h * 0.68 } else { h * 0.35 };
-            b.block(door_c, vec3(-w / 2.0, front - 0.05, 0.02), vec3(w / 2.0, front, split - 0.01));
-            b.block(door_c, vec3(-w / 2.0, front - 0.05, split + 0.01), vec3(w / 2.0, front, h - 0.01));
-            b.rod(handle, vec3(w / 2.0 - 0.05, front - 0.08, split + 0.1), vec3(w / 2.0 - 0.05, front - 0.08, split + 0.4), 0.012, 8);
-            b.rod(handle, vec3(w / 2.0 - 0.05, front - 0.08, split - 0.1), vec3(w / 2.0 - 0.05, front - 0.08, split - 0.3), 0.012, 8);
+            b.block(
+                door_c,
+                vec3(-w / 2.0, front - 0.05, 0.02),
+                vec3(w / 2.0, front, split - 0.01),
+            );
+            b.block(
+                door_c,
+                vec3(-w / 2.0, front - 0.05, split + 0.01),
+                vec3(w / 2.0, front, h - 0.01),
+            );
+            b.rod(
+                handle,
+                vec3(w / 2.0 - 0.05, front - 0.08, split + 0.1),
+                vec3(w / 2.0 - 0.05, front - 0.08, split + 0.4),
+                0.012,
+                8,
+            );
+            b.rod(
+                handle,
+                vec3(w / 2.0 - 0.05, front - 0.08, split - 0.1),
+                vec3(w / 2.0 - 0.05, front - 0.08, split - 0.3),
+                0.012,
+                8,
+            );
         }
         _ => {
             for sx in [-1.0f32, 1.0] {
-                b.block(door_c, vec3(if sx < 0.0 { -w / 2.0 } else { 0.005 }, front - 0.05, 0.02), vec3(if sx < 0.0 { -0.005 } else { w / 2.0 }, front, h - 0.01));
-                b.rod(handle, vec3(sx * 0.04, front - 0.08, h * 0.45), vec3(sx * 0.04, front - 0.08, h * 0.75), 0.012, 8);
+                b.block(
+                    door_c,
+                    vec3(if sx < 0.0 { -w / 2.0 } else { 0.005 }, front - 0.05, 0.02),
+                    vec3(if sx < 0.0 { -0.005 } else { w / 2.0 }, front, h - 0.01),
+                );
+                b.rod(
+                    handle,
+                    vec3(sx * 0.04, front - 0.08, h * 0.45),
+                    vec3(sx * 0.04, front - 0.08, h * 0.75),
+                    0.012,
+                    8,
+                );
             }
         }
     }
-    let style = ["white top-freezer refrigerator", "steel side-by-side refrigerator", "black bottom-freezer refrigerator"][v];
+    let style = [
+        "white top-freezer refrigerator",
+        "steel side-by-side refrigerator",
+        "black bottom-freezer refrigerator",
+    ][v];
     Made::new(b, format!("A {style}"))
 }
 
@@ -1039,7 +2001,13 @@ pub fn stool(v: usize, rng: &mut ChaCha8Rng) -> Made {
             b.cylinder(wood, vec3(0.0, 0.0, h - 0.04), 0.17, 0.04, 24);
             for k in 0..3 {
                 let a = k as f32 / 3.0 * std::f32::consts::TAU + std::f32::consts::FRAC_PI_2;
-                b.rod(wood, vec3(0.18 * a.cos(), 0.18 * a.sin(), 0.0), vec3(0.1 * a.cos(), 0.1 * a.sin(), h - 0.04), 0.018, 8);
+                b.rod(
+                    wood,
+                    vec3(0.18 * a.cos(), 0.18 * a.sin(), 0.0),
+                    vec3(0.1 * a.cos(), 0.1 * a.sin(), h - 0.04),
+                    0.018,
+                    8,
+                );
             }
             Symmetry::None
         }
@@ -1048,9 +2016,21 @@ pub fn stool(v: usize, rng: &mut ChaCha8Rng) -> Made {
             b.cylinder(wood, vec3(0.0, 0.0, h - 0.05), 0.19, 0.05, 24);
             for k in 0..4 {
                 let a = k as f32 * std::f32::consts::FRAC_PI_2 + std::f32::consts::FRAC_PI_4;
-                b.rod(metal, vec3(0.2 * a.cos(), 0.2 * a.sin(), 0.0), vec3(0.13 * a.cos(), 0.13 * a.sin(), h - 0.05), 0.012, 8);
+                b.rod(
+                    metal,
+                    vec3(0.2 * a.cos(), 0.2 * a.sin(), 0.0),
+                    vec3(0.13 * a.cos(), 0.13 * a.sin(), h - 0.05),
+                    0.012,
+                    8,
+                );
                 let a2 = a + std::f32::consts::FRAC_PI_2;
-                b.rod(metal, vec3(0.17 * a.cos(), 0.17 * a.sin(), 0.25), vec3(0.17 * a2.cos(), 0.17 * a2.sin(), 0.25), 0.01, 6);
+                b.rod(
+                    metal,
+                    vec3(0.17 * a.cos(), 0.17 * a.sin(), 0.25),
+                    vec3(0.17 * a2.cos(), 0.17 * a2.sin(), 0.25),
+                    0.01,
+                    6,
+                );
             }
             Symmetry::Z4
         }
@@ -1062,7 +2042,11 @@ pub fn stool(v: usize, rng: &mut ChaCha8Rng) -> Made {
             Symmetry::Z2
         }
     };
-    let style = ["round three-legged stool", "bar stool with a footrest", "rectangular bench stool"][v];
+    let style = [
+        "round three-legged stool",
+        "bar stool with a footrest",
+        "rectangular bench stool",
+    ][v];
     Made::new(b, format!("A {name} {style}")).with_symmetry(symmetry)
 }
 
@@ -1075,16 +2059,32 @@ pub fn dresser(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let (w, d, h) = ([0.9, 1.2, 0.8][v], 0.5, [0.85, 0.8, 1.2][v]);
     let (rows, cols) = [(3, 2), (3, 3), (5, 1)][v];
     let base = 0.1;
-    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.02, base), vec3(w / 2.0, d / 2.0, h));
+    b.block(
+        body,
+        vec3(-w / 2.0, -d / 2.0 + 0.02, base),
+        vec3(w / 2.0, d / 2.0, h),
+    );
     four_legs(&mut b, body, w, d, base, 0.05, 0.02);
     let (cw, rh) = (w / cols as f32, (h - base - 0.03) / rows as f32);
     for r in 0..rows {
         for c2 in 0..cols {
             let x = -w / 2.0 + cw * (c2 as f32 + 0.5);
-            drawer(&mut b, front, knob, x, base + rh * (r as f32 + 0.5), cw, rh, -d / 2.0 + 0.02);
+            drawer(
+                &mut b,
+                front,
+                knob,
+                x,
+                base + rh * (r as f32 + 0.5),
+                cw,
+                rh,
+                -d / 2.0 + 0.02,
+            );
         }
     }
-    let style = ["six-drawer dresser", "wide nine-drawer dresser", "tall five-drawer chest"][v];
+    let style = [
+        "six-drawer dresser",
+        "wide nine-drawer dresser",
+        "tall five-drawer chest",
+    ][v];
     Made::new(b, format!("A {name} {style}"))
 }
-

@@ -27,7 +27,9 @@ pub struct Kind {
 }
 
 use Placement::{Ceiling, Floor, Inside, On, Wall};
-use ScalingStrategy::{AlignedAnisotropic as Aligned, Isotropic, Radial, SortedAnisotropic as Sorted};
+use ScalingStrategy::{
+    AlignedAnisotropic as Aligned, Isotropic, Radial, SortedAnisotropic as Sorted,
+};
 
 macro_rules! kind {
     ($cat:literal, $class:literal, $scale:expr, $sym:expr, [$($p:expr),*], $wall:expr, $build:expr) => {
@@ -38,36 +40,268 @@ macro_rules! kind {
 /// Every category, in a fixed order (the order decides ids and seeds).
 pub const KINDS: &[Kind] = &[
     kind!("bed", "bed", Aligned, Symmetry::None, [Floor], true, f::bed),
-    kind!("nightstand", "cabinet", Aligned, Symmetry::None, [Floor], true, f::nightstand),
-    kind!("wardrobe", "cabinet", Aligned, Symmetry::None, [Floor], true, f::wardrobe),
-    kind!("dresser", "cabinet", Aligned, Symmetry::None, [Floor], true, f::dresser),
-    kind!("bookshelf", "shelf", Aligned, Symmetry::None, [Floor], true, f::bookshelf),
-    kind!("desk", "table", Aligned, Symmetry::None, [Floor], false, f::desk),
-    kind!("dining_table", "table", Aligned, Symmetry::Z2, [Floor], false, f::dining_table),
-    kind!("round_table", "table", Radial, Symmetry::Zinf, [Floor], false, f::round_table),
-    kind!("coffee_table", "table", Aligned, Symmetry::Z2, [Floor], false, f::coffee_table),
-    kind!("office_chair", "chair", Aligned, Symmetry::None, [Floor], false, f::office_chair),
-    kind!("dining_chair", "chair", Aligned, Symmetry::None, [Floor], false, f::dining_chair),
-    kind!("armchair", "chair", Aligned, Symmetry::None, [Floor], false, f::armchair),
-    kind!("stool", "chair", Radial, Symmetry::None, [Floor], false, f::stool),
-    kind!("sofa", "sofa", Aligned, Symmetry::None, [Floor], true, f::sofa),
-    kind!("tv_stand", "cabinet", Aligned, Symmetry::None, [Floor], true, f::tv_stand),
-    kind!("kitchen_cabinet", "cabinet", Aligned, Symmetry::None, [Floor], true, f::kitchen_cabinet),
-    kind!("refrigerator", "appliance", Aligned, Symmetry::None, [Floor], true, f::refrigerator),
-    kind!("floor_lamp", "lamp", Radial, Symmetry::Zinf, [Floor], false, f::floor_lamp),
-    kind!("table_lamp", "lamp", Radial, Symmetry::Zinf, [On], false, f::table_lamp),
-    kind!("pendant_lamp", "lamp", Radial, Symmetry::Zinf, [Ceiling], false, f::pendant_lamp),
+    kind!(
+        "nightstand",
+        "cabinet",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        true,
+        f::nightstand
+    ),
+    kind!(
+        "wardrobe",
+        "cabinet",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        true,
+        f::wardrobe
+    ),
+    kind!(
+        "dresser",
+        "cabinet",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        true,
+        f::dresser
+    ),
+    kind!(
+        "bookshelf",
+        "shelf",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        true,
+        f::bookshelf
+    ),
+    kind!(
+        "desk",
+        "table",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        false,
+        f::desk
+    ),
+    kind!(
+        "dining_table",
+        "table",
+        Aligned,
+        Symmetry::Z2,
+        [Floor],
+        false,
+        f::dining_table
+    ),
+    kind!(
+        "round_table",
+        "table",
+        Radial,
+        Symmetry::Zinf,
+        [Floor],
+        false,
+        f::round_table
+    ),
+    kind!(
+        "coffee_table",
+        "table",
+        Aligned,
+        Symmetry::Z2,
+        [Floor],
+        false,
+        f::coffee_table
+    ),
+    kind!(
+        "office_chair",
+        "chair",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        false,
+        f::office_chair
+    ),
+    kind!(
+        "dining_chair",
+        "chair",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        false,
+        f::dining_chair
+    ),
+    kind!(
+        "armchair",
+        "chair",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        false,
+        f::armchair
+    ),
+    kind!(
+        "stool",
+        "chair",
+        Radial,
+        Symmetry::None,
+        [Floor],
+        false,
+        f::stool
+    ),
+    kind!(
+        "sofa",
+        "sofa",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        true,
+        f::sofa
+    ),
+    kind!(
+        "tv_stand",
+        "cabinet",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        true,
+        f::tv_stand
+    ),
+    kind!(
+        "kitchen_cabinet",
+        "cabinet",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        true,
+        f::kitchen_cabinet
+    ),
+    kind!(
+        "refrigerator",
+        "appliance",
+        Aligned,
+        Symmetry::None,
+        [Floor],
+        true,
+        f::refrigerator
+    ),
+    kind!(
+        "floor_lamp",
+        "lamp",
+        Radial,
+        Symmetry::Zinf,
+        [Floor],
+        false,
+        f::floor_lamp
+    ),
+    kind!(
+        "table_lamp",
+        "lamp",
+        Radial,
+        Symmetry::Zinf,
+        [On],
+        false,
+        f::table_lamp
+    ),
+    kind!(
+        "pendant_lamp",
+        "lamp",
+        Radial,
+        Symmetry::Zinf,
+        [Ceiling],
+        false,
+        f::pendant_lamp
+    ),
     kind!("rug", "rug", Sorted, Symmetry::Z2, [Floor], false, f::rug),
-    kind!("picture", "wall_decor", Sorted, Symmetry::None, [Wall], true, f::picture),
-    kind!("mirror", "wall_decor", Sorted, Symmetry::None, [Wall], true, f::mirror),
-    kind!("curtain", "curtain", Sorted, Symmetry::None, [Wall], true, f::curtain),
-    kind!("television", "electronics", Sorted, Symmetry::None, [On], false, f::television),
-    kind!("laptop", "electronics", Aligned, Symmetry::None, [On], false, f::laptop),
-    kind!("potted_plant", "decor", Isotropic, Symmetry::None, [Floor, On], false, f::potted_plant),
-    kind!("vase", "decor", Isotropic, Symmetry::Zinf, [On, Inside], false, f::vase),
-    kind!("book", "book", Aligned, Symmetry::None, [On, Inside], false, f::book),
-    kind!("mug", "tableware", Isotropic, Symmetry::None, [On, Inside], false, f::mug),
-    kind!("cushion", "cushion", Aligned, Symmetry::None, [On], false, f::cushion),
+    kind!(
+        "picture",
+        "wall_decor",
+        Sorted,
+        Symmetry::None,
+        [Wall],
+        true,
+        f::picture
+    ),
+    kind!(
+        "mirror",
+        "wall_decor",
+        Sorted,
+        Symmetry::None,
+        [Wall],
+        true,
+        f::mirror
+    ),
+    kind!(
+        "curtain",
+        "curtain",
+        Sorted,
+        Symmetry::None,
+        [Wall],
+        true,
+        f::curtain
+    ),
+    kind!(
+        "television",
+        "electronics",
+        Sorted,
+        Symmetry::None,
+        [On],
+        false,
+        f::television
+    ),
+    kind!(
+        "laptop",
+        "electronics",
+        Aligned,
+        Symmetry::None,
+        [On],
+        false,
+        f::laptop
+    ),
+    kind!(
+        "potted_plant",
+        "decor",
+        Isotropic,
+        Symmetry::None,
+        [Floor, On],
+        false,
+        f::potted_plant
+    ),
+    kind!(
+        "vase",
+        "decor",
+        Isotropic,
+        Symmetry::Zinf,
+        [On, Inside],
+        false,
+        f::vase
+    ),
+    kind!(
+        "book",
+        "book",
+        Aligned,
+        Symmetry::None,
+        [On, Inside],
+        false,
+        f::book
+    ),
+    kind!(
+        "mug",
+        "tableware",
+        Isotropic,
+        Symmetry::None,
+        [On, Inside],
+        false,
+        f::mug
+    ),
+    kind!(
+        "cushion",
+        "cushion",
+        Aligned,
+        Symmetry::None,
+        [On],
+        false,
+        f::cushion
+    ),
 ];
 
 pub struct GeneratedAsset {
@@ -123,8 +357,12 @@ pub fn write_library(dir: &Path) -> Result<usize> {
     for a in &assets {
         let asset_dir = dir.join(&a.meta.id);
         std::fs::create_dir_all(&asset_dir).map_err(|e| IndexerError::io(&asset_dir, e))?;
-        write_atomic(&asset_dir.join("model.glb"), &mesh_to_glb(&a.mesh, &a.meta.id)?)?;
-        let mut json = serde_json::to_string_pretty(&a.meta).map_err(|e| IndexerError::Other(e.to_string()))?;
+        write_atomic(
+            &asset_dir.join("model.glb"),
+            &mesh_to_glb(&a.mesh, &a.meta.id)?,
+        )?;
+        let mut json = serde_json::to_string_pretty(&a.meta)
+            .map_err(|e| IndexerError::Other(e.to_string()))?;
         json.push('\n');
         write_atomic(&asset_dir.join("asset.json"), json.as_bytes())?;
     }

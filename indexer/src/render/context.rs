@@ -14,7 +14,8 @@ impl GpuContext {
     /// logging which adapter and backend it got.
     pub fn new() -> Result<GpuContext, RenderError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::GL);
+        desc.backends =
+            wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::GL);
         let instance = wgpu::Instance::new(desc);
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
@@ -35,7 +36,12 @@ impl GpuContext {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| RenderError::Device(e.to_string()))?;
-        Ok(GpuContext { device, queue, info, limits })
+        Ok(GpuContext {
+            device,
+            queue,
+            info,
+            limits,
+        })
     }
 
     /// A line for logs and provenance: adapter name and backend.

@@ -19,7 +19,11 @@ pub struct Framing {
 
 impl Default for Framing {
     fn default() -> Self {
-        Framing { size_px: 224, fov: Intrinsics::fov_from_lens_mm(50.0), margin: 1.1 }
+        Framing {
+            size_px: 224,
+            fov: Intrinsics::fov_from_lens_mm(50.0),
+            margin: 1.1,
+        }
     }
 }
 

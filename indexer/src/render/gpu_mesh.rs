@@ -24,7 +24,11 @@ pub struct GpuMesh {
 }
 
 fn upload_texture(device: &wgpu::Device, queue: &wgpu::Queue, t: &Texture) -> wgpu::TextureView {
-    let size = wgpu::Extent3d { width: t.width, height: t.height, depth_or_array_layers: 1 };
+    let size = wgpu::Extent3d {
+        width: t.width,
+        height: t.height,
+        depth_or_array_layers: 1,
+    };
     let texture = device.create_texture(&wgpu::TextureDescriptor {
         label: Some("albedo"),
         size,
@@ -36,9 +40,18 @@ fn upload_texture(device: &wgpu::Device, queue: &wgpu::Queue, t: &Texture) -> wg
         view_formats: &[],
     });
     queue.write_texture(
-        wgpu::TexelCopyTextureInfo { texture: &texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+        wgpu::TexelCopyTextureInfo {
+            texture: &texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
         &t.rgba,
-        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * t.width), rows_per_image: Some(t.height) },
+        wgpu::TexelCopyBufferLayout {
+            offset: 0,
+            bytes_per_row: Some(4 * t.width),
+            rows_per_image: Some(t.height),
+        },
         size,
     );
     texture.create_view(&wgpu::TextureViewDescriptor::default())
@@ -66,8 +79,13 @@ impl GpuMesh {
                 })
                 .collect();
             let material = mesh.materials.get(p.material);
-            let color = material.map(|m| m.base_color).unwrap_or([0.8, 0.8, 0.8, 1.0]);
-            let tex_view = material.and_then(|m| m.texture.as_ref()).filter(|_| !p.uvs.is_empty()).map(|t| upload_texture(device, queue, t));
+            let color = material
+                .map(|m| m.base_color)
+                .unwrap_or([0.8, 0.8, 0.8, 1.0]);
+            let tex_view = material
+                .and_then(|m| m.texture.as_ref())
+                .filter(|_| !p.uvs.is_empty())
+                .map(|t| upload_texture(device, queue, t));
             let color_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("material"),
                 contents: bytemuck::cast_slice(&color),
@@ -77,9 +95,20 @@ impl GpuMesh {
                 label: Some("material"),
                 layout,
                 entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: color_buffer.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(tex_view.as_ref().unwrap_or(white)) },
-                    wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(sampler) },
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: color_buffer.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(
+                            tex_view.as_ref().unwrap_or(white),
+                        ),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::Sampler(sampler),
+                    },
                 ],
             });
             primitives.push(GpuPrimitive {

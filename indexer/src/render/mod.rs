@@ -19,7 +19,9 @@ pub use renderer::{RenderSettings, RenderedView, Renderer, SceneInstance, ViewCa
 /// Rendering failures, with what was being done.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
-    #[error("no usable graphics adapter ({0}); on a machine without a GPU install Mesa's lavapipe: apt-get install mesa-vulkan-drivers libvulkan1")]
+    #[error(
+        "no usable graphics adapter ({0}); on a machine without a GPU install Mesa's lavapipe: apt-get install mesa-vulkan-drivers libvulkan1"
+    )]
     NoAdapter(String),
     #[error("cannot open the graphics device: {0}")]
     Device(String),

@@ -33,26 +33,53 @@ pub(super) fn copy_out(
         mapped_at_creation: false,
     });
     encoder.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo { texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect },
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect,
+        },
         wgpu::TexelCopyBufferInfo {
             buffer: &buffer,
-            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded), rows_per_image: Some(size.height) },
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(padded),
+                rows_per_image: Some(size.height),
+            },
         },
-        wgpu::Extent3d { width: size.width, height: size.height, depth_or_array_layers: 1 },
+        wgpu::Extent3d {
+            width: size.width,
+            height: size.height,
+            depth_or_array_layers: 1,
+        },
     );
-    Pending { buffer, padded, tight, rows: size.height }
+    Pending {
+        buffer,
+        padded,
+        tight,
+        rows: size.height,
+    }
 }
 
 /// Maps every pending buffer, waits once, and returns each as tight rows.
-pub(super) fn finish(device: &wgpu::Device, pending: Vec<Pending>) -> Result<Vec<Vec<u8>>, RenderError> {
+pub(super) fn finish(
+    device: &wgpu::Device,
+    pending: Vec<Pending>,
+) -> Result<Vec<Vec<u8>>, RenderError> {
     for p in &pending {
         p.buffer.slice(..).map_async(wgpu::MapMode::Read, |_| {});
     }
-    device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| RenderError::Readback(e.to_string()))?;
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| RenderError::Readback(e.to_string()))?;
     pending
         .into_iter()
         .map(|p| {
-            let view = p.buffer.slice(..).get_mapped_range().map_err(|e| RenderError::Readback(e.to_string()))?;
+            let view = p
+                .buffer
+                .slice(..)
+                .get_mapped_range()
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
             let mut out = Vec::with_capacity((p.tight * p.rows) as usize);
             for row in view.chunks(p.padded as usize).take(p.rows as usize) {
                 out.extend_from_slice(&row[..p.tight as usize]);

@@ -5,10 +5,10 @@ use glam::{Mat4, Vec3, Vec4};
 use imaginarium_shared::geometry::{CameraPose, Intrinsics};
 use imaginarium_shared::mesh::Mesh;
 
+use super::RenderError;
 use super::context::GpuContext;
 use super::gpu_mesh::{GpuMesh, Vertex};
 use super::readback::{copy_out, finish};
-use super::RenderError;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const NORMAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -26,7 +26,9 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { background: [1.0, 1.0, 1.0] }
+        RenderSettings {
+            background: [1.0, 1.0, 1.0],
+        }
     }
 }
 
@@ -51,7 +53,8 @@ impl ViewCamera {
             Vec4::new(2.0 * k.cx / w - 1.0, 1.0 - 2.0 * k.cy / h, f / (f - n), 1.0),
             Vec4::new(0.0, 0.0, -f * n / (f - n), 0.0),
         );
-        let view = Mat4::from_quat(self.pose.rotation.inverse()) * Mat4::from_translation(-self.pose.position);
+        let view = Mat4::from_quat(self.pose.rotation.inverse())
+            * Mat4::from_translation(-self.pose.position);
         (proj * view, view)
     }
 
@@ -94,8 +97,13 @@ impl RenderedView {
     }
 
     pub fn rgb_image(&self) -> image::RgbImage {
-        let rgb: Vec<u8> = self.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-        image::RgbImage::from_raw(self.width, self.height, rgb).unwrap_or_else(|| image::RgbImage::new(self.width, self.height))
+        let rgb: Vec<u8> = self
+            .rgba
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
+        image::RgbImage::from_raw(self.width, self.height, rgb)
+            .unwrap_or_else(|| image::RgbImage::new(self.width, self.height))
     }
 }
 
@@ -152,10 +160,20 @@ fn uniform_layout(device: &wgpu::Device, label: &str, size: u64) -> wgpu::BindGr
     })
 }
 
-fn target(device: &wgpu::Device, label: &str, width: u32, height: u32, format: wgpu::TextureFormat) -> wgpu::Texture {
+fn target(
+    device: &wgpu::Device,
+    label: &str,
+    width: u32,
+    height: u32,
+    format: wgpu::TextureFormat,
+) -> wgpu::Texture {
     device.create_texture(&wgpu::TextureDescriptor {
         label: Some(label),
-        size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+        size: wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
@@ -176,15 +194,27 @@ impl Renderer {
             label: Some("imaginarium shader"),
             source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
         });
-        let camera_layout = uniform_layout(device, "camera", std::mem::size_of::<CameraUniform>() as u64);
-        let object_layout = uniform_layout(device, "object", std::mem::size_of::<ObjectUniform>() as u64);
+        let camera_layout = uniform_layout(
+            device,
+            "camera",
+            std::mem::size_of::<CameraUniform>() as u64,
+        );
+        let object_layout = uniform_layout(
+            device,
+            "object",
+            std::mem::size_of::<ObjectUniform>() as u64,
+        );
         let material_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("material"),
             entries: &[
                 wgpu::BindGroupLayoutEntry {
                     binding: 0,
                     visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
                     count: None,
                 },
                 wgpu::BindGroupLayoutEntry {
@@ -207,7 +237,11 @@ impl Renderer {
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("imaginarium"),
-            bind_group_layouts: &[Some(&camera_layout), Some(&object_layout), Some(&material_layout)],
+            bind_group_layouts: &[
+                Some(&camera_layout),
+                Some(&object_layout),
+                Some(&material_layout),
+            ],
             immediate_size: 0,
         });
         let vertex_layout = wgpu::VertexBufferLayout {
@@ -224,7 +258,10 @@ impl Renderer {
                 compilation_options: Default::default(),
                 buffers: &[Some(vertex_layout)],
             },
-            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
                 depth_write_enabled: Some(true),
@@ -237,7 +274,11 @@ impl Renderer {
                 module: &shader,
                 entry_point: Some("fs_main"),
                 compilation_options: Default::default(),
-                targets: &[Some(COLOR_FORMAT.into()), Some(NORMAL_FORMAT.into()), Some(ID_FORMAT.into())],
+                targets: &[
+                    Some(COLOR_FORMAT.into()),
+                    Some(NORMAL_FORMAT.into()),
+                    Some(ID_FORMAT.into()),
+                ],
             }),
             multiview_mask: None,
             cache: None,
@@ -251,7 +292,11 @@ impl Renderer {
         });
         let white_tex = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("white"),
-            size: wgpu::Extent3d { width: 1, height: 1, depth_or_array_layers: 1 },
+            size: wgpu::Extent3d {
+                width: 1,
+                height: 1,
+                depth_or_array_layers: 1,
+            },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
@@ -260,10 +305,23 @@ impl Renderer {
             view_formats: &[],
         });
         ctx.queue.write_texture(
-            wgpu::TexelCopyTextureInfo { texture: &white_tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyTextureInfo {
+                texture: &white_tex,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
             &[255, 255, 255, 255],
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4), rows_per_image: Some(1) },
-            wgpu::Extent3d { width: 1, height: 1, depth_or_array_layers: 1 },
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(4),
+                rows_per_image: Some(1),
+            },
+            wgpu::Extent3d {
+                width: 1,
+                height: 1,
+                depth_or_array_layers: 1,
+            },
         );
         let white = white_tex.create_view(&wgpu::TextureViewDescriptor::default());
         Renderer {
@@ -281,11 +339,21 @@ impl Renderer {
 
     /// Uploads a CPU mesh once; draw it any number of times.
     pub fn upload(&self, ctx: &GpuContext, mesh: &Mesh) -> GpuMesh {
-        GpuMesh::upload(&ctx.device, &ctx.queue, &self.material_layout, &self.sampler, &self.white, mesh)
+        GpuMesh::upload(
+            &ctx.device,
+            &ctx.queue,
+            &self.material_layout,
+            &self.sampler,
+            &self.white,
+            mesh,
+        )
     }
 
     fn ensure_targets(&mut self, device: &wgpu::Device, width: u32, height: u32) {
-        let fits = self.targets.as_ref().is_some_and(|t| t.width == width && t.height == height);
+        let fits = self
+            .targets
+            .as_ref()
+            .is_some_and(|t| t.width == width && t.height == height);
         if !fits {
             self.targets = Some(Targets {
                 width,
@@ -299,14 +367,29 @@ impl Renderer {
     }
 
     /// Renders the instances from every camera. All cameras must share one image size.
-    pub fn render(&mut self, ctx: &GpuContext, instances: &[SceneInstance<'_>], cameras: &[ViewCamera]) -> Result<Vec<RenderedView>, RenderError> {
-        let Some(first) = cameras.first() else { return Ok(Vec::new()) };
+    pub fn render(
+        &mut self,
+        ctx: &GpuContext,
+        instances: &[SceneInstance<'_>],
+        cameras: &[ViewCamera],
+    ) -> Result<Vec<RenderedView>, RenderError> {
+        let Some(first) = cameras.first() else {
+            return Ok(Vec::new());
+        };
         let (w, h) = (first.intrinsics.width, first.intrinsics.height);
-        if cameras.iter().any(|c| c.intrinsics.width != w || c.intrinsics.height != h) {
-            return Err(RenderError::Invalid("all cameras of one request must share an image size".into()));
+        if cameras
+            .iter()
+            .any(|c| c.intrinsics.width != w || c.intrinsics.height != h)
+        {
+            return Err(RenderError::Invalid(
+                "all cameras of one request must share an image size".into(),
+            ));
         }
         if w == 0 || h == 0 || w > self.max_side || h > self.max_side {
-            return Err(RenderError::Invalid(format!("image size {w}×{h} is outside 1..={}", self.max_side)));
+            return Err(RenderError::Invalid(format!(
+                "image size {w}×{h} is outside 1..={}",
+                self.max_side
+            )));
         }
         let per_row = (self.max_side / w).max(1);
         let per_col = (self.max_side / h).max(1);
@@ -318,7 +401,14 @@ impl Renderer {
         Ok(out)
     }
 
-    fn render_atlas(&mut self, ctx: &GpuContext, instances: &[SceneInstance<'_>], cameras: &[ViewCamera], w: u32, h: u32) -> Result<Vec<RenderedView>, RenderError> {
+    fn render_atlas(
+        &mut self,
+        ctx: &GpuContext,
+        instances: &[SceneInstance<'_>],
+        cameras: &[ViewCamera],
+        w: u32,
+        h: u32,
+    ) -> Result<Vec<RenderedView>, RenderError> {
         let device = &ctx.device;
         let n = cameras.len() as u32;
         let cols = (n as f32).sqrt().ceil() as u32;
@@ -331,7 +421,11 @@ impl Renderer {
             .iter()
             .flat_map(|c| {
                 let (vp, view) = c.view_proj();
-                let u = CameraUniform { view_proj: mat(vp), view: mat(view), light: light.extend(0.0).to_array() };
+                let u = CameraUniform {
+                    view_proj: mat(vp),
+                    view: mat(view),
+                    light: light.extend(0.0).to_array(),
+                };
                 let mut bytes = bytemuck::bytes_of(&u).to_vec();
                 bytes.resize(UNIFORM_STRIDE as usize, 0);
                 bytes
@@ -351,10 +445,18 @@ impl Renderer {
             })
             .collect();
         use wgpu::util::DeviceExt;
-        let camera_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("cameras"), contents: &camera_data, usage: wgpu::BufferUsages::UNIFORM });
+        let camera_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cameras"),
+            contents: &camera_data,
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
         let object_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("objects"),
-            contents: if object_data.is_empty() { &[0u8; UNIFORM_STRIDE as usize] } else { &object_data },
+            contents: if object_data.is_empty() {
+                &[0u8; UNIFORM_STRIDE as usize]
+            } else {
+                &object_data
+            },
             usage: wgpu::BufferUsages::UNIFORM,
         });
         let bind = |layout: &wgpu::BindGroupLayout, buffer: &wgpu::Buffer, size: usize| {
@@ -363,32 +465,83 @@ impl Renderer {
                 layout,
                 entries: &[wgpu::BindGroupEntry {
                     binding: 0,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer, offset: 0, size: wgpu::BufferSize::new(size as u64) }),
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(size as u64),
+                    }),
                 }],
             })
         };
-        let camera_group = bind(&self.camera_layout, &camera_buffer, std::mem::size_of::<CameraUniform>());
-        let object_group = bind(&self.object_layout, &object_buffer, std::mem::size_of::<ObjectUniform>());
+        let camera_group = bind(
+            &self.camera_layout,
+            &camera_buffer,
+            std::mem::size_of::<CameraUniform>(),
+        );
+        let object_group = bind(
+            &self.object_layout,
+            &object_buffer,
+            std::mem::size_of::<ObjectUniform>(),
+        );
         let background = self.settings.background;
         self.ensure_targets(device, aw, ah);
-        let targets = self.targets.as_ref().ok_or_else(|| RenderError::Invalid("render targets missing".into()))?;
-        let views = [&targets.color, &targets.normal, &targets.id].map(|t| t.create_view(&wgpu::TextureViewDescriptor::default()));
-        let depth_view = targets.depth.create_view(&wgpu::TextureViewDescriptor::default());
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
+        let targets = self
+            .targets
+            .as_ref()
+            .ok_or_else(|| RenderError::Invalid("render targets missing".into()))?;
+        let views = [&targets.color, &targets.normal, &targets.id]
+            .map(|t| t.create_view(&wgpu::TextureViewDescriptor::default()));
+        let depth_view = targets
+            .depth
+            .create_view(&wgpu::TextureViewDescriptor::default());
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("render"),
+        });
         {
-            let clear = |c: wgpu::Color| wgpu::Operations { load: wgpu::LoadOp::Clear(c), store: wgpu::StoreOp::Store };
-            let bg = wgpu::Color { r: background[0] as f64, g: background[1] as f64, b: background[2] as f64, a: 1.0 };
+            let clear = |c: wgpu::Color| wgpu::Operations {
+                load: wgpu::LoadOp::Clear(c),
+                store: wgpu::StoreOp::Store,
+            };
+            let bg = wgpu::Color {
+                r: background[0] as f64,
+                g: background[1] as f64,
+                b: background[2] as f64,
+                a: 1.0,
+            };
             let attachments = [
-                Some(wgpu::RenderPassColorAttachment { view: &views[0], depth_slice: None, resolve_target: None, ops: clear(bg) }),
-                Some(wgpu::RenderPassColorAttachment { view: &views[1], depth_slice: None, resolve_target: None, ops: clear(wgpu::Color { r: 0.5, g: 0.5, b: 0.5, a: 0.0 }) }),
-                Some(wgpu::RenderPassColorAttachment { view: &views[2], depth_slice: None, resolve_target: None, ops: clear(wgpu::Color::TRANSPARENT) }),
+                Some(wgpu::RenderPassColorAttachment {
+                    view: &views[0],
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(bg),
+                }),
+                Some(wgpu::RenderPassColorAttachment {
+                    view: &views[1],
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(wgpu::Color {
+                        r: 0.5,
+                        g: 0.5,
+                        b: 0.5,
+                        a: 0.0,
+                    }),
+                }),
+                Some(wgpu::RenderPassColorAttachment {
+                    view: &views[2],
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(wgpu::Color::TRANSPARENT),
+                }),
             ];
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("atlas"),
                 color_attachments: &attachments,
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &depth_view,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
                     stencil_ops: None,
                 }),
                 timestamp_writes: None,
@@ -398,7 +551,14 @@ impl Renderer {
             pass.set_pipeline(&self.pipeline);
             for (v, _) in cameras.iter().enumerate() {
                 let (tx, ty) = (v as u32 % cols, v as u32 / cols);
-                pass.set_viewport((tx * w) as f32, (ty * h) as f32, w as f32, h as f32, 0.0, 1.0);
+                pass.set_viewport(
+                    (tx * w) as f32,
+                    (ty * h) as f32,
+                    w as f32,
+                    h as f32,
+                    0.0,
+                    1.0,
+                );
                 pass.set_scissor_rect(tx * w, ty * h, w, h);
                 pass.set_bind_group(0, &camera_group, &[(v as u64 * UNIFORM_STRIDE) as u32]);
                 for (i, inst) in instances.iter().enumerate() {
@@ -413,14 +573,39 @@ impl Renderer {
             }
         }
         let pending = vec![
-            copy_out(device, &mut encoder, &targets.color, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.normal, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.id, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.depth, wgpu::TextureAspect::DepthOnly, 4),
+            copy_out(
+                device,
+                &mut encoder,
+                &targets.color,
+                wgpu::TextureAspect::All,
+                4,
+            ),
+            copy_out(
+                device,
+                &mut encoder,
+                &targets.normal,
+                wgpu::TextureAspect::All,
+                4,
+            ),
+            copy_out(
+                device,
+                &mut encoder,
+                &targets.id,
+                wgpu::TextureAspect::All,
+                4,
+            ),
+            copy_out(
+                device,
+                &mut encoder,
+                &targets.depth,
+                wgpu::TextureAspect::DepthOnly,
+                4,
+            ),
         ];
         ctx.queue.submit([encoder.finish()]);
         let mut data = finish(device, pending)?.into_iter();
-        let (color, normal, id, depth) = match (data.next(), data.next(), data.next(), data.next()) {
+        let (color, normal, id, depth) = match (data.next(), data.next(), data.next(), data.next())
+        {
             (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
             _ => return Err(RenderError::Readback("missing read-back buffer".into())),
         };
@@ -446,8 +631,14 @@ impl Renderer {
                     height: h,
                     rgba: tile(&color, v),
                     normal: tile(&normal, v),
-                    depth: depth_bytes.chunks_exact(4).map(|b| cam.linear_depth(f32::from_le_bytes([b[0], b[1], b[2], b[3]]))).collect(),
-                    instance: id_bytes.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
+                    depth: depth_bytes
+                        .chunks_exact(4)
+                        .map(|b| cam.linear_depth(f32::from_le_bytes([b[0], b[1], b[2], b[3]])))
+                        .collect(),
+                    instance: id_bytes
+                        .chunks_exact(4)
+                        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                        .collect(),
                 }
             })
             .collect())

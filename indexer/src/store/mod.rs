@@ -13,11 +13,20 @@ use parquet::file::properties::WriterProperties;
 use crate::{IndexerError, Result};
 
 /// Writes batches (all of one schema) to `path` atomically; readers never see half a file.
-pub fn write_parquet(path: &Path, batches: &[RecordBatch], schema: arrow::datatypes::SchemaRef) -> Result<()> {
+pub fn write_parquet(
+    path: &Path,
+    batches: &[RecordBatch],
+    schema: arrow::datatypes::SchemaRef,
+) -> Result<()> {
     let tmp = path.with_extension("parquet.tmp");
-    let pq = |source| IndexerError::Parquet { path: path.to_path_buf(), source };
+    let pq = |source| IndexerError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    };
     let file = File::create(&tmp).map_err(|e| IndexerError::io(&tmp, e))?;
-    let props = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
+    let props = WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .build();
     let mut writer = ArrowWriter::try_new(file, Arc::clone(&schema), Some(props)).map_err(pq)?;
     for b in batches {
         writer.write(b).map_err(pq)?;
@@ -29,12 +38,21 @@ pub fn write_parquet(path: &Path, batches: &[RecordBatch], schema: arrow::dataty
 
 /// Reads every batch of a Parquet file.
 pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>> {
-    let pq = |source| IndexerError::Parquet { path: path.to_path_buf(), source };
+    let pq = |source| IndexerError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    };
     let file = File::open(path).map_err(|e| IndexerError::io(path, e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file).map_err(pq)?.build().map_err(pq)?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(pq)?
+        .build()
+        .map_err(pq)?;
     reader
         .collect::<std::result::Result<Vec<_>, _>>()
-        .map_err(|e| IndexerError::Parquet { path: path.to_path_buf(), source: e.into() })
+        .map_err(|e| IndexerError::Parquet {
+            path: path.to_path_buf(),
+            source: e.into(),
+        })
 }
 
 /// Writes bytes atomically.

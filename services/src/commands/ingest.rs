@@ -20,10 +20,18 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let options = IngestOptions { max_triangles: a.max_triangles };
-    let report = ingest(&a.library, &a.out, &options).with_context(|| format!("ingesting {}", a.library.display()))?;
+    let options = IngestOptions {
+        max_triangles: a.max_triangles,
+    };
+    let report = ingest(&a.library, &a.out, &options)
+        .with_context(|| format!("ingesting {}", a.library.display()))?;
     for f in &report.failures {
-        eprintln!("skipped {}: {}: {}", f.asset.as_deref().unwrap_or("?"), f.file.display(), f.reason);
+        eprintln!(
+            "skipped {}: {}: {}",
+            f.asset.as_deref().unwrap_or("?"),
+            f.file.display(),
+            f.reason
+        );
     }
     println!(
         "ingested {} assets ({} triangles) in {:.2} s ({:.1} assets/s); {} failed; report: {}",
@@ -35,5 +43,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         a.out.join(REPORT_FILE).display()
     );
     let failed = report.ingested.is_empty() || (a.strict && !report.failures.is_empty());
-    Ok(if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS })
+    Ok(if failed {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
 }

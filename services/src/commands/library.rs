@@ -33,15 +33,37 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
             let n = write_library(&out).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {n} assets to {}", out.display());
         }
-        Command::Sheet { catalog, out, tile, cols } => {
+        Command::Sheet {
+            catalog,
+            out,
+            tile,
+            cols,
+        } => {
             let records = read_catalog(&catalog)?;
-            let meshes = records.iter().map(|r| load_canonical_mesh(&catalog, r)).collect::<Result<Vec<_>, _>>()?;
+            let meshes = records
+                .iter()
+                .map(|r| load_canonical_mesh(&catalog, r))
+                .collect::<Result<Vec<_>, _>>()?;
             let ctx = GpuContext::new()?;
             let mut renderer = Renderer::new(&ctx);
-            let framing = Framing { size_px: tile, ..Framing::default() };
-            let tiles = render_catalogue(&ctx, &mut renderer, &meshes.iter().collect::<Vec<_>>(), &framing)?;
-            grid(&tiles, cols).save(&out).with_context(|| format!("writing {}", out.display()))?;
-            println!("contact sheet of {} assets: {}", records.len(), out.display());
+            let framing = Framing {
+                size_px: tile,
+                ..Framing::default()
+            };
+            let tiles = render_catalogue(
+                &ctx,
+                &mut renderer,
+                &meshes.iter().collect::<Vec<_>>(),
+                &framing,
+            )?;
+            grid(&tiles, cols)
+                .save(&out)
+                .with_context(|| format!("writing {}", out.display()))?;
+            println!(
+                "contact sheet of {} assets: {}",
+                records.len(),
+                out.display()
+            );
         }
     }
     Ok(ExitCode::SUCCESS)
