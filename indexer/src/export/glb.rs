@@ -34,9 +34,7 @@ struct Builder {
 
 impl Builder {
     fn view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
-        while self.bin.len() % 4 != 0 {
-            self.bin.push(0);
-        }
+        pad_to_4(&mut self.bin, 0);
         let mut v = json!({ "buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len() });
         if let Some(t) = target {
             v["target"] = json!(t);
@@ -76,6 +74,11 @@ impl Builder {
         self.accessors.push(json!({ "bufferView": view, "componentType": UNSIGNED_INT, "count": data.len(), "type": "SCALAR" }));
         self.accessors.len() - 1
     }
+}
+
+/// GLB chunks and buffer views start on 4-byte boundaries.
+fn pad_to_4(bytes: &mut Vec<u8>, fill: u8) {
+    bytes.resize(bytes.len().next_multiple_of(4), fill);
 }
 
 fn encode_png(t: &Texture) -> Result<Vec<u8>> {
@@ -170,13 +173,9 @@ pub fn write_glb(nodes: &[GlbNode<'_>]) -> Result<Vec<u8>> {
     }
     let mut json_bytes =
         serde_json::to_vec(&doc).map_err(|e| IndexerError::Other(format!("glb json: {e}")))?;
-    while json_bytes.len() % 4 != 0 {
-        json_bytes.push(b' ');
-    }
+    pad_to_4(&mut json_bytes, b' ');
     let mut bin = b.bin;
-    while bin.len() % 4 != 0 {
-        bin.push(0);
-    }
+    pad_to_4(&mut bin, 0);
     let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
     let mut out = Vec::with_capacity(total);
     out.extend_from_slice(b"glTF");

@@ -97,17 +97,10 @@ fn four_legs(b: &mut MeshBuilder, m: usize, w: f32, d: f32, h: f32, t: f32, inse
     }
 }
 
-/// Drawer front with a knob, on the −Y face at `y_front`.
-fn drawer(
-    b: &mut MeshBuilder,
-    front: usize,
-    knob: usize,
-    x: f32,
-    z: f32,
-    w: f32,
-    h: f32,
-    y_front: f32,
-) {
+/// Drawer front with a knob, on the −Y face at `y_front`: `at` is its centre (x, z), `size` its
+/// width and height, `materials` the front's and the knob's.
+fn drawer(b: &mut MeshBuilder, materials: (usize, usize), at: Vec2, size: Vec2, y_front: f32) {
+    let ((front, knob), (x, z), (w, h)) = (materials, (at.x, at.y), (size.x, size.y));
     b.cuboid(
         front,
         vec3(x, y_front - 0.01, z),
@@ -254,12 +247,9 @@ pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
             for k in 0..2 {
                 drawer(
                     &mut b,
-                    front,
-                    knob,
-                    0.0,
-                    0.05 + dh * (k as f32 + 0.5),
-                    w,
-                    dh,
+                    (front, knob),
+                    Vec2::new(0.0, 0.05 + dh * (k as f32 + 0.5)),
+                    Vec2::new(w, dh),
                     y_front,
                 );
             }
@@ -291,7 +281,13 @@ pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
                 vec3(-w / 2.0, -d / 2.0, h * 0.6),
                 vec3(w / 2.0, d / 2.0, h),
             );
-            drawer(&mut b, front, knob, 0.0, h * 0.8, w, h * 0.4, y_front);
+            drawer(
+                &mut b,
+                (front, knob),
+                Vec2::new(0.0, h * 0.8),
+                Vec2::new(w, h * 0.4),
+                y_front,
+            );
             spaces.push(sub(
                 "shelf_0",
                 vec3(0.0, 0.0, 0.06 + (h * 0.6 - 0.06) / 2.0),
@@ -317,7 +313,13 @@ pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
                 vec3(-w / 2.0, -d / 2.0, 0.2),
                 vec3(w / 2.0, d / 2.0, 0.36),
             );
-            drawer(&mut b, front, knob, 0.0, 0.28, w, 0.16, y_front);
+            drawer(
+                &mut b,
+                (front, knob),
+                Vec2::new(0.0, 0.28),
+                Vec2::new(w, 0.16),
+                y_front,
+            );
             b.block(
                 body,
                 vec3(-w / 2.0, -d / 2.0, 0.36),
@@ -399,7 +401,13 @@ pub fn wardrobe(v: usize, rng: &mut ChaCha8Rng) -> Made {
     if v == 2 {
         for k in 0..3 {
             let x = -w / 2.0 + dw * (k as f32 + 0.5);
-            drawer(&mut b, door, handle, x, h - 0.18, dw, 0.3, -d / 2.0 + 0.02);
+            drawer(
+                &mut b,
+                (door, handle),
+                Vec2::new(x, h - 0.18),
+                Vec2::new(dw, 0.3),
+                -d / 2.0 + 0.02,
+            );
         }
     }
     if v == 1 {
@@ -537,12 +545,9 @@ pub fn desk(v: usize, rng: &mut ChaCha8Rng) -> Made {
             for k in 0..3 {
                 drawer(
                     &mut b,
-                    top,
-                    knob,
-                    w / 2.0 - 0.225,
-                    0.12 + 0.22 * k as f32 + 0.11,
-                    0.45,
-                    0.22,
+                    (top, knob),
+                    Vec2::new(w / 2.0 - 0.225, 0.12 + 0.22 * k as f32 + 0.11),
+                    Vec2::new(0.45, 0.22),
                     -d / 2.0 + 0.02,
                 );
             }
@@ -579,12 +584,9 @@ pub fn desk(v: usize, rng: &mut ChaCha8Rng) -> Made {
             );
             drawer(
                 &mut b,
-                top,
-                knob,
-                -w / 4.0,
-                h - t - 0.05,
-                w * 0.4,
-                0.08,
+                (top, knob),
+                Vec2::new(-w / 4.0, h - t - 0.05),
+                Vec2::new(w * 0.4, 0.08),
                 -d / 2.0 + 0.04,
             );
         }
@@ -866,16 +868,10 @@ pub fn round_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
     Made::new(b, format!("A round {wood_name} {style} table")).with_symmetry(symmetry)
 }
 
-fn sofa_body(
-    b: &mut MeshBuilder,
-    v: usize,
-    w: f32,
-    d: f32,
-    fabric: usize,
-    cushion: usize,
-    legs: usize,
-    seats: usize,
-) {
+/// Base, back, arms and cushions of a sofa-like seat of footprint `size` (width, depth);
+/// `materials` are fabric, cushion and legs.
+fn sofa_body(b: &mut MeshBuilder, v: usize, size: Vec2, materials: [usize; 3], seats: usize) {
+    let ((w, d), [fabric, cushion, legs]) = ((size.x, size.y), materials);
     let (seat_h, back_h) = ([0.45, 0.4, 0.44][v], [0.85, 0.75, 0.82][v]);
     let arm_w = [0.18, 0.08, 0.15][v];
     let arm_h = [0.65, 0.55, 0.6][v];
@@ -926,7 +922,7 @@ pub fn sofa(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let legs = b.material("legs", WOODS[1].1);
     let (w, d) = ([2.0, 1.8, 2.4][v], [0.9, 0.85, 0.95][v]);
     let seats = [3, 2, 3][v];
-    sofa_body(&mut b, v, w, d, fabric, cushion, legs, seats);
+    sofa_body(&mut b, v, Vec2::new(w, d), [fabric, cushion, legs], seats);
     if v == 2 {
         // A chaise on the right (+x) reaching forward: the sofa is no longer mirror-symmetric.
         let arm_w = 0.15;
@@ -962,9 +958,9 @@ pub fn armchair(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let cushion = b.material("cushion", shade(fab, 1.1));
     let wood = b.material("wood", WOODS[rng.random_range(0..3)].1);
     match v {
-        0 => sofa_body(&mut b, 0, 0.85, 0.85, fabric, cushion, wood, 1),
+        0 => sofa_body(&mut b, 0, Vec2::new(0.85, 0.85), [fabric, cushion, wood], 1),
         1 => {
-            sofa_body(&mut b, 2, 0.8, 0.85, fabric, cushion, wood, 1);
+            sofa_body(&mut b, 2, Vec2::new(0.8, 0.85), [fabric, cushion, wood], 1);
             // Wings and a tall back.
             b.block(fabric, vec3(-0.4, 0.22, 0.82), vec3(0.4, 0.425, 1.1));
             b.block(fabric, vec3(-0.4, 0.0, 0.6), vec3(-0.34, 0.425, 1.05));
@@ -1051,22 +1047,16 @@ pub fn coffee_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
             );
             drawer(
                 &mut b,
-                top,
-                knob,
-                -w / 4.0,
-                h - 0.14,
-                w / 2.0,
-                0.16,
+                (top, knob),
+                Vec2::new(-w / 4.0, h - 0.14),
+                Vec2::new(w / 2.0, 0.16),
                 -d / 2.0,
             );
             drawer(
                 &mut b,
-                top,
-                knob,
-                w / 4.0,
-                h - 0.14,
-                w / 2.0,
-                0.16,
+                (top, knob),
+                Vec2::new(w / 4.0, h - 0.14),
+                Vec2::new(w / 2.0, 0.16),
                 -d / 2.0,
             );
         }
@@ -1124,12 +1114,9 @@ pub fn tv_stand(v: usize, rng: &mut ChaCha8Rng) -> Made {
             if v == 2 {
                 drawer(
                     &mut b,
-                    door,
-                    knob,
-                    x,
-                    (base + h) / 2.0,
-                    cw,
-                    h - base - 0.04,
+                    (door, knob),
+                    Vec2::new(x, (base + h) / 2.0),
+                    Vec2::new(cw, h - base - 0.04),
                     -d / 2.0,
                 );
             } else {
@@ -1854,7 +1841,13 @@ pub fn kitchen_cabinet(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let front = -d / 2.0 + 0.02;
     match v {
         0 => {
-            drawer(&mut b, body, handle, 0.0, h - 0.14, w, 0.16, front);
+            drawer(
+                &mut b,
+                (body, handle),
+                Vec2::new(0.0, h - 0.14),
+                Vec2::new(w, 0.16),
+                front,
+            );
             b.block(
                 body,
                 vec3(-w / 2.0 + 0.01, front - 0.02, kick + 0.01),
@@ -1873,12 +1866,9 @@ pub fn kitchen_cabinet(v: usize, rng: &mut ChaCha8Rng) -> Made {
                 let hh = (h - 0.04 - kick) / 3.0;
                 drawer(
                     &mut b,
-                    body,
-                    handle,
-                    0.0,
-                    kick + hh * (k as f32 + 0.5),
-                    w,
-                    hh,
+                    (body, handle),
+                    Vec2::new(0.0, kick + hh * (k as f32 + 0.5)),
+                    Vec2::new(w, hh),
                     front,
                 );
             }
@@ -2071,12 +2061,9 @@ pub fn dresser(v: usize, rng: &mut ChaCha8Rng) -> Made {
             let x = -w / 2.0 + cw * (c2 as f32 + 0.5);
             drawer(
                 &mut b,
-                front,
-                knob,
-                x,
-                base + rh * (r as f32 + 0.5),
-                cw,
-                rh,
+                (front, knob),
+                Vec2::new(x, base + rh * (r as f32 + 0.5)),
+                Vec2::new(cw, rh),
                 -d / 2.0 + 0.02,
             );
         }

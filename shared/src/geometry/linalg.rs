@@ -6,6 +6,7 @@ use glam::{Mat3, Vec3};
 ///
 /// Returns eigenvalues in descending order and the matching unit eigenvectors as the columns of a
 /// proper rotation (determinant +1). Accurate to float precision in a handful of sweeps.
+#[allow(clippy::needless_range_loop)] // index loops read like the textbook algorithm
 pub fn symmetric_eigen(m: Mat3) -> ([f32; 3], Mat3) {
     let mut a = [[0f64; 3]; 3];
     for (i, row) in a.iter_mut().enumerate() {

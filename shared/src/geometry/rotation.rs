@@ -47,7 +47,7 @@ pub fn geodesic_angle(a: Quat, b: Quat) -> f32 {
 pub fn symmetric_geodesic_angle(estimate: Quat, truth: Quat, symmetry: Symmetry) -> f32 {
     match symmetry.period() {
         None => geodesic_angle(estimate, truth),
-        Some(p) if p == 0.0 => (estimate * Vec3::Z).angle_between(truth * Vec3::Z),
+        Some(0.0) => (estimate * Vec3::Z).angle_between(truth * Vec3::Z),
         Some(p) => {
             let steps = (std::f32::consts::TAU / p).round() as usize;
             (0..steps)
