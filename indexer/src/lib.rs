@@ -4,8 +4,10 @@
 //! catalog) → `render` (wgpu, many views per submission) → `features` → `store` (Parquet) and the
 //! HNSW index. `library` generates the built-in asset library; `export` writes GLB files.
 
+pub mod ann;
 pub mod error;
 pub mod export;
+pub mod features;
 pub mod ingest;
 pub mod library;
 pub mod render;
