@@ -8,6 +8,7 @@ pub mod ann;
 pub mod error;
 pub mod export;
 pub mod features;
+pub mod index;
 pub mod ingest;
 pub mod library;
 pub mod render;

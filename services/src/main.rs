@@ -9,7 +9,9 @@ fn main() -> std::process::ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-                tracing_subscriber::EnvFilter::new("info,wgpu_core=warn,wgpu_hal=error,naga=warn")
+                tracing_subscriber::EnvFilter::new(
+                    "info,wgpu_core=warn,wgpu_hal=error,naga=warn,hnsw_rs=warn,anndists=warn",
+                )
             }),
         )
         .with_writer(std::io::stderr)

@@ -18,7 +18,11 @@ pub struct AnnParams {
 
 impl Default for AnnParams {
     fn default() -> Self {
-        AnnParams { max_connections: 24, ef_construction: 200, ef_search: 64 }
+        AnnParams {
+            max_connections: 24,
+            ef_construction: 200,
+            ef_search: 64,
+        }
     }
 }
 
@@ -38,7 +42,10 @@ pub struct FlatVectors {
 impl FlatVectors {
     pub fn from_rows(rows: &[Vec<f32>]) -> FlatVectors {
         let dim = rows.first().map_or(0, Vec::len);
-        FlatVectors { dim, data: rows.iter().flatten().copied().collect() }
+        FlatVectors {
+            dim,
+            data: rows.iter().flatten().copied().collect(),
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -55,7 +62,10 @@ impl FlatVectors {
 
     /// The `k` most similar rows (by dot product), optionally only among `allowed` rows.
     pub fn exact_search(&self, query: &[f32], k: usize, allowed: Option<&[usize]>) -> Vec<Hit> {
-        let score = |row: usize| Hit { row, similarity: dot(self.row(row), query) };
+        let score = |row: usize| Hit {
+            row,
+            similarity: dot(self.row(row), query),
+        };
         let mut hits: Vec<Hit> = match allowed {
             Some(rows) => rows.iter().map(|&r| score(r)).collect(),
             None => (0..self.len()).map(score).collect(),
@@ -66,7 +76,11 @@ impl FlatVectors {
         }
         hits.select_nth_unstable_by(k - 1, |a, b| b.similarity.total_cmp(&a.similarity));
         hits.truncate(k);
-        hits.sort_by(|a, b| b.similarity.total_cmp(&a.similarity).then(a.row.cmp(&b.row)));
+        hits.sort_by(|a, b| {
+            b.similarity
+                .total_cmp(&a.similarity)
+                .then(a.row.cmp(&b.row))
+        });
         hits
     }
 }
@@ -100,7 +114,13 @@ impl HnswIndex {
     pub fn build(vectors: &FlatVectors, params: AnnParams) -> HnswIndex {
         let n = vectors.len().max(1);
         // hnsw_rs only saves graphs built with its maximum of 16 layers; unused layers cost nothing.
-        let graph = Hnsw::<f32, DistL2>::new(params.max_connections, n, 16, params.ef_construction, DistL2 {});
+        let graph = Hnsw::<f32, DistL2>::new(
+            params.max_connections,
+            n,
+            16,
+            params.ef_construction,
+            DistL2 {},
+        );
         let rows: Vec<(&[f32], usize)> = (0..vectors.len()).map(|i| (vectors.row(i), i)).collect();
         graph.parallel_insert_slice(&rows);
         let mut index = HnswIndex { graph, params };
@@ -121,33 +141,54 @@ impl HnswIndex {
     }
 
     /// Search restricted to `allowed` rows (sorted ascending).
-    pub fn search_among(&self, query: &[f32], k: usize, ef: usize, allowed: &Vec<usize>) -> Vec<Hit> {
+    pub fn search_among(
+        &self,
+        query: &[f32],
+        k: usize,
+        ef: usize,
+        allowed: &Vec<usize>,
+    ) -> Vec<Hit> {
         self.to_hits(self.graph.search_filter(query, k, ef.max(k), Some(allowed)))
     }
 
     fn to_hits(&self, found: Vec<hnsw_rs::prelude::Neighbour>) -> Vec<Hit> {
-        found.into_iter().map(|n| Hit { row: n.d_id, similarity: 1.0 - 0.5 * n.distance * n.distance }).collect()
+        found
+            .into_iter()
+            .map(|n| Hit {
+                row: n.d_id,
+                similarity: 1.0 - 0.5 * n.distance * n.distance,
+            })
+            .collect()
     }
 
     /// Writes `<basename>.hnsw.graph` and `<basename>.hnsw.data` into `dir`.
     pub fn save(&self, dir: &Path, basename: &str) -> Result<()> {
-        self.graph
-            .file_dump(dir, basename)
-            .map_err(|e| IndexerError::Other(format!("{}: cannot write HNSW '{basename}': {e}", dir.display())))?;
+        self.graph.file_dump(dir, basename).map_err(|e| {
+            IndexerError::Other(format!(
+                "{}: cannot write HNSW '{basename}': {e}",
+                dir.display()
+            ))
+        })?;
         Ok(())
     }
 
     pub fn load(dir: &Path, basename: &str, params: AnnParams) -> Result<HnswIndex> {
         let graph_file = dir.join(format!("{basename}.hnsw.graph"));
         if !graph_file.is_file() {
-            return Err(IndexerError::Other(format!("{}: HNSW graph is missing", graph_file.display())));
+            return Err(IndexerError::Other(format!(
+                "{}: HNSW graph is missing",
+                graph_file.display()
+            )));
         }
         // hnsw_rs ties a loaded graph's lifetime to its loader; an index lives as long as the
         // process that opened it, so the loader is given that lifetime.
         let io: &'static mut HnswIo = Box::leak(Box::new(HnswIo::new(dir, basename)));
-        let mut graph = io
-            .load_hnsw::<f32, DistL2>()
-            .map_err(|e| IndexerError::Other(format!("{}: cannot load HNSW '{basename}': {e}", dir.display())))?;
+        let mut graph = io.load_hnsw::<f32, DistL2>().map_err(|e| {
+            IndexerError::Other(format!(
+                "{}: cannot load HNSW '{basename}': {e}",
+                dir.display()
+            ))
+        })?;
         graph.set_searching_mode(true);
         Ok(HnswIndex { graph, params })
     }
@@ -158,7 +199,10 @@ pub fn recall(approx: &[Hit], exact: &[Hit]) -> f32 {
     if exact.is_empty() {
         return 1.0;
     }
-    let found = exact.iter().filter(|e| approx.iter().any(|a| a.row == e.row)).count();
+    let found = exact
+        .iter()
+        .filter(|e| approx.iter().any(|a| a.row == e.row))
+        .count();
     found as f32 / exact.len() as f32
 }
 

@@ -41,7 +41,11 @@ pub struct ViewInput<'a> {
 impl ViewInput<'_> {
     pub fn check(&self) -> Result<(), FeatureError> {
         let n = (self.width * self.height) as usize;
-        if self.rgba.len() != 4 * n || self.depth.len() != n || self.normals.len() != n || self.mask.len() != n {
+        if self.rgba.len() != 4 * n
+            || self.depth.len() != n
+            || self.normals.len() != n
+            || self.mask.len() != n
+        {
             return Err(FeatureError::Shape(format!(
                 "{}×{} needs {n} pixels; got rgba {}, depth {}, normals {}, mask {}",
                 self.width,
@@ -92,15 +96,35 @@ pub fn normals_from_depth(depth: &[f32], width: u32, height: u32, k: [f32; 4]) -
     let (w, h) = (width as usize, height as usize);
     let point = |x: usize, y: usize| -> Option<Vec3> {
         let z = depth[y * w + x];
-        (z > 0.0).then(|| Vec3::new((x as f32 + 0.5 - cx) / fx * z, (y as f32 + 0.5 - cy) / fy * z, z))
+        (z > 0.0).then(|| {
+            Vec3::new(
+                (x as f32 + 0.5 - cx) / fx * z,
+                (y as f32 + 0.5 - cy) / fy * z,
+                z,
+            )
+        })
     };
     let mut out = vec![Vec3::ZERO; w * h];
     for y in 1..h.saturating_sub(1) {
         for x in 1..w.saturating_sub(1) {
-            if let (Some(c), Some(l), Some(r), Some(u), Some(d)) = (point(x, y), point(x - 1, y), point(x + 1, y), point(x, y - 1), point(x, y + 1)) {
+            if let (Some(c), Some(l), Some(r), Some(u), Some(d)) = (
+                point(x, y),
+                point(x - 1, y),
+                point(x + 1, y),
+                point(x, y - 1),
+                point(x, y + 1),
+            ) {
                 // Use the one-sided difference with the smaller depth jump, so edges stay sharp.
-                let dx = if (r - c).z.abs() < (c - l).z.abs() { r - c } else { c - l };
-                let dy = if (d - c).z.abs() < (c - u).z.abs() { d - c } else { c - u };
+                let dx = if (r - c).z.abs() < (c - l).z.abs() {
+                    r - c
+                } else {
+                    c - l
+                };
+                let dy = if (d - c).z.abs() < (c - u).z.abs() {
+                    d - c
+                } else {
+                    c - u
+                };
                 let n = dx.cross(dy).normalize_or_zero();
                 out[y * w + x] = if n.dot(c) > 0.0 { -n } else { n };
             }

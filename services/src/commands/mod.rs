@@ -1,8 +1,10 @@
 //! Subcommands, one module each.
 
 mod bench;
+mod index;
 mod ingest;
 mod library;
+mod search;
 
 use std::process::ExitCode;
 
@@ -23,6 +25,12 @@ pub struct Cli {
 enum Command {
     /// Read an asset library (asset.json sidecars or a catalog CSV) into a normalised catalog.
     Ingest(ingest::Args),
+    /// Render every asset's 20 + 162 views, extract features, write the feature store and HNSW.
+    Index(index::Args),
+    /// Join shard indexes built with `index --shard i/n`.
+    IndexMerge(index::MergeArgs),
+    /// Print the assets an index finds for an asset or an image.
+    Search(search::Args),
     /// Benchmarks (medians over runs); see docs/benchmarks.md.
     #[command(subcommand)]
     Bench(bench::Command),
@@ -36,5 +44,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Ingest(a) => ingest::run(a),
         Command::Library(c) => library::run(c),
         Command::Bench(c) => bench::run(c),
+        Command::Index(a) => index::run(a),
+        Command::IndexMerge(a) => index::merge(a),
+        Command::Search(a) => search::run(a),
     }
 }

@@ -29,7 +29,9 @@ pub struct Classical {
 
 impl Default for Classical {
     fn default() -> Self {
-        Classical { zernike: ZernikeBasis::new(CROP, 10) }
+        Classical {
+            zernike: ZernikeBasis::new(CROP, 10),
+        }
     }
 }
 
@@ -97,13 +99,21 @@ fn fourier_signature(crop: &ObjectCrop) -> Vec<f32> {
 /// Sobel gradients of the object's grey image (background black, so the silhouette counts).
 fn gradients(crop: &ObjectCrop) -> (Vec<f32>, Vec<f32>) {
     let s = crop.size;
-    let g = |x: usize, y: usize| crop.grey[y * s + x] * crop.mask[y * s + x] + 0.25 * crop.mask[y * s + x];
+    let g = |x: usize, y: usize| {
+        crop.grey[y * s + x] * crop.mask[y * s + x] + 0.25 * crop.mask[y * s + x]
+    };
     let mut mag = vec![0.0; s * s];
     let mut ori = vec![0.0; s * s];
     for y in 1..s - 1 {
         for x in 1..s - 1 {
-            let gx = g(x + 1, y - 1) + 2.0 * g(x + 1, y) + g(x + 1, y + 1) - g(x - 1, y - 1) - 2.0 * g(x - 1, y) - g(x - 1, y + 1);
-            let gy = g(x - 1, y + 1) + 2.0 * g(x, y + 1) + g(x + 1, y + 1) - g(x - 1, y - 1) - 2.0 * g(x, y - 1) - g(x + 1, y - 1);
+            let gx = g(x + 1, y - 1) + 2.0 * g(x + 1, y) + g(x + 1, y + 1)
+                - g(x - 1, y - 1)
+                - 2.0 * g(x - 1, y)
+                - g(x - 1, y + 1);
+            let gy = g(x - 1, y + 1) + 2.0 * g(x, y + 1) + g(x + 1, y + 1)
+                - g(x - 1, y - 1)
+                - 2.0 * g(x, y - 1)
+                - g(x + 1, y - 1);
             mag[y * s + x] = (gx * gx + gy * gy).sqrt();
             // Unsigned orientation in [0, π): robust to light/dark reversals, as in LINEMOD.
             ori[y * s + x] = gy.atan2(gx).rem_euclid(std::f32::consts::PI);
@@ -131,7 +141,9 @@ impl Classical {
             hist[q[0] * 16 + q[1] * 4 + q[2]] += w;
             let n = crop.normal[i];
             let planar = (n.x * n.x + n.y * n.y).sqrt();
-            let bin = ((n.y.atan2(n.x).rem_euclid(std::f32::consts::TAU)) / std::f32::consts::TAU * 8.0) as usize % 8;
+            let bin = ((n.y.atan2(n.x).rem_euclid(std::f32::consts::TAU)) / std::f32::consts::TAU
+                * 8.0) as usize
+                % 8;
             normals[bin] += w * planar;
             normals[8] += w * n.z.abs();
             relief[((crop.rel_depth[i] / 0.25) as usize).min(5)] += w;
@@ -177,7 +189,9 @@ impl Classical {
                         let i = y * s + x;
                         let w = crop.mask[i];
                         occ += w;
-                        let b = ((ori[i] / std::f32::consts::PI * ORIENTATION_BINS as f32) as usize).min(ORIENTATION_BINS - 1);
+                        let b = ((ori[i] / std::f32::consts::PI * ORIENTATION_BINS as f32)
+                            as usize)
+                            .min(ORIENTATION_BINS - 1);
                         hist[b] += mag[i];
                         n += w * crop.normal[i];
                         rgb += w * Vec3::from(crop.rgb[i]);
@@ -196,7 +210,8 @@ impl Classical {
                     }
                 }
                 if occ > 0.0 {
-                    let (n, rgb, depth) = (n / area, rgb / occ * occupancy, depth / occ * occupancy);
+                    let (n, rgb, depth) =
+                        (n / area, rgb / occ * occupancy, depth / occ * occupancy);
                     c[9] = n.x;
                     c[10] = n.y;
                     c[11] = n.z;
@@ -218,7 +233,9 @@ impl FeatureExtractor for Classical {
     }
 
     fn signature(&self) -> String {
-        format!("classical-v1 crop{CROP} fill{FILL} grid{GRID}x{GRID}x{GRID_CHANNELS} zernike10 fourier{FOURIER_TERMS}")
+        format!(
+            "classical-v1 crop{CROP} fill{FILL} grid{GRID}x{GRID}x{GRID_CHANNELS} zernike10 fourier{FOURIER_TERMS}"
+        )
     }
 
     fn global_dim(&self) -> usize {
@@ -231,6 +248,9 @@ impl FeatureExtractor for Classical {
 
     fn extract(&self, view: &ViewInput<'_>) -> Result<ViewFeatures, FeatureError> {
         let crop = ObjectCrop::new(view, CROP, FILL)?;
-        Ok(ViewFeatures { global: self.global(&crop), grid: self.grid(&crop) })
+        Ok(ViewFeatures {
+            global: self.global(&crop),
+            grid: self.grid(&crop),
+        })
     }
 }

@@ -20,21 +20,32 @@ fn radial(n: u32, m: u32, rho: f64) -> f64 {
     (0..=(n - m) / 2)
         .map(|k| {
             let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-            sign * factorial(n - k) / (factorial(k) * factorial((n + m) / 2 - k) * factorial((n - m) / 2 - k)) * rho.powi((n - 2 * k) as i32)
+            sign * factorial(n - k)
+                / (factorial(k) * factorial((n + m) / 2 - k) * factorial((n - m) / 2 - k))
+                * rho.powi((n - 2 * k) as i32)
         })
         .sum()
 }
 
 impl ZernikeBasis {
     pub fn new(size: usize, max_order: u32) -> ZernikeBasis {
-        let orders: Vec<(u32, u32)> = (1..=max_order).flat_map(|n| (0..=n).filter(move |m| (n - m) % 2 == 0).map(move |m| (n, m))).collect();
+        let orders: Vec<(u32, u32)> = (1..=max_order)
+            .flat_map(|n| {
+                (0..=n)
+                    .filter(move |m| (n - m) % 2 == 0)
+                    .map(move |m| (n, m))
+            })
+            .collect();
         let half = size as f64 / 2.0;
         let radius = half * std::f64::consts::SQRT_2;
         let mut re = vec![vec![0.0f32; size * size]; orders.len()];
         let mut im = vec![vec![0.0f32; size * size]; orders.len()];
         for y in 0..size {
             for x in 0..size {
-                let (dx, dy) = ((x as f64 + 0.5 - half) / radius, (y as f64 + 0.5 - half) / radius);
+                let (dx, dy) = (
+                    (x as f64 + 0.5 - half) / radius,
+                    (y as f64 + 0.5 - half) / radius,
+                );
                 let rho = (dx * dx + dy * dy).sqrt();
                 let theta = dy.atan2(dx);
                 for (k, &(n, m)) in orders.iter().enumerate() {
@@ -44,7 +55,12 @@ impl ZernikeBasis {
                 }
             }
         }
-        ZernikeBasis { size, orders, re, im }
+        ZernikeBasis {
+            size,
+            orders,
+            re,
+            im,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -79,14 +95,30 @@ mod tests {
         let z = ZernikeBasis::new(32, 10);
         assert_eq!(z.len(), 35);
         // A bar and the same bar turned 90° have the same magnitudes.
-        let bar: Vec<f32> = (0..32 * 32).map(|i| if (i % 32) > 8 && (i % 32) < 24 && (i / 32) > 13 && (i / 32) < 18 { 1.0 } else { 0.0 }).collect();
+        let bar: Vec<f32> = (0..32 * 32)
+            .map(|i| {
+                if (i % 32) > 8 && (i % 32) < 24 && (i / 32) > 13 && (i / 32) < 18 {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let turned: Vec<f32> = (0..32 * 32).map(|i| bar[(i % 32) * 32 + i / 32]).collect();
         let (a, b) = (z.magnitudes(&bar), z.magnitudes(&turned));
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() < 1e-4 * (1.0 + x.abs()), "{x} vs {y}");
         }
         // A disc has no m > 0 energy.
-        let disc: Vec<f32> = (0..32 * 32).map(|i| if (((i % 32) as f32 - 15.5).powi(2) + ((i / 32) as f32 - 15.5).powi(2)) < 100.0 { 1.0 } else { 0.0 }).collect();
+        let disc: Vec<f32> = (0..32 * 32)
+            .map(|i| {
+                if (((i % 32) as f32 - 15.5).powi(2) + ((i / 32) as f32 - 15.5).powi(2)) < 100.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let d = z.magnitudes(&disc);
         for (k, &(_, m)) in z.orders.iter().enumerate() {
             if m > 0 {

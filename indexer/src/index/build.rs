@@ -1,0 +1,346 @@
+//! Building an index: render every asset's 20 + 162 views, extract features, write the feature
+//! store, the HNSW graph over retrieval vectors and the manifest. Unchanged assets are skipped.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+use std::sync::mpsc;
+use std::time::Instant;
+
+use glam::{Mat4, Vec3};
+use imaginarium_shared::asset::AssetRecord;
+use imaginarium_shared::geometry::ViewSet;
+use imaginarium_shared::mesh::Mesh;
+use imaginarium_shared::schema::{assets_schema, assets_to_batch};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::feature_store::{
+    FeatureRow, features_batch, features_file, features_from_batch, features_schema,
+};
+use super::manifest::{MANIFEST_VERSION, Manifest, RENDERER_VERSION};
+use super::views::{VIEWS_FILE, View, all_views, views_batch, views_schema};
+use super::{HNSW_BASENAME, Shard};
+use crate::ann::{AnnParams, FlatVectors, HnswIndex};
+use crate::features::{FeatureExtractor, ViewInput, by_name};
+use crate::ingest::{ASSETS_FILE, load_canonical_mesh, read_catalog};
+use crate::render::{Framing, GpuContext, RenderedView, Renderer, SceneInstance};
+use crate::store::{read_parquet, write_parquet};
+use crate::{IndexerError, Result};
+
+#[derive(Debug, Clone)]
+pub struct IndexOptions {
+    pub extractor: String,
+    pub framing: Framing,
+    pub ann: AnnParams,
+    pub shard: Option<Shard>,
+    /// Re-render everything even when nothing changed.
+    pub force: bool,
+}
+
+impl Default for IndexOptions {
+    fn default() -> Self {
+        IndexOptions {
+            extractor: "classical".into(),
+            framing: Framing::default(),
+            ann: AnnParams::default(),
+            shard: None,
+            force: false,
+        }
+    }
+}
+
+/// One asset that could not be indexed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct IndexFailure {
+    pub asset: String,
+    pub reason: String,
+}
+
+/// What a build did, with its time split.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct IndexReport {
+    pub indexed: usize,
+    pub rendered: usize,
+    pub reused: usize,
+    pub failures: Vec<IndexFailure>,
+    pub views_rendered: usize,
+    pub render_s: f64,
+    pub features_s: f64,
+    pub write_s: f64,
+    pub total_s: f64,
+    /// True when nothing changed and no file was rewritten.
+    pub up_to_date: bool,
+}
+
+/// Renders an asset (canonical frame, at the origin) from every view of both view sets.
+pub fn render_asset_views(
+    ctx: &GpuContext,
+    renderer: &mut Renderer,
+    mesh: &Mesh,
+    framing: &Framing,
+    views: &[View],
+) -> Result<Vec<RenderedView>> {
+    let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
+    let gpu = renderer.upload(ctx, mesh);
+    let cams: Vec<_> = views
+        .iter()
+        .map(|v| framing.camera(extent, v.direction))
+        .collect();
+    renderer
+        .render(
+            ctx,
+            &[SceneInstance {
+                mesh: &gpu,
+                transform: Mat4::IDENTITY,
+                instance_id: 1,
+            }],
+            &cams,
+        )
+        .map_err(|e| IndexerError::Other(format!("render: {e}")))
+}
+
+/// Features of one rendered asset view.
+pub fn view_features(
+    extractor: &dyn FeatureExtractor,
+    view: &RenderedView,
+    focal_px: f32,
+) -> Result<crate::features::ViewFeatures, crate::features::FeatureError> {
+    let mask: Vec<bool> = view.instance.iter().map(|&i| i != 0).collect();
+    let normals: Vec<Vec3> = (0..view.instance.len())
+        .map(|i| view.normal_at(i))
+        .collect();
+    extractor.extract(&ViewInput {
+        width: view.width,
+        height: view.height,
+        rgba: &view.rgba,
+        depth: &view.depth,
+        normals: &normals,
+        mask: &mask,
+        focal_px,
+    })
+}
+
+fn rows_for_asset(
+    extractor: &dyn FeatureExtractor,
+    id: &str,
+    views: &[View],
+    rendered: &[RenderedView],
+    focal_px: f32,
+) -> Result<Vec<FeatureRow>, String> {
+    views
+        .par_iter()
+        .zip(rendered.par_iter())
+        .map(|(v, r)| {
+            let f = view_features(extractor, r, focal_px)
+                .map_err(|e| format!("{} view {}: {e}", v.set, v.index))?;
+            Ok(FeatureRow {
+                asset_id: id.to_owned(),
+                view_set: v.set,
+                view_index: v.index,
+                global: if v.set == ViewSet::Dodeca20 {
+                    f.global
+                } else {
+                    Vec::new()
+                },
+                grid: if v.set == ViewSet::Pose162 {
+                    f.grid
+                } else {
+                    Vec::new()
+                },
+            })
+        })
+        .collect()
+}
+
+/// Builds (or brings up to date) the index of `catalog` in `out`.
+pub fn build_index(
+    catalog: &Path,
+    out: &Path,
+    options: &IndexOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<IndexReport> {
+    let start = Instant::now();
+    let extractor = by_name(&options.extractor).map_err(|e| IndexerError::Other(e.to_string()))?;
+    std::fs::create_dir_all(out).map_err(|e| IndexerError::io(out, e))?;
+    let probe = out.join(".write-test");
+    std::fs::write(&probe, b"").map_err(|e| IndexerError::io(out, e))?;
+    let _ = std::fs::remove_file(&probe);
+
+    let mut records = read_catalog(catalog)?;
+    if let Some(shard) = options.shard {
+        records.retain(|r| shard.contains(&r.meta.id));
+    }
+    records.sort_by(|a, b| a.meta.id.cmp(&b.meta.id));
+    let mut manifest = Manifest {
+        version: MANIFEST_VERSION,
+        indexer_version: env!("CARGO_PKG_VERSION").into(),
+        renderer: RENDERER_VERSION.into(),
+        extractor: extractor.name().into(),
+        extractor_signature: extractor.signature(),
+        framing: options.framing,
+        ann: options.ann,
+        shard: options.shard.map(|s| [s.index, s.count]),
+        assets: BTreeMap::new(),
+        global_dim: extractor.global_dim(),
+        grid_shape: extractor.grid_shape(),
+    };
+    let previous = Manifest::read(out)?;
+    let features_path = out.join(features_file(extractor.name()));
+    let reusable = previous.as_ref().filter(|p| {
+        !options.force && p.settings_key() == manifest.settings_key() && features_path.is_file()
+    });
+    let wanted: BTreeMap<String, String> = records
+        .iter()
+        .map(|r| (r.meta.id.clone(), r.content_hash.clone()))
+        .collect();
+    if let Some(p) = reusable
+        && p.assets == wanted
+        && p.ann == options.ann
+        && out.join(format!("{HNSW_BASENAME}.hnsw.graph")).is_file()
+    {
+        return Ok(IndexReport {
+            indexed: wanted.len(),
+            reused: wanted.len(),
+            up_to_date: true,
+            total_s: start.elapsed().as_secs_f64(),
+            ..Default::default()
+        });
+    }
+    let mut report = IndexReport::default();
+    // Rows of unchanged assets come from the previous feature store.
+    let mut kept: HashMap<String, Vec<FeatureRow>> = HashMap::new();
+    if let Some(p) = reusable {
+        for batch in read_parquet(&features_path)? {
+            for row in features_from_batch(&batch)? {
+                if p.assets
+                    .get(&row.asset_id)
+                    .is_some_and(|h| wanted.get(&row.asset_id) == Some(h))
+                {
+                    kept.entry(row.asset_id.clone()).or_default().push(row);
+                }
+            }
+        }
+    }
+    let todo: Vec<&AssetRecord> = records
+        .iter()
+        .filter(|r| !kept.contains_key(&r.meta.id))
+        .collect();
+    let views = all_views();
+    let focal = imaginarium_shared::geometry::Intrinsics::from_fov(
+        options.framing.size_px,
+        options.framing.size_px,
+        options.framing.fov,
+    )
+    .fx;
+    let mut fresh: HashMap<String, Vec<FeatureRow>> = HashMap::new();
+    if !todo.is_empty() {
+        let ctx = GpuContext::new().map_err(|e| IndexerError::Other(e.to_string()))?;
+        let mut renderer = Renderer::new(&ctx);
+        renderer.settings.background = [0.0, 0.0, 0.0];
+        // Render on one thread while the features of the previous asset are computed on the others.
+        let (tx, rx) = mpsc::sync_channel::<(String, Result<Vec<RenderedView>, String>, f64)>(1);
+        std::thread::scope(|scope| -> Result<()> {
+            let renderer = &mut renderer;
+            let (ctx, views, todo) = (&ctx, &views, &todo);
+            scope.spawn(move || {
+                for rec in todo {
+                    let t = Instant::now();
+                    let rendered = load_canonical_mesh(catalog, rec)
+                        .map_err(|e| e.to_string())
+                        .and_then(|mesh| {
+                            render_asset_views(ctx, renderer, &mesh, &options.framing, views)
+                                .map_err(|e| e.to_string())
+                        });
+                    if tx
+                        .send((rec.meta.id.clone(), rendered, t.elapsed().as_secs_f64()))
+                        .is_err()
+                    {
+                        break;
+                    }
+                }
+            });
+            for (done, (id, rendered, render_s)) in rx.into_iter().enumerate() {
+                report.render_s += render_s;
+                let t = Instant::now();
+                match rendered.and_then(|r| {
+                    report.views_rendered += r.len();
+                    rows_for_asset(extractor.as_ref(), &id, views, &r, focal)
+                }) {
+                    Ok(rows) => {
+                        fresh.insert(id, rows);
+                    }
+                    Err(reason) => report.failures.push(IndexFailure { asset: id, reason }),
+                }
+                report.features_s += t.elapsed().as_secs_f64();
+                progress(done + 1, todo.len());
+            }
+            Ok(())
+        })?;
+    }
+    report.rendered = fresh.len();
+    report.reused = kept.len();
+
+    let t = Instant::now();
+    let mut rows: Vec<FeatureRow> = Vec::new();
+    let mut indexed_records = Vec::new();
+    for rec in &records {
+        if let Some(r) = kept
+            .remove(&rec.meta.id)
+            .or_else(|| fresh.remove(&rec.meta.id))
+        {
+            manifest
+                .assets
+                .insert(rec.meta.id.clone(), rec.content_hash.clone());
+            rows.extend(r);
+            indexed_records.push(rec.clone());
+        }
+    }
+    rows.sort_by(|a, b| {
+        (&a.asset_id, a.view_set.name(), a.view_index).cmp(&(
+            &b.asset_id,
+            b.view_set.name(),
+            b.view_index,
+        ))
+    });
+    write_index_files(out, &manifest, &indexed_records, &rows, options)?;
+    report.write_s = t.elapsed().as_secs_f64();
+    report.indexed = indexed_records.len();
+    report.total_s = start.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// Writes the feature store, views, assets, HNSW and (last, so a crash leaves the old one) the
+/// manifest.
+pub(super) fn write_index_files(
+    out: &Path,
+    manifest: &Manifest,
+    records: &[AssetRecord],
+    rows: &[FeatureRow],
+    options: &IndexOptions,
+) -> Result<()> {
+    let features_path = out.join(features_file(&manifest.extractor));
+    let chunk = 4096;
+    let batches = rows
+        .chunks(chunk)
+        .map(features_batch)
+        .collect::<Result<Vec<_>>>()?;
+    write_parquet(&features_path, &batches, features_schema())?;
+    write_parquet(
+        &out.join(VIEWS_FILE),
+        &[views_batch(&all_views(), &manifest.framing)?],
+        views_schema(),
+    )?;
+    let assets = assets_to_batch(records).map_err(|source| IndexerError::Arrow {
+        path: out.join(ASSETS_FILE),
+        source,
+    })?;
+    write_parquet(&out.join(ASSETS_FILE), &[assets], assets_schema())?;
+    let retrieval: Vec<Vec<f32>> = rows
+        .iter()
+        .filter(|r| r.view_set == ViewSet::Dodeca20)
+        .map(|r| r.global.clone())
+        .collect();
+    let hnsw = HnswIndex::build(&FlatVectors::from_rows(&retrieval), options.ann);
+    hnsw.save(out, HNSW_BASENAME)?;
+    manifest.write(out)
+}

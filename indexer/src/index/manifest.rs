@@ -1,0 +1,66 @@
+//! `manifest.json`: what an index was built from and with, so re-indexing can skip what has not
+//! changed and readers can refuse an index built with another extractor.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::ann::AnnParams;
+use crate::render::Framing;
+use crate::store::write_atomic;
+use crate::{IndexerError, Result};
+
+pub const MANIFEST_FILE: &str = "manifest.json";
+pub const MANIFEST_VERSION: u32 = 1;
+/// Bump when the renderer's output changes (shading, framing rule), to invalidate templates.
+pub const RENDERER_VERSION: &str = "atlas-lambert-v1";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub version: u32,
+    pub indexer_version: String,
+    pub renderer: String,
+    pub extractor: String,
+    pub extractor_signature: String,
+    pub framing: Framing,
+    pub ann: AnnParams,
+    /// Which slice of the catalog this index holds (`[i, n]`), `None` for all of it.
+    pub shard: Option<[u32; 2]>,
+    /// Asset id → content hash of what was rendered.
+    pub assets: BTreeMap<String, String>,
+    pub global_dim: usize,
+    pub grid_shape: [usize; 3],
+}
+
+impl Manifest {
+    /// What must match for an asset's old features to be reused.
+    pub fn settings_key(&self) -> String {
+        let key = serde_json::json!([
+            self.renderer,
+            self.extractor,
+            self.extractor_signature,
+            self.framing
+        ]);
+        blake3::hash(key.to_string().as_bytes())
+            .to_hex()
+            .to_string()
+    }
+
+    pub fn read(dir: &Path) -> Result<Option<Manifest>> {
+        let path = dir.join(MANIFEST_FILE);
+        if !path.is_file() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| IndexerError::io(&path, e))?;
+        serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| IndexerError::metadata(&path, e.to_string()))
+    }
+
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let json =
+            serde_json::to_vec_pretty(self).map_err(|e| IndexerError::Other(e.to_string()))?;
+        write_atomic(&dir.join(MANIFEST_FILE), &json)
+    }
+}

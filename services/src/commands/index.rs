@@ -1,0 +1,105 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use imaginarium_indexer::index::{IndexOptions, Shard, build_index, merge_shards};
+use imaginarium_indexer::render::Framing;
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A catalog written by `imaginarium ingest`.
+    catalog: PathBuf,
+    /// The index folder (created; an existing index there is brought up to date).
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value = "classical")]
+    extractor: String,
+    /// Index only the deterministic slice i of n (e.g. 0/4); join slices with `index-merge`.
+    #[arg(long)]
+    shard: Option<Shard>,
+    /// Re-render every asset even if nothing changed.
+    #[arg(long)]
+    force: bool,
+    /// Template image side in pixels.
+    #[arg(long, default_value_t = Framing::default().size_px)]
+    size: u32,
+}
+
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let options = IndexOptions {
+        extractor: a.extractor,
+        framing: Framing {
+            size_px: a.size,
+            ..Framing::default()
+        },
+        shard: a.shard,
+        force: a.force,
+        ..Default::default()
+    };
+    let bar = ProgressBar::new(0)
+        .with_style(
+            ProgressStyle::with_template(
+                "{msg} {bar:40} {pos}/{len} assets [{elapsed_precise} < {eta}]",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        )
+        .with_message("indexing");
+    let report = build_index(&a.catalog, &a.out, &options, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })
+    .with_context(|| format!("indexing {} into {}", a.catalog.display(), a.out.display()))?;
+    bar.finish_and_clear();
+    for f in &report.failures {
+        eprintln!("failed {}: {}", f.asset, f.reason);
+    }
+    if report.up_to_date {
+        println!(
+            "index {} is up to date ({} assets, {:.3} s)",
+            a.out.display(),
+            report.indexed,
+            report.total_s
+        );
+    } else {
+        let per = report.rendered.max(1) as f64;
+        println!(
+            "indexed {} assets ({} rendered, {} reused, {} failed) in {:.2} s: render {:.2} s, features {:.2} s, write {:.2} s; {:.2} assets/s, {:.0} views/s",
+            report.indexed,
+            report.rendered,
+            report.reused,
+            report.failures.len(),
+            report.total_s,
+            report.render_s,
+            report.features_s,
+            report.write_s,
+            per / (report.total_s - report.write_s).max(1e-9),
+            report.views_rendered as f64 / (report.total_s - report.write_s).max(1e-9)
+        );
+    }
+    Ok(if report.indexed == 0 {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+#[derive(clap::Args)]
+pub struct MergeArgs {
+    /// Shard index folders.
+    #[arg(required = true)]
+    shards: Vec<PathBuf>,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub fn merge(a: MergeArgs) -> anyhow::Result<ExitCode> {
+    let dirs: Vec<&std::path::Path> = a.shards.iter().map(PathBuf::as_path).collect();
+    let n = merge_shards(&dirs, &a.out)?;
+    println!(
+        "merged {} shards: {n} assets in {}",
+        dirs.len(),
+        a.out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
