@@ -55,11 +55,7 @@ pub fn render_catalogue(
                 }],
                 &[cam],
             )?;
-            Ok(views
-                .into_iter()
-                .next()
-                .map(|v| v.rgb_image())
-                .unwrap_or_default())
+            Ok(views.into_iter().next().map(|v| v.rgb_image()).unwrap_or_default())
         })
         .collect()
 }

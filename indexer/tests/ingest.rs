@@ -37,10 +37,7 @@ fn cube_obj() -> String {
 }
 
 fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
 }
 
 #[test]
@@ -63,17 +60,9 @@ fn builtin_library_ingests_without_errors() {
             r.meta.id,
             r.extent_m
         );
-        assert!(
-            r.triangle_count > 12,
-            "{} is too simple to be a real model",
-            r.meta.id
-        );
+        assert!(r.triangle_count > 12, "{} is too simple to be a real model", r.meta.id);
     }
-    assert!(
-        per_category.len() >= 25,
-        "{} categories",
-        per_category.len()
-    );
+    assert!(per_category.len() >= 25, "{} categories", per_category.len());
     assert!(per_category.values().all(|&v| v >= 3), "{per_category:?}");
     for required in [
         "bed",
@@ -102,11 +91,7 @@ fn builtin_library_ingests_without_errors() {
         .filter(|r| r.meta.category == "bookshelf")
         .all(|r| !r.meta.subspaces.is_empty());
     assert!(shelves, "bookshelves need subspaces");
-    assert!(
-        records
-            .iter()
-            .any(|r| r.meta.placement.contains(&Placement::Wall))
-    );
+    assert!(records.iter().any(|r| r.meta.placement.contains(&Placement::Wall)));
 }
 
 #[test]
@@ -141,10 +126,7 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
     // Planted problems, each with the words its report must contain.
     sidecar(&lib, "missing_file", "nowhere.glb", "");
     sidecar(&lib, "corrupt_glb", "m.glb", "");
-    write(
-        &lib.join("corrupt_glb/m.glb"),
-        "glTF this is not a binary gltf",
-    );
+    write(&lib.join("corrupt_glb/m.glb"), "glTF this is not a binary gltf");
     sidecar(&lib, "empty_mesh", "m.obj", "");
     write(&lib.join("empty_mesh/m.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\n");
     sidecar(&lib, "nan_vertex", "m.obj", "");
@@ -153,10 +135,7 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
         &cube_obj().replacen("v -0.5 0 -0.5", "v nan 0 -0.5", 1),
     );
     sidecar(&lib, "degenerate", "m.obj", "");
-    write(
-        &lib.join("degenerate/m.obj"),
-        "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n",
-    );
+    write(&lib.join("degenerate/m.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n");
     sidecar(&lib, "too_big", "m.obj", "");
     let mut big = String::new();
     for i in 0..1500 {
@@ -177,12 +156,7 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
             .unwrap()
             .replace("m.obj", "../good_a/m.obj"),
     );
-    sidecar(
-        &lib,
-        "bad_axes",
-        "m.obj",
-        r#","up_axis":"y","front_axis":"-y""#,
-    );
+    sidecar(&lib, "bad_axes", "m.obj", r#","up_axis":"y","front_axis":"-y""#);
     write(&lib.join("bad_axes/m.obj"), &cube_obj());
     write(
         &lib.join("unsupported/asset.json"),
@@ -191,22 +165,13 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
     write(&lib.join("unsupported/m.fbx"), "fbx");
 
     let out = tmp.path().join("cat");
-    let report = ingest(
-        &lib,
-        &out,
-        &IngestOptions {
-            max_triangles: 1000,
-        },
-    )
-    .unwrap();
+    let report = ingest(&lib, &out, &IngestOptions { max_triangles: 1000 }).unwrap();
     assert_eq!(report.ingested, vec!["good_a", "good_b"]);
     let reason_of = |needle: &str| -> String {
         report
             .failures
             .iter()
-            .find(|f| {
-                f.asset.as_deref() == Some(needle) || f.file.to_string_lossy().contains(needle)
-            })
+            .find(|f| f.asset.as_deref() == Some(needle) || f.file.to_string_lossy().contains(needle))
             .map(|f| format!("{} {}", f.file.display(), f.reason))
             .unwrap_or_else(|| panic!("no failure reported for {needle}: {:?}", report.failures))
     };
@@ -241,23 +206,14 @@ fn write_asymmetric_gltf(dir: &Path) {
                 .flat_map(move |y| [-0.25f32, 0.25].into_iter().map(move |z| [x, y, z]))
         })
         .collect();
-    let nose = [
-        [0.3, 2.5, 0.75],
-        [0.2, 2.4, 0.25],
-        [0.4, 2.4, 0.25],
-        [0.3, 2.6, 0.25],
-    ];
+    let nose = [[0.3, 2.5, 0.75], [0.2, 2.4, 0.25], [0.4, 2.4, 0.25], [0.3, 2.6, 0.25]];
     let positions: Vec<[f32; 3]> = body.into_iter().chain(nose).collect();
     let indices: Vec<u32> = vec![
-        0, 1, 3, 0, 3, 2, 4, 6, 7, 4, 7, 5, 0, 4, 5, 0, 5, 1, 2, 3, 7, 2, 7, 6, 0, 2, 6, 0, 6, 4,
-        1, 5, 7, 1, 7, 3, // box
+        0, 1, 3, 0, 3, 2, 4, 6, 7, 4, 7, 5, 0, 4, 5, 0, 5, 1, 2, 3, 7, 2, 7, 6, 0, 2, 6, 0, 6, 4, 1, 5, 7, 1, 7,
+        3, // box
         8, 9, 10, 8, 10, 11, 8, 11, 9, 9, 11, 10, // nose tetrahedron
     ];
-    let mut bin: Vec<u8> = positions
-        .iter()
-        .flatten()
-        .flat_map(|f| f.to_le_bytes())
-        .collect();
+    let mut bin: Vec<u8> = positions.iter().flatten().flat_map(|f| f.to_le_bytes()).collect();
     let index_offset = bin.len();
     bin.extend(indices.iter().flat_map(|i| i.to_le_bytes()));
     std::fs::create_dir_all(dir).unwrap();
@@ -277,11 +233,7 @@ fn write_asymmetric_gltf(dir: &Path) {
             {"bufferView": 1, "componentType": 5125, "count": indices.len(), "type": "SCALAR"}
         ]
     });
-    std::fs::write(
-        dir.join("model.gltf"),
-        serde_json::to_string(&json).unwrap(),
-    )
-    .unwrap();
+    std::fs::write(dir.join("model.gltf"), serde_json::to_string(&json).unwrap()).unwrap();
 }
 
 #[test]
@@ -305,10 +257,7 @@ fn gltf_y_up_model_lands_z_up_facing_minus_y_on_its_bottom_centre() {
     );
     let mesh = load_canonical_mesh(&cat, rec).unwrap();
     let b = mesh.bounds().unwrap();
-    assert!(
-        (b.min - Vec3::new(-0.5, -0.5, 0.0)).length() < 1e-5,
-        "{b:?}"
-    );
+    assert!((b.min - Vec3::new(-0.5, -0.5, 0.0)).length() < 1e-5, "{b:?}");
     assert!((b.max - Vec3::new(0.5, 0.5, 2.0)).length() < 1e-5, "{b:?}");
     // The nose tip is the most frontal (−Y) point, high up (z = 1.5) and on the right (x = 0.3).
     let tip = mesh
@@ -394,21 +343,11 @@ fn own_catalog_csv_shape_parses_and_bad_rows_are_reported() {
     let report = ingest(&lib, &cat, &IngestOptions::default()).unwrap();
     assert_eq!(report.ingested, vec!["cube_a", "cube_b"]);
     assert_eq!(report.failures.len(), 2);
-    assert!(
-        report.failures[0].reason.contains("row 4") && report.failures[0].reason.contains("WOBBLY")
-    );
-    assert!(
-        report.failures[1].reason.contains("row 5") && report.failures[1].reason.contains("size_m")
-    );
+    assert!(report.failures[0].reason.contains("row 4") && report.failures[0].reason.contains("WOBBLY"));
+    assert!(report.failures[1].reason.contains("row 5") && report.failures[1].reason.contains("size_m"));
     let recs = read_catalog(&cat).unwrap();
-    assert_eq!(
-        recs[0].meta.placement,
-        vec![Placement::Floor, Placement::On]
-    );
-    assert_eq!(
-        recs[0].meta.symmetry,
-        imaginarium_shared::asset::Symmetry::Z4
-    );
+    assert_eq!(recs[0].meta.placement, vec![Placement::Floor, Placement::On]);
+    assert_eq!(recs[0].meta.symmetry, imaginarium_shared::asset::Symmetry::Z4);
     assert_eq!(recs[1].meta.subspaces[0].name, "in");
 }
 
@@ -441,9 +380,7 @@ fn catalog_parquet_is_readable_by_pyarrow() {
     );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
-        text.starts_with(
-            "3 poster_c,side_table_b,wood_shelf_a fixed_size_list<item: float not null>[3]"
-        ),
+        text.starts_with("3 poster_c,side_table_b,wood_shelf_a fixed_size_list<item: float not null>[3]"),
         "{text}"
     );
 }

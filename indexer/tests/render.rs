@@ -60,10 +60,7 @@ fn depth_ids_and_normals_of_a_box_match_the_hand_computed_values() {
     assert_eq!(front.depth[0], 0.0);
     // The face looks straight back at the camera: camera-space normal (0, 0, −1).
     let n = front.normal_at(centre);
-    assert!(
-        (n - Vec3::new(0.0, 0.0, -1.0)).length() < 0.03,
-        "normal {n}"
-    );
+    assert!((n - Vec3::new(0.0, 0.0, -1.0)).length() < 0.03, "normal {n}");
     // Red dominates its pixel, lit.
     let px = &front.rgba[4 * centre..4 * centre + 3];
     assert!(px[0] > 150 && px[1] < 30 && px[2] < 30, "{px:?}");
@@ -71,11 +68,7 @@ fn depth_ids_and_normals_of_a_box_match_the_hand_computed_values() {
     let f = 32.0 / 20f32.to_radians().tan();
     let row = &front.instance[32 * 64..33 * 64];
     let width = row.iter().filter(|&&i| i == 7).count() as f32;
-    assert!(
-        (width - f / 4.5).abs() <= 2.0,
-        "width {width} vs {}",
-        f / 4.5
-    );
+    assert!((width - f / 4.5).abs() <= 2.0, "width {width} vs {}", f / 4.5);
     // Right of the image is +X: the green box, 3 m to the right at 5.5 m depth, lies beyond the
     // 20° half-angle (3/5.5 = tan 28.6°), so it is not drawn in the front view.
     assert!(!front.instance.contains(&9));

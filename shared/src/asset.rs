@@ -131,17 +131,12 @@ impl FromStr for ScalingStrategy {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
         let wanted = s.trim().to_ascii_uppercase().replace([' ', '-'], "_");
-        Self::ALL
-            .into_iter()
-            .find(|v| v.as_str() == wanted)
-            .ok_or_else(|| {
-                Error::invalid(
-                    "scaling_strategy",
-                    format!(
-                        "'{s}' is not one of ISOTROPIC, RADIAL, ALIGNED_ANISOTROPIC, SORTED_ANISOTROPIC"
-                    ),
-                )
-            })
+        Self::ALL.into_iter().find(|v| v.as_str() == wanted).ok_or_else(|| {
+            Error::invalid(
+                "scaling_strategy",
+                format!("'{s}' is not one of ISOTROPIC, RADIAL, ALIGNED_ANISOTROPIC, SORTED_ANISOTROPIC"),
+            )
+        })
     }
 }
 
@@ -175,14 +170,8 @@ impl Symmetry {
 impl FromStr for Symmetry {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        serde_json::from_value(serde_json::Value::String(s.trim().to_ascii_lowercase())).map_err(
-            |_| {
-                Error::invalid(
-                    "symmetry",
-                    format!("'{s}' is not one of none, z2, z4, zinf"),
-                )
-            },
-        )
+        serde_json::from_value(serde_json::Value::String(s.trim().to_ascii_lowercase()))
+            .map_err(|_| Error::invalid("symmetry", format!("'{s}' is not one of none, z2, z4, zinf")))
     }
 }
 
@@ -202,14 +191,12 @@ pub enum Placement {
 impl FromStr for Placement {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        serde_json::from_value(serde_json::Value::String(s.trim().to_ascii_lowercase())).map_err(
-            |_| {
-                Error::invalid(
-                    "placement",
-                    format!("'{s}' is not one of floor, wall, ceiling, on, inside"),
-                )
-            },
-        )
+        serde_json::from_value(serde_json::Value::String(s.trim().to_ascii_lowercase())).map_err(|_| {
+            Error::invalid(
+                "placement",
+                format!("'{s}' is not one of floor, wall, ceiling, on, inside"),
+            )
+        })
     }
 }
 
@@ -289,21 +276,13 @@ impl AssetMeta {
         }
         canonical_rotation(self.up_axis, self.front_axis)?;
         if self.placement.is_empty() {
-            return Err(Error::invalid(
-                "placement",
-                "at least one placement is needed",
-            ));
+            return Err(Error::invalid("placement", "at least one placement is needed"));
         }
         for s in &self.subspaces {
-            if s.center.iter().chain(&s.size).any(|v| !v.is_finite())
-                || s.size.iter().any(|v| *v <= 0.0)
-            {
+            if s.center.iter().chain(&s.size).any(|v| !v.is_finite()) || s.size.iter().any(|v| *v <= 0.0) {
                 return Err(Error::invalid(
                     "subspaces",
-                    format!(
-                        "subspace '{}' needs a finite centre and positive size",
-                        s.name
-                    ),
+                    format!("subspace '{}' needs a finite centre and positive size", s.name),
                 ));
             }
         }
@@ -330,10 +309,7 @@ pub struct AssetRecord {
 /// Asset ids are the library's own and must be `[a-z0-9_-]+` so they are safe as file names.
 pub fn validate_id(id: &str) -> Result<()> {
     if id.is_empty() || id.len() > 128 {
-        return Err(Error::invalid(
-            "id",
-            format!("'{id}' must be 1 to 128 characters"),
-        ));
+        return Err(Error::invalid("id", format!("'{id}' must be 1 to 128 characters")));
     }
     if let Some(c) = id
         .chars()
@@ -362,14 +338,7 @@ mod tests {
 
     #[test]
     fn every_perpendicular_axis_pair_is_a_proper_rotation() {
-        let axes = [
-            Axis::PosX,
-            Axis::NegX,
-            Axis::PosY,
-            Axis::NegY,
-            Axis::PosZ,
-            Axis::NegZ,
-        ];
+        let axes = [Axis::PosX, Axis::NegX, Axis::PosY, Axis::NegY, Axis::PosZ, Axis::NegZ];
         for up in axes {
             for front in axes {
                 match canonical_rotation(up, front) {
@@ -404,9 +373,7 @@ mod tests {
     fn rejects_unknown_enum_values_and_bad_ids() {
         let bad = r#"{ "id": "a", "model": "m.glb", "category": "c", "retrieval_class": "r",
             "scaling_strategy": "STRETCHY" }"#;
-        let err = serde_json::from_str::<AssetMeta>(bad)
-            .unwrap_err()
-            .to_string();
+        let err = serde_json::from_str::<AssetMeta>(bad).unwrap_err().to_string();
         assert!(err.contains("STRETCHY"), "{err}");
         assert!(validate_id("Chair 1").is_err());
         assert!(validate_id("chair_1-b").is_ok());

@@ -17,11 +17,7 @@ pub enum JobSpec {
         guide_image: Option<String>,
     },
     /// Index one shard `shard` of `shards` of a catalog.
-    IndexShard {
-        catalog: String,
-        shard: u32,
-        shards: u32,
-    },
+    IndexShard { catalog: String, shard: u32, shards: u32 },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -65,17 +61,11 @@ impl Job {
             JobSpec::Generate {
                 prompt: None,
                 guide_image: None,
-            } => Err(Error::invalid(
-                "spec",
-                "a generate job needs a prompt or a guide_image",
-            )),
-            JobSpec::IndexShard { shards: 0, .. } => {
-                Err(Error::invalid("shards", "must be at least 1"))
+            } => Err(Error::invalid("spec", "a generate job needs a prompt or a guide_image")),
+            JobSpec::IndexShard { shards: 0, .. } => Err(Error::invalid("shards", "must be at least 1")),
+            JobSpec::IndexShard { shard, shards, .. } if shard >= shards => {
+                Err(Error::invalid("shard", format!("shard {shard} is not below {shards}")))
             }
-            JobSpec::IndexShard { shard, shards, .. } if shard >= shards => Err(Error::invalid(
-                "shard",
-                format!("shard {shard} is not below {shards}"),
-            )),
             _ => Ok(()),
         }
     }
@@ -92,10 +82,8 @@ mod tests {
         )
         .unwrap();
         j.validate().unwrap();
-        let bad: Job = serde_json::from_str(
-            r#"{"version":1,"job_id":"x","kind":"generate","seed":3,"output":"o"}"#,
-        )
-        .unwrap();
+        let bad: Job =
+            serde_json::from_str(r#"{"version":1,"job_id":"x","kind":"generate","seed":3,"output":"o"}"#).unwrap();
         assert!(bad.validate().unwrap_err().to_string().contains("prompt"));
         let shard: Job = serde_json::from_str(
             r#"{"version":1,"job_id":"x","kind":"index_shard","catalog":"c","shard":2,"shards":2,"seed":0,"output":"o"}"#,

@@ -55,8 +55,7 @@ impl Primitive {
     pub fn compute_normals(&mut self) {
         let mut normals = vec![Vec3::ZERO; self.positions.len()];
         for tri in self.indices.chunks_exact(3) {
-            let [a, b, c] =
-                [tri[0], tri[1], tri[2]].map(|i| Vec3::from(self.positions[i as usize]));
+            let [a, b, c] = [tri[0], tri[1], tri[2]].map(|i| Vec3::from(self.positions[i as usize]));
             let n = (b - a).cross(c - a);
             for &i in tri {
                 normals[i as usize] += n;
@@ -124,17 +123,10 @@ impl Mesh {
                     format!("primitive {pi} names missing material {}", p.material),
                 ));
             }
-            if let Some(bad) = p
-                .positions
-                .iter()
-                .position(|v| v.iter().any(|c| !c.is_finite()))
-            {
+            if let Some(bad) = p.positions.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
                 return Err(Error::invalid(
                     what,
-                    format!(
-                        "primitive {pi} vertex {bad} is not finite: {:?}",
-                        p.positions[bad]
-                    ),
+                    format!("primitive {pi} vertex {bad} is not finite: {:?}", p.positions[bad]),
                 ));
             }
             if !p.normals.is_empty() && p.normals.len() != p.positions.len() {
@@ -160,10 +152,7 @@ impl Mesh {
             if p.indices.len() % 3 != 0 {
                 return Err(Error::invalid(
                     what,
-                    format!(
-                        "primitive {pi} index count {} is not a multiple of 3",
-                        p.indices.len()
-                    ),
+                    format!("primitive {pi} index count {} is not a multiple of 3", p.indices.len()),
                 ));
             }
             if let Some(&i) = p.indices.iter().find(|&&i| i as usize >= p.positions.len()) {
@@ -176,17 +165,13 @@ impl Mesh {
                 ));
             }
             for tri in p.indices.chunks_exact(3) {
-                let [a, b, c] =
-                    [tri[0], tri[1], tri[2]].map(|i| Vec3::from(p.positions[i as usize]));
+                let [a, b, c] = [tri[0], tri[1], tri[2]].map(|i| Vec3::from(p.positions[i as usize]));
                 area += 0.5 * f64::from((b - a).cross(c - a).length());
             }
         }
         let extent = self.bounds().map(|b| b.size()).unwrap_or(Vec3::ZERO);
         if area <= 1e-12 || extent.max_element() <= 1e-9 {
-            return Err(Error::invalid(
-                what,
-                "mesh is degenerate: all triangles have zero area",
-            ));
+            return Err(Error::invalid(what, "mesh is degenerate: all triangles have zero area"));
         }
         Ok(())
     }
@@ -210,24 +195,13 @@ mod tests {
     #[test]
     fn validation_names_the_problem() {
         assert!(triangle([0.0, 1.0, 0.0]).validate("t").is_ok());
-        let e = triangle([2.0, 0.0, 0.0])
-            .validate("t")
-            .unwrap_err()
-            .to_string();
+        let e = triangle([2.0, 0.0, 0.0]).validate("t").unwrap_err().to_string();
         assert!(e.contains("degenerate"), "{e}");
-        let e = triangle([f32::NAN, 0.0, 0.0])
-            .validate("t")
-            .unwrap_err()
-            .to_string();
+        let e = triangle([f32::NAN, 0.0, 0.0]).validate("t").unwrap_err().to_string();
         assert!(e.contains("not finite"), "{e}");
         let mut m = triangle([0.0, 1.0, 0.0]);
         m.primitives[0].indices[2] = 7;
-        assert!(
-            m.validate("t")
-                .unwrap_err()
-                .to_string()
-                .contains("out of range")
-        );
+        assert!(m.validate("t").unwrap_err().to_string().contains("out of range"));
     }
 
     #[test]

@@ -3,8 +3,8 @@
 use std::sync::Arc;
 
 use arrow::array::{
-    Array, ArrayRef, BooleanArray, FixedSizeListArray, FixedSizeListBuilder, Float32Array,
-    Float32Builder, ListArray, ListBuilder, RecordBatch, StringArray, StringBuilder, UInt64Array,
+    Array, ArrayRef, BooleanArray, FixedSizeListArray, FixedSizeListBuilder, Float32Array, Float32Builder, ListArray,
+    ListBuilder, RecordBatch, StringArray, StringBuilder, UInt64Array,
 };
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 
@@ -52,8 +52,11 @@ fn strings<'a>(rows: &'a [AssetRecord], f: impl Fn(&'a AssetRecord) -> &'a str) 
 }
 
 fn vec3s(values: impl Iterator<Item = Option<[f32; 3]>>) -> ArrayRef {
-    let mut b = FixedSizeListBuilder::new(Float32Builder::new(), 3)
-        .with_field(Arc::new(Field::new("item", DataType::Float32, false)));
+    let mut b = FixedSizeListBuilder::new(Float32Builder::new(), 3).with_field(Arc::new(Field::new(
+        "item",
+        DataType::Float32,
+        false,
+    )));
     for v in values {
         match v {
             Some(v) => {
@@ -116,19 +119,13 @@ pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
                 .unwrap_or_default()
         }))),
         Arc::new(placement.finish()),
-        Arc::new(BooleanArray::from_iter(
-            rows.iter().map(|r| Some(r.meta.align_to_wall)),
-        )),
+        Arc::new(BooleanArray::from_iter(rows.iter().map(|r| Some(r.meta.align_to_wall)))),
         Arc::new(StringArray::from_iter_values(subspaces)),
         strings(rows, |r| &r.meta.license),
         strings(rows, |r| &r.meta.source),
         strings(rows, |r| &r.meta.author),
-        Arc::new(UInt64Array::from_iter_values(
-            rows.iter().map(|r| r.triangle_count),
-        )),
-        Arc::new(UInt64Array::from_iter_values(
-            rows.iter().map(|r| r.vertex_count),
-        )),
+        Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.triangle_count))),
+        Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.vertex_count))),
         strings(rows, |r| &r.content_hash),
     ];
     Ok(RecordBatch::try_new(assets_schema(), columns)?)
@@ -177,12 +174,7 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
         s("symmetry")?,
         s("subspaces_json")?,
     );
-    let (license, source, author, hash) = (
-        s("license")?,
-        s("source")?,
-        s("author")?,
-        s("content_hash")?,
-    );
+    let (license, source, author, hash) = (s("license")?, s("source")?, s("author")?, s("content_hash")?);
     let size = column::<FixedSizeListArray>(batch, "size_m")?;
     let extent = column::<FixedSizeListArray>(batch, "extent_m")?;
     let placement = column::<ListArray>(batch, "placement")?;
@@ -213,11 +205,9 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
                 symmetry: symmetry.value(i).parse()?,
                 placement,
                 align_to_wall: align.value(i),
-                subspaces: serde_json::from_str(subspaces.value(i)).map_err(|source| {
-                    Error::Json {
-                        what: format!("subspaces of {}", id.value(i)),
-                        source,
-                    }
+                subspaces: serde_json::from_str(subspaces.value(i)).map_err(|source| Error::Json {
+                    what: format!("subspaces of {}", id.value(i)),
+                    source,
                 })?,
                 license: license.value(i).to_owned(),
                 source: source.value(i).to_owned(),
@@ -229,8 +219,7 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
                 source_model: source_model.value(i).to_owned(),
                 triangle_count: tris.value(i),
                 vertex_count: verts.value(i),
-                extent_m: vec3_at(extent, i)?
-                    .ok_or_else(|| Error::invalid("extent_m", "is null"))?,
+                extent_m: vec3_at(extent, i)?.ok_or_else(|| Error::invalid("extent_m", "is null"))?,
                 content_hash: hash.value(i).to_owned(),
             })
         })

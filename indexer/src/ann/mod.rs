@@ -76,11 +76,7 @@ impl FlatVectors {
         }
         hits.select_nth_unstable_by(k - 1, |a, b| b.similarity.total_cmp(&a.similarity));
         hits.truncate(k);
-        hits.sort_by(|a, b| {
-            b.similarity
-                .total_cmp(&a.similarity)
-                .then(a.row.cmp(&b.row))
-        });
+        hits.sort_by(|a, b| b.similarity.total_cmp(&a.similarity).then(a.row.cmp(&b.row)));
         hits
     }
 }
@@ -114,13 +110,7 @@ impl HnswIndex {
     pub fn build(vectors: &FlatVectors, params: AnnParams) -> HnswIndex {
         let n = vectors.len().max(1);
         // hnsw_rs only saves graphs built with its maximum of 16 layers; unused layers cost nothing.
-        let graph = Hnsw::<f32, DistL2>::new(
-            params.max_connections,
-            n,
-            16,
-            params.ef_construction,
-            DistL2 {},
-        );
+        let graph = Hnsw::<f32, DistL2>::new(params.max_connections, n, 16, params.ef_construction, DistL2 {});
         let rows: Vec<(&[f32], usize)> = (0..vectors.len()).map(|i| (vectors.row(i), i)).collect();
         graph.parallel_insert_slice(&rows);
         let mut index = HnswIndex { graph, params };
@@ -141,13 +131,7 @@ impl HnswIndex {
     }
 
     /// Search restricted to `allowed` rows (sorted ascending).
-    pub fn search_among(
-        &self,
-        query: &[f32],
-        k: usize,
-        ef: usize,
-        allowed: &Vec<usize>,
-    ) -> Vec<Hit> {
+    pub fn search_among(&self, query: &[f32], k: usize, ef: usize, allowed: &Vec<usize>) -> Vec<Hit> {
         self.to_hits(self.graph.search_filter(query, k, ef.max(k), Some(allowed)))
     }
 
@@ -163,12 +147,9 @@ impl HnswIndex {
 
     /// Writes `<basename>.hnsw.graph` and `<basename>.hnsw.data` into `dir`.
     pub fn save(&self, dir: &Path, basename: &str) -> Result<()> {
-        self.graph.file_dump(dir, basename).map_err(|e| {
-            IndexerError::Other(format!(
-                "{}: cannot write HNSW '{basename}': {e}",
-                dir.display()
-            ))
-        })?;
+        self.graph
+            .file_dump(dir, basename)
+            .map_err(|e| IndexerError::Other(format!("{}: cannot write HNSW '{basename}': {e}", dir.display())))?;
         Ok(())
     }
 
@@ -183,12 +164,9 @@ impl HnswIndex {
         // hnsw_rs ties a loaded graph's lifetime to its loader; an index lives as long as the
         // process that opened it, so the loader is given that lifetime.
         let io: &'static mut HnswIo = Box::leak(Box::new(HnswIo::new(dir, basename)));
-        let mut graph = io.load_hnsw::<f32, DistL2>().map_err(|e| {
-            IndexerError::Other(format!(
-                "{}: cannot load HNSW '{basename}': {e}",
-                dir.display()
-            ))
-        })?;
+        let mut graph = io
+            .load_hnsw::<f32, DistL2>()
+            .map_err(|e| IndexerError::Other(format!("{}: cannot load HNSW '{basename}': {e}", dir.display())))?;
         graph.set_searching_mode(true);
         Ok(HnswIndex { graph, params })
     }
@@ -199,10 +177,7 @@ pub fn recall(approx: &[Hit], exact: &[Hit]) -> f32 {
     if exact.is_empty() {
         return 1.0;
     }
-    let found = exact
-        .iter()
-        .filter(|e| approx.iter().any(|a| a.row == e.row))
-        .count();
+    let found = exact.iter().filter(|e| approx.iter().any(|a| a.row == e.row)).count();
     found as f32 / exact.len() as f32
 }
 

@@ -45,11 +45,7 @@ impl Builder {
     }
 
     fn floats<const N: usize>(&mut self, data: &[[f32; N]], kind: &str, bounds: bool) -> usize {
-        let bytes: Vec<u8> = data
-            .iter()
-            .flatten()
-            .flat_map(|f| f.to_le_bytes())
-            .collect();
+        let bytes: Vec<u8> = data.iter().flatten().flat_map(|f| f.to_le_bytes()).collect();
         let view = self.view(&bytes, Some(ARRAY_BUFFER));
         let mut a = json!({ "bufferView": view, "componentType": FLOAT, "count": data.len(), "type": kind });
         if bounds {
@@ -71,7 +67,8 @@ impl Builder {
     fn indices(&mut self, data: &[u32]) -> usize {
         let bytes: Vec<u8> = data.iter().flat_map(|i| i.to_le_bytes()).collect();
         let view = self.view(&bytes, Some(ELEMENT_ARRAY_BUFFER));
-        self.accessors.push(json!({ "bufferView": view, "componentType": UNSIGNED_INT, "count": data.len(), "type": "SCALAR" }));
+        self.accessors
+            .push(json!({ "bufferView": view, "componentType": UNSIGNED_INT, "count": data.len(), "type": "SCALAR" }));
         self.accessors.len() - 1
     }
 }
@@ -82,14 +79,8 @@ fn pad_to_4(bytes: &mut Vec<u8>, fill: u8) {
 }
 
 fn encode_png(t: &Texture) -> Result<Vec<u8>> {
-    let img = image::RgbaImage::from_raw(t.width, t.height, t.rgba.clone()).ok_or_else(|| {
-        IndexerError::Other(format!(
-            "texture {}×{} has {} bytes",
-            t.width,
-            t.height,
-            t.rgba.len()
-        ))
-    })?;
+    let img = image::RgbaImage::from_raw(t.width, t.height, t.rgba.clone())
+        .ok_or_else(|| IndexerError::Other(format!("texture {}×{} has {} bytes", t.width, t.height, t.rgba.len())))?;
     let mut out = Cursor::new(Vec::new());
     img.write_to(&mut out, image::ImageFormat::Png)
         .map_err(|source| IndexerError::Image {
@@ -112,7 +103,8 @@ pub fn write_glb(nodes: &[GlbNode<'_>]) -> Result<Vec<u8>> {
             None => {
                 let first_material = materials.len();
                 for m in &node.mesh.materials {
-                    let mut pbr = json!({ "baseColorFactor": m.base_color, "metallicFactor": 0.0, "roughnessFactor": 0.8 });
+                    let mut pbr =
+                        json!({ "baseColorFactor": m.base_color, "metallicFactor": 0.0, "roughnessFactor": 0.8 });
                     if let Some(t) = &m.texture {
                         let png = encode_png(t)?;
                         let view = b.view(&png, None);
@@ -124,8 +116,7 @@ pub fn write_glb(nodes: &[GlbNode<'_>]) -> Result<Vec<u8>> {
                 }
                 let mut prims = vec![];
                 for p in &node.mesh.primitives {
-                    let mut attributes =
-                        json!({ "POSITION": b.floats(&p.positions, "VEC3", true) });
+                    let mut attributes = json!({ "POSITION": b.floats(&p.positions, "VEC3", true) });
                     if !p.normals.is_empty() {
                         attributes["NORMAL"] = json!(b.floats(&p.normals, "VEC3", false));
                     }
@@ -168,11 +159,9 @@ pub fn write_glb(nodes: &[GlbNode<'_>]) -> Result<Vec<u8>> {
     if !textures.is_empty() {
         doc["textures"] = json!(textures);
         doc["images"] = json!(images);
-        doc["samplers"] =
-            json!([{ "magFilter": 9729, "minFilter": 9729, "wrapS": 10497, "wrapT": 10497 }]);
+        doc["samplers"] = json!([{ "magFilter": 9729, "minFilter": 9729, "wrapS": 10497, "wrapT": 10497 }]);
     }
-    let mut json_bytes =
-        serde_json::to_vec(&doc).map_err(|e| IndexerError::Other(format!("glb json: {e}")))?;
+    let mut json_bytes = serde_json::to_vec(&doc).map_err(|e| IndexerError::Other(format!("glb json: {e}")))?;
     pad_to_4(&mut json_bytes, b' ');
     let mut bin = b.bin;
     pad_to_4(&mut bin, 0);

@@ -83,11 +83,7 @@ impl ObjectCrop {
                         }
                         m += 1.0;
                         let p = &view.rgba[4 * i..4 * i + 3];
-                        let rgb = [
-                            p[0] as f32 / 255.0,
-                            p[1] as f32 / 255.0,
-                            p[2] as f32 / 255.0,
-                        ];
+                        let rgb = [p[0] as f32 / 255.0, p[1] as f32 / 255.0, p[2] as f32 / 255.0];
                         g += (rgb[0] + rgb[1] + rgb[2]) / 3.0;
                         for ch in 0..3 {
                             c[ch] += rgb[ch];

@@ -41,11 +41,7 @@ pub struct ViewInput<'a> {
 impl ViewInput<'_> {
     pub fn check(&self) -> Result<(), FeatureError> {
         let n = (self.width * self.height) as usize;
-        if self.rgba.len() != 4 * n
-            || self.depth.len() != n
-            || self.normals.len() != n
-            || self.mask.len() != n
-        {
+        if self.rgba.len() != 4 * n || self.depth.len() != n || self.normals.len() != n || self.mask.len() != n {
             return Err(FeatureError::Shape(format!(
                 "{}×{} needs {n} pixels; got rgba {}, depth {}, normals {}, mask {}",
                 self.width,
@@ -96,13 +92,7 @@ pub fn normals_from_depth(depth: &[f32], width: u32, height: u32, k: [f32; 4]) -
     let (w, h) = (width as usize, height as usize);
     let point = |x: usize, y: usize| -> Option<Vec3> {
         let z = depth[y * w + x];
-        (z > 0.0).then(|| {
-            Vec3::new(
-                (x as f32 + 0.5 - cx) / fx * z,
-                (y as f32 + 0.5 - cy) / fy * z,
-                z,
-            )
-        })
+        (z > 0.0).then(|| Vec3::new((x as f32 + 0.5 - cx) / fx * z, (y as f32 + 0.5 - cy) / fy * z, z))
     };
     let mut out = vec![Vec3::ZERO; w * h];
     for y in 1..h.saturating_sub(1) {

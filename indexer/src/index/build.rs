@@ -14,9 +14,7 @@ use imaginarium_shared::schema::{assets_schema, assets_to_batch};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::feature_store::{
-    FeatureRow, features_batch, features_file, features_from_batch, features_schema,
-};
+use super::feature_store::{FeatureRow, features_batch, features_file, features_from_batch, features_schema};
 use super::manifest::{MANIFEST_VERSION, Manifest, RENDERER_VERSION};
 use super::views::{VIEWS_FILE, View, all_views, views_batch, views_schema};
 use super::{HNSW_BASENAME, Shard};
@@ -82,10 +80,7 @@ pub fn render_asset_views(
 ) -> Result<Vec<RenderedView>> {
     let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
     let gpu = renderer.upload(ctx, mesh);
-    let cams: Vec<_> = views
-        .iter()
-        .map(|v| framing.camera(extent, v.direction))
-        .collect();
+    let cams: Vec<_> = views.iter().map(|v| framing.camera(extent, v.direction)).collect();
     renderer
         .render(
             ctx,
@@ -106,9 +101,7 @@ pub fn view_features(
     focal_px: f32,
 ) -> Result<crate::features::ViewFeatures, crate::features::FeatureError> {
     let mask: Vec<bool> = view.instance.iter().map(|&i| i != 0).collect();
-    let normals: Vec<Vec3> = (0..view.instance.len())
-        .map(|i| view.normal_at(i))
-        .collect();
+    let normals: Vec<Vec3> = (0..view.instance.len()).map(|i| view.normal_at(i)).collect();
     extractor.extract(&ViewInput {
         width: view.width,
         height: view.height,
@@ -131,8 +124,7 @@ fn rows_for_asset(
         .par_iter()
         .zip(rendered.par_iter())
         .map(|(v, r)| {
-            let f = view_features(extractor, r, focal_px)
-                .map_err(|e| format!("{} view {}: {e}", v.set, v.index))?;
+            let f = view_features(extractor, r, focal_px).map_err(|e| format!("{} view {}: {e}", v.set, v.index))?;
             Ok(FeatureRow {
                 asset_id: id.to_owned(),
                 view_set: v.set,
@@ -142,11 +134,7 @@ fn rows_for_asset(
                 } else {
                     Vec::new()
                 },
-                grid: if v.set == ViewSet::Pose162 {
-                    f.grid
-                } else {
-                    Vec::new()
-                },
+                grid: if v.set == ViewSet::Pose162 { f.grid } else { Vec::new() },
             })
         })
         .collect()
@@ -186,9 +174,9 @@ pub fn build_index(
     };
     let previous = Manifest::read(out)?;
     let features_path = out.join(features_file(extractor.name()));
-    let reusable = previous.as_ref().filter(|p| {
-        !options.force && p.settings_key() == manifest.settings_key() && features_path.is_file()
-    });
+    let reusable = previous
+        .as_ref()
+        .filter(|p| !options.force && p.settings_key() == manifest.settings_key() && features_path.is_file());
     let wanted: BTreeMap<String, String> = records
         .iter()
         .map(|r| (r.meta.id.clone(), r.content_hash.clone()))
@@ -196,7 +184,7 @@ pub fn build_index(
     if let Some(p) = reusable
         && p.assets == wanted
         && p.ann == options.ann
-        && out.join(format!("{HNSW_BASENAME}.hnsw.graph")).is_file()
+        && (wanted.is_empty() || out.join(format!("{HNSW_BASENAME}.hnsw.graph")).is_file())
     {
         return Ok(IndexReport {
             indexed: wanted.len(),
@@ -221,10 +209,7 @@ pub fn build_index(
             }
         }
     }
-    let todo: Vec<&AssetRecord> = records
-        .iter()
-        .filter(|r| !kept.contains_key(&r.meta.id))
-        .collect();
+    let todo: Vec<&AssetRecord> = records.iter().filter(|r| !kept.contains_key(&r.meta.id)).collect();
     let views = all_views();
     let focal = imaginarium_shared::geometry::Intrinsics::from_fov(
         options.framing.size_px,
@@ -248,8 +233,7 @@ pub fn build_index(
                     let rendered = load_canonical_mesh(catalog, rec)
                         .map_err(|e| e.to_string())
                         .and_then(|mesh| {
-                            render_asset_views(ctx, renderer, &mesh, &options.framing, views)
-                                .map_err(|e| e.to_string())
+                            render_asset_views(ctx, renderer, &mesh, &options.framing, views).map_err(|e| e.to_string())
                         });
                     if tx
                         .send((rec.meta.id.clone(), rendered, t.elapsed().as_secs_f64()))
@@ -284,23 +268,14 @@ pub fn build_index(
     let mut rows: Vec<FeatureRow> = Vec::new();
     let mut indexed_records = Vec::new();
     for rec in &records {
-        if let Some(r) = kept
-            .remove(&rec.meta.id)
-            .or_else(|| fresh.remove(&rec.meta.id))
-        {
-            manifest
-                .assets
-                .insert(rec.meta.id.clone(), rec.content_hash.clone());
+        if let Some(r) = kept.remove(&rec.meta.id).or_else(|| fresh.remove(&rec.meta.id)) {
+            manifest.assets.insert(rec.meta.id.clone(), rec.content_hash.clone());
             rows.extend(r);
             indexed_records.push(rec.clone());
         }
     }
     rows.sort_by(|a, b| {
-        (&a.asset_id, a.view_set.name(), a.view_index).cmp(&(
-            &b.asset_id,
-            b.view_set.name(),
-            b.view_index,
-        ))
+        (&a.asset_id, a.view_set.name(), a.view_index).cmp(&(&b.asset_id, b.view_set.name(), b.view_index))
     });
     write_index_files(out, &manifest, &indexed_records, &rows, options)?;
     report.write_s = t.elapsed().as_secs_f64();
@@ -320,10 +295,7 @@ pub(super) fn write_index_files(
 ) -> Result<()> {
     let features_path = out.join(features_file(&manifest.extractor));
     let chunk = 4096;
-    let batches = rows
-        .chunks(chunk)
-        .map(features_batch)
-        .collect::<Result<Vec<_>>>()?;
+    let batches = rows.chunks(chunk).map(features_batch).collect::<Result<Vec<_>>>()?;
     write_parquet(&features_path, &batches, features_schema())?;
     write_parquet(
         &out.join(VIEWS_FILE),
@@ -340,7 +312,9 @@ pub(super) fn write_index_files(
         .filter(|r| r.view_set == ViewSet::Dodeca20)
         .map(|r| r.global.clone())
         .collect();
-    let hnsw = HnswIndex::build(&FlatVectors::from_rows(&retrieval), options.ann);
-    hnsw.save(out, HNSW_BASENAME)?;
+    // An empty shard has no graph; readers of an empty index search nothing.
+    if !retrieval.is_empty() {
+        HnswIndex::build(&FlatVectors::from_rows(&retrieval), options.ann).save(out, HNSW_BASENAME)?;
+    }
     manifest.write(out)
 }

@@ -4,8 +4,7 @@
 use std::sync::Arc;
 
 use arrow::array::{
-    Array, ArrayRef, Float32Array, Float32Builder, ListArray, ListBuilder, RecordBatch,
-    StringArray, UInt16Array,
+    Array, ArrayRef, Float32Array, Float32Builder, ListArray, ListBuilder, RecordBatch, StringArray, UInt16Array,
 };
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 use imaginarium_shared::geometry::ViewSet;
@@ -56,20 +55,13 @@ fn floats<'a>(rows: impl Iterator<Item = &'a [f32]>) -> ArrayRef {
 
 pub fn features_batch(rows: &[FeatureRow]) -> Result<RecordBatch> {
     let columns: Vec<ArrayRef> = vec![
-        Arc::new(StringArray::from_iter_values(
-            rows.iter().map(|r| r.asset_id.as_str()),
-        )),
-        Arc::new(StringArray::from_iter_values(
-            rows.iter().map(|r| r.view_set.name()),
-        )),
-        Arc::new(UInt16Array::from_iter_values(
-            rows.iter().map(|r| r.view_index),
-        )),
+        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.asset_id.as_str()))),
+        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.view_set.name()))),
+        Arc::new(UInt16Array::from_iter_values(rows.iter().map(|r| r.view_index))),
         floats(rows.iter().map(|r| r.global.as_slice())),
         floats(rows.iter().map(|r| r.grid.as_slice())),
     ];
-    RecordBatch::try_new(features_schema(), columns)
-        .map_err(|e| IndexerError::Other(format!("features batch: {e}")))
+    RecordBatch::try_new(features_schema(), columns).map_err(|e| IndexerError::Other(format!("features batch: {e}")))
 }
 
 fn list_values(list: &ListArray, i: usize) -> Result<Vec<f32>> {

@@ -36,15 +36,8 @@ pub struct Manifest {
 impl Manifest {
     /// What must match for an asset's old features to be reused.
     pub fn settings_key(&self) -> String {
-        let key = serde_json::json!([
-            self.renderer,
-            self.extractor,
-            self.extractor_signature,
-            self.framing
-        ]);
-        blake3::hash(key.to_string().as_bytes())
-            .to_hex()
-            .to_string()
+        let key = serde_json::json!([self.renderer, self.extractor, self.extractor_signature, self.framing]);
+        blake3::hash(key.to_string().as_bytes()).to_hex().to_string()
     }
 
     pub fn read(dir: &Path) -> Result<Option<Manifest>> {
@@ -59,8 +52,7 @@ impl Manifest {
     }
 
     pub fn write(&self, dir: &Path) -> Result<()> {
-        let json =
-            serde_json::to_vec_pretty(self).map_err(|e| IndexerError::Other(e.to_string()))?;
+        let json = serde_json::to_vec_pretty(self).map_err(|e| IndexerError::Other(e.to_string()))?;
         write_atomic(&dir.join(MANIFEST_FILE), &json)
     }
 }

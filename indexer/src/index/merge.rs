@@ -15,12 +15,8 @@ use crate::{IndexerError, Result};
 pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
     let mut manifests = Vec::new();
     for dir in shards {
-        let m = Manifest::read(dir)?.ok_or_else(|| {
-            IndexerError::Other(format!(
-                "{}: not an index (no manifest.json)",
-                dir.display()
-            ))
-        })?;
+        let m = Manifest::read(dir)?
+            .ok_or_else(|| IndexerError::Other(format!("{}: not an index (no manifest.json)", dir.display())))?;
         manifests.push(m);
     }
     let Some(first) = manifests.first().cloned() else {
@@ -48,9 +44,7 @@ pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
     for (dir, m) in shards.iter().zip(&manifests) {
         for rec in read_catalog(dir)? {
             if m.assets.contains_key(&rec.meta.id) && !merged.assets.contains_key(&rec.meta.id) {
-                merged
-                    .assets
-                    .insert(rec.meta.id.clone(), rec.content_hash.clone());
+                merged.assets.insert(rec.meta.id.clone(), rec.content_hash.clone());
                 records.push(rec);
             }
         }
@@ -65,15 +59,9 @@ pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
     // A row is kept once even if two shards both held the asset.
     records.sort_by(|a, b| a.meta.id.cmp(&b.meta.id));
     rows.sort_by(|a, b| {
-        (&a.asset_id, a.view_set.name(), a.view_index).cmp(&(
-            &b.asset_id,
-            b.view_set.name(),
-            b.view_index,
-        ))
+        (&a.asset_id, a.view_set.name(), a.view_index).cmp(&(&b.asset_id, b.view_set.name(), b.view_index))
     });
-    rows.dedup_by(|a, b| {
-        a.asset_id == b.asset_id && a.view_set == b.view_set && a.view_index == b.view_index
-    });
+    rows.dedup_by(|a, b| a.asset_id == b.asset_id && a.view_set == b.view_set && a.view_index == b.view_index);
     std::fs::create_dir_all(out).map_err(|e| IndexerError::io(out, e))?;
     let options = IndexOptions {
         extractor: first.extractor.clone(),

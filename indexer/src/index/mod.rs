@@ -11,9 +11,7 @@ pub mod views;
 use std::fmt;
 use std::str::FromStr;
 
-pub use build::{
-    IndexFailure, IndexOptions, IndexReport, build_index, render_asset_views, view_features,
-};
+pub use build::{IndexFailure, IndexOptions, IndexReport, build_index, render_asset_views, view_features};
 pub use manifest::Manifest;
 pub use merge::merge_shards;
 pub use reader::{AssetHit, AssetIndex};
@@ -40,9 +38,7 @@ impl Shard {
 impl FromStr for Shard {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        let (i, n) = s
-            .split_once('/')
-            .ok_or_else(|| format!("shard '{s}' is not i/n"))?;
+        let (i, n) = s.split_once('/').ok_or_else(|| format!("shard '{s}' is not i/n"))?;
         let (index, count) = (
             i.trim()
                 .parse::<u32>()

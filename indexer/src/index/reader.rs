@@ -39,7 +39,8 @@ pub struct AssetIndex {
     retrieval: FlatVectors,
     owners: Vec<(usize, u16)>,
     class_rows: HashMap<String, Vec<usize>>,
-    hnsw: HnswIndex,
+    /// `None` for an empty index.
+    hnsw: Option<HnswIndex>,
     /// Patch grids of the 162 template views, per asset, in view order.
     templates: Vec<Vec<Vec<f32>>>,
 }
@@ -63,8 +64,7 @@ impl AssetIndex {
                 manifest.extractor
             )));
         }
-        let extractor =
-            by_name(&manifest.extractor).map_err(|e| IndexerError::Other(e.to_string()))?;
+        let extractor = by_name(&manifest.extractor).map_err(|e| IndexerError::Other(e.to_string()))?;
         if extractor.signature() != manifest.extractor_signature {
             return Err(IndexerError::Other(format!(
                 "{}: features were computed by '{}' but this build computes '{}'; re-run `imaginarium index`",
@@ -74,11 +74,8 @@ impl AssetIndex {
             )));
         }
         let assets = read_catalog(dir)?;
-        let asset_row: HashMap<String, usize> = assets
-            .iter()
-            .enumerate()
-            .map(|(i, a)| (a.meta.id.clone(), i))
-            .collect();
+        let asset_row: HashMap<String, usize> =
+            assets.iter().enumerate().map(|(i, a)| (a.meta.id.clone(), i)).collect();
         let mut views = Vec::new();
         for b in read_parquet(&dir.join(VIEWS_FILE))? {
             views.extend(views_from_batch(&b)?);
@@ -111,7 +108,11 @@ impl AssetIndex {
                 .or_default()
                 .push(row);
         }
-        let hnsw = HnswIndex::load(dir, HNSW_BASENAME, manifest.ann)?;
+        let hnsw = if retrieval_rows.is_empty() {
+            None
+        } else {
+            Some(HnswIndex::load(dir, HNSW_BASENAME, manifest.ann)?)
+        };
         Ok(AssetIndex {
             dir: dir.to_path_buf(),
             manifest,
@@ -137,21 +138,14 @@ impl AssetIndex {
 
     /// Views of one set, in index order.
     pub fn views(&self, set: ViewSet) -> Vec<View> {
-        let mut v: Vec<View> = self
-            .views
-            .iter()
-            .filter(|v| v.set == set)
-            .copied()
-            .collect();
+        let mut v: Vec<View> = self.views.iter().filter(|v| v.set == set).copied().collect();
         v.sort_by_key(|v| v.index);
         v
     }
 
     /// The 162 template grids of an asset.
     pub fn templates(&self, asset_id: &str) -> Option<&[Vec<f32>]> {
-        self.asset_row
-            .get(asset_id)
-            .map(|&i| self.templates[i].as_slice())
+        self.asset_row.get(asset_id).map(|&i| self.templates[i].as_slice())
     }
 
     /// The retrieval vectors of an asset (one per dodeca20 view).
@@ -175,27 +169,18 @@ impl AssetIndex {
     /// retrieval class.
     pub fn search(&self, query: &[f32], k: usize, class: Option<&str>) -> Vec<AssetHit> {
         let views_wanted = (k + 2) * ViewSet::Dodeca20.len();
-        let hits = match class {
-            Some(c) => match self.class_rows.get(c) {
+        let ef = self.manifest.ann.ef_search.max(views_wanted);
+        let hits = match (class, &self.hnsw) {
+            (_, None) => Vec::new(),
+            (Some(c), Some(hnsw)) => match self.class_rows.get(c) {
                 None => Vec::new(),
-                Some(rows) if rows.len() < EXACT_BELOW => {
-                    self.retrieval.exact_search(query, views_wanted, Some(rows))
-                }
-                Some(rows) => self.hnsw.search_among(
-                    query,
-                    views_wanted,
-                    self.manifest.ann.ef_search.max(views_wanted),
-                    rows,
-                ),
+                Some(rows) if rows.len() < EXACT_BELOW => self.retrieval.exact_search(query, views_wanted, Some(rows)),
+                Some(rows) => hnsw.search_among(query, views_wanted, ef, rows),
             },
-            None if self.retrieval.len() < EXACT_BELOW => {
+            (None, Some(_)) if self.retrieval.len() < EXACT_BELOW => {
                 self.retrieval.exact_search(query, views_wanted, None)
             }
-            None => self.hnsw.search(
-                query,
-                views_wanted,
-                self.manifest.ann.ef_search.max(views_wanted),
-            ),
+            (None, Some(hnsw)) => hnsw.search(query, views_wanted, ef),
         };
         let mut best: HashMap<usize, (f32, u16)> = HashMap::new();
         for h in hits {
@@ -214,18 +199,14 @@ impl AssetIndex {
                 best_view,
             })
             .collect();
-        out.sort_by(|a, b| {
-            b.score
-                .total_cmp(&a.score)
-                .then(a.asset_id.cmp(&b.asset_id))
-        });
+        out.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.asset_id.cmp(&b.asset_id)));
         out.truncate(k);
         out
     }
 
-    /// The same search through the HNSW graph only (for measuring it against exact search).
-    pub fn hnsw(&self) -> &HnswIndex {
-        &self.hnsw
+    /// The HNSW graph alone (for measuring it against exact search); `None` when empty.
+    pub fn hnsw(&self) -> Option<&HnswIndex> {
+        self.hnsw.as_ref()
     }
 
     pub fn retrieval(&self) -> &FlatVectors {

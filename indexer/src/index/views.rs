@@ -64,18 +64,11 @@ pub fn views_schema() -> SchemaRef {
 }
 
 pub fn views_batch(views: &[View], framing: &Framing) -> Result<RecordBatch> {
-    let k = imaginarium_shared::geometry::Intrinsics::from_fov(
-        framing.size_px,
-        framing.size_px,
-        framing.fov,
-    );
-    let floats = |f: &dyn Fn(&View) -> f32| -> ArrayRef {
-        Arc::new(Float32Array::from_iter_values(views.iter().map(f)))
-    };
+    let k = imaginarium_shared::geometry::Intrinsics::from_fov(framing.size_px, framing.size_px, framing.fov);
+    let floats =
+        |f: &dyn Fn(&View) -> f32| -> ArrayRef { Arc::new(Float32Array::from_iter_values(views.iter().map(f))) };
     let columns: Vec<ArrayRef> = vec![
-        Arc::new(StringArray::from_iter_values(
-            views.iter().map(|v| v.set.name()),
-        )),
+        Arc::new(StringArray::from_iter_values(views.iter().map(|v| v.set.name()))),
         Arc::new(UInt16Array::from_iter_values(views.iter().map(|v| v.index))),
         floats(&|v| v.direction.x),
         floats(&|v| v.direction.y),
@@ -92,8 +85,7 @@ pub fn views_batch(views: &[View], framing: &Framing) -> Result<RecordBatch> {
             views.iter().map(|_| framing.size_px as u16),
         )),
     ];
-    RecordBatch::try_new(views_schema(), columns)
-        .map_err(|e| IndexerError::Other(format!("views batch: {e}")))
+    RecordBatch::try_new(views_schema(), columns).map_err(|e| IndexerError::Other(format!("views batch: {e}")))
 }
 
 pub fn views_from_batch(batch: &RecordBatch) -> Result<Vec<View>> {

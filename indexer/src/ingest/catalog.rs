@@ -28,10 +28,7 @@ pub struct Discovery {
 /// A catalog CSV is used when `library` is a `.csv` file or holds `catalog.csv`; otherwise every
 /// `asset.json` below `library` is read, in path order.
 pub fn discover(library: &Path) -> Discovery {
-    let csv = if library
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
-    {
+    let csv = if library.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv")) {
         Some(library.to_path_buf())
     } else {
         Some(library.join("catalog.csv")).filter(|p| p.is_file())
@@ -77,8 +74,7 @@ fn read_sidecars(library: &Path) -> Discovery {
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) => {
-                out.failures
-                    .push(failure(None, &path, format!("cannot read: {e}")));
+                out.failures.push(failure(None, &path, format!("cannot read: {e}")));
                 continue;
             }
         };
@@ -145,8 +141,7 @@ fn parse_subspaces(s: &str, size: Option<[f32; 3]>) -> Result<Vec<Subspace>, Str
         if let Ok(v) = serde_json::from_str::<Vec<Subspace>>(s) {
             return Ok(v);
         }
-        let arrays: Vec<[f32; 6]> =
-            serde_json::from_str(s).map_err(|e| format!("inner_placement '{s}': {e}"))?;
+        let arrays: Vec<[f32; 6]> = serde_json::from_str(s).map_err(|e| format!("inner_placement '{s}': {e}"))?;
         return Ok(arrays
             .into_iter()
             .enumerate()
@@ -212,38 +207,20 @@ fn read_csv(path: &Path) -> Discovery {
     let headers: Vec<String> = match reader.headers() {
         Ok(h) => h.iter().map(|s| s.trim().to_owned()).collect(),
         Err(e) => {
-            out.failures.push(failure(
-                None,
-                path,
-                format!("catalog has no header row: {e}"),
-            ));
+            out.failures
+                .push(failure(None, path, format!("catalog has no header row: {e}")));
             return out;
         }
     };
     let authors_shape = headers.iter().any(|h| h == "class_en");
     let required: &[&str] = if authors_shape {
-        &[
-            "id",
-            "bbx",
-            "class_en",
-            "retrieval_class_en",
-            "scaling_strategy",
-        ]
+        &["id", "bbx", "class_en", "retrieval_class_en", "scaling_strategy"]
     } else {
-        &[
-            "id",
-            "model",
-            "category",
-            "retrieval_class",
-            "scaling_strategy",
-        ]
+        &["id", "model", "category", "retrieval_class", "scaling_strategy"]
     };
     if let Some(missing) = required.iter().find(|r| !headers.iter().any(|h| h == *r)) {
-        out.failures.push(failure(
-            None,
-            path,
-            format!("catalog header lacks column '{missing}'"),
-        ));
+        out.failures
+            .push(failure(None, path, format!("catalog header lacks column '{missing}'")));
         return out;
     }
     for (row_index, record) in reader.records().enumerate() {
@@ -252,16 +229,11 @@ fn read_csv(path: &Path) -> Discovery {
         let record = match record {
             Ok(r) => r,
             Err(e) => {
-                out.failures
-                    .push(failure(None, path, format!("row {row}: {e}")));
+                out.failures.push(failure(None, path, format!("row {row}: {e}")));
                 continue;
             }
         };
-        let row_fields = Row(headers
-            .iter()
-            .cloned()
-            .zip(record.iter().map(str::to_owned))
-            .collect());
+        let row_fields = Row(headers.iter().cloned().zip(record.iter().map(str::to_owned)).collect());
         let get = |k: &str| row_fields.get(k);
         let parsed = if authors_shape {
             authors_row(&row_fields)
@@ -329,8 +301,7 @@ fn own_row(row: &Row) -> Result<AssetMeta, String> {
         if v.is_empty() {
             Ok(default)
         } else {
-            v.parse()
-                .map_err(|e: imaginarium_shared::Error| format!("{k}: {e}"))
+            v.parse().map_err(|e: imaginarium_shared::Error| format!("{k}: {e}"))
         }
     };
     let symmetry = get("symmetry");
@@ -349,13 +320,10 @@ fn own_row(row: &Row) -> Result<AssetMeta, String> {
         symmetry: if symmetry.is_empty() {
             Symmetry::None
         } else {
-            symmetry
-                .parse()
-                .map_err(|e: imaginarium_shared::Error| e.to_string())?
+            symmetry.parse().map_err(|e: imaginarium_shared::Error| e.to_string())?
         },
         placement: parse_placement(get("placement"))?,
-        align_to_wall: parse_bool(get("align_to_wall"))
-            .map_err(|e| format!("align_to_wall: {e}"))?,
+        align_to_wall: parse_bool(get("align_to_wall")).map_err(|e| format!("align_to_wall: {e}"))?,
         subspaces: if get("subspaces").is_empty() {
             Vec::new()
         } else {
@@ -390,8 +358,7 @@ fn authors_row(row: &Row) -> Result<AssetMeta, String> {
             .map_err(|e: imaginarium_shared::Error| e.to_string())?,
         symmetry: Symmetry::None,
         placement: vec![Placement::Floor],
-        align_to_wall: parse_bool(get("alignToWallNormal"))
-            .map_err(|e| format!("alignToWallNormal: {e}"))?,
+        align_to_wall: parse_bool(get("alignToWallNormal")).map_err(|e| format!("alignToWallNormal: {e}"))?,
         subspaces: parse_subspaces(get("inner_placement"), size_m)?,
         license: get("license").to_owned(),
         source: String::new(),
@@ -418,8 +385,7 @@ mod tests {
         assert!(parse_subspaces("False", None).unwrap().is_empty());
         let whole = parse_subspaces("true", Some([1.0, 0.5, 2.0])).unwrap();
         assert_eq!(whole[0].center, [0.0, 0.0, 1.0]);
-        let arrays =
-            parse_subspaces("[[0,0,0.4,0.8,0.3,0.3],[0,0,1.2,0.8,0.3,0.3]]", None).unwrap();
+        let arrays = parse_subspaces("[[0,0,0.4,0.8,0.3,0.3],[0,0,1.2,0.8,0.3,0.3]]", None).unwrap();
         assert_eq!(arrays.len(), 2);
         assert_eq!(arrays[1].center[2], 1.2);
         assert!(parse_subspaces("maybe", None).is_err());

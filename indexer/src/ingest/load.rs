@@ -81,23 +81,11 @@ fn gltf_texture(data: &gltf::image::Data) -> Option<Texture> {
     let px = data.pixels.as_slice();
     let rgba: Vec<u8> = match data.format {
         Format::R8G8B8A8 => px.to_vec(),
-        Format::R8G8B8 => px
-            .chunks_exact(3)
-            .flat_map(|c| [c[0], c[1], c[2], 255])
-            .collect(),
-        Format::R8G8 => px
-            .chunks_exact(2)
-            .flat_map(|c| [c[0], c[0], c[0], c[1]])
-            .collect(),
+        Format::R8G8B8 => px.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect(),
+        Format::R8G8 => px.chunks_exact(2).flat_map(|c| [c[0], c[0], c[0], c[1]]).collect(),
         Format::R8 => px.iter().flat_map(|&c| [c, c, c, 255]).collect(),
-        Format::R16G16B16A16 => px
-            .chunks_exact(8)
-            .flat_map(|c| [c[1], c[3], c[5], c[7]])
-            .collect(),
-        Format::R16G16B16 => px
-            .chunks_exact(6)
-            .flat_map(|c| [c[1], c[3], c[5], 255])
-            .collect(),
+        Format::R16G16B16A16 => px.chunks_exact(8).flat_map(|c| [c[1], c[3], c[5], c[7]]).collect(),
+        Format::R16G16B16 => px.chunks_exact(6).flat_map(|c| [c[1], c[3], c[5], 255]).collect(),
         _ => return None,
     };
     limit_texture(data.width, data.height, rgba)
@@ -113,8 +101,7 @@ impl ModelLoader for GltfLoader {
     }
 
     fn load(&self, path: &Path) -> Result<LoadedModel> {
-        let (doc, buffers, images) =
-            gltf::import(path).map_err(|e| IndexerError::model(path, e.to_string()))?;
+        let (doc, buffers, images) = gltf::import(path).map_err(|e| IndexerError::model(path, e.to_string()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut files = vec![path.to_path_buf()];
         for b in doc.buffers() {
@@ -137,8 +124,7 @@ impl ModelLoader for GltfLoader {
         let Some(scene) = scene else {
             return Err(IndexerError::model(path, "file has no scene"));
         };
-        let mut stack: Vec<(gltf::Node, Mat4)> =
-            scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
+        let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
         while let Some((node, parent)) = stack.pop() {
             let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
             stack.extend(node.children().map(|c| (c, world)));
@@ -263,36 +249,23 @@ impl ModelLoader for ObjLoader {
             });
         }
         let default_material = mesh.materials.len();
-        mesh.materials
-            .push(Material::colored("default", [0.8, 0.8, 0.8]));
+        mesh.materials.push(Material::colored("default", [0.8, 0.8, 0.8]));
         for model in models {
             let m = model.mesh;
-            let positions: Vec<[f32; 3]> = m
-                .positions
-                .chunks_exact(3)
-                .map(|c| [c[0], c[1], c[2]])
-                .collect();
+            let positions: Vec<[f32; 3]> = m.positions.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
             let material = m
                 .material_id
                 .filter(|&i| i < obj_materials.len())
                 .unwrap_or(default_material);
             let mut p = Primitive {
                 normals: if m.normals.len() == m.positions.len() {
-                    m.normals
-                        .chunks_exact(3)
-                        .map(|c| [c[0], c[1], c[2]])
-                        .collect()
+                    m.normals.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
                 } else {
                     Vec::new()
                 },
                 // OBJ's v runs bottom-up, glTF's (and ours) top-down.
-                uvs: if mesh.materials[material].texture.is_some()
-                    && m.texcoords.len() / 2 == positions.len()
-                {
-                    m.texcoords
-                        .chunks_exact(2)
-                        .map(|c| [c[0], 1.0 - c[1]])
-                        .collect()
+                uvs: if mesh.materials[material].texture.is_some() && m.texcoords.len() / 2 == positions.len() {
+                    m.texcoords.chunks_exact(2).map(|c| [c[0], 1.0 - c[1]]).collect()
                 } else {
                     Vec::new()
                 },

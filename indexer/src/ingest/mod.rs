@@ -31,9 +31,7 @@ pub struct IngestOptions {
 
 impl Default for IngestOptions {
     fn default() -> Self {
-        IngestOptions {
-            max_triangles: 500_000,
-        }
+        IngestOptions { max_triangles: 500_000 }
     }
 }
 
@@ -104,8 +102,7 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
     })?;
     write_parquet(&out.join(ASSETS_FILE), &[batch], assets_schema())?;
     report.seconds = start.elapsed().as_secs_f64();
-    let json =
-        serde_json::to_vec_pretty(&report).map_err(|e| IndexerError::Other(e.to_string()))?;
+    let json = serde_json::to_vec_pretty(&report).map_err(|e| IndexerError::Other(e.to_string()))?;
     write_atomic(&out.join(REPORT_FILE), &json)?;
     Ok(report)
 }
@@ -162,21 +159,16 @@ pub fn read_catalog(catalog: &Path) -> Result<Vec<AssetRecord>> {
     let path = catalog.join(ASSETS_FILE);
     let mut out = Vec::new();
     for batch in read_parquet(&path)? {
-        out.extend(
-            assets_from_batch(&batch).map_err(|source| IndexerError::Arrow {
-                path: path.clone(),
-                source,
-            })?,
-        );
+        out.extend(assets_from_batch(&batch).map_err(|source| IndexerError::Arrow {
+            path: path.clone(),
+            source,
+        })?);
     }
     Ok(out)
 }
 
 /// Loads an ingested asset's canonical mesh.
-pub fn load_canonical_mesh(
-    catalog: &Path,
-    record: &AssetRecord,
-) -> Result<imaginarium_shared::mesh::Mesh> {
+pub fn load_canonical_mesh(catalog: &Path, record: &AssetRecord) -> Result<imaginarium_shared::mesh::Mesh> {
     let path = catalog.join(&record.mesh_path);
     let mut mesh = load::load_model(&path)?.mesh;
     // The GLB holds the canonical mesh under a +Z-up → +Y-up root node, which the loader applied.

@@ -19,8 +19,7 @@ pub fn normalize(mut mesh: Mesh, meta: &AssetMeta) -> Result<Normalized> {
         what: format!("asset {}", meta.id),
         source,
     };
-    let rotation =
-        Mat4::from_mat3(canonical_rotation(meta.up_axis, meta.front_axis).map_err(invalid)?);
+    let rotation = Mat4::from_mat3(canonical_rotation(meta.up_axis, meta.front_axis).map_err(invalid)?);
     mesh.transform(rotation);
     let bounds = mesh
         .bounds()

@@ -101,18 +101,8 @@ fn four_legs(b: &mut MeshBuilder, m: usize, w: f32, d: f32, h: f32, t: f32, inse
 /// width and height, `materials` the front's and the knob's.
 fn drawer(b: &mut MeshBuilder, materials: (usize, usize), at: Vec2, size: Vec2, y_front: f32) {
     let ((front, knob), (x, z), (w, h)) = (materials, (at.x, at.y), (size.x, size.y));
-    b.cuboid(
-        front,
-        vec3(x, y_front - 0.01, z),
-        vec3(w - 0.02, 0.02, h - 0.02),
-    );
-    b.rod(
-        knob,
-        vec3(x, y_front - 0.02, z),
-        vec3(x, y_front - 0.045, z),
-        0.012,
-        8,
-    );
+    b.cuboid(front, vec3(x, y_front - 0.01, z), vec3(w - 0.02, 0.02, h - 0.02));
+    b.rod(knob, vec3(x, y_front - 0.02, z), vec3(x, y_front - 0.045, z), 0.012, 8);
 }
 
 pub fn bed(v: usize, rng: &mut ChaCha8Rng) -> Made {
@@ -130,21 +120,9 @@ pub fn bed(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let t = 0.06;
     match v {
         0 => {
-            b.block(
-                frame,
-                vec3(-w / 2.0, -l / 2.0, 0.1),
-                vec3(w / 2.0, l / 2.0, frame_h),
-            );
-            b.block(
-                frame,
-                vec3(-w / 2.0, l / 2.0 - t, 0.0),
-                vec3(w / 2.0, l / 2.0, head_h),
-            );
-            b.block(
-                frame,
-                vec3(-w / 2.0, -l / 2.0, 0.0),
-                vec3(w / 2.0, -l / 2.0 + t, 0.55),
-            );
+            b.block(frame, vec3(-w / 2.0, -l / 2.0, 0.1), vec3(w / 2.0, l / 2.0, frame_h));
+            b.block(frame, vec3(-w / 2.0, l / 2.0 - t, 0.0), vec3(w / 2.0, l / 2.0, head_h));
+            b.block(frame, vec3(-w / 2.0, -l / 2.0, 0.0), vec3(w / 2.0, -l / 2.0 + t, 0.55));
             four_legs(&mut b, frame, w, l, 0.1, 0.07, 0.0);
         }
         1 => {
@@ -202,11 +180,7 @@ pub fn bed(v: usize, rng: &mut ChaCha8Rng) -> Made {
     );
     let pillows = if v == 0 { 1 } else { 2 };
     for i in 0..pillows {
-        let x = if pillows == 1 {
-            0.0
-        } else {
-            (i as f32 - 0.5) * w * 0.48
-        };
+        let x = if pillows == 1 { 0.0 } else { (i as f32 - 0.5) * w * 0.48 };
         b.ellipsoid(
             pillow,
             vec3(x, l / 2.0 - 0.35, top + 0.06),
@@ -220,10 +194,7 @@ pub fn bed(v: usize, rng: &mut ChaCha8Rng) -> Made {
         "upholstered bed with a rounded headboard",
         "low platform bed with a slatted headboard",
     ][v];
-    Made::new(
-        b,
-        format!("A {size} {wood_name} {style} and a {fab_name} blanket"),
-    )
+    Made::new(b, format!("A {size} {wood_name} {style} and a {fab_name} blanket"))
 }
 
 pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
@@ -237,11 +208,7 @@ pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut spaces = Vec::new();
     match v {
         0 => {
-            b.block(
-                body,
-                vec3(-w / 2.0, -d / 2.0, 0.05),
-                vec3(w / 2.0, d / 2.0, h),
-            );
+            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.05), vec3(w / 2.0, d / 2.0, h));
             four_legs(&mut b, body, w, d, 0.05, 0.04, 0.01);
             let dh = (h - 0.05) / 2.0;
             for k in 0..2 {
@@ -256,31 +223,11 @@ pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
         }
         1 => {
             // A drawer on top, an open shelf below.
-            b.block(
-                body,
-                vec3(-w / 2.0, -d / 2.0, 0.0),
-                vec3(-w / 2.0 + 0.02, d / 2.0, h),
-            );
-            b.block(
-                body,
-                vec3(w / 2.0 - 0.02, -d / 2.0, 0.0),
-                vec3(w / 2.0, d / 2.0, h),
-            );
-            b.block(
-                body,
-                vec3(-w / 2.0, d / 2.0 - 0.02, 0.0),
-                vec3(w / 2.0, d / 2.0, h),
-            );
-            b.block(
-                body,
-                vec3(-w / 2.0, -d / 2.0, 0.0),
-                vec3(w / 2.0, d / 2.0, 0.06),
-            );
-            b.block(
-                body,
-                vec3(-w / 2.0, -d / 2.0, h * 0.6),
-                vec3(w / 2.0, d / 2.0, h),
-            );
+            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(-w / 2.0 + 0.02, d / 2.0, h));
+            b.block(body, vec3(w / 2.0 - 0.02, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, h));
+            b.block(body, vec3(-w / 2.0, d / 2.0 - 0.02, 0.0), vec3(w / 2.0, d / 2.0, h));
+            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, 0.06));
+            b.block(body, vec3(-w / 2.0, -d / 2.0, h * 0.6), vec3(w / 2.0, d / 2.0, h));
             drawer(
                 &mut b,
                 (front, knob),
@@ -308,38 +255,12 @@ pub fn nightstand(v: usize, rng: &mut ChaCha8Rng) -> Made {
                     );
                 }
             }
-            b.block(
-                body,
-                vec3(-w / 2.0, -d / 2.0, 0.2),
-                vec3(w / 2.0, d / 2.0, 0.36),
-            );
-            drawer(
-                &mut b,
-                (front, knob),
-                Vec2::new(0.0, 0.28),
-                Vec2::new(w, 0.16),
-                y_front,
-            );
-            b.block(
-                body,
-                vec3(-w / 2.0, -d / 2.0, 0.36),
-                vec3(-w / 2.0 + 0.02, d / 2.0, h),
-            );
-            b.block(
-                body,
-                vec3(w / 2.0 - 0.02, -d / 2.0, 0.36),
-                vec3(w / 2.0, d / 2.0, h),
-            );
-            b.block(
-                body,
-                vec3(-w / 2.0, d / 2.0 - 0.02, 0.36),
-                vec3(w / 2.0, d / 2.0, h),
-            );
-            b.block(
-                body,
-                vec3(-w / 2.0, -d / 2.0, h - 0.02),
-                vec3(w / 2.0, d / 2.0, h),
-            );
+            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.2), vec3(w / 2.0, d / 2.0, 0.36));
+            drawer(&mut b, (front, knob), Vec2::new(0.0, 0.28), Vec2::new(w, 0.16), y_front);
+            b.block(body, vec3(-w / 2.0, -d / 2.0, 0.36), vec3(-w / 2.0 + 0.02, d / 2.0, h));
+            b.block(body, vec3(w / 2.0 - 0.02, -d / 2.0, 0.36), vec3(w / 2.0, d / 2.0, h));
+            b.block(body, vec3(-w / 2.0, d / 2.0 - 0.02, 0.36), vec3(w / 2.0, d / 2.0, h));
+            b.block(body, vec3(-w / 2.0, -d / 2.0, h - 0.02), vec3(w / 2.0, d / 2.0, h));
             spaces.push(sub(
                 "cubby_0",
                 vec3(0.0, 0.0, (0.36 + h - 0.02) / 2.0),
@@ -363,11 +284,7 @@ pub fn wardrobe(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let handle = b.material("handle", if v == 1 { DARK_METAL } else { STEEL });
     let (w, d, h) = ([1.0, 1.2, 1.6][v], 0.6, [1.9, 2.0, 2.1][v]);
     let base = 0.08;
-    b.block(
-        body,
-        vec3(-w / 2.0, -d / 2.0 + 0.02, base),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.02, base), vec3(w / 2.0, d / 2.0, h));
     b.block(
         body,
         vec3(-w / 2.0 + 0.03, -d / 2.0 + 0.04, 0.0),
@@ -429,11 +346,7 @@ pub fn wardrobe(v: usize, rng: &mut ChaCha8Rng) -> Made {
             )
         })
         .collect();
-    let style = [
-        "two-door",
-        "two-door with a crown top",
-        "three-door with top drawers",
-    ][v];
+    let style = ["two-door", "two-door with a crown top", "three-door with top drawers"][v];
     Made::new(b, format!("A {wood_name} {style} wardrobe")).with_subspaces(spaces)
 }
 
@@ -451,16 +364,8 @@ pub fn bookshelf(v: usize, rng: &mut ChaCha8Rng) -> Made {
     );
     let (w, d, h) = ([0.8, 1.0, 1.2][v], 0.32, [1.8, 2.0, 1.1][v]);
     let t = 0.025;
-    b.block(
-        body,
-        vec3(-w / 2.0, -d / 2.0, 0.0),
-        vec3(-w / 2.0 + t, d / 2.0, h),
-    );
-    b.block(
-        body,
-        vec3(w / 2.0 - t, -d / 2.0, 0.0),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    b.block(body, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(-w / 2.0 + t, d / 2.0, h));
+    b.block(body, vec3(w / 2.0 - t, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, h));
     b.block(
         back,
         vec3(-w / 2.0 + t, d / 2.0 - 0.01, 0.0),
@@ -490,17 +395,9 @@ pub fn bookshelf(v: usize, rng: &mut ChaCha8Rng) -> Made {
         }
     }
     if columns == 2 {
-        b.block(
-            body,
-            vec3(-t / 2.0, -d / 2.0, 0.0),
-            vec3(t / 2.0, d / 2.0 - 0.01, h),
-        );
+        b.block(body, vec3(-t / 2.0, -d / 2.0, 0.0), vec3(t / 2.0, d / 2.0 - 0.01, h));
     }
-    let style = [
-        "five-shelf",
-        "tall six-shelf with a coloured back",
-        "low two-column",
-    ][v];
+    let style = ["five-shelf", "tall six-shelf with a coloured back", "low two-column"][v];
     Made::new(b, format!("A {wood_name} {style} bookshelf")).with_subspaces(spaces)
 }
 
@@ -508,22 +405,11 @@ pub fn desk(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
     let (wood_name, wood) = pick(&WOODS, rng);
     let top = b.material("top", wood);
-    let frame = b.material(
-        "frame",
-        if v == 2 {
-            DARK_METAL
-        } else {
-            shade(wood, 0.85)
-        },
-    );
+    let frame = b.material("frame", if v == 2 { DARK_METAL } else { shade(wood, 0.85) });
     let knob = b.material("knob", STEEL);
     let (w, d, h) = ([1.2, 1.4, 1.0][v], [0.6, 0.7, 0.55][v], 0.75);
     let t = [0.03, 0.04, 0.02][v];
-    b.block(
-        top,
-        vec3(-w / 2.0, -d / 2.0, h - t),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    b.block(top, vec3(-w / 2.0, -d / 2.0, h - t), vec3(w / 2.0, d / 2.0, h));
     match v {
         0 => four_legs(&mut b, frame, w, d, h - t, 0.05, 0.02),
         1 => {
@@ -591,11 +477,7 @@ pub fn desk(v: usize, rng: &mut ChaCha8Rng) -> Made {
             );
         }
     }
-    let style = [
-        "four-legged",
-        "pedestal with three drawers",
-        "metal-frame writing",
-    ][v];
+    let style = ["four-legged", "pedestal with three drawers", "metal-frame writing"][v];
     Made::new(b, format!("A {wood_name} {style} desk"))
 }
 
@@ -754,11 +636,7 @@ pub fn dining_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let base = b.material("base", if v == 2 { DARK_METAL } else { shade(wood, 0.8) });
     let (w, d, h) = ([1.6, 1.9, 1.4][v], [0.9, 1.0, 0.8][v], 0.76);
     let t = 0.04;
-    b.block(
-        top,
-        vec3(-w / 2.0, -d / 2.0, h - t),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    b.block(top, vec3(-w / 2.0, -d / 2.0, h - t), vec3(w / 2.0, d / 2.0, h));
     match v {
         0 => {
             four_legs(&mut b, base, w, d, h - t, 0.07, 0.05);
@@ -781,11 +659,7 @@ pub fn dining_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
                     vec3(x - 0.05, -d / 2.0 + 0.12, h - t - 0.08),
                     vec3(x + 0.05, d / 2.0 - 0.12, h - t),
                 );
-                b.block(
-                    base,
-                    vec3(x - 0.04, -0.06, 0.08),
-                    vec3(x + 0.04, 0.06, h - t - 0.08),
-                );
+                b.block(base, vec3(x - 0.04, -0.06, 0.08), vec3(x + 0.04, 0.06, h - t - 0.08));
                 b.block(
                     base,
                     vec3(x - 0.06, -d / 2.0 + 0.1, 0.0),
@@ -841,11 +715,7 @@ pub fn round_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
             for k in 0..4 {
                 let a = k as f32 * std::f32::consts::FRAC_PI_2 + std::f32::consts::FRAC_PI_4;
                 let p = vec3(r * 0.6 * a.cos(), r * 0.6 * a.sin(), 0.0);
-                b.block(
-                    base,
-                    p - vec3(0.03, 0.03, 0.0),
-                    p + vec3(0.03, 0.03, h - 0.035),
-                );
+                b.block(base, p - vec3(0.03, 0.03, 0.0), p + vec3(0.03, 0.03, h - 0.035));
             }
             Symmetry::Z4
         }
@@ -970,17 +840,9 @@ pub fn armchair(v: usize, rng: &mut ChaCha8Rng) -> Made {
             // A lounge chair: wooden frame arms, slung seat and back.
             for sx in [-1.0f32, 1.0] {
                 let x = sx * 0.36;
-                b.block(
-                    wood,
-                    vec3(x - 0.025, -0.4, 0.0),
-                    vec3(x + 0.025, -0.35, 0.55),
-                );
+                b.block(wood, vec3(x - 0.025, -0.4, 0.0), vec3(x + 0.025, -0.35, 0.55));
                 b.block(wood, vec3(x - 0.025, 0.3, 0.0), vec3(x + 0.025, 0.35, 0.55));
-                b.block(
-                    wood,
-                    vec3(x - 0.035, -0.42, 0.55),
-                    vec3(x + 0.035, 0.37, 0.58),
-                );
+                b.block(wood, vec3(x - 0.035, -0.42, 0.55), vec3(x + 0.035, 0.37, 0.58));
             }
             b.block(cushion, vec3(-0.33, -0.38, 0.28), vec3(0.33, 0.3, 0.4));
             b.cuboid_rot(
@@ -991,11 +853,7 @@ pub fn armchair(v: usize, rng: &mut ChaCha8Rng) -> Made {
             );
         }
     }
-    let style = [
-        "club armchair",
-        "wingback armchair",
-        "lounge chair with a wooden frame",
-    ][v];
+    let style = ["club armchair", "wingback armchair", "lounge chair with a wooden frame"][v];
     Made::new(b, format!("A {fab_name} {style}"))
 }
 
@@ -1005,16 +863,8 @@ pub fn coffee_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let top = b.material("top", wood);
     let frame = b.material("frame", if v == 1 { DARK_METAL } else { shade(wood, 0.8) });
     let knob = b.material("knob", BRASS);
-    let (w, d, h) = (
-        [1.1, 1.2, 1.0][v],
-        [0.6, 0.55, 0.6][v],
-        [0.42, 0.38, 0.45][v],
-    );
-    b.block(
-        top,
-        vec3(-w / 2.0, -d / 2.0, h - 0.04),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    let (w, d, h) = ([1.1, 1.2, 1.0][v], [0.6, 0.55, 0.6][v], [0.42, 0.38, 0.45][v]);
+    b.block(top, vec3(-w / 2.0, -d / 2.0, h - 0.04), vec3(w / 2.0, d / 2.0, h));
     let mut spaces = Vec::new();
     match v {
         0 => {
@@ -1040,11 +890,7 @@ pub fn coffee_table(v: usize, rng: &mut ChaCha8Rng) -> Made {
             }
         }
         _ => {
-            b.block(
-                frame,
-                vec3(-w / 2.0, -d / 2.0, 0.0),
-                vec3(w / 2.0, d / 2.0, h - 0.04),
-            );
+            b.block(frame, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, h - 0.04));
             drawer(
                 &mut b,
                 (top, knob),
@@ -1078,21 +924,13 @@ pub fn tv_stand(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let (w, d, h) = ([1.6, 1.8, 1.4][v], 0.42, [0.5, 0.45, 0.6][v]);
     let base = if v == 2 { 0.15 } else { 0.05 };
     let mut spaces = Vec::new();
-    b.block(
-        body,
-        vec3(-w / 2.0, -d / 2.0, h - 0.03),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    b.block(body, vec3(-w / 2.0, -d / 2.0, h - 0.03), vec3(w / 2.0, d / 2.0, h));
     b.block(
         body,
         vec3(-w / 2.0, -d / 2.0, base),
         vec3(w / 2.0, d / 2.0, base + 0.03),
     );
-    b.block(
-        body,
-        vec3(-w / 2.0, d / 2.0 - 0.02, base),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    b.block(body, vec3(-w / 2.0, d / 2.0 - 0.02, base), vec3(w / 2.0, d / 2.0, h));
     let parts = 3;
     for k in 0..=parts {
         let x = -w / 2.0 + k as f32 * w / parts as f32;
@@ -1186,13 +1024,7 @@ pub fn floor_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
             b.lathe(
                 shade_m,
                 vec3(end.x, end.y, end.z - 0.3),
-                &[
-                    (0.0, 0.0),
-                    (0.25, 0.0),
-                    (0.22, 0.12),
-                    (0.08, 0.28),
-                    (0.0, 0.3),
-                ],
+                &[(0.0, 0.0), (0.25, 0.0), (0.22, 0.12), (0.08, 0.28), (0.0, 0.3)],
                 24,
             );
             Symmetry::None
@@ -1263,11 +1095,7 @@ pub fn table_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
             Symmetry::None
         }
     };
-    let style = [
-        "stem table lamp",
-        "ceramic table lamp",
-        "articulated desk lamp",
-    ][v];
+    let style = ["stem table lamp", "ceramic table lamp", "articulated desk lamp"][v];
     Made::new(b, format!("A {style} in {fab_name} tones")).with_symmetry(symmetry)
 }
 
@@ -1282,13 +1110,7 @@ pub fn pendant_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
             b.lathe(
                 shade_m,
                 Vec3::ZERO,
-                &[
-                    (0.0, 0.02),
-                    (0.2, 0.0),
-                    (0.17, 0.12),
-                    (0.06, 0.22),
-                    (0.0, 0.24),
-                ],
+                &[(0.0, 0.02), (0.2, 0.0), (0.17, 0.12), (0.06, 0.22), (0.0, 0.24)],
                 24,
             );
             b.cylinder(metal, vec3(0.0, 0.0, 0.24), 0.006, cord, 6);
@@ -1311,11 +1133,7 @@ pub fn pendant_lamp(v: usize, rng: &mut ChaCha8Rng) -> Made {
             Symmetry::Z4
         }
     };
-    let style = [
-        "dome pendant lamp",
-        "drum pendant lamp",
-        "four-arm chandelier",
-    ][v];
+    let style = ["dome pendant lamp", "drum pendant lamp", "four-arm chandelier"][v];
     Made::new(b, format!("A {style}")).with_symmetry(symmetry)
 }
 
@@ -1333,11 +1151,7 @@ pub fn rug(v: usize, rng: &mut ChaCha8Rng) -> Made {
         Symmetry::Zinf
     } else {
         let (w, d) = ([2.0, 2.4][v], [1.4, 1.7][v]);
-        b.block(
-            edge,
-            vec3(-w / 2.0, -d / 2.0, 0.0),
-            vec3(w / 2.0, d / 2.0, t * 0.9),
-        );
+        b.block(edge, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, t * 0.9));
         b.panel(tex, vec3(0.0, 0.0, t), Vec2::new(w, d), Vec3::Z);
         Symmetry::Z2
     };
@@ -1357,32 +1171,12 @@ pub fn picture(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let (w, h) = ([0.6, 0.9, 0.5][v], [0.8, 0.6, 0.5][v]);
     let (d, f) = (0.035, 0.04);
     // Frame bars, the canvas set back a little on the front (−y).
-    b.block(
-        frame,
-        vec3(-w / 2.0, -d / 2.0, 0.0),
-        vec3(w / 2.0, d / 2.0, f),
-    );
-    b.block(
-        frame,
-        vec3(-w / 2.0, -d / 2.0, h - f),
-        vec3(w / 2.0, d / 2.0, h),
-    );
-    b.block(
-        frame,
-        vec3(-w / 2.0, -d / 2.0, f),
-        vec3(-w / 2.0 + f, d / 2.0, h - f),
-    );
-    b.block(
-        frame,
-        vec3(w / 2.0 - f, -d / 2.0, f),
-        vec3(w / 2.0, d / 2.0, h - f),
-    );
+    b.block(frame, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, f));
+    b.block(frame, vec3(-w / 2.0, -d / 2.0, h - f), vec3(w / 2.0, d / 2.0, h));
+    b.block(frame, vec3(-w / 2.0, -d / 2.0, f), vec3(-w / 2.0 + f, d / 2.0, h - f));
+    b.block(frame, vec3(w / 2.0 - f, -d / 2.0, f), vec3(w / 2.0, d / 2.0, h - f));
     let back = b.material("back", [0.55, 0.45, 0.35]);
-    b.block(
-        back,
-        vec3(-w / 2.0 + f, 0.0, f),
-        vec3(w / 2.0 - f, d / 2.0, h - f),
-    );
+    b.block(back, vec3(-w / 2.0 + f, 0.0, f), vec3(w / 2.0 - f, d / 2.0, h - f));
     b.panel(
         art,
         vec3(0.0, -0.001, h / 2.0),
@@ -1415,13 +1209,7 @@ pub fn mirror(v: usize, rng: &mut ChaCha8Rng) -> Made {
         1 => {
             let r = 0.4;
             b.rod(frame, vec3(0.0, 0.02, r), vec3(0.0, -0.02, r), r, 32);
-            b.rod(
-                glass,
-                vec3(0.0, -0.02, r),
-                vec3(0.0, -0.025, r),
-                r - 0.04,
-                32,
-            );
+            b.rod(glass, vec3(0.0, -0.02, r), vec3(0.0, -0.025, r), r - 0.04, 32);
             Symmetry::None
         }
         _ => {
@@ -1449,10 +1237,7 @@ pub fn potted_plant(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
     let pot_c = [[0.7, 0.4, 0.28], [0.9, 0.9, 0.88], [0.2, 0.22, 0.25]][v];
     let pot = b.material("pot", pot_c);
-    let leaf = b.material(
-        "leaves",
-        [[0.2, 0.5, 0.2], [0.15, 0.4, 0.18], [0.35, 0.55, 0.3]][v],
-    );
+    let leaf = b.material("leaves", [[0.2, 0.5, 0.2], [0.15, 0.4, 0.18], [0.35, 0.55, 0.3]][v]);
     let soil = b.material("soil", [0.25, 0.18, 0.12]);
     let (pr, ph) = ([0.15, 0.12, 0.1][v], [0.3, 0.35, 0.18][v]);
     b.lathe(
@@ -1482,13 +1267,7 @@ pub fn potted_plant(v: usize, rng: &mut ChaCha8Rng) -> Made {
         }
         1 => {
             let stem = b.material("stem", [0.4, 0.3, 0.2]);
-            b.rod(
-                stem,
-                vec3(0.0, 0.0, ph - 0.02),
-                vec3(0.02, 0.0, ph + 1.0),
-                0.015,
-                6,
-            );
+            b.rod(stem, vec3(0.0, 0.0, ph - 0.02), vec3(0.02, 0.0, ph + 1.0), 0.015, 6);
             for k in 0..12 {
                 let z = ph + 0.4 + k as f32 * 0.05;
                 let a = k as f32 * 2.4;
@@ -1504,12 +1283,7 @@ pub fn potted_plant(v: usize, rng: &mut ChaCha8Rng) -> Made {
         _ => {
             b.ellipsoid(leaf, vec3(0.0, 0.0, ph + 0.18), vec3(0.06, 0.06, 0.2), 12);
             b.ellipsoid(leaf, vec3(0.07, 0.0, ph + 0.2), vec3(0.03, 0.03, 0.08), 10);
-            b.ellipsoid(
-                leaf,
-                vec3(-0.06, 0.02, ph + 0.12),
-                vec3(0.03, 0.03, 0.07),
-                10,
-            );
+            b.ellipsoid(leaf, vec3(-0.06, 0.02, ph + 0.12), vec3(0.03, 0.03, 0.07), 10);
         }
     }
     let style = [
@@ -1534,13 +1308,7 @@ pub fn vase(v: usize, rng: &mut ChaCha8Rng) -> Made {
             (0.045, 0.3),
             (0.0, 0.3),
         ],
-        1 => &[
-            (0.0, 0.0),
-            (0.06, 0.0),
-            (0.07, 0.3),
-            (0.06, 0.45),
-            (0.0, 0.45),
-        ],
+        1 => &[(0.0, 0.0), (0.06, 0.0), (0.07, 0.3), (0.06, 0.45), (0.0, 0.45)],
         _ => &[
             (0.0, 0.0),
             (0.04, 0.0),
@@ -1562,16 +1330,8 @@ pub fn book(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let pages = b.material("pages", [0.95, 0.93, 0.85]);
     let spine_band = b.material("band", BRASS);
     // Standing on a shelf: thickness along x, spine facing front (−y).
-    let (t, d, h) = (
-        [0.03, 0.045, 0.06][v],
-        [0.16, 0.2, 0.24][v],
-        [0.22, 0.26, 0.31][v],
-    );
-    b.block(
-        cover,
-        vec3(-t / 2.0, -d / 2.0, 0.0),
-        vec3(t / 2.0, d / 2.0 - 0.005, h),
-    );
+    let (t, d, h) = ([0.03, 0.045, 0.06][v], [0.16, 0.2, 0.24][v], [0.22, 0.26, 0.31][v]);
+    b.block(cover, vec3(-t / 2.0, -d / 2.0, 0.0), vec3(t / 2.0, d / 2.0 - 0.005, h));
     b.block(
         pages,
         vec3(-t / 2.0 + 0.003, -d / 2.0 + 0.01, 0.005),
@@ -1621,13 +1381,7 @@ pub fn mug(v: usize, rng: &mut ChaCha8Rng) -> Made {
             b.lathe(
                 m,
                 vec3(0.0, 0.0, 0.012),
-                &[
-                    (0.0, 0.0),
-                    (0.025, 0.0),
-                    (0.045, 0.055),
-                    (0.04, 0.055),
-                    (0.0, 0.01),
-                ],
+                &[(0.0, 0.0), (0.025, 0.0), (0.045, 0.055), (0.04, 0.055), (0.0, 0.01)],
                 20,
             );
             b.rod(m, vec3(0.04, 0.0, 0.055), vec3(0.06, 0.0, 0.045), 0.006, 6);
@@ -1652,31 +1406,19 @@ pub fn mug(v: usize, rng: &mut ChaCha8Rng) -> Made {
 
 pub fn laptop(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
-    let shell_c = [
-        [0.75, 0.75, 0.78],
-        [0.15, 0.15, 0.17],
-        pick(&FABRICS, rng).1,
-    ][v];
+    let shell_c = [[0.75, 0.75, 0.78], [0.15, 0.15, 0.17], pick(&FABRICS, rng).1][v];
     let shell = b.material("shell", shell_c);
     let keys = b.material("keys", [0.08, 0.08, 0.09]);
     let screen = b.textured("screen", [1.0; 3], Some(textures::screen()));
     let (w, d) = ([0.32, 0.36, 0.3][v], [0.22, 0.25, 0.21][v]);
     let t = 0.018;
-    b.block(
-        shell,
-        vec3(-w / 2.0, -d / 2.0, 0.0),
-        vec3(w / 2.0, d / 2.0, t),
-    );
+    b.block(shell, vec3(-w / 2.0, -d / 2.0, 0.0), vec3(w / 2.0, d / 2.0, t));
     b.block(
         keys,
         vec3(-w / 2.0 + 0.02, -0.01, t),
         vec3(w / 2.0 - 0.02, d / 2.0 - 0.02, t + 0.002),
     );
-    b.block(
-        keys,
-        vec3(-0.05, -d / 2.0 + 0.015, t),
-        vec3(0.05, -0.03, t + 0.001),
-    );
+    b.block(keys, vec3(-0.05, -d / 2.0 + 0.015, t), vec3(0.05, -0.03, t + 0.001));
     // The lid stands at the back, leaning back by 15° to 25°; the screen faces the user at −y.
     let lean = [0.26, 0.35, 0.44][v];
     let rot = Quat::from_rotation_x(-lean);
@@ -1710,21 +1452,11 @@ pub fn cushion(v: usize, rng: &mut ChaCha8Rng) -> Made {
         }
         _ => {
             b.rod(m, vec3(0.0, -0.06, 0.2), vec3(0.0, 0.06, 0.2), 0.2, 24);
-            b.rod(
-                piping,
-                vec3(0.0, -0.065, 0.2),
-                vec3(0.0, -0.06, 0.2),
-                0.04,
-                12,
-            );
+            b.rod(piping, vec3(0.0, -0.065, 0.2), vec3(0.0, -0.06, 0.2), 0.04, 12);
             Symmetry::None
         }
     };
-    let style = [
-        "square cushion with a button",
-        "lumbar cushion",
-        "round cushion",
-    ][v];
+    let style = ["square cushion with a button", "lumbar cushion", "round cushion"][v];
     Made::new(b, format!("A {name} {style}")).with_symmetry(symmetry)
 }
 
@@ -1763,28 +1495,17 @@ pub fn curtain(v: usize, rng: &mut ChaCha8Rng) -> Made {
             );
         }
     }
-    let style = [
-        "pair of curtains",
-        "pair of long curtains",
-        "single wide curtain",
-    ][v];
+    let style = ["pair of curtains", "pair of long curtains", "single wide curtain"][v];
     Made::new(b, format!("A {name} {style} on a rod"))
 }
 
 pub fn television(v: usize, _rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
-    let body = b.material(
-        "body",
-        [[0.08, 0.08, 0.09], [0.2, 0.2, 0.22], [0.7, 0.7, 0.72]][v],
-    );
+    let body = b.material("body", [[0.08, 0.08, 0.09], [0.2, 0.2, 0.22], [0.7, 0.7, 0.72]][v]);
     let screen = b.textured("screen", [1.0; 3], Some(textures::screen()));
     let (w, h) = ([1.0, 1.25, 0.8][v], [0.58, 0.72, 0.47][v]);
     let lift = 0.08;
-    b.block(
-        body,
-        vec3(-w / 2.0, -0.02, lift),
-        vec3(w / 2.0, 0.03, lift + h),
-    );
+    b.block(body, vec3(-w / 2.0, -0.02, lift), vec3(w / 2.0, 0.03, lift + h));
     b.panel(
         screen,
         vec3(0.0, -0.021, lift + h / 2.0),
@@ -1800,11 +1521,7 @@ pub fn television(v: usize, _rng: &mut ChaCha8Rng) -> Made {
             for sx in [-1.0f32, 1.0] {
                 let x = sx * (w / 2.0 - 0.1);
                 b.block(body, vec3(x - 0.02, -0.12, 0.0), vec3(x + 0.02, 0.1, 0.015));
-                b.block(
-                    body,
-                    vec3(x - 0.015, 0.0, 0.015),
-                    vec3(x + 0.015, 0.02, lift),
-                );
+                b.block(body, vec3(x - 0.015, 0.0, 0.015), vec3(x + 0.015, 0.02, lift));
             }
         }
     }
@@ -1816,18 +1533,11 @@ pub fn kitchen_cabinet(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
     let (name, c) = pick(&WOODS, rng);
     let body = b.material("body", c);
-    let top = b.material(
-        "counter",
-        [[0.9, 0.9, 0.88], [0.2, 0.2, 0.22], [0.6, 0.55, 0.5]][v],
-    );
+    let top = b.material("counter", [[0.9, 0.9, 0.88], [0.2, 0.2, 0.22], [0.6, 0.55, 0.5]][v]);
     let handle = b.material("handle", STEEL);
     let (w, d, h) = ([0.6, 0.9, 1.2][v], 0.6, 0.9);
     let kick = 0.1;
-    b.block(
-        body,
-        vec3(-w / 2.0, -d / 2.0 + 0.06, 0.0),
-        vec3(w / 2.0, d / 2.0, kick),
-    );
+    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.06, 0.0), vec3(w / 2.0, d / 2.0, kick));
     b.block(
         body,
         vec3(-w / 2.0, -d / 2.0 + 0.02, kick),
@@ -1892,13 +1602,7 @@ pub fn kitchen_cabinet(v: usize, rng: &mut ChaCha8Rng) -> Made {
             let sink = b.material("sink", STEEL);
             b.block(sink, vec3(-0.3, -0.2, h - 0.001), vec3(0.3, 0.2, h + 0.002));
             b.rod(sink, vec3(0.0, 0.25, h), vec3(0.0, 0.25, h + 0.3), 0.012, 8);
-            b.rod(
-                sink,
-                vec3(0.0, 0.25, h + 0.3),
-                vec3(0.0, 0.08, h + 0.3),
-                0.012,
-                8,
-            );
+            b.rod(sink, vec3(0.0, 0.25, h + 0.3), vec3(0.0, 0.08, h + 0.3), 0.012, 8);
         }
     }
     let style = [
@@ -1911,21 +1615,11 @@ pub fn kitchen_cabinet(v: usize, rng: &mut ChaCha8Rng) -> Made {
 
 pub fn refrigerator(v: usize, _rng: &mut ChaCha8Rng) -> Made {
     let mut b = MeshBuilder::default();
-    let body = b.material(
-        "body",
-        [[0.92, 0.92, 0.92], [0.7, 0.7, 0.72], [0.15, 0.15, 0.16]][v],
-    );
-    let door_c = b.material(
-        "door",
-        [[0.95, 0.95, 0.95], [0.75, 0.75, 0.77], [0.2, 0.2, 0.21]][v],
-    );
+    let body = b.material("body", [[0.92, 0.92, 0.92], [0.7, 0.7, 0.72], [0.15, 0.15, 0.16]][v]);
+    let door_c = b.material("door", [[0.95, 0.95, 0.95], [0.75, 0.75, 0.77], [0.2, 0.2, 0.21]][v]);
     let handle = b.material("handle", if v == 2 { STEEL } else { DARK_METAL });
     let (w, d, h) = ([0.6, 0.9, 0.7][v], 0.65, [1.8, 1.85, 1.95][v]);
-    b.block(
-        body,
-        vec3(-w / 2.0, -d / 2.0 + 0.05, 0.0),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.05, 0.0), vec3(w / 2.0, d / 2.0, h));
     let front = -d / 2.0 + 0.05;
     match v {
         0 | 2 => {
@@ -2049,11 +1743,7 @@ pub fn dresser(v: usize, rng: &mut ChaCha8Rng) -> Made {
     let (w, d, h) = ([0.9, 1.2, 0.8][v], 0.5, [0.85, 0.8, 1.2][v]);
     let (rows, cols) = [(3, 2), (3, 3), (5, 1)][v];
     let base = 0.1;
-    b.block(
-        body,
-        vec3(-w / 2.0, -d / 2.0 + 0.02, base),
-        vec3(w / 2.0, d / 2.0, h),
-    );
+    b.block(body, vec3(-w / 2.0, -d / 2.0 + 0.02, base), vec3(w / 2.0, d / 2.0, h));
     four_legs(&mut b, body, w, d, base, 0.05, 0.02);
     let (cw, rh) = (w / cols as f32, (h - base - 0.03) / rows as f32);
     for r in 0..rows {

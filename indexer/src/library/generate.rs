@@ -27,9 +27,7 @@ pub struct Kind {
 }
 
 use Placement::{Ceiling, Floor, Inside, On, Wall};
-use ScalingStrategy::{
-    AlignedAnisotropic as Aligned, Isotropic, Radial, SortedAnisotropic as Sorted,
-};
+use ScalingStrategy::{AlignedAnisotropic as Aligned, Isotropic, Radial, SortedAnisotropic as Sorted};
 
 macro_rules! kind {
     ($cat:literal, $class:literal, $scale:expr, $sym:expr, [$($p:expr),*], $wall:expr, $build:expr) => {
@@ -58,15 +56,7 @@ pub const KINDS: &[Kind] = &[
         true,
         f::wardrobe
     ),
-    kind!(
-        "dresser",
-        "cabinet",
-        Aligned,
-        Symmetry::None,
-        [Floor],
-        true,
-        f::dresser
-    ),
+    kind!("dresser", "cabinet", Aligned, Symmetry::None, [Floor], true, f::dresser),
     kind!(
         "bookshelf",
         "shelf",
@@ -76,15 +66,7 @@ pub const KINDS: &[Kind] = &[
         true,
         f::bookshelf
     ),
-    kind!(
-        "desk",
-        "table",
-        Aligned,
-        Symmetry::None,
-        [Floor],
-        false,
-        f::desk
-    ),
+    kind!("desk", "table", Aligned, Symmetry::None, [Floor], false, f::desk),
     kind!(
         "dining_table",
         "table",
@@ -139,24 +121,8 @@ pub const KINDS: &[Kind] = &[
         false,
         f::armchair
     ),
-    kind!(
-        "stool",
-        "chair",
-        Radial,
-        Symmetry::None,
-        [Floor],
-        false,
-        f::stool
-    ),
-    kind!(
-        "sofa",
-        "sofa",
-        Aligned,
-        Symmetry::None,
-        [Floor],
-        true,
-        f::sofa
-    ),
+    kind!("stool", "chair", Radial, Symmetry::None, [Floor], false, f::stool),
+    kind!("sofa", "sofa", Aligned, Symmetry::None, [Floor], true, f::sofa),
     kind!(
         "tv_stand",
         "cabinet",
@@ -193,15 +159,7 @@ pub const KINDS: &[Kind] = &[
         false,
         f::floor_lamp
     ),
-    kind!(
-        "table_lamp",
-        "lamp",
-        Radial,
-        Symmetry::Zinf,
-        [On],
-        false,
-        f::table_lamp
-    ),
+    kind!("table_lamp", "lamp", Radial, Symmetry::Zinf, [On], false, f::table_lamp),
     kind!(
         "pendant_lamp",
         "lamp",
@@ -221,24 +179,8 @@ pub const KINDS: &[Kind] = &[
         true,
         f::picture
     ),
-    kind!(
-        "mirror",
-        "wall_decor",
-        Sorted,
-        Symmetry::None,
-        [Wall],
-        true,
-        f::mirror
-    ),
-    kind!(
-        "curtain",
-        "curtain",
-        Sorted,
-        Symmetry::None,
-        [Wall],
-        true,
-        f::curtain
-    ),
+    kind!("mirror", "wall_decor", Sorted, Symmetry::None, [Wall], true, f::mirror),
+    kind!("curtain", "curtain", Sorted, Symmetry::None, [Wall], true, f::curtain),
     kind!(
         "television",
         "electronics",
@@ -248,15 +190,7 @@ pub const KINDS: &[Kind] = &[
         false,
         f::television
     ),
-    kind!(
-        "laptop",
-        "electronics",
-        Aligned,
-        Symmetry::None,
-        [On],
-        false,
-        f::laptop
-    ),
+    kind!("laptop", "electronics", Aligned, Symmetry::None, [On], false, f::laptop),
     kind!(
         "potted_plant",
         "decor",
@@ -266,24 +200,8 @@ pub const KINDS: &[Kind] = &[
         false,
         f::potted_plant
     ),
-    kind!(
-        "vase",
-        "decor",
-        Isotropic,
-        Symmetry::Zinf,
-        [On, Inside],
-        false,
-        f::vase
-    ),
-    kind!(
-        "book",
-        "book",
-        Aligned,
-        Symmetry::None,
-        [On, Inside],
-        false,
-        f::book
-    ),
+    kind!("vase", "decor", Isotropic, Symmetry::Zinf, [On, Inside], false, f::vase),
+    kind!("book", "book", Aligned, Symmetry::None, [On, Inside], false, f::book),
     kind!(
         "mug",
         "tableware",
@@ -293,15 +211,7 @@ pub const KINDS: &[Kind] = &[
         false,
         f::mug
     ),
-    kind!(
-        "cushion",
-        "cushion",
-        Aligned,
-        Symmetry::None,
-        [On],
-        false,
-        f::cushion
-    ),
+    kind!("cushion", "cushion", Aligned, Symmetry::None, [On], false, f::cushion),
 ];
 
 pub struct GeneratedAsset {
@@ -357,12 +267,8 @@ pub fn write_library(dir: &Path) -> Result<usize> {
     for a in &assets {
         let asset_dir = dir.join(&a.meta.id);
         std::fs::create_dir_all(&asset_dir).map_err(|e| IndexerError::io(&asset_dir, e))?;
-        write_atomic(
-            &asset_dir.join("model.glb"),
-            &mesh_to_glb(&a.mesh, &a.meta.id)?,
-        )?;
-        let mut json = serde_json::to_string_pretty(&a.meta)
-            .map_err(|e| IndexerError::Other(e.to_string()))?;
+        write_atomic(&asset_dir.join("model.glb"), &mesh_to_glb(&a.mesh, &a.meta.id)?)?;
+        let mut json = serde_json::to_string_pretty(&a.meta).map_err(|e| IndexerError::Other(e.to_string()))?;
         json.push('\n');
         write_atomic(&asset_dir.join("asset.json"), json.as_bytes())?;
     }

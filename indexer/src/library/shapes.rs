@@ -31,29 +31,17 @@ impl MeshBuilder {
     pub fn finish(self) -> Mesh {
         let mut mesh = self.mesh;
         // Drop materials nothing was drawn with, re-indexing the rest.
-        let keep: Vec<bool> = mesh
-            .primitives
-            .iter()
-            .map(|p| !p.indices.is_empty())
-            .collect();
+        let keep: Vec<bool> = mesh.primitives.iter().map(|p| !p.indices.is_empty()).collect();
         let mut materials = Vec::new();
         let mut primitives = Vec::new();
-        for (i, (mut p, m)) in mesh
-            .primitives
-            .drain(..)
-            .zip(mesh.materials.drain(..))
-            .enumerate()
-        {
+        for (i, (mut p, m)) in mesh.primitives.drain(..).zip(mesh.materials.drain(..)).enumerate() {
             if keep[i] {
                 p.material = materials.len();
                 materials.push(m);
                 primitives.push(p);
             }
         }
-        Mesh {
-            primitives,
-            materials,
-        }
+        Mesh { primitives, materials }
     }
 
     fn prim(&mut self, material: usize) -> &mut Primitive {
@@ -74,8 +62,7 @@ impl MeshBuilder {
                 p.uvs.push(uv[k].to_array());
             }
         }
-        p.indices
-            .extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+        p.indices.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
     }
 
     /// A box with the given centre and size, turned by `rotation` about its centre.
@@ -83,42 +70,12 @@ impl MeshBuilder {
         let h = 0.5 * size;
         let c = |x: f32, y: f32, z: f32| center + rotation * Vec3::new(x * h.x, y * h.y, z * h.z);
         let faces = [
-            [
-                c(-1., -1., -1.),
-                c(1., -1., -1.),
-                c(1., -1., 1.),
-                c(-1., -1., 1.),
-            ], // front (−Y)
-            [
-                c(1., 1., -1.),
-                c(-1., 1., -1.),
-                c(-1., 1., 1.),
-                c(1., 1., 1.),
-            ], // back (+Y)
-            [
-                c(-1., 1., -1.),
-                c(-1., -1., -1.),
-                c(-1., -1., 1.),
-                c(-1., 1., 1.),
-            ], // left (−X)
-            [
-                c(1., -1., -1.),
-                c(1., 1., -1.),
-                c(1., 1., 1.),
-                c(1., -1., 1.),
-            ], // right (+X)
-            [
-                c(-1., -1., 1.),
-                c(1., -1., 1.),
-                c(1., 1., 1.),
-                c(-1., 1., 1.),
-            ], // top
-            [
-                c(-1., 1., -1.),
-                c(1., 1., -1.),
-                c(1., -1., -1.),
-                c(-1., -1., -1.),
-            ], // bottom
+            [c(-1., -1., -1.), c(1., -1., -1.), c(1., -1., 1.), c(-1., -1., 1.)], // front (−Y)
+            [c(1., 1., -1.), c(-1., 1., -1.), c(-1., 1., 1.), c(1., 1., 1.)],     // back (+Y)
+            [c(-1., 1., -1.), c(-1., -1., -1.), c(-1., -1., 1.), c(-1., 1., 1.)], // left (−X)
+            [c(1., -1., -1.), c(1., 1., -1.), c(1., 1., 1.), c(1., -1., 1.)],     // right (+X)
+            [c(-1., -1., 1.), c(1., -1., 1.), c(1., 1., 1.), c(-1., 1., 1.)],     // top
+            [c(-1., 1., -1.), c(1., 1., -1.), c(1., -1., -1.), c(-1., -1., -1.)], // bottom
         ];
         for f in faces {
             self.quad(material, f, None);
@@ -142,12 +99,7 @@ impl MeshBuilder {
         let right = up.cross(n).normalize();
         let up = n.cross(right);
         let (hx, hy) = (0.5 * size.x * right, 0.5 * size.y * up);
-        let corners = [
-            center - hx - hy,
-            center + hx - hy,
-            center + hx + hy,
-            center - hx + hy,
-        ];
+        let corners = [center - hx - hy, center + hx - hy, center + hx + hy, center - hx + hy];
         let uv = [
             Vec2::new(0.0, 1.0),
             Vec2::new(1.0, 1.0),
@@ -204,32 +156,16 @@ impl MeshBuilder {
             p.positions.push(c.to_array());
             p.normals.push(n.to_array());
         }
-        p.indices
-            .extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+        p.indices.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
     }
 
     /// A closed vertical cylinder standing on `base`.
-    pub fn cylinder(
-        &mut self,
-        material: usize,
-        base: Vec3,
-        radius: f32,
-        height: f32,
-        segments: u32,
-    ) {
+    pub fn cylinder(&mut self, material: usize, base: Vec3, radius: f32, height: f32, segments: u32) {
         self.frustum(material, base, radius, radius, height, segments);
     }
 
     /// A closed cone frustum standing on `base`.
-    pub fn frustum(
-        &mut self,
-        material: usize,
-        base: Vec3,
-        r_bottom: f32,
-        r_top: f32,
-        height: f32,
-        segments: u32,
-    ) {
+    pub fn frustum(&mut self, material: usize, base: Vec3, r_bottom: f32, r_top: f32, height: f32, segments: u32) {
         self.lathe(
             material,
             base,
@@ -267,11 +203,7 @@ impl MeshBuilder {
             let theta = i as f32 / rings as f32 * std::f32::consts::PI;
             for j in 0..=seg {
                 let phi = j as f32 / seg as f32 * std::f32::consts::TAU;
-                let unit = Vec3::new(
-                    theta.sin() * phi.cos(),
-                    theta.sin() * phi.sin(),
-                    theta.cos(),
-                );
+                let unit = Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
                 p.positions.push((center + unit * radii).to_array());
                 p.normals.push((unit / radii).normalize().to_array());
             }

@@ -7,10 +7,7 @@ fn canvas(size: u32, f: impl Fn(f32, f32) -> [f32; 3]) -> Texture {
     let mut rgba = Vec::with_capacity((size * size * 4) as usize);
     for y in 0..size {
         for x in 0..size {
-            let c = f(
-                (x as f32 + 0.5) / size as f32,
-                (y as f32 + 0.5) / size as f32,
-            );
+            let c = f((x as f32 + 0.5) / size as f32, (y as f32 + 0.5) / size as f32);
             rgba.extend(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
             rgba.push(255);
         }

@@ -14,8 +14,7 @@ impl GpuContext {
     /// logging which adapter and backend it got.
     pub fn new() -> Result<GpuContext, RenderError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends =
-            wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::GL);
+        desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::GL);
         let instance = wgpu::Instance::new(desc);
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,

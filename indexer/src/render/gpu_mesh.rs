@@ -79,9 +79,7 @@ impl GpuMesh {
                 })
                 .collect();
             let material = mesh.materials.get(p.material);
-            let color = material
-                .map(|m| m.base_color)
-                .unwrap_or([0.8, 0.8, 0.8, 1.0]);
+            let color = material.map(|m| m.base_color).unwrap_or([0.8, 0.8, 0.8, 1.0]);
             let tex_view = material
                 .and_then(|m| m.texture.as_ref())
                 .filter(|_| !p.uvs.is_empty())
@@ -101,9 +99,7 @@ impl GpuMesh {
                     },
                     wgpu::BindGroupEntry {
                         binding: 1,
-                        resource: wgpu::BindingResource::TextureView(
-                            tex_view.as_ref().unwrap_or(white),
-                        ),
+                        resource: wgpu::BindingResource::TextureView(tex_view.as_ref().unwrap_or(white)),
                     },
                     wgpu::BindGroupEntry {
                         binding: 2,

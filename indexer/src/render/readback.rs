@@ -62,10 +62,7 @@ pub(super) fn copy_out(
 }
 
 /// Maps every pending buffer, waits once, and returns each as tight rows.
-pub(super) fn finish(
-    device: &wgpu::Device,
-    pending: Vec<Pending>,
-) -> Result<Vec<Vec<u8>>, RenderError> {
+pub(super) fn finish(device: &wgpu::Device, pending: Vec<Pending>) -> Result<Vec<Vec<u8>>, RenderError> {
     for p in &pending {
         p.buffer.slice(..).map_async(wgpu::MapMode::Read, |_| {});
     }

@@ -53,8 +53,7 @@ impl ViewCamera {
             Vec4::new(2.0 * k.cx / w - 1.0, 1.0 - 2.0 * k.cy / h, f / (f - n), 1.0),
             Vec4::new(0.0, 0.0, -f * n / (f - n), 0.0),
         );
-        let view = Mat4::from_quat(self.pose.rotation.inverse())
-            * Mat4::from_translation(-self.pose.position);
+        let view = Mat4::from_quat(self.pose.rotation.inverse()) * Mat4::from_translation(-self.pose.position);
         (proj * view, view)
     }
 
@@ -97,11 +96,7 @@ impl RenderedView {
     }
 
     pub fn rgb_image(&self) -> image::RgbImage {
-        let rgb: Vec<u8> = self
-            .rgba
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect();
+        let rgb: Vec<u8> = self.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
         image::RgbImage::from_raw(self.width, self.height, rgb)
             .unwrap_or_else(|| image::RgbImage::new(self.width, self.height))
     }
@@ -160,13 +155,7 @@ fn uniform_layout(device: &wgpu::Device, label: &str, size: u64) -> wgpu::BindGr
     })
 }
 
-fn target(
-    device: &wgpu::Device,
-    label: &str,
-    width: u32,
-    height: u32,
-    format: wgpu::TextureFormat,
-) -> wgpu::Texture {
+fn target(device: &wgpu::Device, label: &str, width: u32, height: u32, format: wgpu::TextureFormat) -> wgpu::Texture {
     device.create_texture(&wgpu::TextureDescriptor {
         label: Some(label),
         size: wgpu::Extent3d {
@@ -194,16 +183,8 @@ impl Renderer {
             label: Some("imaginarium shader"),
             source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
         });
-        let camera_layout = uniform_layout(
-            device,
-            "camera",
-            std::mem::size_of::<CameraUniform>() as u64,
-        );
-        let object_layout = uniform_layout(
-            device,
-            "object",
-            std::mem::size_of::<ObjectUniform>() as u64,
-        );
+        let camera_layout = uniform_layout(device, "camera", std::mem::size_of::<CameraUniform>() as u64);
+        let object_layout = uniform_layout(device, "object", std::mem::size_of::<ObjectUniform>() as u64);
         let material_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("material"),
             entries: &[
@@ -237,11 +218,7 @@ impl Renderer {
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("imaginarium"),
-            bind_group_layouts: &[
-                Some(&camera_layout),
-                Some(&object_layout),
-                Some(&material_layout),
-            ],
+            bind_group_layouts: &[Some(&camera_layout), Some(&object_layout), Some(&material_layout)],
             immediate_size: 0,
         });
         let vertex_layout = wgpu::VertexBufferLayout {
@@ -491,12 +468,8 @@ impl Renderer {
             .ok_or_else(|| RenderError::Invalid("render targets missing".into()))?;
         let views = [&targets.color, &targets.normal, &targets.id]
             .map(|t| t.create_view(&wgpu::TextureViewDescriptor::default()));
-        let depth_view = targets
-            .depth
-            .create_view(&wgpu::TextureViewDescriptor::default());
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-            label: Some("render"),
-        });
+        let depth_view = targets.depth.create_view(&wgpu::TextureViewDescriptor::default());
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
         {
             let clear = |c: wgpu::Color| wgpu::Operations {
                 load: wgpu::LoadOp::Clear(c),
@@ -551,14 +524,7 @@ impl Renderer {
             pass.set_pipeline(&self.pipeline);
             for (v, _) in cameras.iter().enumerate() {
                 let (tx, ty) = (v as u32 % cols, v as u32 / cols);
-                pass.set_viewport(
-                    (tx * w) as f32,
-                    (ty * h) as f32,
-                    w as f32,
-                    h as f32,
-                    0.0,
-                    1.0,
-                );
+                pass.set_viewport((tx * w) as f32, (ty * h) as f32, w as f32, h as f32, 0.0, 1.0);
                 pass.set_scissor_rect(tx * w, ty * h, w, h);
                 pass.set_bind_group(0, &camera_group, &[(v as u64 * UNIFORM_STRIDE) as u32]);
                 for (i, inst) in instances.iter().enumerate() {
@@ -573,39 +539,14 @@ impl Renderer {
             }
         }
         let pending = vec![
-            copy_out(
-                device,
-                &mut encoder,
-                &targets.color,
-                wgpu::TextureAspect::All,
-                4,
-            ),
-            copy_out(
-                device,
-                &mut encoder,
-                &targets.normal,
-                wgpu::TextureAspect::All,
-                4,
-            ),
-            copy_out(
-                device,
-                &mut encoder,
-                &targets.id,
-                wgpu::TextureAspect::All,
-                4,
-            ),
-            copy_out(
-                device,
-                &mut encoder,
-                &targets.depth,
-                wgpu::TextureAspect::DepthOnly,
-                4,
-            ),
+            copy_out(device, &mut encoder, &targets.color, wgpu::TextureAspect::All, 4),
+            copy_out(device, &mut encoder, &targets.normal, wgpu::TextureAspect::All, 4),
+            copy_out(device, &mut encoder, &targets.id, wgpu::TextureAspect::All, 4),
+            copy_out(device, &mut encoder, &targets.depth, wgpu::TextureAspect::DepthOnly, 4),
         ];
         ctx.queue.submit([encoder.finish()]);
         let mut data = finish(device, pending)?.into_iter();
-        let (color, normal, id, depth) = match (data.next(), data.next(), data.next(), data.next())
-        {
+        let (color, normal, id, depth) = match (data.next(), data.next(), data.next(), data.next()) {
             (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
             _ => return Err(RenderError::Readback("missing read-back buffer".into())),
         };

@@ -13,20 +13,14 @@ use parquet::file::properties::WriterProperties;
 use crate::{IndexerError, Result};
 
 /// Writes batches (all of one schema) to `path` atomically; readers never see half a file.
-pub fn write_parquet(
-    path: &Path,
-    batches: &[RecordBatch],
-    schema: arrow::datatypes::SchemaRef,
-) -> Result<()> {
+pub fn write_parquet(path: &Path, batches: &[RecordBatch], schema: arrow::datatypes::SchemaRef) -> Result<()> {
     let tmp = path.with_extension("parquet.tmp");
     let pq = |source| IndexerError::Parquet {
         path: path.to_path_buf(),
         source,
     };
     let file = File::create(&tmp).map_err(|e| IndexerError::io(&tmp, e))?;
-    let props = WriterProperties::builder()
-        .set_compression(Compression::SNAPPY)
-        .build();
+    let props = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
     let mut writer = ArrowWriter::try_new(file, Arc::clone(&schema), Some(props)).map_err(pq)?;
     for b in batches {
         writer.write(b).map_err(pq)?;

@@ -39,10 +39,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     };
     let bar = ProgressBar::new(0)
         .with_style(
-            ProgressStyle::with_template(
-                "{msg} {bar:40} {pos}/{len} assets [{elapsed_precise} < {eta}]",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} assets [{elapsed_precise} < {eta}]")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
         )
         .with_message("indexing");
     let report = build_index(&a.catalog, &a.out, &options, &|done, total| {
@@ -96,10 +94,6 @@ pub struct MergeArgs {
 pub fn merge(a: MergeArgs) -> anyhow::Result<ExitCode> {
     let dirs: Vec<&std::path::Path> = a.shards.iter().map(PathBuf::as_path).collect();
     let n = merge_shards(&dirs, &a.out)?;
-    println!(
-        "merged {} shards: {n} assets in {}",
-        dirs.len(),
-        a.out.display()
-    );
+    println!("merged {} shards: {n} assets in {}", dirs.len(), a.out.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -23,8 +23,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let options = IngestOptions {
         max_triangles: a.max_triangles,
     };
-    let report = ingest(&a.library, &a.out, &options)
-        .with_context(|| format!("ingesting {}", a.library.display()))?;
+    let report = ingest(&a.library, &a.out, &options).with_context(|| format!("ingesting {}", a.library.display()))?;
     for f in &report.failures {
         eprintln!(
             "skipped {}: {}: {}",
@@ -43,9 +42,5 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         a.out.join(REPORT_FILE).display()
     );
     let failed = report.ingested.is_empty() || (a.strict && !report.failures.is_empty());
-    Ok(if failed {
-        ExitCode::FAILURE
-    } else {
-        ExitCode::SUCCESS
-    })
+    Ok(if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS })
 }

@@ -50,20 +50,11 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 size_px: tile,
                 ..Framing::default()
             };
-            let tiles = render_catalogue(
-                &ctx,
-                &mut renderer,
-                &meshes.iter().collect::<Vec<_>>(),
-                &framing,
-            )?;
+            let tiles = render_catalogue(&ctx, &mut renderer, &meshes.iter().collect::<Vec<_>>(), &framing)?;
             grid(&tiles, cols)
                 .save(&out)
                 .with_context(|| format!("writing {}", out.display()))?;
-            println!(
-                "contact sheet of {} assets: {}",
-                records.len(),
-                out.display()
-            );
+            println!("contact sheet of {} assets: {}", records.len(), out.display());
         }
     }
     Ok(ExitCode::SUCCESS)

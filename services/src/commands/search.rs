@@ -39,18 +39,12 @@ fn image_query(index: &AssetIndex, path: &std::path::Path) -> anyhow::Result<Vec
             if has_alpha {
                 p[3] > 127
             } else {
-                (0..3)
-                    .map(|c| (p[c] as i32 - corner[c] as i32).abs())
-                    .sum::<i32>()
-                    > 24
+                (0..3).map(|c| (p[c] as i32 - corner[c] as i32).abs()).sum::<i32>() > 24
             }
         })
         .collect();
     if !mask.iter().any(|&m| m) {
-        bail!(
-            "{}: no object found (the image is one flat colour)",
-            path.display()
-        );
+        bail!("{}: no object found (the image is one flat colour)", path.display());
     }
     let n = (w * h) as usize;
     let (depth, normals) = (vec![0.0; n], vec![Vec3::ZERO; n]);

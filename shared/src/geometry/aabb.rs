@@ -13,16 +13,10 @@ impl Aabb {
     pub fn from_points(points: impl IntoIterator<Item = Vec3>) -> Option<Aabb> {
         let mut it = points.into_iter();
         let first = it.next()?;
-        Some(it.fold(
-            Aabb {
-                min: first,
-                max: first,
-            },
-            |b, p| Aabb {
-                min: b.min.min(p),
-                max: b.max.max(p),
-            },
-        ))
+        Some(it.fold(Aabb { min: first, max: first }, |b, p| Aabb {
+            min: b.min.min(p),
+            max: b.max.max(p),
+        }))
     }
 
     pub fn size(&self) -> Vec3 {

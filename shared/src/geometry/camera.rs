@@ -51,9 +51,7 @@ impl Intrinsics {
 
     /// Checks that K could belong to a real camera and image.
     pub fn validate(&self) -> Result<()> {
-        let ok = [self.fx, self.fy, self.cx, self.cy]
-            .iter()
-            .all(|v| v.is_finite())
+        let ok = [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite())
             && self.fx > 0.0
             && self.fy > 0.0
             && self.width > 0
@@ -70,8 +68,7 @@ impl Intrinsics {
 
     /// Pixel of a camera-space point, `None` behind the camera.
     pub fn project(&self, p: Vec3) -> Option<Vec2> {
-        (p.z > 1e-9)
-            .then(|| Vec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
+        (p.z > 1e-9).then(|| Vec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
     }
 
     /// Camera-space point at pixel `(u, v)` (pixel centres at +0.5) with depth `z` along the axis.
@@ -81,10 +78,7 @@ impl Intrinsics {
 
     /// The same camera for an image scaled to `width × height`.
     pub fn scaled(&self, width: u32, height: u32) -> Intrinsics {
-        let (sx, sy) = (
-            width as f32 / self.width as f32,
-            height as f32 / self.height as f32,
-        );
+        let (sx, sy) = (width as f32 / self.width as f32, height as f32 / self.height as f32);
         Intrinsics {
             fx: self.fx * sx,
             fy: self.fy * sy,

@@ -57,10 +57,7 @@ pub fn symmetric_eigen(m: Mat3) -> ([f32; 3], Mat3) {
 /// Covariance (population) and mean of a point set.
 pub fn covariance(points: &[Vec3]) -> (Vec3, Mat3) {
     let n = points.len().max(1) as f64;
-    let mean = points
-        .iter()
-        .fold(glam::DVec3::ZERO, |s, p| s + p.as_dvec3())
-        / n;
+    let mean = points.iter().fold(glam::DVec3::ZERO, |s, p| s + p.as_dvec3()) / n;
     let mut c = [[0f64; 3]; 3];
     for p in points {
         let d = p.as_dvec3() - mean;
@@ -71,13 +68,7 @@ pub fn covariance(points: &[Vec3]) -> (Vec3, Mat3) {
             }
         }
     }
-    let col = |j: usize| {
-        Vec3::new(
-            (c[0][j] / n) as f32,
-            (c[1][j] / n) as f32,
-            (c[2][j] / n) as f32,
-        )
-    };
+    let col = |j: usize| Vec3::new((c[0][j] / n) as f32, (c[1][j] / n) as f32, (c[2][j] / n) as f32);
     (mean.as_vec3(), Mat3::from_cols(col(0), col(1), col(2)))
 }
 

@@ -53,10 +53,7 @@ impl Obb {
 
     pub fn contains(&self, p: Vec3, tolerance: f32) -> bool {
         let local = self.rotation.inverse() * (p - self.center);
-        local
-            .abs()
-            .cmple(self.half_extents + Vec3::splat(tolerance))
-            .all()
+        local.abs().cmple(self.half_extents + Vec3::splat(tolerance)).all()
     }
 
     /// Lowest and highest world z of the box.
@@ -84,10 +81,7 @@ impl Obb {
             for k in 0..3 {
                 let fixed = axes.col(k);
                 let (u, v) = (axes.col((k + 1) % 3), axes.col((k + 2) % 3));
-                let projected: Vec<Vec2> = points
-                    .iter()
-                    .map(|p| Vec2::new(p.dot(u), p.dot(v)))
-                    .collect();
+                let projected: Vec<Vec2> = points.iter().map(|p| Vec2::new(p.dot(u), p.dot(v))).collect();
                 let angle = min_area_rect_angle(&projected);
                 let (s, c) = angle.sin_cos();
                 let (u2, v2) = (c * u + s * v, -s * u + c * v);
@@ -129,11 +123,7 @@ impl Obb {
             lo = lo.min(q);
             hi = hi.max(q);
         }
-        Obb::new(
-            axes * (0.5 * (lo + hi)),
-            0.5 * (hi - lo),
-            Quat::from_mat3(&axes),
-        )
+        Obb::new(axes * (0.5 * (lo + hi)), 0.5 * (hi - lo), Quat::from_mat3(&axes))
     }
 
     /// Exact volume of the intersection of two boxes.
@@ -209,9 +199,7 @@ pub fn convex_hull(points: &[Vec2]) -> Vec<Vec2> {
             Box::new(pts.iter().rev())
         };
         for &p in iter {
-            while hull.len() >= start + 2
-                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
-            {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
                 hull.pop();
             }
             hull.push(p);
@@ -239,10 +227,7 @@ impl ConvexPolyhedron {
             [4, 6, 7, 5],
         ];
         ConvexPolyhedron {
-            faces: quads
-                .iter()
-                .map(|q| q.iter().map(|&i| c[i]).collect())
-                .collect(),
+            faces: quads.iter().map(|q| q.iter().map(|&i| c[i]).collect()).collect(),
         }
     }
 
@@ -251,12 +236,7 @@ impl ConvexPolyhedron {
         let eps = 1e-6 * (1.0 + offset.abs());
         // Wholly on the kept side (this also covers a plane lying on one of the faces, which would
         // otherwise add that face a second time as the cap).
-        if self
-            .faces
-            .iter()
-            .flatten()
-            .all(|p| n.dot(*p) - offset <= eps)
-        {
+        if self.faces.iter().flatten().all(|p| n.dot(*p) - offset <= eps) {
             return self;
         }
         let mut faces = Vec::with_capacity(self.faces.len() + 1);
@@ -287,9 +267,7 @@ impl ConvexPolyhedron {
             let (u, v) = n.any_orthonormal_pair();
             cut.sort_by(|a, b| {
                 let (pa, pb) = (*a - centroid, *b - centroid);
-                pa.dot(v)
-                    .atan2(pa.dot(u))
-                    .total_cmp(&pb.dot(v).atan2(pb.dot(u)))
+                pa.dot(v).atan2(pa.dot(u)).total_cmp(&pb.dot(v).atan2(pb.dot(u)))
             });
             cut.dedup_by(|a, b| a.distance_squared(*b) < 1e-14);
             if cut.len() >= 3 {
@@ -350,10 +328,7 @@ mod tests {
         );
         let pts = box_surface_points(&truth, 3000, &mut rng);
         let fit = Obb::fit(&pts).unwrap();
-        assert!(
-            (fit.volume() - truth.volume()).abs() / truth.volume() < 0.02,
-            "{fit:?}"
-        );
+        assert!((fit.volume() - truth.volume()).abs() / truth.volume() < 0.02, "{fit:?}");
         assert!(fit.iou(&truth) > 0.97, "iou {}", fit.iou(&truth));
 
         let upright = Obb::new(

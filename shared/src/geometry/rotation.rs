@@ -26,9 +26,7 @@ pub mod wxyz {
         let q = <[f32; 4]>::deserialize(d)?;
         let norm = q.iter().map(|v| v * v).sum::<f32>().sqrt();
         if !norm.is_finite() || norm < 1e-6 {
-            return Err(serde::de::Error::custom(format!(
-                "quaternion {q:?} has no direction"
-            )));
+            return Err(serde::de::Error::custom(format!("quaternion {q:?} has no direction")));
         }
         Ok(super::from_wxyz(q))
     }
@@ -63,11 +61,7 @@ pub fn symmetric_geodesic_angle(estimate: Quat, truth: Quat, symmetry: Symmetry)
 /// Looking straight up or down, world −Y stands in for down so the rotation stays defined.
 pub fn look_rotation(forward: Vec3) -> Quat {
     let f = forward.normalize();
-    let reference = if f.z.abs() > 0.999 {
-        Vec3::NEG_Y
-    } else {
-        Vec3::NEG_Z
-    };
+    let reference = if f.z.abs() > 0.999 { Vec3::NEG_Y } else { Vec3::NEG_Z };
     let down = (reference - reference.dot(f) * f).normalize();
     let right = down.cross(f);
     Quat::from_mat3(&Mat3::from_cols(right, down, f)).normalize()

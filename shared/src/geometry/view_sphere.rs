@@ -39,10 +39,7 @@ impl ViewSet {
     /// World-from-camera rotation (OpenCV axes) of each view: the camera at `direction · distance`
     /// looks back at the centre.
     pub fn camera_rotations(self) -> Vec<Quat> {
-        self.directions()
-            .into_iter()
-            .map(|d| look_rotation(-d))
-            .collect()
+        self.directions().into_iter().map(|d| look_rotation(-d)).collect()
     }
 
     pub fn len(self) -> usize {

@@ -99,9 +99,7 @@ fn fourier_signature(crop: &ObjectCrop) -> Vec<f32> {
 /// Sobel gradients of the object's grey image (background black, so the silhouette counts).
 fn gradients(crop: &ObjectCrop) -> (Vec<f32>, Vec<f32>) {
     let s = crop.size;
-    let g = |x: usize, y: usize| {
-        crop.grey[y * s + x] * crop.mask[y * s + x] + 0.25 * crop.mask[y * s + x]
-    };
+    let g = |x: usize, y: usize| crop.grey[y * s + x] * crop.mask[y * s + x] + 0.25 * crop.mask[y * s + x];
     let mut mag = vec![0.0; s * s];
     let mut ori = vec![0.0; s * s];
     for y in 1..s - 1 {
@@ -141,9 +139,7 @@ impl Classical {
             hist[q[0] * 16 + q[1] * 4 + q[2]] += w;
             let n = crop.normal[i];
             let planar = (n.x * n.x + n.y * n.y).sqrt();
-            let bin = ((n.y.atan2(n.x).rem_euclid(std::f32::consts::TAU)) / std::f32::consts::TAU
-                * 8.0) as usize
-                % 8;
+            let bin = ((n.y.atan2(n.x).rem_euclid(std::f32::consts::TAU)) / std::f32::consts::TAU * 8.0) as usize % 8;
             normals[bin] += w * planar;
             normals[8] += w * n.z.abs();
             relief[((crop.rel_depth[i] / 0.25) as usize).min(5)] += w;
@@ -189,8 +185,7 @@ impl Classical {
                         let i = y * s + x;
                         let w = crop.mask[i];
                         occ += w;
-                        let b = ((ori[i] / std::f32::consts::PI * ORIENTATION_BINS as f32)
-                            as usize)
+                        let b = ((ori[i] / std::f32::consts::PI * ORIENTATION_BINS as f32) as usize)
                             .min(ORIENTATION_BINS - 1);
                         hist[b] += mag[i];
                         n += w * crop.normal[i];
@@ -210,8 +205,7 @@ impl Classical {
                     }
                 }
                 if occ > 0.0 {
-                    let (n, rgb, depth) =
-                        (n / area, rgb / occ * occupancy, depth / occ * occupancy);
+                    let (n, rgb, depth) = (n / area, rgb / occ * occupancy, depth / occ * occupancy);
                     c[9] = n.x;
                     c[10] = n.y;
                     c[11] = n.z;
@@ -233,9 +227,7 @@ impl FeatureExtractor for Classical {
     }
 
     fn signature(&self) -> String {
-        format!(
-            "classical-v1 crop{CROP} fill{FILL} grid{GRID}x{GRID}x{GRID_CHANNELS} zernike10 fourier{FOURIER_TERMS}"
-        )
+        format!("classical-v1 crop{CROP} fill{FILL} grid{GRID}x{GRID}x{GRID_CHANNELS} zernike10 fourier{FOURIER_TERMS}")
     }
 
     fn global_dim(&self) -> usize {

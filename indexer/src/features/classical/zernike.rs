@@ -20,8 +20,7 @@ fn radial(n: u32, m: u32, rho: f64) -> f64 {
     (0..=(n - m) / 2)
         .map(|k| {
             let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-            sign * factorial(n - k)
-                / (factorial(k) * factorial((n + m) / 2 - k) * factorial((n - m) / 2 - k))
+            sign * factorial(n - k) / (factorial(k) * factorial((n + m) / 2 - k) * factorial((n - m) / 2 - k))
                 * rho.powi((n - 2 * k) as i32)
         })
         .sum()
@@ -30,11 +29,7 @@ fn radial(n: u32, m: u32, rho: f64) -> f64 {
 impl ZernikeBasis {
     pub fn new(size: usize, max_order: u32) -> ZernikeBasis {
         let orders: Vec<(u32, u32)> = (1..=max_order)
-            .flat_map(|n| {
-                (0..=n)
-                    .filter(move |m| (n - m) % 2 == 0)
-                    .map(move |m| (n, m))
-            })
+            .flat_map(|n| (0..=n).filter(move |m| (n - m) % 2 == 0).map(move |m| (n, m)))
             .collect();
         let half = size as f64 / 2.0;
         let radius = half * std::f64::consts::SQRT_2;
@@ -42,10 +37,7 @@ impl ZernikeBasis {
         let mut im = vec![vec![0.0f32; size * size]; orders.len()];
         for y in 0..size {
             for x in 0..size {
-                let (dx, dy) = (
-                    (x as f64 + 0.5 - half) / radius,
-                    (y as f64 + 0.5 - half) / radius,
-                );
+                let (dx, dy) = ((x as f64 + 0.5 - half) / radius, (y as f64 + 0.5 - half) / radius);
                 let rho = (dx * dx + dy * dy).sqrt();
                 let theta = dy.atan2(dx);
                 for (k, &(n, m)) in orders.iter().enumerate() {
@@ -55,12 +47,7 @@ impl ZernikeBasis {
                 }
             }
         }
-        ZernikeBasis {
-            size,
-            orders,
-            re,
-            im,
-        }
+        ZernikeBasis { size, orders, re, im }
     }
 
     pub fn len(&self) -> usize {

@@ -1,0 +1,207 @@
+//! Index builds on a small catalog: incremental re-indexing, shards and merge, the feature store
+//! read back by pyarrow, and clear errors.
+
+use std::path::Path;
+
+use imaginarium_indexer::index::{AssetIndex, IndexOptions, Shard, build_index, merge_shards};
+use imaginarium_indexer::ingest::{IngestOptions, ingest};
+use imaginarium_indexer::library::write_library;
+use imaginarium_indexer::render::Framing;
+
+/// A catalog of a few built-in assets (two categories of one class, and others).
+fn small_catalog(root: &Path, ids: &[&str]) -> std::path::PathBuf {
+    let all = root.join("all");
+    write_library(&all).unwrap();
+    let lib = root.join("lib");
+    for id in ids {
+        let dst = lib.join(id);
+        std::fs::create_dir_all(&dst).unwrap();
+        for f in ["asset.json", "model.glb"] {
+            std::fs::copy(all.join(id).join(f), dst.join(f)).unwrap();
+        }
+    }
+    let cat = root.join("cat");
+    let report = ingest(&lib, &cat, &IngestOptions::default()).unwrap();
+    assert!(report.failures.is_empty());
+    cat
+}
+
+fn options() -> IndexOptions {
+    IndexOptions {
+        framing: Framing {
+            size_px: 64,
+            ..Framing::default()
+        },
+        ..Default::default()
+    }
+}
+
+const IDS: [&str; 4] = ["dining_chair_01", "dining_chair_02", "office_chair_01", "sofa_01"];
+
+#[test]
+fn reindexing_skips_unchanged_assets_and_redoes_changed_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cat = small_catalog(tmp.path(), &IDS);
+    let out = tmp.path().join("index");
+    let first = build_index(&cat, &out, &options(), &|_, _| {}).unwrap();
+    assert_eq!((first.indexed, first.rendered, first.reused), (4, 4, 0));
+    assert!(first.failures.is_empty(), "{:?}", first.failures);
+    assert_eq!(first.views_rendered, 4 * 182);
+
+    let again = build_index(&cat, &out, &options(), &|_, _| {}).unwrap();
+    assert!(again.up_to_date);
+    assert_eq!(again.views_rendered, 0);
+
+    // Change one asset's metadata (its content hash changes) and re-ingest.
+    let sidecar = tmp.path().join("lib/sofa_01/asset.json");
+    let text = std::fs::read_to_string(&sidecar)
+        .unwrap()
+        .replace("\"caption\": \"", "\"caption\": \"Changed: ");
+    std::fs::write(&sidecar, text).unwrap();
+    ingest(&tmp.path().join("lib"), &cat, &IngestOptions::default()).unwrap();
+    let changed = build_index(&cat, &out, &options(), &|_, _| {}).unwrap();
+    assert_eq!((changed.rendered, changed.reused, changed.views_rendered), (1, 3, 182));
+
+    let forced = build_index(
+        &cat,
+        &out,
+        &IndexOptions {
+            force: true,
+            ..options()
+        },
+        &|_, _| {},
+    )
+    .unwrap();
+    assert_eq!(forced.rendered, 4);
+
+    // Other render settings invalidate everything.
+    let resized = build_index(
+        &cat,
+        &out,
+        &IndexOptions {
+            framing: Framing {
+                size_px: 48,
+                ..Framing::default()
+            },
+            ..options()
+        },
+        &|_, _| {},
+    )
+    .unwrap();
+    assert_eq!(resized.rendered, 4);
+}
+
+#[test]
+fn index_search_and_templates_work_and_errors_are_clear() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cat = small_catalog(tmp.path(), &IDS);
+    let out = tmp.path().join("index");
+    build_index(&cat, &out, &options(), &|_, _| {}).unwrap();
+    let index = AssetIndex::open(&out, Some("classical")).unwrap();
+    assert_eq!(index.assets.len(), 4);
+    // Every asset's own retrieval views find it first.
+    for id in IDS {
+        for q in index.retrieval_vectors(id) {
+            let hits = index.search(q, 2, None);
+            assert_eq!(hits[0].asset_id, id);
+            assert!((hits[0].score - 1.0).abs() < 1e-4);
+        }
+    }
+    // Within a class only that class comes back.
+    let q = index.retrieval_vectors("sofa_01")[0].to_vec();
+    let chairs = index.search(&q, 5, Some("chair"));
+    assert_eq!(chairs.len(), 3);
+    assert!(chairs.iter().all(|h| h.asset_id.contains("chair")));
+    assert_eq!(index.templates("sofa_01").unwrap().len(), 162);
+    assert!(
+        index
+            .templates("sofa_01")
+            .unwrap()
+            .iter()
+            .all(|g| g.len() == 8 * 8 * 16)
+    );
+    assert_eq!(index.views(imaginarium_shared::geometry::ViewSet::Pose162).len(), 162);
+
+    let err = AssetIndex::open(&out, Some("onnx"))
+        .err()
+        .expect("extractor mismatch is an error")
+        .to_string();
+    assert!(err.contains("built with the 'classical' extractor"), "{err}");
+    let err = AssetIndex::open(tmp.path(), None)
+        .err()
+        .expect("not an index")
+        .to_string();
+    assert!(err.contains("not an index"), "{err}");
+    let err = build_index(
+        &cat,
+        &out,
+        &IndexOptions {
+            extractor: "sift".into(),
+            ..options()
+        },
+        &|_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("unknown feature extractor 'sift'"), "{err}");
+    let blocker = tmp.path().join("blocker");
+    std::fs::write(&blocker, "x").unwrap();
+    let err = build_index(&cat, &blocker.join("index"), &options(), &|_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("blocker"), "{err}");
+}
+
+#[test]
+fn shards_partition_the_catalog_and_merge_into_the_whole() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cat = small_catalog(tmp.path(), &IDS);
+    let mut dirs = Vec::new();
+    let mut total = 0;
+    for i in 0..3 {
+        let dir = tmp.path().join(format!("shard{i}"));
+        let shard = Shard { index: i, count: 3 };
+        let r = build_index(
+            &cat,
+            &dir,
+            &IndexOptions {
+                shard: Some(shard),
+                ..options()
+            },
+            &|_, _| {},
+        )
+        .unwrap();
+        total += r.indexed;
+        if r.indexed > 0 {
+            dirs.push(dir);
+        }
+    }
+    assert_eq!(total, 4, "every asset in exactly one shard");
+    let merged = tmp.path().join("merged");
+    let paths: Vec<&Path> = dirs.iter().map(|d| d.as_path()).collect();
+    assert_eq!(merge_shards(&paths, &merged).unwrap(), 4);
+    let index = AssetIndex::open(&merged, None).unwrap();
+    assert_eq!(index.assets.len(), 4);
+    assert!(index.manifest.shard.is_none());
+    assert!("3/3".parse::<Shard>().is_err() && "1/0".parse::<Shard>().is_err() && "x".parse::<Shard>().is_err());
+}
+
+#[test]
+fn feature_store_is_readable_by_pyarrow() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cat = small_catalog(tmp.path(), &IDS[..1]);
+    let out = tmp.path().join("index");
+    build_index(&cat, &out, &options(), &|_, _| {}).unwrap();
+    let script = "import sys, pyarrow.parquet as pq\n\
+        f = pq.read_table(sys.argv[1] + '/features-classical.parquet')\n\
+        v = pq.read_table(sys.argv[1] + '/views.parquet')\n\
+        sets = f.column('view_set').to_pylist()\n\
+        print(f.num_rows, sets.count('dodeca20'), sets.count('pose162'), len(f.column('grid')[40].as_py()), v.num_rows)";
+    let out = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(&out)
+        .output()
+        .expect("python3 runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "182 20 162 1024 182");
+}
