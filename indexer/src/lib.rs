@@ -11,6 +11,7 @@ pub mod features;
 pub mod index;
 pub mod ingest;
 pub mod library;
+pub mod quality;
 pub mod render;
 pub mod sheet;
 pub mod store;

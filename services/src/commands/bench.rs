@@ -4,7 +4,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
+use imaginarium_indexer::ann::{AnnParams, FlatVectors, HnswIndex, recall};
+use imaginarium_indexer::index::{AssetIndex, IndexOptions, build_index};
 use imaginarium_indexer::ingest::{IngestOptions, ingest};
+use imaginarium_indexer::quality::{retrieval_quality, template_quality};
+use rand::{Rng, SeedableRng};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -15,6 +19,109 @@ pub enum Command {
         #[arg(long, default_value_t = 7)]
         runs: usize,
     },
+    /// Full index build of a catalog (182 views per asset), median over runs, time split.
+    Index {
+        catalog: PathBuf,
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
+    /// Retrieval from unseen random views: top-1/top-3 same asset and same category.
+    Retrieval {
+        catalog: PathBuf,
+        index: PathBuf,
+        #[arg(long, default_value_t = 20)]
+        per_asset: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Template matching on random upright poses: best-of-162 within 15°, 30°, 45°.
+    Templates {
+        catalog: PathBuf,
+        index: PathBuf,
+        #[arg(long, default_value_t = 20)]
+        per_asset: usize,
+        #[arg(long, default_value_t = 2)]
+        seed: u64,
+    },
+    /// HNSW against exact search: on an index's retrieval vectors, or on synthetic clustered data.
+    Hnsw {
+        /// Use this index's retrieval vectors instead of synthetic ones.
+        #[arg(long)]
+        index: Option<PathBuf>,
+        #[arg(long, default_value_t = 1_000_000)]
+        n: usize,
+        #[arg(long, default_value_t = 384)]
+        dim: usize,
+        #[arg(long, default_value_t = 2000)]
+        clusters: usize,
+        /// Intrinsic dimension of each cluster.
+        #[arg(long, default_value_t = 8)]
+        intrinsic: usize,
+        /// Standard deviation of the in-cluster coordinates (cluster centres are unit vectors).
+        #[arg(long, default_value_t = 0.12)]
+        spread: f32,
+        #[arg(long, default_value_t = 200)]
+        queries: usize,
+        #[arg(long, default_value_t = 16)]
+        max_connections: usize,
+        #[arg(long, default_value_t = 100)]
+        ef_construction: usize,
+    },
+}
+
+fn unit(v: &mut [f32]) {
+    let n = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
+    v.iter_mut().for_each(|x| *x /= n);
+}
+
+/// Points near a few thousand low-dimensional patches, as image features are: each cluster is a
+/// centre plus Gaussian coordinates in its own random `intrinsic`-dimensional subspace.
+fn clustered(n: usize, dim: usize, clusters: usize, intrinsic: usize, spread: f32, seed: u64) -> FlatVectors {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut gauss = move || -> f32 {
+        let (u, v): (f32, f32) = (rng.random_range(1e-7..1.0), rng.random_range(0.0..1.0));
+        (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
+    };
+    let centres: Vec<Vec<f32>> = (0..clusters)
+        .map(|_| {
+            let mut c: Vec<f32> = (0..dim).map(|_| gauss()).collect();
+            unit(&mut c);
+            c
+        })
+        .collect();
+    let bases: Vec<Vec<f32>> = (0..clusters).map(|_| (0..intrinsic * dim).map(|_| gauss() / (dim as f32).sqrt()).collect()).collect();
+    let mut data = Vec::with_capacity(n * dim);
+    for i in 0..n {
+        let c = i % clusters;
+        let coeffs: Vec<f32> = (0..intrinsic).map(|_| spread * gauss()).collect();
+        let mut v = centres[c].clone();
+        for (k, a) in coeffs.iter().enumerate() {
+            for (d, x) in v.iter_mut().enumerate() {
+                *x += a * bases[c][k * dim + d];
+            }
+        }
+        unit(&mut v);
+        data.extend(v);
+    }
+    FlatVectors { dim, data }
+}
+
+fn hnsw_curve(vectors: &FlatVectors, queries: &FlatVectors, params: AnnParams) {
+    let t = Instant::now();
+    let index = HnswIndex::build(vectors, params);
+    println!("  build: {} vectors × {} dims in {:.1} s (M = {}, ef_construction = {}, 2 threads)", vectors.len(), vectors.dim, t.elapsed().as_secs_f64(), params.max_connections, params.ef_construction);
+    let t = Instant::now();
+    let exact: Vec<_> = (0..queries.len()).map(|q| vectors.exact_search(queries.row(q), 10, None)).collect();
+    let exact_qps = queries.len() as f64 / t.elapsed().as_secs_f64();
+    println!("  exact search: {exact_qps:.1} queries/s (single thread)");
+    println!("  {:>5} {:>10} {:>12} {:>9}", "ef", "recall@10", "queries/s", "speed-up");
+    for ef in [16, 32, 64, 128, 256, 512] {
+        let t = Instant::now();
+        let found: Vec<_> = (0..queries.len()).map(|q| index.search(queries.row(q), 10, ef)).collect();
+        let qps = queries.len() as f64 / t.elapsed().as_secs_f64();
+        let r = found.iter().zip(&exact).map(|(a, e)| f64::from(recall(a, e))).sum::<f64>() / queries.len() as f64;
+        println!("  {ef:>5} {r:>10.4} {qps:>12.0} {:>8.1}×", qps / exact_qps);
+    }
 }
 
 pub fn median(mut v: Vec<f64>) -> f64 {
@@ -53,6 +160,62 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 lo * 1e3,
                 hi * 1e3
             );
+        }
+        Command::Index { catalog, runs } => {
+            let mut totals = Vec::new();
+            let mut last = None;
+            for _ in 0..runs.max(1) {
+                let out = tempfile::tempdir()?;
+                let r = build_index(&catalog, out.path(), &IndexOptions::default(), &|_, _| {})?;
+                totals.push(r.total_s);
+                last = Some(r);
+            }
+            let r = last.unwrap_or_default();
+            let m = median(totals);
+            println!("index {}: {} assets, {} views, {runs} runs", catalog.display(), r.indexed, r.views_rendered);
+            println!("  median {m:.2} s: {:.2} assets/s, {:.0} views/s", r.indexed as f64 / m, r.views_rendered as f64 / m);
+            println!("  last run split: render {:.2} s (own thread), features {:.2} s, write {:.2} s, total {:.2} s", r.render_s, r.features_s, r.write_s, r.total_s);
+        }
+        Command::Retrieval { catalog, index, per_asset, seed } => {
+            let idx = AssetIndex::open(&index, None)?;
+            let q = retrieval_quality(&catalog, &idx, per_asset, seed)?;
+            println!("retrieval, {} unseen random views ({per_asset} per asset, seed {seed}), whole index:", q.queries);
+            println!("  same asset:    top-1 {:.1} %, top-3 {:.1} %", 100.0 * q.top1_asset, 100.0 * q.top3_asset);
+            println!("  same category: top-1 {:.1} %, top-3 {:.1} %", 100.0 * q.top1_category, 100.0 * q.top3_category);
+        }
+        Command::Templates { catalog, index, per_asset, seed } => {
+            let idx = AssetIndex::open(&index, None)?;
+            let q = template_quality(&catalog, &idx, per_asset, seed)?;
+            println!("templates, {} random upright poses ({per_asset} per asset, seed {seed}), best of 162:", q.queries);
+            println!("  within 15°: {:.1} %, 30°: {:.1} %, 45°: {:.1} %; median error {:.1}°", 100.0 * q.within_15, 100.0 * q.within_30, 100.0 * q.within_45, q.median_error_deg);
+        }
+        Command::Hnsw { index, n, dim, clusters, intrinsic, spread, queries, max_connections, ef_construction } => {
+            let params = AnnParams { max_connections, ef_construction, ..AnnParams::default() };
+            match index {
+                Some(dir) => {
+                    let idx = AssetIndex::open(&dir, None)?;
+                    let vectors = idx.retrieval();
+                    // Queries: every 7th stored vector, lightly perturbed so none is its own answer.
+                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+                    let mut data = Vec::new();
+                    for r in (0..vectors.len()).step_by(7).take(queries) {
+                        let mut v: Vec<f32> = vectors.row(r).iter().map(|x| x + rng.random_range(-0.02..0.02)).collect();
+                        unit(&mut v);
+                        data.extend(v);
+                    }
+                    println!("hnsw on {} retrieval vectors:", dir.display());
+                    hnsw_curve(vectors, &FlatVectors { dim: vectors.dim, data }, AnnParams::default());
+                }
+                None => {
+                    let t = Instant::now();
+                    // Queries come from the same clusters but are not in the index.
+                    let mut all = clustered(n + queries, dim, clusters, intrinsic, spread, 1);
+                    let queries = FlatVectors { dim, data: all.data.split_off(n * dim) };
+                    let vectors = all;
+                    println!("hnsw on {n} synthetic {dim}-d vectors ({clusters} clusters of intrinsic dimension {intrinsic}, spread {spread}), generated in {:.1} s:", t.elapsed().as_secs_f64());
+                    hnsw_curve(&vectors, &queries, params);
+                }
+            }
         }
     }
     Ok(ExitCode::SUCCESS)
