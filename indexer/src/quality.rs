@@ -52,12 +52,29 @@ pub fn best_template(templates: &[Vec<f32>], grid: &[f32]) -> Option<(usize, f32
         .max_by(|a, b| a.1.total_cmp(&b.1))
 }
 
-fn render_queries(ctx: &GpuContext, renderer: &mut Renderer, catalog: &Path, index: &AssetIndex, id: &str, cams: &[ViewCamera]) -> Result<Vec<crate::render::RenderedView>> {
-    let rec = index.asset(id).ok_or_else(|| IndexerError::Other(format!("asset {id} not in index")))?;
+fn render_queries(
+    ctx: &GpuContext,
+    renderer: &mut Renderer,
+    catalog: &Path,
+    index: &AssetIndex,
+    id: &str,
+    cams: &[ViewCamera],
+) -> Result<Vec<crate::render::RenderedView>> {
+    let rec = index
+        .asset(id)
+        .ok_or_else(|| IndexerError::Other(format!("asset {id} not in index")))?;
     let mesh = load_canonical_mesh(catalog, rec)?;
     let gpu = renderer.upload(ctx, &mesh);
     renderer
-        .render(ctx, &[SceneInstance { mesh: &gpu, transform: Mat4::IDENTITY, instance_id: 1 }], cams)
+        .render(
+            ctx,
+            &[SceneInstance {
+                mesh: &gpu,
+                transform: Mat4::IDENTITY,
+                instance_id: 1,
+            }],
+            cams,
+        )
         .map_err(|e| IndexerError::Other(e.to_string()))
 }
 
@@ -73,9 +90,13 @@ pub fn retrieval_quality(catalog: &Path, index: &AssetIndex, per_asset: usize, s
     let mut q = RetrievalQuality::default();
     for rec in &index.assets {
         let extent = Vec3::from(rec.extent_m);
-        let cams: Vec<ViewCamera> = (0..per_asset).map(|_| framing.camera(extent, random_direction(&mut rng))).collect();
+        let cams: Vec<ViewCamera> = (0..per_asset)
+            .map(|_| framing.camera(extent, random_direction(&mut rng)))
+            .collect();
         for view in render_queries(&ctx, &mut renderer, catalog, index, &rec.meta.id, &cams)? {
-            let Ok(f) = view_features(index.extractor(), &view, focal) else { continue };
+            let Ok(f) = view_features(index.extractor(), &view, focal) else {
+                continue;
+            };
             let hits = index.search(&f.global, 3, None);
             q.queries += 1;
             let same = |h: &crate::index::AssetHit| h.asset_id == rec.meta.id;
@@ -109,7 +130,9 @@ pub fn template_quality(catalog: &Path, index: &AssetIndex, per_asset: usize, se
     let mut errors = Vec::new();
     for rec in &index.assets {
         let extent = Vec3::from(rec.extent_m);
-        let Some(templates) = index.templates(&rec.meta.id) else { continue };
+        let Some(templates) = index.templates(&rec.meta.id) else {
+            continue;
+        };
         // The object turned by `yaw` seen by camera C looks exactly like the unturned object seen
         // by Rz(−yaw)·C (lighting is camera-relative), so all queries render in one batch.
         let mut truths = Vec::new();
@@ -118,17 +141,32 @@ pub fn template_quality(catalog: &Path, index: &AssetIndex, per_asset: usize, se
             let yaw: f32 = rng.random_range(0.0..std::f32::consts::TAU);
             let elevation: f32 = rng.random_range(5f32.to_radians()..60f32.to_radians());
             let azimuth: f32 = rng.random_range(0.0..std::f32::consts::TAU);
-            let dir = Vec3::new(elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(), elevation.sin());
+            let dir = Vec3::new(
+                elevation.cos() * azimuth.cos(),
+                elevation.cos() * azimuth.sin(),
+                elevation.sin(),
+            );
             let world = framing.camera(extent, dir);
             let turn = Quat::from_rotation_z(-yaw);
             let center = Vec3::new(0.0, 0.0, 0.5 * extent.z);
-            let pose = CameraPose { rotation: turn * world.pose.rotation, position: center + turn * (world.pose.position - center) };
+            let pose = CameraPose {
+                rotation: turn * world.pose.rotation,
+                position: center + turn * (world.pose.position - center),
+            };
             cams.push(ViewCamera { pose, ..world });
             truths.push((Quat::from_rotation_z(yaw), world.pose.rotation));
         }
-        for (view, (truth, camera_rotation)) in render_queries(&ctx, &mut renderer, catalog, index, &rec.meta.id, &cams)?.iter().zip(truths) {
-            let Ok(f) = view_features(index.extractor(), view, focal) else { continue };
-            let Some((best, _)) = best_template(templates, &f.grid) else { continue };
+        for (view, (truth, camera_rotation)) in
+            render_queries(&ctx, &mut renderer, catalog, index, &rec.meta.id, &cams)?
+                .iter()
+                .zip(truths)
+        {
+            let Ok(f) = view_features(index.extractor(), view, focal) else {
+                continue;
+            };
+            let Some((best, _)) = best_template(templates, &f.grid) else {
+                continue;
+            };
             let estimate = camera_rotation * template_views[best].rotation.inverse();
             errors.push(symmetric_geodesic_angle(estimate, truth, rec.meta.symmetry).to_degrees() as f64);
         }

@@ -136,7 +136,10 @@ fn index_search_and_templates_work_and_errors_are_clear() {
         &cat,
         &out,
         &IndexOptions {
-            extractor: "sift".into(),
+            extractor: imaginarium_indexer::features::ExtractorSpec {
+                name: "sift".into(),
+                onnx: None,
+            },
             ..options()
         },
         &|_, _| {},

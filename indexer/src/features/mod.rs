@@ -6,11 +6,13 @@
 
 pub mod classical;
 pub mod crop;
+pub mod onnx;
 
 use glam::Vec3;
 
 pub use classical::Classical;
 pub use crop::ObjectCrop;
+pub use onnx::{OnnxConfig, OnnxExtractor};
 
 #[derive(Debug, thiserror::Error)]
 pub enum FeatureError {
@@ -18,8 +20,45 @@ pub enum FeatureError {
     EmptyMask,
     #[error("view buffers disagree: {0}")]
     Shape(String),
-    #[error("unknown feature extractor '{0}' (known: classical)")]
+    #[error("unknown feature extractor '{0}' (known: classical, onnx)")]
     Unknown(String),
+    #[error("{0}")]
+    Model(String),
+}
+
+/// Which extractor, with its settings: what an index records so readers rebuild the same one.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ExtractorSpec {
+    pub name: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onnx: Option<OnnxConfig>,
+}
+
+impl ExtractorSpec {
+    pub fn classical() -> ExtractorSpec {
+        ExtractorSpec {
+            name: "classical".into(),
+            onnx: None,
+        }
+    }
+
+    pub fn onnx(config: OnnxConfig) -> ExtractorSpec {
+        ExtractorSpec {
+            name: "onnx".into(),
+            onnx: Some(config),
+        }
+    }
+
+    pub fn build(&self) -> Result<Box<dyn FeatureExtractor>, FeatureError> {
+        match (self.name.as_str(), &self.onnx) {
+            ("classical", _) => Ok(Box::new(Classical::default())),
+            ("onnx", Some(config)) => Ok(Box::new(OnnxExtractor::new(config.clone())?)),
+            ("onnx", None) => Err(FeatureError::Model(
+                "the onnx extractor needs a model file (--onnx-model PATH)".into(),
+            )),
+            (other, _) => Err(FeatureError::Unknown(other.to_owned())),
+        }
+    }
 }
 
 /// What an extractor sees of one view of one object. All buffers are `width × height`, row-major.
@@ -75,14 +114,6 @@ pub trait FeatureExtractor: Send + Sync {
     /// `[rows, cols, channels]` of the patch grid.
     fn grid_shape(&self) -> [usize; 3];
     fn extract(&self, view: &ViewInput<'_>) -> Result<ViewFeatures, FeatureError>;
-}
-
-/// Looks an extractor up by name.
-pub fn by_name(name: &str) -> Result<Box<dyn FeatureExtractor>, FeatureError> {
-    match name {
-        "classical" => Ok(Box::new(Classical::default())),
-        other => Err(FeatureError::Unknown(other.to_owned())),
-    }
 }
 
 /// Normals from a depth map by central differences of back-projected points (OpenCV camera with

@@ -19,7 +19,7 @@ use super::manifest::{MANIFEST_VERSION, Manifest, RENDERER_VERSION};
 use super::views::{VIEWS_FILE, View, all_views, views_batch, views_schema};
 use super::{HNSW_BASENAME, Shard};
 use crate::ann::{AnnParams, FlatVectors, HnswIndex};
-use crate::features::{FeatureExtractor, ViewInput, by_name};
+use crate::features::{ExtractorSpec, FeatureExtractor, ViewInput};
 use crate::ingest::{ASSETS_FILE, load_canonical_mesh, read_catalog};
 use crate::render::{Framing, GpuContext, RenderedView, Renderer, SceneInstance};
 use crate::store::{read_parquet, write_parquet};
@@ -27,7 +27,7 @@ use crate::{IndexerError, Result};
 
 #[derive(Debug, Clone)]
 pub struct IndexOptions {
-    pub extractor: String,
+    pub extractor: ExtractorSpec,
     pub framing: Framing,
     pub ann: AnnParams,
     pub shard: Option<Shard>,
@@ -38,7 +38,7 @@ pub struct IndexOptions {
 impl Default for IndexOptions {
     fn default() -> Self {
         IndexOptions {
-            extractor: "classical".into(),
+            extractor: ExtractorSpec::classical(),
             framing: Framing::default(),
             ann: AnnParams::default(),
             shard: None,
@@ -148,7 +148,10 @@ pub fn build_index(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<IndexReport> {
     let start = Instant::now();
-    let extractor = by_name(&options.extractor).map_err(|e| IndexerError::Other(e.to_string()))?;
+    let extractor = options
+        .extractor
+        .build()
+        .map_err(|e| IndexerError::Other(e.to_string()))?;
     std::fs::create_dir_all(out).map_err(|e| IndexerError::io(out, e))?;
     let probe = out.join(".write-test");
     std::fs::write(&probe, b"").map_err(|e| IndexerError::io(out, e))?;
@@ -165,6 +168,7 @@ pub fn build_index(
         renderer: RENDERER_VERSION.into(),
         extractor: extractor.name().into(),
         extractor_signature: extractor.signature(),
+        extractor_spec: options.extractor.clone(),
         framing: options.framing,
         ann: options.ann,
         shard: options.shard.map(|s| [s.index, s.count]),

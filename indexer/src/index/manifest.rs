@@ -23,6 +23,8 @@ pub struct Manifest {
     pub renderer: String,
     pub extractor: String,
     pub extractor_signature: String,
+    /// Everything needed to build the same extractor again (readers use it for queries).
+    pub extractor_spec: crate::features::ExtractorSpec,
     pub framing: Framing,
     pub ann: AnnParams,
     /// Which slice of the catalog this index holds (`[i, n]`), `None` for all of it.

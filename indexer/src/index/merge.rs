@@ -64,7 +64,7 @@ pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
     rows.dedup_by(|a, b| a.asset_id == b.asset_id && a.view_set == b.view_set && a.view_index == b.view_index);
     std::fs::create_dir_all(out).map_err(|e| IndexerError::io(out, e))?;
     let options = IndexOptions {
-        extractor: first.extractor.clone(),
+        extractor: first.extractor_spec.clone(),
         framing: first.framing,
         ann: first.ann,
         ..Default::default()

@@ -11,7 +11,7 @@ use super::feature_store::{features_file, features_from_batch};
 use super::manifest::Manifest;
 use super::views::{VIEWS_FILE, View, views_from_batch};
 use crate::ann::{FlatVectors, HnswIndex};
-use crate::features::{FeatureExtractor, by_name};
+use crate::features::FeatureExtractor;
 use crate::ingest::read_catalog;
 use crate::store::read_parquet;
 use crate::{IndexerError, Result};
@@ -64,7 +64,10 @@ impl AssetIndex {
                 manifest.extractor
             )));
         }
-        let extractor = by_name(&manifest.extractor).map_err(|e| IndexerError::Other(e.to_string()))?;
+        let extractor = manifest
+            .extractor_spec
+            .build()
+            .map_err(|e| IndexerError::Other(format!("{}: {e}", dir.display())))?;
         if extractor.signature() != manifest.extractor_signature {
             return Err(IndexerError::Other(format!(
                 "{}: features were computed by '{}' but this build computes '{}'; re-run `imaginarium index`",

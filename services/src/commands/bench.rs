@@ -89,7 +89,9 @@ fn clustered(n: usize, dim: usize, clusters: usize, intrinsic: usize, spread: f3
             c
         })
         .collect();
-    let bases: Vec<Vec<f32>> = (0..clusters).map(|_| (0..intrinsic * dim).map(|_| gauss() / (dim as f32).sqrt()).collect()).collect();
+    let bases: Vec<Vec<f32>> = (0..clusters)
+        .map(|_| (0..intrinsic * dim).map(|_| gauss() / (dim as f32).sqrt()).collect())
+        .collect();
     let mut data = Vec::with_capacity(n * dim);
     for i in 0..n {
         let c = i % clusters;
@@ -109,17 +111,36 @@ fn clustered(n: usize, dim: usize, clusters: usize, intrinsic: usize, spread: f3
 fn hnsw_curve(vectors: &FlatVectors, queries: &FlatVectors, params: AnnParams) {
     let t = Instant::now();
     let index = HnswIndex::build(vectors, params);
-    println!("  build: {} vectors × {} dims in {:.1} s (M = {}, ef_construction = {}, 2 threads)", vectors.len(), vectors.dim, t.elapsed().as_secs_f64(), params.max_connections, params.ef_construction);
+    println!(
+        "  build: {} vectors × {} dims in {:.1} s (M = {}, ef_construction = {}, 2 threads)",
+        vectors.len(),
+        vectors.dim,
+        t.elapsed().as_secs_f64(),
+        params.max_connections,
+        params.ef_construction
+    );
     let t = Instant::now();
-    let exact: Vec<_> = (0..queries.len()).map(|q| vectors.exact_search(queries.row(q), 10, None)).collect();
+    let exact: Vec<_> = (0..queries.len())
+        .map(|q| vectors.exact_search(queries.row(q), 10, None))
+        .collect();
     let exact_qps = queries.len() as f64 / t.elapsed().as_secs_f64();
     println!("  exact search: {exact_qps:.1} queries/s (single thread)");
-    println!("  {:>5} {:>10} {:>12} {:>9}", "ef", "recall@10", "queries/s", "speed-up");
+    println!(
+        "  {:>5} {:>10} {:>12} {:>9}",
+        "ef", "recall@10", "queries/s", "speed-up"
+    );
     for ef in [16, 32, 64, 128, 256, 512] {
         let t = Instant::now();
-        let found: Vec<_> = (0..queries.len()).map(|q| index.search(queries.row(q), 10, ef)).collect();
+        let found: Vec<_> = (0..queries.len())
+            .map(|q| index.search(queries.row(q), 10, ef))
+            .collect();
         let qps = queries.len() as f64 / t.elapsed().as_secs_f64();
-        let r = found.iter().zip(&exact).map(|(a, e)| f64::from(recall(a, e))).sum::<f64>() / queries.len() as f64;
+        let r = found
+            .iter()
+            .zip(&exact)
+            .map(|(a, e)| f64::from(recall(a, e)))
+            .sum::<f64>()
+            / queries.len() as f64;
         println!("  {ef:>5} {r:>10.4} {qps:>12.0} {:>8.1}×", qps / exact_qps);
     }
 }
@@ -172,25 +193,81 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
             }
             let r = last.unwrap_or_default();
             let m = median(totals);
-            println!("index {}: {} assets, {} views, {runs} runs", catalog.display(), r.indexed, r.views_rendered);
-            println!("  median {m:.2} s: {:.2} assets/s, {:.0} views/s", r.indexed as f64 / m, r.views_rendered as f64 / m);
-            println!("  last run split: render {:.2} s (own thread), features {:.2} s, write {:.2} s, total {:.2} s", r.render_s, r.features_s, r.write_s, r.total_s);
+            println!(
+                "index {}: {} assets, {} views, {runs} runs",
+                catalog.display(),
+                r.indexed,
+                r.views_rendered
+            );
+            println!(
+                "  median {m:.2} s: {:.2} assets/s, {:.0} views/s",
+                r.indexed as f64 / m,
+                r.views_rendered as f64 / m
+            );
+            println!(
+                "  last run split: render {:.2} s (own thread), features {:.2} s, write {:.2} s, total {:.2} s",
+                r.render_s, r.features_s, r.write_s, r.total_s
+            );
         }
-        Command::Retrieval { catalog, index, per_asset, seed } => {
+        Command::Retrieval {
+            catalog,
+            index,
+            per_asset,
+            seed,
+        } => {
             let idx = AssetIndex::open(&index, None)?;
             let q = retrieval_quality(&catalog, &idx, per_asset, seed)?;
-            println!("retrieval, {} unseen random views ({per_asset} per asset, seed {seed}), whole index:", q.queries);
-            println!("  same asset:    top-1 {:.1} %, top-3 {:.1} %", 100.0 * q.top1_asset, 100.0 * q.top3_asset);
-            println!("  same category: top-1 {:.1} %, top-3 {:.1} %", 100.0 * q.top1_category, 100.0 * q.top3_category);
+            println!(
+                "retrieval, {} unseen random views ({per_asset} per asset, seed {seed}), whole index:",
+                q.queries
+            );
+            println!(
+                "  same asset:    top-1 {:.1} %, top-3 {:.1} %",
+                100.0 * q.top1_asset,
+                100.0 * q.top3_asset
+            );
+            println!(
+                "  same category: top-1 {:.1} %, top-3 {:.1} %",
+                100.0 * q.top1_category,
+                100.0 * q.top3_category
+            );
         }
-        Command::Templates { catalog, index, per_asset, seed } => {
+        Command::Templates {
+            catalog,
+            index,
+            per_asset,
+            seed,
+        } => {
             let idx = AssetIndex::open(&index, None)?;
             let q = template_quality(&catalog, &idx, per_asset, seed)?;
-            println!("templates, {} random upright poses ({per_asset} per asset, seed {seed}), best of 162:", q.queries);
-            println!("  within 15°: {:.1} %, 30°: {:.1} %, 45°: {:.1} %; median error {:.1}°", 100.0 * q.within_15, 100.0 * q.within_30, 100.0 * q.within_45, q.median_error_deg);
+            println!(
+                "templates, {} random upright poses ({per_asset} per asset, seed {seed}), best of 162:",
+                q.queries
+            );
+            println!(
+                "  within 15°: {:.1} %, 30°: {:.1} %, 45°: {:.1} %; median error {:.1}°",
+                100.0 * q.within_15,
+                100.0 * q.within_30,
+                100.0 * q.within_45,
+                q.median_error_deg
+            );
         }
-        Command::Hnsw { index, n, dim, clusters, intrinsic, spread, queries, max_connections, ef_construction } => {
-            let params = AnnParams { max_connections, ef_construction, ..AnnParams::default() };
+        Command::Hnsw {
+            index,
+            n,
+            dim,
+            clusters,
+            intrinsic,
+            spread,
+            queries,
+            max_connections,
+            ef_construction,
+        } => {
+            let params = AnnParams {
+                max_connections,
+                ef_construction,
+                ..AnnParams::default()
+            };
             match index {
                 Some(dir) => {
                     let idx = AssetIndex::open(&dir, None)?;
@@ -199,7 +276,11 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
                     let mut data = Vec::new();
                     for r in (0..vectors.len()).step_by(7).take(queries) {
-                        let mut v: Vec<f32> = vectors.row(r).iter().map(|x| x + rng.random_range(-0.02..0.02)).collect();
+                        let mut v: Vec<f32> = vectors
+                            .row(r)
+                            .iter()
+                            .map(|x| x + rng.random_range(-0.02..0.02))
+                            .collect();
                         unit(&mut v);
                         data.extend(v);
                     }
@@ -210,9 +291,15 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                     let t = Instant::now();
                     // Queries come from the same clusters but are not in the index.
                     let mut all = clustered(n + queries, dim, clusters, intrinsic, spread, 1);
-                    let queries = FlatVectors { dim, data: all.data.split_off(n * dim) };
+                    let queries = FlatVectors {
+                        dim,
+                        data: all.data.split_off(n * dim),
+                    };
                     let vectors = all;
-                    println!("hnsw on {n} synthetic {dim}-d vectors ({clusters} clusters of intrinsic dimension {intrinsic}, spread {spread}), generated in {:.1} s:", t.elapsed().as_secs_f64());
+                    println!(
+                        "hnsw on {n} synthetic {dim}-d vectors ({clusters} clusters of intrinsic dimension {intrinsic}, spread {spread}), generated in {:.1} s:",
+                        t.elapsed().as_secs_f64()
+                    );
                     hnsw_curve(&vectors, &queries, params);
                 }
             }

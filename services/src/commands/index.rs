@@ -2,6 +2,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
+use imaginarium_indexer::features::{ExtractorSpec, OnnxConfig};
 use imaginarium_indexer::index::{IndexOptions, Shard, build_index, merge_shards};
 use imaginarium_indexer::render::Framing;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -13,8 +14,24 @@ pub struct Args {
     /// The index folder (created; an existing index there is brought up to date).
     #[arg(long)]
     out: PathBuf,
+    /// Feature extractor: classical (no weights needed) or onnx (with --onnx-model).
     #[arg(long, default_value = "classical")]
     extractor: String,
+    /// ONNX model of a DINOv2-style ViT (input [1, 3, S, S], output [1, T, D]).
+    #[arg(long)]
+    onnx_model: Option<PathBuf>,
+    #[arg(long, default_value = "pixel_values")]
+    onnx_input: String,
+    #[arg(long, default_value = "last_hidden_state")]
+    onnx_output: String,
+    #[arg(long, default_value_t = 224)]
+    onnx_size: usize,
+    /// Patch grid side (S / patch size).
+    #[arg(long, default_value_t = 16)]
+    onnx_grid: usize,
+    /// Index of the first patch token (1 after CLS; 5 with 4 register tokens).
+    #[arg(long, default_value_t = 1)]
+    onnx_patch_start: usize,
     /// Index only the deterministic slice i of n (e.g. 0/4); join slices with `index-merge`.
     #[arg(long)]
     shard: Option<Shard>,
@@ -27,8 +44,20 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let onnx = a.onnx_model.map(|model| OnnxConfig {
+        model,
+        input: a.onnx_input,
+        output: a.onnx_output,
+        input_size: a.onnx_size,
+        grid: a.onnx_grid,
+        patch_start: a.onnx_patch_start,
+        runtime: None,
+    });
     let options = IndexOptions {
-        extractor: a.extractor,
+        extractor: ExtractorSpec {
+            name: a.extractor,
+            onnx,
+        },
         framing: Framing {
             size_px: a.size,
             ..Framing::default()
