@@ -5,7 +5,7 @@ use anyhow::Context;
 use imaginarium_indexer::ingest::{load_canonical_mesh, read_catalog};
 use imaginarium_indexer::library::write_library;
 use imaginarium_indexer::render::{Framing, GpuContext, Renderer};
-use imaginarium_indexer::sheet::{grid, render_catalogue};
+use imaginarium_indexer::sheet::{grid, render_catalogue, view_sheet};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -13,6 +13,16 @@ pub enum Command {
     Generate {
         #[arg(long, default_value = "assets/builtin")]
         out: PathBuf,
+    },
+    /// Render one asset's 20 retrieval and 162 template views into one PNG.
+    Views {
+        catalog: PathBuf,
+        #[arg(long)]
+        asset: String,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 96)]
+        tile: u32,
     },
     /// Render one catalogue view of every asset of an ingested catalog into one PNG.
     Sheet {
@@ -55,6 +65,15 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 .save(&out)
                 .with_context(|| format!("writing {}", out.display()))?;
             println!("contact sheet of {} assets: {}", records.len(), out.display());
+        }
+        Command::Views { catalog, asset, out, tile } => {
+            let records = read_catalog(&catalog)?;
+            let rec = records.iter().find(|r| r.meta.id == asset).with_context(|| format!("asset '{asset}' is not in {}", catalog.display()))?;
+            let mesh = load_canonical_mesh(&catalog, rec)?;
+            let ctx = GpuContext::new()?;
+            let mut renderer = Renderer::new(&ctx);
+            view_sheet(&ctx, &mut renderer, &mesh, tile)?.save(&out).with_context(|| format!("writing {}", out.display()))?;
+            println!("20 + 162 views of {asset}: {}", out.display());
         }
     }
     Ok(ExitCode::SUCCESS)
