@@ -76,14 +76,32 @@ pub fn stack(images: &[RgbImage]) -> RgbImage {
 /// The 20 retrieval views (two rows of 10) above the 162 template views (nine rows of 18) of one
 /// asset, as the indexer renders them.
 pub fn view_sheet(ctx: &GpuContext, renderer: &mut Renderer, mesh: &Mesh, tile: u32) -> Result<RgbImage, RenderError> {
-    let framing = Framing { size_px: tile, ..Framing::default() };
+    let framing = Framing {
+        size_px: tile,
+        ..Framing::default()
+    };
     let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
     let gpu = renderer.upload(ctx, mesh);
-    let instance = [SceneInstance { mesh: &gpu, transform: Mat4::IDENTITY, instance_id: 1 }];
+    let instance = [SceneInstance {
+        mesh: &gpu,
+        transform: Mat4::IDENTITY,
+        instance_id: 1,
+    }];
     let mut parts = Vec::new();
-    for (set, cols) in [(imaginarium_shared::geometry::ViewSet::Dodeca20, 10), (imaginarium_shared::geometry::ViewSet::Pose162, 18)] {
-        let cams: Vec<_> = set.directions().into_iter().map(|d| framing.camera(extent, d)).collect();
-        let tiles: Vec<RgbImage> = renderer.render(ctx, &instance, &cams)?.iter().map(|v| v.rgb_image()).collect();
+    for (set, cols) in [
+        (imaginarium_shared::geometry::ViewSet::Dodeca20, 10),
+        (imaginarium_shared::geometry::ViewSet::Pose162, 18),
+    ] {
+        let cams: Vec<_> = set
+            .directions()
+            .into_iter()
+            .map(|d| framing.camera(extent, d))
+            .collect();
+        let tiles: Vec<RgbImage> = renderer
+            .render(ctx, &instance, &cams)?
+            .iter()
+            .map(|v| v.rgb_image())
+            .collect();
         parts.push(grid(&tiles, cols));
     }
     Ok(stack(&parts))

@@ -10,7 +10,7 @@ fn main() -> std::process::ExitCode {
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
                 tracing_subscriber::EnvFilter::new(
-                    "info,wgpu_core=warn,wgpu_hal=error,naga=warn,hnsw_rs=warn,anndists=warn",
+                    "info,wgpu_core=warn,wgpu_hal=error,naga=warn,hnsw_rs=warn,anndists=warn,wgpu_hal::gles=off",
                 )
             }),
         )

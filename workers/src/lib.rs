@@ -1,1 +1,14 @@
-//! The generation pipeline (scene analysis, retrieval, pose, refinement) and the queue consumer.
+//! The generation side of Imaginarium: from a guide (a procedural scene or a user's image) to a
+//! layout of library assets.
+//!
+//! Stages, one module each, with typed outputs so any stage can be run, timed or replayed alone:
+//! `guide` (an [`guide::Observation`]: image, K, depth, masks, labels — nothing else reaches the
+//! pipeline) → `analysis` (points, boxes, planes, scene graph) → `reconstruct` (retrieval, rotation,
+//! translation, scale) → `output` (layout.json, scene.glb, pictures). `scene` renders layouts.
+
+pub mod error;
+pub mod guide;
+pub mod output;
+pub mod scene;
+
+pub use error::{PipelineError, Result};

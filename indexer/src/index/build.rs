@@ -176,7 +176,11 @@ pub fn build_index(
         global_dim: extractor.global_dim(),
         grid_shape: extractor.grid_shape(),
     };
-    let previous = Manifest::read(out)?;
+    // An unreadable old manifest (another version) only means nothing can be reused.
+    let previous = Manifest::read(out).unwrap_or_else(|e| {
+        tracing::warn!(error = %e, "previous index manifest unreadable; rebuilding everything");
+        None
+    });
     let features_path = out.join(features_file(extractor.name()));
     let reusable = previous
         .as_ref()

@@ -66,13 +66,23 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("writing {}", out.display()))?;
             println!("contact sheet of {} assets: {}", records.len(), out.display());
         }
-        Command::Views { catalog, asset, out, tile } => {
+        Command::Views {
+            catalog,
+            asset,
+            out,
+            tile,
+        } => {
             let records = read_catalog(&catalog)?;
-            let rec = records.iter().find(|r| r.meta.id == asset).with_context(|| format!("asset '{asset}' is not in {}", catalog.display()))?;
+            let rec = records
+                .iter()
+                .find(|r| r.meta.id == asset)
+                .with_context(|| format!("asset '{asset}' is not in {}", catalog.display()))?;
             let mesh = load_canonical_mesh(&catalog, rec)?;
             let ctx = GpuContext::new()?;
             let mut renderer = Renderer::new(&ctx);
-            view_sheet(&ctx, &mut renderer, &mesh, tile)?.save(&out).with_context(|| format!("writing {}", out.display()))?;
+            view_sheet(&ctx, &mut renderer, &mesh, tile)?
+                .save(&out)
+                .with_context(|| format!("writing {}", out.display()))?;
             println!("20 + 162 views of {asset}: {}", out.display());
         }
     }

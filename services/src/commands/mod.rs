@@ -1,6 +1,7 @@
 //! Subcommands, one module each.
 
 mod bench;
+mod guide;
 mod index;
 mod ingest;
 mod library;
@@ -25,6 +26,9 @@ pub struct Cli {
 enum Command {
     /// Read an asset library (asset.json sidecars or a catalog CSV) into a normalised catalog.
     Ingest(ingest::Args),
+    /// Compose a procedural scene for a prompt and render its guide (image, depth, masks, labels)
+    /// with the true layout and its glTF scene.
+    Guide(guide::Args),
     /// Render every asset's 20 + 162 views, extract features, write the feature store and HNSW.
     Index(index::Args),
     /// Join shard indexes built with `index --shard i/n`.
@@ -45,6 +49,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Library(c) => library::run(c),
         Command::Bench(c) => bench::run(c),
         Command::Index(a) => index::run(a),
+        Command::Guide(a) => guide::run(a),
         Command::IndexMerge(a) => index::merge(a),
         Command::Search(a) => search::run(a),
     }

@@ -1,0 +1,90 @@
+//! Guide sources: where the picture of the scene comes from. Whatever the source, the pipeline
+//! receives only an [`Observation`] — what a real perception stack could give it. The true layout
+//! of a procedural scene travels beside it, for the evaluation alone.
+
+pub mod procedural;
+pub mod prompt;
+
+use std::collections::BTreeMap;
+
+use imaginarium_shared::geometry::Intrinsics;
+use imaginarium_shared::layout::Layout;
+
+/// The image, its camera intrinsics, metric depth, instance masks and category labels.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    pub width: u32,
+    pub height: u32,
+    /// sRGB RGBA8, row-major from the top.
+    pub rgba: Vec<u8>,
+    pub intrinsics: Intrinsics,
+    /// Metres along the optical axis; 0 where unknown.
+    pub depth: Vec<f32>,
+    /// Instance id per pixel, 0 for none.
+    pub instances: Vec<u32>,
+    /// Category of each instance id (`floor` and `wall` for the room's surfaces).
+    pub labels: BTreeMap<u32, String>,
+}
+
+impl Observation {
+    /// Checks that every buffer has the image's size and every mask id has a label.
+    pub fn validate(&self) -> crate::Result<()> {
+        let n = (self.width as usize) * (self.height as usize);
+        let bad = |what: &str, got: usize, want: usize| {
+            crate::PipelineError::Input(format!(
+                "{what} has {got} values; the {}×{} image needs {want}",
+                self.width, self.height
+            ))
+        };
+        if n == 0 {
+            return Err(crate::PipelineError::Input("the image is empty".into()));
+        }
+        if self.rgba.len() != 4 * n {
+            return Err(bad("the image", self.rgba.len() / 4, n));
+        }
+        if self.depth.len() != n {
+            return Err(bad("the depth map", self.depth.len(), n));
+        }
+        if self.instances.len() != n {
+            return Err(bad("the instance mask", self.instances.len(), n));
+        }
+        if let Some(id) = self
+            .instances
+            .iter()
+            .find(|&&i| i != 0 && !self.labels.contains_key(&i))
+        {
+            return Err(crate::PipelineError::Input(format!(
+                "mask id {id} has no label; add it to the labels file"
+            )));
+        }
+        self.intrinsics
+            .validate()
+            .map_err(|e| crate::PipelineError::Input(e.to_string()))?;
+        if self.intrinsics.width != self.width || self.intrinsics.height != self.height {
+            return Err(crate::PipelineError::Input(format!(
+                "intrinsics are for {}×{} but the image is {}×{}",
+                self.intrinsics.width, self.intrinsics.height, self.width, self.height
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A guide and, for procedural scenes, the layout it was rendered from.
+pub struct Guide {
+    pub observation: Observation,
+    pub truth: Option<Layout>,
+}
+
+/// A request to a guide source.
+#[derive(Debug, Clone)]
+pub struct GuideRequest {
+    pub prompt: String,
+    pub seed: u64,
+    pub size: u32,
+}
+
+pub trait GuideSource {
+    fn name(&self) -> &'static str;
+    fn guide(&mut self, request: &GuideRequest) -> crate::Result<Guide>;
+}

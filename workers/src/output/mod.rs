@@ -1,0 +1,105 @@
+//! Writing a scene's files (DESIGN §4): `layout.json`, `scene.glb`, the guide's image, depth,
+//! instance mask and labels, and pictures. Every file is written atomically.
+
+use std::path::Path;
+
+use imaginarium_indexer::export::{GlbNode, write_glb};
+use imaginarium_indexer::store::write_atomic;
+use imaginarium_shared::layout::Layout;
+
+use crate::guide::Observation;
+use crate::scene::{AssetLibrary, object_transform, room_meshes};
+use crate::{PipelineError, Result};
+
+fn png(img: &image::DynamicImage) -> Result<Vec<u8>> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .map_err(|e| PipelineError::Other(format!("png encoding: {e}")))?;
+    Ok(out.into_inner())
+}
+
+/// `guide.png` (RGB), `guide_depth.png` (16-bit, millimetres, 0 = unknown), `guide_instances.png`
+/// (16-bit instance ids) and `guide_labels.json` (id → category): the formats `reconstruct` reads.
+pub fn write_observation(dir: &Path, o: &Observation) -> Result<()> {
+    let rgb: Vec<u8> = o.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    let image = image::RgbImage::from_raw(o.width, o.height, rgb)
+        .ok_or_else(|| PipelineError::Other("image size mismatch".into()))?;
+    write_atomic(&dir.join("guide.png"), &png(&image.into())?)?;
+    let depth: Vec<u16> = o
+        .depth
+        .iter()
+        .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
+        .collect();
+    let depth = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(o.width, o.height, depth)
+        .ok_or_else(|| PipelineError::Other("depth size mismatch".into()))?;
+    write_atomic(
+        &dir.join("guide_depth.png"),
+        &png(&image::DynamicImage::ImageLuma16(depth))?,
+    )?;
+    let ids: Vec<u16> = o.instances.iter().map(|&i| i.min(65535) as u16).collect();
+    let ids = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(o.width, o.height, ids)
+        .ok_or_else(|| PipelineError::Other("mask size mismatch".into()))?;
+    write_atomic(
+        &dir.join("guide_instances.png"),
+        &png(&image::DynamicImage::ImageLuma16(ids))?,
+    )?;
+    let labels = serde_json::json!({
+        "labels": o.labels,
+        "intrinsics": { "fx": o.intrinsics.fx, "fy": o.intrinsics.fy, "cx": o.intrinsics.cx, "cy": o.intrinsics.cy },
+    });
+    write_atomic(
+        &dir.join("guide_labels.json"),
+        serde_json::to_string_pretty(&labels).unwrap_or_default().as_bytes(),
+    )?;
+    Ok(())
+}
+
+pub fn write_layout(path: &Path, layout: &Layout) -> Result<()> {
+    let json = serde_json::to_vec_pretty(layout).map_err(|e| PipelineError::Other(format!("layout json: {e}")))?;
+    write_atomic(path, &json)?;
+    Ok(())
+}
+
+/// The layout as one glTF scene: room surfaces and every placed asset, +Y up for other tools.
+pub fn write_scene_glb(path: &Path, layout: &Layout, library: &mut AssetLibrary) -> Result<()> {
+    for o in &layout.objects {
+        library.mesh(&o.asset_id)?;
+    }
+    let (floor, walls) = room_meshes(&layout.room);
+    let mut nodes = vec![
+        GlbNode {
+            name: "floor".into(),
+            mesh: &floor,
+            transform: glam::Mat4::IDENTITY,
+        },
+        GlbNode {
+            name: "walls".into(),
+            mesh: &walls,
+            transform: glam::Mat4::IDENTITY,
+        },
+    ];
+    let meshes: Vec<_> = layout
+        .objects
+        .iter()
+        .map(|o| (o, library.cached(&o.asset_id)))
+        .collect();
+    for (o, mesh) in meshes {
+        let mesh = mesh.ok_or_else(|| PipelineError::Other(format!("asset {} not loaded", o.asset_id)))?;
+        nodes.push(GlbNode {
+            name: format!("{} ({})", o.id, o.asset_id),
+            mesh,
+            transform: object_transform(o),
+        });
+    }
+    write_atomic(path, &write_glb(&nodes)?)?;
+    Ok(())
+}
+
+/// Two pictures side by side (guide | result) at the same height.
+pub fn side_by_side(left: &image::RgbImage, right: &image::RgbImage) -> image::RgbImage {
+    let h = left.height().max(right.height());
+    let mut out = image::RgbImage::from_pixel(left.width() + right.width() + 8, h, image::Rgb([255, 255, 255]));
+    image::imageops::replace(&mut out, left, 0, 0);
+    image::imageops::replace(&mut out, right, i64::from(left.width() + 8), 0);
+    out
+}

@@ -1,0 +1,178 @@
+//! The procedural guide source: valid, deterministic scenes, and an observation that carries
+//! nothing a perception stack could not see.
+
+use std::path::PathBuf;
+
+use imaginarium_shared::layout::Relation;
+use imaginarium_workers::guide::procedural::ProceduralGuide;
+use imaginarium_workers::guide::{GuideRequest, GuideSource};
+
+fn catalog() -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
+    let cat = tmp.path().join("cat");
+    let report = imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
+    assert!(report.failures.is_empty());
+    (tmp, cat)
+}
+
+#[test]
+fn composed_rooms_are_valid_and_deterministic() {
+    let (_tmp, cat) = catalog();
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    for (prompt, must) in [
+        (
+            "a cozy bedroom with two nightstands and a reading lamp",
+            &["bed", "nightstand", "table_lamp"][..],
+        ),
+        ("a living room with a sofa", &["sofa", "coffee_table"][..]),
+        (
+            "a dining room with six dining chairs",
+            &["dining_table", "dining_chair"][..],
+        ),
+        ("a home office", &["desk", "office_chair"][..]),
+        ("a small kitchen", &["kitchen_cabinet"][..]),
+    ] {
+        for seed in 0..3 {
+            let request = GuideRequest {
+                prompt: prompt.into(),
+                seed,
+                size: 64,
+            };
+            let layout = source.compose(&request).unwrap();
+            for c in must {
+                assert!(
+                    layout.objects.iter().any(|o| o.category == *c),
+                    "{prompt} / {seed}: no {c}"
+                );
+            }
+            if prompt.contains("two nightstands") {
+                assert_eq!(layout.objects.iter().filter(|o| o.category == "nightstand").count(), 2);
+            }
+            // Nothing overlaps except a child and its parent, and rugs under things.
+            let boxes: Vec<_> = layout
+                .objects
+                .iter()
+                .map(|o| {
+                    let e = glam::Vec3::from(source.library.record(&o.asset_id).unwrap().extent_m);
+                    imaginarium_shared::geometry::Obb::new(
+                        o.translation + o.rotation * glam::Vec3::new(0.0, 0.0, 0.5 * e.z),
+                        0.5 * e,
+                        o.rotation,
+                    )
+                })
+                .collect();
+            for i in 0..boxes.len() {
+                for j in i + 1..boxes.len() {
+                    let (a, b) = (&layout.objects[i], &layout.objects[j]);
+                    let related = a.parent.as_ref() == Some(&b.id)
+                        || b.parent.as_ref() == Some(&a.id)
+                        || a.category == "rug"
+                        || b.category == "rug";
+                    if !related {
+                        let v = boxes[i].intersection_volume(&boxes[j]);
+                        assert!(
+                            v < 1e-5,
+                            "{prompt}/{seed}: {} ({}) overlaps {} ({}) by {v}",
+                            a.id,
+                            a.category,
+                            b.id,
+                            b.category
+                        );
+                    }
+                }
+            }
+            // Children rest on their parent: the child's bottom is within the parent's height range.
+            for o in layout.objects.iter().filter(|o| o.relation == Relation::On) {
+                let p = layout
+                    .objects
+                    .iter()
+                    .find(|p| Some(&p.id) == o.parent.as_ref())
+                    .unwrap();
+                let top = p.translation.z + source.library.record(&p.asset_id).unwrap().extent_m[2];
+                assert!(
+                    o.translation.z > p.translation.z && o.translation.z <= top + 1e-4,
+                    "{} on {}",
+                    o.category,
+                    p.category
+                );
+            }
+            assert_eq!(layout.scene_graph.edges.len(), layout.objects.len());
+            let again = source.compose(&request).unwrap();
+            assert_eq!(
+                serde_json::to_string(&layout).unwrap(),
+                serde_json::to_string(&again).unwrap(),
+                "same prompt and seed, same layout"
+            );
+        }
+    }
+    let a = source
+        .compose(&GuideRequest {
+            prompt: "a bedroom".into(),
+            seed: 1,
+            size: 64,
+        })
+        .unwrap();
+    let b = source
+        .compose(&GuideRequest {
+            prompt: "a bedroom".into(),
+            seed: 2,
+            size: 64,
+        })
+        .unwrap();
+    assert_ne!(
+        serde_json::to_string(&a.objects).unwrap(),
+        serde_json::to_string(&b.objects).unwrap()
+    );
+}
+
+#[test]
+fn observation_holds_only_what_perception_could_give() {
+    let (_tmp, cat) = catalog();
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    let guide = source
+        .guide(&GuideRequest {
+            prompt: "a living room".into(),
+            seed: 4,
+            size: 128,
+        })
+        .unwrap();
+    let o = &guide.observation;
+    o.validate().unwrap();
+    let truth = guide.truth.unwrap();
+    // Labels are categories and room surfaces, never asset ids.
+    for label in o.labels.values() {
+        assert!(
+            !source.library.records.iter().any(|r| &r.meta.id == label),
+            "label {label} is an asset id"
+        );
+    }
+    // Every visible instance is labelled with its true category.
+    for (i, obj) in truth.objects.iter().enumerate() {
+        assert_eq!(o.labels[&(i as u32 + 1)], obj.category);
+    }
+    assert!(o.instances.iter().any(|&i| i == imaginarium_workers::scene::FLOOR_ID));
+    assert!(o.depth.iter().any(|&d| d > 0.5));
+    // The type itself has no room for poses or asset ids: a field added to it would fail here.
+    let imaginarium_workers::guide::Observation {
+        width: _,
+        height: _,
+        rgba: _,
+        intrinsics: _,
+        depth: _,
+        instances: _,
+        labels: _,
+    } = o.clone();
+    // Bad inputs are named.
+    let mut bad = o.clone();
+    bad.depth.pop();
+    assert!(bad.validate().unwrap_err().to_string().contains("depth map"));
+    let mut bad = o.clone();
+    bad.labels.remove(&1);
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("mask id 1 has no label")
+    );
+}
