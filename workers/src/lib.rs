@@ -6,9 +6,13 @@
 //! pipeline) → `analysis` (points, boxes, planes, scene graph) → `reconstruct` (retrieval, rotation,
 //! translation, scale) → `output` (layout.json, scene.glb, pictures). `scene` renders layouts.
 
+pub mod analysis;
 pub mod error;
+pub mod evaluate;
 pub mod guide;
 pub mod output;
+pub mod pipeline;
+pub mod reconstruct;
 pub mod scene;
 
 pub use error::{PipelineError, Result};

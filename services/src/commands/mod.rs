@@ -1,6 +1,7 @@
 //! Subcommands, one module each.
 
 mod bench;
+mod generate;
 mod guide;
 mod index;
 mod ingest;
@@ -26,6 +27,11 @@ pub struct Cli {
 enum Command {
     /// Read an asset library (asset.json sidecars or a catalog CSV) into a normalised catalog.
     Ingest(ingest::Args),
+    /// Turn a prompt into a layout on the built-in defaults: procedural guide → analysis →
+    /// retrieval → rotation / translation / scale → layout.json, scene.glb, compare.png.
+    Generate(generate::Args),
+    /// Reconstruct procedural scenes and print the paper's fidelity table.
+    Eval(generate::EvalArgs),
     /// Compose a procedural scene for a prompt and render its guide (image, depth, masks, labels)
     /// with the true layout and its glTF scene.
     Guide(guide::Args),
@@ -50,6 +56,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(c) => bench::run(c),
         Command::Index(a) => index::run(a),
         Command::Guide(a) => guide::run(a),
+        Command::Generate(a) => generate::run(a),
+        Command::Eval(a) => generate::eval(a),
         Command::IndexMerge(a) => index::merge(a),
         Command::Search(a) => search::run(a),
     }

@@ -1,0 +1,349 @@
+//! Scene image analysis (paper §3.2, App. A.1.1): depth lifted to points with K, the floor and walls
+//! found by RANSAC and kept perpendicular, a world frame built on them, an upright box per object,
+//! and the scene graph (floor support tree with the ε test, containment with d_vertical, ceiling-hung,
+//! against-wall), with floor-supported boxes extended down to the floor.
+
+mod planes;
+
+use std::collections::BTreeMap;
+
+use glam::{Mat3, Quat, Vec3};
+use imaginarium_shared::asset::Placement;
+use imaginarium_shared::geometry::{CameraPose, Obb, Plane};
+use imaginarium_shared::layout::{GraphEdge, Relation, Room, SceneGraph, Wall};
+use serde::{Deserialize, Serialize};
+
+use crate::guide::Observation;
+use crate::{PipelineError, Result};
+pub use planes::{ransac_plane, ransac_vertical_plane};
+
+/// Support tests (metres): a top and a bottom closer than this touch.
+pub const SUPPORT_EPSILON: f32 = 0.06;
+/// How close a box face must be to a wall to stand against it.
+pub const WALL_EPSILON: f32 = 0.12;
+
+/// One object as the image shows it, in the estimated world frame.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ObservedObject {
+    pub instance: u32,
+    pub category: String,
+    pub obb: Obb,
+    pub pixels: usize,
+    pub relation: Relation,
+    /// Instance id of the supporting or containing object.
+    pub parent: Option<u32>,
+    /// Wall index for wall-hung objects and objects standing against a wall.
+    pub wall: Option<usize>,
+    /// d_vertical: centre height above the parent's centre, over the parent's height.
+    pub d_vertical: Option<f32>,
+}
+
+#[derive(Debug, Clone)]
+pub struct SceneAnalysis {
+    /// World-from-camera pose in the frame built on the floor (z up, origin below the camera,
+    /// x along the first wall).
+    pub camera: CameraPose,
+    pub room: Room,
+    pub objects: Vec<ObservedObject>,
+}
+
+/// What the analysis may know about categories: where each can stand (from the library's
+/// metadata), the stand-in for the paper's VLM question "is this supported by the floor?".
+pub type PlacementPriors = BTreeMap<String, Vec<Placement>>;
+
+fn is_surface(label: &str) -> bool {
+    label == "floor" || label == "wall" || label == "ceiling"
+}
+
+/// Camera-space points of every pixel with depth, with their instance ids.
+fn lift(o: &Observation) -> Vec<(Vec3, u32)> {
+    let k = &o.intrinsics;
+    let w = o.width as usize;
+    o.depth
+        .iter()
+        .enumerate()
+        .filter(|(_, d)| **d > 0.0 && d.is_finite())
+        .map(|(i, &d)| {
+            (
+                k.back_project((i % w) as f32 + 0.5, (i / w) as f32 + 0.5, d),
+                o.instances[i],
+            )
+        })
+        .collect()
+}
+
+/// Pixels whose four neighbours share their id: depth at mask borders mixes surfaces.
+fn interior(o: &Observation, i: usize) -> bool {
+    let (w, h) = (o.width as usize, o.height as usize);
+    let (x, y) = (i % w, i / w);
+    if x == 0 || y == 0 || x + 1 >= w || y + 1 >= h {
+        return false;
+    }
+    let id = o.instances[i];
+    [i - 1, i + 1, i - w, i + w].iter().all(|&j| o.instances[j] == id)
+}
+
+pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<SceneAnalysis> {
+    o.validate()?;
+    let label = |id: u32| o.labels.get(&id).map(String::as_str).unwrap_or("");
+    let points = lift(o);
+    let floor_pts: Vec<Vec3> = points
+        .iter()
+        .filter(|(_, id)| label(*id) == "floor")
+        .map(|(p, _)| *p)
+        .collect();
+    let background: Vec<Vec3> = if floor_pts.len() >= 50 {
+        floor_pts
+    } else {
+        // No floor mask: take the pixels that belong to no object.
+        points
+            .iter()
+            .filter(|(_, id)| *id == 0 || is_surface(label(*id)))
+            .map(|(p, _)| *p)
+            .collect()
+    };
+    // The floor faces the camera from below: its normal has a negative image-y (up) component.
+    let floor_cam = ransac_plane(&background, 0.02, 400, seed, |n| n.y.abs() > 0.35).ok_or_else(|| {
+        PipelineError::Input(
+            "no floor plane found: the depth map shows no large level surface; give a floor mask labelled 'floor'"
+                .into(),
+        )
+    })?;
+    let floor_cam = floor_cam.facing(Vec3::ZERO);
+    let up_cam = floor_cam.normal;
+    let wall_pts: Vec<Vec3> = points
+        .iter()
+        .filter(|(_, id)| label(*id) == "wall")
+        .map(|(p, _)| *p)
+        .collect();
+    let walls_cam = planes::perpendicular_walls(&wall_pts, up_cam, seed);
+    // World frame: z = up; x along the first wall (its normal is −y), or the camera's right.
+    let x_dir = walls_cam
+        .first()
+        .map(|w| w.normal.cross(up_cam).normalize())
+        .unwrap_or_else(|| (Vec3::X - Vec3::X.dot(up_cam) * up_cam).normalize());
+    let y_dir = up_cam.cross(x_dir);
+    let world_from_cam_rot = Mat3::from_cols(x_dir, y_dir, up_cam).transpose();
+    let cam_height = floor_cam.signed_distance(Vec3::ZERO);
+    let camera = CameraPose {
+        rotation: Quat::from_mat3(&world_from_cam_rot).normalize(),
+        position: Vec3::new(0.0, 0.0, cam_height),
+    };
+    let to_world = |p: Vec3| camera.camera_to_world(p);
+
+    let walls: Vec<Wall> = walls_cam
+        .iter()
+        .map(|pl| {
+            let n = (camera.rotation * pl.normal).with_z(0.0).normalize();
+            let on = to_world(-pl.d * pl.normal);
+            let plane = Plane::from_point_normal(on.with_z(0.0), n);
+            let along = n.cross(Vec3::Z);
+            let foot = plane.project(Vec3::ZERO);
+            Wall {
+                plane,
+                start: foot - along * 3.0,
+                end: foot + along * 3.0,
+            }
+        })
+        .collect();
+    let ceiling_height = points
+        .iter()
+        .filter(|(_, id)| label(*id) == "ceiling")
+        .map(|(p, _)| to_world(*p).z)
+        .fold(0.0f32, f32::max);
+
+    // Objects: interior points of each instance, in the world frame.
+    let w = o.width as usize;
+    let mut per_instance: BTreeMap<u32, Vec<Vec3>> = BTreeMap::new();
+    let mut pixels: BTreeMap<u32, usize> = BTreeMap::new();
+    for (i, &id) in o.instances.iter().enumerate() {
+        if id == 0 || is_surface(label(id)) {
+            continue;
+        }
+        *pixels.entry(id).or_default() += 1;
+        let d = o.depth[i];
+        if d > 0.0 && interior(o, i) {
+            let p = o.intrinsics.back_project((i % w) as f32 + 0.5, (i / w) as f32 + 0.5, d);
+            per_instance.entry(id).or_default().push(to_world(p));
+        }
+    }
+    let mut objects: Vec<ObservedObject> = Vec::new();
+    for (id, pts) in per_instance {
+        if pts.len() < 8 {
+            continue;
+        }
+        let trimmed = trim_outliers(&pts);
+        let Some(obb) = Obb::fit_upright(&trimmed) else {
+            continue;
+        };
+        objects.push(ObservedObject {
+            instance: id,
+            category: label(id).to_owned(),
+            obb,
+            pixels: pixels[&id],
+            relation: Relation::Floor,
+            parent: None,
+            wall: None,
+            d_vertical: None,
+        });
+    }
+    build_graph(&mut objects, &walls, ceiling_height, priors);
+    let ceiling_height = if ceiling_height > 0.0 {
+        ceiling_height
+    } else {
+        objects.iter().map(|o| o.obb.z_range().1).fold(2.5f32, f32::max)
+    };
+    Ok(SceneAnalysis {
+        camera,
+        room: Room {
+            floor: Plane::from_point_normal(Vec3::ZERO, Vec3::Z),
+            walls,
+            ceiling_height,
+        },
+        objects,
+    })
+}
+
+/// Drops the 1 % extremes along each world axis (stray depth at silhouettes).
+fn trim_outliers(pts: &[Vec3]) -> Vec<Vec3> {
+    if pts.len() < 50 {
+        return pts.to_vec();
+    }
+    let bounds: Vec<(f32, f32)> = (0..3)
+        .map(|k| {
+            let mut v: Vec<f32> = pts.iter().map(|p| p[k]).collect();
+            v.sort_by(f32::total_cmp);
+            (v[v.len() / 100], v[v.len() - 1 - v.len() / 100])
+        })
+        .collect();
+    pts.iter()
+        .copied()
+        .filter(|p| (0..3).all(|k| p[k] >= bounds[k].0 - 1e-4 && p[k] <= bounds[k].1 + 1e-4))
+        .collect()
+}
+
+/// The scene graph: floor support tree first (objects the priors allow on the floor whose bottom
+/// is near it), then, breadth-first down the tree, objects resting on (|z_max(a) − z_min(b)| < ε
+/// within a's footprint) or inside (centre within a's box) those already placed; ceiling-hung and
+/// wall-hung objects by prior and distance; boxes of floor objects extended to the floor.
+fn build_graph(objects: &mut [ObservedObject], walls: &[Wall], ceiling: f32, priors: &PlacementPriors) {
+    let allows = |cat: &str, p: Placement| priors.get(cat).is_none_or(|v| v.contains(&p));
+    let only = |cat: &str, p: Placement| priors.get(cat).is_some_and(|v| v.len() == 1 && v[0] == p);
+    let n = objects.len();
+    let mut assigned = vec![false; n];
+    for (i, o) in objects.iter_mut().enumerate() {
+        let (lo, hi) = o.obb.z_range();
+        if only(&o.category, Placement::Ceiling)
+            || (ceiling > 0.0 && (ceiling - hi) < SUPPORT_EPSILON && allows(&o.category, Placement::Ceiling))
+        {
+            o.relation = Relation::Ceiling;
+            assigned[i] = true;
+        } else if only(&o.category, Placement::Wall) {
+            o.relation = Relation::Wall;
+            o.wall = nearest_wall(&o.obb, walls).map(|(w, _)| w);
+            assigned[i] = true;
+        } else if allows(&o.category, Placement::Floor) && lo < 0.25 {
+            o.relation = Relation::Floor;
+            assigned[i] = true;
+        }
+    }
+    // Breadth-first: children of already-placed objects.
+    let mut frontier: Vec<usize> = (0..n)
+        .filter(|&i| assigned[i] && objects[i].relation == Relation::Floor)
+        .collect();
+    while !frontier.is_empty() {
+        let mut next = Vec::new();
+        for &a in &frontier {
+            for b in 0..n {
+                if assigned[b] || a == b {
+                    continue;
+                }
+                let (pa, pb) = (&objects[a].obb, &objects[b].obb);
+                let (alo, ahi) = pa.z_range();
+                let (blo, bhi) = pb.z_range();
+                let centre_inside_xy = pa.contains(pb.center.with_z(pa.center.z), 0.02);
+                let relation = if centre_inside_xy && (ahi - blo).abs() < SUPPORT_EPSILON {
+                    Some(Relation::On)
+                } else if pa.contains(pb.center, 0.0) && blo >= alo - 0.01 && bhi <= ahi + 0.01 {
+                    Some(Relation::Inside)
+                } else {
+                    None
+                };
+                if let Some(rel) = relation {
+                    let d_vertical = (pb.center.z - pa.center.z) / (ahi - alo).max(1e-3);
+                    let parent = objects[a].instance;
+                    let o = &mut objects[b];
+                    o.relation = rel;
+                    o.parent = Some(parent);
+                    o.d_vertical = Some(d_vertical);
+                    assigned[b] = true;
+                    next.push(b);
+                }
+            }
+        }
+        frontier = next;
+    }
+    // Whatever is left: the nearest surface below it, else the floor.
+    for b in 0..n {
+        if assigned[b] {
+            continue;
+        }
+        let (blo, _) = objects[b].obb.z_range();
+        let below = (0..n)
+            .filter(|&a| {
+                a != b
+                    && objects[a]
+                        .obb
+                        .contains(objects[b].obb.center.with_z(objects[a].obb.center.z), 0.05)
+                    && objects[a].obb.z_range().1 <= blo + SUPPORT_EPSILON
+            })
+            .max_by(|&x, &y| objects[x].obb.z_range().1.total_cmp(&objects[y].obb.z_range().1));
+        let parent = below.map(|a| objects[a].instance);
+        let o = &mut objects[b];
+        o.relation = if parent.is_some() {
+            Relation::On
+        } else {
+            Relation::Floor
+        };
+        o.parent = parent;
+    }
+    // Floor objects: boxes reach the floor; note the walls they stand against.
+    for o in objects.iter_mut().filter(|o| o.relation == Relation::Floor) {
+        let (_, hi) = o.obb.z_range();
+        o.obb.center.z = 0.5 * hi;
+        o.obb.half_extents.z = 0.5 * hi;
+        if let Some((w, d)) = nearest_wall(&o.obb, walls)
+            && d < WALL_EPSILON
+        {
+            o.wall = Some(w);
+        }
+    }
+}
+
+/// The wall nearest to a box (distance from the wall plane to the box's closest corner).
+fn nearest_wall(obb: &Obb, walls: &[Wall]) -> Option<(usize, f32)> {
+    walls
+        .iter()
+        .enumerate()
+        .map(|(i, w)| {
+            (
+                i,
+                obb.corners()
+                    .iter()
+                    .map(|c| w.plane.signed_distance(*c))
+                    .fold(f32::INFINITY, f32::min)
+                    .abs(),
+            )
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// Summary used in provenance and tests.
+pub fn describe(graph: &SceneGraph) -> String {
+    graph
+        .edges
+        .iter()
+        .map(|e: &GraphEdge| format!("{} {:?} {:?}", e.child, e.relation, e.parent))
+        .collect::<Vec<_>>()
+        .join("; ")
+}

@@ -1,0 +1,124 @@
+//! The paper's fidelity metrics for a reconstructed layout against the true one (DESIGN §6):
+//! object recovery, category preservation, rotation AUC@60° (geodesic, modulo symmetry),
+//! translation AUC@0.5 m and scene-graph accuracy, for primary and secondary objects.
+
+use glam::Quat;
+use imaginarium_shared::asset::Symmetry;
+use imaginarium_shared::geometry::rotation::symmetric_geodesic_angle;
+use imaginarium_shared::layout::{Layout, Relation};
+use serde::Serialize;
+
+use crate::reconstruct::object_id;
+
+/// One true object and how well it came back.
+#[derive(Debug, Clone, Serialize)]
+pub struct ObjectScore {
+    pub category: String,
+    /// Floor-, wall- or ceiling-supported.
+    pub primary: bool,
+    pub recovered: bool,
+    pub category_ok: bool,
+    /// Degrees; infinite when not recovered.
+    pub rotation_error: f32,
+    /// Metres; infinite when not recovered.
+    pub translation_error: f32,
+    pub relation_ok: bool,
+}
+
+/// Scores every true object. The estimate lives in its own world frame (built on the floor it
+/// found); both frames share the guide camera, so `T = T_true_camera · T_est_camera⁻¹` maps one
+/// onto the other — the evaluation may use the true camera, the pipeline never sees it.
+pub fn score_layout(truth: &Layout, estimate: &Layout, symmetry: impl Fn(&str) -> Symmetry) -> Vec<ObjectScore> {
+    let align_rot: Quat = truth.camera.pose.rotation * estimate.camera.pose.rotation.inverse();
+    let align = |p: glam::Vec3| {
+        truth
+            .camera
+            .pose
+            .camera_to_world(estimate.camera.pose.world_to_camera(p))
+    };
+    truth
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let primary = matches!(t.relation, Relation::Floor | Relation::Wall | Relation::Ceiling);
+            let est = estimate.objects.iter().find(|o| o.id == object_id(i as u32 + 1));
+            match est {
+                None => ObjectScore {
+                    category: t.category.clone(),
+                    primary,
+                    recovered: false,
+                    category_ok: false,
+                    rotation_error: f32::INFINITY,
+                    translation_error: f32::INFINITY,
+                    relation_ok: false,
+                },
+                Some(e) => {
+                    let truth_parent = t
+                        .parent
+                        .as_ref()
+                        .and_then(|p| truth.objects.iter().position(|o| &o.id == p))
+                        .map(|k| object_id(k as u32 + 1));
+                    ObjectScore {
+                        category: t.category.clone(),
+                        primary,
+                        recovered: true,
+                        category_ok: e.category == t.category,
+                        rotation_error: symmetric_geodesic_angle(
+                            align_rot * e.rotation,
+                            t.rotation,
+                            symmetry(&t.asset_id),
+                        )
+                        .to_degrees(),
+                        translation_error: (align(e.translation) - t.translation).length(),
+                        relation_ok: e.relation == t.relation && e.parent == truth_parent,
+                    }
+                }
+            }
+        })
+        .collect()
+}
+
+/// Area under the accuracy-vs-threshold curve from 0 to `max`, normalised to [0, 1].
+pub fn auc(errors: &[f32], max: f32) -> f64 {
+    if errors.is_empty() {
+        return f64::NAN;
+    }
+    errors.iter().map(|&e| f64::from((1.0 - e / max).max(0.0))).sum::<f64>() / errors.len() as f64
+}
+
+/// One row of the fidelity table.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct FidelityRow {
+    pub objects: usize,
+    pub recovery: f64,
+    pub category: f64,
+    pub rotation_auc_60: f64,
+    pub translation_auc_05: f64,
+    pub scene_graph: f64,
+}
+
+pub fn summarise(scores: &[&ObjectScore]) -> FidelityRow {
+    let n = scores.len().max(1) as f64;
+    let frac = |f: &dyn Fn(&ObjectScore) -> bool| scores.iter().filter(|s| f(s)).count() as f64 / n;
+    let rot: Vec<f32> = scores.iter().map(|s| s.rotation_error).collect();
+    let trans: Vec<f32> = scores.iter().map(|s| s.translation_error).collect();
+    FidelityRow {
+        objects: scores.len(),
+        recovery: frac(&|s| s.recovered),
+        category: frac(&|s| s.category_ok),
+        rotation_auc_60: auc(&rot, 60.0),
+        translation_auc_05: auc(&trans, 0.5),
+        scene_graph: frac(&|s| s.relation_ok),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auc_by_hand() {
+        assert!((auc(&[0.0, 30.0, 90.0, f32::INFINITY], 60.0) - (1.0 + 0.5) / 4.0).abs() < 1e-9);
+    }
+}

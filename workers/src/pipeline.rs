@@ -1,0 +1,123 @@
+//! The whole generation for one guide: analysis → reconstruction, timed per stage, and the files
+//! of a scene.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use imaginarium_indexer::index::AssetIndex;
+use imaginarium_indexer::render::{GpuContext, Renderer, ViewCamera};
+use imaginarium_shared::layout::{Layout, Provenance};
+
+use crate::analysis::{PlacementPriors, analyse};
+use crate::guide::Observation;
+use crate::output::{side_by_side, write_layout, write_observation, write_scene_glb};
+use crate::reconstruct::{ObjectChoice, ReconstructOptions, reconstruct};
+use crate::scene::{AssetLibrary, render_layout};
+use crate::{PipelineError, Result};
+
+pub struct Pipeline {
+    pub index: AssetIndex,
+    /// The target library's meshes (the catalog the index was built from).
+    pub library: AssetLibrary,
+    pub priors: PlacementPriors,
+    pub options: ReconstructOptions,
+}
+
+impl Pipeline {
+    /// Opens the index and the catalog its assets' meshes live in.
+    pub fn open(catalog: &Path, index: &Path) -> Result<Pipeline> {
+        let index = AssetIndex::open(index, None)?;
+        let library = AssetLibrary::open(catalog)?;
+        if let Some(missing) = index.assets.iter().find(|a| library.record(&a.meta.id).is_none()) {
+            return Err(PipelineError::Input(format!(
+                "asset '{}' of the index is not in the catalog {}",
+                missing.meta.id,
+                catalog.display()
+            )));
+        }
+        let mut priors = PlacementPriors::new();
+        for a in &index.assets {
+            let e = priors.entry(a.meta.category.clone()).or_default();
+            for p in &a.meta.placement {
+                if !e.contains(p) {
+                    e.push(*p);
+                }
+            }
+        }
+        Ok(Pipeline {
+            index,
+            library,
+            priors,
+            options: ReconstructOptions::default(),
+        })
+    }
+
+    /// Observation in, layout out. Same observation, seed and index give the same layout.
+    pub fn run(&self, observation: &Observation, seed: u64, job_id: &str) -> Result<(Layout, Vec<ObjectChoice>)> {
+        let t = Instant::now();
+        let analysis = analyse(observation, &self.priors, seed)?;
+        let analysis_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut provenance = Provenance {
+            job_id: job_id.to_owned(),
+            seed,
+            guide_hash: blake3::hash(&observation.rgba).to_hex().to_string(),
+            ..Default::default()
+        };
+        provenance
+            .stage_timings_ms
+            .insert("analysis".into(), (analysis_ms * 1000.0).round() / 1000.0);
+        provenance
+            .versions
+            .insert("imaginarium".into(), env!("CARGO_PKG_VERSION").into());
+        provenance.versions.insert(
+            "index_extractor".into(),
+            self.index.manifest.extractor_signature.clone(),
+        );
+        reconstruct(observation, &analysis, &self.index, &self.options, provenance)
+    }
+}
+
+/// Files of one generated scene.
+pub struct SceneFiles {
+    pub dir: PathBuf,
+}
+
+/// Writes a scene's files: the guide, `layout.json`, `scene.glb`, `result.png` (the layout rendered
+/// from the guide's camera) and `compare.png` (guide | result).
+pub fn write_scene(
+    dir: &Path,
+    observation: &Observation,
+    layout: &Layout,
+    library: &mut AssetLibrary,
+    ctx: &GpuContext,
+    renderer: &mut Renderer,
+) -> Result<SceneFiles> {
+    std::fs::create_dir_all(dir).map_err(|e| PipelineError::Other(format!("{}: {e}", dir.display())))?;
+    write_observation(dir, observation)?;
+    write_layout(&dir.join("layout.json"), layout)?;
+    write_scene_glb(&dir.join("scene.glb"), layout, library)?;
+    let cam = ViewCamera {
+        intrinsics: layout.camera.intrinsics,
+        pose: layout.camera.pose,
+        near: 0.05,
+        far: 30.0,
+    };
+    let view = render_layout(ctx, renderer, library, &layout.room, &layout.objects, &[cam])?
+        .into_iter()
+        .next()
+        .ok_or_else(|| PipelineError::Other("no render".into()))?;
+    let result = view.rgb_image();
+    let save = |img: &image::RgbImage, name: &str| {
+        img.save(dir.join(name))
+            .map_err(|e| PipelineError::Other(format!("{name}: {e}")))
+    };
+    save(&result, "result.png")?;
+    let guide_rgb: Vec<u8> = observation
+        .rgba
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    let guide = image::RgbImage::from_raw(observation.width, observation.height, guide_rgb).unwrap_or_default();
+    save(&side_by_side(&guide, &result), "compare.png")?;
+    Ok(SceneFiles { dir: dir.to_path_buf() })
+}

@@ -1,0 +1,267 @@
+//! From the analysed scene to library assets (paper §3.3, App. A.1.2–A.1.3): retrieval within the
+//! object's retrieval class by feature similarity minus α·ΔS, rotation coarse to fine (best templates,
+//! then the OBB's faces within τ), translation from the OBB, scale under the asset's strategy.
+
+mod scale;
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use glam::{Quat, Vec3};
+use imaginarium_indexer::ann::dot;
+use imaginarium_indexer::features::{ViewInput, normals_from_depth};
+use imaginarium_indexer::index::AssetIndex;
+use imaginarium_shared::geometry::ViewSet;
+use imaginarium_shared::geometry::rotation::yaw_of;
+use imaginarium_shared::layout::{
+    CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, SceneGraph,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::analysis::{ObservedObject, SceneAnalysis};
+use crate::guide::Observation;
+use crate::{PipelineError, Result};
+pub use scale::fit_scale;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReconstructOptions {
+    /// Weight of the aspect-ratio difference ΔS in retrieval.
+    pub alpha: f32,
+    /// Largest angle between the visual estimate and an OBB face for the face to win.
+    pub tau: f32,
+    /// Templates kept by the coarse feature match.
+    pub top_templates: usize,
+    /// Use the OBB faces at all (for the rotation ablation).
+    pub use_obb: bool,
+}
+
+impl Default for ReconstructOptions {
+    fn default() -> Self {
+        ReconstructOptions {
+            alpha: 0.1,
+            tau: std::f32::consts::PI / 5.0,
+            top_templates: 10,
+            use_obb: true,
+        }
+    }
+}
+
+/// How each object was decided, for debugging and the evaluation's ablations.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ObjectChoice {
+    pub instance: u32,
+    pub asset_id: String,
+    pub retrieval_score: f32,
+    pub template: usize,
+    pub visual_yaw: f32,
+    pub obb_used: bool,
+}
+
+pub fn object_id(instance: u32) -> String {
+    format!("obj_{instance:03}")
+}
+
+/// The angle from `a` to the nearest of `b + k·π/2`, and that angle.
+fn nearest_face(yaw: f32, obb_yaw: f32) -> (f32, f32) {
+    (0..4)
+        .map(|k| obb_yaw + k as f32 * std::f32::consts::FRAC_PI_2)
+        .map(|c| {
+            let d = (yaw - c + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+            (d.abs(), c)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap_or((f32::INFINITY, yaw))
+}
+
+/// ΔS = |l/h − l'/h'| + |w/h − w'/h'| with extents sorted long to short in the horizontal plane.
+fn aspect_difference(observed: Vec3, asset: Vec3) -> f32 {
+    let norm = |e: Vec3| {
+        let (l, w) = if e.x >= e.y { (e.x, e.y) } else { (e.y, e.x) };
+        let h = e.z.max(1e-3);
+        (l / h, w / h)
+    };
+    let (a, b) = (norm(observed), norm(asset));
+    (a.0 - b.0).abs() + (a.1 - b.1).abs()
+}
+
+pub fn reconstruct(
+    o: &Observation,
+    analysis: &SceneAnalysis,
+    index: &AssetIndex,
+    options: &ReconstructOptions,
+    provenance: Provenance,
+) -> Result<(Layout, Vec<ObjectChoice>)> {
+    let start = Instant::now();
+    let class_of: HashMap<&str, &str> = index
+        .assets
+        .iter()
+        .map(|a| (a.meta.category.as_str(), a.meta.retrieval_class.as_str()))
+        .collect();
+    let k = &o.intrinsics;
+    let normals = normals_from_depth(&o.depth, o.width, o.height, [k.fx, k.fy, k.cx, k.cy]);
+    let templates_views = index.views(ViewSet::Pose162);
+    let mut provenance = provenance;
+    let mut objects = Vec::new();
+    let mut choices = Vec::new();
+    let mut edges = Vec::new();
+    let mut against = Vec::new();
+    let (mut t_features, mut t_retrieval, mut t_rotation) = (0.0, 0.0, 0.0);
+    for obs in &analysis.objects {
+        let Some(&class) = class_of.get(obs.category.as_str()) else {
+            provenance.violations.push(format!(
+                "{}: no asset of category '{}' in the index",
+                object_id(obs.instance),
+                obs.category
+            ));
+            continue;
+        };
+        let t = Instant::now();
+        let mask: Vec<bool> = o.instances.iter().map(|&i| i == obs.instance).collect();
+        let view = ViewInput {
+            width: o.width,
+            height: o.height,
+            rgba: &o.rgba,
+            depth: &o.depth,
+            normals: &normals,
+            mask: &mask,
+            focal_px: k.fx,
+        };
+        let features = index
+            .extractor()
+            .extract(&view)
+            .map_err(|e| PipelineError::Other(format!("{}: {e}", object_id(obs.instance))))?;
+        t_features += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let observed = obs.obb.size();
+        let best = index
+            .search(&features.global, 10, Some(class))
+            .into_iter()
+            .filter_map(|h| {
+                index.asset(&h.asset_id).map(|a| {
+                    (
+                        h.score - options.alpha * aspect_difference(observed, Vec3::from(a.extent_m)),
+                        a,
+                    )
+                })
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        let Some((score, asset)) = best else {
+            provenance.violations.push(format!(
+                "{}: retrieval found nothing in class '{class}'",
+                object_id(obs.instance)
+            ));
+            continue;
+        };
+        t_retrieval += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let templates = index.templates(&asset.meta.id).unwrap_or(&[]);
+        let mut ranked: Vec<(usize, f32)> = templates
+            .iter()
+            .enumerate()
+            .filter(|(_, g)| g.len() == features.grid.len())
+            .map(|(i, g)| (i, dot(g, &features.grid)))
+            .collect();
+        ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
+        ranked.truncate(options.top_templates.max(1));
+        let template = ranked.first().map(|r| r.0).unwrap_or(0);
+        let visual = templates_views
+            .get(template)
+            .map(|v| analysis.camera.rotation * v.rotation.inverse())
+            .unwrap_or(Quat::IDENTITY);
+        let visual_yaw = yaw_of(visual);
+        let obb_yaw = yaw_of(obs.obb.rotation);
+        let (gap, face_yaw) = nearest_face(visual_yaw, obb_yaw);
+        let obb_used = options.use_obb && gap < options.tau;
+        let yaw = if obb_used { face_yaw } else { visual_yaw };
+        t_rotation += t.elapsed().as_secs_f64();
+
+        let rotation = Quat::from_rotation_z(yaw);
+        let scale = fit_scale(&obs.obb, yaw, Vec3::from(asset.extent_m), asset.meta.scaling_strategy);
+        let (lo, hi) = obs.obb.z_range();
+        let bottom = match obs.relation {
+            Relation::Floor => 0.0,
+            Relation::Ceiling => hi - asset.extent_m[2] * scale.z,
+            _ => lo,
+        };
+        let id = object_id(obs.instance);
+        objects.push(PlacedObject {
+            id: id.clone(),
+            asset_id: asset.meta.id.clone(),
+            category: asset.meta.category.clone(),
+            rotation,
+            translation: obs.obb.center.with_z(bottom),
+            scale,
+            parent: obs.parent.map(object_id),
+            relation: obs.relation,
+            subspace: None,
+        });
+        edges.push(GraphEdge {
+            child: id.clone(),
+            parent: obs.parent.map(object_id),
+            relation: obs.relation,
+            wall: obs.wall,
+        });
+        if let (Some(w), Relation::Floor) = (obs.wall, obs.relation) {
+            against.push((id, w));
+        }
+        choices.push(ObjectChoice {
+            instance: obs.instance,
+            asset_id: asset.meta.id.clone(),
+            retrieval_score: score,
+            template,
+            visual_yaw,
+            obb_used,
+        });
+    }
+    let ms = |s: f64| (s * 1e3 * 1000.0).round() / 1000.0;
+    provenance.stage_timings_ms.insert("features".into(), ms(t_features));
+    provenance.stage_timings_ms.insert("retrieval".into(), ms(t_retrieval));
+    provenance.stage_timings_ms.insert("rotation".into(), ms(t_rotation));
+    provenance
+        .stage_timings_ms
+        .insert("reconstruct_total".into(), ms(start.elapsed().as_secs_f64()));
+    provenance
+        .backends
+        .insert("features".into(), index.manifest.extractor.clone());
+    let layout = Layout {
+        version: LAYOUT_VERSION,
+        room: analysis.room.clone(),
+        camera: CameraRecord {
+            intrinsics: o.intrinsics,
+            pose: analysis.camera,
+        },
+        objects,
+        scene_graph: SceneGraph {
+            edges,
+            against_wall: against,
+        },
+        provenance,
+    };
+    Ok((layout, choices))
+}
+
+/// Observed objects by instance, for callers matching layouts back to masks.
+pub fn by_instance(analysis: &SceneAnalysis) -> HashMap<u32, &ObservedObject> {
+    analysis.objects.iter().map(|o| (o.instance, o)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faces_and_aspects_by_hand() {
+        // Faces of a box at yaw 1.6 lie every quarter turn; the nearest to 0.1 is 1.6 − π/2 ≈ 0.029.
+        let (gap, face) = nearest_face(0.1, 1.6);
+        let wrapped = (face - (1.6 - std::f32::consts::FRAC_PI_2)).rem_euclid(std::f32::consts::TAU);
+        assert!(wrapped < 1e-4 || wrapped > std::f32::consts::TAU - 1e-4, "{face}");
+        assert!(
+            (gap - (0.1 - (1.6 - std::f32::consts::FRAC_PI_2))).abs() < 1e-4,
+            "{gap}"
+        );
+        assert!(aspect_difference(Vec3::new(2.0, 1.0, 1.0), Vec3::new(1.0, 2.0, 1.0)) < 1e-6);
+        assert!((aspect_difference(Vec3::new(2.0, 1.0, 1.0), Vec3::new(1.0, 1.0, 1.0)) - 1.0).abs() < 1e-6);
+    }
+}
