@@ -28,7 +28,17 @@ pub struct ObjectScore {
 /// Scores every true object. The estimate lives in its own world frame (built on the floor it
 /// found); both frames share the guide camera, so `T = T_true_camera · T_est_camera⁻¹` maps one
 /// onto the other — the evaluation may use the true camera, the pipeline never sees it.
-pub fn score_layout(truth: &Layout, estimate: &Layout, symmetry: impl Fn(&str) -> Symmetry) -> Vec<ObjectScore> {
+/// Objects with fewer guide pixels than this are not in the picture and are not scored.
+pub const MIN_VISIBLE_PIXELS: usize = 100;
+
+/// Scores every true object the guide shows (at least [`MIN_VISIBLE_PIXELS`] pixels; `visible`
+/// gives the pixel count of true object `i`).
+pub fn score_layout(
+    truth: &Layout,
+    estimate: &Layout,
+    visible: impl Fn(usize) -> usize,
+    symmetry: impl Fn(&str) -> Symmetry,
+) -> Vec<ObjectScore> {
     let align_rot: Quat = truth.camera.pose.rotation * estimate.camera.pose.rotation.inverse();
     let align = |p: glam::Vec3| {
         truth
@@ -40,6 +50,7 @@ pub fn score_layout(truth: &Layout, estimate: &Layout, symmetry: impl Fn(&str) -
         .objects
         .iter()
         .enumerate()
+        .filter(|(i, _)| visible(*i) >= MIN_VISIBLE_PIXELS)
         .map(|(i, t)| {
             let primary = matches!(t.relation, Relation::Floor | Relation::Wall | Relation::Ceiling);
             let est = estimate.objects.iter().find(|o| o.id == object_id(i as u32 + 1));

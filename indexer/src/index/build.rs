@@ -124,7 +124,14 @@ fn rows_for_asset(
         .par_iter()
         .zip(rendered.par_iter())
         .map(|(v, r)| {
-            let f = view_features(extractor, r, focal_px).map_err(|e| format!("{} view {}: {e}", v.set, v.index))?;
+            // A thin asset seen exactly edge-on shows nothing: that view simply has no features.
+            let f = match view_features(extractor, r, focal_px) {
+                Err(crate::features::FeatureError::EmptyMask) => crate::features::ViewFeatures {
+                    global: Vec::new(),
+                    grid: Vec::new(),
+                },
+                other => other.map_err(|e| format!("{} view {}: {e}", v.set, v.index))?,
+            };
             Ok(FeatureRow {
                 asset_id: id.to_owned(),
                 view_set: v.set,
@@ -317,7 +324,7 @@ pub(super) fn write_index_files(
     write_parquet(&out.join(ASSETS_FILE), &[assets], assets_schema())?;
     let retrieval: Vec<Vec<f32>> = rows
         .iter()
-        .filter(|r| r.view_set == ViewSet::Dodeca20)
+        .filter(|r| r.view_set == ViewSet::Dodeca20 && !r.global.is_empty())
         .map(|r| r.global.clone())
         .collect();
     // An empty shard has no graph; readers of an empty index search nothing.

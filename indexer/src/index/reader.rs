@@ -92,6 +92,8 @@ impl AssetIndex {
                     continue;
                 };
                 match row.view_set {
+                    // Views that showed nothing have no vector (the writer skipped them too).
+                    ViewSet::Dodeca20 if row.global.is_empty() => {}
                     ViewSet::Dodeca20 => {
                         owners.push((a, row.view_index));
                         retrieval_rows.push(row.global);

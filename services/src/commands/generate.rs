@@ -138,7 +138,13 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
                     .unwrap_or(0.0),
         );
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
-        scores.extend(score_layout(truth, &layout, symmetry));
+        let mut pixels = vec![0usize; truth.objects.len() + 1];
+        for &id in &guide.observation.instances {
+            if let Some(p) = pixels.get_mut(id as usize) {
+                *p += 1;
+            }
+        }
+        scores.extend(score_layout(truth, &layout, |i| pixels[i + 1], symmetry));
     }
     let all: Vec<_> = scores.iter().collect();
     let primary: Vec<_> = scores.iter().filter(|s| s.primary).collect();
@@ -150,7 +156,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     ];
     times.sort_by(f64::total_cmp);
     println!(
-        "instance level, exact perception: {} scenes ({}², seeds {}..{}), {} objects",
+        "instance level, exact perception: {} scenes ({}², seeds {}..{}), {} visible objects (≥ 100 px)",
         a.scenes,
         a.size,
         a.seed,

@@ -1,0 +1,141 @@
+//! The whole reconstruction on procedural scenes with known layouts: objects come back where they
+//! were, deterministically, and bad inputs are named.
+
+use std::path::PathBuf;
+
+use imaginarium_indexer::index::{IndexOptions, build_index};
+use imaginarium_indexer::render::Framing;
+use imaginarium_workers::evaluate::score_layout;
+use imaginarium_workers::guide::procedural::ProceduralGuide;
+use imaginarium_workers::guide::{GuideRequest, GuideSource};
+use imaginarium_workers::pipeline::Pipeline;
+
+#[test]
+fn procedural_scenes_are_reconstructed_close_to_the_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
+    let cat = tmp.path().join("cat");
+    imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
+    let index = tmp.path().join("index");
+    let options = IndexOptions {
+        framing: Framing {
+            size_px: 96,
+            ..Framing::default()
+        },
+        ..Default::default()
+    };
+    let report = build_index(&cat, &index, &options, &|_, _| {}).unwrap();
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let pipeline = Pipeline::open(&cat, &index).unwrap();
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    let mut scores = Vec::new();
+    for (prompt, seed) in [("a cozy bedroom", 1), ("a dining room", 2), ("a living room", 3)] {
+        let guide = source
+            .guide(&GuideRequest {
+                prompt: prompt.into(),
+                seed,
+                size: 384,
+            })
+            .unwrap();
+        let truth = guide.truth.as_ref().unwrap();
+        let (layout, choices) = pipeline.run(&guide.observation, seed, "test").unwrap();
+        assert!(
+            layout.provenance.violations.is_empty(),
+            "{prompt}: {:?}",
+            layout.provenance.violations
+        );
+        assert_eq!(layout.objects.len(), choices.len());
+        // Same observation, seed and index: the same layout.
+        let (again, _) = pipeline.run(&guide.observation, seed, "test").unwrap();
+        assert_eq!(
+            serde_json::to_string(&layout.objects).unwrap(),
+            serde_json::to_string(&again.objects).unwrap()
+        );
+        let mut pixels = vec![0usize; truth.objects.len() + 1];
+        for &id in &guide.observation.instances {
+            if let Some(p) = pixels.get_mut(id as usize) {
+                *p += 1;
+            }
+        }
+        let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
+        scores.extend(score_layout(truth, &layout, |i| pixels[i + 1], symmetry));
+        assert!(
+            layout.provenance.stage_timings_ms.contains_key("analysis")
+                && layout.provenance.stage_timings_ms.contains_key("retrieval")
+        );
+    }
+    let n = scores.len() as f32;
+    assert!(n >= 20.0, "only {n} visible objects");
+    let recovered = scores.iter().filter(|s| s.recovered).count() as f32 / n;
+    let category = scores.iter().filter(|s| s.category_ok).count() as f32 / n;
+    let mut trans: Vec<f32> = scores.iter().map(|s| s.translation_error).collect();
+    let mut rot: Vec<f32> = scores.iter().map(|s| s.rotation_error).collect();
+    trans.sort_by(f32::total_cmp);
+    rot.sort_by(f32::total_cmp);
+    assert!(recovered >= 0.95, "recovery {recovered}");
+    assert!(category >= 0.85, "category {category}");
+    assert!(
+        trans[trans.len() / 2] < 0.1,
+        "median translation error {} m",
+        trans[trans.len() / 2]
+    );
+    assert!(
+        rot[rot.len() / 2] < 15.0,
+        "median rotation error {}°",
+        rot[rot.len() / 2]
+    );
+}
+
+#[test]
+fn bad_observations_get_clear_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
+    let cat = tmp.path().join("cat");
+    imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    let o = source
+        .guide(&GuideRequest {
+            prompt: "an office".into(),
+            seed: 5,
+            size: 96,
+        })
+        .unwrap()
+        .observation;
+    let priors = Default::default();
+    let mut wrong_depth = o.clone();
+    wrong_depth.depth.truncate(10);
+    let e = imaginarium_workers::analysis::analyse(&wrong_depth, &priors, 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("depth map has 10 values") && e.contains("96×96"), "{e}");
+    let mut empty = o.clone();
+    empty.width = 0;
+    assert!(
+        imaginarium_workers::analysis::analyse(&empty, &priors, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("empty")
+    );
+    let mut no_k = o.clone();
+    no_k.intrinsics.fx = 0.0;
+    assert!(
+        imaginarium_workers::analysis::analyse(&no_k, &priors, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("intrinsics")
+    );
+    let mut unlabeled = o.clone();
+    unlabeled.labels.clear();
+    assert!(
+        imaginarium_workers::analysis::analyse(&unlabeled, &priors, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("has no label")
+    );
+    let mut flat = o.clone();
+    flat.depth.iter_mut().for_each(|d| *d = 0.0);
+    let e = imaginarium_workers::analysis::analyse(&flat, &priors, 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no floor plane"), "{e}");
+}
