@@ -151,7 +151,7 @@ fn observation_holds_only_what_perception_could_give() {
     for (i, obj) in truth.objects.iter().enumerate() {
         assert_eq!(o.labels[&(i as u32 + 1)], obj.category);
     }
-    assert!(o.instances.iter().any(|&i| i == imaginarium_workers::scene::FLOOR_ID));
+    assert!(o.instances.contains(&imaginarium_workers::scene::FLOOR_ID));
     assert!(o.depth.iter().any(|&d| d > 0.5));
     // The type itself has no room for poses or asset ids: a field added to it would fail here.
     let imaginarium_workers::guide::Observation {

@@ -110,7 +110,7 @@ pub fn perpendicular_walls(points: &[Vec3], up: Vec3, seed: u64) -> Vec<Plane> {
             None => true,
             Some(f) => {
                 let c = n.dot(f).abs();
-                c > 0.97 || c < 0.25
+                !(0.25..=0.97).contains(&c)
             }
         };
         let Some((mut plane, inliers)) = ransac_vertical_plane(&remaining, up, 0.03, 300, seed.wrapping_add(k), accept)

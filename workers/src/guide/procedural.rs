@@ -410,7 +410,7 @@ impl ProceduralGuide {
                 }
                 Rule::Beside(anchor) => {
                     let a = first(anchor)?;
-                    let side = if k % 2 == 0 { -1.0 } else { 1.0 };
+                    let side = if k.is_multiple_of(2) { -1.0 } else { 1.0 };
                     let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
                     let right = Vec2::from_angle(yaw);
                     let back = Vec2::from_angle(yaw).perp();

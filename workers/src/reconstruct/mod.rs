@@ -256,7 +256,7 @@ mod tests {
         // Faces of a box at yaw 1.6 lie every quarter turn; the nearest to 0.1 is 1.6 − π/2 ≈ 0.029.
         let (gap, face) = nearest_face(0.1, 1.6);
         let wrapped = (face - (1.6 - std::f32::consts::FRAC_PI_2)).rem_euclid(std::f32::consts::TAU);
-        assert!(wrapped < 1e-4 || wrapped > std::f32::consts::TAU - 1e-4, "{face}");
+        assert!(!(1e-4..=std::f32::consts::TAU - 1e-4).contains(&wrapped), "{face}");
         assert!(
             (gap - (0.1 - (1.6 - std::f32::consts::FRAC_PI_2))).abs() < 1e-4,
             "{gap}"
