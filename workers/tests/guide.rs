@@ -176,3 +176,69 @@ fn observation_holds_only_what_perception_could_give() {
             .contains("mask id 1 has no label")
     );
 }
+
+#[test]
+fn image_guides_round_trip_and_say_what_is_missing() {
+    use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
+    use imaginarium_workers::guide::noise::{PerceptionNoise, apply};
+    let (tmp, cat) = catalog();
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    let o = source
+        .guide(&GuideRequest {
+            prompt: "a dining room".into(),
+            seed: 2,
+            size: 96,
+        })
+        .unwrap()
+        .observation;
+    let dir = tmp.path().join("guide");
+    std::fs::create_dir_all(&dir).unwrap();
+    imaginarium_workers::output::write_observation(&dir, &o).unwrap();
+    let files = ImageGuideFiles {
+        image: dir.join("guide.png"),
+        depth: Some(dir.join("guide_depth.png")),
+        instances: Some(dir.join("guide_instances.png")),
+        labels: Some(dir.join("guide_labels.json")),
+        fov_deg: None,
+    };
+    let back = load_observation(&files).unwrap();
+    assert_eq!(back.instances, o.instances);
+    assert_eq!(back.labels, o.labels);
+    assert!(
+        back.depth
+            .iter()
+            .zip(&o.depth)
+            .all(|(a, b)| (a - b).abs() <= 0.0005 + 1e-6),
+        "millimetre depth"
+    );
+    assert!((back.intrinsics.fx - o.intrinsics.fx).abs() < 1e-3);
+    let err = load_observation(&ImageGuideFiles {
+        depth: None,
+        ..files.clone()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("--depth"), "{err}");
+    let err = load_observation(&ImageGuideFiles {
+        labels: None,
+        ..files.clone()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("--labels"), "{err}");
+    // A depth map of another size.
+    let small = image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(10, 10, image::Luma([1000u16]));
+    small.save(dir.join("small_depth.png")).unwrap();
+    let err = load_observation(&ImageGuideFiles {
+        depth: Some(dir.join("small_depth.png")),
+        ..files.clone()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("10×10") && err.contains("96×96"), "{err}");
+    // Noise changes depth and masks but keeps the observation valid.
+    let noisy = apply(&o, &PerceptionNoise::default(), &Default::default(), 1);
+    noisy.validate().unwrap();
+    assert_ne!(noisy.depth, o.depth);
+    assert!(noisy.labels.len() <= o.labels.len());
+}

@@ -183,3 +183,21 @@ pub fn load_canonical_mesh(catalog: &Path, record: &AssetRecord) -> Result<imagi
     mesh.transform(glam::Mat4::from_mat3(back));
     Ok(mesh)
 }
+
+/// Writes a catalog holding only the assets `keep` accepts (their normalised meshes copied), for
+/// splits such as a guide library kept out of the target library.
+pub fn write_subset(catalog: &Path, out: &Path, keep: impl Fn(&AssetRecord) -> bool) -> Result<usize> {
+    let records: Vec<AssetRecord> = read_catalog(catalog)?.into_iter().filter(|r| keep(r)).collect();
+    let mesh_dir = out.join(MESH_DIR);
+    std::fs::create_dir_all(&mesh_dir).map_err(|e| IndexerError::io(&mesh_dir, e))?;
+    for r in &records {
+        let (from, to) = (catalog.join(&r.mesh_path), out.join(&r.mesh_path));
+        std::fs::copy(&from, &to).map_err(|e| IndexerError::io(&from, e))?;
+    }
+    let batch = assets_to_batch(&records).map_err(|source| IndexerError::Arrow {
+        path: out.join(ASSETS_FILE),
+        source,
+    })?;
+    write_parquet(&out.join(ASSETS_FILE), &[batch], assets_schema())?;
+    Ok(records.len())
+}

@@ -97,6 +97,13 @@ pub struct EvalArgs {
     /// Also write the per-object scores and the table as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// `instance`: guide assets are in the target library; `category`: one variant of every
+    /// category (`*_02`) is held out of the target library and used alone for the guides.
+    #[arg(long, default_value = "instance")]
+    level: String,
+    /// Apply the default perception-noise model to every guide.
+    #[arg(long)]
+    noise: bool,
 }
 
 const PROMPTS: [&str; 5] = [
@@ -109,9 +116,37 @@ const PROMPTS: [&str; 5] = [
 
 pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     ensure_catalog(&a.catalog)?;
-    ensure_index(&a.catalog, &a.index)?;
-    let pipeline = Pipeline::open(&a.catalog, &a.index)?;
-    let mut source = ProceduralGuide::new(&a.catalog)?;
+    let (target, index, guides) = match a.level.as_str() {
+        "instance" => (a.catalog.clone(), a.index.clone(), a.catalog.clone()),
+        "category" => {
+            let held_out = |r: &imaginarium_shared::asset::AssetRecord| r.meta.id.ends_with("_02");
+            let (target, guides) = (a.catalog.with_extension("target"), a.catalog.with_extension("heldout"));
+            if !target.join("assets.parquet").is_file() {
+                imaginarium_indexer::ingest::write_subset(&a.catalog, &target, |r| !held_out(r))?;
+                imaginarium_indexer::ingest::write_subset(&a.catalog, &guides, held_out)?;
+            }
+            (target, a.index.with_extension("target"), guides)
+        }
+        other => anyhow::bail!("--level is instance or category, not '{other}'"),
+    };
+    ensure_index(&target, &index)?;
+    let pipeline = Pipeline::open(&target, &index)?;
+    let mut source = ProceduralGuide::new(&guides)?;
+    let noise = imaginarium_workers::guide::noise::PerceptionNoise::default();
+    let mut confusable: std::collections::BTreeMap<String, Vec<String>> = Default::default();
+    for r in &pipeline.index.assets {
+        for o in pipeline
+            .index
+            .assets
+            .iter()
+            .filter(|o| o.meta.retrieval_class == r.meta.retrieval_class && o.meta.category != r.meta.category)
+        {
+            let e = confusable.entry(r.meta.category.clone()).or_default();
+            if !e.contains(&o.meta.category) {
+                e.push(o.meta.category.clone());
+            }
+        }
+    }
     let mut scores = Vec::new();
     let mut times = Vec::new();
     for s in 0..a.scenes {
@@ -122,7 +157,12 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
             size: a.size,
         })?;
         let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
-        let (layout, _) = pipeline.run(&guide.observation, seed, &format!("eval-{seed}"))?;
+        let observation = if a.noise {
+            imaginarium_workers::guide::noise::apply(&guide.observation, &noise, &confusable, seed)
+        } else {
+            guide.observation.clone()
+        };
+        let (layout, _) = pipeline.run(&observation, seed, &format!("eval-{seed}"))?;
         times.push(
             layout
                 .provenance
@@ -156,7 +196,13 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     ];
     times.sort_by(f64::total_cmp);
     println!(
-        "instance level, exact perception: {} scenes ({}², seeds {}..{}), {} visible objects (≥ 100 px)",
+        "{} level, {}: {} scenes ({}², seeds {}..{}), {} visible objects (≥ 100 px)",
+        a.level,
+        if a.noise {
+            "default perception noise"
+        } else {
+            "exact perception"
+        },
         a.scenes,
         a.size,
         a.seed,
@@ -191,9 +237,66 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         times.get(times.len() / 2).copied().unwrap_or(0.0)
     );
     if let Some(path) = a.json {
-        let json = serde_json::json!({ "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": rows.iter().map(|(n, r)| (n.to_string(), r)).collect::<std::collections::BTreeMap<_, _>>(), "objects": scores });
+        let json = serde_json::json!({ "level": a.level, "noise": a.noise.then_some(noise), "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": rows.iter().map(|(n, r)| (n.to_string(), r)).collect::<std::collections::BTreeMap<_, _>>(), "objects": scores });
         std::fs::write(&path, serde_json::to_string_pretty(&json)?)
             .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(clap::Args)]
+pub struct ReconstructArgs {
+    /// The guide image (PNG or JPEG).
+    #[arg(long)]
+    image: PathBuf,
+    /// Metric depth, 16-bit grey PNG in millimetres.
+    #[arg(long)]
+    depth: Option<PathBuf>,
+    /// Instance ids, 8- or 16-bit grey PNG.
+    #[arg(long)]
+    instances: Option<PathBuf>,
+    /// JSON {"labels": {"1": "bed", ...}, "intrinsics": {"fx", "fy", "cx", "cy"}}.
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Vertical field of view in degrees, if the labels file has no intrinsics.
+    #[arg(long)]
+    fov: Option<f32>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value = "out/catalog")]
+    catalog: PathBuf,
+    #[arg(long, default_value = "out/index")]
+    index: PathBuf,
+}
+
+pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
+    use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
+    let files = ImageGuideFiles {
+        image: a.image,
+        depth: a.depth,
+        instances: a.instances,
+        labels: a.labels,
+        fov_deg: a.fov,
+    };
+    let observation = load_observation(&files)?;
+    ensure_catalog(&a.catalog)?;
+    ensure_index(&a.catalog, &a.index)?;
+    let pipeline = Pipeline::open(&a.catalog, &a.index)?;
+    let (layout, _) = pipeline.run(&observation, a.seed, &format!("reconstruct-{}", a.seed))?;
+    let ctx = GpuContext::new()?;
+    let mut renderer = Renderer::new(&ctx);
+    renderer.settings.background = [0.75, 0.78, 0.82];
+    let mut library = pipeline.library;
+    write_scene(&a.out, &observation, &layout, &mut library, &ctx, &mut renderer)?;
+    println!(
+        "{} objects → {}: layout.json, scene.glb, compare.png",
+        layout.objects.len(),
+        a.out.display()
+    );
+    for v in &layout.provenance.violations {
+        eprintln!("note: {v}");
     }
     Ok(ExitCode::SUCCESS)
 }

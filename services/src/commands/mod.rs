@@ -30,6 +30,8 @@ enum Command {
     /// Turn a prompt into a layout on the built-in defaults: procedural guide → analysis →
     /// retrieval → rotation / translation / scale → layout.json, scene.glb, compare.png.
     Generate(generate::Args),
+    /// Reconstruct a layout from a user's guide image with depth, instance masks and labels.
+    Reconstruct(generate::ReconstructArgs),
     /// Reconstruct procedural scenes and print the paper's fidelity table.
     Eval(generate::EvalArgs),
     /// Compose a procedural scene for a prompt and render its guide (image, depth, masks, labels)
@@ -58,6 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Guide(a) => guide::run(a),
         Command::Generate(a) => generate::run(a),
         Command::Eval(a) => generate::eval(a),
+        Command::Reconstruct(a) => generate::reconstruct(a),
         Command::IndexMerge(a) => index::merge(a),
         Command::Search(a) => search::run(a),
     }

@@ -2,6 +2,8 @@
 //! receives only an [`Observation`] — what a real perception stack could give it. The true layout
 //! of a procedural scene travels beside it, for the evaluation alone.
 
+pub mod image;
+pub mod noise;
 pub mod procedural;
 pub mod prompt;
 
