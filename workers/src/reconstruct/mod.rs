@@ -134,16 +134,19 @@ pub fn reconstruct(
 
         let t = Instant::now();
         let observed = obs.obb.size();
-        let best = index
-            .search(&features.global, 10, Some(class))
+        // Candidates: the class's assets (the inverse M⁻¹ of the merge map); where the label names
+        // an asset category of that class exactly, M⁻¹ of it is just that category.
+        let hits = index.search(&features.global, 64, Some(class));
+        let same_category = hits.iter().any(|h| h.category == obs.category);
+        let best = hits
             .into_iter()
+            .filter(|h| !same_category || h.category == obs.category)
             .filter_map(|h| {
-                index.asset(&h.asset_id).map(|a| {
-                    (
-                        h.score - options.alpha * aspect_difference(observed, Vec3::from(a.extent_m)),
-                        a,
-                    )
-                })
+                let a = index.asset(&h.asset_id)?;
+                Some((
+                    h.score - options.alpha * aspect_difference(observed, Vec3::from(a.extent_m)),
+                    a,
+                ))
             })
             .max_by(|a, b| a.0.total_cmp(&b.0));
         let Some((score, asset)) = best else {
