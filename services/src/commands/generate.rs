@@ -104,7 +104,18 @@ pub struct EvalArgs {
     /// Apply the default perception-noise model to every guide.
     #[arg(long)]
     noise: bool,
+    /// Print the rotation ablation (features only; + homography; + geometry; all) instead.
+    #[arg(long)]
+    rotation_ablation: bool,
 }
+
+/// The rows of the paper's Table 7: (name, homography, OBB geometry).
+const ABLATION: [(&str, bool, bool); 4] = [
+    ("features only", false, false),
+    ("+ homography", true, false),
+    ("+ geometry", false, true),
+    ("all", true, true),
+];
 
 const PROMPTS: [&str; 5] = [
     "a cozy bedroom",
@@ -130,8 +141,9 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         other => anyhow::bail!("--level is instance or category, not '{other}'"),
     };
     ensure_index(&target, &index)?;
-    let pipeline = Pipeline::open(&target, &index)?;
+    let mut pipeline = Pipeline::open(&target, &index)?;
     let mut source = ProceduralGuide::new(&guides)?;
+    let mut ablation: Vec<Vec<f32>> = vec![Vec::new(); ABLATION.len()];
     let noise = imaginarium_workers::guide::noise::PerceptionNoise::default();
     let mut confusable: std::collections::BTreeMap<String, Vec<String>> = Default::default();
     for r in &pipeline.index.assets {
@@ -162,6 +174,27 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         } else {
             guide.observation.clone()
         };
+        let mut pixels = vec![0usize; truth.objects.len() + 1];
+        for &id in &guide.observation.instances {
+            if let Some(p) = pixels.get_mut(id as usize) {
+                *p += 1;
+            }
+        }
+        if a.rotation_ablation {
+            for (k, (_, homography, obb)) in ABLATION.iter().enumerate() {
+                pipeline.options.use_homography = *homography;
+                pipeline.options.use_obb = *obb;
+                let (layout, _) = pipeline.run(&observation, seed, &format!("eval-{seed}"))?;
+                let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
+                ablation[k].extend(
+                    score_layout(truth, &layout, |i| pixels[i + 1], symmetry)
+                        .iter()
+                        .filter(|s| s.recovered)
+                        .map(|s| s.rotation_error),
+                );
+            }
+            continue;
+        }
         let (layout, _) = pipeline.run(&observation, seed, &format!("eval-{seed}"))?;
         times.push(
             layout
@@ -178,13 +211,33 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
                     .unwrap_or(0.0),
         );
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
-        let mut pixels = vec![0usize; truth.objects.len() + 1];
-        for &id in &guide.observation.instances {
-            if let Some(p) = pixels.get_mut(id as usize) {
-                *p += 1;
-            }
-        }
         scores.extend(score_layout(truth, &layout, |i| pixels[i + 1], symmetry));
+    }
+    if a.rotation_ablation {
+        println!(
+            "rotation ablation, {} level, {} scenes ({}², seeds {}..{}), {} recovered objects:",
+            a.level,
+            a.scenes,
+            a.size,
+            a.seed,
+            a.seed + a.scenes as u64,
+            ablation[0].len()
+        );
+        println!(
+            "{:<15} {:>9} {:>8} {:>8} {:>8}",
+            "", "AUC@60°", "acc@5°", "acc@15°", "acc@45°"
+        );
+        for ((name, _, _), errors) in ABLATION.iter().zip(&ablation) {
+            let acc = |t: f32| 100.0 * errors.iter().filter(|&&e| e <= t).count() as f64 / errors.len().max(1) as f64;
+            println!(
+                "{name:<15} {:>8.2} % {:>6.2} % {:>6.2} % {:>6.2} %",
+                100.0 * imaginarium_workers::evaluate::auc(errors, 60.0),
+                acc(5.0),
+                acc(15.0),
+                acc(45.0)
+            );
+        }
+        return Ok(ExitCode::SUCCESS);
     }
     let all: Vec<_> = scores.iter().collect();
     let primary: Vec<_> = scores.iter().filter(|s| s.primary).collect();

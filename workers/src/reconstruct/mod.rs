@@ -2,6 +2,7 @@
 //! object's retrieval class by feature similarity minus α·ΔS, rotation coarse to fine (best templates,
 //! then the OBB's faces within τ), translation from the OBB, scale under the asset's strategy.
 
+mod rotation;
 mod scale;
 
 use std::collections::HashMap;
@@ -12,7 +13,7 @@ use imaginarium_indexer::ann::dot;
 use imaginarium_indexer::features::{ViewInput, normals_from_depth};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::geometry::ViewSet;
-use imaginarium_shared::geometry::rotation::yaw_of;
+use imaginarium_shared::geometry::rotation::{look_rotation, yaw_of};
 use imaginarium_shared::layout::{
     CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, SceneGraph,
 };
@@ -21,6 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::analysis::{ObservedObject, SceneAnalysis};
 use crate::guide::Observation;
 use crate::{PipelineError, Result};
+pub use rotation::{GridShape, fine_select};
 pub use scale::fit_scale;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -31,6 +33,10 @@ pub struct ReconstructOptions {
     pub tau: f32,
     /// Templates kept by the coarse feature match.
     pub top_templates: usize,
+    /// Re-rank the coarse templates by their homography (fine selection).
+    pub use_homography: bool,
+    /// Candidates kept by the fine selection.
+    pub fine_candidates: usize,
     /// Use the OBB faces at all (for the rotation ablation).
     pub use_obb: bool,
 }
@@ -41,6 +47,10 @@ impl Default for ReconstructOptions {
             alpha: 0.1,
             tau: std::f32::consts::PI / 5.0,
             top_templates: 10,
+            // The homography over 8 × 8 classical grid cells lowers accuracy on our scenes (see
+            // docs/benchmarks.md, rotation ablation): off by default, kept for the ablation.
+            use_homography: false,
+            fine_candidates: 4,
             use_obb: true,
         }
     }
@@ -168,14 +178,41 @@ pub fn reconstruct(
             .collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
         ranked.truncate(options.top_templates.max(1));
-        let template = ranked.first().map(|r| r.0).unwrap_or(0);
-        let visual = templates_views
-            .get(template)
-            .map(|v| analysis.camera.rotation * v.rotation.inverse())
-            .unwrap_or(Quat::IDENTITY);
-        let visual_yaw = yaw_of(visual);
+        let shape = GridShape {
+            side: index.manifest.grid_shape[0],
+            channels: index.manifest.grid_shape[2],
+        };
+        let candidates: Vec<usize> = if options.use_homography {
+            fine_select(
+                &features.grid,
+                templates,
+                &ranked,
+                shape,
+                options.fine_candidates.max(1),
+                u64::from(obs.instance),
+            )
+        } else {
+            ranked.iter().take(1).map(|r| r.0).collect()
+        };
+        // Templates look straight at the asset's centre; an object off the optical axis is seen
+        // along the ray from the camera to it, so the matched view turns into a rotation through a
+        // virtual camera on that ray, not through the real camera's axis.
+        let virtual_camera = look_rotation(obs.obb.center - analysis.camera.position);
+        let yaw_of_template = |t: usize| {
+            templates_views
+                .get(t)
+                .map(|v| yaw_of(virtual_camera * v.rotation.inverse()))
+                .unwrap_or(0.0)
+        };
+        let template = candidates.first().copied().unwrap_or(0);
+        let visual_yaw = yaw_of_template(template);
         let obb_yaw = yaw_of(obs.obb.rotation);
-        let (gap, face_yaw) = nearest_face(visual_yaw, obb_yaw);
+        // The OBB step: the candidate closest to one of the box's vertical faces, if within τ.
+        let (gap, face_yaw) = candidates
+            .iter()
+            .map(|&t| nearest_face(yaw_of_template(t), obb_yaw))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap_or((f32::INFINITY, visual_yaw));
         let obb_used = options.use_obb && gap < options.tau;
         let yaw = if obb_used { face_yaw } else { visual_yaw };
         t_rotation += t.elapsed().as_secs_f64();
