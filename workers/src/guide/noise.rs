@@ -64,7 +64,7 @@ pub fn apply(
     confusable: &BTreeMap<String, Vec<String>>,
     seed: u64,
 ) -> Observation {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e6f_6973_65);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x006e_6f69_7365);
     let mut out = o.clone();
     let scale = 1.0 + noise.depth_scale_sigma * gauss(&mut rng);
     for d in out.depth.iter_mut().filter(|d| **d > 0.0) {

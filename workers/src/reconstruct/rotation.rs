@@ -53,6 +53,7 @@ pub fn correspondences(query: &[f32], template: &[f32], shape: GridShape) -> Vec
 }
 
 /// Solves the 8 × 8 system of the four-point homography (h33 = 1) by Gaussian elimination.
+#[allow(clippy::needless_range_loop)] // row operations read best with explicit indices
 fn homography_from_4(pairs: &[(Vec2, Vec2); 4]) -> Option<Mat3> {
     let mut a = [[0f64; 9]; 8];
     for (k, (p, q)) in pairs.iter().enumerate() {
@@ -101,10 +102,7 @@ pub fn ransac_homography(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut best: Option<(Mat3, usize)> = None;
     for _ in 0..iterations {
-        let mut pick = [0usize; 4];
-        for k in 0..4 {
-            pick[k] = rng.random_range(0..pairs.len());
-        }
+        let pick: [usize; 4] = std::array::from_fn(|_| rng.random_range(0..pairs.len()));
         if (0..4).any(|a| (a + 1..4).any(|b| pick[a] == pick[b])) {
             continue;
         }
