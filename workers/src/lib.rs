@@ -13,6 +13,7 @@ pub mod guide;
 pub mod output;
 pub mod pipeline;
 pub mod reconstruct;
+pub mod refine;
 pub mod scene;
 
 pub use error::{PipelineError, Result};

@@ -21,6 +21,8 @@ pub struct Pipeline {
     pub library: AssetLibrary,
     pub priors: PlacementPriors,
     pub options: ReconstructOptions,
+    /// Run the local refinement (scene-graph rules) after reconstruction.
+    pub refine_local: bool,
 }
 
 impl Pipeline {
@@ -49,6 +51,7 @@ impl Pipeline {
             library,
             priors,
             options: ReconstructOptions::default(),
+            refine_local: true,
         })
     }
 
@@ -73,7 +76,16 @@ impl Pipeline {
             "index_extractor".into(),
             self.index.manifest.extractor_signature.clone(),
         );
-        reconstruct(observation, &analysis, &self.index, &self.options, provenance)
+        let (mut layout, choices) = reconstruct(observation, &analysis, &self.index, &self.options, provenance)?;
+        if self.refine_local {
+            let t = Instant::now();
+            crate::refine::refine_local(&mut layout, &self.index);
+            layout.provenance.stage_timings_ms.insert(
+                "refine_local".into(),
+                (t.elapsed().as_secs_f64() * 1e6).round() / 1000.0,
+            );
+        }
+        Ok((layout, choices))
     }
 }
 

@@ -104,6 +104,9 @@ pub struct EvalArgs {
     /// Apply the default perception-noise model to every guide.
     #[arg(long)]
     noise: bool,
+    /// Skip the local (scene-graph) refinement, to measure reconstruction alone.
+    #[arg(long)]
+    no_refine: bool,
     /// Print the rotation ablation (features only; + homography; + geometry; all) instead.
     #[arg(long)]
     rotation_ablation: bool,
@@ -144,6 +147,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     let mut pipeline = Pipeline::open(&target, &index)?;
     let mut source = ProceduralGuide::new(&guides)?;
     let mut ablation: Vec<Vec<f32>> = vec![Vec::new(); ABLATION.len()];
+    pipeline.refine_local = !a.no_refine;
     let noise = imaginarium_workers::guide::noise::PerceptionNoise::default();
     let mut confusable: std::collections::BTreeMap<String, Vec<String>> = Default::default();
     for r in &pipeline.index.assets {
@@ -215,7 +219,8 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     }
     if a.rotation_ablation {
         println!(
-            "rotation ablation, {} level, {} scenes ({}², seeds {}..{}), {} recovered objects:",
+            "rotation ablation{}, {} level, {} scenes ({}², seeds {}..{}), {} recovered objects:",
+            if a.no_refine { " without refinement" } else { "" },
             a.level,
             a.scenes,
             a.size,
@@ -251,11 +256,19 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     println!(
         "{} level, {}: {} scenes ({}², seeds {}..{}), {} visible objects (≥ 100 px)",
         a.level,
-        if a.noise {
-            "default perception noise"
-        } else {
-            "exact perception"
-        },
+        format!(
+            "{}, {}",
+            if a.noise {
+                "default perception noise"
+            } else {
+                "exact perception"
+            },
+            if a.no_refine {
+                "no refinement"
+            } else {
+                "local refinement"
+            }
+        ),
         a.scenes,
         a.size,
         a.seed,

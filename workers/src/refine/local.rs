@@ -1,0 +1,90 @@
+//! Local refinement along the scene graph: objects flagged `align_to_wall` turn to face away from
+//! their wall (and wall-hung ones move into contact with it); objects inside a container take its
+//! orientation and sit on the nearest internal subspace by d_vertical, shrunk to fit it.
+
+use glam::{Quat, Vec3};
+use imaginarium_indexer::index::AssetIndex;
+use imaginarium_shared::layout::{Layout, Relation};
+
+fn facing(dir: glam::Vec2) -> f32 {
+    dir.x.atan2(-dir.y)
+}
+
+/// Applies the local rules in place; returns how many objects changed.
+pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
+    let mut changed = 0;
+    let walls = layout.room.walls.clone();
+    let wall_of: std::collections::HashMap<String, usize> = layout
+        .scene_graph
+        .edges
+        .iter()
+        .filter_map(|e| e.wall.map(|w| (e.child.clone(), w)))
+        .chain(layout.scene_graph.against_wall.iter().cloned())
+        .collect();
+    for o in layout.objects.iter_mut() {
+        let Some(asset) = index.asset(&o.asset_id) else {
+            continue;
+        };
+        let Some(wall) = wall_of.get(&o.id).and_then(|&w| walls.get(w)) else {
+            continue;
+        };
+        if !asset.meta.align_to_wall && o.relation != Relation::Wall {
+            continue;
+        }
+        let n = wall.plane.normal.truncate().normalize_or_zero();
+        if n == glam::Vec2::ZERO {
+            continue;
+        }
+        o.rotation = Quat::from_rotation_z(facing(n));
+        if o.relation == Relation::Wall {
+            // Back (+Y in the asset frame) against the wall: centre half a depth in front of it.
+            let depth = asset.extent_m[1] * o.scale.y;
+            let along = o.translation - wall.plane.signed_distance(o.translation) * wall.plane.normal;
+            o.translation = along + wall.plane.normal * (0.5 * depth);
+        }
+        changed += 1;
+    }
+    // Inside containers: the container's yaw, on the nearest subspace floor.
+    let parents: Vec<(String, Quat, Vec3, Vec3, String)> = layout
+        .objects
+        .iter()
+        .map(|p| (p.id.clone(), p.rotation, p.translation, p.scale, p.asset_id.clone()))
+        .collect();
+    for o in layout.objects.iter_mut().filter(|o| o.relation == Relation::Inside) {
+        let Some((_, rot, pos, scale, asset_id)) = parents.iter().find(|p| Some(&p.0) == o.parent.as_ref()) else {
+            continue;
+        };
+        let Some(container) = index.asset(asset_id) else {
+            continue;
+        };
+        let local = rot.inverse() * (o.translation - *pos) / *scale;
+        let Some(sub) = container.meta.subspaces.iter().min_by(|a, b| {
+            (a.center[2] - 0.5 * a.size[2] - local.z)
+                .abs()
+                .total_cmp(&(b.center[2] - 0.5 * b.size[2] - local.z).abs())
+        }) else {
+            continue;
+        };
+        let floor = sub.center[2] - 0.5 * sub.size[2];
+        let inside = Vec3::new(
+            local
+                .x
+                .clamp(sub.center[0] - 0.5 * sub.size[0], sub.center[0] + 0.5 * sub.size[0]),
+            sub.center[1],
+            floor,
+        );
+        o.translation = *pos + *rot * (inside * *scale);
+        o.rotation = *rot;
+        o.subspace = Some(sub.name.clone());
+        if let Some(a) = index.asset(&o.asset_id) {
+            let room = Vec3::from(sub.size) * *scale;
+            let need = Vec3::from(a.extent_m) * o.scale;
+            let shrink = (room / need.max(Vec3::splat(1e-4))).min_element();
+            if shrink < 1.0 {
+                o.scale *= shrink.max(0.1);
+            }
+        }
+        changed += 1;
+    }
+    changed
+}
