@@ -63,6 +63,15 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             layout.provenance.stage_timings_ms.contains_key("analysis")
                 && layout.provenance.stage_timings_ms.contains_key("retrieval")
         );
+        // Local refinement: what stands against a wall and is flagged align_to_wall faces away from it.
+        for (id, w) in &layout.scene_graph.against_wall {
+            let o = layout.objects.iter().find(|o| &o.id == id).unwrap();
+            if pipeline.index.asset(&o.asset_id).unwrap().meta.align_to_wall {
+                let front = o.rotation * glam::Vec3::NEG_Y;
+                let n = layout.room.walls[*w].plane.normal;
+                assert!(front.dot(n) > 0.999, "{} ({}) faces {front}, wall normal {n}", o.id, o.category);
+            }
+        }
     }
     let n = scores.len() as f32;
     assert!(n >= 20.0, "only {n} visible objects");
