@@ -69,7 +69,12 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             if pipeline.index.asset(&o.asset_id).unwrap().meta.align_to_wall {
                 let front = o.rotation * glam::Vec3::NEG_Y;
                 let n = layout.room.walls[*w].plane.normal;
-                assert!(front.dot(n) > 0.999, "{} ({}) faces {front}, wall normal {n}", o.id, o.category);
+                assert!(
+                    front.dot(n) > 0.999,
+                    "{} ({}) faces {front}, wall normal {n}",
+                    o.id,
+                    o.category
+                );
             }
         }
     }
