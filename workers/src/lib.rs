@@ -12,6 +12,7 @@ pub mod evaluate;
 pub mod guide;
 pub mod output;
 pub mod pipeline;
+pub mod queue;
 pub mod reconstruct;
 pub mod refine;
 pub mod scene;

@@ -1,0 +1,226 @@
+//! RabbitMQ through lapin: durable queues, persistent messages, publisher confirms, manual acks
+//! after the outcome is durable, prefetch, retries through a TTL queue that dead-letters back to
+//! the work queue, and a dead-letter queue whose messages carry their error.
+
+use std::sync::Arc;
+
+use futures_lite::StreamExt;
+use lapin::options::{
+    BasicAckOptions, BasicConsumeOptions, BasicPublishOptions, BasicQosOptions, ConfirmSelectOptions,
+    QueueDeclareOptions, QueueDeleteOptions,
+};
+use lapin::types::{AMQPValue, FieldTable, LongString, ShortString};
+use lapin::{BasicProperties, Channel, Connection, ConnectionProperties};
+use tokio::sync::watch;
+
+use super::{JobFailure, Outcome, QueueConfig, decide};
+use imaginarium_shared::job::Job;
+
+pub const ATTEMPT_HEADER: &str = "x-imaginarium-attempt";
+pub const ERROR_HEADER: &str = "x-imaginarium-error";
+
+#[derive(Debug, thiserror::Error)]
+pub enum QueueError {
+    #[error("broker {uri}: {source}")]
+    Connect {
+        uri: String,
+        #[source]
+        source: lapin::Error,
+    },
+    #[error("broker: {0}")]
+    Amqp(#[from] lapin::Error),
+    #[error("publish of {what} was not confirmed by the broker")]
+    NotConfirmed { what: String },
+}
+
+/// A connected channel with publisher confirms on and the topology declared.
+pub struct Broker {
+    pub connection: Connection,
+    pub channel: Channel,
+    pub config: QueueConfig,
+}
+
+fn persistent() -> BasicProperties {
+    BasicProperties::default()
+        .with_delivery_mode(2)
+        .with_content_type("application/json".into())
+}
+
+impl Broker {
+    pub async fn connect(uri: &str, config: QueueConfig) -> Result<Broker, QueueError> {
+        let connection = Connection::connect(
+            uri,
+            ConnectionProperties::default().with_connection_name("imaginarium".into()),
+        )
+        .await
+        .map_err(|source| QueueError::Connect {
+            uri: uri.to_owned(),
+            source,
+        })?;
+        let channel = connection.create_channel().await?;
+        channel.confirm_select(ConfirmSelectOptions::default()).await?;
+        channel.basic_qos(config.prefetch, BasicQosOptions::default()).await?;
+        let broker = Broker {
+            connection,
+            channel,
+            config,
+        };
+        broker.declare().await?;
+        Ok(broker)
+    }
+
+    /// Work queues, the retry queue (expired messages return to the generate queue) and the
+    /// dead-letter queue, all durable.
+    async fn declare(&self) -> Result<(), QueueError> {
+        let c = &self.config;
+        for q in [c.generate_queue(), c.index_queue(), c.dead_queue()] {
+            self.channel
+                .queue_declare(q.as_str().into(), QueueDeclareOptions::durable(), FieldTable::default())
+                .await?;
+        }
+        let mut retry_args = FieldTable::default();
+        retry_args.insert(
+            "x-dead-letter-exchange".into(),
+            AMQPValue::LongString(LongString::from("")),
+        );
+        retry_args.insert(
+            "x-dead-letter-routing-key".into(),
+            AMQPValue::LongString(LongString::from(c.generate_queue().as_str())),
+        );
+        self.channel
+            .queue_declare(
+                c.retry_queue().as_str().into(),
+                QueueDeclareOptions::durable(),
+                retry_args,
+            )
+            .await?;
+        Ok(())
+    }
+
+    /// Publishes persistently and waits for the broker's confirm.
+    pub async fn publish(&self, queue: &str, body: &[u8], properties: BasicProperties) -> Result<(), QueueError> {
+        let confirm = self
+            .channel
+            .basic_publish(
+                "".into(),
+                queue.into(),
+                BasicPublishOptions::default(),
+                body,
+                properties,
+            )
+            .await?
+            .await?;
+        if confirm.is_nack() {
+            return Err(QueueError::NotConfirmed {
+                what: format!("a message to {queue}"),
+            });
+        }
+        Ok(())
+    }
+
+    pub async fn submit(&self, job: &Job) -> Result<(), QueueError> {
+        let body = serde_json::to_vec(job).unwrap_or_default();
+        self.publish(&self.config.generate_queue(), &body, persistent()).await
+    }
+
+    /// Applies an outcome; the caller acks only after this returns Ok.
+    async fn settle(&self, body: &[u8], outcome: &Outcome) -> Result<(), QueueError> {
+        let headers = |attempt: u32, error: &str| {
+            let mut h = FieldTable::default();
+            h.insert(ATTEMPT_HEADER.into(), AMQPValue::LongLongInt(i64::from(attempt)));
+            h.insert(ERROR_HEADER.into(), AMQPValue::LongString(LongString::from(error)));
+            h
+        };
+        match outcome {
+            Outcome::Done { .. } => Ok(()),
+            Outcome::Retry {
+                attempt,
+                delay_ms,
+                error,
+            } => {
+                let props = persistent()
+                    .with_headers(headers(*attempt, error))
+                    .with_expiration(ShortString::from(delay_ms.to_string()));
+                self.publish(&self.config.retry_queue(), body, props).await
+            }
+            Outcome::Dead { attempt, error } => {
+                self.publish(
+                    &self.config.dead_queue(),
+                    body,
+                    persistent().with_headers(headers(*attempt, error)),
+                )
+                .await
+            }
+        }
+    }
+
+    /// Consumes the generate queue until `shutdown` turns true: each message is decided, its
+    /// outcome made durable, then acknowledged. A job in flight at shutdown is finished first.
+    /// Returns the outcomes in order.
+    pub async fn work(
+        &self,
+        consumer_tag: &str,
+        handle: Arc<dyn Fn(&Job) -> Result<(), JobFailure> + Send + Sync>,
+        mut shutdown: watch::Receiver<bool>,
+    ) -> Result<Vec<Outcome>, QueueError> {
+        let mut consumer = self
+            .channel
+            .basic_consume(
+                self.config.generate_queue().as_str().into(),
+                consumer_tag.into(),
+                BasicConsumeOptions::default(),
+                FieldTable::default(),
+            )
+            .await?;
+        let mut outcomes = Vec::new();
+        loop {
+            let delivery = tokio::select! {
+                d = consumer.next() => d,
+                _ = shutdown.changed() => None,
+            };
+            let Some(delivery) = delivery else { break };
+            let delivery = delivery?;
+            let attempt = delivery
+                .properties
+                .headers()
+                .as_ref()
+                .and_then(|h| h.inner().get(ATTEMPT_HEADER).cloned())
+                .and_then(|v| {
+                    if let AMQPValue::LongLongInt(n) = v {
+                        u32::try_from(n).ok()
+                    } else {
+                        None
+                    }
+                })
+                .unwrap_or(0);
+            let body = delivery.data.clone();
+            let config = self.config.clone();
+            let h = Arc::clone(&handle);
+            let outcome = tokio::task::spawn_blocking(move || decide(&body, attempt, &config, h.as_ref()))
+                .await
+                .unwrap_or_else(|e| Outcome::Retry {
+                    attempt: attempt + 1,
+                    delay_ms: self.config.backoff(attempt + 1),
+                    error: format!("worker task failed: {e}"),
+                });
+            self.settle(&delivery.data, &outcome).await?;
+            delivery.ack(BasicAckOptions::default()).await?;
+            outcomes.push(outcome);
+            if *shutdown.borrow() {
+                break;
+            }
+        }
+        Ok(outcomes)
+    }
+
+    /// Removes this configuration's queues (tests and tear-down).
+    pub async fn delete_queues(&self) -> Result<(), QueueError> {
+        let c = &self.config;
+        for q in [c.generate_queue(), c.index_queue(), c.retry_queue(), c.dead_queue()] {
+            self.channel
+                .queue_delete(q.as_str().into(), QueueDeleteOptions::default())
+                .await?;
+        }
+        Ok(())
+    }
+}

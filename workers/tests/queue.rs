@@ -1,0 +1,178 @@
+//! The queue against the real broker on 127.0.0.1:5672 (started by .ci/run): every good job is
+//! done once, a failing job is retried with back-off and dead-lettered with its error after the
+//! configured attempts, a malformed message is dead-lettered at once, and the others are unaffected.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
+use imaginarium_workers::queue::amqp::{Broker, ERROR_HEADER};
+use imaginarium_workers::queue::memory::MemoryQueue;
+use imaginarium_workers::queue::{JobFailure, Outcome, QueueConfig};
+use lapin::options::BasicGetOptions;
+use lapin::types::AMQPValue;
+
+const BROKER: &str = "amqp://guest:guest@127.0.0.1:5672/%2f";
+
+fn job(id: &str, prompt: &str) -> Job {
+    Job {
+        version: JOB_SCHEMA_VERSION,
+        job_id: id.into(),
+        spec: JobSpec::Generate {
+            prompt: Some(prompt.into()),
+            guide_image: None,
+        },
+        seed: 1,
+        options: Default::default(),
+        output: "scenes".into(),
+    }
+}
+
+fn handler(seen: Arc<Mutex<Vec<String>>>) -> Arc<dyn Fn(&Job) -> Result<(), JobFailure> + Send + Sync> {
+    Arc::new(move |j: &Job| {
+        let JobSpec::Generate { prompt: Some(p), .. } = &j.spec else {
+            return Err(JobFailure::permanent("not a generate job"));
+        };
+        match p.as_str() {
+            "always fails" => Err(JobFailure::retryable("the renderer fell over")),
+            "bad input" => Err(JobFailure::permanent("asset 'unicorn' is not in the library")),
+            _ => {
+                seen.lock().unwrap().push(j.job_id.clone());
+                Ok(())
+            }
+        }
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn jobs_retries_and_dead_letters_through_rabbitmq() {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let prefix = format!("imaginarium-test-{}-{nanos}", std::process::id());
+    let config = QueueConfig {
+        prefix,
+        prefetch: 4,
+        max_attempts: 3,
+        backoff_ms: 50,
+    };
+    let broker = Broker::connect(BROKER, config.clone())
+        .await
+        .expect("RabbitMQ on 127.0.0.1:5672 (.ci/run starts it)");
+    for i in 0..20 {
+        broker.submit(&job(&format!("job-{i:02}"), "a bedroom")).await.unwrap();
+    }
+    broker.submit(&job("flaky", "always fails")).await.unwrap();
+    broker.submit(&job("hopeless", "bad input")).await.unwrap();
+    broker
+        .publish(
+            &config.generate_queue(),
+            b"{\"version\": 1, \"job_id\": ",
+            Default::default(),
+        )
+        .await
+        .unwrap();
+
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+    let worker = {
+        let broker = Broker::connect(BROKER, config.clone()).await.unwrap();
+        let h = handler(Arc::clone(&seen));
+        tokio::spawn(async move { broker.work("test-worker", h, stopped).await })
+    };
+    // 20 done + malformed + permanent + 3 attempts of the flaky job.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let dead = broker
+            .channel
+            .queue_declare(
+                config.dead_queue().as_str().into(),
+                lapin::options::QueueDeclareOptions {
+                    passive: true,
+                    ..Default::default()
+                },
+                Default::default(),
+            )
+            .await
+            .unwrap();
+        if dead.message_count() >= 3 && seen.lock().unwrap().len() >= 20 {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "timed out: {} done, {} dead",
+            seen.lock().unwrap().len(),
+            dead.message_count()
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    stop.send(true).unwrap();
+    let outcomes = worker.await.unwrap().unwrap();
+    let done: Vec<String> = seen.lock().unwrap().clone();
+    let mut unique = done.clone();
+    unique.sort();
+    unique.dedup();
+    assert_eq!(unique.len(), 20, "every good job once");
+    assert_eq!(done.len(), 20, "and no good job twice");
+    assert_eq!(
+        outcomes.iter().filter(|o| matches!(o, Outcome::Retry { .. })).count(),
+        2,
+        "{outcomes:?}"
+    );
+
+    let mut errors = BTreeMap::new();
+    while let Some(msg) = broker
+        .channel
+        .basic_get(config.dead_queue().as_str().into(), BasicGetOptions { no_ack: true })
+        .await
+        .unwrap()
+    {
+        let error = msg
+            .delivery
+            .properties
+            .headers()
+            .as_ref()
+            .and_then(|h| h.inner().get(ERROR_HEADER).cloned());
+        let error = match error {
+            Some(AMQPValue::LongString(s)) => String::from_utf8_lossy(s.as_bytes()).to_string(),
+            other => format!("{other:?}"),
+        };
+        let body = String::from_utf8_lossy(&msg.delivery.data).to_string();
+        errors.insert(body.chars().take(60).collect::<String>(), error);
+    }
+    assert_eq!(errors.len(), 3, "{errors:#?}");
+    assert!(
+        errors.values().any(|e| e.contains("malformed job message")),
+        "{errors:#?}"
+    );
+    assert!(
+        errors
+            .values()
+            .any(|e| e.contains("failed 3 times") && e.contains("renderer fell over")),
+        "{errors:#?}"
+    );
+    assert!(errors.values().any(|e| e.contains("unicorn")), "{errors:#?}");
+    broker.delete_queues().await.unwrap();
+}
+
+#[test]
+fn memory_queue_makes_the_same_decisions() {
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let h = handler(Arc::clone(&seen));
+    let mut q = MemoryQueue::default();
+    for i in 0..5 {
+        q.push(serde_json::to_vec(&job(&format!("m{i}"), "a room")).unwrap());
+    }
+    q.push(serde_json::to_vec(&job("flaky", "always fails")).unwrap());
+    q.push(b"garbage".to_vec());
+    q.drain(&QueueConfig::default(), h.as_ref());
+    assert_eq!(q.done.len(), 5);
+    assert_eq!(q.dead.len(), 2);
+    assert!(
+        q.dead
+            .iter()
+            .any(|d| d.attempt == 3 && d.error.contains("failed 3 times"))
+    );
+}
