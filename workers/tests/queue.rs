@@ -29,7 +29,7 @@ fn job(id: &str, prompt: &str) -> Job {
     }
 }
 
-fn handler(seen: Arc<Mutex<Vec<String>>>) -> Arc<dyn Fn(&Job) -> Result<(), JobFailure> + Send + Sync> {
+fn handler(seen: Arc<Mutex<Vec<String>>>) -> imaginarium_workers::queue::Handler {
     Arc::new(move |j: &Job| {
         let JobSpec::Generate { prompt: Some(p), .. } = &j.spec else {
             return Err(JobFailure::permanent("not a generate job"));

@@ -13,7 +13,7 @@ use lapin::types::{AMQPValue, FieldTable, LongString, ShortString};
 use lapin::{BasicProperties, Channel, Connection, ConnectionProperties};
 use tokio::sync::watch;
 
-use super::{JobFailure, Outcome, QueueConfig, decide};
+use super::{Handler, Outcome, QueueConfig, decide};
 use imaginarium_shared::job::Job;
 
 pub const ATTEMPT_HEADER: &str = "x-imaginarium-attempt";
@@ -160,7 +160,7 @@ impl Broker {
     pub async fn work(
         &self,
         consumer_tag: &str,
-        handle: Arc<dyn Fn(&Job) -> Result<(), JobFailure> + Send + Sync>,
+        handle: Handler,
         mut shutdown: watch::Receiver<bool>,
     ) -> Result<Vec<Outcome>, QueueError> {
         let mut consumer = self

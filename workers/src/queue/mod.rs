@@ -76,6 +76,9 @@ impl JobFailure {
     }
 }
 
+/// A job handler shared by worker threads.
+pub type Handler = std::sync::Arc<dyn Fn(&Job) -> Result<(), JobFailure> + Send + Sync>;
+
 /// What to do with one delivered message.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
