@@ -7,6 +7,7 @@
 //! translation, scale) → `output` (layout.json, scene.glb, pictures). `scene` renders layouts.
 
 pub mod analysis;
+pub mod dataset;
 pub mod error;
 pub mod evaluate;
 pub mod guide;
@@ -15,6 +16,7 @@ pub mod pipeline;
 pub mod queue;
 pub mod reconstruct;
 pub mod refine;
+pub mod runner;
 pub mod scene;
 
 pub use error::{PipelineError, Result};

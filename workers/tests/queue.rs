@@ -176,3 +176,118 @@ fn memory_queue_makes_the_same_decisions() {
             .any(|d| d.attempt == 3 && d.error.contains("failed 3 times"))
     );
 }
+
+/// Layouts without their wall-clock timings, which differ run to run.
+fn layouts(dir: &std::path::Path) -> BTreeMap<String, serde_json::Value> {
+    let mut out = BTreeMap::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let e = e.unwrap();
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(e.path().join("layout.json")).unwrap()).unwrap();
+        v["provenance"]["stage_timings_ms"] = serde_json::Value::Null;
+        out.insert(e.file_name().to_string_lossy().to_string(), v);
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn in_process_run_and_broker_worker_write_identical_datasets() {
+    use imaginarium_indexer::index::{IndexOptions, build_index};
+    use imaginarium_workers::runner::JobRunner;
+    let tmp = tempfile::tempdir().unwrap();
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
+    let cat = tmp.path().join("cat");
+    imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
+    let index = tmp.path().join("index");
+    let options = IndexOptions {
+        framing: imaginarium_indexer::render::Framing {
+            size_px: 64,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    build_index(&cat, &index, &options, &|_, _| {}).unwrap();
+    let jobs: Vec<Job> = (0..3)
+        .map(|k| Job {
+            seed: k,
+            ..job(
+                &format!("scene-{k}"),
+                ["a bedroom", "an office", "a kitchen"][k as usize],
+            )
+        })
+        .collect();
+
+    // In process.
+    let mut runner = JobRunner::new(&cat, &index, &tmp.path().join("run")).unwrap();
+    runner.size = 128;
+    let handler = runner.into_handler();
+    let mut q = MemoryQueue::default();
+    for j in &jobs {
+        q.push(serde_json::to_vec(j).unwrap());
+    }
+    q.drain(&QueueConfig::default(), handler.as_ref());
+    assert_eq!(q.done.len(), 3, "{:?}", q.dead);
+
+    // Through the broker, each job delivered twice: the second delivery finds its scene and skips.
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let config = QueueConfig {
+        prefix: format!("imaginarium-test-ds-{}-{nanos}", std::process::id()),
+        ..Default::default()
+    };
+    let broker = Broker::connect(BROKER, config.clone())
+        .await
+        .expect("RabbitMQ on 127.0.0.1:5672");
+    for j in jobs.iter().chain(jobs.iter()) {
+        broker.submit(j).await.unwrap();
+    }
+    let mut runner = JobRunner::new(&cat, &index, &tmp.path().join("worker")).unwrap();
+    runner.size = 128;
+    let handler = runner.into_handler();
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+    let consumer = Broker::connect(BROKER, config.clone()).await.unwrap();
+    let work = tokio::spawn(async move { consumer.work("ds-worker", handler, stopped).await });
+    let scenes = tmp.path().join("worker/scenes");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let declared = broker
+            .channel
+            .queue_declare(
+                config.generate_queue().as_str().into(),
+                lapin::options::QueueDeclareOptions {
+                    passive: true,
+                    ..Default::default()
+                },
+                Default::default(),
+            )
+            .await
+            .unwrap();
+        let written = std::fs::read_dir(&scenes)
+            .map(|d| {
+                d.filter(|e| {
+                    e.as_ref()
+                        .is_ok_and(|e| !e.file_name().to_string_lossy().starts_with('.'))
+                })
+                .count()
+            })
+            .unwrap_or(0);
+        if written == 3 && declared.message_count() == 0 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "timed out with {written} scenes");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    stop.send(true).unwrap();
+    let outcomes = work.await.unwrap().unwrap();
+    assert_eq!(outcomes.len(), 6, "both deliveries of every job acknowledged");
+    assert!(outcomes.iter().all(|o| matches!(o, Outcome::Done { .. })));
+    assert_eq!(
+        layouts(&tmp.path().join("run/scenes")),
+        layouts(&scenes),
+        "same jobs, same seeds, same layouts"
+    );
+    broker.delete_queues().await.unwrap();
+}

@@ -253,22 +253,19 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         ("secondary", summarise(&secondary)),
     ];
     times.sort_by(f64::total_cmp);
+    let perception = if a.noise {
+        "default perception noise"
+    } else {
+        "exact perception"
+    };
+    let refinement = if a.no_refine {
+        "no refinement"
+    } else {
+        "local refinement"
+    };
     println!(
-        "{} level, {}: {} scenes ({}², seeds {}..{}), {} visible objects (≥ 100 px)",
+        "{} level, {perception}, {refinement}: {} scenes ({}², seeds {}..{}), {} visible objects (≥ 100 px)",
         a.level,
-        format!(
-            "{}, {}",
-            if a.noise {
-                "default perception noise"
-            } else {
-                "exact perception"
-            },
-            if a.no_refine {
-                "no refinement"
-            } else {
-                "local refinement"
-            }
-        ),
         a.scenes,
         a.size,
         a.seed,

@@ -1,6 +1,7 @@
 //! Subcommands, one module each.
 
 mod bench;
+mod cluster;
 mod generate;
 mod guide;
 mod index;
@@ -30,6 +31,12 @@ enum Command {
     /// Turn a prompt into a layout on the built-in defaults: procedural guide → analysis →
     /// retrieval → rotation / translation / scale → layout.json, scene.glb, compare.png.
     Generate(generate::Args),
+    /// Generate a dataset on this machine through the in-process queue (no broker).
+    Run(cluster::RunArgs),
+    /// Publish generation jobs to RabbitMQ, with publisher confirms.
+    Submit(cluster::SubmitArgs),
+    /// Consume generation jobs from RabbitMQ and write their scenes into the dataset.
+    Worker(cluster::WorkerArgs),
     /// Reconstruct a layout from a user's guide image with depth, instance masks and labels.
     Reconstruct(generate::ReconstructArgs),
     /// Reconstruct procedural scenes and print the paper's fidelity table.
@@ -61,6 +68,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Generate(a) => generate::run(a),
         Command::Eval(a) => generate::eval(a),
         Command::Reconstruct(a) => generate::reconstruct(a),
+        Command::Run(a) => cluster::run(a),
+        Command::Submit(a) => cluster::submit(a),
+        Command::Worker(a) => cluster::worker(a),
         Command::IndexMerge(a) => index::merge(a),
         Command::Search(a) => search::run(a),
     }
