@@ -61,9 +61,8 @@ async fn jobs_retries_and_dead_letters_through_rabbitmq() {
     let broker = Broker::connect(BROKER, config.clone())
         .await
         .expect("RabbitMQ on 127.0.0.1:5672 (.ci/run starts it)");
-    for i in 0..20 {
-        broker.submit(&job(&format!("job-{i:02}"), "a bedroom")).await.unwrap();
-    }
+    let good: Vec<Job> = (0..20).map(|i| job(&format!("job-{i:02}"), "a bedroom")).collect();
+    assert_eq!(broker.submit_many(&good, 7, &|_| {}).await.unwrap(), 20);
     broker.submit(&job("flaky", "always fails")).await.unwrap();
     broker.submit(&job("hopeless", "bad input")).await.unwrap();
     broker

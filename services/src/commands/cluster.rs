@@ -152,16 +152,13 @@ pub fn submit(a: SubmitArgs) -> anyhow::Result<ExitCode> {
         let start = Instant::now();
         for j in &jobs {
             j.validate()?;
-            broker.submit(j).await?;
-            bar.inc(1);
         }
+        let confirmed = broker.submit_many(&jobs, 1000, &|n| bar.set_position(n as u64)).await?;
         bar.finish_and_clear();
         let s = start.elapsed().as_secs_f64();
         println!(
-            "{} jobs confirmed by the broker in {:.2} s ({:.0} jobs/s)",
-            jobs.len(),
-            s,
-            jobs.len() as f64 / s.max(1e-9)
+            "{confirmed} jobs confirmed by the broker in {s:.2} s ({:.0} jobs/s)",
+            confirmed as f64 / s.max(1e-9)
         );
         Ok(ExitCode::SUCCESS)
     })

@@ -118,6 +118,45 @@ impl Broker {
         Ok(())
     }
 
+    /// Publishes many jobs with confirms pipelined: every publish is sent, then the confirms are
+    /// awaited in windows of `window`, so throughput is not bound by one round trip per job.
+    /// Returns how many were confirmed; a nack is an error naming the job.
+    pub async fn submit_many(
+        &self,
+        jobs: &[Job],
+        window: usize,
+        progress: &dyn Fn(usize),
+    ) -> Result<usize, QueueError> {
+        let mut confirmed = 0;
+        for chunk in jobs.chunks(window.max(1)) {
+            let mut pending = Vec::with_capacity(chunk.len());
+            for job in chunk {
+                let body = serde_json::to_vec(job).unwrap_or_default();
+                let confirm = self
+                    .channel
+                    .basic_publish(
+                        "".into(),
+                        self.config.generate_queue().as_str().into(),
+                        BasicPublishOptions::default(),
+                        &body,
+                        persistent(),
+                    )
+                    .await?;
+                pending.push((job.job_id.clone(), confirm));
+            }
+            for (id, confirm) in pending {
+                if confirm.await?.is_nack() {
+                    return Err(QueueError::NotConfirmed {
+                        what: format!("job {id}"),
+                    });
+                }
+                confirmed += 1;
+            }
+            progress(confirmed);
+        }
+        Ok(confirmed)
+    }
+
     pub async fn submit(&self, job: &Job) -> Result<(), QueueError> {
         let body = serde_json::to_vec(job).unwrap_or_default();
         self.publish(&self.config.generate_queue(), &body, persistent()).await
