@@ -191,7 +191,6 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async {
         let config = QueueConfig { prefix: a.queue_prefix.clone(), prefetch: a.prefetch, ..Default::default() };
-        let broker = Broker::connect(&a.amqp, config).await?;
         let (stop, stopped) = tokio::sync::watch::channel(false);
         tokio::spawn(async move {
             let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
@@ -203,9 +202,31 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
             let _ = stop.send(true);
         });
         let tag = format!("worker-{}", std::process::id());
-        eprintln!("worker {tag} consuming {} (prefetch {})", broker.config.generate_queue(), broker.config.prefetch);
-        let outcomes = broker.work(&tag, handler, stopped).await?;
-        println!("worker {tag}: {} messages handled", outcomes.len());
+        let mut handled = 0;
+        let mut backoff = std::time::Duration::from_millis(500);
+        // Reconnect whenever the broker goes away; unacknowledged jobs are redelivered by it.
+        while !*stopped.borrow() {
+            match Broker::connect(&a.amqp, config.clone()).await {
+                Ok(broker) => {
+                    backoff = std::time::Duration::from_millis(500);
+                    eprintln!("worker {tag} consuming {} (prefetch {})", broker.config.generate_queue(), broker.config.prefetch);
+                    match broker.work(&tag, handler.clone(), stopped.clone()).await {
+                        Ok(outcomes) => handled += outcomes.len(),
+                        Err(e) => eprintln!("worker {tag}: connection lost ({e}); reconnecting"),
+                    }
+                }
+                Err(e) => {
+                    eprintln!("worker {tag}: {e}; retrying in {:.1} s", backoff.as_secs_f64());
+                    let mut s = stopped.clone();
+                    tokio::select! {
+                        _ = tokio::time::sleep(backoff) => {}
+                        _ = s.changed() => {}
+                    }
+                    backoff = (backoff * 2).min(std::time::Duration::from_secs(30));
+                }
+            }
+        }
+        println!("worker {tag}: {handled} messages handled");
         Ok(ExitCode::SUCCESS)
     })
 }
