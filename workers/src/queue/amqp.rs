@@ -33,6 +33,18 @@ pub enum QueueError {
     NotConfirmed { what: String },
 }
 
+/// The broker URL without its password, for messages and logs.
+pub fn redact(uri: &str) -> String {
+    match (uri.find("://"), uri.rfind('@')) {
+        (Some(scheme), Some(at)) if at > scheme => {
+            let user_info = &uri[scheme + 3..at];
+            let user = user_info.split(':').next().unwrap_or("");
+            format!("{}{user}:***{}", &uri[..scheme + 3], &uri[at..])
+        }
+        _ => uri.to_owned(),
+    }
+}
+
 /// A connected channel with publisher confirms on and the topology declared.
 pub struct Broker {
     pub connection: Connection,
@@ -261,5 +273,17 @@ impl Broker {
                 .await?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn passwords_never_reach_messages() {
+        assert_eq!(
+            super::redact("amqp://bob:s3cret@host:5672/%2f"),
+            "amqp://bob:***@host:5672/%2f"
+        );
+        assert_eq!(super::redact("amqp://host:5672"), "amqp://host:5672");
     }
 }
