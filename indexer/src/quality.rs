@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use glam::{Mat4, Quat, Vec3};
+use glam::{Quat, Vec3};
 use imaginarium_shared::geometry::CameraPose;
 use imaginarium_shared::geometry::rotation::symmetric_geodesic_angle;
 use imaginarium_shared::geometry::{Intrinsics, ViewSet};
@@ -12,9 +12,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::ann::dot;
-use crate::index::{AssetIndex, view_features};
+use crate::index::{AssetIndex, render_asset, view_features};
 use crate::ingest::load_canonical_mesh;
-use crate::render::{GpuContext, Renderer, SceneInstance, ViewCamera};
+use crate::render::{GpuContext, Renderer, ViewCamera};
 use crate::{IndexerError, Result};
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -64,18 +64,7 @@ fn render_queries(
         .asset(id)
         .ok_or_else(|| IndexerError::Other(format!("asset {id} not in index")))?;
     let mesh = load_canonical_mesh(catalog, rec)?;
-    let gpu = renderer.upload(ctx, &mesh);
-    renderer
-        .render(
-            ctx,
-            &[SceneInstance {
-                mesh: &gpu,
-                transform: Mat4::IDENTITY,
-                instance_id: 1,
-            }],
-            cams,
-        )
-        .map_err(|e| IndexerError::Other(e.to_string()))
+    render_asset(ctx, renderer, &mesh, cams)
 }
 
 /// Renders every asset from `per_asset` random directions over the whole sphere (seeded) and

@@ -51,12 +51,7 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             serde_json::to_string(&layout.objects).unwrap(),
             serde_json::to_string(&again.objects).unwrap()
         );
-        let mut pixels = vec![0usize; truth.objects.len() + 1];
-        for &id in &guide.observation.instances {
-            if let Some(p) = pixels.get_mut(id as usize) {
-                *p += 1;
-            }
-        }
+        let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
         scores.extend(score_layout(truth, &layout, |i| pixels[i + 1], symmetry));
         assert!(

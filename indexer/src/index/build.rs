@@ -70,17 +70,14 @@ pub struct IndexReport {
     pub up_to_date: bool,
 }
 
-/// Renders an asset (canonical frame, at the origin) from every view of both view sets.
-pub fn render_asset_views(
+/// Renders one asset (canonical frame, at the origin, instance id 1) from the given cameras.
+pub fn render_asset(
     ctx: &GpuContext,
     renderer: &mut Renderer,
     mesh: &Mesh,
-    framing: &Framing,
-    views: &[View],
+    cams: &[crate::render::ViewCamera],
 ) -> Result<Vec<RenderedView>> {
-    let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
     let gpu = renderer.upload(ctx, mesh);
-    let cams: Vec<_> = views.iter().map(|v| framing.camera(extent, v.direction)).collect();
     renderer
         .render(
             ctx,
@@ -89,9 +86,22 @@ pub fn render_asset_views(
                 transform: Mat4::IDENTITY,
                 instance_id: 1,
             }],
-            &cams,
+            cams,
         )
         .map_err(|e| IndexerError::Other(format!("render: {e}")))
+}
+
+/// Renders an asset from every view of both view sets.
+pub fn render_asset_views(
+    ctx: &GpuContext,
+    renderer: &mut Renderer,
+    mesh: &Mesh,
+    framing: &Framing,
+    views: &[View],
+) -> Result<Vec<RenderedView>> {
+    let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
+    let cams: Vec<_> = views.iter().map(|v| framing.camera(extent, v.direction)).collect();
+    render_asset(ctx, renderer, mesh, &cams)
 }
 
 /// Features of one rendered asset view.

@@ -11,7 +11,9 @@ pub mod views;
 use std::fmt;
 use std::str::FromStr;
 
-pub use build::{IndexFailure, IndexOptions, IndexReport, build_index, render_asset_views, view_features};
+pub use build::{
+    IndexFailure, IndexOptions, IndexReport, build_index, render_asset, render_asset_views, view_features,
+};
 pub use manifest::Manifest;
 pub use merge::merge_shards;
 pub use reader::{AssetHit, AssetIndex};

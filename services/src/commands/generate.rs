@@ -178,12 +178,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         } else {
             guide.observation.clone()
         };
-        let mut pixels = vec![0usize; truth.objects.len() + 1];
-        for &id in &guide.observation.instances {
-            if let Some(p) = pixels.get_mut(id as usize) {
-                *p += 1;
-            }
-        }
+        let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         if a.rotation_ablation {
             for (k, (_, homography, obb)) in ABLATION.iter().enumerate() {
                 pipeline.options.use_homography = *homography;

@@ -29,6 +29,17 @@ pub struct Observation {
 }
 
 impl Observation {
+    /// Pixels per instance id, for ids `0..n`.
+    pub fn pixel_counts(&self, n: usize) -> Vec<usize> {
+        let mut counts = vec![0usize; n];
+        for &id in &self.instances {
+            if let Some(c) = counts.get_mut(id as usize) {
+                *c += 1;
+            }
+        }
+        counts
+    }
+
     /// Checks that every buffer has the image's size and every mask id has a label.
     pub fn validate(&self) -> crate::Result<()> {
         let n = (self.width as usize) * (self.height as usize);
