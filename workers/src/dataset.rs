@@ -39,6 +39,18 @@ impl DatasetWriter {
         Ok(self.scene_dir(job)?.join("layout.json").is_file())
     }
 
+    /// How many scenes under `output` are complete (temporary folders of jobs in flight excluded).
+    pub fn completed(&self, output: &str) -> Result<usize> {
+        let dir = self.root.join(safe_relative(output)?);
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            return Ok(0);
+        };
+        Ok(entries
+            .flatten()
+            .filter(|e| e.path().join("layout.json").is_file())
+            .count())
+    }
+
     /// Runs `write` into a fresh temporary folder and renames it into place. Returns false when
     /// the scene already existed (a redelivery), in which case nothing changes.
     pub fn write_scene(&self, job: &Job, write: impl FnOnce(&Path) -> Result<()>) -> Result<bool> {

@@ -84,26 +84,15 @@ async fn jobs_retries_and_dead_letters_through_rabbitmq() {
     // 20 done + malformed + permanent + 3 attempts of the flaky job.
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
-        let dead = broker
-            .channel
-            .queue_declare(
-                config.dead_queue().as_str().into(),
-                lapin::options::QueueDeclareOptions {
-                    passive: true,
-                    ..Default::default()
-                },
-                Default::default(),
-            )
-            .await
-            .unwrap();
-        if dead.message_count() >= 3 && seen.lock().unwrap().len() >= 20 {
+        let dead = broker.message_count(&config.dead_queue()).await.unwrap();
+        if dead >= 3 && seen.lock().unwrap().len() >= 20 {
             break;
         }
         assert!(
             Instant::now() < deadline,
             "timed out: {} done, {} dead",
             seen.lock().unwrap().len(),
-            dead.message_count()
+            dead
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
@@ -249,30 +238,12 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     let consumer = Broker::connect(BROKER, config.clone()).await.unwrap();
     let work = tokio::spawn(async move { consumer.work("ds-worker", handler, stopped).await });
     let scenes = tmp.path().join("worker/scenes");
+    let writer = imaginarium_workers::dataset::DatasetWriter::new(tmp.path().join("worker"));
     let deadline = Instant::now() + Duration::from_secs(120);
     loop {
-        let declared = broker
-            .channel
-            .queue_declare(
-                config.generate_queue().as_str().into(),
-                lapin::options::QueueDeclareOptions {
-                    passive: true,
-                    ..Default::default()
-                },
-                Default::default(),
-            )
-            .await
-            .unwrap();
-        let written = std::fs::read_dir(&scenes)
-            .map(|d| {
-                d.filter(|e| {
-                    e.as_ref()
-                        .is_ok_and(|e| !e.file_name().to_string_lossy().starts_with('.'))
-                })
-                .count()
-            })
-            .unwrap_or(0);
-        if written == 3 && declared.message_count() == 0 {
+        let waiting = broker.message_count(&config.generate_queue()).await.unwrap();
+        let written = writer.completed("scenes").unwrap();
+        if written == 3 && waiting == 0 {
             break;
         }
         assert!(Instant::now() < deadline, "timed out with {written} scenes");

@@ -23,7 +23,7 @@ pub struct GpuMesh {
     pub(super) primitives: Vec<GpuPrimitive>,
 }
 
-fn upload_texture(device: &wgpu::Device, queue: &wgpu::Queue, t: &Texture) -> wgpu::TextureView {
+pub(super) fn upload_texture(device: &wgpu::Device, queue: &wgpu::Queue, t: &Texture) -> wgpu::TextureView {
     let size = wgpu::Extent3d {
         width: t.width,
         height: t.height,

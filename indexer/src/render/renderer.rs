@@ -3,11 +3,11 @@
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3, Vec4};
 use imaginarium_shared::geometry::{CameraPose, Intrinsics};
-use imaginarium_shared::mesh::Mesh;
+use imaginarium_shared::mesh::{Mesh, Texture};
 
 use super::RenderError;
 use super::context::GpuContext;
-use super::gpu_mesh::{GpuMesh, Vertex};
+use super::gpu_mesh::{GpuMesh, Vertex, upload_texture};
 use super::readback::{copy_out, finish};
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
@@ -267,40 +267,16 @@ impl Renderer {
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        let white_tex = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("white"),
-            size: wgpu::Extent3d {
+        // Materials without a texture sample this, so one shader serves both.
+        let white = upload_texture(
+            device,
+            &ctx.queue,
+            &Texture {
                 width: 1,
                 height: 1,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba8UnormSrgb,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        ctx.queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &white_tex,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            &[255, 255, 255, 255],
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(4),
-                rows_per_image: Some(1),
-            },
-            wgpu::Extent3d {
-                width: 1,
-                height: 1,
-                depth_or_array_layers: 1,
+                rgba: vec![255; 4],
             },
         );
-        let white = white_tex.create_view(&wgpu::TextureViewDescriptor::default());
         Renderer {
             pipeline,
             camera_layout,

@@ -67,6 +67,11 @@ pub fn look_rotation(forward: Vec3) -> Quat {
     Quat::from_mat3(&Mat3::from_cols(right, down, f)).normalize()
 }
 
+/// The yaw that turns an asset's front (−Y in its canonical frame) toward the horizontal `dir`.
+pub fn yaw_facing(dir: glam::Vec2) -> f32 {
+    dir.x.atan2(-dir.y)
+}
+
 /// The yaw (rotation about +Z) closest to `q`, used to make rotations upright.
 pub fn yaw_of(q: Quat) -> f32 {
     let x = q * Vec3::X;

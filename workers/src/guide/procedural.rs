@@ -10,6 +10,7 @@ use std::path::Path;
 use glam::{Quat, Vec2, Vec3};
 use imaginarium_indexer::render::{GpuContext, Renderer, ViewCamera};
 use imaginarium_shared::asset::Placement;
+use imaginarium_shared::geometry::rotation::yaw_facing;
 use imaginarium_shared::geometry::{CameraPose, Intrinsics, Obb, Plane};
 use imaginarium_shared::layout::{
     CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, Room, SceneGraph, Wall,
@@ -187,11 +188,6 @@ fn surface_height(mesh: &Mesh, p: Vec2) -> Option<f32> {
         }
     }
     best
-}
-
-/// Yaw that turns an asset's front (−Y) toward `dir`.
-fn facing(dir: Vec2) -> f32 {
-    dir.x.atan2(-dir.y)
 }
 
 impl ProceduralGuide {
@@ -403,7 +399,7 @@ impl ProceduralGuide {
                     let s = rng.random_range(-room_left..=room_left);
                     let p = centre + along * s + inward * (0.5 * extent.y + 0.01);
                     Some((
-                        base(p.extend(0.0), facing(inward), Relation::Floor, None),
+                        base(p.extend(0.0), yaw_facing(inward), Relation::Floor, None),
                         Some(wi),
                         false,
                     ))
@@ -446,7 +442,7 @@ impl ProceduralGuide {
                     let reach = 0.5 * (a.extent.x * dir.x.abs() + a.extent.y * dir.y.abs()) + 0.5 * extent.y + 0.06;
                     let p = centre + dir * reach;
                     Some((
-                        base(p.extend(0.0), facing(centre - p), Relation::Floor, None),
+                        base(p.extend(0.0), yaw_facing(centre - p), Relation::Floor, None),
                         None,
                         false,
                     ))
@@ -461,7 +457,7 @@ impl ProceduralGuide {
                 }
                 Rule::Free => {
                     let p = Vec2::new(rng.random_range(-w / 2.0..w / 2.0), rng.random_range(-d / 2.0..d / 2.0));
-                    Some((base(p.extend(0.0), facing(-p), Relation::Floor, None), None, false))
+                    Some((base(p.extend(0.0), yaw_facing(-p), Relation::Floor, None), None, false))
                 }
                 Rule::Under(anchor) => {
                     let a = first(anchor).or_else(|| {
@@ -482,7 +478,7 @@ impl ProceduralGuide {
                         continue;
                     }
                     let s = rng.random_range(-room_left..=room_left);
-                    let yaw = facing(inward);
+                    let yaw = yaw_facing(inward);
                     let p = centre + along * s + inward * (0.5 * extent.y + 0.005);
                     let z = if category == "curtain" {
                         room.ceiling_height - extent.z - 0.05
@@ -671,7 +667,7 @@ mod tests {
     #[test]
     fn facing_turns_front_toward_direction() {
         for dir in [Vec2::X, Vec2::Y, Vec2::NEG_X, Vec2::new(1.0, -1.0).normalize()] {
-            let front = Quat::from_rotation_z(facing(dir)) * Vec3::NEG_Y;
+            let front = Quat::from_rotation_z(yaw_facing(dir)) * Vec3::NEG_Y;
             assert!((front.truncate() - dir).length() < 1e-5, "{dir} → {front}");
         }
     }

@@ -264,6 +264,19 @@ impl Broker {
         Ok(outcomes)
     }
 
+    /// Messages waiting in a queue (it must exist).
+    pub async fn message_count(&self, queue: &str) -> Result<u32, QueueError> {
+        let options = QueueDeclareOptions {
+            passive: true,
+            ..Default::default()
+        };
+        Ok(self
+            .channel
+            .queue_declare(queue.into(), options, FieldTable::default())
+            .await?
+            .message_count())
+    }
+
     /// Removes this configuration's queues (tests and tear-down).
     pub async fn delete_queues(&self) -> Result<(), QueueError> {
         let c = &self.config;

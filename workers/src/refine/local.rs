@@ -4,11 +4,8 @@
 
 use glam::{Quat, Vec3};
 use imaginarium_indexer::index::AssetIndex;
+use imaginarium_shared::geometry::rotation::yaw_facing;
 use imaginarium_shared::layout::{Layout, Relation};
-
-fn facing(dir: glam::Vec2) -> f32 {
-    dir.x.atan2(-dir.y)
-}
 
 /// Applies the local rules in place; returns how many objects changed.
 pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
@@ -35,7 +32,7 @@ pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
         if n == glam::Vec2::ZERO {
             continue;
         }
-        o.rotation = Quat::from_rotation_z(facing(n));
+        o.rotation = Quat::from_rotation_z(yaw_facing(n));
         if o.relation == Relation::Wall {
             // Back (+Y in the asset frame) against the wall: centre half a depth in front of it.
             let depth = asset.extent_m[1] * o.scale.y;
