@@ -357,8 +357,11 @@ fn queue_bench(amqp: &str, jobs: usize) -> anyhow::Result<()> {
             broker.submit_many(&list, 1000, &|_| {}).await?;
             let out = tempfile::tempdir()?;
             let writer = Arc::new(DatasetWriter::new(out.path()));
+            // Completed writes are counted in memory: polling the dataset folder would compete with
+            // the consumers for this machine's two cores and distort the figure.
+            let written = Arc::new(std::sync::atomic::AtomicUsize::new(0));
             let handler: Handler = {
-                let writer = Arc::clone(&writer);
+                let (writer, written) = (Arc::clone(&writer), Arc::clone(&written));
                 Arc::new(move |job: &Job| {
                     writer
                         .write_scene(job, |dir| {
@@ -367,7 +370,9 @@ fn queue_bench(amqp: &str, jobs: usize) -> anyhow::Result<()> {
                             std::fs::write(dir.join("layout.json"), br#"{"trivial":true}"#)
                                 .map_err(|e| imaginarium_workers::PipelineError::Other(e.to_string()))
                         })
-                        .map(|_| ())
+                        .map(|_| {
+                            written.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        })
                         .map_err(|e| imaginarium_workers::queue::JobFailure::retryable(e.to_string()))
                 })
             };
@@ -379,23 +384,17 @@ fn queue_bench(amqp: &str, jobs: usize) -> anyhow::Result<()> {
                 let (h, s) = (handler.clone(), stopped.clone());
                 tasks.push(tokio::spawn(async move { b.work(&format!("bench-{c}"), h, s).await }));
             }
-            let scenes = out.path().join("scenes");
             loop {
-                let n = std::fs::read_dir(&scenes)
-                    .map(|d| {
-                        d.filter(|e| {
-                            e.as_ref()
-                                .is_ok_and(|e| !e.file_name().to_string_lossy().starts_with('.'))
-                        })
-                        .count()
-                    })
-                    .unwrap_or(0);
-                if n >= jobs {
+                if written.load(std::sync::atomic::Ordering::Relaxed) >= jobs {
                     break;
                 }
-                tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+                tokio::time::sleep(std::time::Duration::from_millis(5)).await;
             }
             let secs = start.elapsed().as_secs_f64();
+            anyhow::ensure!(
+                writer.completed("scenes")? == jobs,
+                "not every trivial job left a scene"
+            );
             let _ = stop.send(true);
             for t in tasks {
                 let _ = t.await;
