@@ -3,7 +3,7 @@
 //! Everything another crate needs to agree on lives here and nowhere else: asset metadata
 //! ([`asset`]), CPU meshes ([`mesh`]), geometry in the world frame ([`geometry`]: rotations, planes,
 //! oriented boxes, view spheres, cameras), layouts and scene graphs ([`layout`]), generation jobs
-//! ([`job`]) and the Arrow schemas of the Parquet files ([`schema`]).
+//! ([`job`]), dataset rows ([`dataset`]) and the Arrow schemas of the Parquet files ([`schema`]).
 //!
 //! Conventions (see `DESIGN.md` §3): metres, right-handed world with **+Z up**; assets in their
 //! canonical frame face **−Y** with the origin at the bottom centre of their bounding box; cameras use
@@ -11,6 +11,7 @@
 //! No GPU and no heavy I/O in this crate.
 
 pub mod asset;
+pub mod dataset;
 pub mod error;
 pub mod geometry;
 pub mod job;

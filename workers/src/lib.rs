@@ -11,11 +11,13 @@ pub mod dataset;
 pub mod error;
 pub mod evaluate;
 pub mod guide;
+pub mod metrics;
 pub mod output;
 pub mod pipeline;
 pub mod queue;
 pub mod reconstruct;
 pub mod refine;
+pub mod roots;
 pub mod runner;
 pub mod scene;
 

@@ -1,19 +1,26 @@
-//! Running generation jobs: the handler a queue worker (or the in-process queue) calls for each
-//! job, owning the pipeline, the guide source and a renderer.
+//! Running jobs: the handler a queue worker (or the in-process queue) calls for each job. It owns
+//! the pipeline, the guide source and a renderer; it resolves every path a job names against the
+//! configured roots; it writes the job's folder atomically and its rows to the worker's part files.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use imaginarium_indexer::render::{GpuContext, Renderer};
+use imaginarium_indexer::index::{IndexOptions, Shard, build_index};
+use imaginarium_indexer::render::{Framing, GpuContext, Renderer};
+use imaginarium_shared::dataset::rows_for_scene;
 use imaginarium_shared::job::{Job, JobSpec};
 
 use crate::Result;
 use crate::dataset::DatasetWriter;
+use crate::dataset::parts::{PartWriter, worker_name};
+use crate::guide::image::{ImageGuideFiles, load_observation};
 use crate::guide::procedural::ProceduralGuide;
-use crate::guide::{GuideRequest, GuideSource};
+use crate::guide::{GuideRequest, GuideSource, Observation};
+use crate::metrics::Metrics;
 use crate::output::write_layout;
 use crate::pipeline::{Pipeline, write_scene};
 use crate::queue::{Handler, JobFailure};
+use crate::roots::Roots;
 
 struct State {
     pipeline: Pipeline,
@@ -25,17 +32,35 @@ struct State {
 pub struct JobRunner {
     state: Mutex<State>,
     pub dataset: DatasetWriter,
+    pub parts: Arc<PartWriter>,
+    /// Where jobs may read inputs from (guide images, catalogs to index).
+    pub roots: Roots,
     /// Guide image side for jobs that do not say.
     pub size: u32,
+    pub metrics: Option<Arc<Metrics>>,
+}
+
+fn permanent(job: &Job) -> impl Fn(crate::PipelineError) -> JobFailure + '_ {
+    move |e| JobFailure::permanent(format!("job {}: {e}", job.job_id))
+}
+
+fn retryable(job: &Job) -> impl Fn(crate::PipelineError) -> JobFailure + '_ {
+    move |e| match e {
+        // Bad input stays bad however often it is tried.
+        crate::PipelineError::Input(_) => JobFailure::permanent(format!("job {}: {e}", job.job_id)),
+        _ => JobFailure::retryable(format!("job {}: {e}", job.job_id)),
+    }
 }
 
 impl JobRunner {
+    /// A runner whose jobs may read from `input_roots` (the catalog's folder is always one).
     pub fn new(catalog: &Path, index: &Path, dataset: &Path) -> Result<JobRunner> {
         let pipeline = Pipeline::open(catalog, index)?;
         let guides = ProceduralGuide::new(catalog)?;
         let ctx = GpuContext::new()?;
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.75, 0.78, 0.82];
+        let inputs = vec![catalog.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))];
         Ok(JobRunner {
             state: Mutex::new(State {
                 pipeline,
@@ -44,29 +69,56 @@ impl JobRunner {
                 renderer,
             }),
             dataset: DatasetWriter::new(dataset),
+            parts: Arc::new(PartWriter::new(dataset, worker_name())),
+            roots: Roots::new(inputs, dataset.to_path_buf()),
             size: 512,
+            metrics: None,
         })
     }
 
-    /// One job: skipped when its scene exists; bad jobs fail permanently, anything else retryably.
+    /// One job: skipped when its outputs exist; bad input fails permanently, anything else
+    /// retryably.
     pub fn run(&self, job: &Job) -> std::result::Result<(), JobFailure> {
-        let permanent = |e: crate::PipelineError| JobFailure::permanent(format!("job {}: {e}", job.job_id));
-        if self.dataset.exists(job).map_err(permanent)? {
+        if self.dataset.exists(job).map_err(permanent(job))? {
             return Ok(());
         }
-        let JobSpec::Generate { prompt, guide_image } = &job.spec else {
-            return Err(JobFailure::permanent(format!(
-                "job {}: index-shard jobs are not handled by this worker yet",
+        match &job.spec {
+            JobSpec::Generate { prompt, guide_image } => self.generate(job, prompt.as_deref(), guide_image.as_deref()),
+            JobSpec::IndexShard { catalog, shard, shards } => self.index_shard(job, catalog, *shard, *shards),
+        }
+    }
+
+    fn path_option(&self, job: &Job, key: &str) -> std::result::Result<Option<PathBuf>, JobFailure> {
+        match job.options.get(key) {
+            None => Ok(None),
+            Some(serde_json::Value::String(p)) => self
+                .roots
+                .input(key, p)
+                .map(Some)
+                .map_err(|e| JobFailure::permanent(format!("job {}: {e}", job.job_id))),
+            Some(other) => Err(JobFailure::permanent(format!(
+                "job {}: option {key} must be a path string, not {other}",
                 job.job_id
-            )));
+            ))),
+        }
+    }
+
+    /// The guide of a user's image job: every file resolved inside the input roots.
+    fn image_observation(&self, job: &Job, image: &str) -> std::result::Result<Observation, JobFailure> {
+        let files = ImageGuideFiles {
+            image: self
+                .roots
+                .input("guide_image", image)
+                .map_err(|e| JobFailure::permanent(format!("job {}: {e}", job.job_id)))?,
+            depth: self.path_option(job, "depth")?,
+            instances: self.path_option(job, "instances")?,
+            labels: self.path_option(job, "labels")?,
+            fov_deg: job.options.get("fov_deg").and_then(|v| v.as_f64()).map(|v| v as f32),
         };
-        let Some(prompt) = prompt else {
-            let image = guide_image.as_deref().unwrap_or("");
-            return Err(JobFailure::permanent(format!(
-                "job {}: guide_image jobs ({image}) are not handled by queue workers yet; use `imaginarium reconstruct`",
-                job.job_id
-            )));
-        };
+        load_observation(&files).map_err(permanent(job))
+    }
+
+    fn generate(&self, job: &Job, prompt: Option<&str>, image: Option<&str>) -> std::result::Result<(), JobFailure> {
         let size = job
             .options
             .get("size")
@@ -83,26 +135,78 @@ impl JobRunner {
             ctx,
             renderer,
         } = &mut *state;
-        let guide = guides
-            .guide(&GuideRequest {
-                prompt: prompt.clone(),
-                seed: job.seed,
-                size,
-            })
-            .map_err(|e| JobFailure::retryable(e.to_string()))?;
-        let (layout, _) = pipeline
-            .run(&guide.observation, job.seed, &job.job_id)
-            .map_err(|e| JobFailure::retryable(e.to_string()))?;
+        let (observation, truth) = match (prompt, image) {
+            (_, Some(image)) => (self.image_observation(job, image)?, None),
+            (Some(prompt), None) => {
+                let guide = guides
+                    .guide(&GuideRequest {
+                        prompt: prompt.to_owned(),
+                        seed: job.seed,
+                        size,
+                    })
+                    .map_err(retryable(job))?;
+                (guide.observation, guide.truth)
+            }
+            (None, None) => return Err(JobFailure::permanent(format!("job {}: no prompt and no guide_image", job.job_id))),
+        };
+        let (layout, _) = pipeline.run(&observation, job.seed, &job.job_id).map_err(retryable(job))?;
         let library = &mut pipeline.library;
-        self.dataset
-            .write_scene(job, |dir| {
-                write_scene(dir, &guide.observation, &layout, library, ctx, renderer)?;
-                if let Some(truth) = &guide.truth {
+        let written = self
+            .dataset
+            .write_outputs(job, |dir| {
+                write_scene(dir, &observation, &layout, library, ctx, renderer)?;
+                if let Some(truth) = &truth {
                     write_layout(&dir.join("truth_layout.json"), truth)?;
                 }
                 Ok(())
             })
-            .map_err(|e| JobFailure::retryable(e.to_string()))?;
+            .map_err(retryable(job))?;
+        if let Some(m) = &self.metrics {
+            m.observe_stages(&layout.provenance.stage_timings_ms);
+        }
+        if written {
+            let dir = self.dataset.job_dir(job).map_err(permanent(job))?;
+            let rel = dir.strip_prefix(&self.dataset.root).unwrap_or(&dir).to_string_lossy().to_string();
+            let (scene, objects) = rows_for_scene(job, &rel, &layout);
+            // The folder is durable already; a row that fails to write is rebuilt at compaction.
+            if let Err(e) = self.parts.add(scene, objects) {
+                tracing::warn!("job {}: part file not written ({e}); compaction will rebuild its row", job.job_id);
+            }
+        }
+        Ok(())
+    }
+
+    /// Indexes one shard of a catalog into the job's folder (merge shards with `index-merge`).
+    fn index_shard(&self, job: &Job, catalog: &str, shard: u32, shards: u32) -> std::result::Result<(), JobFailure> {
+        let catalog = self
+            .roots
+            .input("catalog", catalog)
+            .map_err(|e| JobFailure::permanent(format!("job {}: {e}", job.job_id)))?;
+        let size = job.options.get("size").and_then(|v| v.as_u64()).map(|v| v as u32);
+        let options = IndexOptions {
+            shard: Some(Shard {
+                index: shard,
+                count: shards,
+            }),
+            framing: Framing {
+                size_px: size.unwrap_or(Framing::default().size_px),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let start = std::time::Instant::now();
+        self.dataset
+            .write_outputs(job, |dir| {
+                let report = build_index(&catalog, dir, &options, &|_, _| {})?;
+                if !report.failures.is_empty() {
+                    tracing::warn!("job {}: {} assets not indexed", job.job_id, report.failures.len());
+                }
+                Ok(())
+            })
+            .map_err(retryable(job))?;
+        if let Some(m) = &self.metrics {
+            m.observe_stages(&[("index_shard".to_string(), start.elapsed().as_secs_f64() * 1e3)].into());
+        }
         Ok(())
     }
 

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
 use imaginarium_workers::queue::amqp::{Broker, ERROR_HEADER};
 use imaginarium_workers::queue::memory::MemoryQueue;
-use imaginarium_workers::queue::{JobFailure, Outcome, QueueConfig};
+use imaginarium_workers::queue::{JobFailure, QueueConfig};
 use lapin::options::BasicGetOptions;
 use lapin::types::AMQPValue;
 
@@ -79,7 +79,7 @@ async fn jobs_retries_and_dead_letters_through_rabbitmq() {
     let worker = {
         let broker = Broker::connect(BROKER, config.clone()).await.unwrap();
         let h = handler(Arc::clone(&seen));
-        tokio::spawn(async move { broker.work("test-worker", h, stopped).await })
+        tokio::spawn(async move { broker.work("test-worker", h, stopped, None).await })
     };
     // 20 done + malformed + permanent + 3 attempts of the flaky job.
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -97,18 +97,15 @@ async fn jobs_retries_and_dead_letters_through_rabbitmq() {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     stop.send(true).unwrap();
-    let outcomes = worker.await.unwrap().unwrap();
+    let summary = worker.await.unwrap().unwrap();
     let done: Vec<String> = seen.lock().unwrap().clone();
     let mut unique = done.clone();
     unique.sort();
     unique.dedup();
     assert_eq!(unique.len(), 20, "every good job once");
     assert_eq!(done.len(), 20, "and no good job twice");
-    assert_eq!(
-        outcomes.iter().filter(|o| matches!(o, Outcome::Retry { .. })).count(),
-        2,
-        "{outcomes:?}"
-    );
+    assert_eq!(summary.retried, 2, "{summary:?}");
+    assert_eq!(summary.done, 20, "{summary:?}");
 
     let mut errors = BTreeMap::new();
     while let Some(msg) = broker
@@ -178,6 +175,28 @@ fn layouts(dir: &std::path::Path) -> BTreeMap<String, serde_json::Value> {
     out
 }
 
+/// The compacted tables, without wall-clock timings.
+fn tables(root: &std::path::Path) -> (Vec<String>, Vec<String>) {
+    use imaginarium_shared::dataset::{objects_from_batch, scenes_from_batch};
+    let report = imaginarium_workers::dataset::compact::compact(root).unwrap();
+    assert_eq!(report.rebuilt_from_folders, 0, "every row came from a part: {report:?}");
+    let read = |name: &str| imaginarium_indexer::store::read_parquet(&root.join(name)).unwrap();
+    let scenes = read("scenes.parquet")
+        .iter()
+        .flat_map(|b| scenes_from_batch(b).unwrap())
+        .map(|mut s| {
+            s.total_ms = 0.0;
+            format!("{s:?}")
+        })
+        .collect();
+    let objects = read("objects.parquet")
+        .iter()
+        .flat_map(|b| objects_from_batch(b).unwrap())
+        .map(|o| format!("{o:?}"))
+        .collect();
+    (scenes, objects)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn in_process_run_and_broker_worker_write_identical_datasets() {
     use imaginarium_indexer::index::{IndexOptions, build_index};
@@ -208,6 +227,7 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     // In process.
     let mut runner = JobRunner::new(&cat, &index, &tmp.path().join("run")).unwrap();
     runner.size = 128;
+    let run_parts = Arc::clone(&runner.parts);
     let handler = runner.into_handler();
     let mut q = MemoryQueue::default();
     for j in &jobs {
@@ -215,6 +235,7 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     }
     q.drain(&QueueConfig::default(), handler.as_ref());
     assert_eq!(q.done.len(), 3, "{:?}", q.dead);
+    run_parts.flush().unwrap();
 
     // Through the broker, each job delivered twice: the second delivery finds its scene and skips.
     let nanos = std::time::SystemTime::now()
@@ -233,10 +254,11 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     }
     let mut runner = JobRunner::new(&cat, &index, &tmp.path().join("worker")).unwrap();
     runner.size = 128;
+    let worker_parts = Arc::clone(&runner.parts);
     let handler = runner.into_handler();
     let (stop, stopped) = tokio::sync::watch::channel(false);
     let consumer = Broker::connect(BROKER, config.clone()).await.unwrap();
-    let work = tokio::spawn(async move { consumer.work("ds-worker", handler, stopped).await });
+    let work = tokio::spawn(async move { consumer.work("ds-worker", handler, stopped, None).await });
     let scenes = tmp.path().join("worker/scenes");
     let writer = imaginarium_workers::dataset::DatasetWriter::new(tmp.path().join("worker"));
     let deadline = Instant::now() + Duration::from_secs(120);
@@ -251,13 +273,18 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     }
     tokio::time::sleep(Duration::from_millis(500)).await;
     stop.send(true).unwrap();
-    let outcomes = work.await.unwrap().unwrap();
-    assert_eq!(outcomes.len(), 6, "both deliveries of every job acknowledged");
-    assert!(outcomes.iter().all(|o| matches!(o, Outcome::Done { .. })));
+    let summary = work.await.unwrap().unwrap();
+    assert_eq!(summary.done, 6, "both deliveries of every job acknowledged: {summary:?}");
+    worker_parts.flush().unwrap();
     assert_eq!(
         layouts(&tmp.path().join("run/scenes")),
         layouts(&scenes),
         "same jobs, same seeds, same layouts"
+    );
+    assert_eq!(
+        tables(&tmp.path().join("run")),
+        tables(&tmp.path().join("worker")),
+        "and the same dataset tables"
     );
     broker.delete_queues().await.unwrap();
 }

@@ -44,7 +44,7 @@ pub enum Command {
         seed: u64,
     },
     /// Queue overhead: trivial jobs (each writes a small scene atomically) through RabbitMQ with 1
-    /// and 2 consumers; reports jobs/s and milliseconds per job.
+    /// and 2 consumers in this process and with 2 worker processes; jobs/s and ms per job.
     Queue {
         #[arg(
             long,
@@ -54,6 +54,16 @@ pub enum Command {
         amqp: String,
         #[arg(long, default_value_t = 2000)]
         jobs: usize,
+    },
+    /// One worker process of `bench queue` (started by it): consumes trivial jobs until SIGTERM.
+    #[command(hide = true)]
+    QueueConsumer {
+        #[arg(long)]
+        amqp: String,
+        #[arg(long)]
+        prefix: String,
+        #[arg(long)]
+        dataset: PathBuf,
     },
     /// HNSW against exact search: on an index's retrieval vectors, or on synthetic clustered data.
     Hnsw {
@@ -221,7 +231,8 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 r.render_s, r.features_s, r.write_s, r.total_s
             );
         }
-        Command::Queue { amqp, jobs } => queue_bench(&amqp, jobs)?,
+        Command::Queue { amqp, jobs } => super::bench_queue::run(&amqp, jobs)?,
+        Command::QueueConsumer { amqp, prefix, dataset } => super::bench_queue::consumer(&amqp, &prefix, &dataset)?,
         Command::Retrieval {
             catalog,
             index,
@@ -319,93 +330,4 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// Trivial jobs through the broker: submit, then consume with `consumers` connections, each job
-/// writing `layout.json` into its scene folder through the dataset writer.
-fn queue_bench(amqp: &str, jobs: usize) -> anyhow::Result<()> {
-    use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
-    use imaginarium_workers::dataset::DatasetWriter;
-    use imaginarium_workers::queue::amqp::Broker;
-    use imaginarium_workers::queue::{Handler, QueueConfig};
-    use std::sync::Arc;
-    let rt = tokio::runtime::Runtime::new()?;
-    rt.block_on(async {
-        println!(
-            "queue: {jobs} trivial jobs (each writes one small scene file atomically), local RabbitMQ, prefetch 16"
-        );
-        for consumers in [1usize, 2] {
-            let config = QueueConfig {
-                prefix: format!("imaginarium-bench-{}-{consumers}", std::process::id()),
-                prefetch: 16,
-                ..Default::default()
-            };
-            let broker = Broker::connect(amqp, config.clone()).await?;
-            let list: Vec<Job> = (0..jobs)
-                .map(|i| Job {
-                    version: JOB_SCHEMA_VERSION,
-                    job_id: format!("t{i:06}"),
-                    spec: JobSpec::Generate {
-                        prompt: Some("trivial".into()),
-                        guide_image: None,
-                    },
-                    seed: i as u64,
-                    options: Default::default(),
-                    output: "scenes".into(),
-                })
-                .collect();
-            broker.submit_many(&list, 1000, &|_| {}).await?;
-            let out = tempfile::tempdir()?;
-            let writer = Arc::new(DatasetWriter::new(out.path()));
-            // Completed writes are counted in memory: polling the dataset folder would compete with
-            // the consumers for this machine's two cores and distort the figure.
-            let written = Arc::new(std::sync::atomic::AtomicUsize::new(0));
-            let handler: Handler = {
-                let (writer, written) = (Arc::clone(&writer), Arc::clone(&written));
-                Arc::new(move |job: &Job| {
-                    writer
-                        .write_scene(job, |dir| {
-                            std::fs::create_dir_all(dir)
-                                .map_err(|e| imaginarium_workers::PipelineError::Other(e.to_string()))?;
-                            std::fs::write(dir.join("layout.json"), br#"{"trivial":true}"#)
-                                .map_err(|e| imaginarium_workers::PipelineError::Other(e.to_string()))
-                        })
-                        .map(|_| {
-                            written.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        })
-                        .map_err(|e| imaginarium_workers::queue::JobFailure::retryable(e.to_string()))
-                })
-            };
-            let (stop, stopped) = tokio::sync::watch::channel(false);
-            let start = Instant::now();
-            let mut tasks = Vec::new();
-            for c in 0..consumers {
-                let b = Broker::connect(amqp, config.clone()).await?;
-                let (h, s) = (handler.clone(), stopped.clone());
-                tasks.push(tokio::spawn(async move { b.work(&format!("bench-{c}"), h, s).await }));
-            }
-            loop {
-                if written.load(std::sync::atomic::Ordering::Relaxed) >= jobs {
-                    break;
-                }
-                tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-            }
-            let secs = start.elapsed().as_secs_f64();
-            anyhow::ensure!(
-                writer.completed("scenes")? == jobs,
-                "not every trivial job left a scene"
-            );
-            let _ = stop.send(true);
-            for t in tasks {
-                let _ = t.await;
-            }
-            broker.delete_queues().await?;
-            println!(
-                "  {consumers} consumer(s): {:.0} jobs/s, {:.2} ms per job (queue + atomic write)",
-                jobs as f64 / secs,
-                1e3 * secs / jobs as f64 * consumers as f64
-            );
-        }
-        Ok::<_, anyhow::Error>(())
-    })
 }

@@ -1,11 +1,14 @@
 //! Bulk generation: `run` (in-process queue, one machine), `submit` and `worker` (RabbitMQ).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
 use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
+use imaginarium_workers::dataset::compact::compact;
+use imaginarium_workers::metrics::Metrics;
 use imaginarium_workers::queue::QueueConfig;
 use imaginarium_workers::queue::amqp::Broker;
 use imaginarium_workers::queue::memory::MemoryQueue;
@@ -82,38 +85,64 @@ impl JobsArgs {
     }
 }
 
+/// The asset library a runner works from, built on first use from the built-in assets.
+#[derive(clap::Args)]
+pub struct LibraryArgs {
+    #[arg(long, default_value = "out/catalog")]
+    pub catalog: PathBuf,
+    #[arg(long, default_value = "out/index")]
+    pub index: PathBuf,
+}
+
+impl LibraryArgs {
+    /// A job runner writing into `dataset`, with `input_roots` added to the folders jobs may read.
+    fn runner(&self, dataset: &Path, input_roots: &[PathBuf]) -> anyhow::Result<JobRunner> {
+        ensure_catalog(&self.catalog)?;
+        ensure_index(&self.catalog, &self.index)?;
+        let mut runner = JobRunner::new(&self.catalog, &self.index, dataset)?;
+        runner.roots.inputs.extend(input_roots.iter().cloned());
+        Ok(runner)
+    }
+}
+
 #[derive(clap::Args)]
 pub struct RunArgs {
     #[command(flatten)]
     jobs: JobsArgs,
     #[arg(long, default_value = "out/dataset")]
     dataset: PathBuf,
-    #[arg(long, default_value = "out/catalog")]
-    catalog: PathBuf,
-    #[arg(long, default_value = "out/index")]
-    index: PathBuf,
+    #[command(flatten)]
+    library: LibraryArgs,
+    /// Folders jobs may read guide images and catalogs from (the catalog's parent always).
+    #[arg(long = "input-root")]
+    input_roots: Vec<PathBuf>,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    ensure_catalog(&a.catalog)?;
-    ensure_index(&a.catalog, &a.index)?;
     let jobs = a.jobs.jobs()?;
-    let handler = JobRunner::new(&a.catalog, &a.index, &a.dataset)?.into_handler();
+    let runner = a.library.runner(&a.dataset, &a.input_roots)?;
+    let parts = Arc::clone(&runner.parts);
+    let handler = runner.into_handler();
     let mut queue = MemoryQueue::default();
     for j in &jobs {
         queue.push(serde_json::to_vec(j)?);
     }
     let start = Instant::now();
     queue.drain(&QueueConfig::default(), handler.as_ref());
+    parts.flush()?;
     for d in &queue.dead {
         eprintln!("dead-lettered after {} attempts: {}", d.attempt, d.error);
     }
+    // One machine, nothing else writing: the dataset can be compacted right away.
+    let report = compact(&a.dataset)?;
     println!(
-        "{} jobs done, {} failed, in {:.1} s → {}",
+        "{} jobs done, {} failed, in {:.1} s → {} ({} scenes, {} objects in scenes.parquet / objects.parquet)",
         queue.done.len(),
         queue.dead.len(),
         start.elapsed().as_secs_f64(),
-        a.dataset.display()
+        a.dataset.display(),
+        report.scenes,
+        report.objects
     );
     Ok(if queue.dead.is_empty() {
         ExitCode::SUCCESS
@@ -123,36 +152,45 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
 }
 
 #[derive(clap::Args)]
-pub struct SubmitArgs {
-    #[command(flatten)]
-    jobs: JobsArgs,
+pub struct BrokerArgs {
     #[arg(
         long,
         default_value = "amqp://guest:guest@127.0.0.1:5672/%2f",
-        env = "IMAGINARIUM_AMQP"
+        env = "IMAGINARIUM_AMQP",
+        hide_env_values = true
     )]
-    amqp: String,
-    #[arg(long, default_value = "imaginarium")]
-    queue_prefix: String,
+    pub amqp: String,
+    #[arg(long, default_value = "imaginarium", env = "IMAGINARIUM_QUEUE_PREFIX")]
+    pub queue_prefix: String,
+}
+
+impl BrokerArgs {
+    pub fn config(&self) -> QueueConfig {
+        QueueConfig {
+            prefix: self.queue_prefix.clone(),
+            ..Default::default()
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct SubmitArgs {
+    #[command(flatten)]
+    jobs: JobsArgs,
+    #[command(flatten)]
+    broker: BrokerArgs,
 }
 
 pub fn submit(a: SubmitArgs) -> anyhow::Result<ExitCode> {
     let jobs = a.jobs.jobs()?;
+    for j in &jobs {
+        j.validate()?;
+    }
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async {
-        let broker = Broker::connect(
-            &a.amqp,
-            QueueConfig {
-                prefix: a.queue_prefix.clone(),
-                ..Default::default()
-            },
-        )
-        .await?;
+        let broker = Broker::connect(&a.broker.amqp, a.broker.config()).await?;
         let bar = ProgressBar::new(jobs.len() as u64);
         let start = Instant::now();
-        for j in &jobs {
-            j.validate()?;
-        }
         let confirmed = broker.submit_many(&jobs, 1000, &|n| bar.set_position(n as u64)).await?;
         bar.finish_and_clear();
         let s = start.elapsed().as_secs_f64();
@@ -166,38 +204,74 @@ pub fn submit(a: SubmitArgs) -> anyhow::Result<ExitCode> {
 
 #[derive(clap::Args)]
 pub struct WorkerArgs {
-    #[arg(
-        long,
-        default_value = "amqp://guest:guest@127.0.0.1:5672/%2f",
-        env = "IMAGINARIUM_AMQP"
-    )]
-    amqp: String,
-    #[arg(long, default_value = "imaginarium")]
-    queue_prefix: String,
-    #[arg(long, default_value_t = 1)]
+    #[command(flatten)]
+    broker: BrokerArgs,
+    #[arg(long, default_value_t = 1, env = "IMAGINARIUM_PREFETCH")]
     prefetch: u16,
-    #[arg(long, default_value = "out/dataset")]
+    #[arg(long, default_value_t = QueueConfig::default().max_attempts)]
+    max_attempts: u32,
+    #[arg(long, default_value_t = QueueConfig::default().backoff_ms)]
+    backoff_ms: u64,
+    #[arg(long, default_value = "out/dataset", env = "IMAGINARIUM_DATASET")]
     dataset: PathBuf,
-    #[arg(long, default_value = "out/catalog")]
-    catalog: PathBuf,
-    #[arg(long, default_value = "out/index")]
-    index: PathBuf,
+    #[command(flatten)]
+    library: LibraryArgs,
+    /// Folders jobs may read guide images and catalogs from (the catalog's parent always).
+    #[arg(long = "input-root")]
+    input_roots: Vec<PathBuf>,
+    /// Serve Prometheus metrics at http://ADDR/metrics (e.g. 0.0.0.0:9464).
+    #[arg(long, env = "IMAGINARIUM_METRICS_LISTEN")]
+    metrics_listen: Option<std::net::SocketAddr>,
+    /// Scenes per Parquet part file.
+    #[arg(long, default_value_t = 64)]
+    part_scenes: usize,
+}
+
+/// Resolves when SIGTERM or Ctrl-C arrives.
+pub async fn terminated() {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = async { if let Some(t) = term.as_mut() { t.recv().await; } else { std::future::pending::<()>().await } } => {}
+    }
 }
 
 pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
-    ensure_catalog(&a.catalog)?;
-    ensure_index(&a.catalog, &a.index)?;
-    let handler = JobRunner::new(&a.catalog, &a.index, &a.dataset)?.into_handler();
+    let metrics = Arc::new(Metrics::new());
+    let mut runner = a.library.runner(&a.dataset, &a.input_roots)?;
+    runner.metrics = Some(Arc::clone(&metrics));
+    if let Some(p) = Arc::get_mut(&mut runner.parts) {
+        p.flush_every = a.part_scenes;
+    }
+    // The part writer is shared: it is flushed here at the end, after the last job.
+    let parts = Arc::clone(&runner.parts);
+    let handler = runner.into_handler();
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async {
-        let config = QueueConfig { prefix: a.queue_prefix.clone(), prefetch: a.prefetch, ..Default::default() };
+        let config = QueueConfig {
+            prefetch: a.prefetch,
+            max_attempts: a.max_attempts,
+            backoff_ms: a.backoff_ms,
+            ..a.broker.config()
+        };
+        if let Some(addr) = a.metrics_listen {
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("metrics listen address {addr}"))?;
+            let m = Arc::clone(&metrics);
+            let app = axum::Router::new().route(
+                "/metrics",
+                axum::routing::get(move || {
+                    let m = Arc::clone(&m);
+                    async move { metrics_response(m.encode()) }
+                }),
+            );
+            eprintln!("metrics at http://{addr}/metrics");
+            tokio::spawn(async move { axum::serve(listener, app).await });
+        }
         let (stop, stopped) = tokio::sync::watch::channel(false);
         tokio::spawn(async move {
-            let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = async { if let Some(t) = term.as_mut() { t.recv().await; } else { std::future::pending::<()>().await } } => {}
-            }
+            terminated().await;
             eprintln!("stopping after the job in flight");
             let _ = stop.send(true);
         });
@@ -206,13 +280,21 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
         let mut backoff = std::time::Duration::from_millis(500);
         // Reconnect whenever the broker goes away; unacknowledged jobs are redelivered by it.
         while !*stopped.borrow() {
-            match Broker::connect(&a.amqp, config.clone()).await {
+            match Broker::connect(&a.broker.amqp, config.clone()).await {
                 Ok(broker) => {
                     backoff = std::time::Duration::from_millis(500);
-                    eprintln!("worker {tag} consuming {} (prefetch {})", broker.config.generate_queue(), broker.config.prefetch);
-                    match broker.work(&tag, handler.clone(), stopped.clone()).await {
-                        Ok(outcomes) => handled += outcomes.len(),
-                        Err(e) => eprintln!("worker {tag}: connection lost ({e}); reconnecting"),
+                    eprintln!(
+                        "worker {tag} consuming {} and {} (prefetch {})",
+                        config.generate_queue(),
+                        config.index_queue(),
+                        config.prefetch
+                    );
+                    match broker.work(&tag, handler.clone(), stopped.clone(), Some(Arc::clone(&metrics))).await {
+                        Ok(summary) => handled += summary.total(),
+                        Err(e) => {
+                            metrics.connected.set(0);
+                            eprintln!("worker {tag}: connection lost ({e}); reconnecting")
+                        }
                     }
                 }
                 Err(e) => {
@@ -226,7 +308,19 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
+        parts.flush()?;
         println!("worker {tag}: {handled} messages handled");
         Ok(ExitCode::SUCCESS)
     })
+}
+
+/// A Prometheus text exposition response.
+pub fn metrics_response(body: String) -> impl axum::response::IntoResponse {
+    (
+        [(
+            axum::http::header::CONTENT_TYPE,
+            "application/openmetrics-text; version=1.0.0; charset=utf-8",
+        )],
+        body,
+    )
 }

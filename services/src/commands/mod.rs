@@ -1,7 +1,10 @@
 //! Subcommands, one module each.
 
+mod api;
 mod bench;
+mod bench_queue;
 mod cluster;
+mod dataset;
 mod generate;
 mod guide;
 mod index;
@@ -33,9 +36,10 @@ enum Command {
     Generate(generate::Args),
     /// Generate a dataset on this machine through the in-process queue (no broker).
     Run(cluster::RunArgs),
-    /// Publish generation jobs to RabbitMQ, with publisher confirms.
+    /// Publish jobs to RabbitMQ (each to its kind's queue), with publisher confirms.
     Submit(cluster::SubmitArgs),
-    /// Consume generation jobs from RabbitMQ and write their scenes into the dataset.
+    /// Consume generation and index-shard jobs from RabbitMQ and write their outputs into the
+    /// dataset; Prometheus metrics with --metrics-listen.
     Worker(cluster::WorkerArgs),
     /// Reconstruct a layout from a user's guide image with depth, instance masks and labels.
     Reconstruct(generate::ReconstructArgs),
@@ -50,6 +54,11 @@ enum Command {
     IndexMerge(index::MergeArgs),
     /// Print the assets an index finds for an asset or an image.
     Search(search::Args),
+    /// Compact the workers' Parquet parts, or verify a dataset against its scene folders.
+    #[command(subcommand)]
+    Dataset(dataset::Command),
+    /// The HTTP job API: submit jobs, job state, queue depths, health, metrics, OpenAPI.
+    Api(api::Args),
     /// Benchmarks (medians over runs); see docs/benchmarks.md.
     #[command(subcommand)]
     Bench(bench::Command),
@@ -73,5 +82,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Worker(a) => cluster::worker(a),
         Command::IndexMerge(a) => index::merge(a),
         Command::Search(a) => search::run(a),
+        Command::Dataset(c) => dataset::run(c),
+        Command::Api(a) => api::run(a),
     }
 }

@@ -1,8 +1,10 @@
 //! RabbitMQ through lapin: durable queues, persistent messages, publisher confirms, manual acks
-//! after the outcome is durable, prefetch, retries through a TTL queue that dead-letters back to
-//! the work queue, and a dead-letter queue whose messages carry their error.
+//! after the outcome is durable, prefetch, retries through a TTL queue per work queue that
+//! dead-letters back to it, a dead-letter queue whose messages carry their error, and an events
+//! queue of job state changes.
 
 use std::sync::Arc;
+use std::time::Instant;
 
 use futures_lite::StreamExt;
 use lapin::options::{
@@ -13,11 +15,36 @@ use lapin::types::{AMQPValue, FieldTable, LongString, ShortString};
 use lapin::{BasicProperties, Channel, Connection, ConnectionProperties};
 use tokio::sync::watch;
 
-use super::{Handler, Outcome, QueueConfig, decide};
+use super::{Handler, JobEvent, Outcome, QueueConfig, decide};
+use crate::metrics::Metrics;
 use imaginarium_shared::job::Job;
 
 pub const ATTEMPT_HEADER: &str = "x-imaginarium-attempt";
 pub const ERROR_HEADER: &str = "x-imaginarium-error";
+/// Events kept when nobody consumes them (the job API does); older ones are dropped first.
+const EVENTS_MAX_LENGTH: i64 = 100_000;
+
+/// How the messages one `work` call handled ended.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WorkSummary {
+    pub done: usize,
+    pub retried: usize,
+    pub dead: usize,
+}
+
+impl WorkSummary {
+    fn count(&mut self, outcome: &Outcome) {
+        match outcome {
+            Outcome::Done { .. } => self.done += 1,
+            Outcome::Retry { .. } => self.retried += 1,
+            Outcome::Dead { .. } => self.dead += 1,
+        }
+    }
+
+    pub fn total(&self) -> usize {
+        self.done + self.retried + self.dead
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum QueueError {
@@ -81,8 +108,8 @@ impl Broker {
         Ok(broker)
     }
 
-    /// Work queues, the retry queue (expired messages return to the generate queue) and the
-    /// dead-letter queue, all durable.
+    /// Work queues, their retry queues (expired messages return to the work queue), the
+    /// dead-letter queue and the events queue (bounded: old events are dropped first), all durable.
     async fn declare(&self) -> Result<(), QueueError> {
         let c = &self.config;
         for q in [c.generate_queue(), c.index_queue(), c.dead_queue()] {
@@ -90,22 +117,33 @@ impl Broker {
                 .queue_declare(q.as_str().into(), QueueDeclareOptions::durable(), FieldTable::default())
                 .await?;
         }
-        let mut retry_args = FieldTable::default();
-        retry_args.insert(
-            "x-dead-letter-exchange".into(),
-            AMQPValue::LongString(LongString::from("")),
-        );
-        retry_args.insert(
-            "x-dead-letter-routing-key".into(),
-            AMQPValue::LongString(LongString::from(c.generate_queue().as_str())),
-        );
+        let mut events_args = FieldTable::default();
+        events_args.insert("x-max-length".into(), AMQPValue::LongLongInt(EVENTS_MAX_LENGTH));
         self.channel
             .queue_declare(
-                c.retry_queue().as_str().into(),
+                c.events_queue().as_str().into(),
                 QueueDeclareOptions::durable(),
-                retry_args,
+                events_args,
             )
             .await?;
+        for work in [c.generate_queue(), c.index_queue()] {
+            let mut retry_args = FieldTable::default();
+            retry_args.insert(
+                "x-dead-letter-exchange".into(),
+                AMQPValue::LongString(LongString::from("")),
+            );
+            retry_args.insert(
+                "x-dead-letter-routing-key".into(),
+                AMQPValue::LongString(LongString::from(work.as_str())),
+            );
+            self.channel
+                .queue_declare(
+                    c.retry_queue(&work).as_str().into(),
+                    QueueDeclareOptions::durable(),
+                    retry_args,
+                )
+                .await?;
+        }
         Ok(())
     }
 
@@ -130,14 +168,14 @@ impl Broker {
         Ok(())
     }
 
-    /// Publishes many jobs with confirms pipelined: every publish is sent, then the confirms are
+    /// Publishes many jobs, each to its kind's queue, with confirms pipelined: every publish is sent, then the confirms are
     /// awaited in windows of `window`, so throughput is not bound by one round trip per job.
     /// Returns how many were confirmed; a nack is an error naming the job.
     pub async fn submit_many(
         &self,
         jobs: &[Job],
         window: usize,
-        progress: &dyn Fn(usize),
+        progress: &(dyn Fn(usize) + Sync),
     ) -> Result<usize, QueueError> {
         let mut confirmed = 0;
         for chunk in jobs.chunks(window.max(1)) {
@@ -148,7 +186,7 @@ impl Broker {
                     .channel
                     .basic_publish(
                         "".into(),
-                        self.config.generate_queue().as_str().into(),
+                        self.config.work_queue(job).as_str().into(),
                         BasicPublishOptions::default(),
                         &body,
                         persistent(),
@@ -171,11 +209,11 @@ impl Broker {
 
     pub async fn submit(&self, job: &Job) -> Result<(), QueueError> {
         let body = serde_json::to_vec(job).unwrap_or_default();
-        self.publish(&self.config.generate_queue(), &body, persistent()).await
+        self.publish(&self.config.work_queue(job), &body, persistent()).await
     }
 
-    /// Applies an outcome; the caller acks only after this returns Ok.
-    async fn settle(&self, body: &[u8], outcome: &Outcome) -> Result<(), QueueError> {
+    /// Applies an outcome of a message from `queue`; the caller acks only after this returns Ok.
+    async fn settle(&self, queue: &str, body: &[u8], outcome: &Outcome) -> Result<(), QueueError> {
         let headers = |attempt: u32, error: &str| {
             let mut h = FieldTable::default();
             h.insert(ATTEMPT_HEADER.into(), AMQPValue::LongLongInt(i64::from(attempt)));
@@ -192,7 +230,7 @@ impl Broker {
                 let props = persistent()
                     .with_headers(headers(*attempt, error))
                     .with_expiration(ShortString::from(delay_ms.to_string()));
-                self.publish(&self.config.retry_queue(), body, props).await
+                self.publish(&self.config.retry_queue(queue), body, props).await
             }
             Outcome::Dead { attempt, error } => {
                 self.publish(
@@ -205,31 +243,44 @@ impl Broker {
         }
     }
 
-    /// Consumes the generate queue until `shutdown` turns true: each message is decided, its
-    /// outcome made durable, then acknowledged. A job in flight at shutdown is finished first.
-    /// Returns the outcomes in order.
+    /// Consumes both work queues until `shutdown` turns true: each message is decided, its
+    /// outcome made durable, its event published, then it is acknowledged. A job in flight at
+    /// shutdown is finished first.
     pub async fn work(
         &self,
         consumer_tag: &str,
         handle: Handler,
         mut shutdown: watch::Receiver<bool>,
-    ) -> Result<Vec<Outcome>, QueueError> {
-        let mut consumer = self
-            .channel
-            .basic_consume(
-                self.config.generate_queue().as_str().into(),
-                consumer_tag.into(),
-                BasicConsumeOptions::default(),
-                FieldTable::default(),
-            )
-            .await?;
-        let mut outcomes = Vec::new();
+        metrics: Option<Arc<Metrics>>,
+    ) -> Result<WorkSummary, QueueError> {
+        let consume = |queue: String| {
+            let tag = format!("{consumer_tag}-{queue}");
+            async move {
+                let consumer = self
+                    .channel
+                    .basic_consume(
+                        queue.as_str().into(),
+                        tag.as_str().into(),
+                        BasicConsumeOptions::default(),
+                        FieldTable::default(),
+                    )
+                    .await?;
+                Ok::<_, QueueError>(consumer.map(move |d| (queue.clone(), d)))
+            }
+        };
+        let generate = consume(self.config.generate_queue()).await?;
+        let index = consume(self.config.index_queue()).await?;
+        let mut deliveries = generate.or(index);
+        if let Some(m) = &metrics {
+            m.connected.set(1);
+        }
+        let mut summary = WorkSummary::default();
         loop {
-            let delivery = tokio::select! {
-                d = consumer.next() => d,
+            let next = tokio::select! {
+                d = deliveries.next() => d,
                 _ = shutdown.changed() => None,
             };
-            let Some(delivery) = delivery else { break };
+            let Some((queue, delivery)) = next else { break };
             let delivery = delivery?;
             let attempt = delivery
                 .properties
@@ -247,6 +298,10 @@ impl Broker {
             let body = delivery.data.clone();
             let config = self.config.clone();
             let h = Arc::clone(&handle);
+            let start = Instant::now();
+            if let Some(m) = &metrics {
+                m.in_flight.inc();
+            }
             let outcome = tokio::task::spawn_blocking(move || decide(&body, attempt, &config, h.as_ref()))
                 .await
                 .unwrap_or_else(|e| Outcome::Retry {
@@ -254,14 +309,25 @@ impl Broker {
                     delay_ms: self.config.backoff(attempt + 1),
                     error: format!("worker task failed: {e}"),
                 });
-            self.settle(&delivery.data, &outcome).await?;
+            if let Some(m) = &metrics {
+                m.in_flight.dec();
+                m.observe_outcome(queue.rsplit('.').next().unwrap_or(&queue), &outcome, start.elapsed());
+            }
+            self.settle(&queue, &delivery.data, &outcome).await?;
+            if let Some(event) = JobEvent::from_outcome(&delivery.data, &outcome) {
+                let body = serde_json::to_vec(&event).unwrap_or_default();
+                self.publish(&self.config.events_queue(), &body, persistent()).await?;
+            }
             delivery.ack(BasicAckOptions::default()).await?;
-            outcomes.push(outcome);
+            summary.count(&outcome);
             if *shutdown.borrow() {
                 break;
             }
         }
-        Ok(outcomes)
+        if let Some(m) = &metrics {
+            m.connected.set(0);
+        }
+        Ok(summary)
     }
 
     /// Messages waiting in a queue (it must exist).
@@ -279,8 +345,7 @@ impl Broker {
 
     /// Removes this configuration's queues (tests and tear-down).
     pub async fn delete_queues(&self) -> Result<(), QueueError> {
-        let c = &self.config;
-        for q in [c.generate_queue(), c.index_queue(), c.retry_queue(), c.dead_queue()] {
+        for q in self.config.all_queues() {
             self.channel
                 .queue_delete(q.as_str().into(), QueueDeleteOptions::default())
                 .await?;

@@ -6,13 +6,14 @@
 pub mod amqp;
 pub mod memory;
 
-use imaginarium_shared::job::Job;
+use imaginarium_shared::job::{Job, JobSpec};
 use serde::{Deserialize, Serialize};
 
 /// Queue names and retry policy.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct QueueConfig {
-    /// Prefix of every queue name (`<prefix>.generate`, `.index`, `.retry`, `.dead`).
+    /// Prefix of every queue name (`<prefix>.generate`, `.index`, their `.retry` queues, `.dead`,
+    /// `.events`).
     pub prefix: String,
     /// Unacknowledged messages a worker holds at once.
     pub prefetch: u16,
@@ -40,16 +41,73 @@ impl QueueConfig {
     pub fn index_queue(&self) -> String {
         format!("{}.index", self.prefix)
     }
-    pub fn retry_queue(&self) -> String {
-        format!("{}.retry", self.prefix)
+    /// The queue a job belongs to, by kind.
+    pub fn work_queue(&self, job: &Job) -> String {
+        match job.spec {
+            JobSpec::Generate { .. } => self.generate_queue(),
+            JobSpec::IndexShard { .. } => self.index_queue(),
+        }
+    }
+    /// Where a failed message of `work_queue` waits out its back-off before returning there.
+    pub fn retry_queue(&self, work_queue: &str) -> String {
+        format!("{work_queue}.retry")
     }
     pub fn dead_queue(&self) -> String {
         format!("{}.dead", self.prefix)
+    }
+    /// Job state changes (done, retrying, failed) for the job API.
+    pub fn events_queue(&self) -> String {
+        format!("{}.events", self.prefix)
+    }
+    /// Every queue of this configuration.
+    pub fn all_queues(&self) -> Vec<String> {
+        let (g, i) = (self.generate_queue(), self.index_queue());
+        vec![
+            self.retry_queue(&g),
+            self.retry_queue(&i),
+            g,
+            i,
+            self.dead_queue(),
+            self.events_queue(),
+        ]
     }
     /// Wait before retry number `attempt` (1-based).
     pub fn backoff(&self, attempt: u32) -> u64 {
         self.backoff_ms
             .saturating_mul(1u64 << attempt.saturating_sub(1).min(16))
+    }
+}
+
+/// A job's state change, published by workers after each message is settled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobEvent {
+    pub job_id: String,
+    /// `done`, `retrying` or `failed`.
+    pub state: String,
+    pub attempt: u32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+impl JobEvent {
+    /// The event for an outcome; `None` when the message had no readable job id.
+    pub fn from_outcome(body: &[u8], outcome: &Outcome) -> Option<JobEvent> {
+        let job_id = serde_json::from_slice::<serde_json::Value>(body)
+            .ok()?
+            .get("job_id")?
+            .as_str()?
+            .to_owned();
+        let (state, attempt, error) = match outcome {
+            Outcome::Done { .. } => ("done", 0, None),
+            Outcome::Retry { attempt, error, .. } => ("retrying", *attempt, Some(error.clone())),
+            Outcome::Dead { attempt, error } => ("failed", *attempt, Some(error.clone())),
+        };
+        Some(JobEvent {
+            job_id,
+            state: state.into(),
+            attempt,
+            error,
+        })
     }
 }
 

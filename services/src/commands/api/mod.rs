@@ -1,0 +1,481 @@
+//! `imaginarium api`: the HTTP job API in front of the broker.
+//!
+//! - `POST /v1/jobs` — one job, an array of jobs or `{"jobs": [...]}`; every job is checked
+//!   (schema, and every path it names against the input and output roots) before any is
+//!   published; published with confirms; answered 202 with the ids.
+//! - `GET /v1/jobs/{id}` — the job's state: `queued`, `retrying`, `done` or `failed` (with error).
+//! - `GET /v1/queues` — messages waiting per queue.
+//! - `GET /healthz`, `GET /metrics` (Prometheus), `GET /openapi.json` — no token needed.
+//!
+//! Every `/v1` route needs `Authorization: Bearer <token>`, the token coming only from the
+//! environment. States are kept in an fsync'd log ([`store`]) fed by the workers' events queue,
+//! so they survive a restart; a job whose scene is in the dataset reads `done` even if its event
+//! was never seen.
+
+mod store;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use axum::Json;
+use axum::extract::{Path as UrlPath, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use futures_lite::StreamExt;
+use imaginarium_shared::job::{Job, JobSpec};
+use imaginarium_workers::dataset::{INDEX_MARKER, SCENE_MARKER};
+use imaginarium_workers::queue::amqp::Broker;
+use imaginarium_workers::queue::{JobEvent, QueueConfig};
+use imaginarium_workers::roots::Roots;
+use lapin::options::{BasicAckOptions, BasicConsumeOptions};
+use lapin::types::FieldTable;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::registry::Registry;
+use serde_json::{Value, json};
+use tokio::sync::RwLock;
+
+use super::cluster::{BrokerArgs, metrics_response, terminated};
+use store::{JobRecord, JobStore};
+
+pub const OPENAPI: &str = include_str!("openapi.json");
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "127.0.0.1:8080", env = "IMAGINARIUM_API_LISTEN")]
+    listen: SocketAddr,
+    #[command(flatten)]
+    broker: BrokerArgs,
+    /// Where job states are kept (they survive restarts).
+    #[arg(long, default_value = "out/api", env = "IMAGINARIUM_API_STATE")]
+    state: PathBuf,
+    /// The dataset root the workers write into: job outputs must stay inside it.
+    #[arg(long, default_value = "out/dataset", env = "IMAGINARIUM_DATASET")]
+    dataset: PathBuf,
+    /// Folders jobs may read guide images and catalogs from (comma-separated in the environment).
+    #[arg(long = "input-root", env = "IMAGINARIUM_INPUT_ROOTS", value_delimiter = ',')]
+    input_roots: Vec<PathBuf>,
+    /// The environment variable that holds the bearer token.
+    #[arg(long, default_value = "IMAGINARIUM_API_TOKEN")]
+    token_env: String,
+}
+
+struct ApiMetrics {
+    registry: Registry,
+    requests: Family<Vec<(String, String)>, Counter>,
+    submitted: Counter,
+    events: Family<Vec<(String, String)>, Counter>,
+}
+
+impl ApiMetrics {
+    fn new() -> ApiMetrics {
+        let mut registry = Registry::with_prefix("imaginarium_api");
+        let requests = Family::<Vec<(String, String)>, Counter>::default();
+        let events = Family::<Vec<(String, String)>, Counter>::default();
+        let submitted = Counter::default();
+        registry.register("requests", "HTTP requests by route and status", requests.clone());
+        registry.register("jobs_submitted", "Jobs accepted and confirmed by the broker", submitted.clone());
+        registry.register("job_events", "Worker events applied, by state", events.clone());
+        ApiMetrics {
+            registry,
+            requests,
+            submitted,
+            events,
+        }
+    }
+
+    fn request(&self, route: &str, status: StatusCode) {
+        self.requests
+            .get_or_create(&vec![
+                ("route".to_string(), route.to_string()),
+                ("status".to_string(), status.as_u16().to_string()),
+            ])
+            .inc();
+    }
+}
+
+struct AppState {
+    store: JobStore,
+    broker: RwLock<Option<Arc<Broker>>>,
+    config: QueueConfig,
+    roots: Roots,
+    token: String,
+    metrics: ApiMetrics,
+}
+
+type Shared = Arc<AppState>;
+
+/// An error answer: a status and a message naming what was wrong.
+struct ApiError(StatusCode, Value);
+
+impl ApiError {
+    fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
+        ApiError(status, json!({ "error": message.into() }))
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.0, Json(self.1)).into_response()
+    }
+}
+
+/// Constant-time comparison, so the token cannot be guessed byte by byte from response times.
+fn same_secret(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+fn authorize(state: &AppState, headers: &HeaderMap, route: &str) -> Result<(), ApiError> {
+    let given = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    match given {
+        Some(t) if same_secret(t.as_bytes(), state.token.as_bytes()) => Ok(()),
+        _ => {
+            state.metrics.request(route, StatusCode::UNAUTHORIZED);
+            Err(ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "missing or wrong bearer token (Authorization: Bearer <token>)",
+            ))
+        }
+    }
+}
+
+async fn broker(state: &AppState) -> Result<Arc<Broker>, ApiError> {
+    state
+        .broker
+        .read()
+        .await
+        .clone()
+        .ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "the broker is not reachable; try again"))
+}
+
+fn kind(job: &Job) -> &'static str {
+    match job.spec {
+        JobSpec::Generate { .. } => "generate",
+        JobSpec::IndexShard { .. } => "index_shard",
+    }
+}
+
+/// Every job of a submission, checked; all errors reported together, nothing published unless
+/// every job is good.
+fn parse_jobs(body: Value, roots: &Roots) -> Result<Vec<Job>, ApiError> {
+    let items = match body {
+        Value::Array(items) => items,
+        Value::Object(mut o) if o.contains_key("jobs") => match o.remove("jobs") {
+            Some(Value::Array(items)) => items,
+            _ => return Err(ApiError::new(StatusCode::BAD_REQUEST, "\"jobs\" must be an array of jobs")),
+        },
+        other => vec![other],
+    };
+    if items.is_empty() {
+        return Err(ApiError::new(StatusCode::BAD_REQUEST, "no jobs in the request"));
+    }
+    let mut jobs = Vec::with_capacity(items.len());
+    let mut errors = Vec::new();
+    for (i, item) in items.into_iter().enumerate() {
+        let checked = serde_json::from_value::<Job>(item)
+            .map_err(|e| format!("job {i}: not a job message: {e}"))
+            .and_then(|job| {
+                job.validate().map_err(|e| format!("job {i} ({}): {e}", job.job_id))?;
+                roots.check_job(&job).map_err(|e| format!("job {i} ({}): {e}", job.job_id))?;
+                Ok(job)
+            });
+        match checked {
+            Ok(j) => jobs.push(j),
+            Err(e) => errors.push(e),
+        }
+    }
+    if !errors.is_empty() {
+        return Err(ApiError(
+            StatusCode::BAD_REQUEST,
+            json!({ "error": errors.join("; "), "errors": errors }),
+        ));
+    }
+    Ok(jobs)
+}
+
+async fn submit(State(state): State<Shared>, headers: HeaderMap, body: axum::body::Bytes) -> Result<Response, ApiError> {
+    const ROUTE: &str = "/v1/jobs";
+    authorize(&state, &headers, ROUTE)?;
+    let result = async {
+        let body: Value = serde_json::from_slice(&body)
+            .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("the body is not JSON: {e}")))?;
+        let jobs = parse_jobs(body, &state.roots)?;
+        let broker = broker(&state).await?;
+        // Published first, recorded second: a job the API forgets to record still runs, and its
+        // scene in the dataset still reads as done.
+        let confirmed = broker
+            .submit_many(&jobs, 1000, &|_| {})
+            .await
+            .map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, e.to_string()))?;
+        let records: Vec<(String, String, String)> = jobs
+            .iter()
+            .map(|j| (j.job_id.clone(), kind(j).to_string(), j.output.clone()))
+            .collect();
+        state
+            .store
+            .queued(&records)
+            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("job state log: {e}")))?;
+        state.metrics.submitted.inc_by(confirmed as u64);
+        let ids: Vec<&str> = jobs.iter().map(|j| j.job_id.as_str()).collect();
+        Ok::<_, ApiError>((StatusCode::ACCEPTED, Json(json!({ "accepted": confirmed, "job_ids": ids }))).into_response())
+    }
+    .await;
+    state.metrics.request(
+        ROUTE,
+        result.as_ref().map(|r| r.status()).unwrap_or_else(|e| e.0),
+    );
+    result
+}
+
+/// The job's record, promoted to `done` when its outputs are in the dataset.
+fn current_state(state: &AppState, id: &str) -> Option<JobRecord> {
+    let mut record = state.store.get(id)?;
+    if record.state != "done" {
+        let marker = if record.kind == "index_shard" {
+            INDEX_MARKER
+        } else {
+            SCENE_MARKER
+        };
+        let finished = state
+            .roots
+            .output("output", &record.output)
+            .map(|dir| dir.join(id).join(marker).is_file())
+            .unwrap_or(false);
+        if finished {
+            record.state = "done".into();
+            record.error = None;
+        }
+    }
+    Some(record)
+}
+
+async fn job_state(
+    State(state): State<Shared>,
+    headers: HeaderMap,
+    UrlPath(id): UrlPath<String>,
+) -> Result<Response, ApiError> {
+    const ROUTE: &str = "/v1/jobs/{id}";
+    authorize(&state, &headers, ROUTE)?;
+    let result = match current_state(&state, &id) {
+        Some(r) => Ok(Json(r).into_response()),
+        None => Err(ApiError::new(StatusCode::NOT_FOUND, format!("no job '{id}' was submitted here"))),
+    };
+    state.metrics.request(ROUTE, result.as_ref().map(|r| r.status()).unwrap_or_else(|e| e.0));
+    result
+}
+
+async fn queues(State(state): State<Shared>, headers: HeaderMap) -> Result<Response, ApiError> {
+    const ROUTE: &str = "/v1/queues";
+    authorize(&state, &headers, ROUTE)?;
+    let broker = broker(&state).await?;
+    let mut depths = serde_json::Map::new();
+    for q in state.config.all_queues() {
+        let n = broker
+            .message_count(&q)
+            .await
+            .map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, e.to_string()))?;
+        depths.insert(q, json!(n));
+    }
+    state.metrics.request(ROUTE, StatusCode::OK);
+    Ok(Json(json!({ "queues": depths })).into_response())
+}
+
+async fn health(State(state): State<Shared>) -> Response {
+    let connected = state.broker.read().await.is_some();
+    let status = if connected {
+        StatusCode::OK
+    } else {
+        StatusCode::SERVICE_UNAVAILABLE
+    };
+    (
+        status,
+        Json(json!({
+            "status": if connected { "ok" } else { "degraded" },
+            "broker": if connected { "connected" } else { "disconnected" },
+            "jobs_known": state.store.len(),
+        })),
+    )
+        .into_response()
+}
+
+async fn metrics(State(state): State<Shared>) -> impl IntoResponse {
+    let mut text = String::new();
+    let _ = prometheus_client::encoding::text::encode(&mut text, &state.metrics.registry);
+    metrics_response(text)
+}
+
+async fn openapi() -> impl IntoResponse {
+    ([(header::CONTENT_TYPE, "application/json")], OPENAPI)
+}
+
+fn router(state: Shared) -> axum::Router {
+    axum::Router::new()
+        .route("/v1/jobs", post(submit))
+        .route("/v1/jobs/{id}", get(job_state))
+        .route("/v1/queues", get(queues))
+        .route("/healthz", get(health))
+        .route("/metrics", get(metrics))
+        .route("/openapi.json", get(openapi))
+        .with_state(state)
+}
+
+/// Keeps a broker connection, consuming the events queue into the store; reconnects when the
+/// broker goes away. Events are applied in batches (one fsync each) and acked after.
+async fn follow_events(state: Shared, amqp: String, stop: tokio::sync::watch::Receiver<bool>) {
+    let mut backoff = Duration::from_millis(500);
+    while !*stop.borrow() {
+        let config = QueueConfig {
+            prefetch: 256,
+            ..state.config.clone()
+        };
+        let broker = match Broker::connect(&amqp, config).await {
+            Ok(b) => Arc::new(b),
+            Err(e) => {
+                tracing::warn!("api: {e}; retrying in {:.1} s", backoff.as_secs_f64());
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(Duration::from_secs(30));
+                continue;
+            }
+        };
+        backoff = Duration::from_millis(500);
+        *state.broker.write().await = Some(Arc::clone(&broker));
+        tracing::info!("api: connected to the broker");
+        if let Err(e) = consume_events(&state, &broker, stop.clone()).await {
+            tracing::warn!("api: broker connection lost ({e}); reconnecting");
+        }
+        *state.broker.write().await = None;
+    }
+}
+
+async fn consume_events(
+    state: &AppState,
+    broker: &Broker,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+) -> anyhow::Result<()> {
+    let mut consumer = broker
+        .channel
+        .basic_consume(
+            state.config.events_queue().as_str().into(),
+            format!("api-{}", std::process::id()).as_str().into(),
+            BasicConsumeOptions::default(),
+            FieldTable::default(),
+        )
+        .await?;
+    loop {
+        let first = tokio::select! {
+            d = consumer.next() => d,
+            _ = stop.changed() => return Ok(()),
+        };
+        let Some(first) = first else {
+            anyhow::bail!("the events consumer was cancelled")
+        };
+        let mut batch = vec![first?];
+        while batch.len() < 256 {
+            match futures_lite::future::poll_once(consumer.next()).await {
+                Some(Some(d)) => batch.push(d?),
+                _ => break,
+            }
+        }
+        let events: Vec<JobEvent> = batch
+            .iter()
+            .filter_map(|d| serde_json::from_slice(&d.data).ok())
+            .collect();
+        state.store.apply(&events).context("job state log")?;
+        for e in &events {
+            state
+                .metrics
+                .events
+                .get_or_create(&vec![("state".to_string(), e.state.clone())])
+                .inc();
+        }
+        if let Some(last) = batch.last() {
+            last.ack(BasicAckOptions {
+                multiple: true,
+            })
+            .await?;
+        }
+    }
+}
+
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let token = std::env::var(&a.token_env).unwrap_or_default();
+    anyhow::ensure!(
+        token.len() >= 16,
+        "set {} to a bearer token of at least 16 characters (secrets come only from the environment)",
+        a.token_env
+    );
+    let store = JobStore::open(&a.state).with_context(|| format!("job state in {}", a.state.display()))?;
+    std::fs::create_dir_all(&a.dataset).with_context(|| format!("dataset root {}", a.dataset.display()))?;
+    let state = Arc::new(AppState {
+        store,
+        broker: RwLock::new(None),
+        config: a.broker.config(),
+        roots: Roots::new(a.input_roots.clone(), a.dataset.clone()),
+        token,
+        metrics: ApiMetrics::new(),
+    });
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(async {
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let events = tokio::spawn(follow_events(Arc::clone(&state), a.broker.amqp.clone(), stopped));
+        let listener = tokio::net::TcpListener::bind(a.listen)
+            .await
+            .with_context(|| format!("listen address {}", a.listen))?;
+        eprintln!(
+            "job API at http://{} (state {}, {} jobs known)",
+            listener.local_addr()?,
+            state.store.path().display(),
+            state.store.len()
+        );
+        axum::serve(listener, router(Arc::clone(&state)))
+            .with_graceful_shutdown(terminated())
+            .await?;
+        let _ = stop.send(true);
+        let _ = tokio::time::timeout(Duration::from_secs(5), events).await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn openapi_describes_every_route() {
+        let doc: Value = serde_json::from_str(OPENAPI).unwrap();
+        assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
+        let paths: Vec<&String> = doc["paths"].as_object().unwrap().keys().collect();
+        for route in ["/v1/jobs", "/v1/jobs/{id}", "/v1/queues", "/healthz", "/metrics", "/openapi.json"] {
+            assert!(paths.iter().any(|p| p.as_str() == route), "{route} not in openapi.json");
+        }
+        assert_eq!(paths.len(), 6, "a route in openapi.json that the router does not serve");
+        assert!(doc["components"]["securitySchemes"]["bearer"].is_object());
+    }
+
+    #[test]
+    fn a_submission_is_refused_whole_with_every_reason() {
+        let tmp = tempfile::tempdir().unwrap();
+        let roots = Roots::new(vec![tmp.path().join("in")], tmp.path().join("data"));
+        let good = json!({"version": 1, "job_id": "a", "kind": "generate", "prompt": "a room", "seed": 1, "output": "scenes"});
+        assert_eq!(parse_jobs(json!([good.clone()]), &roots).unwrap().len(), 1);
+        assert_eq!(parse_jobs(json!({"jobs": [good.clone()]}), &roots).unwrap().len(), 1);
+        let escape = json!({"version": 1, "job_id": "b", "kind": "generate", "prompt": "x", "seed": 1, "output": "../../etc"});
+        let image = json!({"version": 1, "job_id": "c", "kind": "generate", "guide_image": "/etc/passwd", "seed": 1, "output": "s"});
+        let ApiError(status, body) = parse_jobs(json!([good, escape, image, {"nonsense": true}]), &roots).unwrap_err();
+        assert_eq!(status, StatusCode::BAD_REQUEST);
+        let errors = body["errors"].as_array().unwrap();
+        assert_eq!(errors.len(), 3, "{body}");
+        assert!(errors[0].as_str().unwrap().contains("relative path"), "{body}");
+        assert!(errors[1].as_str().unwrap().contains("/etc/passwd"), "{body}");
+        assert!(errors[2].as_str().unwrap().contains("not a job message"), "{body}");
+        assert!(same_secret(b"abc", b"abc") && !same_secret(b"abc", b"abd") && !same_secret(b"ab", b"abc"));
+    }
+}

@@ -1,0 +1,229 @@
+//! Job states that survive a restart of the API: an append-only JSONL log (one whole record per
+//! line, fsync'd per batch), replayed into memory at start. The last record of a job wins.
+
+use std::collections::HashMap;
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use imaginarium_workers::queue::JobEvent;
+use serde::{Deserialize, Serialize};
+
+pub const STATE_FILE: &str = "jobs.jsonl";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobRecord {
+    pub job_id: String,
+    /// `generate` or `index_shard`; empty for jobs the API only heard of through events.
+    pub kind: String,
+    /// `queued`, `retrying`, `done` or `failed`.
+    pub state: String,
+    pub attempt: u32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// The job's output folder, relative to the dataset root.
+    pub output: String,
+    pub updated_unix_ms: u64,
+}
+
+fn now_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as u64)
+        .unwrap_or(0)
+}
+
+/// How far along a state is: an event never moves a job backwards (a late `retrying` after `done`).
+fn rank(state: &str) -> u8 {
+    match state {
+        "queued" => 0,
+        "retrying" => 1,
+        "failed" => 2,
+        "done" => 3,
+        _ => 0,
+    }
+}
+
+pub struct JobStore {
+    path: PathBuf,
+    log: Mutex<File>,
+    jobs: Mutex<HashMap<String, JobRecord>>,
+}
+
+impl JobStore {
+    /// Opens (or creates) the log in `dir` and replays it. A torn last line — the API killed in
+    /// the middle of a write — is skipped with a warning.
+    pub fn open(dir: &Path) -> std::io::Result<JobStore> {
+        std::fs::create_dir_all(dir)?;
+        let path = dir.join(STATE_FILE);
+        let mut jobs = HashMap::new();
+        if let Ok(file) = File::open(&path) {
+            for (i, line) in BufReader::new(file).lines().enumerate() {
+                let line = line?;
+                if line.trim().is_empty() {
+                    continue;
+                }
+                match serde_json::from_str::<JobRecord>(&line) {
+                    Ok(r) => {
+                        jobs.insert(r.job_id.clone(), r);
+                    }
+                    Err(e) => tracing::warn!("{}:{}: skipped ({e})", path.display(), i + 1),
+                }
+            }
+        }
+        let mut log = OpenOptions::new().create(true).append(true).open(&path)?;
+        // After a torn line, start the next record on a line of its own.
+        let len = log.metadata()?.len();
+        if len > 0 {
+            let mut last = [0u8; 1];
+            let mut reader = File::open(&path)?;
+            reader.seek(SeekFrom::Start(len - 1))?;
+            reader.read_exact(&mut last)?;
+            if last[0] != b'\n' {
+                log.write_all(b"\n")?;
+            }
+        }
+        Ok(JobStore {
+            path,
+            log: Mutex::new(log),
+            jobs: Mutex::new(jobs),
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn len(&self) -> usize {
+        self.jobs.lock().map(|j| j.len()).unwrap_or(0)
+    }
+
+    pub fn get(&self, job_id: &str) -> Option<JobRecord> {
+        self.jobs.lock().ok()?.get(job_id).cloned()
+    }
+
+    /// Appends records durably (one fsync for the batch), then makes them visible.
+    pub fn put(&self, records: Vec<JobRecord>) -> std::io::Result<()> {
+        if records.is_empty() {
+            return Ok(());
+        }
+        let mut text = String::new();
+        for r in &records {
+            text.push_str(&serde_json::to_string(r).map_err(std::io::Error::other)?);
+            text.push('\n');
+        }
+        {
+            let mut log = self.log.lock().map_err(|_| std::io::Error::other("state log poisoned"))?;
+            log.write_all(text.as_bytes())?;
+            log.sync_data()?;
+        }
+        let mut jobs = self.jobs.lock().map_err(|_| std::io::Error::other("job table poisoned"))?;
+        for r in records {
+            jobs.insert(r.job_id.clone(), r);
+        }
+        Ok(())
+    }
+
+    /// Records for newly submitted jobs (already known ones keep their state).
+    pub fn queued(&self, jobs: &[(String, String, String)]) -> std::io::Result<()> {
+        let known: Vec<bool> = {
+            let table = self.jobs.lock().map_err(|_| std::io::Error::other("job table poisoned"))?;
+            jobs.iter().map(|(id, ..)| table.contains_key(id)).collect()
+        };
+        let now = now_ms();
+        self.put(
+            jobs.iter()
+                .zip(known)
+                .filter(|(_, k)| !k)
+                .map(|((id, kind, output), _)| JobRecord {
+                    job_id: id.clone(),
+                    kind: kind.clone(),
+                    state: "queued".into(),
+                    attempt: 0,
+                    error: None,
+                    output: output.clone(),
+                    updated_unix_ms: now,
+                })
+                .collect(),
+        )
+    }
+
+    /// Applies workers' events in one durable batch.
+    pub fn apply(&self, events: &[JobEvent]) -> std::io::Result<()> {
+        let now = now_ms();
+        let records: Vec<JobRecord> = {
+            let table = self.jobs.lock().map_err(|_| std::io::Error::other("job table poisoned"))?;
+            let mut latest: HashMap<&str, JobRecord> = HashMap::new();
+            for e in events {
+                let current = latest
+                    .get(e.job_id.as_str())
+                    .cloned()
+                    .or_else(|| table.get(&e.job_id).cloned());
+                if current.as_ref().is_some_and(|c| rank(&c.state) > rank(&e.state)) {
+                    continue;
+                }
+                let base = current.unwrap_or_else(|| JobRecord {
+                    job_id: e.job_id.clone(),
+                    kind: String::new(),
+                    state: String::new(),
+                    attempt: 0,
+                    error: None,
+                    output: String::new(),
+                    updated_unix_ms: now,
+                });
+                latest.insert(
+                    e.job_id.as_str(),
+                    JobRecord {
+                        state: e.state.clone(),
+                        attempt: e.attempt,
+                        error: e.error.clone(),
+                        updated_unix_ms: now,
+                        ..base
+                    },
+                );
+            }
+            latest.into_values().collect()
+        };
+        self.put(records)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn states_survive_a_restart_and_never_go_backwards() {
+        let tmp = tempfile::tempdir().unwrap();
+        {
+            let s = JobStore::open(tmp.path()).unwrap();
+            s.queued(&[("a".into(), "generate".into(), "scenes".into())]).unwrap();
+            s.queued(&[("b".into(), "generate".into(), "scenes".into())]).unwrap();
+            let ev = |id: &str, state: &str| JobEvent {
+                job_id: id.into(),
+                state: state.into(),
+                attempt: 1,
+                error: (state != "done").then(|| "boom".to_string()),
+            };
+            s.apply(&[ev("a", "retrying"), ev("a", "done"), ev("a", "retrying"), ev("b", "failed")])
+                .unwrap();
+        }
+        // A torn line at the end, as a crash mid-write leaves it.
+        let mut f = OpenOptions::new().append(true).open(tmp.path().join(STATE_FILE)).unwrap();
+        f.write_all(b"{\"job_id\":\"c\",\"ki").unwrap();
+        drop(f);
+        let s = JobStore::open(tmp.path()).unwrap();
+        assert_eq!(s.get("a").unwrap().state, "done");
+        assert_eq!(s.get("a").unwrap().output, "scenes");
+        assert_eq!(s.get("b").unwrap().state, "failed");
+        assert_eq!(s.get("b").unwrap().error.as_deref(), Some("boom"));
+        assert!(s.get("c").is_none());
+        s.queued(&[("d".into(), "generate".into(), "scenes".into())]).unwrap();
+        drop(s);
+        assert_eq!(JobStore::open(tmp.path()).unwrap().get("d").unwrap().state, "queued");
+        // Resubmitting a known job keeps its state.
+        s.queued(&[("a".into(), "generate".into(), "scenes".into())]).unwrap();
+        assert_eq!(s.get("a").unwrap().state, "done");
+    }
+}

@@ -1,0 +1,109 @@
+//! `dataset compact` and `dataset verify`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use imaginarium_shared::job::Job;
+use imaginarium_workers::dataset::compact::{compact, verify};
+
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// Merge the workers' Parquet part files into scenes.parquet and objects.parquet (one row per
+    /// scene; rows lost with killed workers are rebuilt from their scene folders).
+    Compact {
+        /// The dataset root (the workers' --dataset).
+        root: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Check the compacted tables: schema, counts, duplicates, rows without folders and folders
+    /// without rows; with --jobs, that every submitted job has its scene. Exit 1 on any problem.
+    Verify {
+        root: PathBuf,
+        /// A JSONL of the submitted jobs (as `submit --jsonl` takes), or a text file of job ids.
+        #[arg(long)]
+        jobs: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn expected_ids(path: &PathBuf) -> anyhow::Result<Vec<String>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    text.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .enumerate()
+        .map(|(i, l)| {
+            if l.starts_with('{') {
+                serde_json::from_str::<Job>(l)
+                    .map(|j| j.job_id)
+                    .with_context(|| format!("{}:{}: not a job message", path.display(), i + 1))
+            } else {
+                Ok(l.to_owned())
+            }
+        })
+        .collect()
+}
+
+pub fn run(c: Command) -> anyhow::Result<ExitCode> {
+    match c {
+        Command::Compact { root, json } => {
+            let r = compact(&root)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "{}: {} scenes, {} objects; {} parts merged, {} rows rebuilt from folders, {} duplicates dropped, {} stale temporaries removed",
+                    root.display(),
+                    r.scenes,
+                    r.objects,
+                    r.parts_merged,
+                    r.rebuilt_from_folders,
+                    r.duplicates_dropped,
+                    r.stale_temp_removed
+                );
+                for u in &r.unreadable {
+                    eprintln!("unreadable: {u}");
+                }
+            }
+            Ok(if r.unreadable.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Command::Verify { root, jobs, json } => {
+            let expected = jobs.as_ref().map(expected_ids).transpose()?;
+            let r = verify(&root, expected.as_deref())?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "{}: {} scenes, {} objects, {} scene folders, {} parts not yet compacted",
+                    root.display(),
+                    r.scenes,
+                    r.objects,
+                    r.folders,
+                    r.pending_parts
+                );
+                let lists = [
+                    ("duplicate scene rows", &r.duplicate_scenes),
+                    ("duplicate object rows", &r.duplicate_objects),
+                    ("folders without a row", &r.folders_without_rows),
+                    ("rows without a folder", &r.rows_without_folders),
+                    ("object counts that disagree", &r.object_count_mismatches),
+                    ("submitted jobs without a scene", &r.missing_jobs),
+                ];
+                for (what, list) in lists {
+                    if !list.is_empty() {
+                        println!("  {} {what}: {}", list.len(), list.iter().take(10).cloned().collect::<Vec<_>>().join(", "));
+                    }
+                }
+                println!("{}", if r.ok() { "OK" } else { "PROBLEMS FOUND" });
+            }
+            Ok(if r.ok() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+        }
+    }
+}
