@@ -289,11 +289,6 @@ mod tests {
         let batch = objects_to_batch(&objects).unwrap();
         assert_eq!(objects_from_batch(&batch).unwrap(), objects);
         let wrong = scenes_to_batch(&scenes).unwrap();
-        assert!(
-            objects_from_batch(&wrong)
-                .unwrap_err()
-                .to_string()
-                .contains("expected")
-        );
+        assert!(objects_from_batch(&wrong).unwrap_err().to_string().contains("expected"));
     }
 }

@@ -58,11 +58,7 @@ impl Metrics {
             stage_seconds.clone(),
         );
         registry.register("jobs_in_flight", "Messages being handled now", in_flight.clone());
-        registry.register(
-            "broker_connected",
-            "1 while connected to the broker",
-            connected.clone(),
-        );
+        registry.register("broker_connected", "1 while connected to the broker", connected.clone());
         Metrics {
             registry,
             jobs,
@@ -79,7 +75,10 @@ impl Metrics {
             Outcome::Retry { .. } => "retried",
             Outcome::Dead { .. } => "dead",
         };
-        let labels = vec![("queue".to_string(), queue.to_string()), ("outcome".to_string(), name.to_string())];
+        let labels = vec![
+            ("queue".to_string(), queue.to_string()),
+            ("outcome".to_string(), name.to_string()),
+        ];
         self.jobs.get_or_create(&labels).inc();
         self.job_seconds
             .get_or_create(&vec![("queue".to_string(), queue.to_string())])
@@ -97,7 +96,10 @@ impl Metrics {
 
     /// How many messages of `queue` ended with `outcome` (`done`, `retried`, `dead`).
     pub fn count(&self, queue: &str, outcome: &str) -> u64 {
-        let labels = vec![("queue".to_string(), queue.to_string()), ("outcome".to_string(), outcome.to_string())];
+        let labels = vec![
+            ("queue".to_string(), queue.to_string()),
+            ("outcome".to_string(), outcome.to_string()),
+        ];
         self.jobs.get_or_create(&labels).get()
     }
 
@@ -117,7 +119,11 @@ mod tests {
     #[test]
     fn outcomes_and_stages_appear_in_the_exposition() {
         let m = Metrics::new();
-        m.observe_outcome("generate", &Outcome::Done { job_id: "a".into() }, Duration::from_millis(40));
+        m.observe_outcome(
+            "generate",
+            &Outcome::Done { job_id: "a".into() },
+            Duration::from_millis(40),
+        );
         m.observe_outcome(
             "generate",
             &Outcome::Dead {
@@ -132,7 +138,10 @@ mod tests {
             text.contains(r#"imaginarium_jobs_total{queue="generate",outcome="done"} 1"#),
             "{text}"
         );
-        assert!(text.contains(r#"imaginarium_stage_seconds_count{stage="analysis"} 1"#), "{text}");
+        assert!(
+            text.contains(r#"imaginarium_stage_seconds_count{stage="analysis"} 1"#),
+            "{text}"
+        );
         assert_eq!(m.count("generate", "dead"), 1);
         assert_eq!(m.count("index", "done"), 0);
     }

@@ -192,7 +192,11 @@ mod tests {
         assert_eq!(roots.output("output", "scenes/a").unwrap(), data.join("scenes/a"));
         for bad in ["../x", "/etc", "a/../../b"] {
             assert!(
-                roots.output("output", bad).unwrap_err().reason.contains("relative path"),
+                roots
+                    .output("output", bad)
+                    .unwrap_err()
+                    .reason
+                    .contains("relative path"),
                 "{bad}"
             );
         }

@@ -60,7 +60,12 @@ impl JobRunner {
         let ctx = GpuContext::new()?;
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.75, 0.78, 0.82];
-        let inputs = vec![catalog.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))];
+        let inputs = vec![
+            catalog
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_else(|| PathBuf::from(".")),
+        ];
         Ok(JobRunner {
             state: Mutex::new(State {
                 pipeline,
@@ -147,9 +152,16 @@ impl JobRunner {
                     .map_err(retryable(job))?;
                 (guide.observation, guide.truth)
             }
-            (None, None) => return Err(JobFailure::permanent(format!("job {}: no prompt and no guide_image", job.job_id))),
+            (None, None) => {
+                return Err(JobFailure::permanent(format!(
+                    "job {}: no prompt and no guide_image",
+                    job.job_id
+                )));
+            }
         };
-        let (layout, _) = pipeline.run(&observation, job.seed, &job.job_id).map_err(retryable(job))?;
+        let (layout, _) = pipeline
+            .run(&observation, job.seed, &job.job_id)
+            .map_err(retryable(job))?;
         let library = &mut pipeline.library;
         let written = self
             .dataset
@@ -166,11 +178,18 @@ impl JobRunner {
         }
         if written {
             let dir = self.dataset.job_dir(job).map_err(permanent(job))?;
-            let rel = dir.strip_prefix(&self.dataset.root).unwrap_or(&dir).to_string_lossy().to_string();
+            let rel = dir
+                .strip_prefix(&self.dataset.root)
+                .unwrap_or(&dir)
+                .to_string_lossy()
+                .to_string();
             let (scene, objects) = rows_for_scene(job, &rel, &layout);
             // The folder is durable already; a row that fails to write is rebuilt at compaction.
             if let Err(e) = self.parts.add(scene, objects) {
-                tracing::warn!("job {}: part file not written ({e}); compaction will rebuild its row", job.job_id);
+                tracing::warn!(
+                    "job {}: part file not written ({e}); compaction will rebuild its row",
+                    job.job_id
+                );
             }
         }
         Ok(())

@@ -125,11 +125,18 @@ fn compaction_keeps_every_scene_exactly_once() {
 
     let report = compact(root).unwrap();
     assert_eq!(report.scenes, 6, "{report:?}");
-    assert_eq!(report.rebuilt_from_folders, 1, "a4's row came from its folder: {report:?}");
+    assert_eq!(
+        report.rebuilt_from_folders, 1,
+        "a4's row came from its folder: {report:?}"
+    );
     assert_eq!(report.parts_merged, 3, "{report:?}");
     assert_eq!(report.stale_temp_removed, 1, "{report:?}");
     assert!(!root.join("scenes/.b0.tmp-999").exists());
-    assert_eq!(std::fs::read_dir(root.join("parts")).unwrap().count(), 0, "merged parts removed");
+    assert_eq!(
+        std::fs::read_dir(root.join("parts")).unwrap().count(),
+        0,
+        "merged parts removed"
+    );
     let expected: Vec<String> = ["a0", "a1", "a2", "a3", "a4", "b0"].map(String::from).to_vec();
     let v = verify(root, Some(&expected)).unwrap();
     assert!(v.ok(), "{v:?}");

@@ -274,7 +274,10 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     tokio::time::sleep(Duration::from_millis(500)).await;
     stop.send(true).unwrap();
     let summary = work.await.unwrap().unwrap();
-    assert_eq!(summary.done, 6, "both deliveries of every job acknowledged: {summary:?}");
+    assert_eq!(
+        summary.done, 6,
+        "both deliveries of every job acknowledged: {summary:?}"
+    );
     worker_parts.flush().unwrap();
     assert_eq!(
         layouts(&tmp.path().join("run/scenes")),

@@ -76,13 +76,18 @@ async fn in_process(amqp: &str, jobs: usize, consumers: usize) -> anyhow::Result
     for c in 0..consumers {
         let b = Broker::connect(amqp, config(&prefix)).await?;
         let (h, s) = (handler.clone(), stopped.clone());
-        tasks.push(tokio::spawn(async move { b.work(&format!("bench-{c}"), h, s, None).await }));
+        tasks.push(tokio::spawn(
+            async move { b.work(&format!("bench-{c}"), h, s, None).await },
+        ));
     }
     while written.load(Ordering::Relaxed) < jobs {
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
     let secs = start.elapsed().as_secs_f64();
-    anyhow::ensure!(writer.completed("scenes")? == jobs, "not every trivial job left a scene");
+    anyhow::ensure!(
+        writer.completed("scenes")? == jobs,
+        "not every trivial job left a scene"
+    );
     let _ = stop.send(true);
     for t in tasks {
         let _ = t.await;
@@ -106,7 +111,15 @@ async fn processes(amqp: &str, jobs: usize, workers: usize) -> anyhow::Result<Fi
     for _ in 0..workers {
         children.push(
             Command::new(&exe)
-                .args(["bench", "queue-consumer", "--amqp", amqp, "--prefix", &prefix, "--dataset"])
+                .args([
+                    "bench",
+                    "queue-consumer",
+                    "--amqp",
+                    amqp,
+                    "--prefix",
+                    &prefix,
+                    "--dataset",
+                ])
                 .arg(out.path())
                 .stdin(Stdio::piped())
                 .stdout(Stdio::piped())
@@ -148,7 +161,9 @@ async fn processes(amqp: &str, jobs: usize, workers: usize) -> anyhow::Result<Fi
 pub fn run(amqp: &str, jobs: usize) -> anyhow::Result<()> {
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async {
-        println!("queue: {jobs} trivial jobs (each writes one small scene folder atomically), local RabbitMQ, prefetch 16");
+        println!(
+            "queue: {jobs} trivial jobs (each writes one small scene folder atomically), local RabbitMQ, prefetch 16"
+        );
         for consumers in [1usize, 2] {
             let f = in_process(amqp, jobs, consumers).await?;
             println!(
@@ -181,7 +196,9 @@ pub fn consumer(amqp: &str, prefix: &str, dataset: &Path) -> anyhow::Result<()> 
             let _ = stop.send(true);
         });
         let handler = trivial_handler(Arc::new(DatasetWriter::new(dataset)), Arc::new(AtomicUsize::new(0)));
-        broker.work(&format!("bench-{}", std::process::id()), handler, stopped, None).await?;
+        broker
+            .work(&format!("bench-{}", std::process::id()), handler, stopped, None)
+            .await?;
         Ok(())
     })
 }

@@ -1,8 +1,8 @@
 //! Bulk generation: `run` (in-process queue, one machine), `submit` and `worker` (RabbitMQ).
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -289,7 +289,10 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
                         config.index_queue(),
                         config.prefetch
                     );
-                    match broker.work(&tag, handler.clone(), stopped.clone(), Some(Arc::clone(&metrics))).await {
+                    match broker
+                        .work(&tag, handler.clone(), stopped.clone(), Some(Arc::clone(&metrics)))
+                        .await
+                    {
                         Ok(summary) => handled += summary.total(),
                         Err(e) => {
                             metrics.connected.set(0);

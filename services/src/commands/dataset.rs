@@ -98,7 +98,11 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 ];
                 for (what, list) in lists {
                     if !list.is_empty() {
-                        println!("  {} {what}: {}", list.len(), list.iter().take(10).cloned().collect::<Vec<_>>().join(", "));
+                        println!(
+                            "  {} {what}: {}",
+                            list.len(),
+                            list.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+                        );
                     }
                 }
                 println!("{}", if r.ok() { "OK" } else { "PROBLEMS FOUND" });

@@ -162,11 +162,17 @@ pub fn compact(root: &Path) -> Result<CompactReport> {
     let parts_dir = root.join(PARTS_DIR);
     let mut merged: Vec<PathBuf> = Vec::new();
     let mut names: Vec<String> = std::fs::read_dir(&parts_dir)
-        .map(|it| it.flatten().map(|e| e.file_name().to_string_lossy().to_string()).collect())
+        .map(|it| {
+            it.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .collect()
+        })
         .unwrap_or_default();
     names.sort();
     for name in &names {
-        let Some(stem) = name.strip_suffix(SCENES_SUFFIX) else { continue };
+        let Some(stem) = name.strip_suffix(SCENES_SUFFIX) else {
+            continue;
+        };
         let scenes = parts_dir.join(name);
         let objects = parts_dir.join(format!("{stem}{OBJECTS_SUFFIX}"));
         absorb(
@@ -202,8 +208,16 @@ pub fn compact(root: &Path) -> Result<CompactReport> {
     let objects: Vec<ObjectRow> = objects.into_iter().flatten().collect();
     report.scenes = scenes.len();
     report.objects = objects.len();
-    write_parquet(&objects_path, &[objects_to_batch(&objects).map_err(other)?], objects_schema())?;
-    write_parquet(&scenes_path, &[scenes_to_batch(&scenes).map_err(other)?], scenes_schema())?;
+    write_parquet(
+        &objects_path,
+        &[objects_to_batch(&objects).map_err(other)?],
+        objects_schema(),
+    )?;
+    write_parquet(
+        &scenes_path,
+        &[scenes_to_batch(&scenes).map_err(other)?],
+        scenes_schema(),
+    )?;
     let columns = |s: arrow::datatypes::SchemaRef| s.fields().iter().map(|f| f.name().clone()).collect();
     let manifest = Manifest {
         version: DATASET_VERSION,
@@ -244,11 +258,7 @@ fn remove_stale_temporaries(root: &Path, finished: &BTreeSet<String>) -> usize {
                 continue;
             }
             match temp_job_id(&name) {
-                Some(id) if finished.contains(id) => {
-                    if std::fs::remove_dir_all(&path).is_ok() {
-                        *removed += 1;
-                    }
-                }
+                Some(id) if finished.contains(id) && std::fs::remove_dir_all(&path).is_ok() => *removed += 1,
                 Some(_) => {}
                 None if depth < 8 && !name.starts_with('.') => walk(&path, finished, removed, depth + 1),
                 None => {}

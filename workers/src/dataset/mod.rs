@@ -125,11 +125,13 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let w = DatasetWriter::new(tmp.path());
         let j = job("a1", "scenes");
-        let write = |dir: &Path| {
-            std::fs::write(dir.join(SCENE_MARKER), b"{}").map_err(|e| PipelineError::Other(e.to_string()))
-        };
+        let write =
+            |dir: &Path| std::fs::write(dir.join(SCENE_MARKER), b"{}").map_err(|e| PipelineError::Other(e.to_string()));
         assert!(w.write_outputs(&j, write).unwrap());
-        assert!(!w.write_outputs(&j, |_| panic!("a finished job is not run again")).unwrap());
+        assert!(
+            !w.write_outputs(&j, |_| panic!("a finished job is not run again"))
+                .unwrap()
+        );
         assert!(tmp.path().join("scenes/a1/job.json").is_file());
         assert_eq!(w.completed("scenes").unwrap(), 1);
         for bad in ["../escape", "/etc", "a/../../b"] {

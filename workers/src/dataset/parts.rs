@@ -8,7 +8,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use imaginarium_indexer::store::write_parquet;
-use imaginarium_shared::dataset::{ObjectRow, SceneRow, objects_schema, objects_to_batch, scenes_schema, scenes_to_batch};
+use imaginarium_shared::dataset::{
+    ObjectRow, SceneRow, objects_schema, objects_to_batch, scenes_schema, scenes_to_batch,
+};
 
 use crate::{PipelineError, Result};
 

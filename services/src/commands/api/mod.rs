@@ -79,7 +79,11 @@ impl ApiMetrics {
         let events = Family::<Vec<(String, String)>, Counter>::default();
         let submitted = Counter::default();
         registry.register("requests", "HTTP requests by route and status", requests.clone());
-        registry.register("jobs_submitted", "Jobs accepted and confirmed by the broker", submitted.clone());
+        registry.register(
+            "jobs_submitted",
+            "Jobs accepted and confirmed by the broker",
+            submitted.clone(),
+        );
         registry.register("job_events", "Worker events applied, by state", events.clone());
         ApiMetrics {
             registry,
@@ -111,6 +115,7 @@ struct AppState {
 type Shared = Arc<AppState>;
 
 /// An error answer: a status and a message naming what was wrong.
+#[derive(Debug)]
 struct ApiError(StatusCode, Value);
 
 impl ApiError {
@@ -148,12 +153,12 @@ fn authorize(state: &AppState, headers: &HeaderMap, route: &str) -> Result<(), A
 }
 
 async fn broker(state: &AppState) -> Result<Arc<Broker>, ApiError> {
-    state
-        .broker
-        .read()
-        .await
-        .clone()
-        .ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "the broker is not reachable; try again"))
+    state.broker.read().await.clone().ok_or_else(|| {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "the broker is not reachable; try again",
+        )
+    })
 }
 
 fn kind(job: &Job) -> &'static str {
@@ -170,7 +175,12 @@ fn parse_jobs(body: Value, roots: &Roots) -> Result<Vec<Job>, ApiError> {
         Value::Array(items) => items,
         Value::Object(mut o) if o.contains_key("jobs") => match o.remove("jobs") {
             Some(Value::Array(items)) => items,
-            _ => return Err(ApiError::new(StatusCode::BAD_REQUEST, "\"jobs\" must be an array of jobs")),
+            _ => {
+                return Err(ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    "\"jobs\" must be an array of jobs",
+                ));
+            }
         },
         other => vec![other],
     };
@@ -184,7 +194,9 @@ fn parse_jobs(body: Value, roots: &Roots) -> Result<Vec<Job>, ApiError> {
             .map_err(|e| format!("job {i}: not a job message: {e}"))
             .and_then(|job| {
                 job.validate().map_err(|e| format!("job {i} ({}): {e}", job.job_id))?;
-                roots.check_job(&job).map_err(|e| format!("job {i} ({}): {e}", job.job_id))?;
+                roots
+                    .check_job(&job)
+                    .map_err(|e| format!("job {i} ({}): {e}", job.job_id))?;
                 Ok(job)
             });
         match checked {
@@ -201,7 +213,11 @@ fn parse_jobs(body: Value, roots: &Roots) -> Result<Vec<Job>, ApiError> {
     Ok(jobs)
 }
 
-async fn submit(State(state): State<Shared>, headers: HeaderMap, body: axum::body::Bytes) -> Result<Response, ApiError> {
+async fn submit(
+    State(state): State<Shared>,
+    headers: HeaderMap,
+    body: axum::body::Bytes,
+) -> Result<Response, ApiError> {
     const ROUTE: &str = "/v1/jobs";
     authorize(&state, &headers, ROUTE)?;
     let result = async {
@@ -225,13 +241,18 @@ async fn submit(State(state): State<Shared>, headers: HeaderMap, body: axum::bod
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("job state log: {e}")))?;
         state.metrics.submitted.inc_by(confirmed as u64);
         let ids: Vec<&str> = jobs.iter().map(|j| j.job_id.as_str()).collect();
-        Ok::<_, ApiError>((StatusCode::ACCEPTED, Json(json!({ "accepted": confirmed, "job_ids": ids }))).into_response())
+        Ok::<_, ApiError>(
+            (
+                StatusCode::ACCEPTED,
+                Json(json!({ "accepted": confirmed, "job_ids": ids })),
+            )
+                .into_response(),
+        )
     }
     .await;
-    state.metrics.request(
-        ROUTE,
-        result.as_ref().map(|r| r.status()).unwrap_or_else(|e| e.0),
-    );
+    state
+        .metrics
+        .request(ROUTE, result.as_ref().map(|r| r.status()).unwrap_or_else(|e| e.0));
     result
 }
 
@@ -266,9 +287,14 @@ async fn job_state(
     authorize(&state, &headers, ROUTE)?;
     let result = match current_state(&state, &id) {
         Some(r) => Ok(Json(r).into_response()),
-        None => Err(ApiError::new(StatusCode::NOT_FOUND, format!("no job '{id}' was submitted here"))),
+        None => Err(ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("no job '{id}' was submitted here"),
+        )),
     };
-    state.metrics.request(ROUTE, result.as_ref().map(|r| r.status()).unwrap_or_else(|e| e.0));
+    state
+        .metrics
+        .request(ROUTE, result.as_ref().map(|r| r.status()).unwrap_or_else(|e| e.0));
     result
 }
 
@@ -397,10 +423,7 @@ async fn consume_events(
                 .inc();
         }
         if let Some(last) = batch.last() {
-            last.ack(BasicAckOptions {
-                multiple: true,
-            })
-            .await?;
+            last.ack(BasicAckOptions { multiple: true }).await?;
         }
     }
 }
@@ -453,7 +476,14 @@ mod tests {
         let doc: Value = serde_json::from_str(OPENAPI).unwrap();
         assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
         let paths: Vec<&String> = doc["paths"].as_object().unwrap().keys().collect();
-        for route in ["/v1/jobs", "/v1/jobs/{id}", "/v1/queues", "/healthz", "/metrics", "/openapi.json"] {
+        for route in [
+            "/v1/jobs",
+            "/v1/jobs/{id}",
+            "/v1/queues",
+            "/healthz",
+            "/metrics",
+            "/openapi.json",
+        ] {
             assert!(paths.iter().any(|p| p.as_str() == route), "{route} not in openapi.json");
         }
         assert_eq!(paths.len(), 6, "a route in openapi.json that the router does not serve");
@@ -464,10 +494,12 @@ mod tests {
     fn a_submission_is_refused_whole_with_every_reason() {
         let tmp = tempfile::tempdir().unwrap();
         let roots = Roots::new(vec![tmp.path().join("in")], tmp.path().join("data"));
-        let good = json!({"version": 1, "job_id": "a", "kind": "generate", "prompt": "a room", "seed": 1, "output": "scenes"});
+        let good =
+            json!({"version": 1, "job_id": "a", "kind": "generate", "prompt": "a room", "seed": 1, "output": "scenes"});
         assert_eq!(parse_jobs(json!([good.clone()]), &roots).unwrap().len(), 1);
         assert_eq!(parse_jobs(json!({"jobs": [good.clone()]}), &roots).unwrap().len(), 1);
-        let escape = json!({"version": 1, "job_id": "b", "kind": "generate", "prompt": "x", "seed": 1, "output": "../../etc"});
+        let escape =
+            json!({"version": 1, "job_id": "b", "kind": "generate", "prompt": "x", "seed": 1, "output": "../../etc"});
         let image = json!({"version": 1, "job_id": "c", "kind": "generate", "guide_image": "/etc/passwd", "seed": 1, "output": "s"});
         let ApiError(status, body) = parse_jobs(json!([good, escape, image, {"nonsense": true}]), &roots).unwrap_err();
         assert_eq!(status, StatusCode::BAD_REQUEST);

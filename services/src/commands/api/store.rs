@@ -114,11 +114,17 @@ impl JobStore {
             text.push('\n');
         }
         {
-            let mut log = self.log.lock().map_err(|_| std::io::Error::other("state log poisoned"))?;
+            let mut log = self
+                .log
+                .lock()
+                .map_err(|_| std::io::Error::other("state log poisoned"))?;
             log.write_all(text.as_bytes())?;
             log.sync_data()?;
         }
-        let mut jobs = self.jobs.lock().map_err(|_| std::io::Error::other("job table poisoned"))?;
+        let mut jobs = self
+            .jobs
+            .lock()
+            .map_err(|_| std::io::Error::other("job table poisoned"))?;
         for r in records {
             jobs.insert(r.job_id.clone(), r);
         }
@@ -128,7 +134,10 @@ impl JobStore {
     /// Records for newly submitted jobs (already known ones keep their state).
     pub fn queued(&self, jobs: &[(String, String, String)]) -> std::io::Result<()> {
         let known: Vec<bool> = {
-            let table = self.jobs.lock().map_err(|_| std::io::Error::other("job table poisoned"))?;
+            let table = self
+                .jobs
+                .lock()
+                .map_err(|_| std::io::Error::other("job table poisoned"))?;
             jobs.iter().map(|(id, ..)| table.contains_key(id)).collect()
         };
         let now = now_ms();
@@ -153,7 +162,10 @@ impl JobStore {
     pub fn apply(&self, events: &[JobEvent]) -> std::io::Result<()> {
         let now = now_ms();
         let records: Vec<JobRecord> = {
-            let table = self.jobs.lock().map_err(|_| std::io::Error::other("job table poisoned"))?;
+            let table = self
+                .jobs
+                .lock()
+                .map_err(|_| std::io::Error::other("job table poisoned"))?;
             let mut latest: HashMap<&str, JobRecord> = HashMap::new();
             for e in events {
                 let current = latest
@@ -206,11 +218,19 @@ mod tests {
                 attempt: 1,
                 error: (state != "done").then(|| "boom".to_string()),
             };
-            s.apply(&[ev("a", "retrying"), ev("a", "done"), ev("a", "retrying"), ev("b", "failed")])
-                .unwrap();
+            s.apply(&[
+                ev("a", "retrying"),
+                ev("a", "done"),
+                ev("a", "retrying"),
+                ev("b", "failed"),
+            ])
+            .unwrap();
         }
         // A torn line at the end, as a crash mid-write leaves it.
-        let mut f = OpenOptions::new().append(true).open(tmp.path().join(STATE_FILE)).unwrap();
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(tmp.path().join(STATE_FILE))
+            .unwrap();
         f.write_all(b"{\"job_id\":\"c\",\"ki").unwrap();
         drop(f);
         let s = JobStore::open(tmp.path()).unwrap();
@@ -220,10 +240,16 @@ mod tests {
         assert_eq!(s.get("b").unwrap().error.as_deref(), Some("boom"));
         assert!(s.get("c").is_none());
         s.queued(&[("d".into(), "generate".into(), "scenes".into())]).unwrap();
-        drop(s);
-        assert_eq!(JobStore::open(tmp.path()).unwrap().get("d").unwrap().state, "queued");
         // Resubmitting a known job keeps its state.
         s.queued(&[("a".into(), "generate".into(), "scenes".into())]).unwrap();
+        assert_eq!(s.get("a").unwrap().state, "done");
+        drop(s);
+        let s = JobStore::open(tmp.path()).unwrap();
+        assert_eq!(
+            s.get("d").unwrap().state,
+            "queued",
+            "a record written after a torn line"
+        );
         assert_eq!(s.get("a").unwrap().state, "done");
     }
 }

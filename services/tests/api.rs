@@ -1,0 +1,169 @@
+//! The job API against the real broker, with a real worker behind it: token authentication,
+//! submissions checked whole (paths outside the roots refused with the reason), job states from
+//! the workers' events (done, failed with its error), an index-shard job, queue depths, and job
+//! states that survive a restart of the API.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+
+use common::*;
+use serde_json::{Value, json};
+
+const TOKEN: &str = "test-token-0123456789";
+
+fn start_api(port: u16, prefix: &str, state: &Path, dataset: &Path, input_root: &Path, log: &Path) -> Child {
+    let child = Command::new(exe())
+        .args(["api", "--listen", &format!("127.0.0.1:{port}"), "--amqp", BROKER])
+        .args(["--queue-prefix", prefix])
+        .arg("--state")
+        .arg(state)
+        .arg("--dataset")
+        .arg(dataset)
+        .arg("--input-root")
+        .arg(input_root)
+        .env("IMAGINARIUM_API_TOKEN", TOKEN)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap();
+    wait_for(60, "the API to be healthy", || {
+        matches!(http(port, "GET", "/healthz", None, None), Some((200, _)))
+    });
+    child
+}
+
+fn state_of(port: u16, id: &str) -> Value {
+    let (status, body) = http(port, "GET", &format!("/v1/jobs/{id}"), Some(TOKEN), None).unwrap();
+    assert_eq!(status, 200, "{body}");
+    serde_json::from_str(&body).unwrap()
+}
+
+#[test]
+fn jobs_through_the_api() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (catalog, _) = fixture();
+    let inputs = catalog.parent().unwrap().to_path_buf();
+    let dataset = tmp.path().join("dataset");
+    let state = tmp.path().join("api-state");
+    let prefix = unique_prefix("api");
+    let port = free_port();
+    let api = start_api(port, &prefix, &state, &dataset, &inputs, &tmp.path().join("api.log"));
+
+    // Without the token, nothing.
+    let (status, _) = http(port, "GET", "/v1/queues", None, None).unwrap();
+    assert_eq!(status, 401);
+    let (status, _) = http(port, "POST", "/v1/jobs", Some("wrong-token-0123456789"), Some("{}")).unwrap();
+    assert_eq!(status, 401);
+
+    // Paths outside the roots: the whole submission is refused, with every reason.
+    let outside = tmp.path().join("elsewhere.png");
+    std::fs::write(&outside, b"not an image").unwrap();
+    std::os::unix::fs::symlink(tmp.path(), inputs.join(format!("link-out-{}", std::process::id()))).ok();
+    let bad = json!([
+        {"version": 1, "job_id": "ok-1", "kind": "generate", "prompt": "a bedroom", "seed": 1, "output": "scenes"},
+        {"version": 1, "job_id": "escape", "kind": "generate", "prompt": "x", "seed": 1, "output": "../../tmp"},
+        {"version": 1, "job_id": "abs", "kind": "generate", "guide_image": outside.to_str().unwrap(), "seed": 1, "output": "scenes"},
+        {"version": 1, "job_id": "link", "kind": "generate", "guide_image": format!("link-out-{}/elsewhere.png", std::process::id()), "seed": 1, "output": "scenes"},
+    ]);
+    let (status, body) = http(port, "POST", "/v1/jobs", Some(TOKEN), Some(&bad.to_string())).unwrap();
+    assert_eq!(status, 400, "{body}");
+    let errors: Value = serde_json::from_str(&body).unwrap();
+    let errors: Vec<&str> = errors["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e.as_str().unwrap())
+        .collect();
+    assert_eq!(errors.len(), 3, "{errors:?}");
+    assert!(
+        errors[0].contains("escape") && errors[0].contains("relative path"),
+        "{errors:?}"
+    );
+    assert!(
+        errors[1].contains("abs") && errors[1].contains("outside the input roots"),
+        "{errors:?}"
+    );
+    assert!(
+        errors[2].contains("link") && errors[2].contains("outside the input roots"),
+        "{errors:?}"
+    );
+    let _ = std::fs::remove_file(inputs.join(format!("link-out-{}", std::process::id())));
+    let (status, _) = http(port, "GET", "/v1/jobs/ok-1", Some(TOKEN), None).unwrap();
+    assert_eq!(status, 404, "nothing of a refused submission was accepted");
+
+    // Good jobs: two scenes, one guide image that is not an image (inside the roots, so
+    // accepted, and failed by the worker with the reason), one index shard.
+    let not_png = inputs.join(format!("not-a-png-{}.png", std::process::id()));
+    std::fs::write(&not_png, b"this is text").unwrap();
+    let mut scene_a = generate_job("api-a", "a bedroom", 1);
+    scene_a.output = "api-scenes".into();
+    let mut scene_b = generate_job("api-b", "an office", 2);
+    scene_b.output = "api-scenes".into();
+    let jobs = json!({"jobs": [
+        scene_a,
+        scene_b,
+        {"version": 1, "job_id": "api-bad-image", "kind": "generate", "guide_image": not_png.file_name().unwrap().to_str().unwrap(), "seed": 0, "output": "api-scenes"},
+        {"version": 1, "job_id": "api-shard", "kind": "index_shard", "catalog": "catalog", "shard": 1, "shards": 8, "seed": 0, "output": "shards", "options": {"size": 32}},
+    ]});
+    let (status, body) = http(port, "POST", "/v1/jobs", Some(TOKEN), Some(&jobs.to_string())).unwrap();
+    assert_eq!(status, 202, "{body}");
+    assert_eq!(serde_json::from_str::<Value>(&body).unwrap()["accepted"], 4);
+    assert_eq!(state_of(port, "api-a")["state"], "queued");
+    let (status, body) = http(port, "GET", "/v1/queues", Some(TOKEN), None).unwrap();
+    assert_eq!(status, 200);
+    let depths: Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(depths["queues"][format!("{prefix}.generate")], 3, "{depths}");
+    assert_eq!(depths["queues"][format!("{prefix}.index")], 1, "{depths}");
+
+    let worker = spawn_worker(
+        &prefix,
+        &dataset,
+        &tmp.path().join("worker.log"),
+        &["--input-root", inputs.to_str().unwrap()],
+    );
+    let finished = |id: &str| {
+        let s = state_of(port, id);
+        s["state"] == "done" || s["state"] == "failed"
+    };
+    wait_for(300, "all four jobs to finish", || {
+        ["api-a", "api-b", "api-bad-image", "api-shard"]
+            .iter()
+            .all(|id| finished(id))
+    });
+    assert_eq!(state_of(port, "api-a")["state"], "done");
+    assert_eq!(state_of(port, "api-shard")["state"], "done");
+    assert!(dataset.join("shards/api-shard/manifest.json").is_file());
+    let failed = state_of(port, "api-bad-image");
+    assert_eq!(failed["state"], "failed", "{failed}");
+    assert!(failed["error"].as_str().unwrap().contains("not-a-png"), "{failed}");
+    assert!(terminate(worker).success());
+
+    // The API restarts: what it knew, it still knows.
+    assert!(terminate(api).success());
+    let api = start_api(port, &prefix, &state, &dataset, &inputs, &tmp.path().join("api2.log"));
+    assert_eq!(state_of(port, "api-b")["state"], "done");
+    assert_eq!(state_of(port, "api-bad-image")["state"], "failed");
+    let (status, doc) = http(port, "GET", "/openapi.json", None, None).unwrap();
+    assert_eq!(status, 200);
+    assert!(serde_json::from_str::<Value>(&doc).unwrap()["paths"]["/v1/jobs"].is_object());
+    let (status, metrics) = http(port, "GET", "/metrics", None, None).unwrap();
+    assert_eq!(status, 200);
+    assert!(metrics.contains("imaginarium_api_requests_total"), "{metrics}");
+    assert!(terminate(api).success());
+    let _ = std::fs::remove_file(&not_png);
+
+    // Tidy the broker.
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let config = imaginarium_workers::queue::QueueConfig {
+            prefix,
+            ..Default::default()
+        };
+        let b = imaginarium_workers::queue::amqp::Broker::connect(BROKER, config)
+            .await
+            .unwrap();
+        b.delete_queues().await.unwrap();
+    });
+}

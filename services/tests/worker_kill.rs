@@ -1,0 +1,102 @@
+//! A worker killed with SIGKILL in the middle of a job: the broker redelivers the job to another
+//! worker, and the dataset ends with every scene exactly once (folders, compacted tables, pyarrow).
+//! The surviving worker's Prometheus metrics count what it did; it stops cleanly on SIGTERM.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use imaginarium_workers::queue::QueueConfig;
+use imaginarium_workers::queue::amqp::Broker;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_worker_loses_nothing_and_duplicates_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dataset = tmp.path().join("dataset");
+    let prefix = unique_prefix("kill");
+    let config = QueueConfig {
+        prefix: prefix.clone(),
+        ..Default::default()
+    };
+    let broker = Broker::connect(BROKER, config.clone())
+        .await
+        .expect("RabbitMQ on 127.0.0.1:5672 (.ci/run starts it)");
+    let prompts = ["a bedroom", "an office", "a kitchen", "a living room"];
+    let jobs: Vec<_> = (0..6)
+        .map(|k| {
+            let mut j = generate_job(&format!("kill-{k}"), prompts[k % 4], k as u64);
+            // Bigger renders: a longer write phase to be killed in.
+            j.options.insert("size".into(), serde_json::json!(256));
+            j
+        })
+        .collect();
+    let n = jobs.len();
+    assert_eq!(broker.submit_many(&jobs, 100, &|_| {}).await.unwrap(), n);
+    fixture();
+
+    // Worker A is killed while it writes a scene: its temporary scene folder exists.
+    let mut a = spawn_worker(&prefix, &dataset, &tmp.path().join("a.log"), &[]);
+    let marker = format!(".tmp-{}", a.id());
+    let scenes = dataset.join("scenes");
+    let deadline = std::time::Instant::now() + Duration::from_secs(300);
+    let in_flight = loop {
+        let found = std::fs::read_dir(&scenes).ok().and_then(|it| {
+            it.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .find(|n| n.ends_with(&marker))
+        });
+        if let Some(name) = found {
+            a.kill().unwrap(); // SIGKILL
+            break name;
+        }
+        assert!(std::time::Instant::now() < deadline, "worker A never started a job");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    a.wait().unwrap();
+    let job_in_flight = in_flight
+        .trim_start_matches('.')
+        .split(".tmp-")
+        .next()
+        .unwrap()
+        .to_string();
+    assert!(
+        !scenes.join(&job_in_flight).join("layout.json").exists(),
+        "A was killed in the middle of {job_in_flight}"
+    );
+    let done_by_a = finished_scenes(&dataset).len();
+
+    let port = free_port();
+    let b = spawn_worker(
+        &prefix,
+        &dataset,
+        &tmp.path().join("b.log"),
+        &["--metrics-listen", &format!("127.0.0.1:{port}")],
+    );
+    wait_for(300, "every scene", || finished_scenes(&dataset).len() == n);
+    let waiting = broker.message_count(&config.generate_queue()).await.unwrap();
+    assert_eq!(waiting, 0);
+    let (status, metrics) = http(port, "GET", "/metrics", None, None).expect("worker B serves metrics");
+    assert_eq!(status, 200);
+    let done_line = metrics
+        .lines()
+        .find(|l| l.starts_with(r#"imaginarium_jobs_total{queue="generate",outcome="done"}"#))
+        .unwrap_or_else(|| panic!("no done counter in\n{metrics}"));
+    let done_by_b: f64 = done_line.rsplit(' ').next().unwrap().parse().unwrap();
+    assert!(done_by_b >= (n - done_by_a) as f64, "{done_line}");
+    assert!(metrics.contains("imaginarium_stage_seconds"), "{metrics}");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert!(terminate(b).success(), "worker B stops cleanly on SIGTERM");
+
+    let ids: Vec<String> = jobs.iter().map(|j| j.job_id.clone()).collect();
+    assert_eq!(finished_scenes(&dataset), ids, "every scene exactly once on disk");
+    assert_eq!(compact_verify_and_read(&dataset, &ids), ids, "and in the tables");
+    assert!(
+        !std::fs::read_dir(&scenes)
+            .unwrap()
+            .flatten()
+            .any(|e| e.file_name().to_string_lossy().contains(".tmp-")),
+        "the killed attempt's temporary folder was cleaned up"
+    );
+    broker.delete_queues().await.unwrap();
+}
