@@ -1,4 +1,5 @@
-# docker compose -f deploy/compose.yaml up --scale worker=4
+# IMAGINARIUM_API_TOKEN=... docker compose -f deploy/compose.yaml up --scale worker=4
+# Settings: deploy/imaginarium.env; secrets: the environment of `compose up`.
 services:
   rabbitmq:
     image: rabbitmq:3-management
@@ -6,13 +7,15 @@ services:
     environment:
       RABBITMQ_DEFAULT_USER: ${RABBITMQ_USER:-guest}
       RABBITMQ_DEFAULT_PASS: ${RABBITMQ_PASS:-guest}
+    volumes: ["broker:/var/lib/rabbitmq"]
     healthcheck:
       test: ["CMD", "rabbitmq-diagnostics", "-q", "ping"]
       interval: 5s
       retries: 20
   worker:
     build: { context: .., dockerfile: deploy/Containerfile }
-    command: ["worker", "--dataset", "/data/dataset", "--catalog", "/data/catalog", "--index", "/data/index", "--prefetch", "1"]
+    command: ["worker", "--catalog", "/data/catalog", "--index", "/data/index"]
+    env_file: imaginarium.env
     environment:
       IMAGINARIUM_AMQP: amqp://${RABBITMQ_USER:-guest}:${RABBITMQ_PASS:-guest}@rabbitmq:5672/%2f
     volumes: ["data:/data"]
@@ -22,5 +25,21 @@ services:
     stop_grace_period: 120s
     deploy:
       replicas: 2
+  api:
+    build: { context: .., dockerfile: deploy/Containerfile }
+    command: ["api"]
+    env_file: imaginarium.env
+    environment:
+      IMAGINARIUM_AMQP: amqp://${RABBITMQ_USER:-guest}:${RABBITMQ_PASS:-guest}@rabbitmq:5672/%2f
+      IMAGINARIUM_API_TOKEN: ${IMAGINARIUM_API_TOKEN:?set IMAGINARIUM_API_TOKEN}
+    ports: ["8080:8080"]
+    volumes: ["data:/data", "api-state:/state"]
+    depends_on:
+      rabbitmq: { condition: service_healthy }
+    healthcheck:
+      test: ["CMD", "imaginarium", "--version"]
+      interval: 30s
 volumes:
   data: {}
+  broker: {}
+  api-state: {}

@@ -5,16 +5,20 @@ spec:
   replicas: 1
   selector: { matchLabels: { app: imaginarium-worker } }
   template:
-    metadata: { labels: { app: imaginarium-worker } }
+    metadata:
+      labels: { app: imaginarium-worker }
+      annotations: { prometheus.io/scrape: "true", prometheus.io/port: "9464", prometheus.io/path: /metrics }
     spec:
       terminationGracePeriodSeconds: 120
       containers:
         - name: worker
           image: imaginarium:latest
-          args: ["worker", "--dataset", "/data/dataset", "--catalog", "/data/catalog", "--index", "/data/index", "--prefetch", "1"]
+          args: ["worker", "--catalog", "/data/catalog", "--index", "/data/index"]
+          envFrom: [{ configMapRef: { name: imaginarium-config } }]
           env:
             - name: IMAGINARIUM_AMQP
               valueFrom: { secretKeyRef: { name: imaginarium-amqp, key: url } }
+          ports: [{ name: metrics, containerPort: 9464 }]
           resources:
             requests: { cpu: "2", memory: 4Gi }
           volumeMounts: [{ name: data, mountPath: /data }]
@@ -22,7 +26,8 @@ spec:
         - name: data
           persistentVolumeClaim: { claimName: imaginarium-data }
 ---
-# Scale workers on queue length (KEDA): one worker per 20 waiting jobs, up to 32.
+# Scale workers on queue length (KEDA): one worker per 20 waiting generation jobs or 2 waiting
+# index shards, up to 32.
 apiVersion: keda.sh/v1alpha1
 kind: ScaledObject
 metadata: { name: imaginarium-worker }
@@ -33,4 +38,7 @@ spec:
   triggers:
     - type: rabbitmq
       metadata: { queueName: imaginarium.generate, mode: QueueLength, value: "20" }
+      authenticationRef: { name: imaginarium-rabbitmq }
+    - type: rabbitmq
+      metadata: { queueName: imaginarium.index, mode: QueueLength, value: "2" }
       authenticationRef: { name: imaginarium-rabbitmq }

@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::feature_store::{FeatureRow, features_batch, features_file, features_from_batch, features_schema};
 use super::manifest::{MANIFEST_VERSION, Manifest, RENDERER_VERSION};
 use super::views::{VIEWS_FILE, View, all_views, views_batch, views_schema};
+use super::voxels::{VOXELS_FILE, VoxelRow, read_voxels, voxel_rows, write_voxels};
 use super::{HNSW_BASENAME, Shard};
 use crate::ann::{AnnParams, FlatVectors, HnswIndex};
 use crate::features::{ExtractorSpec, FeatureExtractor, ViewInput};
@@ -210,6 +211,7 @@ pub fn build_index(
         && p.assets == wanted
         && p.ann == options.ann
         && (wanted.is_empty() || out.join(format!("{HNSW_BASENAME}.hnsw.graph")).is_file())
+        && out.join(VOXELS_FILE).is_file()
     {
         return Ok(IndexReport {
             indexed: wanted.len(),
@@ -302,22 +304,26 @@ pub fn build_index(
     rows.sort_by(|a, b| {
         (&a.asset_id, a.view_set.name(), a.view_index).cmp(&(&b.asset_id, b.view_set.name(), b.view_index))
     });
-    write_index_files(out, &manifest, &indexed_records, &rows, options)?;
+    let previous_voxels = read_voxels(out).unwrap_or_default();
+    let voxels = voxel_rows(catalog, &indexed_records, &previous_voxels);
+    write_index_files(out, &manifest, &indexed_records, &rows, &voxels, options)?;
     report.write_s = t.elapsed().as_secs_f64();
     report.indexed = indexed_records.len();
     report.total_s = start.elapsed().as_secs_f64();
     Ok(report)
 }
 
-/// Writes the feature store, views, assets, HNSW and (last, so a crash leaves the old one) the
-/// manifest.
+/// Writes the feature store, views, assets, voxel proxies, HNSW and (last, so a crash leaves the
+/// old one) the manifest.
 pub(super) fn write_index_files(
     out: &Path,
     manifest: &Manifest,
     records: &[AssetRecord],
     rows: &[FeatureRow],
+    voxels: &[VoxelRow],
     options: &IndexOptions,
 ) -> Result<()> {
+    write_voxels(out, voxels)?;
     let features_path = out.join(features_file(&manifest.extractor));
     let chunk = 4096;
     let batches = rows.chunks(chunk).map(features_batch).collect::<Result<Vec<_>>>()?;

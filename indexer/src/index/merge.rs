@@ -6,6 +6,7 @@ use std::path::Path;
 use super::build::{IndexOptions, write_index_files};
 use super::feature_store::{features_file, features_from_batch};
 use super::manifest::Manifest;
+use super::voxels::read_voxels;
 use crate::ingest::read_catalog;
 use crate::store::read_parquet;
 use crate::{IndexerError, Result};
@@ -41,11 +42,17 @@ pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
         ..first.clone()
     };
     let (mut records, mut rows) = (Vec::new(), Vec::new());
+    let mut voxels = std::collections::HashMap::new();
     for (dir, m) in shards.iter().zip(&manifests) {
         for rec in read_catalog(dir)? {
             if m.assets.contains_key(&rec.meta.id) && !merged.assets.contains_key(&rec.meta.id) {
                 merged.assets.insert(rec.meta.id.clone(), rec.content_hash.clone());
                 records.push(rec);
+            }
+        }
+        for (id, row) in read_voxels(dir)? {
+            if m.assets.contains_key(&id) {
+                voxels.entry(id).or_insert(row);
             }
         }
         for batch in read_parquet(&dir.join(features_file(&m.extractor)))? {
@@ -69,6 +76,7 @@ pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
         ann: first.ann,
         ..Default::default()
     };
-    write_index_files(out, &merged, &records, &rows, &options)?;
+    let voxels: Vec<_> = records.iter().filter_map(|r| voxels.remove(&r.meta.id)).collect();
+    write_index_files(out, &merged, &records, &rows, &voxels, &options)?;
     Ok(records.len())
 }

@@ -7,6 +7,7 @@ pub mod manifest;
 mod merge;
 mod reader;
 pub mod views;
+pub mod voxels;
 
 use std::fmt;
 use std::str::FromStr;

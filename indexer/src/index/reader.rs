@@ -1,11 +1,14 @@
 //! An index opened for queries: retrieval within a class and per-asset templates.
 
 use std::collections::HashMap;
+use std::sync::Arc;
+use imaginarium_shared::geometry::voxels::VoxelGrid;
 use std::path::{Path, PathBuf};
 
 use imaginarium_shared::asset::AssetRecord;
 use imaginarium_shared::geometry::ViewSet;
 
+use super::voxels::read_voxels;
 use super::HNSW_BASENAME;
 use super::feature_store::{features_file, features_from_batch};
 use super::manifest::Manifest;
@@ -43,6 +46,8 @@ pub struct AssetIndex {
     hnsw: Option<HnswIndex>,
     /// Patch grids of the 162 template views, per asset, in view order.
     templates: Vec<Vec<Vec<f32>>>,
+    /// Voxel proxies by asset id (empty for indexes built before proxies existed).
+    pub voxels: HashMap<String, Arc<VoxelGrid>>,
 }
 
 impl AssetIndex {
@@ -130,6 +135,7 @@ impl AssetIndex {
             class_rows,
             hnsw,
             templates,
+            voxels: read_voxels(dir)?.into_iter().map(|(id, r)| (id, Arc::new(r.grid))).collect(),
         })
     }
 

@@ -216,8 +216,9 @@ pub struct WorkerArgs {
     dataset: PathBuf,
     #[command(flatten)]
     library: LibraryArgs,
-    /// Folders jobs may read guide images and catalogs from (the catalog's parent always).
-    #[arg(long = "input-root")]
+    /// Folders jobs may read guide images and catalogs from (the catalog's parent always;
+    /// comma-separated in the environment).
+    #[arg(long = "input-root", env = "IMAGINARIUM_INPUT_ROOTS", value_delimiter = ',')]
     input_roots: Vec<PathBuf>,
     /// Serve Prometheus metrics at http://ADDR/metrics (e.g. 0.0.0.0:9464).
     #[arg(long, env = "IMAGINARIUM_METRICS_LISTEN")]

@@ -7,6 +7,7 @@ pub mod obb;
 pub mod plane;
 pub mod rotation;
 pub mod view_sphere;
+pub mod voxels;
 
 pub use aabb::Aabb;
 pub use camera::{CameraPose, Intrinsics};

@@ -315,8 +315,7 @@ impl Broker {
             }
             self.settle(&queue, &delivery.data, &outcome).await?;
             if let Some(event) = JobEvent::from_outcome(&delivery.data, &outcome) {
-                let body = serde_json::to_vec(&event).unwrap_or_default();
-                self.publish(&self.config.events_queue(), &body, persistent()).await?;
+                self.publish_event(&event).await?;
             }
             delivery.ack(BasicAckOptions::default()).await?;
             summary.count(&outcome);
@@ -328,6 +327,31 @@ impl Broker {
             m.connected.set(0);
         }
         Ok(summary)
+    }
+
+    /// Sends a job event without waiting for its confirm: events are advisory (the dataset and the
+    /// dead-letter queue are the truth), so the job's ack does not wait on them; a nack is logged.
+    async fn publish_event(&self, event: &JobEvent) -> Result<(), QueueError> {
+        let body = serde_json::to_vec(event).unwrap_or_default();
+        let confirm = self
+            .channel
+            .basic_publish(
+                "".into(),
+                self.config.events_queue().as_str().into(),
+                BasicPublishOptions::default(),
+                &body,
+                persistent(),
+            )
+            .await?;
+        let job_id = event.job_id.clone();
+        tokio::spawn(async move {
+            match confirm.await {
+                Ok(c) if c.is_nack() => tracing::warn!(job = %job_id, "job event not confirmed by the broker"),
+                Err(e) => tracing::warn!(job = %job_id, "job event lost: {e}"),
+                Ok(_) => {}
+            }
+        });
+        Ok(())
     }
 
     /// Messages waiting in a queue (it must exist).

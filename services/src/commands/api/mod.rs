@@ -436,7 +436,12 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         a.token_env
     );
     let store = JobStore::open(&a.state).with_context(|| format!("job state in {}", a.state.display()))?;
-    std::fs::create_dir_all(&a.dataset).with_context(|| format!("dataset root {}", a.dataset.display()))?;
+    if !a.dataset.is_dir() {
+        tracing::warn!(
+            "dataset root {} does not exist yet; jobs read as done once workers create it",
+            a.dataset.display()
+        );
+    }
     let state = Arc::new(AppState {
         store,
         broker: RwLock::new(None),

@@ -1,0 +1,120 @@
+//! The deployment files parse as YAML and name things that exist: the subcommands they run, the
+//! queues the autoscaler watches, settings the binary reads from its environment, and no secret
+//! written into a manifest.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::process::Command;
+
+fn deploy() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../deploy")
+}
+
+/// Every YAML document of a file, as JSON, through PyYAML (installed by .ci/setup).
+fn documents(file: &str) -> Vec<serde_json::Value> {
+    let script = "import json, sys, yaml\nprint(json.dumps([d for d in yaml.safe_load_all(open(sys.argv[1])) if d is not None]))";
+    let out = Command::new("python3")
+        .args(["-c", script])
+        .arg(deploy().join(file))
+        .output()
+        .expect("python3 with PyYAML");
+    assert!(out.status.success(), "{file}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The environment variables a subcommand reads, from its --help.
+fn env_vars(subcommand: &str) -> BTreeSet<String> {
+    let out = Command::new(env!("CARGO_BIN_EXE_imaginarium"))
+        .args([subcommand, "--help"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    String::from_utf8_lossy(&out.stdout)
+        .split("[env: ")
+        .skip(1)
+        .filter_map(|s| s.split([']', '=']).next())
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn compose_and_kubernetes_manifests_parse_and_match_the_binary() {
+    let compose = &documents("compose.yaml")[0];
+    assert_eq!(compose["services"]["worker"]["command"][0], "worker");
+    assert_eq!(compose["services"]["api"]["command"][0], "api");
+    assert!(
+        compose["services"]["rabbitmq"]["image"]
+            .as_str()
+            .unwrap()
+            .starts_with("rabbitmq")
+    );
+    let files = [
+        "k8s/config.yaml",
+        "k8s/rabbitmq.yaml",
+        "k8s/worker.yaml",
+        "k8s/api.yaml",
+    ];
+    let kinds: Vec<String> = files
+        .iter()
+        .flat_map(|f| documents(f))
+        .map(|d| d["kind"].as_str().unwrap_or_default().to_owned())
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            "ConfigMap",
+            "StatefulSet",
+            "Service",
+            "Deployment",
+            "ScaledObject",
+            "Deployment",
+            "Service",
+            "PersistentVolumeClaim"
+        ]
+    );
+    let worker = &documents("k8s/worker.yaml");
+    assert_eq!(
+        worker[0]["spec"]["template"]["spec"]["containers"][0]["args"][0],
+        "worker"
+    );
+    let api = &documents("k8s/api.yaml");
+    assert_eq!(api[0]["spec"]["template"]["spec"]["containers"][0]["args"][0], "api");
+    // The autoscaler watches the queues the workers consume (QueueConfig::default()).
+    let queues: Vec<&str> = worker[1]["spec"]["triggers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["metadata"]["queueName"].as_str().unwrap())
+        .collect();
+    assert_eq!(queues, ["imaginarium.generate", "imaginarium.index"]);
+
+    // Every setting in the ConfigMap and in imaginarium.env is read by the worker or the API.
+    let known: BTreeSet<String> = env_vars("worker").union(&env_vars("api")).cloned().collect();
+    let config = &documents("k8s/config.yaml")[0]["data"];
+    let mut keys: Vec<String> = config.as_object().unwrap().keys().cloned().collect();
+    let env_file = std::fs::read_to_string(deploy().join("imaginarium.env")).unwrap();
+    let mut file_keys: Vec<String> = env_file
+        .lines()
+        .filter(|l| !l.starts_with('#') && l.contains('='))
+        .map(|l| l.split('=').next().unwrap().to_owned())
+        .collect();
+    file_keys.sort();
+    assert_eq!(
+        file_keys, keys,
+        "imaginarium.env and the ConfigMap hold the same settings"
+    );
+    keys.extend(["IMAGINARIUM_AMQP".to_string(), "IMAGINARIUM_API_TOKEN".to_string()]);
+    for k in &keys {
+        assert!(
+            known.contains(k) || k == "IMAGINARIUM_API_TOKEN",
+            "{k} is not read by `imaginarium worker` or `imaginarium api` (they read {known:?})"
+        );
+    }
+
+    // Secrets only from the environment: no credentials in a manifest or in the settings file.
+    for f in files.iter().chain(["imaginarium.env"].iter()) {
+        let text = std::fs::read_to_string(deploy().join(f)).unwrap();
+        assert!(!text.contains("guest:guest"), "{f}");
+        assert!(!text.to_lowercase().contains("password:"), "{f}");
+    }
+}
