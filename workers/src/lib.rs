@@ -20,5 +20,6 @@ pub mod refine;
 pub mod roots;
 pub mod runner;
 pub mod scene;
+pub mod validity;
 
 pub use error::{PipelineError, Result};

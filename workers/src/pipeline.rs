@@ -12,6 +12,7 @@ use crate::analysis::{PlacementPriors, analyse};
 use crate::guide::Observation;
 use crate::output::{side_by_side, write_layout, write_observation, write_scene_glb};
 use crate::reconstruct::{ObjectChoice, ReconstructOptions, reconstruct};
+use crate::refine::{RefineOptions, RefineReport, ShapeCache, refine};
 use crate::scene::{AssetLibrary, render_layout};
 use crate::{PipelineError, Result};
 
@@ -21,8 +22,19 @@ pub struct Pipeline {
     pub library: AssetLibrary,
     pub priors: PlacementPriors,
     pub options: ReconstructOptions,
-    /// Run the local refinement (scene-graph rules) after reconstruction.
-    pub refine_local: bool,
+    /// Which refinement stages run after reconstruction.
+    pub refine: RefineOptions,
+    /// Meshes, convex parts and fine voxels of the target library, for physics and validity.
+    pub shapes: ShapeCache,
+}
+
+/// A pipeline result with what refinement started from.
+pub struct Generated {
+    pub layout: Layout,
+    /// The layout straight out of reconstruction, before any refinement.
+    pub unrefined: Layout,
+    pub choices: Vec<ObjectChoice>,
+    pub refinement: RefineReport,
 }
 
 impl Pipeline {
@@ -46,17 +58,25 @@ impl Pipeline {
                 }
             }
         }
+        let shapes = ShapeCache::new(catalog.to_path_buf(), &library.records);
         Ok(Pipeline {
             index,
             library,
             priors,
             options: ReconstructOptions::default(),
-            refine_local: true,
+            refine: RefineOptions::default(),
+            shapes,
         })
     }
 
     /// Observation in, layout out. Same observation, seed and index give the same layout.
     pub fn run(&self, observation: &Observation, seed: u64, job_id: &str) -> Result<(Layout, Vec<ObjectChoice>)> {
+        let g = self.generate(observation, seed, job_id)?;
+        Ok((g.layout, g.choices))
+    }
+
+    /// [`Pipeline::run`], keeping the unrefined layout and what refinement did.
+    pub fn generate(&self, observation: &Observation, seed: u64, job_id: &str) -> Result<Generated> {
         let t = Instant::now();
         let analysis = analyse(observation, &self.priors, seed)?;
         let analysis_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -77,15 +97,14 @@ impl Pipeline {
             self.index.manifest.extractor_signature.clone(),
         );
         let (mut layout, choices) = reconstruct(observation, &analysis, &self.index, &self.options, provenance)?;
-        if self.refine_local {
-            let t = Instant::now();
-            crate::refine::refine_local(&mut layout, &self.index);
-            layout.provenance.stage_timings_ms.insert(
-                "refine_local".into(),
-                (t.elapsed().as_secs_f64() * 1e6).round() / 1000.0,
-            );
-        }
-        Ok((layout, choices))
+        let unrefined = layout.clone();
+        let refinement = refine(&mut layout, &self.index, &self.shapes, &self.refine);
+        Ok(Generated {
+            layout,
+            unrefined,
+            choices,
+            refinement,
+        })
     }
 }
 
@@ -95,11 +114,13 @@ pub struct SceneFiles {
 }
 
 /// Writes a scene's files: the guide, `layout.json`, `scene.glb`, `result.png` (the layout rendered
-/// from the guide's camera) and `compare.png` (guide | result).
+/// from the guide's camera) and `compare.png` (guide | result); given the layout before refinement,
+/// also `result_unrefined.png` and `refinement.png` (before | after).
 pub fn write_scene(
     dir: &Path,
     observation: &Observation,
     layout: &Layout,
+    unrefined: Option<&Layout>,
     library: &mut AssetLibrary,
     ctx: &GpuContext,
     renderer: &mut Renderer,
@@ -131,5 +152,14 @@ pub fn write_scene(
         .collect();
     let guide = image::RgbImage::from_raw(observation.width, observation.height, guide_rgb).unwrap_or_default();
     save(&side_by_side(&guide, &result), "compare.png")?;
+    if let Some(before) = unrefined {
+        let view = render_layout(ctx, renderer, library, &before.room, &before.objects, &[cam])?
+            .into_iter()
+            .next()
+            .ok_or_else(|| PipelineError::Other("no render".into()))?;
+        let before = view.rgb_image();
+        save(&before, "result_unrefined.png")?;
+        save(&side_by_side(&before, &result), "refinement.png")?;
+    }
     Ok(SceneFiles { dir: dir.to_path_buf() })
 }

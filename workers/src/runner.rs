@@ -159,14 +159,15 @@ impl JobRunner {
                 )));
             }
         };
-        let (layout, _) = pipeline
-            .run(&observation, job.seed, &job.job_id)
+        let generated = pipeline
+            .generate(&observation, job.seed, &job.job_id)
             .map_err(retryable(job))?;
+        let (layout, unrefined) = (generated.layout, generated.unrefined);
         let library = &mut pipeline.library;
         let written = self
             .dataset
             .write_outputs(job, |dir| {
-                write_scene(dir, &observation, &layout, library, ctx, renderer)?;
+                write_scene(dir, &observation, &layout, Some(&unrefined), library, ctx, renderer)?;
                 if let Some(truth) = &truth {
                     write_layout(&dir.join("truth_layout.json"), truth)?;
                 }

@@ -1,18 +1,18 @@
 //! An index opened for queries: retrieval within a class and per-asset templates.
 
-use std::collections::HashMap;
-use std::sync::Arc;
 use imaginarium_shared::geometry::voxels::VoxelGrid;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use imaginarium_shared::asset::AssetRecord;
 use imaginarium_shared::geometry::ViewSet;
 
-use super::voxels::read_voxels;
 use super::HNSW_BASENAME;
 use super::feature_store::{features_file, features_from_batch};
 use super::manifest::Manifest;
 use super::views::{VIEWS_FILE, View, views_from_batch};
+use super::voxels::read_voxels;
 use crate::ann::{FlatVectors, HnswIndex};
 use crate::features::FeatureExtractor;
 use crate::ingest::read_catalog;
@@ -135,7 +135,10 @@ impl AssetIndex {
             class_rows,
             hnsw,
             templates,
-            voxels: read_voxels(dir)?.into_iter().map(|(id, r)| (id, Arc::new(r.grid))).collect(),
+            voxels: read_voxels(dir)?
+                .into_iter()
+                .map(|(id, r)| (id, Arc::new(r.grid)))
+                .collect(),
         })
     }
 

@@ -52,12 +52,16 @@ fn pack(bits: &[bool]) -> Vec<u8> {
 }
 
 fn unpack(bytes: &[u8], n: usize) -> Vec<bool> {
-    (0..n).map(|i| bytes.get(i / 8).is_some_and(|b| b >> (i % 8) & 1 == 1)).collect()
+    (0..n)
+        .map(|i| bytes.get(i / 8).is_some_and(|b| b >> (i % 8) & 1 == 1))
+        .collect()
 }
 
 pub fn write_voxels(out: &Path, rows: &[VoxelRow]) -> Result<()> {
-    let u32s = |f: &dyn Fn(&VoxelRow) -> u32| -> ArrayRef { Arc::new(UInt32Array::from_iter_values(rows.iter().map(f))) };
-    let f32s = |f: &dyn Fn(&VoxelRow) -> f32| -> ArrayRef { Arc::new(Float32Array::from_iter_values(rows.iter().map(f))) };
+    let u32s =
+        |f: &dyn Fn(&VoxelRow) -> u32| -> ArrayRef { Arc::new(UInt32Array::from_iter_values(rows.iter().map(f))) };
+    let f32s =
+        |f: &dyn Fn(&VoxelRow) -> f32| -> ArrayRef { Arc::new(Float32Array::from_iter_values(rows.iter().map(f))) };
     let packed: Vec<Vec<u8>> = rows.iter().map(|r| pack(&r.grid.occupied)).collect();
     let tops: Vec<Vec<u8>> = rows
         .iter()
@@ -65,7 +69,9 @@ pub fn write_voxels(out: &Path, rows: &[VoxelRow]) -> Result<()> {
         .collect();
     let columns: Vec<ArrayRef> = vec![
         Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.asset_id.as_str()))),
-        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| r.content_hash.as_str()))),
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.content_hash.as_str()),
+        )),
         u32s(&|_| VOXEL_MAX_DIM),
         u32s(&|r| r.grid.dims[0]),
         u32s(&|r| r.grid.dims[1]),
@@ -104,7 +110,14 @@ pub fn read_voxels(dir: &Path) -> Result<HashMap<String, VoxelRow>> {
         let f = |n: &str| column::<Float32Array>(&b, n).map_err(bad);
         let (id, hash, max_dim) = (s("asset_id")?, s("content_hash")?, u("max_dim")?);
         let (nx, ny, nz) = (u("nx")?, u("ny")?, u("nz")?);
-        let (mx, my, mz, vx, vy, vz) = (f("min_x")?, f("min_y")?, f("min_z")?, f("voxel_x")?, f("voxel_y")?, f("voxel_z")?);
+        let (mx, my, mz, vx, vy, vz) = (
+            f("min_x")?,
+            f("min_y")?,
+            f("min_z")?,
+            f("voxel_x")?,
+            f("voxel_y")?,
+            f("voxel_z")?,
+        );
         let bits = column::<BinaryArray>(&b, "occupancy").map_err(bad)?;
         let tops = column::<BinaryArray>(&b, "column_top").map_err(bad)?;
         for i in 0..b.num_rows() {

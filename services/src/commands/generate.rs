@@ -1,5 +1,6 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Instant;
 
 use anyhow::Context;
 use imaginarium_indexer::index::{IndexOptions, build_index};
@@ -9,6 +10,8 @@ use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::output::write_layout;
 use imaginarium_workers::pipeline::{Pipeline, write_scene};
+use imaginarium_workers::refine::RefineOptions;
+use imaginarium_workers::validity::validity;
 
 use super::guide::ensure_catalog;
 
@@ -56,25 +59,38 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         size: a.size,
     })?;
     let job_id = format!("local-{}", a.seed);
-    let (layout, _) = pipeline.run(&guide.observation, a.seed, &job_id)?;
+    let generated = pipeline.generate(&guide.observation, a.seed, &job_id)?;
+    let (layout, unrefined) = (generated.layout, generated.unrefined);
     let ctx = GpuContext::new()?;
     let mut renderer = Renderer::new(&ctx);
     renderer.settings.background = [0.75, 0.78, 0.82];
     let mut library = pipeline.library;
-    write_scene(&a.out, &guide.observation, &layout, &mut library, &ctx, &mut renderer)
-        .with_context(|| format!("writing {}", a.out.display()))?;
+    write_scene(
+        &a.out,
+        &guide.observation,
+        &layout,
+        Some(&unrefined),
+        &mut library,
+        &ctx,
+        &mut renderer,
+    )
+    .with_context(|| format!("writing {}", a.out.display()))?;
     if let Some(truth) = &guide.truth {
         write_layout(&a.out.join("truth_layout.json"), truth)?;
     }
     let t = &layout.provenance.stage_timings_ms;
     println!(
-        "{} objects from '{}' (seed {}) → {}: layout.json, scene.glb, compare.png; analysis {:.0} ms, reconstruction {:.0} ms",
+        "{} objects from '{}' (seed {}) → {}: layout.json, scene.glb, compare.png, refinement.png; analysis {:.0} ms, reconstruction {:.0} ms, refinement {:.0} ms",
         layout.objects.len(),
         a.prompt,
         a.seed,
         a.out.display(),
         t.get("analysis").copied().unwrap_or(0.0),
-        t.get("reconstruct_total").copied().unwrap_or(0.0)
+        t.get("reconstruct_total").copied().unwrap_or(0.0),
+        ["refine_local", "refine_global", "refine_physics"]
+            .iter()
+            .filter_map(|k| t.get(*k))
+            .sum::<f64>()
     );
     for v in &layout.provenance.violations {
         eprintln!("note: {v}");
@@ -104,9 +120,20 @@ pub struct EvalArgs {
     /// Apply the default perception-noise model to every guide.
     #[arg(long)]
     noise: bool,
-    /// Skip the local (scene-graph) refinement, to measure reconstruction alone.
+    /// Skip every refinement stage, to measure reconstruction alone.
     #[arg(long)]
     no_refine: bool,
+    /// Skip single refinement stages.
+    #[arg(long)]
+    no_local: bool,
+    #[arg(long)]
+    no_global: bool,
+    #[arg(long)]
+    no_physics: bool,
+    /// Print the refinement ablation (initial; + local; + global; + physics: support, intersecting
+    /// pairs, translation and rotation AUC, time) instead.
+    #[arg(long)]
+    refine_ablation: bool,
     /// Print the rotation ablation (features only; + homography; + geometry; all) instead.
     #[arg(long)]
     rotation_ablation: bool,
@@ -147,7 +174,16 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     let mut pipeline = Pipeline::open(&target, &index)?;
     let mut source = ProceduralGuide::new(&guides)?;
     let mut ablation: Vec<Vec<f32>> = vec![Vec::new(); ABLATION.len()];
-    pipeline.refine_local = !a.no_refine;
+    pipeline.refine = if a.no_refine {
+        RefineOptions::none()
+    } else {
+        RefineOptions {
+            local: !a.no_local,
+            global: !a.no_global,
+            physics: !a.no_physics,
+            ..Default::default()
+        }
+    };
     let noise = imaginarium_workers::guide::noise::PerceptionNoise::default();
     let mut confusable: std::collections::BTreeMap<String, Vec<String>> = Default::default();
     for r in &pipeline.index.assets {
@@ -163,8 +199,13 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
+    if a.refine_ablation {
+        return refine_ablation(&a, &mut pipeline, &mut source, &confusable);
+    }
     let mut scores = Vec::new();
     let mut times = Vec::new();
+    let mut refine_times = Vec::new();
+    let mut physical = (0usize, 0usize, 0usize);
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
         let guide = source.guide(&GuideRequest {
@@ -195,6 +236,16 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
             continue;
         }
         let (layout, _) = pipeline.run(&observation, seed, &format!("eval-{seed}"))?;
+        let v = validity(&layout, &pipeline.shapes);
+        physical.0 += v.objects;
+        physical.1 += v.supported;
+        physical.2 += v.intersecting_pairs;
+        refine_times.push(
+            ["refine_local", "refine_global", "refine_physics"]
+                .iter()
+                .filter_map(|k| layout.provenance.stage_timings_ms.get(*k))
+                .sum::<f64>(),
+        );
         times.push(
             layout
                 .provenance
@@ -253,10 +304,16 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     } else {
         "exact perception"
     };
-    let refinement = if a.no_refine {
-        "no refinement"
+    let r = &pipeline.refine;
+    let stages: Vec<&str> = [(r.local, "local"), (r.global, "global"), (r.physics, "physics")]
+        .iter()
+        .filter(|(on, _)| *on)
+        .map(|(_, n)| *n)
+        .collect();
+    let refinement = if stages.is_empty() {
+        "no refinement".to_string()
     } else {
-        "local refinement"
+        format!("refinement: {}", stages.join(" + "))
     };
     println!(
         "{} level, {perception}, {refinement}: {} scenes ({}², seeds {}..{}), {} visible objects (≥ 100 px)",
@@ -294,11 +351,138 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         "analysis + reconstruction: median {:.0} ms per scene",
         times.get(times.len() / 2).copied().unwrap_or(0.0)
     );
+    refine_times.sort_by(f64::total_cmp);
+    println!(
+        "physical validity: {:.2} % of objects supported, {:.2} intersecting pairs per scene; refinement median {:.0} ms per scene",
+        100.0 * physical.1 as f64 / physical.0.max(1) as f64,
+        physical.2 as f64 / a.scenes.max(1) as f64,
+        refine_times.get(refine_times.len() / 2).copied().unwrap_or(0.0)
+    );
     if let Some(path) = a.json {
         let json = serde_json::json!({ "level": a.level, "noise": a.noise.then_some(noise), "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": rows.iter().map(|(n, r)| (n.to_string(), r)).collect::<std::collections::BTreeMap<_, _>>(), "objects": scores });
         std::fs::write(&path, serde_json::to_string_pretty(&json)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The paper's Table 8 on procedural scenes: each stage applied to the previous one's layout.
+fn refine_ablation(
+    a: &EvalArgs,
+    pipeline: &mut Pipeline,
+    source: &mut ProceduralGuide,
+    confusable: &std::collections::BTreeMap<String, Vec<String>>,
+) -> anyhow::Result<ExitCode> {
+    let noise = imaginarium_workers::guide::noise::PerceptionNoise::default();
+    use imaginarium_workers::refine::{refine_global, settle};
+    const STAGES: [&str; 4] = ["initial", "+ local", "+ global", "+ physics"];
+    /// One row of the table, summed over scenes.
+    #[derive(Default)]
+    struct StageRow {
+        scores: Vec<imaginarium_workers::evaluate::ObjectScore>,
+        objects: usize,
+        supported: usize,
+        pairs: usize,
+        ms: Vec<f64>,
+    }
+    let mut rows: Vec<StageRow> = (0..4).map(|_| StageRow::default()).collect();
+    let (mut largest_physics, mut dynamic, mut violations) = (0.0f32, 0usize, 0usize);
+    pipeline.refine = RefineOptions::none();
+    for s in 0..a.scenes {
+        let seed = a.seed + s as u64;
+        let guide = source.guide(&GuideRequest {
+            prompt: PROMPTS[s % PROMPTS.len()].into(),
+            seed,
+            size: a.size,
+        })?;
+        let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
+        let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
+        let observation = if a.noise {
+            imaginarium_workers::guide::noise::apply(&guide.observation, &noise, confusable, seed)
+        } else {
+            guide.observation.clone()
+        };
+        let g = pipeline.generate(&observation, seed, &format!("eval-{seed}"))?;
+        let mut layouts = vec![(g.unrefined.clone(), 0.0)];
+        let mut l = g.unrefined;
+        let t = Instant::now();
+        imaginarium_workers::refine::refine_local(&mut l, &pipeline.index);
+        layouts.push((l.clone(), t.elapsed().as_secs_f64() * 1e3));
+        let t = Instant::now();
+        let report = refine_global(&mut l, &pipeline.index, &Default::default());
+        violations += report.violations.len();
+        layouts.push((l.clone(), t.elapsed().as_secs_f64() * 1e3));
+        let t = Instant::now();
+        let proxies: Vec<_> = l
+            .objects
+            .iter()
+            .map(|o| imaginarium_workers::refine::proxies::asset_proxy(&pipeline.index, &o.asset_id))
+            .collect();
+        let p = settle(&mut l, &proxies, &pipeline.shapes, &Default::default());
+        largest_physics = largest_physics.max(p.largest_displacement_m);
+        dynamic += p.dynamic;
+        violations += p.violations.len();
+        layouts.push((l, t.elapsed().as_secs_f64() * 1e3));
+        let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
+        for (k, (layout, ms)) in layouts.iter().enumerate() {
+            let row = &mut rows[k];
+            row.scores
+                .extend(score_layout(truth, layout, |i| pixels[i + 1], symmetry));
+            let v = validity(layout, &pipeline.shapes);
+            row.objects += v.objects;
+            row.supported += v.supported;
+            row.pairs += v.intersecting_pairs;
+            row.ms.push(*ms);
+        }
+    }
+    println!(
+        "refinement ablation, {} level, {}: {} scenes ({}², seeds {}..{})",
+        a.level,
+        if a.noise {
+            "default perception noise"
+        } else {
+            "exact perception"
+        },
+        a.scenes,
+        a.size,
+        a.seed,
+        a.seed + a.scenes as u64
+    );
+    println!(
+        "{:<10} {:>9} {:>12} {:>10} {:>9} {:>12}",
+        "stage", "support", "pairs/scene", "trans@.5m", "rot@60°", "stage ms"
+    );
+    let mut cumulative: Vec<f64> = vec![0.0; a.scenes];
+    for (k, row) in rows.iter().enumerate() {
+        let StageRow {
+            scores,
+            objects,
+            supported,
+            pairs,
+            ms,
+        } = row;
+        let all: Vec<_> = scores.iter().collect();
+        let f = summarise(&all);
+        for (c, m) in cumulative.iter_mut().zip(ms) {
+            *c += m;
+        }
+        let mut sorted = ms.clone();
+        sorted.sort_by(f64::total_cmp);
+        println!(
+            "{:<10} {:>7.2} % {:>12.2} {:>8.2} % {:>7.2} % {:>12.1}",
+            STAGES[k],
+            100.0 * *supported as f64 / (*objects).max(1) as f64,
+            *pairs as f64 / a.scenes.max(1) as f64,
+            100.0 * f.translation_auc_05,
+            100.0 * f.rotation_auc_60,
+            sorted.get(sorted.len() / 2).copied().unwrap_or(0.0)
+        );
+    }
+    cumulative.sort_by(f64::total_cmp);
+    println!(
+        "all three stages: median {:.0} ms per scene; physics made {dynamic} bodies dynamic, largest displacement {largest_physics:.3} m; {violations} violations reported",
+        cumulative.get(cumulative.len() / 2).copied().unwrap_or(0.0)
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -342,12 +526,21 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
     ensure_catalog(&a.catalog)?;
     ensure_index(&a.catalog, &a.index)?;
     let pipeline = Pipeline::open(&a.catalog, &a.index)?;
-    let (layout, _) = pipeline.run(&observation, a.seed, &format!("reconstruct-{}", a.seed))?;
+    let generated = pipeline.generate(&observation, a.seed, &format!("reconstruct-{}", a.seed))?;
+    let (layout, unrefined) = (generated.layout, generated.unrefined);
     let ctx = GpuContext::new()?;
     let mut renderer = Renderer::new(&ctx);
     renderer.settings.background = [0.75, 0.78, 0.82];
     let mut library = pipeline.library;
-    write_scene(&a.out, &observation, &layout, &mut library, &ctx, &mut renderer)?;
+    write_scene(
+        &a.out,
+        &observation,
+        &layout,
+        Some(&unrefined),
+        &mut library,
+        &ctx,
+        &mut renderer,
+    )?;
     println!(
         "{} objects → {}: layout.json, scene.glb, compare.png",
         layout.objects.len(),

@@ -40,7 +40,9 @@ impl VoxelGrid {
             return Err(Error::invalid("mesh", "degenerate bounds cannot be voxelised"));
         }
         let target = longest / max_dim.max(1) as f32;
-        let dims = size.to_array().map(|s| ((s / target).ceil() as u32).clamp(1, max_dim.max(1)));
+        let dims = size
+            .to_array()
+            .map(|s| ((s / target).ceil() as u32).clamp(1, max_dim.max(1)));
         // Voxels sized so the grid spans the bounds exactly (thin sides get one voxel of their own size).
         let voxel = Vec3::new(
             (size.x / dims[0] as f32).max(1e-6),
@@ -76,7 +78,7 @@ impl VoxelGrid {
         let f = (p - self.min) / self.voxel;
         let mut c = [0u32; 3];
         for k in 0..3 {
-            if !(f[k] >= 0.0) || f[k] > self.dims[k] as f32 {
+            if f[k].is_nan() || f[k] < 0.0 || f[k] > self.dims[k] as f32 {
                 return None;
             }
             c[k] = (f[k] as u32).min(self.dims[k] - 1);
@@ -84,15 +86,22 @@ impl VoxelGrid {
         Some(c)
     }
 
-    /// Whether a point of the canonical frame lies in an occupied voxel.
+    /// Whether a point of the canonical frame lies in an occupied voxel and not above the highest
+    /// surface of its column (a voxel holding a surface reaches up to a voxel above it; what rests
+    /// on that surface must not count as inside).
     pub fn contains(&self, p: Vec3) -> bool {
-        self.cell_of(p).is_some_and(|c| self.occupied[self.index(c)])
+        self.cell_of(p).is_some_and(|c| {
+            self.occupied[self.index(c)] && {
+                let top = self.column_top[(c[0] + self.dims[0] * c[1]) as usize];
+                top.is_nan() || p.z <= top + 1e-4
+            }
+        })
     }
 
     /// The highest surface under a canonical-frame point (x, y), if the column has one.
     pub fn surface_top(&self, x: f32, y: f32) -> Option<f32> {
         let f = (glam::Vec2::new(x, y) - self.min.truncate()) / self.voxel.truncate();
-        if !(f.x >= 0.0 && f.y >= 0.0) || f.x > self.dims[0] as f32 || f.y > self.dims[1] as f32 {
+        if f.is_nan() || f.x < 0.0 || f.y < 0.0 || f.x > self.dims[0] as f32 || f.y > self.dims[1] as f32 {
             return None;
         }
         let (cx, cy) = ((f.x as u32).min(self.dims[0] - 1), (f.y as u32).min(self.dims[1] - 1));
@@ -104,7 +113,9 @@ impl VoxelGrid {
     pub fn solid_box(lo: Vec3, hi: Vec3, max_dim: u32) -> VoxelGrid {
         let size = (hi - lo).max(Vec3::splat(1e-3));
         let target = size.max_element() / max_dim.max(1) as f32;
-        let dims = size.to_array().map(|s| ((s / target).ceil() as u32).clamp(1, max_dim.max(1)));
+        let dims = size
+            .to_array()
+            .map(|s| ((s / target).ceil() as u32).clamp(1, max_dim.max(1)));
         let n = (dims[0] * dims[1] * dims[2]) as usize;
         VoxelGrid {
             dims,
@@ -115,14 +126,20 @@ impl VoxelGrid {
         }
     }
 
-    /// Centres of the occupied voxels, in the canonical frame.
+    /// Centres of the occupied voxels, in the canonical frame, each kept at or below its column's
+    /// highest surface (the centre of the voxel holding a surface may lie above it).
     pub fn centers(&self) -> Vec<Vec3> {
         let mut out = Vec::new();
         for z in 0..self.dims[2] {
             for y in 0..self.dims[1] {
                 for x in 0..self.dims[0] {
                     if self.occupied[self.index([x, y, z])] {
-                        out.push(self.min + (Vec3::new(x as f32, y as f32, z as f32) + 0.5) * self.voxel);
+                        let mut c = self.min + (Vec3::new(x as f32, y as f32, z as f32) + 0.5) * self.voxel;
+                        let top = self.column_top[(x + self.dims[0] * y) as usize];
+                        if top.is_finite() {
+                            c.z = c.z.min(top - 1e-3);
+                        }
+                        out.push(c);
                     }
                 }
             }
@@ -160,7 +177,7 @@ impl VoxelGrid {
                             let k = self.index(cell);
                             self.occupied[k] = true;
                             let top = &mut self.column_top[(cell[0] + self.dims[0] * cell[1]) as usize];
-                            if !(*top >= q.z) {
+                            if top.is_nan() || *top < q.z {
                                 *top = q.z;
                             }
                         }
@@ -361,7 +378,9 @@ mod tests {
 
     #[test]
     fn overlap_of_placed_boxes_matches_hand_computed_volumes() {
-        let g = Arc::new(VoxelGrid::from_mesh(&box_mesh(Vec3::new(-0.5, -0.5, 0.0), Vec3::new(0.5, 0.5, 1.0)), 20).unwrap());
+        let g = Arc::new(
+            VoxelGrid::from_mesh(&box_mesh(Vec3::new(-0.5, -0.5, 0.0), Vec3::new(0.5, 0.5, 1.0)), 20).unwrap(),
+        );
         let centers = g.centers();
         let a = PlacedVoxels::new(g.clone(), &centers, Mat4::IDENTITY);
         // Half a metre to the side: overlap 0.5 × 1 × 1.
@@ -377,7 +396,11 @@ mod tests {
         assert!((a.overlap_volume(&d) - 1.0).abs() < 0.05, "{}", a.overlap_volume(&d));
         // Subsampled centres estimate the same overlap.
         let every_third: Vec<Vec3> = centers.iter().step_by(3).copied().collect();
-        let s = PlacedVoxels::new(g.clone(), &every_third, Mat4::from_translation(Vec3::new(0.5, 0.0, 0.0)));
+        let s = PlacedVoxels::new(
+            g.clone(),
+            &every_third,
+            Mat4::from_translation(Vec3::new(0.5, 0.0, 0.0)),
+        );
         assert!((a.overlap_volume(&s) - 0.5).abs() < 0.05, "{}", a.overlap_volume(&s));
         let mut e = b.clone();
         e.translate(Vec3::new(0.5, 0.0, 0.0));

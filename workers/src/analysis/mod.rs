@@ -188,8 +188,16 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
         });
     }
     build_graph(&mut objects, &walls, ceiling_height, priors);
+    // Unseen ceiling: the tops of ceiling-hung objects say where it is; without any, a typical
+    // room height above everything seen.
     let ceiling_height = if ceiling_height > 0.0 {
         ceiling_height
+    } else if objects.iter().any(|o| o.relation == Relation::Ceiling) {
+        objects
+            .iter()
+            .filter(|o| o.relation == Relation::Ceiling)
+            .map(|o| o.obb.z_range().1)
+            .fold(0.0f32, f32::max)
     } else {
         objects.iter().map(|o| o.obb.z_range().1).fold(2.5f32, f32::max)
     };

@@ -1,7 +1,100 @@
-//! Layout refinement (paper §3.4, App. A.1.4). So far the local step: rotations and placements
-//! made to agree with the scene graph. (The global translation optimisation and the physics settle
-//! are still to come.)
+//! Layout refinement (paper §3.4, App. A.1.4), three stages that can each be switched off:
+//! [`local`] rules along the scene graph, [`global`] translation optimisation against voxel
+//! proxies, and a [`physics`] settle. Each stage writes its wall-clock time into the layout's
+//! provenance; whatever stays violated is written there too, in words.
 
+mod global;
 mod local;
+pub mod physics;
+pub mod proxies;
 
+use std::time::Instant;
+
+use imaginarium_indexer::index::AssetIndex;
+use imaginarium_shared::layout::Layout;
+
+pub use global::{GlobalOptions, GlobalReport, refine_global};
 pub use local::refine_local;
+pub use physics::{PhysicsOptions, PhysicsReport, ShapeCache, settle};
+
+#[derive(Debug, Clone)]
+pub struct RefineOptions {
+    pub local: bool,
+    pub global: bool,
+    pub physics: bool,
+    pub global_options: GlobalOptions,
+    pub physics_options: PhysicsOptions,
+}
+
+impl Default for RefineOptions {
+    fn default() -> Self {
+        RefineOptions {
+            local: true,
+            global: true,
+            physics: true,
+            global_options: GlobalOptions::default(),
+            physics_options: PhysicsOptions::default(),
+        }
+    }
+}
+
+impl RefineOptions {
+    /// No refinement at all.
+    pub fn none() -> RefineOptions {
+        RefineOptions {
+            local: false,
+            global: false,
+            physics: false,
+            ..Default::default()
+        }
+    }
+}
+
+/// What the stages did.
+#[derive(Debug, Clone, Default)]
+pub struct RefineReport {
+    pub local_changed: usize,
+    pub global: GlobalReport,
+    pub physics: PhysicsReport,
+}
+
+fn time(layout: &mut Layout, stage: &str, start: Instant) {
+    layout
+        .provenance
+        .stage_timings_ms
+        .insert(stage.into(), (start.elapsed().as_secs_f64() * 1e6).round() / 1000.0);
+}
+
+/// Runs the enabled stages in order on `layout`.
+pub fn refine(layout: &mut Layout, index: &AssetIndex, shapes: &ShapeCache, options: &RefineOptions) -> RefineReport {
+    let mut report = RefineReport::default();
+    if options.local {
+        let t = Instant::now();
+        report.local_changed = refine_local(layout, index);
+        time(layout, "refine_local", t);
+    }
+    if options.global {
+        let t = Instant::now();
+        report.global = refine_global(layout, index, &options.global_options);
+        layout
+            .provenance
+            .violations
+            .extend(report.global.violations.iter().cloned());
+        time(layout, "refine_global", t);
+    }
+    if options.physics {
+        let t = Instant::now();
+        let proxies: Vec<_> = layout
+            .objects
+            .iter()
+            .map(|o| proxies::asset_proxy(index, &o.asset_id))
+            .collect();
+        report.physics = settle(layout, &proxies, shapes, &options.physics_options);
+        layout
+            .provenance
+            .violations
+            .extend(report.physics.violations.iter().cloned());
+        time(layout, "refine_physics", t);
+    }
+    report
+}

@@ -1,0 +1,505 @@
+//! Global translation optimisation (paper §3.4, App. A.1.4): hard constraints down the support
+//! tree, then simulated annealing over the free translations that removes intersections while
+//! staying close to the guide.
+//!
+//! Hard constraints: floor objects on the floor, supported objects on their parent's surface (from
+//! the parent's voxel proxy), ceiling objects against the ceiling, objects against a wall moved
+//! along its normal into contact and then only allowed to slide along it. Annealing energy
+//! (the authors' numbers): `100 · (Σ overlap + Σ out-of-room) + λ₁ Σ ‖t − t₀‖² + mask`, where an
+//! overlap is the voxel overlap of a pair over the smaller volume, out-of-room is how far an
+//! object pokes through a wall, and the mask term is the image-plane displacement of the object's
+//! projected centre (normalised by the image width) — how far it drifts off its mask. T₀ = 100,
+//! α = 0.99, up to 5,000 iterations within a time budget, steps shrinking from 0.4 m to 2 cm.
+
+use std::time::Instant;
+
+use glam::{Vec2, Vec3};
+use imaginarium_indexer::index::AssetIndex;
+use imaginarium_shared::geometry::voxels::PlacedVoxels;
+use imaginarium_shared::layout::{Layout, Relation};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::proxies::{ObjectProxy, asset_proxy, exempt_pairs, overlap_fraction, support_height};
+
+#[derive(Debug, Clone)]
+pub struct GlobalOptions {
+    pub iterations: usize,
+    /// Wall-clock budget for annealing; it stops early when spent.
+    pub budget_ms: f64,
+    pub t0: f64,
+    pub cooling: f64,
+    pub step_max_m: f32,
+    pub step_min_m: f32,
+    /// λ₁, on squared metres of movement.
+    pub lambda_move: f64,
+    /// Weight of overlaps and constraint violations.
+    pub violation_weight: f64,
+    /// An overlap above this fraction of the smaller object is reported as a violation.
+    pub report_overlap: f32,
+}
+
+impl Default for GlobalOptions {
+    fn default() -> Self {
+        GlobalOptions {
+            iterations: 5000,
+            budget_ms: 600.0,
+            t0: 100.0,
+            cooling: 0.99,
+            step_max_m: 0.4,
+            step_min_m: 0.02,
+            lambda_move: 0.1,
+            violation_weight: 100.0,
+            report_overlap: 0.01,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct GlobalReport {
+    pub iterations: usize,
+    pub accepted: usize,
+    /// Σ overlap + Σ out-of-room before and after annealing.
+    pub hard_before: f64,
+    pub hard_after: f64,
+    /// Largest horizontal distance an object was moved by annealing (m).
+    pub largest_move_m: f32,
+    pub violations: Vec<String>,
+}
+
+/// Parents before children; objects on a support cycle are reported and treated as unsupported.
+fn tree_order(layout: &Layout, violations: &mut Vec<String>) -> (Vec<usize>, Vec<Option<usize>>) {
+    let n = layout.objects.len();
+    let index_of = |id: &str| layout.objects.iter().position(|o| o.id == id);
+    let mut parent: Vec<Option<usize>> = layout
+        .objects
+        .iter()
+        .map(|o| o.parent.as_deref().and_then(index_of))
+        .collect();
+    for i in 0..n {
+        let mut seen = vec![i];
+        let mut at = parent[i];
+        while let Some(p) = at {
+            if seen.contains(&p) {
+                let names: Vec<&str> = seen.iter().map(|&k| layout.objects[k].id.as_str()).collect();
+                violations.push(format!(
+                    "support cycle {} → {}; {} treated as unsupported",
+                    names.join(" → "),
+                    layout.objects[p].id,
+                    layout.objects[i].id
+                ));
+                parent[i] = None;
+                break;
+            }
+            seen.push(p);
+            at = parent[p];
+        }
+    }
+    let depth = |mut i: usize| {
+        let mut d = 0;
+        while let Some(p) = parent[i] {
+            d += 1;
+            i = p;
+        }
+        d
+    };
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| (depth(i), i));
+    (order, parent)
+}
+
+fn descendants(children: &[Vec<usize>], i: usize) -> Vec<usize> {
+    let mut out = vec![i];
+    let mut k = 0;
+    while k < out.len() {
+        out.extend(children[out[k]].iter().copied());
+        k += 1;
+    }
+    out
+}
+
+/// How far an object pokes through the walls (m, summed over walls; deepest corner each).
+fn out_of_room(layout: &Layout, i: usize, extent: Vec3) -> f32 {
+    let o = &layout.objects[i];
+    let m = crate::scene::object_transform(o);
+    let corners: Vec<Vec3> = (0..8)
+        .map(|c| {
+            m.transform_point3(Vec3::new(
+                if c & 1 == 0 { -0.5 } else { 0.5 } * extent.x,
+                if c & 2 == 0 { -0.5 } else { 0.5 } * extent.y,
+                if c & 4 == 0 { 0.0 } else { extent.z },
+            ))
+        })
+        .collect();
+    layout
+        .room
+        .walls
+        .iter()
+        .map(|w| {
+            corners
+                .iter()
+                .map(|c| -w.plane.signed_distance(*c))
+                .fold(0.0f32, f32::max)
+        })
+        .sum()
+}
+
+struct State<'a> {
+    layout: &'a mut Layout,
+    proxies: Vec<Option<ObjectProxy>>,
+    placed: Vec<Option<PlacedVoxels>>,
+    pair: Vec<Vec<f32>>,
+    room: Vec<f32>,
+    t0: Vec<Vec3>,
+    px0: Vec<Option<Vec2>>,
+    exempt: std::collections::HashSet<(usize, usize)>,
+}
+
+impl State<'_> {
+    fn extent(&self, i: usize) -> Vec3 {
+        self.proxies[i].as_ref().map_or(Vec3::ZERO, |p| p.extent)
+    }
+
+    fn collides(&self, i: usize, j: usize) -> bool {
+        i != j
+            && self.placed[i].is_some()
+            && self.placed[j].is_some()
+            && self.proxies[i].as_ref().is_some_and(|p| p.collides)
+            && self.proxies[j].as_ref().is_some_and(|p| p.collides)
+            && !self.exempt.contains(&(i.min(j), i.max(j)))
+    }
+
+    fn pixel(&self, p: Vec3) -> Option<Vec2> {
+        let cam = &self.layout.camera;
+        let c = cam.pose.world_to_camera(p);
+        (c.z > 1e-3).then(|| cam.intrinsics.project(c)).flatten()
+    }
+
+    fn centre(&self, i: usize) -> Vec3 {
+        let o = &self.layout.objects[i];
+        o.translation + o.rotation * Vec3::new(0.0, 0.0, 0.5 * self.extent(i).z * o.scale.z)
+    }
+
+    /// The soft terms of one object: movement and mask drift.
+    fn soft(&self, i: usize, lambda: f64) -> f64 {
+        let d = self.layout.objects[i].translation - self.t0[i];
+        let mut e = lambda * f64::from(d.length_squared());
+        if let (Some(p0), Some(p)) = (self.px0[i], self.pixel(self.centre(i))) {
+            let w = self.layout.camera.intrinsics.width.max(1) as f32;
+            e += f64::from(((p - p0) / w).length_squared());
+        }
+        e
+    }
+
+    fn refresh(&mut self, moved: &[usize]) {
+        let n = self.layout.objects.len();
+        for &i in moved {
+            self.room[i] = out_of_room(self.layout, i, self.extent(i));
+            for j in 0..n {
+                let v = if self.collides(i, j) {
+                    match (&self.placed[i], &self.placed[j]) {
+                        (Some(a), Some(b)) => overlap_fraction(a, b),
+                        _ => 0.0,
+                    }
+                } else {
+                    0.0
+                };
+                self.pair[i][j] = v;
+                self.pair[j][i] = v;
+            }
+        }
+    }
+
+    fn hard(&self) -> f64 {
+        let n = self.layout.objects.len();
+        let mut e = 0.0;
+        for i in 0..n {
+            e += f64::from(self.room[i]);
+            for j in i + 1..n {
+                e += f64::from(self.pair[i][j]);
+            }
+        }
+        e
+    }
+
+    /// Hard terms touching `moved` (each pair once).
+    fn hard_of(&self, moved: &[usize]) -> f64 {
+        let n = self.layout.objects.len();
+        let mut e = 0.0;
+        for (k, &i) in moved.iter().enumerate() {
+            e += f64::from(self.room[i]);
+            for j in 0..n {
+                // A pair inside the moved set is counted from its first member only.
+                if let Some(pos) = moved.iter().position(|&m| m == j)
+                    && pos <= k
+                {
+                    continue;
+                }
+                e += f64::from(self.pair[i][j]);
+            }
+        }
+        e
+    }
+
+    fn shift(&mut self, moved: &[usize], d: Vec3) {
+        for &i in moved {
+            self.layout.objects[i].translation += d;
+            if let Some(p) = self.placed[i].as_mut() {
+                p.translate(d);
+            }
+        }
+    }
+}
+
+/// Applies the hard constraints, then anneals; `layout` is changed in place.
+pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOptions) -> GlobalReport {
+    let mut report = GlobalReport::default();
+    let n = layout.objects.len();
+    let (order, parent) = tree_order(layout, &mut report.violations);
+    let mut children = vec![Vec::new(); n];
+    for (i, p) in parent.iter().enumerate() {
+        if let Some(p) = p {
+            children[*p].push(i);
+        }
+    }
+    let proxies: Vec<Option<ObjectProxy>> = layout.objects.iter().map(|o| asset_proxy(index, &o.asset_id)).collect();
+    let wall_of: std::collections::HashMap<String, usize> = layout
+        .scene_graph
+        .edges
+        .iter()
+        .filter_map(|e| e.wall.map(|w| (e.child.clone(), w)))
+        .chain(layout.scene_graph.against_wall.iter().cloned())
+        .collect();
+    let floor_z = |p: Vec3, layout: &Layout| {
+        let f = &layout.room.floor;
+        if f.normal.z.abs() > 1e-3 {
+            (-f.d - f.normal.x * p.x - f.normal.y * p.y) / f.normal.z
+        } else {
+            0.0
+        }
+    };
+
+    // 1. Hard constraints, parents first; descendants move with their parent.
+    let mut slide: Vec<Option<Vec3>> = vec![None; n];
+    for &i in &order {
+        let Some(proxy) = proxies[i].as_ref() else { continue };
+        let extent = proxy.extent;
+        let o = layout.objects[i].clone();
+        let o = &o;
+        let dz = match o.relation {
+            Relation::Floor => floor_z(o.translation, layout) - o.translation.z,
+            Relation::On => match parent[i].and_then(|p| proxies[p].as_ref().map(|pp| (p, pp))) {
+                Some((p, pp)) => match support_height(o, extent, &layout.objects[p], pp) {
+                    Some(h) => h - o.translation.z,
+                    None => {
+                        report
+                            .violations
+                            .push(format!("{} is not over its support {}", o.id, layout.objects[p].id));
+                        0.0
+                    }
+                },
+                None => 0.0,
+            },
+            Relation::Ceiling => layout.room.ceiling_height - (o.translation.z + extent.z * o.scale.z),
+            Relation::Wall | Relation::Inside => 0.0,
+        };
+        let mut d = Vec3::new(0.0, 0.0, dz);
+        if matches!(o.relation, Relation::Floor | Relation::Wall)
+            && let Some(wall) = wall_of.get(&o.id).and_then(|&w| layout.room.walls.get(w))
+        {
+            let nrm = Vec3::new(wall.plane.normal.x, wall.plane.normal.y, 0.0).normalize_or_zero();
+            if nrm != Vec3::ZERO {
+                let m = crate::scene::object_transform(o);
+                let nearest = (0..8)
+                    .map(|c| {
+                        m.transform_point3(Vec3::new(
+                            if c & 1 == 0 { -0.5 } else { 0.5 } * extent.x,
+                            if c & 2 == 0 { -0.5 } else { 0.5 } * extent.y,
+                            if c & 4 == 0 { 0.0 } else { extent.z },
+                        ))
+                    })
+                    .map(|c| wall.plane.signed_distance(c))
+                    .fold(f32::INFINITY, f32::min);
+                // A gap behind an object against a wall is mostly depth the camera could not see:
+                // the front was observed, the back was not. Grow the depth across the gap (while
+                // its proportions stay plausible) and move by half of what was grown; any rest of
+                // the gap, or a penetration, is closed by moving.
+                let o = &mut layout.objects[i];
+                let across_x = (o.rotation * Vec3::X).dot(nrm).abs() > (o.rotation * Vec3::Y).dot(nrm).abs();
+                let (axis, other) = if across_x { (0, 1) } else { (1, 0) };
+                let depth = extent[axis] * o.scale[axis];
+                let grown = if nearest > 0.0 && extent[axis] > 1e-4 {
+                    let cap = o.scale[other].max(o.scale.z) * 1.05 * extent[axis];
+                    (cap - depth).clamp(0.0, nearest)
+                } else {
+                    0.0
+                };
+                if grown > 0.0 {
+                    o.scale[axis] = (depth + grown) / extent[axis];
+                }
+                d -= nrm * (nearest - 0.5 * grown);
+                slide[i] = Some(Vec3::new(-nrm.y, nrm.x, 0.0));
+            }
+        }
+        for k in descendants(&children, i) {
+            layout.objects[k].translation += d;
+        }
+    }
+
+    // 2. Annealing over what is left in conflict.
+    let placed: Vec<Option<PlacedVoxels>> = layout
+        .objects
+        .iter()
+        .zip(&proxies)
+        .map(|(o, p)| p.as_ref().map(|p| p.place(o, false)))
+        .collect();
+    let t0: Vec<Vec3> = layout.objects.iter().map(|o| o.translation).collect();
+    let exempt = exempt_pairs(layout);
+    let mut s = State {
+        layout,
+        proxies,
+        placed,
+        pair: vec![vec![0.0; n]; n],
+        room: vec![0.0; n],
+        t0,
+        px0: vec![None; n],
+        exempt,
+    };
+    s.px0 = (0..n).map(|i| s.pixel(s.centre(i))).collect();
+    let all: Vec<usize> = (0..n).collect();
+    s.refresh(&all);
+    report.hard_before = s.hard();
+    let movable: Vec<usize> = (0..n)
+        .filter(|&i| {
+            matches!(
+                s.layout.objects[i].relation,
+                Relation::Floor | Relation::On | Relation::Ceiling | Relation::Wall
+            ) && s.proxies[i].as_ref().is_some_and(|p| p.collides)
+        })
+        .collect();
+    if report.hard_before > 1e-6 && !movable.is_empty() {
+        let start = Instant::now();
+        let mut rng = ChaCha8Rng::seed_from_u64(s.layout.provenance.seed ^ 0x5eed_a11e);
+        let mut temperature = options.t0;
+        let energy = |s: &State| {
+            options.violation_weight * s.hard() + (0..n).map(|i| s.soft(i, options.lambda_move)).sum::<f64>()
+        };
+        let mut current = energy(&s);
+        let mut best = (
+            current,
+            s.layout.objects.iter().map(|o| o.translation).collect::<Vec<_>>(),
+        );
+        for k in 0..options.iterations {
+            if start.elapsed().as_secs_f64() * 1e3 > options.budget_ms {
+                report.violations.push(format!(
+                    "annealing stopped at its time budget ({:.0} ms) after {k} iterations",
+                    options.budget_ms
+                ));
+                break;
+            }
+            report.iterations = k + 1;
+            // Mostly move an object in conflict; sometimes any.
+            let conflicted: Vec<usize> = movable
+                .iter()
+                .copied()
+                .filter(|&i| s.room[i] > 0.0 || s.pair[i].iter().any(|v| *v > 0.0))
+                .collect();
+            let i = if !conflicted.is_empty() && rng.random::<f32>() < 0.8 {
+                conflicted[rng.random_range(0..conflicted.len())]
+            } else {
+                movable[rng.random_range(0..movable.len())]
+            };
+            let frac = k as f32 / options.iterations.max(1) as f32;
+            let step = options.step_max_m + (options.step_min_m - options.step_max_m) * frac;
+            let mut d = Vec3::new(rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0, 0.0) * step;
+            if let Some(t) = slide[i] {
+                d = t * d.dot(t);
+            }
+            let moved = descendants(&children, i);
+            let before_hard = s.hard_of(&moved);
+            let before_soft: f64 = moved.iter().map(|&m| s.soft(m, options.lambda_move)).sum();
+            s.shift(&moved, d);
+            // A supported object stays on its parent's surface.
+            let mut valid = true;
+            if s.layout.objects[i].relation == Relation::On
+                && let Some(p) = parent[i]
+            {
+                let (o, po) = (&s.layout.objects[i], &s.layout.objects[p]);
+                match s.proxies[p]
+                    .as_ref()
+                    .and_then(|pp| support_height(o, s.extent(i), po, pp))
+                {
+                    Some(h) => {
+                        let dz = Vec3::new(0.0, 0.0, h - o.translation.z);
+                        s.shift(&moved, dz);
+                        d += dz;
+                    }
+                    None => valid = false,
+                }
+            }
+            if !valid {
+                s.shift(&moved, -d);
+                continue;
+            }
+            s.refresh(&moved);
+            let after_hard = s.hard_of(&moved);
+            let after_soft: f64 = moved.iter().map(|&m| s.soft(m, options.lambda_move)).sum();
+            let delta = options.violation_weight * (after_hard - before_hard) + (after_soft - before_soft);
+            if delta <= 0.0 || rng.random::<f64>() < (-delta / temperature.max(1e-12)).exp() {
+                current += delta;
+                report.accepted += 1;
+                if current < best.0 - 1e-12 {
+                    best = (current, s.layout.objects.iter().map(|o| o.translation).collect());
+                }
+            } else {
+                s.shift(&moved, -d);
+                s.refresh(&moved);
+            }
+            temperature *= options.cooling;
+            if s.hard() < 1e-9 && frac > 0.2 {
+                break;
+            }
+        }
+        for (o, t) in s.layout.objects.iter_mut().zip(&best.1) {
+            o.translation = *t;
+        }
+        report.largest_move_m = s
+            .layout
+            .objects
+            .iter()
+            .zip(&s.t0)
+            .map(|(o, t)| (o.translation - *t).truncate().length())
+            .fold(0.0, f32::max);
+    }
+
+    // 3. What stayed violated, measured with every voxel.
+    let full: Vec<Option<PlacedVoxels>> = s
+        .layout
+        .objects
+        .iter()
+        .zip(&s.proxies)
+        .map(|(o, p)| p.as_ref().map(|p| p.place(o, true)))
+        .collect();
+    s.placed = full;
+    s.refresh(&all);
+    report.hard_after = s.hard();
+    for i in 0..n {
+        for j in i + 1..n {
+            if s.pair[i][j] > options.report_overlap {
+                report.violations.push(format!(
+                    "{} and {} still intersect ({:.0} % of the smaller)",
+                    s.layout.objects[i].id,
+                    s.layout.objects[j].id,
+                    100.0 * s.pair[i][j]
+                ));
+            }
+        }
+        if s.room[i] > 0.02 {
+            report.violations.push(format!(
+                "{} extends {:.2} m through the walls",
+                s.layout.objects[i].id, s.room[i]
+            ));
+        }
+    }
+    report
+}
