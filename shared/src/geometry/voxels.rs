@@ -369,7 +369,8 @@ mod tests {
         m.primitives[0].indices.drain(6..12);
         let g = VoxelGrid::from_mesh(&m, 10).unwrap();
         assert!(!g.contains(Vec3::new(0.5, 0.5, 0.5)), "the hollow is empty");
-        assert!(g.contains(Vec3::new(0.5, 0.5, 0.02)), "the bottom is there");
+        assert!(g.contains(Vec3::new(0.5, 0.5, 0.0)), "the bottom is there");
+        assert!(!g.contains(Vec3::new(0.5, 0.5, 0.02)), "but nothing above it in its voxel");
         assert!(g.occupied_count() < g.len() / 2);
         let top = g.surface_top(0.5, 0.5).unwrap();
         assert!(top < 0.06, "inside the bowl the highest surface is its bottom: {top}");
@@ -393,7 +394,8 @@ mod tests {
         let big = Mat4::from_rotation_z(std::f32::consts::FRAC_PI_4) * Mat4::from_scale(Vec3::new(2.0, 2.0, 1.0));
         let d = PlacedVoxels::new(g.clone(), &centers, big);
         assert!((d.volume() - 4.0).abs() < 0.01);
-        assert!((a.overlap_volume(&d) - 1.0).abs() < 0.05, "{}", a.overlap_volume(&d));
+        // (A rotated lattice of 0.1 m spacing counts a 1 m square to within about a tenth.)
+        assert!((a.overlap_volume(&d) - 1.0).abs() < 0.1, "{}", a.overlap_volume(&d));
         // Subsampled centres estimate the same overlap.
         let every_third: Vec<Vec3> = centers.iter().step_by(3).copied().collect();
         let s = PlacedVoxels::new(

@@ -67,7 +67,8 @@ impl ObjectProxy {
     }
 }
 
-/// Bottom footprint sample points of an object (3 × 3, inset to 80 %), in the world.
+/// Bottom footprint sample points of an object (3 × 3, inset to 80 %; the centre is index 4), in
+/// the world.
 pub fn footprint(o: &PlacedObject, extent: Vec3) -> Vec<Vec3> {
     let m: Mat4 = object_transform(o);
     let mut out = Vec::with_capacity(9);
@@ -79,15 +80,17 @@ pub fn footprint(o: &PlacedObject, extent: Vec3) -> Vec<Vec3> {
     out
 }
 
-/// The highest surface of `parent` under the child's footprint; `None` when the child is not over
-/// the parent at all.
+/// The highest surface of `parent` under the child's footprint; `None` unless the child's centre
+/// is over the parent (what stands on an edge with its centre off it would tip).
 pub fn support_height(
     child: &PlacedObject,
     child_extent: Vec3,
     parent: &PlacedObject,
     proxy: &ObjectProxy,
 ) -> Option<f32> {
-    footprint(child, child_extent)
+    let points = footprint(child, child_extent);
+    proxy.surface_under(parent, points[4])?;
+    points
         .into_iter()
         .filter_map(|p| proxy.surface_under(parent, p))
         .reduce(f32::max)

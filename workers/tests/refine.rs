@@ -1,0 +1,290 @@
+//! Refinement on hand-made layouts of built-in assets with known answers: floating and overlapping
+//! objects are put on their supports and pulled apart, impossible scenes end with their violations
+//! named (never a hang), support cycles are reported, physics drops a floating object onto the
+//! floor without drifting, and the same layout refines to the same result.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use glam::{Quat, Vec3};
+use imaginarium_indexer::index::{AssetIndex, IndexOptions, build_index};
+use imaginarium_indexer::render::Framing;
+use imaginarium_shared::geometry::{CameraPose, Intrinsics, Plane};
+use imaginarium_shared::layout::{
+    CameraRecord, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, Room, SceneGraph, Wall,
+};
+use imaginarium_workers::refine::proxies::asset_proxy;
+use imaginarium_workers::refine::{GlobalOptions, RefineOptions, ShapeCache, refine, refine_global, settle};
+use imaginarium_workers::validity::validity;
+
+struct Fixture {
+    _dir: tempfile::TempDir,
+    catalog: PathBuf,
+    index: AssetIndex,
+}
+
+fn fixture() -> &'static Fixture {
+    static FIXTURE: OnceLock<Fixture> = OnceLock::new();
+    FIXTURE.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
+        let catalog = dir.path().join("cat");
+        imaginarium_indexer::ingest::ingest(&root, &catalog, &Default::default()).unwrap();
+        let index_dir = dir.path().join("index");
+        let options = IndexOptions {
+            framing: Framing {
+                size_px: 32,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        build_index(&catalog, &index_dir, &options, &|_, _| {}).unwrap();
+        let index = AssetIndex::open(&index_dir, None).unwrap();
+        assert_eq!(index.voxels.len(), 93, "every asset got a voxel proxy at index time");
+        Fixture {
+            _dir: dir,
+            catalog,
+            index,
+        }
+    })
+}
+
+fn shapes() -> ShapeCache {
+    let f = fixture();
+    ShapeCache::new(f.catalog.clone(), &f.index.assets)
+}
+
+fn extent(asset: &str) -> Vec3 {
+    Vec3::from(fixture().index.asset(asset).unwrap().extent_m)
+}
+
+/// A `w` × `d` room centred on the origin, walls facing in.
+fn room(w: f32, d: f32) -> Room {
+    let wall = |p: Vec3, n: Vec3| {
+        let along = n.cross(Vec3::Z);
+        let half = if n.x.abs() > 0.5 { 0.5 * d } else { 0.5 * w };
+        Wall {
+            plane: Plane::from_point_normal(p, n),
+            start: p - along * half,
+            end: p + along * half,
+        }
+    };
+    Room {
+        floor: Plane::from_point_normal(Vec3::ZERO, Vec3::Z),
+        walls: vec![
+            wall(Vec3::new(0.0, 0.5 * d, 0.0), -Vec3::Y),
+            wall(Vec3::new(0.5 * w, 0.0, 0.0), -Vec3::X),
+            wall(Vec3::new(-0.5 * w, 0.0, 0.0), Vec3::X),
+            wall(Vec3::new(0.0, -0.5 * d, 0.0), Vec3::Y),
+        ],
+        ceiling_height: 2.7,
+    }
+}
+
+fn object(id: &str, asset: &str, at: Vec3, relation: Relation, parent: Option<&str>) -> PlacedObject {
+    PlacedObject {
+        id: id.into(),
+        asset_id: asset.into(),
+        category: asset.rsplit_once('_').map(|(c, _)| c.to_string()).unwrap_or_default(),
+        rotation: Quat::IDENTITY,
+        translation: at,
+        scale: Vec3::ONE,
+        parent: parent.map(str::to_owned),
+        relation,
+        subspace: None,
+    }
+}
+
+fn layout(room: Room, objects: Vec<PlacedObject>) -> Layout {
+    Layout {
+        version: LAYOUT_VERSION,
+        room,
+        camera: CameraRecord {
+            intrinsics: Intrinsics::from_fov(256, 256, 1.0),
+            pose: CameraPose::look_at(Vec3::new(0.0, -2.4, 1.8), Vec3::new(0.0, 0.5, 0.5)),
+        },
+        objects,
+        scene_graph: SceneGraph::default(),
+        provenance: Provenance {
+            seed: 7,
+            ..Default::default()
+        },
+    }
+}
+
+#[test]
+fn floating_and_overlapping_objects_are_supported_and_separated() {
+    let f = fixture();
+    let shapes = shapes();
+    let bed = extent("bed_01");
+    let stand = extent("nightstand_01");
+    // The nightstand overlaps the bed's side by half its width; the bed floats 12 cm; the lamp
+    // floats 5 cm above the nightstand.
+    let stand_at = Vec3::new(0.5 * bed.x, 0.0, 0.0);
+    let mut l = layout(
+        room(5.0, 5.0),
+        vec![
+            object("bed", "bed_01", Vec3::new(0.0, 0.0, 0.12), Relation::Floor, None),
+            object("stand", "nightstand_01", stand_at, Relation::Floor, None),
+            object(
+                "lamp",
+                "table_lamp_01",
+                stand_at + Vec3::new(0.0, 0.0, stand.z + 0.05),
+                Relation::On,
+                Some("stand"),
+            ),
+        ],
+    );
+    let before = validity(&l, &shapes);
+    assert!(
+        before.intersecting.contains(&("bed".to_string(), "stand".to_string())),
+        "{before:?}"
+    );
+    assert_eq!(before.supported, 1, "only the nightstand stands: {before:?}");
+
+    let report = refine_global(&mut l, &f.index, &GlobalOptions::default());
+    let after = validity(&l, &shapes);
+    assert_eq!(after.intersecting_pairs, 0, "{after:?} {report:?}");
+    assert_eq!(after.supported, 3, "{after:?}");
+    assert!(l.objects[0].translation.z.abs() < 1e-4, "the bed is on the floor");
+    let lamp = &l.objects[2];
+    let stand_now = &l.objects[1];
+    assert!(
+        (lamp.translation.z - stand.z).abs() < 0.01,
+        "the lamp sits on the nightstand top: {} vs {}",
+        lamp.translation.z,
+        stand.z
+    );
+    assert!(
+        (lamp.translation.truncate() - stand_now.translation.truncate()).length() < 0.5 * stand.x,
+        "and stayed over it"
+    );
+    assert!(
+        report.hard_after < report.hard_before && report.hard_after < 1e-6,
+        "{report:?}"
+    );
+    assert!(report.largest_move_m < 1.0, "{report:?}");
+    assert!(report.violations.is_empty(), "{:?}", report.violations);
+
+    // Determinism: the same layout refines to the same result.
+    let mut again = layout(l.room.clone(), Vec::new());
+    again.objects = vec![
+        object("bed", "bed_01", Vec3::new(0.0, 0.0, 0.12), Relation::Floor, None),
+        object("stand", "nightstand_01", stand_at, Relation::Floor, None),
+        object(
+            "lamp",
+            "table_lamp_01",
+            stand_at + Vec3::new(0.0, 0.0, stand.z + 0.05),
+            Relation::On,
+            Some("stand"),
+        ),
+    ];
+    refine_global(&mut again, &f.index, &GlobalOptions::default());
+    assert_eq!(again.objects, l.objects);
+}
+
+#[test]
+fn an_impossible_scene_ends_with_its_violations_named() {
+    let f = fixture();
+    // Three double beds in a 2 × 2 m room.
+    let mut l = layout(
+        room(2.0, 2.0),
+        (0..3)
+            .map(|k| {
+                object(
+                    &format!("bed{k}"),
+                    "bed_01",
+                    Vec3::new(0.1 * k as f32, 0.0, 0.0),
+                    Relation::Floor,
+                    None,
+                )
+            })
+            .collect(),
+    );
+    let options = GlobalOptions {
+        budget_ms: 2000.0,
+        ..Default::default()
+    };
+    let report = refine_global(&mut l, &f.index, &options);
+    assert!(report.iterations <= options.iterations);
+    assert!(
+        report
+            .violations
+            .iter()
+            .any(|v| v.contains("still intersect") || v.contains("through the walls")),
+        "{:?}",
+        report.violations
+    );
+    assert!(l.objects.iter().all(|o| o.translation.is_finite()));
+
+    // A support cycle: each object on the other.
+    let mut cyc = layout(
+        room(5.0, 5.0),
+        vec![
+            object("a", "book_01", Vec3::new(0.0, 0.0, 0.5), Relation::On, Some("b")),
+            object("b", "book_02", Vec3::new(1.0, 0.0, 0.5), Relation::On, Some("a")),
+        ],
+    );
+    let report = refine_global(&mut cyc, &f.index, &GlobalOptions::default());
+    assert!(
+        report.violations.iter().any(|v| v.contains("support cycle")),
+        "{:?}",
+        report.violations
+    );
+}
+
+#[test]
+fn physics_drops_a_floating_object_and_leaves_the_rest() {
+    let f = fixture();
+    let shapes = shapes();
+    let mut l = layout(
+        room(5.0, 5.0),
+        vec![
+            object("vase", "vase_01", Vec3::new(0.0, 0.0, 0.15), Relation::Floor, None),
+            object(
+                "stand",
+                "nightstand_01",
+                Vec3::new(1.5, 0.0, 0.0),
+                Relation::Floor,
+                None,
+            ),
+        ],
+    );
+    let proxies: Vec<_> = l.objects.iter().map(|o| asset_proxy(&f.index, &o.asset_id)).collect();
+    let report = settle(&mut l, &proxies, &shapes, &Default::default());
+    assert_eq!(report.dynamic, 1, "{report:?}");
+    let vase = &l.objects[0];
+    assert!(vase.translation.z.abs() < 0.02, "on the floor: {}", vase.translation.z);
+    assert!(
+        (vase.translation.truncate()).length() < 0.05,
+        "no drift: {:?}",
+        vase.translation
+    );
+    assert!((vase.rotation * Vec3::Z).angle_between(Vec3::Z).to_degrees() < 5.0);
+    assert!((report.largest_displacement_m - 0.15).abs() < 0.03, "{report:?}");
+    assert_eq!(
+        l.objects[1].translation,
+        Vec3::new(1.5, 0.0, 0.0),
+        "the standing one is untouched"
+    );
+}
+
+#[test]
+fn every_stage_records_its_time_and_can_be_switched_off() {
+    let f = fixture();
+    let shapes = shapes();
+    let base = layout(
+        room(5.0, 5.0),
+        vec![object("bed", "bed_01", Vec3::new(0.0, 0.0, 0.2), Relation::Floor, None)],
+    );
+    let mut all = base.clone();
+    refine(&mut all, &f.index, &shapes, &RefineOptions::default());
+    for stage in ["refine_local", "refine_global", "refine_physics"] {
+        assert!(all.provenance.stage_timings_ms.contains_key(stage), "{stage}");
+    }
+    assert!(all.objects[0].translation.z.abs() < 1e-4);
+    let mut none = base.clone();
+    refine(&mut none, &f.index, &shapes, &RefineOptions::none());
+    assert_eq!(none.objects, base.objects);
+    assert!(none.provenance.stage_timings_ms.is_empty());
+}
