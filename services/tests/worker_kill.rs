@@ -76,14 +76,22 @@ async fn a_killed_worker_loses_nothing_and_duplicates_nothing() {
     wait_for(300, "every scene", || finished_scenes(&dataset).len() == n);
     let waiting = broker.message_count(&config.generate_queue()).await.unwrap();
     assert_eq!(waiting, 0);
-    let (status, metrics) = http(port, "GET", "/metrics", None, None).expect("worker B serves metrics");
-    assert_eq!(status, 200);
-    let done_line = metrics
-        .lines()
-        .find(|l| l.starts_with(r#"imaginarium_jobs_total{queue="generate",outcome="done"}"#))
-        .unwrap_or_else(|| panic!("no done counter in\n{metrics}"));
-    let done_by_b: f64 = done_line.rsplit(' ').next().unwrap().parse().unwrap();
-    assert!(done_by_b >= (n - done_by_a) as f64, "{done_line}");
+    // B counts a job once its outcome is settled, a moment after the scene lands.
+    let done_by_b = |metrics: &str| -> f64 {
+        metrics
+            .lines()
+            .find(|l| l.starts_with(r#"imaginarium_jobs_total{queue="generate",outcome="done"}"#))
+            .and_then(|l| l.rsplit(' ').next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.0)
+    };
+    let mut metrics = String::new();
+    wait_for(30, "worker B's metrics to count its jobs", || {
+        let (status, text) = http(port, "GET", "/metrics", None, None).expect("worker B serves metrics");
+        assert_eq!(status, 200);
+        metrics = text;
+        done_by_b(&metrics) >= (n - done_by_a) as f64
+    });
     assert!(metrics.contains("imaginarium_stage_seconds"), "{metrics}");
     tokio::time::sleep(Duration::from_millis(200)).await;
     assert!(terminate(b).success(), "worker B stops cleanly on SIGTERM");
