@@ -130,6 +130,9 @@ pub struct EvalArgs {
     no_global: bool,
     #[arg(long)]
     no_physics: bool,
+    /// Use this prompt for every scene instead of the five built-in room prompts.
+    #[arg(long)]
+    prompt: Option<String>,
     /// Print the refinement ablation (initial; + local; + global; + physics: support, intersecting
     /// pairs, translation and rotation AUC, time) instead.
     #[arg(long)]
@@ -209,7 +212,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
         let guide = source.guide(&GuideRequest {
-            prompt: PROMPTS[s % PROMPTS.len()].into(),
+            prompt: a.prompt.clone().unwrap_or_else(|| PROMPTS[s % PROMPTS.len()].into()),
             seed,
             size: a.size,
         })?;
@@ -391,7 +394,7 @@ fn refine_ablation(
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
         let guide = source.guide(&GuideRequest {
-            prompt: PROMPTS[s % PROMPTS.len()].into(),
+            prompt: a.prompt.clone().unwrap_or_else(|| PROMPTS[s % PROMPTS.len()].into()),
             seed,
             size: a.size,
         })?;

@@ -370,7 +370,10 @@ mod tests {
         let g = VoxelGrid::from_mesh(&m, 10).unwrap();
         assert!(!g.contains(Vec3::new(0.5, 0.5, 0.5)), "the hollow is empty");
         assert!(g.contains(Vec3::new(0.5, 0.5, 0.0)), "the bottom is there");
-        assert!(!g.contains(Vec3::new(0.5, 0.5, 0.02)), "but nothing above it in its voxel");
+        assert!(
+            !g.contains(Vec3::new(0.5, 0.5, 0.02)),
+            "but nothing above it in its voxel"
+        );
         assert!(g.occupied_count() < g.len() / 2);
         let top = g.surface_top(0.5, 0.5).unwrap();
         assert!(top < 0.06, "inside the bowl the highest surface is its bottom: {top}");

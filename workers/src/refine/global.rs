@@ -3,8 +3,8 @@
 //! staying close to the guide.
 //!
 //! Hard constraints: floor objects on the floor, supported objects on their parent's surface (from
-//! the parent's voxel proxy), ceiling objects against the ceiling, objects against a wall moved
-//! along its normal into contact and then only allowed to slide along it. Annealing energy
+//! the parent's voxel proxy), ceiling objects against the ceiling, objects against a wall only
+//! allowed to slide along it (their distance to it is kept; see `refine_global`). Annealing energy
 //! (the authors' numbers): `100 · (Σ overlap + Σ out-of-room) + λ₁ Σ ‖t − t₀‖² + mask`, where an
 //! overlap is the voxel overlap of a pair over the smaller volume, out-of-room is how far an
 //! object pokes through a wall, and the mask term is the image-plane displacement of the object's
@@ -31,7 +31,9 @@ pub struct GlobalOptions {
     pub cooling: f64,
     pub step_max_m: f32,
     pub step_min_m: f32,
-    /// λ₁, on squared metres of movement.
+    /// λ₁ on squared metres of movement: the paper's 0.1 per (10 cm)², i.e. 10 per m². (0.1 per m²
+    /// let annealing push noisy objects 30 cm for a sliver of overlap: translation AUC@0.5 m
+    /// 59.5 % against 61.5 % at 10, with 0.04 intersecting pairs per scene either way.)
     pub lambda_move: f64,
     /// Weight of overlaps and constraint violations.
     pub violation_weight: f64,
@@ -48,7 +50,7 @@ impl Default for GlobalOptions {
             cooling: 0.99,
             step_max_m: 0.4,
             step_min_m: 0.02,
-            lambda_move: 0.1,
+            lambda_move: 10.0,
             violation_weight: 100.0,
             report_overlap: 0.01,
         }
@@ -303,41 +305,16 @@ pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOp
             Relation::Ceiling => layout.room.ceiling_height - (o.translation.z + extent.z * o.scale.z),
             Relation::Wall | Relation::Inside => 0.0,
         };
-        let mut d = Vec3::new(0.0, 0.0, dz);
+        let d = Vec3::new(0.0, 0.0, dz);
+        // Against a wall: from here on the object only slides along it. Its distance to the wall
+        // is kept: measured on procedural scenes, closing the gap (by moving, by growing the
+        // unseen depth, or by pushing penetrating corners out) lowered translation accuracy —
+        // the gap is mostly the estimated wall plane's error, not the object's.
         if matches!(o.relation, Relation::Floor | Relation::Wall)
             && let Some(wall) = wall_of.get(&o.id).and_then(|&w| layout.room.walls.get(w))
         {
             let nrm = Vec3::new(wall.plane.normal.x, wall.plane.normal.y, 0.0).normalize_or_zero();
             if nrm != Vec3::ZERO {
-                let m = crate::scene::object_transform(o);
-                let nearest = (0..8)
-                    .map(|c| {
-                        m.transform_point3(Vec3::new(
-                            if c & 1 == 0 { -0.5 } else { 0.5 } * extent.x,
-                            if c & 2 == 0 { -0.5 } else { 0.5 } * extent.y,
-                            if c & 4 == 0 { 0.0 } else { extent.z },
-                        ))
-                    })
-                    .map(|c| wall.plane.signed_distance(c))
-                    .fold(f32::INFINITY, f32::min);
-                // A gap behind an object against a wall is mostly depth the camera could not see:
-                // the front was observed, the back was not. Grow the depth across the gap (while
-                // its proportions stay plausible) and move by half of what was grown; any rest of
-                // the gap, or a penetration, is closed by moving.
-                let o = &mut layout.objects[i];
-                let across_x = (o.rotation * Vec3::X).dot(nrm).abs() > (o.rotation * Vec3::Y).dot(nrm).abs();
-                let (axis, other) = if across_x { (0, 1) } else { (1, 0) };
-                let depth = extent[axis] * o.scale[axis];
-                let grown = if nearest > 0.0 && extent[axis] > 1e-4 {
-                    let cap = o.scale[other].max(o.scale.z) * 1.05 * extent[axis];
-                    (cap - depth).clamp(0.0, nearest)
-                } else {
-                    0.0
-                };
-                if grown > 0.0 {
-                    o.scale[axis] = (depth + grown) / extent[axis];
-                }
-                d -= nrm * (nearest - 0.5 * grown);
                 slide[i] = Some(Vec3::new(-nrm.y, nrm.x, 0.0));
             }
         }

@@ -55,11 +55,23 @@ pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
             continue;
         };
         let local = rot.inverse() * (o.translation - *pos) / *scale;
-        let Some(sub) = container.meta.subspaces.iter().min_by(|a, b| {
-            (a.center[2] - 0.5 * a.size[2] - local.z)
-                .abs()
-                .total_cmp(&(b.center[2] - 0.5 * b.size[2] - local.z).abs())
-        }) else {
+        // The shelf it rests on: the highest subspace floor not above its bottom (a little slack
+        // for depth noise), else the nearest by d_vertical.
+        let floor_of = |s: &imaginarium_shared::asset::Subspace| s.center[2] - 0.5 * s.size[2];
+        let below = container
+            .meta
+            .subspaces
+            .iter()
+            .filter(|s| floor_of(s) <= local.z + 0.03)
+            .max_by(|a, b| floor_of(a).total_cmp(&floor_of(b)));
+        let nearest = || {
+            container
+                .meta
+                .subspaces
+                .iter()
+                .min_by(|a, b| (floor_of(a) - local.z).abs().total_cmp(&(floor_of(b) - local.z).abs()))
+        };
+        let Some(sub) = below.or_else(nearest) else {
             continue;
         };
         let floor = sub.center[2] - 0.5 * sub.size[2];
