@@ -10,7 +10,7 @@ use imaginarium_shared::layout::{Layout, Provenance};
 
 use crate::analysis::{PlacementPriors, analyse};
 use crate::guide::Observation;
-use crate::output::{side_by_side, write_layout, write_observation, write_scene_glb};
+use crate::output::{side_by_side, write_depth_png, write_ids_png, write_layout, write_observation, write_scene_glb};
 use crate::reconstruct::{ObjectChoice, ReconstructOptions, reconstruct};
 use crate::refine::{RefineOptions, RefineReport, ShapeCache, refine};
 use crate::scene::{AssetLibrary, render_layout};
@@ -114,7 +114,8 @@ pub struct SceneFiles {
 }
 
 /// Writes a scene's files: the guide, `layout.json`, `scene.glb`, `result.png` (the layout rendered
-/// from the guide's camera) and `compare.png` (guide | result); given the layout before refinement,
+/// from the guide's camera) with `result_depth.png` (mm) and `result_instances.png` (object k has
+/// id k + 1; floor and walls 60000 and 60001), and `compare.png` (guide | result); given the layout before refinement,
 /// also `result_unrefined.png` and `refinement.png` (before | after).
 pub fn write_scene(
     dir: &Path,
@@ -140,6 +141,13 @@ pub fn write_scene(
         .next()
         .ok_or_else(|| PipelineError::Other("no render".into()))?;
     let result = view.rgb_image();
+    write_depth_png(&dir.join("result_depth.png"), view.width, view.height, &view.depth)?;
+    write_ids_png(
+        &dir.join("result_instances.png"),
+        view.width,
+        view.height,
+        &view.instance,
+    )?;
     let save = |img: &image::RgbImage, name: &str| {
         img.save(dir.join(name))
             .map_err(|e| PipelineError::Other(format!("{name}: {e}")))

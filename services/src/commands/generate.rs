@@ -90,7 +90,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         ["refine_local", "refine_global", "refine_physics"]
             .iter()
             .filter_map(|k| t.get(*k))
-            .sum::<f64>()
+            .fold(0.0, |a, b| a + b)
     );
     for v in &layout.provenance.violations {
         eprintln!("note: {v}");
@@ -247,7 +247,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
             ["refine_local", "refine_global", "refine_physics"]
                 .iter()
                 .filter_map(|k| layout.provenance.stage_timings_ms.get(*k))
-                .sum::<f64>(),
+                .fold(0.0, |a, b| a + b),
         );
         times.push(
             layout

@@ -18,6 +18,25 @@ fn png(img: &image::DynamicImage) -> Result<Vec<u8>> {
     Ok(out.into_inner())
 }
 
+/// Metric depth as a 16-bit grey PNG in millimetres (0 = nothing there).
+pub fn write_depth_png(path: &Path, width: u32, height: u32, depth: &[f32]) -> Result<()> {
+    let mm: Vec<u16> = depth
+        .iter()
+        .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
+        .collect();
+    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, height, mm)
+        .ok_or_else(|| PipelineError::Other(format!("{}: depth size mismatch", path.display())))?;
+    Ok(write_atomic(path, &png(&image::DynamicImage::ImageLuma16(img))?)?)
+}
+
+/// Instance ids as a 16-bit grey PNG (0 = nothing there).
+pub fn write_ids_png(path: &Path, width: u32, height: u32, ids: &[u32]) -> Result<()> {
+    let ids: Vec<u16> = ids.iter().map(|&i| i.min(65535) as u16).collect();
+    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, height, ids)
+        .ok_or_else(|| PipelineError::Other(format!("{}: mask size mismatch", path.display())))?;
+    Ok(write_atomic(path, &png(&image::DynamicImage::ImageLuma16(img))?)?)
+}
+
 /// `guide.png` (RGB), `guide_depth.png` (16-bit, millimetres, 0 = unknown), `guide_instances.png`
 /// (16-bit instance ids) and `guide_labels.json` (id → category): the formats `reconstruct` reads.
 pub fn write_observation(dir: &Path, o: &Observation) -> Result<()> {
@@ -25,24 +44,8 @@ pub fn write_observation(dir: &Path, o: &Observation) -> Result<()> {
     let image = image::RgbImage::from_raw(o.width, o.height, rgb)
         .ok_or_else(|| PipelineError::Other("image size mismatch".into()))?;
     write_atomic(&dir.join("guide.png"), &png(&image.into())?)?;
-    let depth: Vec<u16> = o
-        .depth
-        .iter()
-        .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16)
-        .collect();
-    let depth = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(o.width, o.height, depth)
-        .ok_or_else(|| PipelineError::Other("depth size mismatch".into()))?;
-    write_atomic(
-        &dir.join("guide_depth.png"),
-        &png(&image::DynamicImage::ImageLuma16(depth))?,
-    )?;
-    let ids: Vec<u16> = o.instances.iter().map(|&i| i.min(65535) as u16).collect();
-    let ids = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(o.width, o.height, ids)
-        .ok_or_else(|| PipelineError::Other("mask size mismatch".into()))?;
-    write_atomic(
-        &dir.join("guide_instances.png"),
-        &png(&image::DynamicImage::ImageLuma16(ids))?,
-    )?;
+    write_depth_png(&dir.join("guide_depth.png"), o.width, o.height, &o.depth)?;
+    write_ids_png(&dir.join("guide_instances.png"), o.width, o.height, &o.instances)?;
     let labels = serde_json::json!({
         "labels": o.labels,
         "intrinsics": { "fx": o.intrinsics.fx, "fy": o.intrinsics.fy, "cx": o.intrinsics.cx, "cy": o.intrinsics.cy },
