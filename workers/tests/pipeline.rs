@@ -27,6 +27,7 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
     let report = build_index(&cat, &index, &options, &|_, _| {}).unwrap();
     assert!(report.failures.is_empty(), "{:?}", report.failures);
     let pipeline = Pipeline::open(&cat, &index).unwrap();
+    let mut library = imaginarium_workers::scene::AssetLibrary::open(&cat).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let mut scores = Vec::new();
     for (prompt, seed) in [("a cozy bedroom", 1), ("a dining room", 2), ("a living room", 3)] {
@@ -54,6 +55,23 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
         scores.extend(score_layout(truth, &layout, |i| pixels[i + 1], symmetry));
+        // The scene's glTF passes the Khronos glTF-Validator (what Blender and three.js import).
+        let glb = tmp.path().join(format!("scene-{seed}.glb"));
+        imaginarium_workers::output::write_scene_glb(&glb, &layout, &mut library).unwrap();
+        let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+        let out = std::process::Command::new("node")
+            .arg(repo.join("tests/fixtures/gltf/validate.js"))
+            .arg(&glb)
+            .env("NODE_PATH", repo.join(".ci/node/node_modules"))
+            .output()
+            .expect("node (the gltf-validator check; .ci/setup installs the validator)");
+        let report = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success() && report.contains("\"errors\":0") && report.contains("\"warnings\":0"),
+            "glTF-Validator on {}: {report}{}",
+            glb.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
         assert!(
             layout.provenance.stage_timings_ms.contains_key("analysis")
                 && layout.provenance.stage_timings_ms.contains_key("retrieval")

@@ -217,6 +217,21 @@ fn an_impossible_scene_ends_with_its_violations_named() {
     );
     assert!(l.objects.iter().all(|o| o.translation.is_finite()));
 
+    // An object larger than the room: a wardrobe in a 0.5 × 0.5 m room.
+    let mut big = layout(
+        room(0.5, 0.5),
+        vec![object("w", "wardrobe_01", Vec3::ZERO, Relation::Floor, None)],
+    );
+    let report = refine_global(&mut big, &f.index, &options);
+    assert!(
+        report
+            .violations
+            .iter()
+            .any(|v| v.starts_with("w extends") && v.contains("through the walls")),
+        "{:?}",
+        report.violations
+    );
+
     // A support cycle: each object on the other.
     let mut cyc = layout(
         room(5.0, 5.0),

@@ -130,6 +130,9 @@ pub struct EvalArgs {
     no_global: bool,
     #[arg(long)]
     no_physics: bool,
+    /// Move objects against a wall into contact with it before they slide (off by default).
+    #[arg(long)]
+    wall_contact: bool,
     /// Use this prompt for every scene instead of the five built-in room prompts.
     #[arg(long)]
     prompt: Option<String>,
@@ -184,6 +187,10 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
             local: !a.no_local,
             global: !a.no_global,
             physics: !a.no_physics,
+            global_options: imaginarium_workers::refine::GlobalOptions {
+                wall_contact: a.wall_contact,
+                ..Default::default()
+            },
             ..Default::default()
         }
     };
@@ -390,6 +397,7 @@ fn refine_ablation(
     }
     let mut rows: Vec<StageRow> = (0..4).map(|_| StageRow::default()).collect();
     let (mut largest_physics, mut dynamic, mut violations) = (0.0f32, 0usize, 0usize);
+    let global_options = pipeline.refine.global_options.clone();
     pipeline.refine = RefineOptions::none();
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
@@ -412,7 +420,7 @@ fn refine_ablation(
         imaginarium_workers::refine::refine_local(&mut l, &pipeline.index);
         layouts.push((l.clone(), t.elapsed().as_secs_f64() * 1e3));
         let t = Instant::now();
-        let report = refine_global(&mut l, &pipeline.index, &Default::default());
+        let report = refine_global(&mut l, &pipeline.index, &global_options);
         violations += report.violations.len();
         layouts.push((l.clone(), t.elapsed().as_secs_f64() * 1e3));
         let t = Instant::now();

@@ -4,7 +4,7 @@
 //!
 //! Hard constraints: floor objects on the floor, supported objects on their parent's surface (from
 //! the parent's voxel proxy), ceiling objects against the ceiling, objects against a wall only
-//! allowed to slide along it (their distance to it is kept; see `refine_global`). Annealing energy
+//! allowed to slide along it (moved into contact first only with `wall_contact`; see the option). Annealing energy
 //! (the authors' numbers): `100 · (Σ overlap + Σ out-of-room) + λ₁ Σ ‖t − t₀‖² + mask`, where an
 //! overlap is the voxel overlap of a pair over the smaller volume, out-of-room is how far an
 //! object pokes through a wall, and the mask term is the image-plane displacement of the object's
@@ -39,6 +39,9 @@ pub struct GlobalOptions {
     pub violation_weight: f64,
     /// An overlap above this fraction of the smaller object is reported as a violation.
     pub report_overlap: f32,
+    /// Move objects against a wall along its normal into contact before they slide (off by
+    /// default: on the 50-scene eval it lowered translation AUC@0.5 m from 88.8 % to 86.8 %).
+    pub wall_contact: bool,
 }
 
 impl Default for GlobalOptions {
@@ -53,6 +56,7 @@ impl Default for GlobalOptions {
             lambda_move: 10.0,
             violation_weight: 100.0,
             report_overlap: 0.01,
+            wall_contact: false,
         }
     }
 }
@@ -305,16 +309,30 @@ pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOp
             Relation::Ceiling => layout.room.ceiling_height - (o.translation.z + extent.z * o.scale.z),
             Relation::Wall | Relation::Inside => 0.0,
         };
-        let d = Vec3::new(0.0, 0.0, dz);
-        // Against a wall: from here on the object only slides along it. Its distance to the wall
-        // is kept: measured on procedural scenes, closing the gap (by moving, by growing the
-        // unseen depth, or by pushing penetrating corners out) lowered translation accuracy —
-        // the gap is mostly the estimated wall plane's error, not the object's.
+        let mut d = Vec3::new(0.0, 0.0, dz);
+        // Against a wall: from here on the object only slides along it. By default its distance
+        // to the wall is kept: measured on procedural scenes, closing the gap lowered translation
+        // accuracy (the gap is mostly the estimated wall plane's error, not the object's);
+        // `wall_contact` moves it along the normal into contact first, as the paper does.
         if matches!(o.relation, Relation::Floor | Relation::Wall)
             && let Some(wall) = wall_of.get(&o.id).and_then(|&w| layout.room.walls.get(w))
         {
             let nrm = Vec3::new(wall.plane.normal.x, wall.plane.normal.y, 0.0).normalize_or_zero();
             if nrm != Vec3::ZERO {
+                if options.wall_contact {
+                    let m = crate::scene::object_transform(o);
+                    let nearest = (0..8)
+                        .map(|c| {
+                            m.transform_point3(Vec3::new(
+                                if c & 1 == 0 { -0.5 } else { 0.5 } * extent.x,
+                                if c & 2 == 0 { -0.5 } else { 0.5 } * extent.y,
+                                if c & 4 == 0 { 0.0 } else { extent.z },
+                            ))
+                        })
+                        .map(|c| wall.plane.signed_distance(c))
+                        .fold(f32::INFINITY, f32::min);
+                    d -= nrm * nearest;
+                }
                 slide[i] = Some(Vec3::new(-nrm.y, nrm.x, 0.0));
             }
         }
