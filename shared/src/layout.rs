@@ -79,6 +79,17 @@ pub struct SceneGraph {
     pub against_wall: Vec<(String, usize)>,
 }
 
+impl SceneGraph {
+    /// The wall each object stands against or hangs on, by object id.
+    pub fn wall_of(&self) -> BTreeMap<String, usize> {
+        self.edges
+            .iter()
+            .filter_map(|e| e.wall.map(|w| (e.child.clone(), w)))
+            .chain(self.against_wall.iter().cloned())
+            .collect()
+    }
+}
+
 /// Where a layout came from, so any result can be traced and replayed.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Provenance {

@@ -16,7 +16,7 @@ use imaginarium_shared::mesh::Mesh;
 use serde::Serialize;
 
 use crate::refine::ShapeCache;
-use crate::refine::proxies::{FLAT_M, exempt_pairs, footprint};
+use crate::refine::proxies::{FLAT_M, box_corners, exempt_pairs, footprint};
 use crate::scene::object_transform;
 
 pub const SUPPORT_TOLERANCE_M: f32 = 0.02;
@@ -67,16 +67,7 @@ fn supported(layout: &Layout, shapes: &ShapeCache, i: usize) -> bool {
         return false;
     };
     let tol = SUPPORT_TOLERANCE_M;
-    let m = object_transform(o);
-    let corners: Vec<Vec3> = (0..8)
-        .map(|c| {
-            m.transform_point3(Vec3::new(
-                if c & 1 == 0 { -0.5 } else { 0.5 } * size.x,
-                if c & 2 == 0 { -0.5 } else { 0.5 } * size.y,
-                if c & 4 == 0 { 0.0 } else { size.z },
-            ))
-        })
-        .collect();
+    let corners = box_corners(o, size);
     match o.relation {
         Relation::Wall => layout.room.walls.iter().any(|w| {
             let d = corners

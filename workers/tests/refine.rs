@@ -121,20 +121,23 @@ fn floating_and_overlapping_objects_are_supported_and_separated() {
     // The nightstand overlaps the bed's side by half its width; the bed floats 12 cm; the lamp
     // floats 5 cm above the nightstand.
     let stand_at = Vec3::new(0.5 * bed.x, 0.0, 0.0);
-    let mut l = layout(
-        room(5.0, 5.0),
-        vec![
-            object("bed", "bed_01", Vec3::new(0.0, 0.0, 0.12), Relation::Floor, None),
-            object("stand", "nightstand_01", stand_at, Relation::Floor, None),
-            object(
-                "lamp",
-                "table_lamp_01",
-                stand_at + Vec3::new(0.0, 0.0, stand.z + 0.05),
-                Relation::On,
-                Some("stand"),
-            ),
-        ],
-    );
+    let scene = || {
+        layout(
+            room(5.0, 5.0),
+            vec![
+                object("bed", "bed_01", Vec3::new(0.0, 0.0, 0.12), Relation::Floor, None),
+                object("stand", "nightstand_01", stand_at, Relation::Floor, None),
+                object(
+                    "lamp",
+                    "table_lamp_01",
+                    stand_at + Vec3::new(0.0, 0.0, stand.z + 0.05),
+                    Relation::On,
+                    Some("stand"),
+                ),
+            ],
+        )
+    };
+    let mut l = scene();
     let before = validity(&l, &shapes);
     assert!(
         before.intersecting.contains(&("bed".to_string(), "stand".to_string())),
@@ -167,18 +170,7 @@ fn floating_and_overlapping_objects_are_supported_and_separated() {
     assert!(report.violations.is_empty(), "{:?}", report.violations);
 
     // Determinism: the same layout refines to the same result.
-    let mut again = layout(l.room.clone(), Vec::new());
-    again.objects = vec![
-        object("bed", "bed_01", Vec3::new(0.0, 0.0, 0.12), Relation::Floor, None),
-        object("stand", "nightstand_01", stand_at, Relation::Floor, None),
-        object(
-            "lamp",
-            "table_lamp_01",
-            stand_at + Vec3::new(0.0, 0.0, stand.z + 0.05),
-            Relation::On,
-            Some("stand"),
-        ),
-    ];
+    let mut again = scene();
     refine_global(&mut again, &f.index, &GlobalOptions::default());
     assert_eq!(again.objects, l.objects);
 }

@@ -218,17 +218,8 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     let mut physical = (0usize, 0usize, 0usize);
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
-        let guide = source.guide(&GuideRequest {
-            prompt: a.prompt.clone().unwrap_or_else(|| PROMPTS[s % PROMPTS.len()].into()),
-            seed,
-            size: a.size,
-        })?;
+        let (guide, observation) = eval_guide(&a, &mut source, s, &noise, &confusable)?;
         let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
-        let observation = if a.noise {
-            imaginarium_workers::guide::noise::apply(&guide.observation, &noise, &confusable, seed)
-        } else {
-            guide.observation.clone()
-        };
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         if a.rotation_ablation {
             for (k, (_, homography, obb)) in ABLATION.iter().enumerate() {
@@ -376,6 +367,32 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Scene `s` of an evaluation: its procedural guide and what the pipeline sees of it (the guide's
+/// own observation, or a noisy copy).
+fn eval_guide(
+    a: &EvalArgs,
+    source: &mut ProceduralGuide,
+    s: usize,
+    noise: &imaginarium_workers::guide::noise::PerceptionNoise,
+    confusable: &std::collections::BTreeMap<String, Vec<String>>,
+) -> anyhow::Result<(
+    imaginarium_workers::guide::Guide,
+    imaginarium_workers::guide::Observation,
+)> {
+    let seed = a.seed + s as u64;
+    let guide = source.guide(&GuideRequest {
+        prompt: a.prompt.clone().unwrap_or_else(|| PROMPTS[s % PROMPTS.len()].into()),
+        seed,
+        size: a.size,
+    })?;
+    let observation = if a.noise {
+        imaginarium_workers::guide::noise::apply(&guide.observation, noise, confusable, seed)
+    } else {
+        guide.observation.clone()
+    };
+    Ok((guide, observation))
+}
+
 /// The paper's Table 8 on procedural scenes: each stage applied to the previous one's layout.
 fn refine_ablation(
     a: &EvalArgs,
@@ -401,18 +418,9 @@ fn refine_ablation(
     pipeline.refine = RefineOptions::none();
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
-        let guide = source.guide(&GuideRequest {
-            prompt: a.prompt.clone().unwrap_or_else(|| PROMPTS[s % PROMPTS.len()].into()),
-            seed,
-            size: a.size,
-        })?;
+        let (guide, observation) = eval_guide(a, source, s, &noise, confusable)?;
         let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
-        let observation = if a.noise {
-            imaginarium_workers::guide::noise::apply(&guide.observation, &noise, confusable, seed)
-        } else {
-            guide.observation.clone()
-        };
         let g = pipeline.generate(&observation, seed, &format!("eval-{seed}"))?;
         let mut layouts = vec![(g.unrefined.clone(), 0.0)];
         let mut l = g.unrefined;

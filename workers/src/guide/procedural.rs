@@ -170,24 +170,7 @@ fn obb_of(o: &PlacedObject, extent: Vec3) -> Obb {
 
 /// Highest point of a mesh above `(x, y)` (canonical frame), for resting things on it.
 fn surface_height(mesh: &Mesh, p: Vec2) -> Option<f32> {
-    let mut best: Option<f32> = None;
-    for prim in &mesh.primitives {
-        for t in prim.indices.chunks_exact(3) {
-            let [a, b, c] = [t[0], t[1], t[2]].map(|i| Vec3::from(prim.positions[i as usize]));
-            let (a2, b2, c2) = (a.truncate(), b.truncate(), c.truncate());
-            let d = (b2 - a2).perp_dot(c2 - a2);
-            if d.abs() < 1e-12 {
-                continue;
-            }
-            let u = (p - a2).perp_dot(c2 - a2) / d;
-            let v = (b2 - a2).perp_dot(p - a2) / d;
-            if u >= 0.0 && v >= 0.0 && u + v <= 1.0 {
-                let z = a.z + u * (b.z - a.z) + v * (c.z - a.z);
-                best = Some(best.map_or(z, |bz: f32| bz.max(z)));
-            }
-        }
-    }
-    best
+    crate::validity::surface_below(mesh, p, f32::INFINITY)
 }
 
 impl ProceduralGuide {

@@ -20,7 +20,7 @@ use imaginarium_shared::layout::{Layout, Relation};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::proxies::{ObjectProxy, asset_proxy, exempt_pairs, overlap_fraction, support_height};
+use super::proxies::{ObjectProxy, asset_proxy, box_corners, exempt_pairs, overlap_fraction, support_height};
 
 #[derive(Debug, Clone)]
 pub struct GlobalOptions {
@@ -126,17 +126,7 @@ fn descendants(children: &[Vec<usize>], i: usize) -> Vec<usize> {
 
 /// How far an object pokes through the walls (m, summed over walls; deepest corner each).
 fn out_of_room(layout: &Layout, i: usize, extent: Vec3) -> f32 {
-    let o = &layout.objects[i];
-    let m = crate::scene::object_transform(o);
-    let corners: Vec<Vec3> = (0..8)
-        .map(|c| {
-            m.transform_point3(Vec3::new(
-                if c & 1 == 0 { -0.5 } else { 0.5 } * extent.x,
-                if c & 2 == 0 { -0.5 } else { 0.5 } * extent.y,
-                if c & 4 == 0 { 0.0 } else { extent.z },
-            ))
-        })
-        .collect();
+    let corners = box_corners(&layout.objects[i], extent);
     layout
         .room
         .walls
@@ -269,13 +259,7 @@ pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOp
         }
     }
     let proxies: Vec<Option<ObjectProxy>> = layout.objects.iter().map(|o| asset_proxy(index, &o.asset_id)).collect();
-    let wall_of: std::collections::HashMap<String, usize> = layout
-        .scene_graph
-        .edges
-        .iter()
-        .filter_map(|e| e.wall.map(|w| (e.child.clone(), w)))
-        .chain(layout.scene_graph.against_wall.iter().cloned())
-        .collect();
+    let wall_of = layout.scene_graph.wall_of();
     let floor_z = |p: Vec3, layout: &Layout| {
         let f = &layout.room.floor;
         if f.normal.z.abs() > 1e-3 {
@@ -320,15 +304,8 @@ pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOp
             let nrm = Vec3::new(wall.plane.normal.x, wall.plane.normal.y, 0.0).normalize_or_zero();
             if nrm != Vec3::ZERO {
                 if options.wall_contact {
-                    let m = crate::scene::object_transform(o);
-                    let nearest = (0..8)
-                        .map(|c| {
-                            m.transform_point3(Vec3::new(
-                                if c & 1 == 0 { -0.5 } else { 0.5 } * extent.x,
-                                if c & 2 == 0 { -0.5 } else { 0.5 } * extent.y,
-                                if c & 4 == 0 { 0.0 } else { extent.z },
-                            ))
-                        })
+                    let nearest = box_corners(o, extent)
+                        .into_iter()
                         .map(|c| wall.plane.signed_distance(c))
                         .fold(f32::INFINITY, f32::min);
                     d -= nrm * nearest;

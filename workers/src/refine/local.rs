@@ -11,13 +11,7 @@ use imaginarium_shared::layout::{Layout, Relation};
 pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
     let mut changed = 0;
     let walls = layout.room.walls.clone();
-    let wall_of: std::collections::HashMap<String, usize> = layout
-        .scene_graph
-        .edges
-        .iter()
-        .filter_map(|e| e.wall.map(|w| (e.child.clone(), w)))
-        .chain(layout.scene_graph.against_wall.iter().cloned())
-        .collect();
+    let wall_of = layout.scene_graph.wall_of();
     for o in layout.objects.iter_mut() {
         let Some(asset) = index.asset(&o.asset_id) else {
             continue;

@@ -67,6 +67,18 @@ impl ObjectProxy {
     }
 }
 
+/// The 8 corners of an object's box (its asset's canonical extent, placed), in the world.
+pub fn box_corners(o: &PlacedObject, extent: Vec3) -> [Vec3; 8] {
+    let m = object_transform(o);
+    std::array::from_fn(|c| {
+        m.transform_point3(Vec3::new(
+            if c & 1 == 0 { -0.5 } else { 0.5 } * extent.x,
+            if c & 2 == 0 { -0.5 } else { 0.5 } * extent.y,
+            if c & 4 == 0 { 0.0 } else { extent.z },
+        ))
+    })
+}
+
 /// Bottom footprint sample points of an object (3 × 3, inset to 80 %; the centre is index 4), in
 /// the world.
 pub fn footprint(o: &PlacedObject, extent: Vec3) -> Vec<Vec3> {
