@@ -6,14 +6,14 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
 use common::*;
 use serde_json::{Value, json};
 
 const TOKEN: &str = "test-token-0123456789";
 
-fn start_api(port: u16, prefix: &str, state: &Path, dataset: &Path, input_root: &Path, log: &Path) -> Child {
+fn start_api(port: u16, prefix: &str, state: &Path, dataset: &Path, input_root: &Path, log: &Path) -> Process {
     let child = Command::new(exe())
         .args(["api", "--listen", &format!("127.0.0.1:{port}"), "--amqp", BROKER])
         .args(["--queue-prefix", prefix])
@@ -27,6 +27,7 @@ fn start_api(port: u16, prefix: &str, state: &Path, dataset: &Path, input_root: 
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(log).unwrap())
         .spawn()
+        .map(Process::new)
         .unwrap();
     wait_for(60, "the API to be healthy", || {
         matches!(http(port, "GET", "/healthz", None, None), Some((200, _)))

@@ -47,13 +47,12 @@ async fn a_killed_worker_loses_nothing_and_duplicates_nothing() {
                 .find(|n| n.ends_with(&marker))
         });
         if let Some(name) = found {
-            a.kill().unwrap(); // SIGKILL
+            a.kill(); // SIGKILL
             break name;
         }
         assert!(std::time::Instant::now() < deadline, "worker A never started a job");
         std::thread::sleep(Duration::from_millis(2));
     };
-    a.wait().unwrap();
     let job_in_flight = in_flight
         .trim_start_matches('.')
         .split(".tmp-")

@@ -79,8 +79,35 @@ pub fn generate_job(id: &str, prompt: &str, seed: u64) -> Job {
     }
 }
 
+/// A child process that is killed when dropped, so a failing test leaves no worker or API behind.
+pub struct Process(Option<Child>);
+
+impl Process {
+    pub fn new(child: Child) -> Process {
+        Process(Some(child))
+    }
+
+    pub fn id(&self) -> u32 {
+        self.0.as_ref().map_or(0, Child::id)
+    }
+
+    /// SIGKILL, then reap.
+    pub fn kill(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
 /// A worker process; its stderr goes to `log`.
-pub fn spawn_worker(prefix: &str, dataset: &Path, log: &Path, extra: &[&str]) -> Child {
+pub fn spawn_worker(prefix: &str, dataset: &Path, log: &Path, extra: &[&str]) -> Process {
     let (catalog, index) = fixture();
     Command::new(exe())
         .arg("worker")
@@ -96,11 +123,13 @@ pub fn spawn_worker(prefix: &str, dataset: &Path, log: &Path, extra: &[&str]) ->
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(log).unwrap())
         .spawn()
+        .map(Process::new)
         .unwrap()
 }
 
 /// SIGTERM, then wait; the exit status.
-pub fn terminate(mut child: Child) -> std::process::ExitStatus {
+pub fn terminate(mut process: Process) -> std::process::ExitStatus {
+    let mut child = process.0.take().expect("a running process");
     let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
