@@ -13,8 +13,10 @@ use imaginarium_shared::geometry::{CameraPose, Intrinsics, Plane};
 use imaginarium_shared::layout::{
     CameraRecord, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, Room, SceneGraph, Wall,
 };
-use imaginarium_workers::refine::proxies::asset_proxy;
-use imaginarium_workers::refine::{GlobalOptions, RefineOptions, ShapeCache, refine, refine_global, settle};
+use imaginarium_workers::refine::proxies::layout_proxies;
+use imaginarium_workers::refine::{
+    GlobalOptions, GlobalReport, RefineOptions, ShapeCache, refine, refine_global, settle,
+};
 use imaginarium_workers::validity::validity;
 
 struct Fixture {
@@ -112,9 +114,14 @@ fn layout(room: Room, objects: Vec<PlacedObject>) -> Layout {
     }
 }
 
+/// Global refinement with the fixture index's proxies.
+fn global(l: &mut Layout, options: &GlobalOptions) -> GlobalReport {
+    let proxies = layout_proxies(&fixture().index, l);
+    refine_global(l, &proxies, options)
+}
+
 #[test]
 fn floating_and_overlapping_objects_are_supported_and_separated() {
-    let f = fixture();
     let shapes = shapes();
     let bed = extent("bed_01");
     let stand = extent("nightstand_01");
@@ -145,7 +152,7 @@ fn floating_and_overlapping_objects_are_supported_and_separated() {
     );
     assert_eq!(before.supported, 1, "only the nightstand stands: {before:?}");
 
-    let report = refine_global(&mut l, &f.index, &GlobalOptions::default());
+    let report = global(&mut l, &GlobalOptions::default());
     let after = validity(&l, &shapes);
     assert_eq!(after.intersecting_pairs, 0, "{after:?} {report:?}");
     assert_eq!(after.supported, 3, "{after:?}");
@@ -171,13 +178,12 @@ fn floating_and_overlapping_objects_are_supported_and_separated() {
 
     // Determinism: the same layout refines to the same result.
     let mut again = scene();
-    refine_global(&mut again, &f.index, &GlobalOptions::default());
+    global(&mut again, &GlobalOptions::default());
     assert_eq!(again.objects, l.objects);
 }
 
 #[test]
 fn an_impossible_scene_ends_with_its_violations_named() {
-    let f = fixture();
     // Three double beds in a 2 × 2 m room.
     let mut l = layout(
         room(2.0, 2.0),
@@ -197,7 +203,7 @@ fn an_impossible_scene_ends_with_its_violations_named() {
         budget_ms: 2000.0,
         ..Default::default()
     };
-    let report = refine_global(&mut l, &f.index, &options);
+    let report = global(&mut l, &options);
     assert!(report.iterations <= options.iterations);
     assert!(
         report
@@ -214,7 +220,7 @@ fn an_impossible_scene_ends_with_its_violations_named() {
         room(0.5, 0.5),
         vec![object("w", "wardrobe_01", Vec3::ZERO, Relation::Floor, None)],
     );
-    let report = refine_global(&mut big, &f.index, &options);
+    let report = global(&mut big, &options);
     assert!(
         report
             .violations
@@ -232,7 +238,7 @@ fn an_impossible_scene_ends_with_its_violations_named() {
             object("b", "book_02", Vec3::new(1.0, 0.0, 0.5), Relation::On, Some("a")),
         ],
     );
-    let report = refine_global(&mut cyc, &f.index, &GlobalOptions::default());
+    let report = global(&mut cyc, &GlobalOptions::default());
     assert!(
         report.violations.iter().any(|v| v.contains("support cycle")),
         "{:?}",
@@ -257,7 +263,7 @@ fn physics_drops_a_floating_object_and_leaves_the_rest() {
             ),
         ],
     );
-    let proxies: Vec<_> = l.objects.iter().map(|o| asset_proxy(&f.index, &o.asset_id)).collect();
+    let proxies = layout_proxies(&f.index, &l);
     let report = settle(&mut l, &proxies, &shapes, &Default::default());
     assert_eq!(report.dynamic, 1, "{report:?}");
     let vase = &l.objects[0];

@@ -1,6 +1,5 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Instant;
 
 use anyhow::Context;
 use imaginarium_indexer::index::{IndexOptions, build_index};
@@ -87,7 +86,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         a.out.display(),
         t.get("analysis").copied().unwrap_or(0.0),
         t.get("reconstruct_total").copied().unwrap_or(0.0),
-        ["refine_local", "refine_global", "refine_physics"]
+        imaginarium_workers::refine::TIMING_KEYS
             .iter()
             .filter_map(|k| t.get(*k))
             .fold(0.0, |a, b| a + b)
@@ -242,7 +241,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         physical.1 += v.supported;
         physical.2 += v.intersecting_pairs;
         refine_times.push(
-            ["refine_local", "refine_global", "refine_physics"]
+            imaginarium_workers::refine::TIMING_KEYS
                 .iter()
                 .filter_map(|k| layout.provenance.stage_timings_ms.get(*k))
                 .fold(0.0, |a, b| a + b),
@@ -401,7 +400,7 @@ fn refine_ablation(
     confusable: &std::collections::BTreeMap<String, Vec<String>>,
 ) -> anyhow::Result<ExitCode> {
     let noise = imaginarium_workers::guide::noise::PerceptionNoise::default();
-    use imaginarium_workers::refine::{refine_global, settle};
+    use imaginarium_workers::refine::refine;
     const STAGES: [&str; 4] = ["initial", "+ local", "+ global", "+ physics"];
     /// One row of the table, summed over scenes.
     #[derive(Default)]
@@ -422,26 +421,30 @@ fn refine_ablation(
         let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         let g = pipeline.generate(&observation, seed, &format!("eval-{seed}"))?;
+        // Each stage alone, through the pipeline's own `refine`, on the previous stage's layout.
         let mut layouts = vec![(g.unrefined.clone(), 0.0)];
         let mut l = g.unrefined;
-        let t = Instant::now();
-        imaginarium_workers::refine::refine_local(&mut l, &pipeline.index);
-        layouts.push((l.clone(), t.elapsed().as_secs_f64() * 1e3));
-        let t = Instant::now();
-        let report = refine_global(&mut l, &pipeline.index, &global_options);
-        violations += report.violations.len();
-        layouts.push((l.clone(), t.elapsed().as_secs_f64() * 1e3));
-        let t = Instant::now();
-        let proxies: Vec<_> = l
-            .objects
-            .iter()
-            .map(|o| imaginarium_workers::refine::proxies::asset_proxy(&pipeline.index, &o.asset_id))
-            .collect();
-        let p = settle(&mut l, &proxies, &pipeline.shapes, &Default::default());
-        largest_physics = largest_physics.max(p.largest_displacement_m);
-        dynamic += p.dynamic;
-        violations += p.violations.len();
-        layouts.push((l, t.elapsed().as_secs_f64() * 1e3));
+        for (stage, key) in [(0, "refine_local"), (1, "refine_global"), (2, "refine_physics")] {
+            let only = RefineOptions {
+                local: stage == 0,
+                global: stage == 1,
+                physics: stage == 2,
+                global_options: global_options.clone(),
+                ..Default::default()
+            };
+            let report = refine(&mut l, &pipeline.index, &pipeline.shapes, &only);
+            violations += report.global.violations.len() + report.physics.violations.len();
+            largest_physics = largest_physics.max(report.physics.largest_displacement_m);
+            dynamic += report.physics.dynamic;
+            let t = &l.provenance.stage_timings_ms;
+            let proxies = if stage > 0 {
+                t.get("refine_proxies").copied().unwrap_or(0.0)
+            } else {
+                0.0
+            };
+            let ms = t.get(key).copied().unwrap_or(0.0) + proxies;
+            layouts.push((l.clone(), ms));
+        }
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
         for (k, (layout, ms)) in layouts.iter().enumerate() {
             let row = &mut rows[k];

@@ -33,6 +33,25 @@ impl Aabb {
         Vec3::new(c.x, c.y, self.min.z)
     }
 
+    /// The box an asset of size `extent` fills in its canonical frame (origin at the bottom centre).
+    pub fn canonical(extent: Vec3) -> Aabb {
+        Aabb {
+            min: Vec3::new(-0.5 * extent.x, -0.5 * extent.y, 0.0),
+            max: Vec3::new(0.5 * extent.x, 0.5 * extent.y, extent.z),
+        }
+    }
+
+    /// The 8 corners; bit 1 of the index selects max x, bit 2 max y, bit 4 max z.
+    pub fn corners(&self) -> [Vec3; 8] {
+        std::array::from_fn(|i| {
+            Vec3::new(
+                if i & 1 == 0 { self.min.x } else { self.max.x },
+                if i & 2 == 0 { self.min.y } else { self.max.y },
+                if i & 4 == 0 { self.min.z } else { self.max.z },
+            )
+        })
+    }
+
     pub fn union(&self, other: &Aabb) -> Aabb {
         Aabb {
             min: self.min.min(other.min),

@@ -4,6 +4,7 @@
 use glam::{Mat3, Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::Aabb;
 use super::linalg::{covariance, symmetric_eigen};
 use super::rotation::wxyz;
 
@@ -41,14 +42,7 @@ impl Obb {
     pub fn corners(&self) -> [Vec3; 8] {
         let a = self.axes();
         let h = self.half_extents;
-        std::array::from_fn(|i| {
-            let s = Vec3::new(
-                if i & 1 == 0 { -1.0 } else { 1.0 },
-                if i & 2 == 0 { -1.0 } else { 1.0 },
-                if i & 4 == 0 { -1.0 } else { 1.0 },
-            );
-            self.center + a * (s * h)
-        })
+        Aabb { min: -h, max: h }.corners().map(|c| self.center + a * c)
     }
 
     pub fn contains(&self, p: Vec3, tolerance: f32) -> bool {

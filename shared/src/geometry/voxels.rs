@@ -11,6 +11,7 @@ use std::sync::Arc;
 use glam::{Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::Aabb;
 use crate::mesh::Mesh;
 use crate::{Error, Result};
 
@@ -63,6 +64,15 @@ impl VoxelGrid {
 
     pub fn len(&self) -> usize {
         self.occupied.len()
+    }
+
+    /// The box the grid spans, in the canonical frame.
+    pub fn bounds(&self) -> Aabb {
+        let dims = Vec3::new(self.dims[0] as f32, self.dims[1] as f32, self.dims[2] as f32);
+        Aabb {
+            min: self.min,
+            max: self.min + dims * self.voxel,
+        }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -247,13 +257,7 @@ impl PlacedVoxels {
     pub fn new(grid: Arc<VoxelGrid>, centers: &[Vec3], world_from_local: Mat4) -> PlacedVoxels {
         let world_centers: Vec<Vec3> = centers.iter().map(|c| world_from_local.transform_point3(*c)).collect();
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-        let corners = grid.min + Vec3::new(grid.dims[0] as f32, grid.dims[1] as f32, grid.dims[2] as f32) * grid.voxel;
-        for i in 0..8 {
-            let c = Vec3::new(
-                if i & 1 == 0 { grid.min.x } else { corners.x },
-                if i & 2 == 0 { grid.min.y } else { corners.y },
-                if i & 4 == 0 { grid.min.z } else { corners.z },
-            );
+        for c in grid.bounds().corners() {
             let w = world_from_local.transform_point3(c);
             lo = lo.min(w);
             hi = hi.max(w);
@@ -316,15 +320,7 @@ mod tests {
 
     /// A closed axis-aligned box mesh from `lo` to `hi`.
     fn box_mesh(lo: Vec3, hi: Vec3) -> Mesh {
-        let c = |i: usize| {
-            Vec3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            )
-            .to_array()
-        };
-        let positions: Vec<[f32; 3]> = (0..8).map(c).collect();
+        let positions: Vec<[f32; 3]> = Aabb { min: lo, max: hi }.corners().map(|c| c.to_array()).to_vec();
         let quads = [
             [0, 2, 3, 1],
             [4, 5, 7, 6],

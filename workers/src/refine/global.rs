@@ -14,13 +14,12 @@
 use std::time::Instant;
 
 use glam::{Vec2, Vec3};
-use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::geometry::voxels::PlacedVoxels;
 use imaginarium_shared::layout::{Layout, Relation};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::proxies::{ObjectProxy, asset_proxy, box_corners, exempt_pairs, overlap_fraction, support_height};
+use super::proxies::{ObjectProxy, box_corners, exempt_pairs, overlap_fraction, support_height};
 
 #[derive(Debug, Clone)]
 pub struct GlobalOptions {
@@ -142,7 +141,7 @@ fn out_of_room(layout: &Layout, i: usize, extent: Vec3) -> f32 {
 
 struct State<'a> {
     layout: &'a mut Layout,
-    proxies: Vec<Option<ObjectProxy>>,
+    proxies: &'a [Option<ObjectProxy>],
     placed: Vec<Option<PlacedVoxels>>,
     pair: Vec<Vec<f32>>,
     room: Vec<f32>,
@@ -247,8 +246,9 @@ impl State<'_> {
     }
 }
 
-/// Applies the hard constraints, then anneals; `layout` is changed in place.
-pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOptions) -> GlobalReport {
+/// Applies the hard constraints, then anneals; `layout` is changed in place. `proxies` are the
+/// objects' voxel proxies in object order ([`super::proxies::layout_proxies`]).
+pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], options: &GlobalOptions) -> GlobalReport {
     let mut report = GlobalReport::default();
     let n = layout.objects.len();
     let (order, parent) = tree_order(layout, &mut report.violations);
@@ -258,7 +258,6 @@ pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOp
             children[*p].push(i);
         }
     }
-    let proxies: Vec<Option<ObjectProxy>> = layout.objects.iter().map(|o| asset_proxy(index, &o.asset_id)).collect();
     let wall_of = layout.scene_graph.wall_of();
     let floor_z = |p: Vec3, layout: &Layout| {
         let f = &layout.room.floor;
@@ -274,8 +273,7 @@ pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOp
     for &i in &order {
         let Some(proxy) = proxies[i].as_ref() else { continue };
         let extent = proxy.extent;
-        let o = layout.objects[i].clone();
-        let o = &o;
+        let o = &layout.objects[i];
         let dz = match o.relation {
             Relation::Floor => floor_z(o.translation, layout) - o.translation.z,
             Relation::On => match parent[i].and_then(|p| proxies[p].as_ref().map(|pp| (p, pp))) {
@@ -322,7 +320,7 @@ pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOp
     let placed: Vec<Option<PlacedVoxels>> = layout
         .objects
         .iter()
-        .zip(&proxies)
+        .zip(proxies)
         .map(|(o, p)| p.as_ref().map(|p| p.place(o, false)))
         .collect();
     let t0: Vec<Vec3> = layout.objects.iter().map(|o| o.translation).collect();
@@ -449,7 +447,7 @@ pub fn refine_global(layout: &mut Layout, index: &AssetIndex, options: &GlobalOp
         .layout
         .objects
         .iter()
-        .zip(&s.proxies)
+        .zip(s.proxies)
         .map(|(o, p)| p.as_ref().map(|p| p.place(o, true)))
         .collect();
     s.placed = full;

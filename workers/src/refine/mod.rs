@@ -50,6 +50,9 @@ impl RefineOptions {
     }
 }
 
+/// The provenance timings refinement writes; their sum is its cost.
+pub const TIMING_KEYS: [&str; 4] = ["refine_local", "refine_proxies", "refine_global", "refine_physics"];
+
 /// What the stages did.
 #[derive(Debug, Clone, Default)]
 pub struct RefineReport {
@@ -73,9 +76,16 @@ pub fn refine(layout: &mut Layout, index: &AssetIndex, shapes: &ShapeCache, opti
         report.local_changed = refine_local(layout, index);
         time(layout, "refine_local", t);
     }
+    if !(options.global || options.physics) {
+        return report;
+    }
+    // Built once: the stages move objects but never change which asset each one is.
+    let t = Instant::now();
+    let proxies = proxies::layout_proxies(index, layout);
+    time(layout, "refine_proxies", t);
     if options.global {
         let t = Instant::now();
-        report.global = refine_global(layout, index, &options.global_options);
+        report.global = refine_global(layout, &proxies, &options.global_options);
         layout
             .provenance
             .violations
@@ -84,11 +94,6 @@ pub fn refine(layout: &mut Layout, index: &AssetIndex, shapes: &ShapeCache, opti
     }
     if options.physics {
         let t = Instant::now();
-        let proxies: Vec<_> = layout
-            .objects
-            .iter()
-            .map(|o| proxies::asset_proxy(index, &o.asset_id))
-            .collect();
         report.physics = settle(layout, &proxies, shapes, &options.physics_options);
         layout
             .provenance

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use glam::{Mat4, Vec3};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_indexer::index::voxels::VOXEL_MAX_DIM;
+use imaginarium_shared::geometry::Aabb;
 use imaginarium_shared::geometry::voxels::{PlacedVoxels, VoxelGrid};
 use imaginarium_shared::layout::{Layout, PlacedObject, Relation};
 
@@ -33,11 +34,8 @@ pub fn asset_proxy(index: &AssetIndex, asset_id: &str) -> Option<ObjectProxy> {
     let asset = index.asset(asset_id)?;
     let extent = Vec3::from(asset.extent_m);
     let grid = index.voxels.get(asset_id).cloned().unwrap_or_else(|| {
-        Arc::new(VoxelGrid::solid_box(
-            Vec3::new(-0.5 * extent.x, -0.5 * extent.y, 0.0),
-            Vec3::new(0.5 * extent.x, 0.5 * extent.y, extent.z),
-            VOXEL_MAX_DIM,
-        ))
+        let b = Aabb::canonical(extent);
+        Arc::new(VoxelGrid::solid_box(b.min, b.max, VOXEL_MAX_DIM))
     });
     let centres = grid.centers();
     let stride = centres.len().div_ceil(SAMPLED_CENTRES).max(1);
@@ -67,16 +65,15 @@ impl ObjectProxy {
     }
 }
 
+/// The proxies of a layout's objects, in object order (`None` for an asset not in the index).
+pub fn layout_proxies(index: &AssetIndex, layout: &Layout) -> Vec<Option<ObjectProxy>> {
+    layout.objects.iter().map(|o| asset_proxy(index, &o.asset_id)).collect()
+}
+
 /// The 8 corners of an object's box (its asset's canonical extent, placed), in the world.
 pub fn box_corners(o: &PlacedObject, extent: Vec3) -> [Vec3; 8] {
     let m = object_transform(o);
-    std::array::from_fn(|c| {
-        m.transform_point3(Vec3::new(
-            if c & 1 == 0 { -0.5 } else { 0.5 } * extent.x,
-            if c & 2 == 0 { -0.5 } else { 0.5 } * extent.y,
-            if c & 4 == 0 { 0.0 } else { extent.z },
-        ))
-    })
+    Aabb::canonical(extent).corners().map(|c| m.transform_point3(c))
 }
 
 /// Bottom footprint sample points of an object (3 × 3, inset to 80 %; the centre is index 4), in
