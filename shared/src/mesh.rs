@@ -76,6 +76,34 @@ pub struct Mesh {
 }
 
 impl Mesh {
+    /// A closed axis-aligned box of one colour (outward faces; normals left to the consumer), for
+    /// tests and stand-ins.
+    pub fn closed_box(bounds: Aabb, rgb: [f32; 3]) -> Mesh {
+        let positions: Vec<[f32; 3]> = bounds.corners().map(|c| c.to_array()).to_vec();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let indices = quads
+            .iter()
+            .flat_map(|q| [q[0], q[1], q[2], q[0], q[2], q[3]])
+            .collect();
+        Mesh {
+            primitives: vec![Primitive {
+                positions,
+                normals: vec![],
+                uvs: vec![],
+                indices,
+                material: 0,
+            }],
+            materials: vec![Material::colored("box", rgb)],
+        }
+    }
+
     pub fn triangle_count(&self) -> usize {
         self.primitives.iter().map(Primitive::triangle_count).sum()
     }

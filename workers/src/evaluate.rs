@@ -22,6 +22,9 @@ pub struct ObjectScore {
     pub rotation_error: f32,
     /// Metres; infinite when not recovered.
     pub translation_error: f32,
+    /// Estimate − truth in the true world frame (m), and the estimate's scale: where an error lies.
+    pub translation_offset: Option<[f32; 3]>,
+    pub scale: Option<[f32; 3]>,
     pub relation_ok: bool,
 }
 
@@ -62,6 +65,8 @@ pub fn score_layout(
                     category_ok: false,
                     rotation_error: f32::INFINITY,
                     translation_error: f32::INFINITY,
+                    translation_offset: None,
+                    scale: None,
                     relation_ok: false,
                 },
                 Some(e) => {
@@ -82,6 +87,8 @@ pub fn score_layout(
                         )
                         .to_degrees(),
                         translation_error: (align(e.translation) - t.translation).length(),
+                        translation_offset: Some((align(e.translation) - t.translation).to_array()),
+                        scale: Some(e.scale.to_array()),
                         relation_ok: e.relation == t.relation && e.parent == truth_parent,
                     }
                 }

@@ -96,7 +96,14 @@ impl Pipeline {
             "index_extractor".into(),
             self.index.manifest.extractor_signature.clone(),
         );
-        let (mut layout, choices) = reconstruct(observation, &analysis, &self.index, &self.options, provenance)?;
+        let (mut layout, choices) = reconstruct(
+            observation,
+            &analysis,
+            &self.index,
+            &self.shapes,
+            &self.options,
+            provenance,
+        )?;
         let unrefined = layout.clone();
         let refinement = refine(&mut layout, &self.index, &self.shapes, &self.refine);
         Ok(Generated {

@@ -24,6 +24,15 @@ impl GpuContext {
         }))
         .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
         let info = adapter.get_info();
+        // The renderer reads depth back by copying the depth texture; GL drivers (llvmpipe through
+        // GL, when Vulkan is missing) cannot, and wgpu would panic at the first frame.
+        let needed = wgpu::DownlevelFlags::DEPTH_TEXTURE_AND_BUFFER_COPIES;
+        if !adapter.get_downlevel_capabilities().flags.contains(needed) {
+            return Err(RenderError::NoAdapter(format!(
+                "{} ({:?}) cannot copy depth textures to buffers",
+                info.name, info.backend
+            )));
+        }
         tracing::info!(adapter = %info.name, backend = ?info.backend, driver = %info.driver, "graphics adapter");
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {

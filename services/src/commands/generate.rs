@@ -129,6 +129,13 @@ pub struct EvalArgs {
     no_global: bool,
     #[arg(long)]
     no_physics: bool,
+    /// Keep the paper's rotation and the box's translation instead of fitting the retrieved asset to
+    /// the depth points.
+    #[arg(long)]
+    no_depth_fit: bool,
+    /// Weight of template similarity when choosing among depth fits (default 0.15).
+    #[arg(long)]
+    fit_appearance: Option<f32>,
     /// Move objects against a wall into contact with it before they slide (off by default).
     #[arg(long)]
     wall_contact: bool,
@@ -144,12 +151,14 @@ pub struct EvalArgs {
     rotation_ablation: bool,
 }
 
-/// The rows of the paper's Table 7: (name, homography, OBB geometry).
-const ABLATION: [(&str, bool, bool); 4] = [
-    ("features only", false, false),
-    ("+ homography", true, false),
-    ("+ geometry", false, true),
-    ("all", true, true),
+/// The rows of the paper's Table 7 and ours: (name, homography, OBB geometry, depth fit).
+const ABLATION: [(&str, bool, bool, bool); 6] = [
+    ("features only", false, false, false),
+    ("+ homography", true, false, false),
+    ("+ geometry", false, true, false),
+    ("all (paper)", true, true, false),
+    ("+ depth fit", false, false, true),
+    ("geometry + fit", false, true, true),
 ];
 
 const PROMPTS: [&str; 5] = [
@@ -179,6 +188,10 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
     let mut pipeline = Pipeline::open(&target, &index)?;
     let mut source = ProceduralGuide::new(&guides)?;
     let mut ablation: Vec<Vec<f32>> = vec![Vec::new(); ABLATION.len()];
+    pipeline.options.depth_fit = !a.no_depth_fit;
+    if let Some(w) = a.fit_appearance {
+        pipeline.options.fit_appearance = w;
+    }
     pipeline.refine = if a.no_refine {
         RefineOptions::none()
     } else {
@@ -221,9 +234,10 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
         let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         if a.rotation_ablation {
-            for (k, (_, homography, obb)) in ABLATION.iter().enumerate() {
+            for (k, (_, homography, obb, fit)) in ABLATION.iter().enumerate() {
                 pipeline.options.use_homography = *homography;
                 pipeline.options.use_obb = *obb;
+                pipeline.options.depth_fit = *fit;
                 let (layout, _) = pipeline.run(&observation, seed, &format!("eval-{seed}"))?;
                 let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
                 ablation[k].extend(
@@ -278,7 +292,7 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
             "{:<15} {:>9} {:>8} {:>8} {:>8}",
             "", "AUC@60°", "acc@5°", "acc@15°", "acc@45°"
         );
-        for ((name, _, _), errors) in ABLATION.iter().zip(&ablation) {
+        for ((name, ..), errors) in ABLATION.iter().zip(&ablation) {
             let acc = |t: f32| 100.0 * errors.iter().filter(|&&e| e <= t).count() as f64 / errors.len().max(1) as f64;
             println!(
                 "{name:<15} {:>8.2} % {:>6.2} % {:>6.2} % {:>6.2} %",

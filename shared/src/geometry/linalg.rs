@@ -72,9 +72,52 @@ pub fn covariance(points: &[Vec3]) -> (Vec3, Mat3) {
     (mean.as_vec3(), Mat3::from_cols(col(0), col(1), col(2)))
 }
 
+/// Solves the n × n system `a · x = b` (row-major `a`) by Gaussian elimination with partial
+/// pivoting; `None` when it is singular.
+#[allow(clippy::needless_range_loop)] // row operations read best with explicit indices
+pub fn solve(a: &[f64], b: &[f64], n: usize) -> Option<Vec<f64>> {
+    if a.len() != n * n || b.len() != n {
+        return None;
+    }
+    let mut m: Vec<Vec<f64>> = (0..n)
+        .map(|i| a[i * n..(i + 1) * n].iter().copied().chain([b[i]]).collect())
+        .collect();
+    for col in 0..n {
+        let pivot = (col..n).max_by(|&i, &j| m[i][col].abs().total_cmp(&m[j][col].abs()))?;
+        if m[pivot][col].abs() < 1e-12 {
+            return None;
+        }
+        m.swap(col, pivot);
+        for row in 0..n {
+            if row != col {
+                let f = m[row][col] / m[col][col];
+                for c in col..=n {
+                    m[row][c] -= f * m[col][c];
+                }
+            }
+        }
+    }
+    Some((0..n).map(|i| m[i][n] / m[i][i]).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn solves_a_small_system_by_hand() {
+        // 2x + y = 5, x + 3y = 10 → x = 1, y = 3; the zero pivot forces a row swap.
+        let x = solve(
+            &[0.0, 1.0, 0.0, 2.0, 1.0, 0.0, 1.0, 3.0, 1.0],
+            &[3.0, 5.0, 10.0 + 0.0],
+            3,
+        );
+        let x = x.unwrap();
+        assert!((x[0] - 1.0).abs() < 1e-12 && (x[1] - 3.0).abs() < 1e-12, "{x:?}");
+        assert!((x[2] - 0.0).abs() < 1e-12, "{x:?}");
+        assert!(solve(&[1.0, 2.0, 2.0, 4.0], &[1.0, 2.0], 2).is_none());
+        assert!(solve(&[1.0], &[1.0, 2.0], 1).is_none());
+    }
 
     #[test]
     fn eigen_of_diagonal_and_rotated_matrices() {

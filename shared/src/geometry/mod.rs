@@ -6,6 +6,7 @@ pub mod linalg;
 pub mod obb;
 pub mod plane;
 pub mod rotation;
+pub mod surface;
 pub mod view_sphere;
 pub mod voxels;
 

@@ -316,33 +316,9 @@ impl PlacedVoxels {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::{Material, Primitive};
 
-    /// A closed axis-aligned box mesh from `lo` to `hi`.
     fn box_mesh(lo: Vec3, hi: Vec3) -> Mesh {
-        let positions: Vec<[f32; 3]> = Aabb { min: lo, max: hi }.corners().map(|c| c.to_array()).to_vec();
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let indices = quads
-            .iter()
-            .flat_map(|q| [q[0], q[1], q[2], q[0], q[2], q[3]])
-            .collect();
-        Mesh {
-            primitives: vec![Primitive {
-                positions,
-                normals: vec![],
-                uvs: vec![],
-                indices,
-                material: 0,
-            }],
-            materials: vec![Material::colored("m", [1.0, 1.0, 1.0])],
-        }
+        Mesh::closed_box(Aabb { min: lo, max: hi }, [1.0, 1.0, 1.0])
     }
 
     #[test]

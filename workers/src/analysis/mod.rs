@@ -36,7 +36,13 @@ pub struct ObservedObject {
     pub wall: Option<usize>,
     /// d_vertical: centre height above the parent's centre, over the parent's height.
     pub d_vertical: Option<f32>,
+    /// Interior depth points (world frame, outliers trimmed), at most [`KEPT_POINTS`], for the
+    /// depth fit of the retrieved asset.
+    pub points: Vec<Vec3>,
 }
+
+/// Points kept per object (an even stride over its interior pixels).
+pub const KEPT_POINTS: usize = 2000;
 
 #[derive(Debug, Clone)]
 pub struct SceneAnalysis {
@@ -185,6 +191,11 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
             parent: None,
             wall: None,
             d_vertical: None,
+            points: trimmed
+                .iter()
+                .step_by(trimmed.len().div_ceil(KEPT_POINTS).max(1))
+                .copied()
+                .collect(),
         });
     }
     build_graph(&mut objects, &walls, ceiling_height, priors);

@@ -2,6 +2,7 @@
 //! object's retrieval class by feature similarity minus α·ΔS, rotation coarse to fine (best templates,
 //! then the OBB's faces within τ), translation from the OBB, scale under the asset's strategy.
 
+pub mod fit;
 mod rotation;
 mod scale;
 
@@ -21,7 +22,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::analysis::{ObservedObject, SceneAnalysis};
 use crate::guide::Observation;
+use crate::refine::ShapeCache;
 use crate::{PipelineError, Result};
+use fit::{DepthView, FitModel, fit_pose};
 pub use rotation::{GridShape, fine_select};
 pub use scale::fit_scale;
 
@@ -39,6 +42,12 @@ pub struct ReconstructOptions {
     pub fine_candidates: usize,
     /// Use the OBB faces at all (for the rotation ablation).
     pub use_obb: bool,
+    /// Fit the retrieved asset to the object's depth points from every rotation candidate and keep
+    /// the best fit's yaw and translation (ours, beyond the paper; see [`fit`]).
+    pub depth_fit: bool,
+    /// Weight of the template similarity near a fitted yaw against the fit's cost: what tells
+    /// front from back where the shape cannot (a book, a picture).
+    pub fit_appearance: f32,
 }
 
 impl Default for ReconstructOptions {
@@ -52,6 +61,8 @@ impl Default for ReconstructOptions {
             use_homography: false,
             fine_candidates: 4,
             use_obb: true,
+            depth_fit: true,
+            fit_appearance: 0.15,
         }
     }
 }
@@ -65,6 +76,26 @@ pub struct ObjectChoice {
     pub template: usize,
     pub visual_yaw: f32,
     pub obb_used: bool,
+    /// Cost of the depth fit that set the pose (unexplained points + surface in free space).
+    pub fit_cost: Option<f32>,
+}
+
+/// Axes sharing one scale factor under a scaling strategy (for the depth fit).
+fn scale_groups(strategy: imaginarium_shared::asset::ScalingStrategy) -> [usize; 3] {
+    use imaginarium_shared::asset::ScalingStrategy::*;
+    match strategy {
+        Isotropic => [0, 0, 0],
+        Radial => [0, 0, 1],
+        AlignedAnisotropic | SortedAnisotropic => [0, 1, 2],
+    }
+}
+
+/// Fewest depth points for a depth fit.
+const MIN_FIT_POINTS: usize = 30;
+
+/// Signed angle a − b wrapped to (−π, π].
+fn angle_between(a: f32, b: f32) -> f32 {
+    (a - b + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
 }
 
 pub fn object_id(instance: u32) -> String {
@@ -75,10 +106,7 @@ pub fn object_id(instance: u32) -> String {
 fn nearest_face(yaw: f32, obb_yaw: f32) -> (f32, f32) {
     (0..4)
         .map(|k| obb_yaw + k as f32 * std::f32::consts::FRAC_PI_2)
-        .map(|c| {
-            let d = (yaw - c + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
-            (d.abs(), c)
-        })
+        .map(|c| (angle_between(yaw, c).abs(), c))
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .unwrap_or((f32::INFINITY, yaw))
 }
@@ -98,6 +126,7 @@ pub fn reconstruct(
     o: &Observation,
     analysis: &SceneAnalysis,
     index: &AssetIndex,
+    shapes: &ShapeCache,
     options: &ReconstructOptions,
     provenance: Provenance,
 ) -> Result<(Layout, Vec<ObjectChoice>)> {
@@ -115,7 +144,18 @@ pub fn reconstruct(
     let mut choices = Vec::new();
     let mut edges = Vec::new();
     let mut against = Vec::new();
-    let (mut t_features, mut t_retrieval, mut t_rotation) = (0.0, 0.0, 0.0);
+    let depth_view = DepthView {
+        depth: &o.depth,
+        instances: &o.instances,
+        width: o.width,
+        height: o.height,
+        intrinsics: &o.intrinsics,
+        camera: &analysis.camera,
+    };
+    let (mut t_features, mut t_retrieval, mut t_rotation, mut t_fit) = (0.0, 0.0, 0.0, 0.0);
+    // A ceiling the camera did not see sits on the tops of ceiling-hung objects; fitted whole,
+    // they reach higher than their boxes did.
+    let mut ceiling = analysis.room.ceiling_height;
     for obs in &analysis.objects {
         let Some(&class) = class_of.get(obs.category.as_str()) else {
             provenance.violations.push(format!(
@@ -177,6 +217,7 @@ pub fn reconstruct(
             .map(|(i, g)| (i, dot(g, &features.grid)))
             .collect();
         ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let all_ranked = ranked.clone();
         ranked.truncate(options.top_templates.max(1));
         let shape = GridShape {
             side: index.manifest.grid_shape[0],
@@ -214,24 +255,103 @@ pub fn reconstruct(
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .unwrap_or((f32::INFINITY, visual_yaw));
         let obb_used = options.use_obb && gap < options.tau;
-        let yaw = if obb_used { face_yaw } else { visual_yaw };
+        let mut yaw = if obb_used { face_yaw } else { visual_yaw };
         t_rotation += t.elapsed().as_secs_f64();
 
-        let rotation = Quat::from_rotation_z(yaw);
-        let scale = fit_scale(&obs.obb, yaw, Vec3::from(asset.extent_m), asset.meta.scaling_strategy);
+        let extent = Vec3::from(asset.extent_m);
+        let strategy = asset.meta.scaling_strategy;
         let (lo, hi) = obs.obb.z_range();
-        let bottom = match obs.relation {
+        let bottom = |scale: Vec3| match obs.relation {
             Relation::Floor => 0.0,
-            Relation::Ceiling => hi - asset.extent_m[2] * scale.z,
+            Relation::Ceiling => hi - extent.z * scale.z,
             _ => lo,
         };
+        let mut translation = obs
+            .obb
+            .center
+            .with_z(bottom(fit_scale(&obs.obb, yaw, extent, strategy)));
+        let mut fit_cost = None;
+        let mut fitted_scale = None;
+        let surface = (options.depth_fit && obs.points.len() >= MIN_FIT_POINTS)
+            .then(|| shapes.surface(&asset.meta.id))
+            .flatten();
+        if let Some(surface) = surface {
+            let t = Instant::now();
+            // Starts: every coarse template's yaw and, with the OBB step, the box's four faces.
+            let mut starts: Vec<f32> = Vec::new();
+            let faces = (0..4).map(|k| obb_yaw + k as f32 * std::f32::consts::FRAC_PI_2);
+            for y in ranked
+                .iter()
+                .map(|r| yaw_of_template(r.0))
+                .chain(faces.filter(|_| options.use_obb))
+            {
+                if starts.iter().all(|s| angle_between(*s, y).abs() > 8f32.to_radians()) {
+                    starts.push(y);
+                }
+            }
+            // Appearance near a yaw: the best template seen from within 20° of it, between the
+            // median template (0) and the best one (1).
+            let (best_sim, median_sim) = (
+                all_ranked.first().map_or(0.0, |r| r.1),
+                all_ranked.get(all_ranked.len() / 2).map_or(0.0, |r| r.1),
+            );
+            let appearance = |y: f32| {
+                let near = all_ranked
+                    .iter()
+                    .filter(|r| angle_between(yaw_of_template(r.0), y).abs() < 20f32.to_radians())
+                    .map(|r| r.1)
+                    .fold(f32::NEG_INFINITY, f32::max);
+                ((near - median_sim) / (best_sim - median_sim).max(1e-6)).clamp(0.0, 1.0)
+            };
+            let best = starts
+                .iter()
+                .map(|&y0| {
+                    // The fit starts at the asset's own size with its bottom where the box's is
+                    // (the paper's box-fitted scale shrinks the asset to the part the camera saw;
+                    // a pendant lamp's thin cord is not in the box at all).
+                    let model = FitModel {
+                        surface: &surface,
+                        scale: Vec3::ONE,
+                        scale_groups: Some(scale_groups(strategy)),
+                        prior_scale: Vec3::ONE,
+                        on_floor: obs.relation == Relation::Floor,
+                    };
+                    let start = obs
+                        .obb
+                        .center
+                        .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
+                    let fit = fit_pose(&obs.points, &model, &depth_view, obs.instance, y0, start);
+                    let c = fit.cost() + options.fit_appearance * (1.0 - appearance(fit.yaw));
+                    if std::env::var("DEBUG_FIT").is_ok_and(|v| v == obs.category) {
+                        eprintln!("{} start {:.0} -> yaw {:.0} t {:.3?} s {:.2?} unexpl {:.3} contra {:.3} app {:.2} cost {:.3}", obs.instance, y0.to_degrees(), fit.yaw.to_degrees(), fit.translation, fit.scale, fit.unexplained, fit.contradicted, appearance(fit.yaw), c);
+                    }
+                    (c, fit)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some((cost, fit)) = best {
+                yaw = fit.yaw;
+                translation = fit.translation;
+                fitted_scale = Some(fit.scale);
+                fit_cost = Some(cost);
+            }
+            t_fit += t.elapsed().as_secs_f64();
+        }
+
+        let rotation = Quat::from_rotation_z(yaw);
+        let scale = fitted_scale.unwrap_or_else(|| fit_scale(&obs.obb, yaw, extent, strategy));
+        if fit_cost.is_none() {
+            translation = obs.obb.center.with_z(bottom(scale));
+        }
+        if obs.relation == Relation::Ceiling && fit_cost.is_some() {
+            ceiling = ceiling.max(translation.z + extent.z * scale.z);
+        }
         let id = object_id(obs.instance);
         objects.push(PlacedObject {
             id: id.clone(),
             asset_id: asset.meta.id.clone(),
             category: asset.meta.category.clone(),
             rotation,
-            translation: obs.obb.center.with_z(bottom),
+            translation,
             scale,
             parent: obs.parent.map(object_id),
             relation: obs.relation,
@@ -253,12 +373,14 @@ pub fn reconstruct(
             template,
             visual_yaw,
             obb_used,
+            fit_cost,
         });
     }
     let ms = |s: f64| (s * 1e3 * 1000.0).round() / 1000.0;
     provenance.stage_timings_ms.insert("features".into(), ms(t_features));
     provenance.stage_timings_ms.insert("retrieval".into(), ms(t_retrieval));
     provenance.stage_timings_ms.insert("rotation".into(), ms(t_rotation));
+    provenance.stage_timings_ms.insert("depth_fit".into(), ms(t_fit));
     provenance
         .stage_timings_ms
         .insert("reconstruct_total".into(), ms(start.elapsed().as_secs_f64()));
@@ -267,7 +389,10 @@ pub fn reconstruct(
         .insert("features".into(), index.manifest.extractor.clone());
     let layout = Layout {
         version: LAYOUT_VERSION,
-        room: analysis.room.clone(),
+        room: imaginarium_shared::layout::Room {
+            ceiling_height: ceiling,
+            ..analysis.room.clone()
+        },
         camera: CameraRecord {
             intrinsics: o.intrinsics,
             pose: analysis.camera,

@@ -38,6 +38,11 @@ pub struct GlobalOptions {
     pub violation_weight: f64,
     /// An overlap above this fraction of the smaller object is reported as a violation.
     pub report_overlap: f32,
+    /// Overlap (fraction of the smaller object) and wall penetration (m) the annealer leaves
+    /// alone: within a voxel of the index proxies, touching and colliding look alike, and moving
+    /// objects for it cost translation accuracy once reconstruction fits them to the depth.
+    pub tolerated_overlap: f32,
+    pub tolerated_out_of_room_m: f32,
     /// Move objects against a wall along its normal into contact before they slide (off by
     /// default: on the 50-scene eval it lowered translation AUC@0.5 m from 88.8 % to 86.8 %).
     pub wall_contact: bool,
@@ -55,6 +60,8 @@ impl Default for GlobalOptions {
             lambda_move: 10.0,
             violation_weight: 100.0,
             report_overlap: 0.01,
+            tolerated_overlap: 0.02,
+            tolerated_out_of_room_m: 0.03,
             wall_contact: false,
         }
     }
@@ -148,6 +155,9 @@ struct State<'a> {
     t0: Vec<Vec3>,
     px0: Vec<Option<Vec2>>,
     exempt: std::collections::HashSet<(usize, usize)>,
+    /// Overlap fraction and wall penetration (m) below which the proxies cannot tell contact
+    /// from collision: they count as none.
+    tolerance: (f32, f32),
 }
 
 impl State<'_> {
@@ -189,11 +199,11 @@ impl State<'_> {
     fn refresh(&mut self, moved: &[usize]) {
         let n = self.layout.objects.len();
         for &i in moved {
-            self.room[i] = out_of_room(self.layout, i, self.extent(i));
+            self.room[i] = (out_of_room(self.layout, i, self.extent(i)) - self.tolerance.1).max(0.0);
             for j in 0..n {
                 let v = if self.collides(i, j) {
                     match (&self.placed[i], &self.placed[j]) {
-                        (Some(a), Some(b)) => overlap_fraction(a, b),
+                        (Some(a), Some(b)) => (overlap_fraction(a, b) - self.tolerance.0).max(0.0),
                         _ => 0.0,
                     }
                 } else {
@@ -234,6 +244,34 @@ impl State<'_> {
             }
         }
         e
+    }
+
+    /// Shifts object `i` with `moved` (it and its descendants) by `d`, keeping an object that
+    /// stands on a parent on the parent's surface; the shift made, or `None` (and nothing moved)
+    /// where the parent has no surface under it.
+    fn shift_on_support(&mut self, i: usize, moved: &[usize], d: Vec3, parent: Option<usize>) -> Option<Vec3> {
+        self.shift(moved, d);
+        let mut d = d;
+        if self.layout.objects[i].relation == Relation::On
+            && let Some(p) = parent
+        {
+            let (o, po) = (&self.layout.objects[i], &self.layout.objects[p]);
+            match self.proxies[p]
+                .as_ref()
+                .and_then(|pp| support_height(o, self.extent(i), po, pp))
+            {
+                Some(h) => {
+                    let dz = Vec3::new(0.0, 0.0, h - o.translation.z);
+                    self.shift(moved, dz);
+                    d += dz;
+                }
+                None => {
+                    self.shift(moved, -d);
+                    return None;
+                }
+            }
+        }
+        Some(d)
     }
 
     fn shift(&mut self, moved: &[usize], d: Vec3) {
@@ -334,11 +372,14 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
         t0,
         px0: vec![None; n],
         exempt,
+        tolerance: (0.0, 0.0),
     };
     s.px0 = (0..n).map(|i| s.pixel(s.centre(i))).collect();
     let all: Vec<usize> = (0..n).collect();
     s.refresh(&all);
     report.hard_before = s.hard();
+    s.tolerance = (options.tolerated_overlap, options.tolerated_out_of_room_m);
+    s.refresh(&all);
     let movable: Vec<usize> = (0..n)
         .filter(|&i| {
             matches!(
@@ -347,7 +388,7 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
             ) && s.proxies[i].as_ref().is_some_and(|p| p.collides)
         })
         .collect();
-    if report.hard_before > 1e-6 && !movable.is_empty() {
+    if s.hard() > 1e-6 && !movable.is_empty() {
         let start = Instant::now();
         let mut rng = ChaCha8Rng::seed_from_u64(s.layout.provenance.seed ^ 0x5eed_a11e);
         let mut temperature = options.t0;
@@ -388,29 +429,9 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
             let moved = descendants(&children, i);
             let before_hard = s.hard_of(&moved);
             let before_soft: f64 = moved.iter().map(|&m| s.soft(m, options.lambda_move)).sum();
-            s.shift(&moved, d);
-            // A supported object stays on its parent's surface.
-            let mut valid = true;
-            if s.layout.objects[i].relation == Relation::On
-                && let Some(p) = parent[i]
-            {
-                let (o, po) = (&s.layout.objects[i], &s.layout.objects[p]);
-                match s.proxies[p]
-                    .as_ref()
-                    .and_then(|pp| support_height(o, s.extent(i), po, pp))
-                {
-                    Some(h) => {
-                        let dz = Vec3::new(0.0, 0.0, h - o.translation.z);
-                        s.shift(&moved, dz);
-                        d += dz;
-                    }
-                    None => valid = false,
-                }
-            }
-            if !valid {
-                s.shift(&moved, -d);
+            let Some(d) = s.shift_on_support(i, &moved, d, parent[i]) else {
                 continue;
-            }
+            };
             s.refresh(&moved);
             let after_hard = s.hard_of(&moved);
             let after_soft: f64 = moved.iter().map(|&m| s.soft(m, options.lambda_move)).sum();
@@ -433,6 +454,34 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
         for (o, t) in s.layout.objects.iter_mut().zip(&best.1) {
             o.translation = *t;
         }
+        // Undo what annealing moved without need: each object goes back towards where the hard
+        // constraints left it (all the way, half, a quarter) when that adds no conflict. Random
+        // moves of objects not in conflict cost accuracy, not validity.
+        for p in s.placed.iter_mut().zip(s.layout.objects.iter()).zip(s.proxies) {
+            if let ((Some(placed), o), Some(proxy)) = p {
+                *placed = proxy.place(o, false);
+            }
+        }
+        s.refresh(&all);
+        for &i in &movable {
+            for f in [1.0, 0.5, 0.25] {
+                let back = (s.t0[i] - s.layout.objects[i].translation).with_z(0.0) * f;
+                if back.length() < 1e-4 {
+                    break;
+                }
+                let moved = descendants(&children, i);
+                let before = s.hard_of(&moved);
+                let Some(d) = s.shift_on_support(i, &moved, back, parent[i]) else {
+                    continue;
+                };
+                s.refresh(&moved);
+                if s.hard_of(&moved) <= before + 1e-9 {
+                    break;
+                }
+                s.shift(&moved, -d);
+                s.refresh(&moved);
+            }
+        }
         report.largest_move_m = s
             .layout
             .objects
@@ -451,6 +500,7 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
         .map(|(o, p)| p.as_ref().map(|p| p.place(o, true)))
         .collect();
     s.placed = full;
+    s.tolerance = (0.0, 0.0);
     s.refresh(&all);
     report.hard_after = s.hard();
     for i in 0..n {

@@ -13,6 +13,7 @@ use std::sync::{Arc, Mutex};
 use glam::{Quat, Vec3};
 use imaginarium_indexer::ingest::load_canonical_mesh;
 use imaginarium_shared::asset::AssetRecord;
+use imaginarium_shared::geometry::surface::SurfaceSamples;
 use imaginarium_shared::geometry::voxels::VoxelGrid;
 use imaginarium_shared::layout::{Layout, Relation};
 use imaginarium_shared::mesh::Mesh;
@@ -73,7 +74,11 @@ pub struct ShapeCache {
     meshes: Mutex<HashMap<String, Option<Arc<Mesh>>>>,
     hulls: Mutex<HashMap<String, Option<Hulls>>>,
     fine: Mutex<HashMap<String, Option<Arc<VoxelGrid>>>>,
+    surfaces: Mutex<HashMap<String, Option<Arc<SurfaceSamples>>>>,
 }
+
+/// Surface samples per asset for the depth fit.
+pub const SURFACE_SAMPLES: usize = 3000;
 
 /// Voxels along the longest side of the grids the validity measures use (finer than the index's).
 pub const FINE_VOXELS: u32 = 40;
@@ -108,6 +113,7 @@ impl ShapeCache {
             meshes: Mutex::new(HashMap::new()),
             hulls: Mutex::new(HashMap::new()),
             fine: Mutex::new(HashMap::new()),
+            surfaces: Mutex::new(HashMap::new()),
         }
     }
 
@@ -122,6 +128,19 @@ impl ShapeCache {
             .map(Arc::new);
         self.fine.lock().ok()?.insert(id.to_owned(), grid.clone());
         grid
+    }
+
+    /// Even samples of the asset's surface (canonical frame) with their closest-point grid.
+    pub fn surface(&self, id: &str) -> Option<Arc<SurfaceSamples>> {
+        if let Some(s) = self.surfaces.lock().ok()?.get(id) {
+            return s.clone();
+        }
+        let samples = self
+            .mesh(id)
+            .and_then(|m| SurfaceSamples::from_mesh(&m, SURFACE_SAMPLES).ok())
+            .map(Arc::new);
+        self.surfaces.lock().ok()?.insert(id.to_owned(), samples.clone());
+        samples
     }
 
     /// The asset's canonical mesh.
