@@ -108,6 +108,19 @@ impl Mesh {
         self.primitives.iter().map(Primitive::triangle_count).sum()
     }
 
+    /// Total triangle area (m² for a canonical asset).
+    pub fn surface_area(&self) -> f32 {
+        self.primitives
+            .iter()
+            .flat_map(|p| {
+                p.indices.chunks_exact(3).filter_map(|t| {
+                    let at = |i: u32| p.positions.get(i as usize).map(|v| Vec3::from(*v));
+                    Some(0.5 * (at(t[1])? - at(t[0])?).cross(at(t[2])? - at(t[0])?).length())
+                })
+            })
+            .sum()
+    }
+
     pub fn vertex_count(&self) -> usize {
         self.primitives.iter().map(|p| p.positions.len()).sum()
     }

@@ -9,7 +9,7 @@ use crate::mesh::Mesh;
 use crate::{Error, Result};
 
 /// Cells along the longest side of the closest-point grid.
-const GRID_CELLS: f32 = 48.0;
+const GRID_CELLS: f32 = 96.0;
 
 /// Surface samples of a mesh (its own frame) and, for every cell of a padded grid around it, the
 /// sample nearest the cell's centre.
@@ -18,6 +18,9 @@ pub struct SurfaceSamples {
     pub points: Vec<Vec3>,
     /// Unit face normals (sign as the triangle winds; fitting uses them as lines).
     pub normals: Vec<Vec3>,
+    /// Typical distance between neighbouring samples, √(area / count): a point this far along the
+    /// surface from its nearest sample may still lie on it.
+    pub spacing: f32,
     origin: Vec3,
     cell: f32,
     dims: [usize; 3],
@@ -71,15 +74,26 @@ impl SurfaceSamples {
         if points.is_empty() {
             return Err(Error::invalid("mesh", "it has no surface to sample"));
         }
-        Ok(Self::with_grid(points, normals))
+        let spacing = (total / points.len() as f32).sqrt();
+        Ok(Self::with_grid(points, normals, spacing))
     }
 
-    fn with_grid(points: Vec<Vec3>, normals: Vec<Vec3>) -> SurfaceSamples {
+    /// Distance from `p` to the surface near sample `j`: the offset along the sample's normal,
+    /// and along the surface only what exceeds the sample spacing.
+    pub fn distance_near(&self, j: usize, p: Vec3) -> f32 {
+        let (q, n) = (self.points[j], self.normals[j]);
+        let e = p - q;
+        let along_normal = n.dot(e);
+        let tangential = (e - along_normal * n).length();
+        along_normal.hypot((tangential - self.spacing).max(0.0))
+    }
+
+    fn with_grid(points: Vec<Vec3>, normals: Vec<Vec3>, spacing: f32) -> SurfaceSamples {
         let bounds = Aabb::from_points(points.iter().copied()).unwrap_or(Aabb {
             min: Vec3::ZERO,
             max: Vec3::ZERO,
         });
-        let pad = 0.3 * bounds.size().max_element() + 0.05;
+        let pad = 0.15 * bounds.size().max_element() + 0.1;
         let origin = bounds.min - Vec3::splat(pad);
         let size = bounds.size() + Vec3::splat(2.0 * pad);
         let cell = size.max_element() / GRID_CELLS;
@@ -87,6 +101,7 @@ impl SurfaceSamples {
         let mut s = SurfaceSamples {
             points,
             normals,
+            spacing,
             origin,
             cell,
             dims,
@@ -211,6 +226,12 @@ mod tests {
         let top = s.points.iter().filter(|p| (p.z - 1.0).abs() < 1e-5).count() as f32;
         assert!((top / s.points.len() as f32 - 0.125).abs() < 0.01, "{top}");
         // 20 cm above the top: the nearest sample is on the top, about straight below.
+        // Spacing: √(4 m² / 2000) ≈ 4.5 cm; on the surface between samples the distance is 0.
+        assert!((s.spacing - (4.0f32 / s.points.len() as f32).sqrt()).abs() < 1e-4);
+        let on_top = Vec3::new(0.1, 0.05, 1.0);
+        assert!(s.distance_near(s.nearest(on_top), on_top) < 1e-5);
+        let above = Vec3::new(0.1, 0.05, 1.03);
+        assert!((s.distance_near(s.nearest(above), above) - 0.03).abs() < 1e-4);
         let q = s.points[s.nearest(Vec3::new(0.1, 0.05, 1.2))];
         assert!(
             (q.z - 1.0).abs() < 1e-5 && q.truncate().distance(glam::Vec2::new(0.1, 0.05)) < 0.06,

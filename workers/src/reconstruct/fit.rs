@@ -117,6 +117,14 @@ fn closest(surface: &SurfaceSamples, scale: Vec3, p_m: Vec3) -> (Vec3, Vec3, Vec
     (q_c * scale, n, q_c)
 }
 
+/// Distance from a scaled-model-frame point to the surface (within the sample spacing along it).
+fn surface_distance(surface: &SurfaceSamples, scale: Vec3, p_m: Vec3) -> f32 {
+    let p_c = p_m / scale;
+    // Measured in the canonical frame and brought back by the mean scale: exact for isotropic
+    // scales, close for the mild anisotropy fits reach.
+    surface.distance_near(surface.nearest(p_c), p_c) * (scale.x * scale.y * scale.z).cbrt()
+}
+
 /// Gauss–Newton with Huber weights from a start pose; tz stays 0 on the floor. Object `own`'s
 /// pixels are the ones its surface may lie on.
 pub fn fit_pose(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, yaw: f32, translation: Vec3) -> Fit {
@@ -130,6 +138,7 @@ pub fn fit_pose(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, y
     let pull_t = pts.len() as f64 * 1e-3;
     let pull_s = pts.len() as f64 * 2.5e-3;
     for it in 0..ITERATIONS {
+        let spacing = model.surface.spacing * (scale.x * scale.y * scale.z).cbrt();
         let huber = (0.1 * 0.6f32.powi(it as i32)).max(0.015);
         let to_model = Quat::from_rotation_z(-yaw);
         let to_world = Quat::from_rotation_z(yaw);
@@ -139,7 +148,9 @@ pub fn fit_pose(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, y
         for &p in &pts {
             let p_m = to_model * (p - t);
             let (q, normal, q_c) = closest(model.surface, scale, p_m);
-            let d = p_m.distance(q);
+            let e = p_m - q;
+            let tangential = (e - normal.dot(e) * normal).length();
+            let d = normal.dot(e).hypot((tangential - spacing).max(0.0));
             if d > 0.3 || normal == Vec3::ZERO {
                 continue;
             }
@@ -214,12 +225,17 @@ pub fn fit_pose(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, y
     if model.on_floor {
         t.z = 0.0;
     }
+    score(&pts, model, view, own, yaw, t, scale)
+}
+
+/// A pose's fit: explained points and contradicted surface.
+fn score(pts: &[Vec3], model: &FitModel, view: &DepthView, own: u32, yaw: f32, t: Vec3, scale: Vec3) -> Fit {
     let to_model = Quat::from_rotation_z(-yaw);
     let unexplained = pts
         .iter()
         .map(|&p| {
             let p_m = to_model * (p - t);
-            (p_m.distance(closest(model.surface, scale, p_m).0) / EXPLAINED).min(1.0)
+            (surface_distance(model.surface, scale, p_m) / EXPLAINED).min(1.0)
         })
         .sum::<f32>()
         / pts.len().max(1) as f32;
@@ -235,6 +251,43 @@ pub fn fit_pose(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, y
         unexplained,
         contradicted,
     }
+}
+
+/// Pattern search over position and scale on a fit's full cost: what the points cannot pin down
+/// the depth contradiction can — a rug is explained anywhere over its visible part but must not
+/// cover floor the camera saw; a bookshelf seen from the front is explained at any height by its
+/// front face, but its top must not stand in front of the wall above it.
+pub fn polish(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, fit: Fit) -> Fit {
+    let pts: Vec<Vec3> = strided(points, FIT_POINTS).collect();
+    let groups = model.scale_groups.map_or(0, |g| g.iter().max().map_or(0, |m| m + 1));
+    // Moves: ±x, ±y (and ±z off the floor) in metres, ± each scale group in log-scale.
+    let mut moves: Vec<(Vec3, Vec3)> = vec![(Vec3::X, Vec3::ZERO), (Vec3::Y, Vec3::ZERO)];
+    if !model.on_floor {
+        moves.push((Vec3::Z, Vec3::ZERO));
+    }
+    if let Some(gr) = model.scale_groups {
+        for grp in 0..groups {
+            moves.push((Vec3::ZERO, Vec3::from_array(gr.map(|g| if g == grp { 1.0 } else { 0.0 }))));
+        }
+    }
+    let mut best = fit;
+    for step in [0.16f32, 0.08, 0.04, 0.02, 0.01] {
+        for _ in 0..8 {
+            let trial = moves
+                .iter()
+                .flat_map(|&(dt, ds)| [(dt, ds), (-dt, -ds)])
+                .map(|(dt, ds)| {
+                    let scale = (best.scale * (ds * step).exp()).clamp(Vec3::splat(SCALE_RANGE.0), Vec3::splat(SCALE_RANGE.1));
+                    score(&pts, model, view, own, best.yaw, best.translation + dt * step, scale)
+                })
+                .min_by(|a, b| a.cost().total_cmp(&b.cost()));
+            match trial {
+                Some(t) if t.cost() < best.cost() - 1e-4 => best = t,
+                _ => break,
+            }
+        }
+    }
+    best
 }
 
 #[cfg(test)]

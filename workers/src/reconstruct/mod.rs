@@ -24,7 +24,7 @@ use crate::analysis::{ObservedObject, SceneAnalysis};
 use crate::guide::Observation;
 use crate::refine::ShapeCache;
 use crate::{PipelineError, Result};
-use fit::{DepthView, FitModel, fit_pose};
+use fit::{DepthView, FitModel, fit_pose, polish};
 pub use rotation::{GridShape, fine_select};
 pub use scale::fit_scale;
 
@@ -48,6 +48,9 @@ pub struct ReconstructOptions {
     /// Weight of the template similarity near a fitted yaw against the fit's cost: what tells
     /// front from back where the shape cannot (a book, a picture).
     pub fit_appearance: f32,
+    /// Largest share of unexplained points (see [`fit::Fit::unexplained`]) for which the fit also
+    /// sets translation and scale; above it they come from the box, as in the paper.
+    pub fit_max_unexplained: f32,
 }
 
 impl Default for ReconstructOptions {
@@ -63,6 +66,7 @@ impl Default for ReconstructOptions {
             use_obb: true,
             depth_fit: true,
             fit_appearance: 0.15,
+            fit_max_unexplained: 0.25,
         }
     }
 }
@@ -303,46 +307,50 @@ pub fn reconstruct(
                     .fold(f32::NEG_INFINITY, f32::max);
                 ((near - median_sim) / (best_sim - median_sim).max(1e-6)).clamp(0.0, 1.0)
             };
+            // The fit starts at the asset's own size with its bottom where the box's is (the
+            // paper's box-fitted scale shrinks the asset to the part the camera saw; a pendant
+            // lamp's thin cord is not in the box at all).
+            let model = FitModel {
+                surface: &surface,
+                scale: Vec3::ONE,
+                scale_groups: Some(scale_groups(strategy)),
+                prior_scale: Vec3::ONE,
+                on_floor: obs.relation == Relation::Floor,
+            };
             let best = starts
                 .iter()
                 .map(|&y0| {
-                    // The fit starts at the asset's own size with its bottom where the box's is
-                    // (the paper's box-fitted scale shrinks the asset to the part the camera saw;
-                    // a pendant lamp's thin cord is not in the box at all).
-                    let model = FitModel {
-                        surface: &surface,
-                        scale: Vec3::ONE,
-                        scale_groups: Some(scale_groups(strategy)),
-                        prior_scale: Vec3::ONE,
-                        on_floor: obs.relation == Relation::Floor,
-                    };
                     let start = obs
                         .obb
                         .center
                         .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
                     let fit = fit_pose(&obs.points, &model, &depth_view, obs.instance, y0, start);
                     let c = fit.cost() + options.fit_appearance * (1.0 - appearance(fit.yaw));
-                    if std::env::var("DEBUG_FIT").is_ok_and(|v| v == obs.category) {
-                        eprintln!("{} start {:.0} -> yaw {:.0} t {:.3?} s {:.2?} unexpl {:.3} contra {:.3} app {:.2} cost {:.3}", obs.instance, y0.to_degrees(), fit.yaw.to_degrees(), fit.translation, fit.scale, fit.unexplained, fit.contradicted, appearance(fit.yaw), c);
-                    }
                     (c, fit)
                 })
                 .min_by(|a, b| a.0.total_cmp(&b.0));
             if let Some((cost, fit)) = best {
+                let polished = polish(&obs.points, &model, &depth_view, obs.instance, fit);
+                let cost = cost - fit.cost() + polished.cost();
+                let fit = polished;
                 yaw = fit.yaw;
-                translation = fit.translation;
-                fitted_scale = Some(fit.scale);
                 fit_cost = Some(cost);
+                // A shape unlike the object's (another variant of its category) still tells which
+                // way it faces, but where its parts sit says little about where the object is.
+                if fit.unexplained <= options.fit_max_unexplained {
+                    translation = fit.translation;
+                    fitted_scale = Some(fit.scale);
+                }
             }
             t_fit += t.elapsed().as_secs_f64();
         }
 
         let rotation = Quat::from_rotation_z(yaw);
         let scale = fitted_scale.unwrap_or_else(|| fit_scale(&obs.obb, yaw, extent, strategy));
-        if fit_cost.is_none() {
+        if fitted_scale.is_none() {
             translation = obs.obb.center.with_z(bottom(scale));
         }
-        if obs.relation == Relation::Ceiling && fit_cost.is_some() {
+        if obs.relation == Relation::Ceiling && fitted_scale.is_some() {
             ceiling = ceiling.max(translation.z + extent.z * scale.z);
         }
         let id = object_id(obs.instance);

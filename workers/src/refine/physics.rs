@@ -77,8 +77,8 @@ pub struct ShapeCache {
     surfaces: Mutex<HashMap<String, Option<Arc<SurfaceSamples>>>>,
 }
 
-/// Surface samples per asset for the depth fit.
-pub const SURFACE_SAMPLES: usize = 3000;
+/// Surface samples per asset for the depth fit: one per (1.5 cm)², within these bounds.
+pub const SURFACE_SAMPLES: (usize, usize) = (3000, 20_000);
 
 /// Voxels along the longest side of the grids the validity measures use (finer than the index's).
 pub const FINE_VOXELS: u32 = 40;
@@ -137,7 +137,10 @@ impl ShapeCache {
         }
         let samples = self
             .mesh(id)
-            .and_then(|m| SurfaceSamples::from_mesh(&m, SURFACE_SAMPLES).ok())
+            .and_then(|m| {
+                let count = ((m.surface_area() / 0.015f32.powi(2)) as usize).clamp(SURFACE_SAMPLES.0, SURFACE_SAMPLES.1);
+                SurfaceSamples::from_mesh(&m, count).ok()
+            })
             .map(Arc::new);
         self.surfaces.lock().ok()?.insert(id.to_owned(), samples.clone());
         samples
