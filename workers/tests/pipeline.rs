@@ -26,10 +26,11 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
     };
     let report = build_index(&cat, &index, &options, &|_, _| {}).unwrap();
     assert!(report.failures.is_empty(), "{:?}", report.failures);
-    let pipeline = Pipeline::open(&cat, &index).unwrap();
+    let mut pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut library = imaginarium_workers::scene::AssetLibrary::open(&cat).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let mut scores = Vec::new();
+    let mut box_scores = Vec::new();
     for (prompt, seed) in [("a cozy bedroom", 1), ("a dining room", 2), ("a living room", 3)] {
         let guide = source
             .guide(&GuideRequest {
@@ -55,6 +56,11 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
         scores.extend(score_layout(truth, &layout, |i| pixels[i + 1], symmetry));
+        // The same scene with the paper's box translation and scale instead of the depth fit.
+        pipeline.options.depth_fit = false;
+        let (boxed, _) = pipeline.run(&guide.observation, seed, "test").unwrap();
+        pipeline.options.depth_fit = true;
+        box_scores.extend(score_layout(truth, &boxed, |i| pixels[i + 1], symmetry));
         // The scene's glTF passes the Khronos glTF-Validator (what Blender and three.js import).
         let glb = tmp.path().join(format!("scene-{seed}.glb"));
         imaginarium_workers::output::write_scene_glb(&glb, &layout, &mut library).unwrap();
@@ -110,6 +116,15 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
         rot[rot.len() / 2] < 15.0,
         "median rotation error {}°",
         rot[rot.len() / 2]
+    );
+    // Fitting the retrieved assets to the depth beats placing them by the boxes of what was seen.
+    let mean_auc = |s: &[imaginarium_workers::evaluate::ObjectScore]| {
+        imaginarium_workers::evaluate::auc(&s.iter().map(|s| s.translation_error).collect::<Vec<_>>(), 0.5)
+    };
+    let (fitted, boxed) = (mean_auc(&scores), mean_auc(&box_scores));
+    assert!(
+        fitted > boxed + 0.02,
+        "translation AUC@0.5 m: depth fit {fitted}, box {boxed}"
     );
 }
 

@@ -155,7 +155,7 @@ pub fn fit_pose(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, y
                 continue;
             }
             let w = f64::from(if d < huber { 1.0 } else { huber / d });
-            let r = f64::from(normal.dot(p_m - q));
+            let r = f64::from(normal.dot(e));
             let jt = -(to_world * normal);
             jac[..4].copy_from_slice(&[
                 f64::from(jt.x),
@@ -267,7 +267,10 @@ pub fn polish(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, fit
     }
     if let Some(gr) = model.scale_groups {
         for grp in 0..groups {
-            moves.push((Vec3::ZERO, Vec3::from_array(gr.map(|g| if g == grp { 1.0 } else { 0.0 }))));
+            moves.push((
+                Vec3::ZERO,
+                Vec3::from_array(gr.map(|g| if g == grp { 1.0 } else { 0.0 })),
+            ));
         }
     }
     let mut best = fit;
@@ -277,7 +280,8 @@ pub fn polish(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, fit
                 .iter()
                 .flat_map(|&(dt, ds)| [(dt, ds), (-dt, -ds)])
                 .map(|(dt, ds)| {
-                    let scale = (best.scale * (ds * step).exp()).clamp(Vec3::splat(SCALE_RANGE.0), Vec3::splat(SCALE_RANGE.1));
+                    let scale =
+                        (best.scale * (ds * step).exp()).clamp(Vec3::splat(SCALE_RANGE.0), Vec3::splat(SCALE_RANGE.1));
                     score(&pts, model, view, own, best.yaw, best.translation + dt * step, scale)
                 })
                 .min_by(|a, b| a.cost().total_cmp(&b.cost()));
@@ -377,11 +381,24 @@ mod tests {
         // Turned back to front, the best it can do explains less and is contradicted.
         let flipped = fit_pose(&points, &fixed, &view, 1, yaw + std::f32::consts::PI, t);
         assert!(flipped.cost() > good.cost() + 0.1, "{flipped:?} vs {good:?}");
-        // Started 20 % too small (as a box of the visible side makes it), it grows back.
-        let shrunk = model(Vec3::splat(0.8), Some([0, 0, 0]));
-        let grown = fit_pose(&points, &shrunk, &view, 1, yaw, t);
-        assert!((grown.scale - Vec3::ONE).abs().max_element() < 0.04, "{grown:?}");
-        assert!(grown.translation.distance(t) < 0.02, "{grown:?}");
+        // An object 12 % larger than the asset (another variant of its category): from the asset's
+        // own size, the fit and the pattern search on its cost find the size.
+        let mut big = mesh.clone();
+        big.transform(glam::Mat4::from_scale(Vec3::splat(1.12)));
+        let (big_depth, big_ids, big_points) = observe(&big, yaw, t, &k, &cam);
+        let big_view = DepthView {
+            depth: &big_depth,
+            instances: &big_ids,
+            ..view
+        };
+        let free = model(Vec3::ONE, Some([0, 0, 0]));
+        let fitted = fit_pose(&big_points, &free, &big_view, 1, yaw + 0.1, t);
+        let grown = polish(&big_points, &free, &big_view, 1, fitted);
+        assert!((grown.scale.x - 1.12).abs() < 0.03, "{grown:?}");
+        assert!(
+            grown.translation.distance(t) < 0.03 && (grown.yaw - yaw).abs() < 0.03,
+            "{grown:?}"
+        );
         // The wrong instance's pixels contradict the surface.
         let others = vec![7u32; ids.len()];
         let elsewhere = DepthView {

@@ -349,6 +349,21 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
                 slide[i] = Some(Vec3::new(-nrm.y, nrm.x, 0.0));
             }
         }
+        // Through a wall, it comes out: a fitted asset's hidden depth can reach past the
+        // estimated wall, and a rug (which collides with nothing, so annealing leaves it) too.
+        if matches!(o.relation, Relation::Floor | Relation::Wall) {
+            let corners = box_corners(o, extent);
+            for wall in &layout.room.walls {
+                let nrm = Vec3::new(wall.plane.normal.x, wall.plane.normal.y, 0.0).normalize_or_zero();
+                let nearest = corners
+                    .iter()
+                    .map(|c| wall.plane.signed_distance(*c + d))
+                    .fold(f32::INFINITY, f32::min);
+                if nearest < 0.0 && nrm != Vec3::ZERO {
+                    d -= nrm * nearest;
+                }
+            }
+        }
         for k in descendants(&children, i) {
             layout.objects[k].translation += d;
         }
@@ -388,7 +403,11 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
             ) && s.proxies[i].as_ref().is_some_and(|p| p.collides)
         })
         .collect();
-    if s.hard() > 1e-6 && !movable.is_empty() {
+    let needed = s.hard() > 1e-6;
+    // Once something exceeds the tolerance, annealing works on the exact terms.
+    s.tolerance = (0.0, 0.0);
+    s.refresh(&all);
+    if needed && !movable.is_empty() {
         let start = Instant::now();
         let mut rng = ChaCha8Rng::seed_from_u64(s.layout.provenance.seed ^ 0x5eed_a11e);
         let mut temperature = options.t0;
@@ -500,7 +519,6 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
         .map(|(o, p)| p.as_ref().map(|p| p.place(o, true)))
         .collect();
     s.placed = full;
-    s.tolerance = (0.0, 0.0);
     s.refresh(&all);
     report.hard_after = s.hard();
     for i in 0..n {

@@ -138,7 +138,8 @@ impl ShapeCache {
         let samples = self
             .mesh(id)
             .and_then(|m| {
-                let count = ((m.surface_area() / 0.015f32.powi(2)) as usize).clamp(SURFACE_SAMPLES.0, SURFACE_SAMPLES.1);
+                let count =
+                    ((m.surface_area() / 0.015f32.powi(2)) as usize).clamp(SURFACE_SAMPLES.0, SURFACE_SAMPLES.1);
                 SurfaceSamples::from_mesh(&m, count).ok()
             })
             .map(Arc::new);
