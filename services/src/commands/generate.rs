@@ -99,6 +99,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
+    /// `rotation`: the rotation ablation (the same as `--rotation-ablation`).
+    #[arg(value_parser = ["rotation"])]
+    table: Option<String>,
     #[arg(long, default_value_t = 50)]
     scenes: usize,
     #[arg(long, default_value_t = 0)]
@@ -169,7 +172,8 @@ const PROMPTS: [&str; 5] = [
     "a kitchen",
 ];
 
-pub fn eval(a: EvalArgs) -> anyhow::Result<ExitCode> {
+pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
+    a.rotation_ablation |= a.table.as_deref() == Some("rotation");
     ensure_catalog(&a.catalog)?;
     let (target, index, guides) = match a.level.as_str() {
         "instance" => (a.catalog.clone(), a.index.clone(), a.catalog.clone()),

@@ -50,7 +50,7 @@ impl SurfaceSamples {
             .collect();
         let area = |t: &[Vec3; 3]| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
         let total: f32 = triangles.iter().map(area).sum();
-        if !(total > 1e-9) || !total.is_finite() {
+        if total.is_nan() || total <= 1e-9 || !total.is_finite() {
             return Err(Error::invalid("mesh", "it has no surface to sample"));
         }
         let (mut points, mut normals) = (Vec::with_capacity(count), Vec::with_capacity(count));

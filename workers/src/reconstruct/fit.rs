@@ -55,7 +55,7 @@ impl DepthView<'_> {
             let (Some(&d), Some(&id)) = (self.depth.get(i), self.instances.get(i)) else {
                 continue;
             };
-            if !(d > 0.0) {
+            if d.is_nan() || d <= 0.0 {
                 continue;
             }
             let tolerance = 0.03 + 0.02 * d;

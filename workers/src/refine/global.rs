@@ -61,7 +61,7 @@ impl Default for GlobalOptions {
             violation_weight: 100.0,
             report_overlap: 0.01,
             tolerated_overlap: 0.02,
-            tolerated_out_of_room_m: 0.03,
+            tolerated_out_of_room_m: 0.02,
             wall_contact: false,
         }
     }
@@ -359,8 +359,10 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
                     .iter()
                     .map(|c| wall.plane.signed_distance(*c + d))
                     .fold(f32::INFINITY, f32::min);
-                if nearest < 0.0 && nrm != Vec3::ZERO {
-                    d -= nrm * nearest;
+                // Only what goes past the tolerance: the estimated walls are off by about that.
+                let tolerance = options.tolerated_out_of_room_m;
+                if nearest < -tolerance && nrm != Vec3::ZERO {
+                    d -= nrm * (nearest + tolerance);
                 }
             }
         }
