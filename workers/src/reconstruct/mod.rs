@@ -11,8 +11,9 @@ use std::time::Instant;
 
 use glam::{Quat, Vec3};
 use imaginarium_indexer::ann::dot;
-use imaginarium_indexer::features::{ViewInput, normals_from_depth};
+use imaginarium_indexer::features::{ViewFeatures, ViewInput, normals_from_depth};
 use imaginarium_indexer::index::AssetIndex;
+use imaginarium_shared::asset::AssetRecord;
 use imaginarium_shared::geometry::ViewSet;
 use imaginarium_shared::geometry::rotation::{look_rotation, yaw_of};
 use imaginarium_shared::layout::{
@@ -51,6 +52,10 @@ pub struct ReconstructOptions {
     /// Largest share of unexplained points (see [`fit::Fit::unexplained`]) for which the fit also
     /// sets translation and scale; above it they come from the box, as in the paper.
     pub fit_max_unexplained: f32,
+    /// Retrieval candidates fitted per object (the best-scoring ones within
+    /// `fit_candidate_gap` of the best score); the fit's cost plus the score deficit decides.
+    pub fit_candidates: usize,
+    pub fit_candidate_gap: f32,
 }
 
 impl Default for ReconstructOptions {
@@ -67,6 +72,8 @@ impl Default for ReconstructOptions {
             depth_fit: true,
             fit_appearance: 0.15,
             fit_max_unexplained: 0.25,
+            fit_candidates: 3,
+            fit_candidate_gap: 0.1,
         }
     }
 }
@@ -192,7 +199,7 @@ pub fn reconstruct(
         // an asset category of that class exactly, M⁻¹ of it is just that category.
         let hits = index.search(&features.global, 64, Some(class));
         let same_category = hits.iter().any(|h| h.category == obs.category);
-        let best = hits
+        let mut candidates: Vec<(f32, &AssetRecord)> = hits
             .into_iter()
             .filter(|h| !same_category || h.category == obs.category)
             .filter_map(|h| {
@@ -202,8 +209,9 @@ pub fn reconstruct(
                     a,
                 ))
             })
-            .max_by(|a, b| a.0.total_cmp(&b.0));
-        let Some((score, asset)) = best else {
+            .collect();
+        candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let Some(&(best_score, _)) = candidates.first() else {
             provenance.violations.push(format!(
                 "{}: retrieval found nothing in class '{class}'",
                 object_id(obs.instance)
@@ -212,145 +220,48 @@ pub fn reconstruct(
         };
         t_retrieval += t.elapsed().as_secs_f64();
 
-        let t = Instant::now();
-        let templates = index.templates(&asset.meta.id).unwrap_or(&[]);
-        let mut ranked: Vec<(usize, f32)> = templates
-            .iter()
-            .enumerate()
-            .filter(|(_, g)| g.len() == features.grid.len())
-            .map(|(i, g)| (i, dot(g, &features.grid)))
-            .collect();
-        ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
-        let all_ranked = ranked.clone();
-        ranked.truncate(options.top_templates.max(1));
-        let shape = GridShape {
-            side: index.manifest.grid_shape[0],
-            channels: index.manifest.grid_shape[2],
+        let pose_context = PoseContext {
+            index,
+            shapes,
+            options,
+            analysis,
+            depth_view: &depth_view,
+            templates_views: &templates_views,
         };
-        let candidates: Vec<usize> = if options.use_homography {
-            fine_select(
-                &features.grid,
-                templates,
-                &ranked,
-                shape,
-                options.fine_candidates.max(1),
-                u64::from(obs.instance),
-            )
+        // With the depth fit, the best-scoring few candidates are each fitted and the one whose
+        // shape explains the object best (less its retrieval deficit) wins.
+        let tried = if surface_fit_possible(options, obs) {
+            options.fit_candidates.max(1)
         } else {
-            ranked.iter().take(1).map(|r| r.0).collect()
+            1
         };
-        // Templates look straight at the asset's centre; an object off the optical axis is seen
-        // along the ray from the camera to it, so the matched view turns into a rotation through a
-        // virtual camera on that ray, not through the real camera's axis.
-        let virtual_camera = look_rotation(obs.obb.center - analysis.camera.position);
-        let yaw_of_template = |t: usize| {
-            templates_views
-                .get(t)
-                .map(|v| yaw_of(virtual_camera * v.rotation.inverse()))
-                .unwrap_or(0.0)
-        };
-        let template = candidates.first().copied().unwrap_or(0);
-        let visual_yaw = yaw_of_template(template);
-        let obb_yaw = yaw_of(obs.obb.rotation);
-        // The OBB step: the candidate closest to one of the box's vertical faces, if within τ.
-        let (gap, face_yaw) = candidates
+        let (score, asset, pose) = candidates
             .iter()
-            .map(|&t| nearest_face(yaw_of_template(t), obb_yaw))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .unwrap_or((f32::INFINITY, visual_yaw));
-        let obb_used = options.use_obb && gap < options.tau;
-        let mut yaw = if obb_used { face_yaw } else { visual_yaw };
-        t_rotation += t.elapsed().as_secs_f64();
-
+            .take(tried)
+            .filter(|(s, _)| *s >= best_score - options.fit_candidate_gap)
+            .map(|&(s, a)| (s, a, estimate_pose(&pose_context, obs, &features, a)))
+            .min_by(|a, b| {
+                let key =
+                    |(s, _, p): &(f32, &AssetRecord, Pose)| p.fit_cost.map_or(f32::INFINITY, |c| c + (best_score - s));
+                key(a).total_cmp(&key(b))
+            })
+            .expect("the best candidate is always tried");
+        t_rotation += pose.rotation_s;
+        t_fit += pose.fit_s;
+        let Pose {
+            yaw,
+            translation,
+            scale,
+            template,
+            visual_yaw,
+            obb_used,
+            fit_cost,
+            fitted,
+            ..
+        } = pose;
         let extent = Vec3::from(asset.extent_m);
-        let strategy = asset.meta.scaling_strategy;
-        let (lo, hi) = obs.obb.z_range();
-        let bottom = |scale: Vec3| match obs.relation {
-            Relation::Floor => 0.0,
-            Relation::Ceiling => hi - extent.z * scale.z,
-            _ => lo,
-        };
-        let mut translation = obs
-            .obb
-            .center
-            .with_z(bottom(fit_scale(&obs.obb, yaw, extent, strategy)));
-        let mut fit_cost = None;
-        let mut fitted_scale = None;
-        let surface = (options.depth_fit && obs.points.len() >= MIN_FIT_POINTS)
-            .then(|| shapes.surface(&asset.meta.id))
-            .flatten();
-        if let Some(surface) = surface {
-            let t = Instant::now();
-            // Starts: every coarse template's yaw and, with the OBB step, the box's four faces.
-            let mut starts: Vec<f32> = Vec::new();
-            let faces = (0..4).map(|k| obb_yaw + k as f32 * std::f32::consts::FRAC_PI_2);
-            for y in ranked
-                .iter()
-                .map(|r| yaw_of_template(r.0))
-                .chain(faces.filter(|_| options.use_obb))
-            {
-                if starts.iter().all(|s| angle_between(*s, y).abs() > 8f32.to_radians()) {
-                    starts.push(y);
-                }
-            }
-            // Appearance near a yaw: the best template seen from within 20° of it, between the
-            // median template (0) and the best one (1).
-            let (best_sim, median_sim) = (
-                all_ranked.first().map_or(0.0, |r| r.1),
-                all_ranked.get(all_ranked.len() / 2).map_or(0.0, |r| r.1),
-            );
-            let appearance = |y: f32| {
-                let near = all_ranked
-                    .iter()
-                    .filter(|r| angle_between(yaw_of_template(r.0), y).abs() < 20f32.to_radians())
-                    .map(|r| r.1)
-                    .fold(f32::NEG_INFINITY, f32::max);
-                ((near - median_sim) / (best_sim - median_sim).max(1e-6)).clamp(0.0, 1.0)
-            };
-            // The fit starts at the asset's own size with its bottom where the box's is (the
-            // paper's box-fitted scale shrinks the asset to the part the camera saw; a pendant
-            // lamp's thin cord is not in the box at all).
-            let model = FitModel {
-                surface: &surface,
-                scale: Vec3::ONE,
-                scale_groups: Some(scale_groups(strategy)),
-                prior_scale: Vec3::ONE,
-                on_floor: obs.relation == Relation::Floor,
-            };
-            let best = starts
-                .iter()
-                .map(|&y0| {
-                    let start = obs
-                        .obb
-                        .center
-                        .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
-                    let fit = fit_pose(&obs.points, &model, &depth_view, obs.instance, y0, start);
-                    let c = fit.cost() + options.fit_appearance * (1.0 - appearance(fit.yaw));
-                    (c, fit)
-                })
-                .min_by(|a, b| a.0.total_cmp(&b.0));
-            if let Some((cost, fit)) = best {
-                let polished = polish(&obs.points, &model, &depth_view, obs.instance, fit);
-                let cost = cost - fit.cost() + polished.cost();
-                let fit = polished;
-                yaw = fit.yaw;
-                fit_cost = Some(cost);
-                // A shape unlike the object's (another variant of its category) still tells which
-                // way it faces, but where its parts sit says little about where the object is.
-                if fit.unexplained <= options.fit_max_unexplained {
-                    translation = fit.translation;
-                    fitted_scale = Some(fit.scale);
-                }
-            }
-            t_fit += t.elapsed().as_secs_f64();
-        }
-
         let rotation = Quat::from_rotation_z(yaw);
-        let scale = fitted_scale.unwrap_or_else(|| fit_scale(&obs.obb, yaw, extent, strategy));
-        if fitted_scale.is_none() {
-            translation = obs.obb.center.with_z(bottom(scale));
-        }
-        if obs.relation == Relation::Ceiling && fitted_scale.is_some() {
+        if obs.relation == Relation::Ceiling && fitted {
             ceiling = ceiling.max(translation.z + extent.z * scale.z);
         }
         let id = object_id(obs.instance);
@@ -413,6 +324,198 @@ pub fn reconstruct(
         provenance,
     };
     Ok((layout, choices))
+}
+
+/// What the pose estimate of one asset needs besides the object and the asset.
+struct PoseContext<'a> {
+    index: &'a AssetIndex,
+    shapes: &'a ShapeCache,
+    options: &'a ReconstructOptions,
+    analysis: &'a SceneAnalysis,
+    depth_view: &'a DepthView<'a>,
+    templates_views: &'a [imaginarium_indexer::index::views::View],
+}
+
+/// One asset's pose for one object, how it was decided and what it cost.
+struct Pose {
+    yaw: f32,
+    translation: Vec3,
+    scale: Vec3,
+    template: usize,
+    visual_yaw: f32,
+    obb_used: bool,
+    fit_cost: Option<f32>,
+    /// Translation and scale come from the depth fit (not the box).
+    fitted: bool,
+    rotation_s: f64,
+    fit_s: f64,
+}
+
+fn surface_fit_possible(options: &ReconstructOptions, obs: &ObservedObject) -> bool {
+    options.depth_fit && obs.points.len() >= MIN_FIT_POINTS
+}
+
+/// Rotation coarse to fine (templates, optional homography, OBB faces), then the depth fit where
+/// it can run; translation and scale from the fit or the box.
+fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeatures, asset: &AssetRecord) -> Pose {
+    let PoseContext {
+        index,
+        shapes,
+        options,
+        analysis,
+        depth_view,
+        templates_views,
+    } = *ctx;
+    let t = Instant::now();
+    let templates = index.templates(&asset.meta.id).unwrap_or(&[]);
+    let mut ranked: Vec<(usize, f32)> = templates
+        .iter()
+        .enumerate()
+        .filter(|(_, g)| g.len() == features.grid.len())
+        .map(|(i, g)| (i, dot(g, &features.grid)))
+        .collect();
+    ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let all_ranked = ranked.clone();
+    ranked.truncate(options.top_templates.max(1));
+    let shape = GridShape {
+        side: index.manifest.grid_shape[0],
+        channels: index.manifest.grid_shape[2],
+    };
+    let candidates: Vec<usize> = if options.use_homography {
+        fine_select(
+            &features.grid,
+            templates,
+            &ranked,
+            shape,
+            options.fine_candidates.max(1),
+            u64::from(obs.instance),
+        )
+    } else {
+        ranked.iter().take(1).map(|r| r.0).collect()
+    };
+    // Templates look straight at the asset's centre; an object off the optical axis is seen
+    // along the ray from the camera to it, so the matched view turns into a rotation through a
+    // virtual camera on that ray, not through the real camera's axis.
+    let virtual_camera = look_rotation(obs.obb.center - analysis.camera.position);
+    let yaw_of_template = |t: usize| {
+        templates_views
+            .get(t)
+            .map(|v| yaw_of(virtual_camera * v.rotation.inverse()))
+            .unwrap_or(0.0)
+    };
+    let template = candidates.first().copied().unwrap_or(0);
+    let visual_yaw = yaw_of_template(template);
+    let obb_yaw = yaw_of(obs.obb.rotation);
+    // The OBB step: the candidate closest to one of the box's vertical faces, if within τ.
+    let (gap, face_yaw) = candidates
+        .iter()
+        .map(|&t| nearest_face(yaw_of_template(t), obb_yaw))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap_or((f32::INFINITY, visual_yaw));
+    let obb_used = options.use_obb && gap < options.tau;
+    let mut yaw = if obb_used { face_yaw } else { visual_yaw };
+    let rotation_s = t.elapsed().as_secs_f64();
+
+    let extent = Vec3::from(asset.extent_m);
+    let strategy = asset.meta.scaling_strategy;
+    let (lo, hi) = obs.obb.z_range();
+    let bottom = |scale: Vec3| match obs.relation {
+        Relation::Floor => 0.0,
+        Relation::Ceiling => hi - extent.z * scale.z,
+        _ => lo,
+    };
+    let mut translation = obs
+        .obb
+        .center
+        .with_z(bottom(fit_scale(&obs.obb, yaw, extent, strategy)));
+    let mut fit_cost = None;
+    let mut fitted_scale = None;
+    let mut fit_s = 0.0;
+    let surface = surface_fit_possible(options, obs)
+        .then(|| shapes.surface(&asset.meta.id))
+        .flatten();
+    if let Some(surface) = surface {
+        let t = Instant::now();
+        // Starts: every coarse template's yaw and, with the OBB step, the box's four faces.
+        let mut starts: Vec<f32> = Vec::new();
+        let faces = (0..4).map(|k| obb_yaw + k as f32 * std::f32::consts::FRAC_PI_2);
+        for y in ranked
+            .iter()
+            .map(|r| yaw_of_template(r.0))
+            .chain(faces.filter(|_| options.use_obb))
+        {
+            if starts.iter().all(|s| angle_between(*s, y).abs() > 8f32.to_radians()) {
+                starts.push(y);
+            }
+        }
+        // Appearance near a yaw: the best template seen from within 20° of it, between the
+        // median template (0) and the best one (1).
+        let (best_sim, median_sim) = (
+            all_ranked.first().map_or(0.0, |r| r.1),
+            all_ranked.get(all_ranked.len() / 2).map_or(0.0, |r| r.1),
+        );
+        let appearance = |y: f32| {
+            let near = all_ranked
+                .iter()
+                .filter(|r| angle_between(yaw_of_template(r.0), y).abs() < 20f32.to_radians())
+                .map(|r| r.1)
+                .fold(f32::NEG_INFINITY, f32::max);
+            ((near - median_sim) / (best_sim - median_sim).max(1e-6)).clamp(0.0, 1.0)
+        };
+        // The fit starts at the asset's own size with its bottom where the box's is (the
+        // paper's box-fitted scale shrinks the asset to the part the camera saw; a pendant
+        // lamp's thin cord is not in the box at all).
+        let model = FitModel {
+            surface: &surface,
+            scale: Vec3::ONE,
+            scale_groups: Some(scale_groups(strategy)),
+            prior_scale: Vec3::ONE,
+            on_floor: obs.relation == Relation::Floor,
+        };
+        let best = starts
+            .iter()
+            .map(|&y0| {
+                let start = obs
+                    .obb
+                    .center
+                    .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
+                let fit = fit_pose(&obs.points, &model, depth_view, obs.instance, y0, start);
+                let c = fit.cost() + options.fit_appearance * (1.0 - appearance(fit.yaw));
+                (c, fit)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some((cost, fit)) = best {
+            let polished = polish(&obs.points, &model, depth_view, obs.instance, fit);
+            let cost = cost - fit.cost() + polished.cost();
+            let fit = polished;
+            yaw = fit.yaw;
+            fit_cost = Some(cost);
+            // A shape unlike the object's (another variant of its category) still tells which
+            // way it faces, but where its parts sit says little about where the object is.
+            if fit.unexplained <= options.fit_max_unexplained {
+                translation = fit.translation;
+                fitted_scale = Some(fit.scale);
+            }
+        }
+        fit_s = t.elapsed().as_secs_f64();
+    }
+
+    let scale = fitted_scale.unwrap_or_else(|| fit_scale(&obs.obb, yaw, extent, strategy));
+    if fitted_scale.is_none() {
+        translation = obs.obb.center.with_z(bottom(scale));
+    }
+    Pose {
+        yaw,
+        translation,
+        scale,
+        template,
+        visual_yaw,
+        obb_used,
+        fit_cost,
+        fitted: fitted_scale.is_some(),
+        rotation_s,
+        fit_s,
+    }
 }
 
 /// Observed objects by instance, for callers matching layouts back to masks.
