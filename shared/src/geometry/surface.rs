@@ -27,6 +27,14 @@ pub struct SurfaceSamples {
     nearest: Vec<u32>,
 }
 
+/// Length of an offset from a surface sample with unit normal `normal`: all of it along the normal,
+/// along the surface only what exceeds `spacing`.
+pub fn spacing_aware_distance(offset: Vec3, normal: Vec3, spacing: f32) -> f32 {
+    let along_normal = normal.dot(offset);
+    let tangential = (offset - along_normal * normal).length();
+    along_normal.hypot((tangential - spacing).max(0.0))
+}
+
 /// The R2 low-discrepancy sequence (Roberts 2018): even, deterministic points in the unit square.
 fn r2(k: usize) -> (f32, f32) {
     const G: f64 = 1.324_717_957_244_746;
@@ -81,11 +89,7 @@ impl SurfaceSamples {
     /// Distance from `p` to the surface near sample `j`: the offset along the sample's normal,
     /// and along the surface only what exceeds the sample spacing.
     pub fn distance_near(&self, j: usize, p: Vec3) -> f32 {
-        let (q, n) = (self.points[j], self.normals[j]);
-        let e = p - q;
-        let along_normal = n.dot(e);
-        let tangential = (e - along_normal * n).length();
-        along_normal.hypot((tangential - self.spacing).max(0.0))
+        spacing_aware_distance(p - self.points[j], self.normals[j], self.spacing)
     }
 
     fn with_grid(points: Vec<Vec3>, normals: Vec<Vec3>, spacing: f32) -> SurfaceSamples {

@@ -10,7 +10,7 @@
 
 use glam::{Quat, Vec3};
 use imaginarium_shared::geometry::linalg::solve;
-use imaginarium_shared::geometry::surface::SurfaceSamples;
+use imaginarium_shared::geometry::surface::{SurfaceSamples, spacing_aware_distance};
 use imaginarium_shared::geometry::{CameraPose, Intrinsics};
 
 /// Points used per fit (a stride over the object's points).
@@ -149,8 +149,7 @@ pub fn fit_pose(points: &[Vec3], model: &FitModel, view: &DepthView, own: u32, y
             let p_m = to_model * (p - t);
             let (q, normal, q_c) = closest(model.surface, scale, p_m);
             let e = p_m - q;
-            let tangential = (e - normal.dot(e) * normal).length();
-            let d = normal.dot(e).hypot((tangential - spacing).max(0.0));
+            let d = spacing_aware_distance(e, normal, spacing);
             if d > 0.3 || normal == Vec3::ZERO {
                 continue;
             }

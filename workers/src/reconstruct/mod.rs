@@ -375,8 +375,7 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
         .map(|(i, g)| (i, dot(g, &features.grid)))
         .collect();
     ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let all_ranked = ranked.clone();
-    ranked.truncate(options.top_templates.max(1));
+    let top = &ranked[..ranked.len().min(options.top_templates.max(1))];
     let shape = GridShape {
         side: index.manifest.grid_shape[0],
         channels: index.manifest.grid_shape[2],
@@ -385,13 +384,13 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
         fine_select(
             &features.grid,
             templates,
-            &ranked,
+            top,
             shape,
             options.fine_candidates.max(1),
             u64::from(obs.instance),
         )
     } else {
-        ranked.iter().take(1).map(|r| r.0).collect()
+        top.iter().take(1).map(|r| r.0).collect()
     };
     // Templates look straight at the asset's centre; an object off the optical axis is seen
     // along the ray from the camera to it, so the matched view turns into a rotation through a
@@ -424,12 +423,9 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
         Relation::Ceiling => hi - extent.z * scale.z,
         _ => lo,
     };
-    let mut translation = obs
-        .obb
-        .center
-        .with_z(bottom(fit_scale(&obs.obb, yaw, extent, strategy)));
     let mut fit_cost = None;
-    let mut fitted_scale = None;
+    // Translation and scale, where the depth fit sets them.
+    let mut fitted: Option<(Vec3, Vec3)> = None;
     let mut fit_s = 0.0;
     let surface = surface_fit_possible(options, obs)
         .then(|| shapes.surface(&asset.meta.id))
@@ -439,7 +435,7 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
         // Starts: every coarse template's yaw and, with the OBB step, the box's four faces.
         let mut starts: Vec<f32> = Vec::new();
         let faces = (0..4).map(|k| obb_yaw + k as f32 * std::f32::consts::FRAC_PI_2);
-        for y in ranked
+        for y in top
             .iter()
             .map(|r| yaw_of_template(r.0))
             .chain(faces.filter(|_| options.use_obb))
@@ -451,14 +447,15 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
         // Appearance near a yaw: the best template seen from within 20° of it, between the
         // median template (0) and the best one (1).
         let (best_sim, median_sim) = (
-            all_ranked.first().map_or(0.0, |r| r.1),
-            all_ranked.get(all_ranked.len() / 2).map_or(0.0, |r| r.1),
+            ranked.first().map_or(0.0, |r| r.1),
+            ranked.get(ranked.len() / 2).map_or(0.0, |r| r.1),
         );
+        let seen_from: Vec<(f32, f32)> = ranked.iter().map(|&(t, sim)| (yaw_of_template(t), sim)).collect();
         let appearance = |y: f32| {
-            let near = all_ranked
+            let near = seen_from
                 .iter()
-                .filter(|r| angle_between(yaw_of_template(r.0), y).abs() < 20f32.to_radians())
-                .map(|r| r.1)
+                .filter(|(yaw, _)| angle_between(*yaw, y).abs() < 20f32.to_radians())
+                .map(|(_, sim)| *sim)
                 .fold(f32::NEG_INFINITY, f32::max);
             ((near - median_sim) / (best_sim - median_sim).max(1e-6)).clamp(0.0, 1.0)
         };
@@ -472,13 +469,13 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
             prior_scale: Vec3::ONE,
             on_floor: obs.relation == Relation::Floor,
         };
+        let start = obs
+            .obb
+            .center
+            .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
         let best = starts
             .iter()
             .map(|&y0| {
-                let start = obs
-                    .obb
-                    .center
-                    .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
                 let fit = fit_pose(&obs.points, &model, depth_view, obs.instance, y0, start);
                 let c = fit.cost() + options.fit_appearance * (1.0 - appearance(fit.yaw));
                 (c, fit)
@@ -493,17 +490,16 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
             // A shape unlike the object's (another variant of its category) still tells which
             // way it faces, but where its parts sit says little about where the object is.
             if fit.unexplained <= options.fit_max_unexplained {
-                translation = fit.translation;
-                fitted_scale = Some(fit.scale);
+                fitted = Some((fit.translation, fit.scale));
             }
         }
         fit_s = t.elapsed().as_secs_f64();
     }
 
-    let scale = fitted_scale.unwrap_or_else(|| fit_scale(&obs.obb, yaw, extent, strategy));
-    if fitted_scale.is_none() {
-        translation = obs.obb.center.with_z(bottom(scale));
-    }
+    let (translation, scale) = fitted.unwrap_or_else(|| {
+        let scale = fit_scale(&obs.obb, yaw, extent, strategy);
+        (obs.obb.center.with_z(bottom(scale)), scale)
+    });
     Pose {
         yaw,
         translation,
@@ -512,7 +508,7 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
         visual_yaw,
         obb_used,
         fit_cost,
-        fitted: fitted_scale.is_some(),
+        fitted: fitted.is_some(),
         rotation_s,
         fit_s,
     }

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 use glam::{Vec2, Vec3};
 use imaginarium_shared::geometry::voxels::PlacedVoxels;
-use imaginarium_shared::layout::{Layout, Relation};
+use imaginarium_shared::layout::{Layout, Relation, Wall};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -130,6 +130,29 @@ fn descendants(children: &[Vec<usize>], i: usize) -> Vec<usize> {
     out
 }
 
+/// A wall's normal in the floor plane (zero for a degenerate wall).
+fn horizontal_normal(wall: &Wall) -> Vec3 {
+    Vec3::new(wall.plane.normal.x, wall.plane.normal.y, 0.0).normalize_or_zero()
+}
+
+/// Signed distance to `wall` of the box corner nearest it, after shifting the box by `shift`.
+fn nearest_corner(corners: &[Vec3; 8], shift: Vec3, wall: &Wall) -> f32 {
+    corners
+        .iter()
+        .map(|c| wall.plane.signed_distance(*c + shift))
+        .fold(f32::INFINITY, f32::min)
+}
+
+/// Voxel proxies placed at the objects' poses (`full`: every voxel, else the coarse subset).
+fn placements(layout: &Layout, proxies: &[Option<ObjectProxy>], full: bool) -> Vec<Option<PlacedVoxels>> {
+    layout
+        .objects
+        .iter()
+        .zip(proxies)
+        .map(|(o, p)| p.as_ref().map(|p| p.place(o, full)))
+        .collect()
+}
+
 /// How far an object pokes through the walls (m, summed over walls; deepest corner each).
 fn out_of_room(layout: &Layout, i: usize, extent: Vec3) -> f32 {
     let corners = box_corners(&layout.objects[i], extent);
@@ -155,9 +178,6 @@ struct State<'a> {
     t0: Vec<Vec3>,
     px0: Vec<Option<Vec2>>,
     exempt: std::collections::HashSet<(usize, usize)>,
-    /// Overlap fraction and wall penetration (m) below which the proxies cannot tell contact
-    /// from collision: they count as none.
-    tolerance: (f32, f32),
 }
 
 impl State<'_> {
@@ -199,11 +219,11 @@ impl State<'_> {
     fn refresh(&mut self, moved: &[usize]) {
         let n = self.layout.objects.len();
         for &i in moved {
-            self.room[i] = (out_of_room(self.layout, i, self.extent(i)) - self.tolerance.1).max(0.0);
+            self.room[i] = out_of_room(self.layout, i, self.extent(i));
             for j in 0..n {
                 let v = if self.collides(i, j) {
                     match (&self.placed[i], &self.placed[j]) {
-                        (Some(a), Some(b)) => (overlap_fraction(a, b) - self.tolerance.0).max(0.0),
+                        (Some(a), Some(b)) => overlap_fraction(a, b),
                         _ => 0.0,
                     }
                 } else {
@@ -225,6 +245,15 @@ impl State<'_> {
             }
         }
         e
+    }
+
+    /// The hard terms' excess over the tolerated overlap fraction and wall penetration (m).
+    fn excess(&self, overlap: f32, room: f32) -> f64 {
+        let n = self.layout.objects.len();
+        let over = |v: f32, tolerated: f32| f64::from((v - tolerated).max(0.0));
+        (0..n)
+            .map(|i| over(self.room[i], room) + (i + 1..n).map(|j| over(self.pair[i][j], overlap)).sum::<f64>())
+            .sum()
     }
 
     /// Hard terms touching `moved` (each pair once).
@@ -334,35 +363,27 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
         // to the wall is kept: measured on procedural scenes, closing the gap lowered translation
         // accuracy (the gap is mostly the estimated wall plane's error, not the object's);
         // `wall_contact` moves it along the normal into contact first, as the paper does.
+        let corners = box_corners(o, extent);
         if matches!(o.relation, Relation::Floor | Relation::Wall)
             && let Some(wall) = wall_of.get(&o.id).and_then(|&w| layout.room.walls.get(w))
         {
-            let nrm = Vec3::new(wall.plane.normal.x, wall.plane.normal.y, 0.0).normalize_or_zero();
+            let nrm = horizontal_normal(wall);
             if nrm != Vec3::ZERO {
                 if options.wall_contact {
-                    let nearest = box_corners(o, extent)
-                        .into_iter()
-                        .map(|c| wall.plane.signed_distance(c))
-                        .fold(f32::INFINITY, f32::min);
-                    d -= nrm * nearest;
+                    d -= nrm * nearest_corner(&corners, d, wall);
                 }
                 slide[i] = Some(Vec3::new(-nrm.y, nrm.x, 0.0));
             }
         }
         // Through a wall, it comes out: a fitted asset's hidden depth can reach past the
         // estimated wall, and a rug (which collides with nothing, so annealing leaves it) too.
+        // Only what goes past the tolerance: the estimated walls are off by about that.
         if matches!(o.relation, Relation::Floor | Relation::Wall) {
-            let corners = box_corners(o, extent);
+            let tolerance = options.tolerated_out_of_room_m;
             for wall in &layout.room.walls {
-                let nrm = Vec3::new(wall.plane.normal.x, wall.plane.normal.y, 0.0).normalize_or_zero();
-                let nearest = corners
-                    .iter()
-                    .map(|c| wall.plane.signed_distance(*c + d))
-                    .fold(f32::INFINITY, f32::min);
-                // Only what goes past the tolerance: the estimated walls are off by about that.
-                let tolerance = options.tolerated_out_of_room_m;
-                if nearest < -tolerance && nrm != Vec3::ZERO {
-                    d -= nrm * (nearest + tolerance);
+                let nearest = nearest_corner(&corners, d, wall);
+                if nearest < -tolerance {
+                    d -= horizontal_normal(wall) * (nearest + tolerance);
                 }
             }
         }
@@ -372,12 +393,7 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
     }
 
     // 2. Annealing over what is left in conflict.
-    let placed: Vec<Option<PlacedVoxels>> = layout
-        .objects
-        .iter()
-        .zip(proxies)
-        .map(|(o, p)| p.as_ref().map(|p| p.place(o, false)))
-        .collect();
+    let placed = placements(layout, proxies, false);
     let t0: Vec<Vec3> = layout.objects.iter().map(|o| o.translation).collect();
     let exempt = exempt_pairs(layout);
     let mut s = State {
@@ -389,14 +405,11 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
         t0,
         px0: vec![None; n],
         exempt,
-        tolerance: (0.0, 0.0),
     };
     s.px0 = (0..n).map(|i| s.pixel(s.centre(i))).collect();
     let all: Vec<usize> = (0..n).collect();
     s.refresh(&all);
     report.hard_before = s.hard();
-    s.tolerance = (options.tolerated_overlap, options.tolerated_out_of_room_m);
-    s.refresh(&all);
     let movable: Vec<usize> = (0..n)
         .filter(|&i| {
             matches!(
@@ -405,10 +418,8 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
             ) && s.proxies[i].as_ref().is_some_and(|p| p.collides)
         })
         .collect();
-    let needed = s.hard() > 1e-6;
-    // Once something exceeds the tolerance, annealing works on the exact terms.
-    s.tolerance = (0.0, 0.0);
-    s.refresh(&all);
+    // Annealing starts only where something exceeds the tolerance, and then works on the exact terms.
+    let needed = s.excess(options.tolerated_overlap, options.tolerated_out_of_room_m) > 1e-6;
     if needed && !movable.is_empty() {
         let start = Instant::now();
         let mut rng = ChaCha8Rng::seed_from_u64(s.layout.provenance.seed ^ 0x5eed_a11e);
@@ -478,11 +489,7 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
         // Undo what annealing moved without need: each object goes back towards where the hard
         // constraints left it (all the way, half, a quarter) when that adds no conflict. Random
         // moves of objects not in conflict cost accuracy, not validity.
-        for p in s.placed.iter_mut().zip(s.layout.objects.iter()).zip(s.proxies) {
-            if let ((Some(placed), o), Some(proxy)) = p {
-                *placed = proxy.place(o, false);
-            }
-        }
+        s.placed = placements(s.layout, s.proxies, false);
         s.refresh(&all);
         for &i in &movable {
             for f in [1.0, 0.5, 0.25] {
@@ -513,14 +520,7 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
     }
 
     // 3. What stayed violated, measured with every voxel.
-    let full: Vec<Option<PlacedVoxels>> = s
-        .layout
-        .objects
-        .iter()
-        .zip(s.proxies)
-        .map(|(o, p)| p.as_ref().map(|p| p.place(o, true)))
-        .collect();
-    s.placed = full;
+    s.placed = placements(s.layout, s.proxies, true);
     s.refresh(&all);
     report.hard_after = s.hard();
     for i in 0..n {
