@@ -13,6 +13,11 @@ use crate::reconstruct::object_id;
 /// One true object and how well it came back.
 #[derive(Debug, Clone, Serialize)]
 pub struct ObjectScore {
+    /// The true object's id, its asset, and the asset the estimate chose for it.
+    pub object: String,
+    pub asset_id: String,
+    pub estimated_asset_id: Option<String>,
+    pub relation: Relation,
     pub category: String,
     /// Floor-, wall- or ceiling-supported.
     pub primary: bool,
@@ -59,6 +64,10 @@ pub fn score_layout(
             let est = estimate.objects.iter().find(|o| o.id == object_id(i as u32 + 1));
             match est {
                 None => ObjectScore {
+                    object: t.id.clone(),
+                    asset_id: t.asset_id.clone(),
+                    estimated_asset_id: None,
+                    relation: t.relation,
                     category: t.category.clone(),
                     primary,
                     recovered: false,
@@ -76,6 +85,10 @@ pub fn score_layout(
                         .and_then(|p| truth.objects.iter().position(|o| &o.id == p))
                         .map(|k| object_id(k as u32 + 1));
                     ObjectScore {
+                        object: t.id.clone(),
+                        asset_id: t.asset_id.clone(),
+                        estimated_asset_id: Some(e.asset_id.clone()),
+                        relation: t.relation,
                         category: t.category.clone(),
                         primary,
                         recovered: true,

@@ -66,7 +66,7 @@ pub const KINDS: &[Kind] = &[
         true,
         f::bookshelf
     ),
-    kind!("desk", "table", Aligned, Symmetry::None, [Floor], false, f::desk),
+    kind!("desk", "table", Aligned, Symmetry::None, [Floor], true, f::desk),
     kind!(
         "dining_table",
         "table",

@@ -30,6 +30,11 @@ pub struct Args {
     /// Index of the catalog (built here if missing).
     #[arg(long, default_value = "out/index")]
     index: PathBuf,
+    /// Library the guide scene is composed from (default: the target catalog). A catalog kept out
+    /// of the target library reproduces the gap between what an image shows and what the library
+    /// holds, as `eval --level category` does.
+    #[arg(long)]
+    guide_catalog: Option<PathBuf>,
 }
 
 /// The catalog's index, built on first use.
@@ -51,7 +56,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     ensure_catalog(&a.catalog)?;
     ensure_index(&a.catalog, &a.index)?;
     let pipeline = Pipeline::open(&a.catalog, &a.index)?;
-    let mut source = ProceduralGuide::new(&a.catalog)?;
+    let mut source = ProceduralGuide::new(a.guide_catalog.as_ref().unwrap_or(&a.catalog))?;
     let guide = source.guide(&GuideRequest {
         prompt: a.prompt.clone(),
         seed: a.seed,
@@ -229,6 +234,8 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
         return refine_ablation(&a, &mut pipeline, &mut source, &confusable);
     }
     let mut scores = Vec::new();
+    // The scene (seed) of each score, for the JSON.
+    let mut scene_of = Vec::new();
     let mut times = Vec::new();
     let mut refine_times = Vec::new();
     let mut physical = (0usize, 0usize, 0usize);
@@ -279,7 +286,9 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
                     .unwrap_or(0.0),
         );
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
-        scores.extend(score_layout(truth, &layout, |i| pixels[i + 1], symmetry));
+        let scored = score_layout(truth, &layout, |i| pixels[i + 1], symmetry);
+        scene_of.extend(std::iter::repeat_n(seed, scored.len()));
+        scores.extend(scored);
     }
     if a.rotation_ablation {
         println!(
@@ -377,7 +386,17 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
         refine_times.get(refine_times.len() / 2).copied().unwrap_or(0.0)
     );
     if let Some(path) = a.json {
-        let json = serde_json::json!({ "level": a.level, "noise": a.noise.then_some(noise), "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": rows.iter().map(|(n, r)| (n.to_string(), r)).collect::<std::collections::BTreeMap<_, _>>(), "objects": scores });
+        let objects = scores
+            .iter()
+            .zip(&scene_of)
+            .map(|(s, seed)| {
+                serde_json::to_value(s).map(|mut v| {
+                    v["seed"] = (*seed).into();
+                    v
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let json = serde_json::json!({ "level": a.level, "noise": a.noise.then_some(noise), "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": rows.iter().map(|(n, r)| (n.to_string(), r)).collect::<std::collections::BTreeMap<_, _>>(), "objects": objects });
         std::fs::write(&path, serde_json::to_string_pretty(&json)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }

@@ -340,7 +340,7 @@ fn build_graph(objects: &mut [ObservedObject], walls: &[Wall], ceiling: f32, pri
 }
 
 /// The wall nearest to a box (distance from the wall plane to the box's closest corner).
-fn nearest_wall(obb: &Obb, walls: &[Wall]) -> Option<(usize, f32)> {
+pub fn nearest_wall(obb: &Obb, walls: &[Wall]) -> Option<(usize, f32)> {
     walls
         .iter()
         .enumerate()

@@ -14,14 +14,14 @@ use imaginarium_indexer::ann::dot;
 use imaginarium_indexer::features::{ViewFeatures, ViewInput, normals_from_depth};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::asset::AssetRecord;
-use imaginarium_shared::geometry::ViewSet;
 use imaginarium_shared::geometry::rotation::{look_rotation, yaw_of};
+use imaginarium_shared::geometry::{Obb, ViewSet};
 use imaginarium_shared::layout::{
     CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, SceneGraph,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::{ObservedObject, SceneAnalysis};
+use crate::analysis::{ObservedObject, SceneAnalysis, WALL_EPSILON, nearest_wall};
 use crate::guide::Observation;
 use crate::refine::ShapeCache;
 use crate::{PipelineError, Result};
@@ -264,6 +264,20 @@ pub fn reconstruct(
         if obs.relation == Relation::Ceiling && fitted {
             ceiling = ceiling.max(translation.z + extent.z * scale.z);
         }
+        // The box of what the camera saw of a wardrobe or a fridge is its front; the fitted shape
+        // reaches back to the wall it stands against.
+        let wall = obs.wall.or_else(|| {
+            let fitted_box = Obb::new(
+                translation + Vec3::Z * (0.5 * extent.z * scale.z),
+                0.5 * extent * scale,
+                rotation,
+            );
+            (fitted && obs.relation == Relation::Floor)
+                .then(|| nearest_wall(&fitted_box, &analysis.room.walls))
+                .flatten()
+                .filter(|&(_, d)| d < WALL_EPSILON)
+                .map(|(w, _)| w)
+        });
         let id = object_id(obs.instance);
         objects.push(PlacedObject {
             id: id.clone(),
@@ -280,9 +294,9 @@ pub fn reconstruct(
             child: id.clone(),
             parent: obs.parent.map(object_id),
             relation: obs.relation,
-            wall: obs.wall,
+            wall,
         });
-        if let (Some(w), Relation::Floor) = (obs.wall, obs.relation) {
+        if let (Some(w), Relation::Floor) = (wall, obs.relation) {
             against.push((id, w));
         }
         choices.push(ObjectChoice {
