@@ -20,7 +20,7 @@ pub use planes::{ransac_plane, ransac_vertical_plane};
 /// Support tests (metres): a top and a bottom closer than this touch.
 pub const SUPPORT_EPSILON: f32 = 0.06;
 /// How close a box face must be to a wall to stand against it.
-pub const WALL_EPSILON: f32 = 0.12;
+pub const WALL_EPSILON: f32 = 0.2;
 
 /// One object as the image shows it, in the estimated world frame.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -331,29 +331,34 @@ fn build_graph(objects: &mut [ObservedObject], walls: &[Wall], ceiling: f32, pri
         let (_, hi) = o.obb.z_range();
         o.obb.center.z = 0.5 * hi;
         o.obb.half_extents.z = 0.5 * hi;
-        if let Some((w, d)) = nearest_wall(&o.obb, walls)
-            && d < WALL_EPSILON
-        {
+        if let Some(w) = wall_behind(&o.obb, walls) {
             o.wall = Some(w);
         }
     }
 }
 
+/// The wall a floor object's box stands against: the nearest, if within [`WALL_EPSILON`].
+pub fn wall_behind(obb: &Obb, walls: &[Wall]) -> Option<usize> {
+    nearest_wall(obb, walls)
+        .filter(|&(_, d)| d < WALL_EPSILON)
+        .map(|(w, _)| w)
+}
+
+/// Distance from a wall plane to a box's closest corner.
+fn distance_to_wall(obb: &Obb, wall: &Wall) -> f32 {
+    obb.corners()
+        .iter()
+        .map(|c| wall.plane.signed_distance(*c))
+        .fold(f32::INFINITY, f32::min)
+        .abs()
+}
+
 /// The wall nearest to a box (distance from the wall plane to the box's closest corner).
-pub fn nearest_wall(obb: &Obb, walls: &[Wall]) -> Option<(usize, f32)> {
+fn nearest_wall(obb: &Obb, walls: &[Wall]) -> Option<(usize, f32)> {
     walls
         .iter()
         .enumerate()
-        .map(|(i, w)| {
-            (
-                i,
-                obb.corners()
-                    .iter()
-                    .map(|c| w.plane.signed_distance(*c))
-                    .fold(f32::INFINITY, f32::min)
-                    .abs(),
-            )
-        })
+        .map(|(i, w)| (i, distance_to_wall(obb, w)))
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 

@@ -21,7 +21,7 @@ use imaginarium_shared::layout::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::{ObservedObject, SceneAnalysis, WALL_EPSILON, nearest_wall};
+use crate::analysis::{ObservedObject, SceneAnalysis, wall_behind};
 use crate::guide::Observation;
 use crate::refine::ShapeCache;
 use crate::{PipelineError, Result};
@@ -273,10 +273,8 @@ pub fn reconstruct(
                 rotation,
             );
             (fitted && obs.relation == Relation::Floor)
-                .then(|| nearest_wall(&fitted_box, &analysis.room.walls))
+                .then(|| wall_behind(&fitted_box, &analysis.room.walls))
                 .flatten()
-                .filter(|&(_, d)| d < WALL_EPSILON)
-                .map(|(w, _)| w)
         });
         let id = object_id(obs.instance);
         objects.push(PlacedObject {
