@@ -144,6 +144,9 @@ pub struct EvalArgs {
     /// Weight of template similarity when choosing among depth fits (default 0.15).
     #[arg(long)]
     fit_appearance: Option<f32>,
+    /// Weight against fits showing the camera the back of wall furniture (default 0.5; 0 = off).
+    #[arg(long)]
+    wall_furniture_back: Option<f32>,
     /// Move objects against a wall into contact with it before they slide (off by default).
     #[arg(long)]
     wall_contact: bool,
@@ -200,6 +203,9 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     pipeline.options.depth_fit = !a.no_depth_fit;
     if let Some(w) = a.fit_appearance {
         pipeline.options.fit_appearance = w;
+    }
+    if let Some(w) = a.wall_furniture_back {
+        pipeline.options.wall_furniture_back = w;
     }
     pipeline.refine = if a.no_refine {
         RefineOptions::none()

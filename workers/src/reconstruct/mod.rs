@@ -56,6 +56,10 @@ pub struct ReconstructOptions {
     /// `fit_candidate_gap` of the best score); the fit's cost plus the score deficit decides.
     pub fit_candidates: usize,
     pub fit_candidate_gap: f32,
+    /// Weight against fits that turn the back of wall furniture (assets flagged `align_to_wall`)
+    /// toward the camera: such an object stands with its back to a wall and the camera is in the
+    /// room, so the face it sees is not the back — even where the wall itself is out of view.
+    pub wall_furniture_back: f32,
 }
 
 impl Default for ReconstructOptions {
@@ -74,6 +78,7 @@ impl Default for ReconstructOptions {
             fit_max_unexplained: 0.25,
             fit_candidates: 3,
             fit_candidate_gap: 0.1,
+            wall_furniture_back: 0.5,
         }
     }
 }
@@ -485,11 +490,24 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
             .obb
             .center
             .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
+        // How squarely the camera would look at the back (+Y) of wall furniture at this pose.
+        let wall_furniture = asset.meta.align_to_wall && obs.relation == Relation::Floor;
+        let back_seen = |yaw: f32, at: Vec3| {
+            let to_camera = (analysis.camera.position - at).truncate().normalize_or_zero();
+            let back = glam::Vec2::from_angle(yaw).perp();
+            if wall_furniture {
+                options.wall_furniture_back * back.dot(to_camera).max(0.0)
+            } else {
+                0.0
+            }
+        };
         let best = starts
             .iter()
             .map(|&y0| {
                 let fit = fit_pose(&obs.points, &model, depth_view, obs.instance, y0, start);
-                let c = fit.cost() + options.fit_appearance * (1.0 - appearance(fit.yaw));
+                let c = fit.cost()
+                    + options.fit_appearance * (1.0 - appearance(fit.yaw))
+                    + back_seen(fit.yaw, fit.translation);
                 (c, fit)
             })
             .min_by(|a, b| a.0.total_cmp(&b.0));
