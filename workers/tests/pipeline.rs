@@ -31,6 +31,8 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let mut scores = Vec::new();
     let mut box_scores = Vec::new();
+    // (true wall furniture against a wall, of which the estimate has against a wall)
+    let mut wall_furniture = (0usize, 0usize);
     for (prompt, seed) in [("a cozy bedroom", 1), ("a dining room", 2), ("a living room", 3)] {
         let guide = source
             .guide(&GuideRequest {
@@ -82,6 +84,22 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             layout.provenance.stage_timings_ms.contains_key("analysis")
                 && layout.provenance.stage_timings_ms.contains_key("retrieval")
         );
+        // Wall furniture the truth stands against a wall is against a wall in the estimate too
+        // (its seen box may stop short of the wall; its fitted shape does not).
+        for (id, _) in &truth.scene_graph.against_wall {
+            let i = truth.objects.iter().position(|o| &o.id == id).unwrap();
+            let flagged = source
+                .library
+                .record(&truth.objects[i].asset_id)
+                .unwrap()
+                .meta
+                .align_to_wall;
+            if flagged && pixels[i + 1] >= 2000 {
+                wall_furniture.0 += 1;
+                let est = imaginarium_workers::reconstruct::object_id(i as u32 + 1);
+                wall_furniture.1 += usize::from(layout.scene_graph.against_wall.iter().any(|(e, _)| *e == est));
+            }
+        }
         // Local refinement: what stands against a wall and is flagged align_to_wall faces away from it.
         for (id, w) in &layout.scene_graph.against_wall {
             let o = layout.objects.iter().find(|o| &o.id == id).unwrap();
@@ -97,6 +115,12 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             }
         }
     }
+    assert!(
+        wall_furniture.0 >= 5 && wall_furniture.1 == wall_furniture.0,
+        "wall furniture against a wall: {} of {} found",
+        wall_furniture.1,
+        wall_furniture.0
+    );
     let n = scores.len() as f32;
     assert!(n >= 20.0, "only {n} visible objects");
     let recovered = scores.iter().filter(|s| s.recovered).count() as f32 / n;

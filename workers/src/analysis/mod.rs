@@ -371,3 +371,34 @@ pub fn describe(graph: &SceneGraph) -> String {
         .collect::<Vec<_>>()
         .join("; ")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall(point: Vec3, normal: Vec3) -> Wall {
+        Wall {
+            plane: Plane::from_point_normal(point, normal),
+            start: point,
+            end: point,
+        }
+    }
+
+    #[test]
+    fn the_wall_behind_a_box_is_the_nearest_within_epsilon() {
+        // A back wall at y = 2 (normal −y) and a side wall at x = −3 (normal +x).
+        let walls = [
+            wall(Vec3::new(0.0, 2.0, 0.0), Vec3::NEG_Y),
+            wall(Vec3::new(-3.0, 0.0, 0.0), Vec3::X),
+        ];
+        // A 1 m × 0.6 m box whose back face is 0.15 m from the back wall, 1.5 m from the side wall.
+        let near_back = Obb::new(Vec3::new(0.0, 1.55, 0.5), Vec3::new(0.5, 0.3, 0.5), Quat::IDENTITY);
+        assert_eq!(wall_behind(&near_back, &walls), Some(0));
+        // 0.25 m off: not against it.
+        let off = Obb::new(Vec3::new(0.0, 1.45, 0.5), Vec3::new(0.5, 0.3, 0.5), Quat::IDENTITY);
+        assert_eq!(wall_behind(&off, &walls), None);
+        // In the corner, the closer wall wins: 0.05 m from the side wall, 0.15 m from the back.
+        let corner = Obb::new(Vec3::new(-2.45, 1.55, 0.5), Vec3::new(0.5, 0.3, 0.5), Quat::IDENTITY);
+        assert_eq!(wall_behind(&corner, &walls), Some(1));
+    }
+}

@@ -493,10 +493,8 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
         // How squarely the camera would look at the back (+Y) of wall furniture at this pose.
         let wall_furniture = asset.meta.align_to_wall && obs.relation == Relation::Floor;
         let back_seen = |yaw: f32, at: Vec3| {
-            let to_camera = (analysis.camera.position - at).truncate().normalize_or_zero();
-            let back = glam::Vec2::from_angle(yaw).perp();
             if wall_furniture {
-                options.wall_furniture_back * back.dot(to_camera).max(0.0)
+                options.wall_furniture_back * back_toward(yaw, at, analysis.camera.position)
             } else {
                 0.0
             }
@@ -544,6 +542,13 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
     }
 }
 
+/// How squarely an asset at `at` turned by `yaw` shows its back (+Y) to a camera at `camera`, seen
+/// from above: 1 back-on, 0 side-on or from the front.
+fn back_toward(yaw: f32, at: Vec3, camera: Vec3) -> f32 {
+    let to_camera = (camera - at).truncate().normalize_or_zero();
+    glam::Vec2::from_angle(yaw).perp().dot(to_camera).max(0.0)
+}
+
 /// Observed objects by instance, for callers matching layouts back to masks.
 pub fn by_instance(analysis: &SceneAnalysis) -> HashMap<u32, &ObservedObject> {
     analysis.objects.iter().map(|o| (o.instance, o)).collect()
@@ -552,6 +557,18 @@ pub fn by_instance(analysis: &SceneAnalysis) -> HashMap<u32, &ObservedObject> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn backs_toward_the_camera_by_hand() {
+        let camera = Vec3::new(0.0, 5.0, 1.5);
+        // Unturned, the back (+Y) faces a camera on +Y.
+        assert!((back_toward(0.0, Vec3::ZERO, camera) - 1.0).abs() < 1e-6);
+        // Turned half round, the camera sees the front.
+        assert_eq!(back_toward(std::f32::consts::PI, Vec3::ZERO, camera), 0.0);
+        // A quarter turn shows a side; 45° shows the back at cos 45°.
+        assert!(back_toward(std::f32::consts::FRAC_PI_2, Vec3::ZERO, camera) < 1e-6);
+        assert!((back_toward(std::f32::consts::FRAC_PI_4, Vec3::ZERO, camera) - 0.5f32.sqrt()).abs() < 1e-5);
+    }
 
     #[test]
     fn faces_and_aspects_by_hand() {
