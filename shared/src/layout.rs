@@ -6,7 +6,7 @@ use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::rotation::wxyz;
-use crate::geometry::{CameraPose, Intrinsics, Plane};
+use crate::geometry::{CameraPose, Intrinsics, Obb, Plane};
 
 pub const LAYOUT_VERSION: u32 = 1;
 
@@ -58,6 +58,19 @@ pub struct PlacedObject {
     pub relation: Relation,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub subspace: Option<String>,
+}
+
+impl PlacedObject {
+    /// The box the placed asset fills, for an asset of canonical size `extent` (its origin is the
+    /// bottom centre of that box).
+    pub fn obb(&self, extent: Vec3) -> Obb {
+        let size = extent * self.scale;
+        Obb::new(
+            self.translation + self.rotation * Vec3::new(0.0, 0.0, 0.5 * size.z),
+            0.5 * size,
+            self.rotation,
+        )
+    }
 }
 
 /// One edge of the scene graph: `child` is held by `parent` (`None` = floor, ceiling or a wall).

@@ -159,15 +159,6 @@ struct Placed {
     hung: bool,
 }
 
-fn obb_of(o: &PlacedObject, extent: Vec3) -> Obb {
-    let size = extent * o.scale;
-    Obb::new(
-        o.translation + o.rotation * Vec3::new(0.0, 0.0, 0.5 * size.z),
-        0.5 * size,
-        o.rotation,
-    )
-}
-
 /// Highest point of a mesh above `(x, y)` (canonical frame), for resting things on it.
 fn surface_height(mesh: &Mesh, p: Vec2) -> Option<f32> {
     crate::validity::surface_below(mesh, p, f32::INFINITY)
@@ -564,7 +555,7 @@ impl ProceduralGuide {
             let Some((object, wall, hung)) = candidate else {
                 continue;
             };
-            let obb = obb_of(&object, extent);
+            let obb = object.obb(extent);
             let clear = if category == "rug" {
                 Self::free(room, &[], &obb, None)
             } else {

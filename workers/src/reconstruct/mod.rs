@@ -14,8 +14,8 @@ use imaginarium_indexer::ann::dot;
 use imaginarium_indexer::features::{ViewFeatures, ViewInput, normals_from_depth};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::asset::AssetRecord;
+use imaginarium_shared::geometry::ViewSet;
 use imaginarium_shared::geometry::rotation::{look_rotation, yaw_of};
-use imaginarium_shared::geometry::{Obb, ViewSet};
 use imaginarium_shared::layout::{
     CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, SceneGraph,
 };
@@ -269,20 +269,8 @@ pub fn reconstruct(
         if obs.relation == Relation::Ceiling && fitted {
             ceiling = ceiling.max(translation.z + extent.z * scale.z);
         }
-        // The box of what the camera saw of a wardrobe or a fridge is its front; the fitted shape
-        // reaches back to the wall it stands against.
-        let wall = obs.wall.or_else(|| {
-            let fitted_box = Obb::new(
-                translation + Vec3::Z * (0.5 * extent.z * scale.z),
-                0.5 * extent * scale,
-                rotation,
-            );
-            (fitted && obs.relation == Relation::Floor)
-                .then(|| wall_behind(&fitted_box, &analysis.room.walls))
-                .flatten()
-        });
         let id = object_id(obs.instance);
-        objects.push(PlacedObject {
+        let placed = PlacedObject {
             id: id.clone(),
             asset_id: asset.meta.id.clone(),
             category: asset.meta.category.clone(),
@@ -292,7 +280,14 @@ pub fn reconstruct(
             parent: obs.parent.map(object_id),
             relation: obs.relation,
             subspace: None,
-        });
+        };
+        // The box of what the camera saw of a wardrobe or a fridge is its front; the fitted shape
+        // reaches back to the wall it stands against.
+        let wall = match obs.wall {
+            None if fitted && obs.relation == Relation::Floor => wall_behind(&placed.obb(extent), &analysis.room.walls),
+            seen => seen,
+        };
+        objects.push(placed);
         edges.push(GraphEdge {
             child: id.clone(),
             parent: obs.parent.map(object_id),
@@ -490,14 +485,11 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
             .obb
             .center
             .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
-        // How squarely the camera would look at the back (+Y) of wall furniture at this pose.
-        let wall_furniture = asset.meta.align_to_wall && obs.relation == Relation::Floor;
-        let back_seen = |yaw: f32, at: Vec3| {
-            if wall_furniture {
-                options.wall_furniture_back * back_toward(yaw, at, analysis.camera.position)
-            } else {
-                0.0
-            }
+        // Wall furniture pays for showing the camera its back (+Y).
+        let back_weight = if asset.meta.align_to_wall && obs.relation == Relation::Floor {
+            options.wall_furniture_back
+        } else {
+            0.0
         };
         let best = starts
             .iter()
@@ -505,7 +497,7 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
                 let fit = fit_pose(&obs.points, &model, depth_view, obs.instance, y0, start);
                 let c = fit.cost()
                     + options.fit_appearance * (1.0 - appearance(fit.yaw))
-                    + back_seen(fit.yaw, fit.translation);
+                    + back_weight * back_toward(fit.yaw, fit.translation, analysis.camera.position);
                 (c, fit)
             })
             .min_by(|a, b| a.0.total_cmp(&b.0));
