@@ -2,7 +2,7 @@
 # Settings: deploy/imaginarium.env; secrets: the environment of `compose up`.
 services:
   rabbitmq:
-    image: rabbitmq:3-management
+    image: rabbitmq:3.13.7-management
     ports: ["5672:5672", "15672:15672"]
     environment:
       RABBITMQ_DEFAULT_USER: ${RABBITMQ_USER:-guest}

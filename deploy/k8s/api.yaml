@@ -11,9 +11,10 @@ spec:
       labels: { app: imaginarium-api }
       annotations: { prometheus.io/scrape: "true", prometheus.io/port: "8080", prometheus.io/path: /metrics }
     spec:
+      securityContext: { runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001 }
       containers:
         - name: api
-          image: imaginarium:latest
+          image: imaginarium:0.1.0
           args: ["api"]
           envFrom: [{ configMapRef: { name: imaginarium-config } }]
           env:
@@ -23,6 +24,8 @@ spec:
               valueFrom: { secretKeyRef: { name: imaginarium-api, key: token } }
           ports: [{ name: http, containerPort: 8080 }]
           readinessProbe: { httpGet: { path: /healthz, port: http }, periodSeconds: 5 }
+          livenessProbe: { tcpSocket: { port: http }, periodSeconds: 10 }
+          securityContext: { allowPrivilegeEscalation: false, readOnlyRootFilesystem: true }
           volumeMounts:
             - { name: data, mountPath: /data, readOnly: true }
             - { name: state, mountPath: /state }

@@ -10,7 +10,7 @@ spec:
     spec:
       containers:
         - name: rabbitmq
-          image: rabbitmq:3-management
+          image: rabbitmq:3.13.7-management
           ports: [{ containerPort: 5672 }, { containerPort: 15672 }]
           envFrom: [{ secretRef: { name: rabbitmq-credentials } }]
           volumeMounts: [{ name: data, mountPath: /var/lib/rabbitmq }]

@@ -384,3 +384,38 @@ fn catalog_parquet_is_readable_by_pyarrow() {
         "{text}"
     );
 }
+
+/// The authors' real file's shapes: all 19 columns, flags written as `1.0` / empty (every
+/// wall-aligned asset was refused as "'1.0' is not a boolean"), sizes with a zero extent (refused as
+/// "must be three positive sizes"), models named after `name_en`.
+#[test]
+fn authors_full_column_shape_ingests_every_row() {
+    let fixture = repo_root().join("tests/fixtures/authors_catalog_full");
+    let tmp = tempfile::tempdir().unwrap();
+    let report = ingest(&fixture, tmp.path(), &IngestOptions::default()).unwrap();
+    assert!(report.failures.is_empty(), "{:#?}", report.failures);
+    assert_eq!(report.ingested.len(), 4);
+    let recs = read_catalog(tmp.path()).unwrap();
+    let by_id = |id: &str| recs.iter().find(|r| r.meta.id == id).unwrap();
+    assert!(by_id("12").meta.align_to_wall, "alignToWallNormal 1.0");
+    assert!(by_id("23").meta.align_to_wall);
+    assert!(!by_id("7").meta.align_to_wall, "an empty flag is false");
+    assert_eq!(
+        by_id("12").meta.subspaces.len(),
+        1,
+        "inner_placement 1.0: the whole inside"
+    );
+    assert!(by_id("7").meta.subspaces.is_empty(), "inner_placement 0");
+    assert_eq!(by_id("12").meta.retrieval_class, "Cabinet_or_shelf");
+    assert!(by_id("12").meta.source.contains("second line"), "a multi-line source");
+    assert_eq!(by_id("7").meta.author, "Imaginarium developers");
+    assert!(
+        by_id("7").source_model.ends_with("stool_plain_a.obj"),
+        "found by name_en"
+    );
+    // Zero extents got the minimum thickness, with a warning each.
+    assert_eq!(by_id("19").meta.size_m.unwrap()[2], 0.005);
+    assert_eq!(by_id("23").meta.size_m.unwrap()[1], 0.005);
+    assert_eq!(report.warnings.len(), 2, "{:#?}", report.warnings);
+    assert!(report.warnings.iter().all(|w| w.reason.contains("under 0.005 m")));
+}

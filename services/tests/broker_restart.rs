@@ -46,7 +46,7 @@ async fn workers_reconnect_after_a_broker_restart() {
     let jobs: Vec<_> = (0..12)
         .map(|k| {
             let mut j = generate_job(&format!("restart-{k:02}"), prompts[k % 4], k as u64);
-            j.options.insert("size".into(), serde_json::json!(256));
+            j.options.size = Some(256);
             j
         })
         .collect();

@@ -50,8 +50,10 @@ fn compose_and_kubernetes_manifests_parse_and_match_the_binary() {
     );
     let files = [
         "k8s/config.yaml",
+        "k8s/storage.yaml",
         "k8s/rabbitmq.yaml",
         "k8s/worker.yaml",
+        "k8s/worker-gpu.yaml",
         "k8s/api.yaml",
     ];
     let kinds: Vec<String> = files
@@ -63,15 +65,58 @@ fn compose_and_kubernetes_manifests_parse_and_match_the_binary() {
         kinds,
         [
             "ConfigMap",
+            "PersistentVolumeClaim",
             "StatefulSet",
             "Service",
             "Deployment",
             "ScaledObject",
+            "ScaledJob",
             "Deployment",
             "Service",
             "PersistentVolumeClaim"
         ]
     );
+    // Every pod: a pinned image, not root, and probes on the routes the binary serves.
+    let pods: Vec<serde_json::Value> = files
+        .iter()
+        .flat_map(|f| documents(f))
+        .filter_map(|d| match d["kind"].as_str() {
+            Some("Deployment" | "StatefulSet") => Some(d["spec"]["template"]["spec"].clone()),
+            Some("ScaledJob") => Some(d["spec"]["jobTargetRef"]["template"]["spec"].clone()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(pods.len(), 4);
+    for pod in &pods {
+        let container = &pod["containers"][0];
+        let image = container["image"].as_str().unwrap();
+        assert!(
+            image.contains(':') && !image.ends_with(":latest") && !image.ends_with(":3-management"),
+            "{image} is not pinned"
+        );
+        if image.starts_with("imaginarium") {
+            assert_eq!(pod["securityContext"]["runAsNonRoot"], true, "{image}");
+            assert!(
+                container["readinessProbe"].is_object() && container["livenessProbe"].is_object(),
+                "{image}"
+            );
+        }
+    }
+    let gpu = &documents("k8s/worker-gpu.yaml")[0]["spec"]["jobTargetRef"]["template"]["spec"]["containers"][0];
+    assert_eq!(gpu["resources"]["limits"]["nvidia.com/gpu"], 1);
+    let args: Vec<&str> = gpu["args"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap())
+        .collect();
+    assert!(
+        args.contains(&"--max-jobs") && args.contains(&"--exit-when-idle"),
+        "{args:?}"
+    );
+    let gpu_image = std::fs::read_to_string(deploy().join("Containerfile.gpu")).unwrap();
+    assert!(gpu_image.contains("NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility"));
+    assert!(gpu_image.contains("libonnxruntime") && gpu_image.contains("USER 10001"));
     let worker = &documents("k8s/worker.yaml");
     assert_eq!(
         worker[0]["spec"]["template"]["spec"]["containers"][0]["args"][0],

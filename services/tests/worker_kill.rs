@@ -27,7 +27,7 @@ async fn a_killed_worker_loses_nothing_and_duplicates_nothing() {
         .map(|k| {
             let mut j = generate_job(&format!("kill-{k}"), prompts[k % 4], k as u64);
             // Bigger renders: a longer write phase to be killed in.
-            j.options.insert("size".into(), serde_json::json!(256));
+            j.options.size = Some(256);
             j
         })
         .collect();

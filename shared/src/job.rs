@@ -20,6 +20,69 @@ pub enum JobSpec {
     IndexShard { catalog: String, shard: u32, shards: u32 },
 }
 
+/// Guide and template sides a job may ask for, in pixels.
+pub const JOB_SIZE_RANGE: std::ops::RangeInclusive<u32> = 16..=4096;
+/// Vertical fields of view a job may give, in degrees.
+pub const JOB_FOV_RANGE: std::ops::RangeInclusive<f32> = 10.0..=170.0;
+
+/// What a job may tune. Unknown keys are refused (a misspelt option must not be silently ignored).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobOptions {
+    /// Guide image side (generate, procedural) or template side (index_shard), in pixels, within
+    /// [`JOB_SIZE_RANGE`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size: Option<u32>,
+    /// A user guide's depth map, instance mask and labels file (paths under the input roots).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instances: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels: Option<String>,
+    /// A user guide's vertical field of view when its labels file has no intrinsics, within
+    /// [`JOB_FOV_RANGE`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fov_deg: Option<f32>,
+}
+
+impl JobOptions {
+    pub fn validate(&self) -> Result<()> {
+        if let Some(size) = self.size
+            && !JOB_SIZE_RANGE.contains(&size)
+        {
+            return Err(Error::invalid(
+                "options.size",
+                format!(
+                    "{size} px is outside {}..={} px",
+                    JOB_SIZE_RANGE.start(),
+                    JOB_SIZE_RANGE.end()
+                ),
+            ));
+        }
+        if let Some(fov) = self.fov_deg
+            && !JOB_FOV_RANGE.contains(&fov)
+        {
+            return Err(Error::invalid(
+                "options.fov_deg",
+                format!("{fov}° is outside {}..={}°", JOB_FOV_RANGE.start(), JOB_FOV_RANGE.end()),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The paths the options name, by option name.
+    pub fn paths(&self) -> impl Iterator<Item = (&'static str, &str)> {
+        [
+            ("depth", &self.depth),
+            ("instances", &self.instances),
+            ("labels", &self.labels),
+        ]
+        .into_iter()
+        .filter_map(|(k, v)| v.as_deref().map(|p| (k, p)))
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Job {
     pub version: u32,
@@ -29,7 +92,7 @@ pub struct Job {
     pub spec: JobSpec,
     pub seed: u64,
     #[serde(default)]
-    pub options: serde_json::Map<String, serde_json::Value>,
+    pub options: JobOptions,
     /// Where the outputs go, relative to the worker's dataset root.
     pub output: String,
 }
@@ -57,6 +120,7 @@ impl Job {
                 format!("'{}' must be 1-64 of [A-Za-z0-9_-]", self.job_id),
             ));
         }
+        self.options.validate()?;
         match &self.spec {
             JobSpec::Generate {
                 prompt: None,
@@ -90,5 +154,30 @@ mod tests {
         )
         .unwrap();
         assert!(shard.validate().is_err());
+    }
+
+    #[test]
+    fn options_are_typed_and_bounded() {
+        let with = |options: &str| {
+            serde_json::from_str::<Job>(&format!(
+                r#"{{"version":1,"job_id":"a","kind":"generate","prompt":"p","seed":1,"output":"o","options":{options}}}"#
+            ))
+            .map_err(|e| e.to_string())
+            .and_then(|j| j.validate().map_err(|e| e.to_string()))
+        };
+        with(r#"{"size": 512, "fov_deg": 60}"#).unwrap();
+        for (options, words) in [
+            (r#"{"size": 0}"#, "outside 16..=4096"),
+            (r#"{"size": 9000}"#, "outside 16..=4096"),
+            (r#"{"size": 4294967297}"#, "u32"),
+            (r#"{"size": -1}"#, "u32"),
+            (r#"{"size": "big"}"#, "u32"),
+            (r#"{"fov_deg": 1000}"#, "outside 10..=170"),
+            (r#"{"sise": 512}"#, "unknown field"),
+            (r#"{"depth": 3}"#, "string"),
+        ] {
+            let e = with(options).unwrap_err();
+            assert!(e.contains(words), "{options}: {e}");
+        }
     }
 }

@@ -55,7 +55,11 @@ impl Primitive {
     pub fn compute_normals(&mut self) {
         let mut normals = vec![Vec3::ZERO; self.positions.len()];
         for tri in self.indices.chunks_exact(3) {
-            let [a, b, c] = [tri[0], tri[1], tri[2]].map(|i| Vec3::from(self.positions[i as usize]));
+            // A triangle naming a vertex that is not there is left out (`validate` reports it).
+            let vertex = |i: u32| self.positions.get(i as usize).map(|&p| Vec3::from(p));
+            let (Some(a), Some(b), Some(c)) = (vertex(tri[0]), vertex(tri[1]), vertex(tri[2])) else {
+                continue;
+            };
             let n = (b - a).cross(c - a);
             for &i in tri {
                 normals[i as usize] += n;

@@ -27,6 +27,65 @@ pub struct Metrics {
     stage_seconds: Family<Labels, Histogram, fn() -> Histogram>,
     pub in_flight: Gauge,
     pub connected: Gauge,
+    /// 1 while the worker's catalog and index are usable (0: it fails every job with the reason).
+    pub usable: Gauge,
+    process: ProcessGauges,
+}
+
+/// The process's own figures, read from `/proc/self` at each scrape.
+#[derive(Default)]
+struct ProcessGauges {
+    resident_bytes: Gauge,
+    cpu_seconds: Gauge<f64, std::sync::atomic::AtomicU64>,
+    open_fds: Gauge,
+    threads: Gauge,
+}
+
+impl ProcessGauges {
+    fn register(&self, registry: &mut Registry) {
+        registry.register(
+            "process_resident_memory_bytes",
+            "Resident memory",
+            self.resident_bytes.clone(),
+        );
+        registry.register(
+            "process_cpu_seconds",
+            "User and system CPU time",
+            self.cpu_seconds.clone(),
+        );
+        registry.register("process_open_fds", "Open file descriptors", self.open_fds.clone());
+        registry.register("process_threads", "Threads", self.threads.clone());
+    }
+
+    /// Linux only; elsewhere the gauges stay at 0.
+    fn refresh(&self) {
+        if let Ok(status) = std::fs::read_to_string("/proc/self/status") {
+            let field = |name: &str| {
+                status
+                    .lines()
+                    .find_map(|l| l.strip_prefix(name))
+                    .and_then(|v| v.split_whitespace().next()?.parse::<i64>().ok())
+            };
+            if let Some(kib) = field("VmRSS:") {
+                self.resident_bytes.set(kib * 1024);
+            }
+            if let Some(n) = field("Threads:") {
+                self.threads.set(n);
+            }
+        }
+        // Fields 14 and 15 of /proc/self/stat (after the parenthesised name) are utime and stime
+        // in clock ticks, 100 per second on Linux.
+        if let Ok(stat) = std::fs::read_to_string("/proc/self/stat")
+            && let Some((_, rest)) = stat.rsplit_once(')')
+        {
+            let fields: Vec<&str> = rest.split_whitespace().collect();
+            let ticks = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+            self.cpu_seconds.set((ticks(11) + ticks(12)) / 100.0);
+        }
+        if let Ok(fds) = std::fs::read_dir("/proc/self/fd") {
+            self.open_fds.set(fds.count() as i64);
+        }
+    }
 }
 
 impl Default for Metrics {
@@ -59,6 +118,23 @@ impl Metrics {
         );
         registry.register("jobs_in_flight", "Messages being handled now", in_flight.clone());
         registry.register("broker_connected", "1 while connected to the broker", connected.clone());
+        let usable = Gauge::default();
+        usable.set(1);
+        registry.register(
+            "worker_usable",
+            "1 while the catalog and index are usable",
+            usable.clone(),
+        );
+        let build_info = Family::<Labels, Gauge>::default();
+        build_info
+            .get_or_create(&vec![
+                ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+                ("package".to_string(), env!("CARGO_PKG_NAME").to_string()),
+            ])
+            .set(1);
+        registry.register("build_info", "The build: 1, labelled with its version", build_info);
+        let process = ProcessGauges::default();
+        process.register(&mut registry);
         Metrics {
             registry,
             jobs,
@@ -66,6 +142,8 @@ impl Metrics {
             stage_seconds,
             in_flight,
             connected,
+            usable,
+            process,
         }
     }
 
@@ -105,6 +183,7 @@ impl Metrics {
 
     /// The Prometheus text exposition.
     pub fn encode(&self) -> String {
+        self.process.refresh();
         let mut out = String::new();
         // Writing into a String cannot fail.
         let _ = encode(&mut out, &self.registry);
@@ -134,6 +213,15 @@ mod tests {
         );
         m.observe_stages(&[("analysis".to_string(), 12.0)].into());
         let text = m.encode();
+        assert!(text.contains("imaginarium_build_info{version="), "{text}");
+        let rss_line = text
+            .lines()
+            .find(|l| l.starts_with("imaginarium_process_resident_memory_bytes "))
+            .expect("resident memory exported");
+        assert!(
+            rss_line.split(' ').nth(1).unwrap().parse::<i64>().unwrap() > 1 << 20,
+            "{rss_line}"
+        );
         assert!(
             text.contains(r#"imaginarium_jobs_total{queue="generate",outcome="done"} 1"#),
             "{text}"

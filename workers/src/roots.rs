@@ -98,20 +98,8 @@ impl Roots {
                 if let Some(image) = guide_image {
                     self.input("guide_image", image)?;
                 }
-                for key in ["depth", "instances", "labels"] {
-                    match job.options.get(key) {
-                        None => {}
-                        Some(serde_json::Value::String(p)) => {
-                            self.input(key, p)?;
-                        }
-                        Some(other) => {
-                            return Err(PathRejected {
-                                what: key.into(),
-                                path: other.to_string(),
-                                reason: "must be a path string".into(),
-                            });
-                        }
-                    }
+                for (key, path) in job.options.paths() {
+                    self.input(key, path)?;
                 }
             }
             JobSpec::IndexShard { catalog, .. } => {
@@ -127,13 +115,23 @@ impl Roots {
     }
 }
 
-/// An output folder below `root`: relative, without `..`, and not leading out of `root` through a
+/// Top-level names of the dataset root that belong to the dataset itself (Parquet parts, the
+/// compacted tables and their manifest), never to a job's output folder.
+pub const RESERVED_OUTPUT_NAMES: [&str; 4] = ["parts", "scenes.parquet", "objects.parquet", "manifest.json"];
+
+/// Most folder levels an output path may have, and the longest name of one level.
+const MAX_OUTPUT_DEPTH: usize = 8;
+const MAX_OUTPUT_NAME: usize = 128;
+
+/// An output folder below `root`: a relative path of at least one real folder name (never the
+/// dataset root itself), without `..`, without hidden names (temporary folders of jobs in flight
+/// start with a dot), not one of [`RESERVED_OUTPUT_NAMES`], and not leading out of `root` through a
 /// symlink.
 pub fn resolve_output(root: &Path, what: &str, path: &str) -> Result<PathBuf, PathRejected> {
-    let reject = |reason: &str| PathRejected {
+    let reject = |reason: String| PathRejected {
         what: what.into(),
         path: path.into(),
-        reason: reason.into(),
+        reason,
     };
     let rel = Path::new(path);
     if rel
@@ -141,12 +139,38 @@ pub fn resolve_output(root: &Path, what: &str, path: &str) -> Result<PathBuf, Pa
         .any(|c| !matches!(c, Component::Normal(_) | Component::CurDir))
     {
         return Err(reject(
-            "must be a relative path inside the dataset (no '..', no absolute path)",
+            "must be a relative path inside the dataset (no '..', no absolute path)".into(),
         ));
     }
-    let joined = root.join(rel);
+    let names: Vec<&str> = rel
+        .components()
+        .filter_map(|c| match c {
+            Component::Normal(n) => Some(n.to_str().unwrap_or("\u{fffd}")),
+            _ => None,
+        })
+        .collect();
+    let Some(first) = names.first() else {
+        return Err(reject(
+            "names the dataset root itself; give a folder inside it (e.g. \"scenes\")".into(),
+        ));
+    };
+    if names.len() > MAX_OUTPUT_DEPTH {
+        return Err(reject(format!("has more than {MAX_OUTPUT_DEPTH} folder levels")));
+    }
+    if let Some(bad) = names
+        .iter()
+        .find(|n| n.starts_with('.') || n.len() > MAX_OUTPUT_NAME || n.contains('\u{fffd}'))
+    {
+        return Err(reject(format!(
+            "folder name '{bad}' is hidden, not UTF-8 or longer than {MAX_OUTPUT_NAME} bytes"
+        )));
+    }
+    if RESERVED_OUTPUT_NAMES.contains(first) {
+        return Err(reject(format!("'{first}' belongs to the dataset's own tables")));
+    }
+    let joined = names.iter().fold(root.to_path_buf(), |p, n| p.join(n));
     if !canonical_prefix(&joined).starts_with(canonical_prefix(root)) {
-        return Err(reject("leads out of the dataset through a symlink"));
+        return Err(reject("leads out of the dataset through a symlink".into()));
     }
     Ok(joined)
 }
@@ -202,5 +226,19 @@ mod tests {
         }
         let e = roots.output("output", "out/scenes").unwrap_err();
         assert!(e.reason.contains("symlink"), "{e}");
+        // The dataset root itself, in every spelling, and the dataset's own names.
+        for root_itself in ["", ".", "./", "./.", "."] {
+            let e = roots.output("output", root_itself).unwrap_err();
+            assert!(e.reason.contains("dataset root itself"), "{root_itself:?}: {e}");
+        }
+        for reserved in ["parts", "parts/x", "./manifest.json", "scenes.parquet"] {
+            let e = roots.output("output", reserved).unwrap_err();
+            assert!(e.reason.contains("dataset's own"), "{reserved}: {e}");
+        }
+        for hidden in [".a1.tmp-3", "scenes/.hidden"] {
+            let e = roots.output("output", hidden).unwrap_err();
+            assert!(e.reason.contains("hidden"), "{hidden}: {e}");
+        }
+        assert_eq!(roots.output("output", "./scenes/").unwrap(), data.join("scenes"));
     }
 }

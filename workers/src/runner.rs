@@ -37,6 +37,8 @@ pub struct JobRunner {
     pub roots: Roots,
     /// Guide image side for jobs that do not say.
     pub size: u32,
+    /// Largest user guide image read (0: the default cap).
+    pub max_guide_pixels: u64,
     pub metrics: Option<Arc<Metrics>>,
 }
 
@@ -77,6 +79,7 @@ impl JobRunner {
             parts: Arc::new(PartWriter::new(dataset, worker_name())),
             roots: Roots::new(inputs, dataset.to_path_buf()),
             size: 512,
+            max_guide_pixels: 0,
             metrics: None,
         })
     }
@@ -84,6 +87,7 @@ impl JobRunner {
     /// One job: skipped when its outputs exist; bad input fails permanently, anything else
     /// retryably.
     pub fn run(&self, job: &Job) -> std::result::Result<(), JobFailure> {
+        let _span = tracing::info_span!("job", job_id = %job.job_id).entered();
         if self.dataset.exists(job).map_err(permanent(job))? {
             return Ok(());
         }
@@ -93,19 +97,18 @@ impl JobRunner {
         }
     }
 
-    fn path_option(&self, job: &Job, key: &str) -> std::result::Result<Option<PathBuf>, JobFailure> {
-        match job.options.get(key) {
-            None => Ok(None),
-            Some(serde_json::Value::String(p)) => self
-                .roots
+    fn path_option(
+        &self,
+        job: &Job,
+        key: &str,
+        path: Option<&str>,
+    ) -> std::result::Result<Option<PathBuf>, JobFailure> {
+        path.map(|p| {
+            self.roots
                 .input(key, p)
-                .map(Some)
-                .map_err(|e| JobFailure::permanent(format!("job {}: {e}", job.job_id))),
-            Some(other) => Err(JobFailure::permanent(format!(
-                "job {}: option {key} must be a path string, not {other}",
-                job.job_id
-            ))),
-        }
+                .map_err(|e| JobFailure::permanent(format!("job {}: {e}", job.job_id)))
+        })
+        .transpose()
     }
 
     /// The guide of a user's image job: every file resolved inside the input roots.
@@ -115,21 +118,17 @@ impl JobRunner {
                 .roots
                 .input("guide_image", image)
                 .map_err(|e| JobFailure::permanent(format!("job {}: {e}", job.job_id)))?,
-            depth: self.path_option(job, "depth")?,
-            instances: self.path_option(job, "instances")?,
-            labels: self.path_option(job, "labels")?,
-            fov_deg: job.options.get("fov_deg").and_then(|v| v.as_f64()).map(|v| v as f32),
+            depth: self.path_option(job, "depth", job.options.depth.as_deref())?,
+            instances: self.path_option(job, "instances", job.options.instances.as_deref())?,
+            labels: self.path_option(job, "labels", job.options.labels.as_deref())?,
+            fov_deg: job.options.fov_deg,
+            max_pixels: self.max_guide_pixels,
         };
         load_observation(&files).map_err(permanent(job))
     }
 
     fn generate(&self, job: &Job, prompt: Option<&str>, image: Option<&str>) -> std::result::Result<(), JobFailure> {
-        let size = job
-            .options
-            .get("size")
-            .and_then(|v| v.as_u64())
-            .map(|v| v as u32)
-            .unwrap_or(self.size);
+        let size = job.options.size.unwrap_or(self.size);
         let mut state = self
             .state
             .lock()
@@ -202,7 +201,7 @@ impl JobRunner {
             .roots
             .input("catalog", catalog)
             .map_err(|e| JobFailure::permanent(format!("job {}: {e}", job.job_id)))?;
-        let size = job.options.get("size").and_then(|v| v.as_u64()).map(|v| v as u32);
+        let size = job.options.size;
         let options = IndexOptions {
             shard: Some(Shard {
                 index: shard,

@@ -200,6 +200,7 @@ fn image_guides_round_trip_and_say_what_is_missing() {
         instances: Some(dir.join("guide_instances.png")),
         labels: Some(dir.join("guide_labels.json")),
         fov_deg: None,
+        max_pixels: 0,
     };
     let back = load_observation(&files).unwrap();
     assert_eq!(back.instances, o.instances);
@@ -236,6 +237,74 @@ fn image_guides_round_trip_and_say_what_is_missing() {
     .unwrap_err()
     .to_string();
     assert!(err.contains("10×10") && err.contains("96×96"), "{err}");
+    // An 8-bit mask reads as the ids it stores (it was read × 257: "mask id 51657 has no label").
+    let small: std::collections::BTreeMap<u32, u8> = o
+        .labels
+        .keys()
+        .enumerate()
+        .map(|(k, &id)| (id, 200 + k as u8))
+        .collect();
+    let ids8 = image::GrayImage::from_raw(
+        96,
+        96,
+        o.instances.iter().map(|i| small.get(i).copied().unwrap_or(0)).collect(),
+    )
+    .unwrap();
+    ids8.save(dir.join("ids8.png")).unwrap();
+    let mut labels8: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("guide_labels.json")).unwrap()).unwrap();
+    labels8["labels"] = o
+        .labels
+        .iter()
+        .map(|(id, c)| (small[id].to_string(), serde_json::json!(c)))
+        .collect();
+    std::fs::write(dir.join("labels8.json"), labels8.to_string()).unwrap();
+    let back8 = load_observation(&ImageGuideFiles {
+        instances: Some(dir.join("ids8.png")),
+        labels: Some(dir.join("labels8.json")),
+        ..files.clone()
+    })
+    .unwrap();
+    let expected: Vec<u32> = o
+        .instances
+        .iter()
+        .map(|i| small.get(i).map_or(0, |&v| u32::from(v)))
+        .collect();
+    assert_eq!(back8.instances, expected);
+    assert!(
+        back8.labels.keys().all(|&id| (200..=255).contains(&id)),
+        "ids above 199 stay as stored"
+    );
+    // An empty mask is an error, not a scene with no objects.
+    image::GrayImage::new(96, 96).save(dir.join("empty.png")).unwrap();
+    let err = load_observation(&ImageGuideFiles {
+        instances: Some(dir.join("empty.png")),
+        ..files.clone()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("holds no object"), "{err}");
+    // A guide over the pixel cap is refused from its header.
+    let err = load_observation(&ImageGuideFiles {
+        max_pixels: 96 * 95,
+        ..files.clone()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("more than the limit of 9120 pixels"), "{err}");
+    // Intrinsics off the image.
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("guide_labels.json")).unwrap()).unwrap();
+    let mut far = labels.clone();
+    far["intrinsics"]["cx"] = serde_json::json!(1e9);
+    std::fs::write(dir.join("far.json"), far.to_string()).unwrap();
+    let err = load_observation(&ImageGuideFiles {
+        labels: Some(dir.join("far.json")),
+        ..files.clone()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("outside the 96×96 image"), "{err}");
     // Noise changes depth and masks but keeps the observation valid.
     let noisy = apply(&o, &PerceptionNoise::default(), &Default::default(), 1);
     noisy.validate().unwrap();

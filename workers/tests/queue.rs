@@ -79,7 +79,7 @@ async fn jobs_retries_and_dead_letters_through_rabbitmq() {
     let worker = {
         let broker = Broker::connect(BROKER, config.clone()).await.unwrap();
         let h = handler(Arc::clone(&seen));
-        tokio::spawn(async move { broker.work("test-worker", h, stopped, None).await })
+        tokio::spawn(async move { broker.work("test-worker", h, stopped, None, Default::default()).await })
     };
     // 20 done + malformed + permanent + 3 attempts of the flaky job.
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -258,7 +258,11 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     let handler = runner.into_handler();
     let (stop, stopped) = tokio::sync::watch::channel(false);
     let consumer = Broker::connect(BROKER, config.clone()).await.unwrap();
-    let work = tokio::spawn(async move { consumer.work("ds-worker", handler, stopped, None).await });
+    let work = tokio::spawn(async move {
+        consumer
+            .work("ds-worker", handler, stopped, None, Default::default())
+            .await
+    });
     let scenes = tmp.path().join("worker/scenes");
     let writer = imaginarium_workers::dataset::DatasetWriter::new(tmp.path().join("worker"));
     let deadline = Instant::now() + Duration::from_secs(120);
@@ -289,5 +293,83 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
         tables(&tmp.path().join("worker")),
         "and the same dataset tables"
     );
+    broker.delete_queues().await.unwrap();
+}
+
+/// RabbitMQ expires messages only at the head of a queue: with one shared retry queue a 1 s retry
+/// waited behind a 64 s one. Each back-off has its own queue now, so it does not.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_short_retry_is_not_held_up_by_a_long_one() {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let config = QueueConfig {
+        prefix: format!("imaginarium-test-retry-{}-{nanos}", std::process::id()),
+        prefetch: 1,
+        max_attempts: 8,
+        backoff_ms: 1000,
+    };
+    assert_eq!(config.retry_delays(), vec![1000, 2000, 4000, 8000, 16000, 32000, 64000]);
+    let broker = Broker::connect(BROKER, config.clone())
+        .await
+        .expect("RabbitMQ on 127.0.0.1:5672");
+    // A job already waiting out the longest back-off, ahead of everything else.
+    let parked = serde_json::to_vec(&job("parked", "a bedroom")).unwrap();
+    let long_queue = config.retry_queue(&config.generate_queue(), 64000);
+    broker
+        .publish(
+            &long_queue,
+            &parked,
+            lapin::BasicProperties::default().with_delivery_mode(2),
+        )
+        .await
+        .unwrap();
+    // Then a job that fails once and succeeds on its retry (back-off 1 s).
+    broker.submit(&job("flaky-once", "fails once")).await.unwrap();
+    let tries = Arc::new(Mutex::new(BTreeMap::<String, u32>::new()));
+    let handle: imaginarium_workers::queue::Handler = {
+        let tries = Arc::clone(&tries);
+        Arc::new(move |j: &Job| {
+            let mut t = tries.lock().unwrap();
+            let n = t.entry(j.job_id.clone()).or_default();
+            *n += 1;
+            if j.job_id == "flaky-once" && *n == 1 {
+                Err(JobFailure::retryable("transient"))
+            } else {
+                Ok(())
+            }
+        })
+    };
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+    let worker = {
+        let broker = Broker::connect(BROKER, config.clone()).await.unwrap();
+        tokio::spawn(async move {
+            broker
+                .work("retry-worker", handle, stopped, None, Default::default())
+                .await
+        })
+    };
+    let start = Instant::now();
+    while tries.lock().unwrap().get("flaky-once").copied().unwrap_or(0) < 2 {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the 1 s retry waited {:?} (behind the 64 s one?)",
+            start.elapsed()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let waited = start.elapsed();
+    assert!(
+        waited >= Duration::from_millis(900),
+        "the back-off was kept: {waited:?}"
+    );
+    assert!(
+        !tries.lock().unwrap().contains_key("parked"),
+        "the 64 s retry is still waiting"
+    );
+    assert_eq!(broker.message_count(&long_queue).await.unwrap(), 1);
+    stop.send(true).unwrap();
+    worker.await.unwrap().unwrap();
     broker.delete_queues().await.unwrap();
 }

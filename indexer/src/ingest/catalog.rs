@@ -14,6 +14,9 @@ use super::IngestFailure;
 pub struct CatalogEntry {
     pub meta: AssetMeta,
     pub model_path: PathBuf,
+    /// The folder every file of the asset must lie in: the asset.json's folder, or the catalog
+    /// CSV's folder.
+    pub folder: PathBuf,
     /// The `asset.json`, or `catalog.csv:ROW`.
     pub meta_source: String,
 }
@@ -23,6 +26,23 @@ pub struct CatalogEntry {
 pub struct Discovery {
     pub entries: Vec<CatalogEntry>,
     pub failures: Vec<IngestFailure>,
+    /// Values that were not as expected but were made usable (a zero extent thickened): the asset
+    /// is ingested and the report says what was changed.
+    pub warnings: Vec<IngestFailure>,
+}
+
+/// The thickness a catalog size with a zero extent (a flat picture, a rug) is given, in metres.
+pub const MIN_EXTENT_M: f32 = 0.005;
+
+/// A size whose zero (or near-zero) extents are raised to [`MIN_EXTENT_M`], with what was done.
+fn thicken(size: [f32; 3]) -> ([f32; 3], Option<String>) {
+    if size.iter().all(|v| v.is_finite() && *v >= 0.0) && size.iter().any(|v| *v < MIN_EXTENT_M) {
+        let thick = size.map(|v| v.max(MIN_EXTENT_M));
+        let note = format!("size {size:?} has an extent under {MIN_EXTENT_M} m; taken as {thick:?}");
+        (thick, Some(note))
+    } else {
+        (size, None)
+    }
 }
 
 /// A catalog CSV is used when `library` is a `.csv` file or holds `catalog.csv`; otherwise every
@@ -47,9 +67,20 @@ fn failure(asset: Option<&str>, file: &Path, reason: impl Into<String>) -> Inges
     }
 }
 
+/// Every `asset.json` below `library`. Symlinked folders are followed only when they lead to a
+/// folder inside the library not yet seen (a link out is reported, a loop is walked once).
 fn read_sidecars(library: &Path) -> Discovery {
     let mut out = Discovery::default();
     let mut sidecars = Vec::new();
+    let Ok(library_real) = library.canonicalize() else {
+        out.failures.push(failure(
+            None,
+            library,
+            "library folder does not exist or cannot be read",
+        ));
+        return out;
+    };
+    let mut seen = std::collections::HashSet::from([library_real.clone()]);
     let mut stack = vec![library.to_path_buf()];
     while let Some(dir) = stack.pop() {
         let entries = match std::fs::read_dir(&dir) {
@@ -62,8 +93,32 @@ fn read_sidecars(library: &Path) -> Discovery {
         };
         for entry in entries.flatten() {
             let path = entry.path();
-            if path.is_dir() {
-                stack.push(path);
+            let Ok(kind) = entry.file_type() else { continue };
+            let is_link = kind.is_symlink();
+            let real = if is_link {
+                match path.canonicalize() {
+                    Ok(r) => r,
+                    Err(e) => {
+                        out.failures.push(failure(None, &path, format!("broken symlink: {e}")));
+                        continue;
+                    }
+                }
+            } else {
+                path.clone()
+            };
+            if real.is_dir() {
+                if is_link && !real.starts_with(&library_real) {
+                    out.failures.push(failure(
+                        None,
+                        &path,
+                        format!(
+                            "symlink leads outside the library (to {}); not followed",
+                            real.display()
+                        ),
+                    ));
+                } else if seen.insert(real.canonicalize().unwrap_or(real)) {
+                    stack.push(path);
+                }
             } else if path.file_name().is_some_and(|n| n == "asset.json") {
                 sidecars.push(path);
             }
@@ -80,10 +135,11 @@ fn read_sidecars(library: &Path) -> Discovery {
         };
         match serde_json::from_str::<AssetMeta>(&text) {
             Ok(meta) => {
-                let model_path = path.parent().unwrap_or(library).join(&meta.model);
+                let folder = path.parent().unwrap_or(library).to_path_buf();
                 out.entries.push(CatalogEntry {
+                    model_path: folder.join(&meta.model),
                     meta,
-                    model_path,
+                    folder,
                     meta_source: path.display().to_string(),
                 });
             }
@@ -112,11 +168,16 @@ fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
     <[f32; 3]>::try_from(vals).map_err(|_| format!("'{s}' is not three numbers"))
 }
 
+/// A flag as catalogs write it: empty, words (`true`, `no`, …) or numbers (`1`, `1.0`, `0.0`: the
+/// authors' file writes its flags as floats), any non-zero number being true.
 fn parse_bool(s: &str) -> Result<bool, String> {
     match s.trim().to_ascii_lowercase().as_str() {
-        "" | "0" | "false" | "no" | "n" | "f" => Ok(false),
-        "1" | "true" | "yes" | "y" | "t" => Ok(true),
-        other => Err(format!("'{other}' is not a boolean")),
+        "" | "false" | "no" | "n" | "f" => Ok(false),
+        "true" | "yes" | "y" | "t" => Ok(true),
+        other => match other.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v != 0.0),
+            _ => Err(format!("'{other}' is not a boolean")),
+        },
     }
 }
 
@@ -163,14 +224,22 @@ fn parse_subspaces(s: &str, size: Option<[f32; 3]>) -> Result<Vec<Subspace>, Str
     Ok(Vec::new())
 }
 
-/// Finds the model file of an authors'-shape row, which names only the id.
-fn find_model(root: &Path, id: &str) -> Option<PathBuf> {
+/// Finds the model file of an authors'-shape row, which names only the id and `name_en`: the
+/// authors' pipeline looks models up as `{name_en}.{ext}`, ours by id; both are tried, next to the
+/// catalog, in `models/` and in a folder of either name.
+fn find_model(root: &Path, id: &str, name: &str) -> Option<PathBuf> {
     let exts = ["glb", "gltf", "obj"];
-    for dir in [root.to_path_buf(), root.join("models"), root.join(id)] {
-        for ext in exts {
-            let p = dir.join(format!("{id}.{ext}"));
-            if p.is_file() {
-                return Some(p);
+    let stems: Vec<&str> = [id, name]
+        .into_iter()
+        .filter(|s| !s.is_empty() && !s.contains(['/', '\\']) && *s != "." && *s != "..")
+        .collect();
+    for stem in &stems {
+        for dir in [root.to_path_buf(), root.join("models"), root.join(id), root.join(stem)] {
+            for ext in exts {
+                let p = dir.join(format!("{stem}.{ext}"));
+                if p.is_file() {
+                    return Some(p);
+                }
             }
         }
     }
@@ -189,21 +258,37 @@ fn find_model(root: &Path, id: &str) -> Option<PathBuf> {
     found.into_iter().next()
 }
 
+/// Largest catalog CSV read (the authors' 2,043 rows are 0.7 MB).
+pub const MAX_CATALOG_BYTES: u64 = 256 << 20;
+
 fn read_csv(path: &Path) -> Discovery {
+    let too_big = std::fs::metadata(path).map(|m| m.len() > MAX_CATALOG_BYTES);
+    match (too_big, std::fs::File::open(path)) {
+        (Ok(false), Ok(file)) => read_csv_from(path, file),
+        (Ok(true), _) => Discovery {
+            failures: vec![failure(
+                None,
+                path,
+                format!("catalog is larger than {MAX_CATALOG_BYTES} bytes"),
+            )],
+            ..Default::default()
+        },
+        (Err(e), _) | (_, Err(e)) => Discovery {
+            failures: vec![failure(None, path, format!("cannot read catalog: {e}"))],
+            ..Default::default()
+        },
+    }
+}
+
+/// Reads a catalog CSV's rows from `data`; `path` names it in reports and its folder is where the
+/// models are looked for. Public for the fuzz targets.
+pub fn read_csv_from(path: &Path, data: impl std::io::Read) -> Discovery {
     let mut out = Discovery::default();
     let root = path.parent().unwrap_or(Path::new("."));
-    let mut reader = match csv::ReaderBuilder::new()
+    let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .flexible(true)
-        .from_path(path)
-    {
-        Ok(r) => r,
-        Err(e) => {
-            out.failures
-                .push(failure(None, path, format!("cannot read catalog: {e}")));
-            return out;
-        }
-    };
+        .from_reader(data);
     let headers: Vec<String> = match reader.headers() {
         Ok(h) => h.iter().map(|s| s.trim().to_owned()).collect(),
         Err(e) => {
@@ -242,8 +327,16 @@ fn read_csv(path: &Path) -> Discovery {
         };
         match parsed {
             Ok(mut meta) => {
+                if let Some(size) = meta.size_m {
+                    let (thick, note) = thicken(size);
+                    if let Some(note) = note {
+                        meta.size_m = Some(thick);
+                        out.warnings
+                            .push(failure(Some(&meta.id), path, format!("row {row}: {note}")));
+                    }
+                }
                 let model_path = if authors_shape {
-                    match find_model(root, &meta.id) {
+                    match find_model(root, &meta.id, get("name_en")) {
                         Some(p) => {
                             meta.model = p.strip_prefix(root).unwrap_or(&p).display().to_string();
                             p
@@ -252,7 +345,11 @@ fn read_csv(path: &Path) -> Discovery {
                             out.failures.push(failure(
                                 Some(&meta.id),
                                 path,
-                                format!("row {row}: no model file {0}.glb/.gltf/.obj next to the catalog, in models/ or in {0}/", meta.id),
+                                format!(
+                                    "row {row}: no model file {0}.glb/.gltf/.obj or {1}.glb/.gltf/.obj next to the catalog, in models/ or in {0}/",
+                                    meta.id,
+                                    get("name_en")
+                                ),
                             ));
                             continue;
                         }
@@ -263,6 +360,7 @@ fn read_csv(path: &Path) -> Discovery {
                 out.entries.push(CatalogEntry {
                     meta,
                     model_path,
+                    folder: root.to_path_buf(),
                     meta_source: source,
                 });
             }
@@ -335,6 +433,12 @@ fn own_row(row: &Row) -> Result<AssetMeta, String> {
     })
 }
 
+/// One row of the authors' file. Columns read: `id`, `name_en` (model lookup, caption fallback),
+/// `bbx`, `caption_en`, `class_en`, `retrieval_class_en`, `scaling_strategy`, `inner_placement`,
+/// `alignToWallNormal`, `license`, `source`, `author_name`. Ignored on purpose: `caption_cn`,
+/// `class_cn`, `retrieval_class_cn` (Chinese twins of the English columns), `picture` (a preview
+/// image path), `portfolio_assets` and `state` (flags of the authors' own curation),
+/// `author_link`.
 fn authors_row(row: &Row) -> Result<AssetMeta, String> {
     let get = |k: &str| row.get(k);
     let size_m = Some(parse_vec3(get("bbx")).map_err(|e| format!("bbx: {e}"))?);
@@ -361,8 +465,8 @@ fn authors_row(row: &Row) -> Result<AssetMeta, String> {
         align_to_wall: parse_bool(get("alignToWallNormal")).map_err(|e| format!("alignToWallNormal: {e}"))?,
         subspaces: parse_subspaces(get("inner_placement"), size_m)?,
         license: get("license").to_owned(),
-        source: String::new(),
-        author: String::new(),
+        source: get("source").to_owned(),
+        author: get("author_name").to_owned(),
     })
 }
 
@@ -377,6 +481,31 @@ mod tests {
         assert_eq!(parse_vec3("0.5x0.4x1.2").unwrap(), [0.5, 0.4, 1.2]);
         assert!(parse_vec3("0.5, 0.4").is_err());
         assert!(parse_vec3("a, b, c").is_err());
+    }
+
+    #[test]
+    fn flags_and_sizes_in_the_authors_shapes() {
+        for (text, flag) in [
+            ("", false),
+            ("0", false),
+            ("0.0", false),
+            ("1", true),
+            ("1.0", true),
+            ("True", true),
+        ] {
+            assert_eq!(parse_bool(text), Ok(flag), "{text:?}");
+        }
+        assert!(parse_bool("maybe").is_err());
+        assert!(parse_bool("nan").is_err());
+        let (thick, note) = thicken([1.2, 0.0, 0.8]);
+        assert_eq!(thick, [1.2, MIN_EXTENT_M, 0.8]);
+        assert!(note.unwrap().contains("under 0.005 m"));
+        assert_eq!(thicken([1.0, 2.0, 3.0]), ([1.0, 2.0, 3.0], None));
+        assert_eq!(
+            thicken([1.0, -1.0, 3.0]).1,
+            None,
+            "negative sizes are left for validation to refuse"
+        );
     }
 
     #[test]

@@ -1,12 +1,14 @@
 //! Model loaders: glTF/GLB through the `gltf` crate and OBJ+MTL through `tobj`, both producing a
 //! [`Mesh`] in the file's own frame and units, plus the files it was read from (for hashing).
 
+use std::cell::RefCell;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use glam::{Mat3, Mat4, Vec3};
 use imaginarium_shared::mesh::{Material, Mesh, Primitive, Texture};
 
+use super::confine::{AssetFolder, Unreadable, percent_decode};
 use crate::{IndexerError, Result};
 
 /// Largest texture side kept; bigger textures are downsampled on load (templates are 224–512 px).
@@ -18,12 +20,33 @@ pub struct LoadedModel {
     pub files: Vec<PathBuf>,
 }
 
+/// What a loader may spend on one model, checked before the memory is allocated: a model file
+/// bigger than `max_file_bytes`, a glTF buffer bigger than that, a texture of more than
+/// `max_texture_pixels` decoded pixels, or more than `max_triangles` triangles is refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoadLimits {
+    pub max_file_bytes: u64,
+    pub max_triangles: usize,
+    pub max_texture_pixels: u64,
+}
+
+impl Default for LoadLimits {
+    fn default() -> Self {
+        LoadLimits {
+            max_file_bytes: 1 << 30,
+            max_triangles: 2_000_000,
+            max_texture_pixels: 64 * 1024 * 1024,
+        }
+    }
+}
+
 /// One model format.
 pub trait ModelLoader {
     fn name(&self) -> &'static str;
     /// File extensions (lower case, no dot) this loader reads.
     fn extensions(&self) -> &'static [&'static str];
-    fn load(&self, path: &Path) -> Result<LoadedModel>;
+    /// Loads `path`, reading every file it names only from inside `folder`.
+    fn load(&self, path: &Path, folder: &AssetFolder, limits: &LoadLimits) -> Result<LoadedModel>;
 }
 
 pub struct GltfLoader;
@@ -34,8 +57,15 @@ pub fn loaders() -> [&'static dyn ModelLoader; 2] {
     [&GltfLoader, &ObjLoader]
 }
 
-/// Loads a model with the loader its extension names.
+/// Loads a model whose files all lie in its own folder, with the default limits.
 pub fn load_model(path: &Path) -> Result<LoadedModel> {
+    let folder = AssetFolder::of_file(path).map_err(|e| IndexerError::model(path, e))?;
+    load_model_in(path, &folder, &LoadLimits::default())
+}
+
+/// Loads a model with the loader its extension names, reading only from `folder`. A loader that
+/// panics on a malformed file (a bug in a parser we do not own) is reported as that file's error.
+pub fn load_model_in(path: &Path, folder: &AssetFolder, limits: &LoadLimits) -> Result<LoadedModel> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -53,7 +83,64 @@ pub fn load_model(path: &Path) -> Result<LoadedModel> {
     if !path.is_file() {
         return Err(IndexerError::model(path, "file does not exist"));
     }
-    loader.load(path)
+    let real = folder.check("model", path).map_err(|e| IndexerError::model(path, e))?;
+    let size = std::fs::metadata(&real).map_err(|e| IndexerError::io(path, e))?.len();
+    if size > limits.max_file_bytes {
+        return Err(IndexerError::model(
+            path,
+            format!("{size} bytes is more than the limit of {} bytes", limits.max_file_bytes),
+        ));
+    }
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| loader.load(&real, folder, limits))).unwrap_or_else(
+        |panic| {
+            let what = panic
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| panic.downcast_ref::<&str>().copied())
+                .unwrap_or("unknown");
+            Err(IndexerError::model(
+                path,
+                format!("the {} loader failed on this file: {what}", loader.name()),
+            ))
+        },
+    )
+}
+
+/// Reads a whole file that the limits allow.
+fn read_bounded(path: &Path, limits: &LoadLimits) -> Result<Vec<u8>> {
+    let size = std::fs::metadata(path).map_err(|e| IndexerError::io(path, e))?.len();
+    if size > limits.max_file_bytes {
+        return Err(IndexerError::model(
+            path,
+            format!("{size} bytes is more than the limit of {} bytes", limits.max_file_bytes),
+        ));
+    }
+    std::fs::read(path).map_err(|e| IndexerError::io(path, e))
+}
+
+/// Decodes an encoded image (PNG or JPEG) under the pixel limit, so a small file that claims a
+/// huge picture (a decompression bomb) is refused before its pixels are allocated.
+pub fn decode_texture(bytes: &[u8], limits: &LoadLimits) -> std::result::Result<Texture, String> {
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| e.to_string())?;
+    let (w, h) = reader.into_dimensions().map_err(|e| e.to_string())?;
+    if u64::from(w) * u64::from(h) > limits.max_texture_pixels {
+        return Err(format!(
+            "{w}x{h} pixels is more than the limit of {} pixels",
+            limits.max_texture_pixels
+        ));
+    }
+    reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| e.to_string())?;
+    let mut image_limits = image::Limits::default();
+    image_limits.max_image_width = Some(w);
+    image_limits.max_image_height = Some(h);
+    image_limits.max_alloc = Some(limits.max_texture_pixels.saturating_mul(8));
+    reader.limits(image_limits);
+    let img = reader.decode().map_err(|e| e.to_string())?.to_rgba8();
+    limit_texture(img.width(), img.height(), img.into_raw()).ok_or_else(|| "texture has no pixels".into())
 }
 
 fn limit_texture(width: u32, height: u32, rgba: Vec<u8>) -> Option<Texture> {
@@ -76,19 +163,141 @@ fn limit_texture(width: u32, height: u32, rgba: Vec<u8>) -> Option<Texture> {
     })
 }
 
-fn gltf_texture(data: &gltf::image::Data) -> Option<Texture> {
-    use gltf::image::Format;
-    let px = data.pixels.as_slice();
-    let rgba: Vec<u8> = match data.format {
-        Format::R8G8B8A8 => px.to_vec(),
-        Format::R8G8B8 => px.chunks_exact(3).flat_map(|c| [c[0], c[1], c[2], 255]).collect(),
-        Format::R8G8 => px.chunks_exact(2).flat_map(|c| [c[0], c[0], c[0], c[1]]).collect(),
-        Format::R8 => px.iter().flat_map(|&c| [c, c, c, 255]).collect(),
-        Format::R16G16B16A16 => px.chunks_exact(8).flat_map(|c| [c[1], c[3], c[5], c[7]]).collect(),
-        Format::R16G16B16 => px.chunks_exact(6).flat_map(|c| [c[1], c[3], c[5], 255]).collect(),
-        _ => return None,
-    };
-    limit_texture(data.width, data.height, rgba)
+/// The glTF buffers, each read from the GLB's binary chunk, a `data:` URI or a file inside the
+/// asset's folder, and each at least as long as the document says.
+fn gltf_buffers(
+    doc: &gltf::Document,
+    mut blob: Option<Vec<u8>>,
+    path: &Path,
+    folder: &AssetFolder,
+    limits: &LoadLimits,
+    files: &mut Vec<PathBuf>,
+) -> Result<Vec<gltf::buffer::Data>> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut out = Vec::new();
+    for buffer in doc.buffers() {
+        if buffer.length() as u64 > limits.max_file_bytes {
+            return Err(IndexerError::model(
+                path,
+                format!(
+                    "buffer {} of {} bytes is over the limit",
+                    buffer.index(),
+                    buffer.length()
+                ),
+            ));
+        }
+        let mut data = match buffer.source() {
+            gltf::buffer::Source::Bin => blob
+                .take()
+                .ok_or_else(|| IndexerError::model(path, "a buffer names the binary chunk, which is missing"))?,
+            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
+                gltf::buffer::Data::from_source(buffer.source(), None)
+                    .map_err(|e| IndexerError::model(path, format!("buffer {}: {e}", buffer.index())))?
+                    .0
+            }
+            gltf::buffer::Source::Uri(uri) => {
+                let name = percent_decode(uri).map_err(|e| IndexerError::model(path, e))?;
+                let file = folder
+                    .resolve("buffer", dir, &name)
+                    .map_err(|e| IndexerError::model(path, e.to_string()))?;
+                let bytes = read_bounded(&file, limits)?;
+                files.push(file);
+                bytes
+            }
+        };
+        if data.len() < buffer.length() {
+            return Err(IndexerError::model(
+                path,
+                format!(
+                    "buffer {} holds {} bytes, fewer than its declared {}",
+                    buffer.index(),
+                    data.len(),
+                    buffer.length()
+                ),
+            ));
+        }
+        while data.len() % 4 != 0 {
+            data.push(0);
+        }
+        out.push(gltf::buffer::Data(data));
+    }
+    Ok(out)
+}
+
+/// A glTF image's encoded bytes: from a buffer view, a `data:` URI or a file inside the folder.
+fn gltf_image_bytes(
+    image: &gltf::Image,
+    buffers: &[gltf::buffer::Data],
+    path: &Path,
+    folder: &AssetFolder,
+    limits: &LoadLimits,
+    files: &mut Vec<PathBuf>,
+) -> std::result::Result<Vec<u8>, Unreadable> {
+    let missing = |why: &str| Unreadable::Missing(format!("image {}: {why}", image.index()));
+    match image.source() {
+        gltf::image::Source::View { view, .. } => {
+            let data = buffers
+                .get(view.buffer().index())
+                .ok_or_else(|| missing("names a missing buffer"))?;
+            data.0
+                .get(view.offset()..view.offset().saturating_add(view.length()))
+                .map(<[u8]>::to_vec)
+                .ok_or_else(|| missing("its buffer view lies outside its buffer"))
+        }
+        gltf::image::Source::Uri { uri, .. } if uri.starts_with("data:") => {
+            use base64::Engine as _;
+            let payload = uri
+                .split_once(";base64,")
+                .map(|(_, b)| b)
+                .ok_or_else(|| missing("data URI is not base64"))?;
+            base64::engine::general_purpose::STANDARD
+                .decode(payload)
+                .map_err(|e| missing(&format!("data URI: {e}")))
+        }
+        gltf::image::Source::Uri { uri, .. } => {
+            let name = percent_decode(uri).map_err(Unreadable::Refused)?;
+            let file = folder.resolve("image", path.parent().unwrap_or(Path::new(".")), &name)?;
+            let bytes = read_bounded(&file, limits).map_err(|e| Unreadable::Missing(e.to_string()))?;
+            files.push(file);
+            Ok(bytes)
+        }
+    }
+}
+
+/// The base-colour textures the materials use, decoded once each: a missing or undecodable image
+/// costs only its texture (the material keeps its colour); one that leads out of the folder
+/// fails the model.
+fn gltf_textures(
+    doc: &gltf::Document,
+    buffers: &[gltf::buffer::Data],
+    path: &Path,
+    folder: &AssetFolder,
+    limits: &LoadLimits,
+    files: &mut Vec<PathBuf>,
+) -> Result<HashMap<usize, Texture>> {
+    let mut out = HashMap::new();
+    let mut tried = std::collections::HashSet::new();
+    for m in doc.materials() {
+        let Some(info) = m.pbr_metallic_roughness().base_color_texture() else {
+            continue;
+        };
+        let image = info.texture().source();
+        if !tried.insert(image.index()) {
+            continue;
+        }
+        let decoded = gltf_image_bytes(&image, buffers, path, folder, limits, files)
+            .and_then(|bytes| decode_texture(&bytes, limits).map_err(Unreadable::Missing));
+        match decoded {
+            Ok(t) => {
+                out.insert(image.index(), t);
+            }
+            Err(Unreadable::Refused(reason)) => return Err(IndexerError::model(path, reason)),
+            Err(Unreadable::Missing(reason)) => {
+                tracing::warn!(model = %path.display(), error = %reason, "texture unreadable; using its colour");
+            }
+        }
+    }
+    Ok(out)
 }
 
 impl ModelLoader for GltfLoader {
@@ -100,34 +309,50 @@ impl ModelLoader for GltfLoader {
         &["glb", "gltf"]
     }
 
-    fn load(&self, path: &Path) -> Result<LoadedModel> {
-        let (doc, buffers, images) = gltf::import(path).map_err(|e| IndexerError::model(path, e.to_string()))?;
-        let dir = path.parent().unwrap_or(Path::new("."));
+    fn load(&self, path: &Path, folder: &AssetFolder, limits: &LoadLimits) -> Result<LoadedModel> {
+        let bytes = read_bounded(path, limits)?;
+        let gltf::Gltf { document: doc, blob } =
+            gltf::Gltf::from_slice(&bytes).map_err(|e| IndexerError::model(path, e.to_string()))?;
+        drop(bytes);
         let mut files = vec![path.to_path_buf()];
-        for b in doc.buffers() {
-            if let gltf::buffer::Source::Uri(uri) = b.source()
-                && !uri.starts_with("data:")
-            {
-                files.push(dir.join(uri));
-            }
-        }
-        for i in doc.images() {
-            if let gltf::image::Source::Uri { uri, .. } = i.source()
-                && !uri.starts_with("data:")
-            {
-                files.push(dir.join(uri));
-            }
-        }
-        let mut mesh = Mesh::default();
-        let mut material_of: HashMap<Option<usize>, usize> = HashMap::new();
+        let buffers = gltf_buffers(&doc, blob, path, folder, limits, &mut files)?;
         let scene = doc.default_scene().or_else(|| doc.scenes().next());
         let Some(scene) = scene else {
             return Err(IndexerError::model(path, "file has no scene"));
         };
-        let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
-        while let Some((node, parent)) = stack.pop() {
+        // Triangles counted from the accessors before any is read.
+        let mut triangles = 0usize;
+        for m in doc.meshes() {
+            for prim in m.primitives() {
+                let n = prim
+                    .indices()
+                    .map(|a| a.count())
+                    .or_else(|| prim.get(&gltf::Semantic::Positions).map(|a| a.count()))
+                    .unwrap_or(0);
+                triangles = triangles.saturating_add(n / 3);
+            }
+        }
+        if triangles > limits.max_triangles {
+            return Err(IndexerError::model(
+                path,
+                format!(
+                    "{triangles} triangles is more than the limit of {}",
+                    limits.max_triangles
+                ),
+            ));
+        }
+        let textures = gltf_textures(&doc, &buffers, path, folder, limits, &mut files)?;
+        let mut mesh = Mesh::default();
+        let mut material_of: HashMap<Option<usize>, usize> = HashMap::new();
+        let mut stack: Vec<(gltf::Node, Mat4, usize)> = scene.nodes().map(|n| (n, Mat4::IDENTITY, 0)).collect();
+        let mut visited = 0usize;
+        while let Some((node, parent, depth)) = stack.pop() {
+            visited += 1;
+            if depth > 64 || visited > 100_000 {
+                return Err(IndexerError::model(path, "node hierarchy is too deep or too large"));
+            }
             let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
-            stack.extend(node.children().map(|c| (c, world)));
+            stack.extend(node.children().map(|c| (c, world, depth + 1)));
             let Some(gmesh) = node.mesh() else { continue };
             let normal_m = Mat3::from_mat4(world).inverse().transpose();
             for prim in gmesh.primitives() {
@@ -158,8 +383,7 @@ impl ModelLoader for GltfLoader {
                     let pbr = gmat.pbr_metallic_roughness();
                     let texture = pbr
                         .base_color_texture()
-                        .and_then(|info| images.get(info.texture().source().index()))
-                        .and_then(gltf_texture);
+                        .and_then(|info| textures.get(&info.texture().source().index()).cloned());
                     mesh.materials.push(Material {
                         name: gmat.name().unwrap_or("material").to_owned(),
                         base_color: pbr.base_color_factor(),
@@ -186,6 +410,7 @@ impl ModelLoader for GltfLoader {
                 if p.uvs.len() != p.positions.len() {
                     p.uvs.clear();
                 }
+                check_indices(&p).map_err(|e| IndexerError::model(path, e))?;
                 if p.normals.len() != p.positions.len() {
                     p.compute_normals();
                 }
@@ -193,6 +418,19 @@ impl ModelLoader for GltfLoader {
             }
         }
         Ok(LoadedModel { mesh, files })
+    }
+}
+
+/// Indices that name a vertex the primitive does not have make the file unusable; said before
+/// anything (normals, bounds) is computed from them.
+fn check_indices(p: &Primitive) -> std::result::Result<(), String> {
+    let n = p.positions.len();
+    match p.indices.iter().position(|&i| i as usize >= n) {
+        Some(at) => Err(format!(
+            "index {} at position {at} names a vertex past the {n} it has",
+            p.indices[at]
+        )),
+        None => Ok(()),
     }
 }
 
@@ -205,42 +443,65 @@ impl ModelLoader for ObjLoader {
         &["obj"]
     }
 
-    fn load(&self, path: &Path) -> Result<LoadedModel> {
+    fn load(&self, path: &Path, folder: &AssetFolder, limits: &LoadLimits) -> Result<LoadedModel> {
         let options = tobj::LoadOptions {
             triangulate: true,
             single_index: true,
             ..Default::default()
         };
-        let (models, materials) =
-            tobj::load_obj(path, &options).map_err(|e| IndexerError::model(path, e.to_string()))?;
+        let text = read_bounded(path, limits)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut files = vec![path.to_path_buf()];
-        let text = std::fs::read_to_string(path).unwrap_or_default();
-        for line in text.lines() {
-            if let Some(rest) = line.trim().strip_prefix("mtllib ") {
-                files.push(dir.join(rest.trim()));
+        // MTL libraries are opened here, inside the asset's folder only; a refused one fails the
+        // asset (it names a file it must not read), a missing one only loses its colours.
+        let refused: RefCell<Option<String>> = RefCell::new(None);
+        let mtl_files: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
+        let (models, materials) = tobj::load_obj_buf(&mut std::io::Cursor::new(&text), &options, |name| {
+            let reference = name.to_string_lossy();
+            match folder.resolve("mtllib", dir, &reference) {
+                Ok(file) => {
+                    let bytes = read_bounded(&file, limits).map_err(|_| tobj::LoadError::OpenFileFailed)?;
+                    mtl_files.borrow_mut().push(file);
+                    tobj::load_mtl_buf(&mut std::io::Cursor::new(bytes))
+                }
+                Err(Unreadable::Missing(_)) => Err(tobj::LoadError::OpenFileFailed),
+                Err(Unreadable::Refused(e)) => {
+                    refused.borrow_mut().get_or_insert(e);
+                    Err(tobj::LoadError::OpenFileFailed)
+                }
             }
+        })
+        .map_err(|e| IndexerError::model(path, e.to_string()))?;
+        if let Some(reason) = refused.into_inner() {
+            return Err(IndexerError::model(path, reason));
         }
+        files.extend(mtl_files.into_inner());
         let obj_materials = materials.unwrap_or_else(|e| {
             tracing::warn!(path = %path.display(), error = %e, "materials unreadable; using grey");
             Vec::new()
         });
         let mut mesh = Mesh::default();
         for m in &obj_materials {
-            let texture = m.diffuse_texture.as_ref().and_then(|name| {
-                let tex_path = dir.join(name);
-                files.push(tex_path.clone());
-                match image::open(&tex_path) {
-                    Ok(img) => {
-                        let img = img.to_rgba8();
-                        limit_texture(img.width(), img.height(), img.into_raw())
+            let texture = match m.diffuse_texture.as_deref() {
+                None => None,
+                Some(name) => match folder.resolve("map_Kd", dir, name) {
+                    Ok(tex_path) => {
+                        files.push(tex_path.clone());
+                        read_bounded(&tex_path, limits)
+                            .map_err(|e| e.to_string())
+                            .and_then(|bytes| decode_texture(&bytes, limits))
+                            .map_err(|e| {
+                                tracing::warn!(texture = %tex_path.display(), error = %e, "texture unreadable; using its colour");
+                            })
+                            .ok()
                     }
-                    Err(e) => {
-                        tracing::warn!(texture = %tex_path.display(), error = %e, "texture unreadable; using its colour");
+                    Err(Unreadable::Missing(e)) => {
+                        tracing::warn!(model = %path.display(), error = %e, "texture missing; using its colour");
                         None
                     }
-                }
-            });
+                    Err(Unreadable::Refused(e)) => return Err(IndexerError::model(path, e)),
+                },
+            };
             let d = m.diffuse.unwrap_or([0.8, 0.8, 0.8]);
             mesh.materials.push(Material {
                 name: m.name.clone(),
@@ -250,6 +511,16 @@ impl ModelLoader for ObjLoader {
         }
         let default_material = mesh.materials.len();
         mesh.materials.push(Material::colored("default", [0.8, 0.8, 0.8]));
+        let triangles: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
+        if triangles > limits.max_triangles {
+            return Err(IndexerError::model(
+                path,
+                format!(
+                    "{triangles} triangles is more than the limit of {}",
+                    limits.max_triangles
+                ),
+            ));
+        }
         for model in models {
             let m = model.mesh;
             let positions: Vec<[f32; 3]> = m.positions.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
@@ -273,6 +544,7 @@ impl ModelLoader for ObjLoader {
                 indices: m.indices,
                 material,
             };
+            check_indices(&p).map_err(|e| IndexerError::model(path, e))?;
             if p.normals.is_empty() {
                 p.compute_normals();
             }

@@ -3,6 +3,7 @@
 //! the reason and skipped; the rest is ingested.
 
 pub mod catalog;
+pub mod confine;
 pub mod load;
 pub mod normalize;
 
@@ -48,6 +49,9 @@ pub struct IngestReport {
     pub library: PathBuf,
     pub ingested: Vec<String>,
     pub failures: Vec<IngestFailure>,
+    /// Assets ingested with a value made usable (see [`catalog::Discovery::warnings`]).
+    #[serde(default)]
+    pub warnings: Vec<IngestFailure>,
     pub triangles: u64,
     pub seconds: f64,
 }
@@ -69,6 +73,7 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
     let mut report = IngestReport {
         library: library.to_path_buf(),
         failures: discovery.failures,
+        warnings: discovery.warnings,
         ..Default::default()
     };
     let mut seen = HashSet::new();
@@ -83,7 +88,12 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
             });
             continue;
         }
-        match ingest_one(&entry, library, out, options) {
+        // A panic in one asset (a parser bug we do not own) is that asset's failure, not the run's.
+        let one = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            ingest_one(&entry, library, out, options)
+        }))
+        .unwrap_or_else(|_| Err("ingestion of this asset panicked; it is skipped".to_string()));
+        match one {
             Ok(record) => {
                 report.triangles += record.triangle_count;
                 report.ingested.push(id);
@@ -117,7 +127,12 @@ fn ingest_one(
     let meta = &entry.meta;
     meta.validate()
         .map_err(|e| format!("metadata {}: {e}", entry.meta_source))?;
-    let loaded = load::load_model(&entry.model_path).map_err(|e| e.to_string())?;
+    let folder = confine::AssetFolder::new(&entry.folder)?;
+    let limits = load::LoadLimits {
+        max_triangles: options.max_triangles,
+        ..load::LoadLimits::default()
+    };
+    let loaded = load::load_model_in(&entry.model_path, &folder, &limits).map_err(|e| e.to_string())?;
     let triangles = loaded.mesh.triangle_count();
     if triangles > options.max_triangles {
         return Err(format!(

@@ -11,17 +11,24 @@ pub struct GpuContext {
 
 impl GpuContext {
     /// Opens the first adapter of the backends in `WGPU_BACKEND` (default: Vulkan, then GL),
-    /// logging which adapter and backend it got.
+    /// logging which adapter and backend it got. GL is only asked when Vulkan has no adapter: its
+    /// EGL start-up probes for a Wayland display and prints alarming lines on headless machines.
     pub fn new() -> Result<GpuContext, RenderError> {
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::GL);
-        let instance = wgpu::Instance::new(desc);
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            ..Default::default()
-        }))
+        let request = |backends: wgpu::Backends| {
+            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+            desc.backends = backends;
+            let instance = wgpu::Instance::new(desc);
+            pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                force_fallback_adapter: false,
+                compatible_surface: None,
+                ..Default::default()
+            }))
+        };
+        let adapter = match wgpu::Backends::from_env() {
+            Some(chosen) => request(chosen),
+            None => request(wgpu::Backends::VULKAN).or_else(|_| request(wgpu::Backends::GL)),
+        }
         .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
         let info = adapter.get_info();
         // The renderer reads depth back by copying the depth texture; GL drivers (llvmpipe through

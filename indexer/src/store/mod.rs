@@ -1,4 +1,7 @@
-//! Parquet files written atomically (temporary file, then rename) and read back whole.
+//! Parquet files written atomically (temporary file, then rename) and read back whole, and the
+//! durable-write steps every output goes through ([`durable`]).
+
+pub mod durable;
 
 use std::fs::File;
 use std::path::Path;
@@ -26,8 +29,10 @@ pub fn write_parquet(path: &Path, batches: &[RecordBatch], schema: arrow::dataty
         writer.write(b).map_err(pq)?;
     }
     let file = writer.into_inner().map_err(pq)?;
-    file.sync_all().map_err(|e| IndexerError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| IndexerError::io(path, e))
+    durable::sync_file(&file, &tmp).map_err(|e| IndexerError::io(&tmp, e))?;
+    drop(file);
+    durable::rename(&tmp, path).map_err(|e| IndexerError::io(path, e))?;
+    durable::sync_parent(path).map_err(|e| IndexerError::io(path, e))
 }
 
 /// Reads every batch of a Parquet file.
@@ -49,11 +54,18 @@ pub fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>> {
         })
 }
 
-/// Writes bytes atomically.
+/// Writes bytes atomically and durably: a temporary file, fsync'd, renamed over `path`, and the
+/// folder fsync'd, so after a power loss `path` holds either the old bytes or all of the new.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
     tmp_name.push(".tmp");
     let tmp = path.with_file_name(tmp_name);
-    std::fs::write(&tmp, bytes).map_err(|e| IndexerError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| IndexerError::io(path, e))
+    let io = |p: &Path, e| IndexerError::io(p, e);
+    {
+        let mut file = File::create(&tmp).map_err(|e| io(&tmp, e))?;
+        std::io::Write::write_all(&mut file, bytes).map_err(|e| io(&tmp, e))?;
+        durable::sync_file(&file, &tmp).map_err(|e| io(&tmp, e))?;
+    }
+    durable::rename(&tmp, path).map_err(|e| io(path, e))?;
+    durable::sync_parent(path).map_err(|e| io(path, e))
 }

@@ -76,9 +76,9 @@ async fn in_process(amqp: &str, jobs: usize, consumers: usize) -> anyhow::Result
     for c in 0..consumers {
         let b = Broker::connect(amqp, config(&prefix)).await?;
         let (h, s) = (handler.clone(), stopped.clone());
-        tasks.push(tokio::spawn(
-            async move { b.work(&format!("bench-{c}"), h, s, None).await },
-        ));
+        tasks.push(tokio::spawn(async move {
+            b.work(&format!("bench-{c}"), h, s, None, Default::default()).await
+        }));
     }
     while written.load(Ordering::Relaxed) < jobs {
         tokio::time::sleep(Duration::from_millis(5)).await;
@@ -197,7 +197,13 @@ pub fn consumer(amqp: &str, prefix: &str, dataset: &Path) -> anyhow::Result<()> 
         });
         let handler = trivial_handler(Arc::new(DatasetWriter::new(dataset)), Arc::new(AtomicUsize::new(0)));
         broker
-            .work(&format!("bench-{}", std::process::id()), handler, stopped, None)
+            .work(
+                &format!("bench-{}", std::process::id()),
+                handler,
+                stopped,
+                None,
+                Default::default(),
+            )
             .await?;
         Ok(())
     })

@@ -10,7 +10,7 @@ use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
 use imaginarium_workers::dataset::compact::compact;
 use imaginarium_workers::metrics::Metrics;
 use imaginarium_workers::queue::QueueConfig;
-use imaginarium_workers::queue::amqp::Broker;
+use imaginarium_workers::queue::amqp::{Broker, WorkEnd, WorkLimits};
 use imaginarium_workers::queue::memory::MemoryQueue;
 use imaginarium_workers::runner::JobRunner;
 use indicatif::ProgressBar;
@@ -226,6 +226,12 @@ pub struct WorkerArgs {
     /// Scenes per Parquet part file.
     #[arg(long, default_value_t = 64)]
     part_scenes: usize,
+    /// Stop after handling this many messages (batch runs: Kubernetes Jobs, KEDA ScaledJobs).
+    #[arg(long, env = "IMAGINARIUM_MAX_JOBS")]
+    max_jobs: Option<usize>,
+    /// Stop once no message has come for this many seconds (batch runs).
+    #[arg(long, env = "IMAGINARIUM_EXIT_WHEN_IDLE")]
+    exit_when_idle: Option<f64>,
 }
 
 /// Resolves when SIGTERM or Ctrl-C arrives.
@@ -239,14 +245,32 @@ pub async fn terminated() {
 
 pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
     let metrics = Arc::new(Metrics::new());
-    let mut runner = a.library.runner(&a.dataset, &a.input_roots)?;
-    runner.metrics = Some(Arc::clone(&metrics));
-    if let Some(p) = Arc::get_mut(&mut runner.parts) {
-        p.flush_every = a.part_scenes;
-    }
-    // The part writer is shared: it is flushed here at the end, after the last job.
-    let parts = Arc::clone(&runner.parts);
-    let handler = runner.into_handler();
+    // A worker whose catalog or index is missing or corrupt does not crash-loop: it stays up,
+    // not ready, and fails each job it is given with the reason (retryably, so a healthy worker
+    // can take it), backing off so it does not spin through the queue.
+    let (handler, parts) = match a.library.runner(&a.dataset, &a.input_roots) {
+        Ok(mut runner) => {
+            runner.metrics = Some(Arc::clone(&metrics));
+            if let Some(p) = Arc::get_mut(&mut runner.parts) {
+                p.flush_every = a.part_scenes;
+            }
+            // The part writer is shared: it is flushed here at the end, after the last job.
+            let parts = Arc::clone(&runner.parts);
+            (runner.into_handler(), Some(parts))
+        }
+        Err(e) => {
+            let reason = format!("{e:#}");
+            tracing::error!("this worker cannot run jobs: {reason}");
+            metrics.usable.set(0);
+            let handler: imaginarium_workers::queue::Handler = Arc::new(move |_| {
+                std::thread::sleep(std::time::Duration::from_secs(1));
+                Err(imaginarium_workers::queue::JobFailure::retryable(format!(
+                    "this worker cannot run jobs: {reason}"
+                )))
+            });
+            (handler, None)
+        }
+    };
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async {
         let config = QueueConfig {
@@ -259,50 +283,68 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
             let listener = tokio::net::TcpListener::bind(addr)
                 .await
                 .with_context(|| format!("metrics listen address {addr}"))?;
-            let m = Arc::clone(&metrics);
-            let app = axum::Router::new().route(
-                "/metrics",
-                axum::routing::get(move || {
-                    let m = Arc::clone(&m);
-                    async move { metrics_response(m.encode()) }
-                }),
-            );
-            eprintln!("metrics at http://{addr}/metrics");
+            tracing::info!("metrics at http://{addr}/metrics, probes at /healthz and /readyz");
+            let app = probe_routes(Arc::clone(&metrics));
             tokio::spawn(async move { axum::serve(listener, app).await });
         }
+        let exit_when_idle = a
+            .exit_when_idle
+            .map(|s| {
+                anyhow::ensure!(
+                    s.is_finite() && s > 0.0,
+                    "--exit-when-idle must be a positive number of seconds"
+                );
+                Ok(std::time::Duration::from_secs_f64(s))
+            })
+            .transpose()?;
         let (stop, stopped) = tokio::sync::watch::channel(false);
         tokio::spawn(async move {
             terminated().await;
-            eprintln!("stopping after the job in flight");
+            tracing::info!("stopping after the job in flight");
             let _ = stop.send(true);
         });
         let tag = format!("worker-{}", std::process::id());
         let mut handled = 0;
+        let mut finished = false;
         let mut backoff = std::time::Duration::from_millis(500);
         // Reconnect whenever the broker goes away; unacknowledged jobs are redelivered by it.
-        while !*stopped.borrow() {
+        while !*stopped.borrow() && !finished {
             match Broker::connect(&a.broker.amqp, config.clone()).await {
                 Ok(broker) => {
                     backoff = std::time::Duration::from_millis(500);
-                    eprintln!(
-                        "worker {tag} consuming {} and {} (prefetch {})",
+                    tracing::info!(
+                        worker = %tag,
+                        "consuming {} and {} (prefetch {})",
                         config.generate_queue(),
                         config.index_queue(),
                         config.prefetch
                     );
+                    let limits = WorkLimits {
+                        max_messages: a.max_jobs.map(|n| n.saturating_sub(handled)),
+                        exit_when_idle,
+                    };
                     match broker
-                        .work(&tag, handler.clone(), stopped.clone(), Some(Arc::clone(&metrics)))
+                        .work(
+                            &tag,
+                            handler.clone(),
+                            stopped.clone(),
+                            Some(Arc::clone(&metrics)),
+                            limits,
+                        )
                         .await
                     {
-                        Ok(summary) => handled += summary.total(),
+                        Ok(summary) => {
+                            handled += summary.total();
+                            finished = matches!(summary.end, Some(WorkEnd::MaxMessages | WorkEnd::Idle));
+                        }
                         Err(e) => {
                             metrics.connected.set(0);
-                            eprintln!("worker {tag}: connection lost ({e}); reconnecting")
+                            tracing::warn!(worker = %tag, "connection lost ({e}); reconnecting");
                         }
                     }
                 }
                 Err(e) => {
-                    eprintln!("worker {tag}: {e}; retrying in {:.1} s", backoff.as_secs_f64());
+                    tracing::warn!(worker = %tag, "{e}; retrying in {:.1} s", backoff.as_secs_f64());
                     let mut s = stopped.clone();
                     tokio::select! {
                         _ = tokio::time::sleep(backoff) => {}
@@ -312,10 +354,44 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        parts.flush()?;
+        if let Some(parts) = parts {
+            parts.flush()?;
+        }
         println!("worker {tag}: {handled} messages handled");
         Ok(ExitCode::SUCCESS)
     })
+}
+
+/// The worker's metrics port: `/metrics`, `/healthz` (the process answers) and `/readyz` (it is
+/// connected to the broker and consuming), for Kubernetes probes.
+fn probe_routes(metrics: Arc<Metrics>) -> axum::Router {
+    use axum::http::StatusCode;
+    let m = Arc::clone(&metrics);
+    axum::Router::new()
+        .route(
+            "/metrics",
+            axum::routing::get(move || {
+                let m = Arc::clone(&m);
+                async move { metrics_response(m.encode()) }
+            }),
+        )
+        .route("/healthz", axum::routing::get(|| async { (StatusCode::OK, "ok\n") }))
+        .route(
+            "/readyz",
+            axum::routing::get(move || {
+                let (connected, usable) = (metrics.connected.get() > 0, metrics.usable.get() > 0);
+                async move {
+                    match (usable, connected) {
+                        (true, true) => (StatusCode::OK, "ready\n"),
+                        (false, _) => (
+                            StatusCode::SERVICE_UNAVAILABLE,
+                            "the catalog or index is unusable; see the log\n",
+                        ),
+                        (true, false) => (StatusCode::SERVICE_UNAVAILABLE, "not connected to the broker\n"),
+                    }
+                }
+            }),
+        )
 }
 
 /// A Prometheus text exposition response.

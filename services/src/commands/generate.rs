@@ -568,6 +568,9 @@ pub struct ReconstructArgs {
     /// Vertical field of view in degrees, if the labels file has no intrinsics.
     #[arg(long)]
     fov: Option<f32>,
+    /// Largest guide image read, in pixels (width × height); bigger files are refused unread.
+    #[arg(long, default_value_t = imaginarium_workers::guide::image::DEFAULT_MAX_GUIDE_PIXELS)]
+    max_pixels: u64,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     #[arg(long)]
@@ -586,6 +589,7 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
         instances: a.instances,
         labels: a.labels,
         fov_deg: a.fov,
+        max_pixels: a.max_pixels,
     };
     let observation = load_observation(&files)?;
     ensure_catalog(&a.catalog)?;

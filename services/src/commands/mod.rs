@@ -23,8 +23,18 @@ use clap::{Parser, Subcommand};
     about = "Vision-guided 3D scene layouts from an asset library"
 )]
 pub struct Cli {
+    /// How log lines are written to stderr: `text` for people, `json` (one object a line, with
+    /// the `job_id` of the job being run) for log collectors.
+    #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text, env = "IMAGINARIUM_LOG_FORMAT")]
+    pub log_format: LogFormat,
     #[command(subcommand)]
     command: Command,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
 }
 
 #[derive(Subcommand)]

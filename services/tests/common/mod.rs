@@ -64,8 +64,10 @@ pub fn unique_prefix(name: &str) -> String {
 }
 
 pub fn generate_job(id: &str, prompt: &str, seed: u64) -> Job {
-    let mut options = serde_json::Map::new();
-    options.insert("size".into(), serde_json::json!(128));
+    let options = imaginarium_shared::job::JobOptions {
+        size: Some(128),
+        ..Default::default()
+    };
     Job {
         version: JOB_SCHEMA_VERSION,
         job_id: id.into(),

@@ -56,14 +56,35 @@ impl Intrinsics {
             && self.fy > 0.0
             && self.width > 0
             && self.height > 0;
-        if ok {
-            Ok(())
-        } else {
-            Err(Error::invalid(
+        if !ok {
+            return Err(Error::invalid(
                 "intrinsics",
                 format!("{self:?} needs positive focal lengths and a non-empty image"),
-            ))
+            ));
         }
+        // The principal point lies on the image, and the field of view is one a camera has
+        // (between about 0.6° and 179° across the longer side).
+        let (w, h) = (self.width as f32, self.height as f32);
+        if !(0.0..=w).contains(&self.cx) || !(0.0..=h).contains(&self.cy) {
+            return Err(Error::invalid(
+                "intrinsics",
+                format!(
+                    "principal point ({}, {}) lies outside the {}×{} image",
+                    self.cx, self.cy, self.width, self.height
+                ),
+            ));
+        }
+        let side = w.max(h);
+        if self.fx.max(self.fy) > 100.0 * side || self.fx.min(self.fy) < side / 200.0 {
+            return Err(Error::invalid(
+                "intrinsics",
+                format!(
+                    "focal lengths fx {} / fy {} are implausible for a {}×{} image",
+                    self.fx, self.fy, self.width, self.height
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Pixel of a camera-space point, `None` behind the camera.

@@ -3,12 +3,15 @@
 //!
 //! - image: PNG or JPEG, RGB or RGBA;
 //! - depth: 16-bit grey PNG in millimetres (0 = unknown), same size as the image;
-//! - instances: 8- or 16-bit grey PNG of instance ids (0 = no object), same size;
+//! - instances: 8- or 16-bit grey PNG of instance ids (0 = no object), same size; the ids are the
+//!   pixel values as stored (an 8-bit mask's 51 is id 51);
 //! - labels: JSON `{"labels": {"1": "bed", ...}, "intrinsics": {"fx":…, "fy":…, "cx":…, "cy":…}}`;
 //!   intrinsics may instead come from a vertical field of view.
 //!
 //! No depth-estimation or segmentation model ships with the project, so a missing depth map,
-//! mask or labels file is an error that says what to add.
+//! mask or labels file is an error that says what to add. Every file is read under limits: images
+//! over [`ImageGuideFiles::max_pixels`] are refused from their header before they are decoded,
+//! a labels file over [`MAX_LABELS_BYTES`] is refused unread.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -27,7 +30,14 @@ pub struct ImageGuideFiles {
     pub labels: Option<PathBuf>,
     /// Vertical field of view in degrees, when the labels file has no intrinsics.
     pub fov_deg: Option<f32>,
+    /// Largest image (width × height) read; 0 means [`DEFAULT_MAX_GUIDE_PIXELS`].
+    pub max_pixels: u64,
 }
+
+/// Default pixel cap of a guide: 4096 × 4096.
+pub const DEFAULT_MAX_GUIDE_PIXELS: u64 = 4096 * 4096;
+/// Largest labels JSON read.
+pub const MAX_LABELS_BYTES: u64 = 4 << 20;
 
 #[derive(Deserialize)]
 struct LabelsFile {
@@ -44,8 +54,40 @@ struct K {
     cy: f32,
 }
 
-fn open_image(path: &Path, what: &str) -> Result<image::DynamicImage> {
-    image::open(path).map_err(|e| PipelineError::Input(format!("{what} {}: {e}", path.display())))
+/// Decodes an image whose header says it has at most `max_pixels` pixels; a bigger one (a huge
+/// guide, or a small file claiming a huge picture) is refused before its pixels are allocated.
+fn open_image(path: &Path, what: &str, max_pixels: u64) -> Result<image::DynamicImage> {
+    let bad = |e: String| PipelineError::Input(format!("{what} {}: {e}", path.display()));
+    // An encoded image is never much bigger than its pixels.
+    let max_bytes = max_pixels.saturating_mul(8).max(64 << 20);
+    let size = std::fs::metadata(path).map_err(|e| bad(e.to_string()))?.len();
+    if size > max_bytes {
+        return Err(bad(format!("{size} bytes is more than the limit of {max_bytes} bytes")));
+    }
+    let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+    decode_image(&bytes, max_pixels).map_err(bad)
+}
+
+/// [`open_image`] on bytes already read. Public for the fuzz targets.
+pub fn decode_image(bytes: &[u8], max_pixels: u64) -> std::result::Result<image::DynamicImage, String> {
+    let open = || {
+        image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| e.to_string())
+    };
+    let (w, h) = open()?.into_dimensions().map_err(|e| e.to_string())?;
+    if u64::from(w) * u64::from(h) > max_pixels {
+        return Err(format!(
+            "{w}×{h} is more than the limit of {max_pixels} pixels (downscale the guide, or raise the limit)"
+        ));
+    }
+    let mut reader = open()?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(w);
+    limits.max_image_height = Some(h);
+    limits.max_alloc = Some(max_pixels.saturating_mul(16));
+    reader.limits(limits);
+    reader.decode().map_err(|e| e.to_string())
 }
 
 fn need<'a>(p: &'a Option<PathBuf>, what: &str, flag: &str, format: &str) -> Result<&'a PathBuf> {
@@ -56,12 +98,28 @@ fn need<'a>(p: &'a Option<PathBuf>, what: &str, flag: &str, format: &str) -> Res
     })
 }
 
+/// A labels file's instance ids → categories and its intrinsics (fx, fy, cx, cy) if it has them.
+pub fn parse_labels(text: &str) -> std::result::Result<(BTreeMap<u32, String>, Option<[f32; 4]>), String> {
+    let parsed: LabelsFile = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let mut labels = BTreeMap::new();
+    for (id, category) in parsed.labels {
+        let id: u32 = id.parse().map_err(|_| format!("'{id}' is not an instance id"))?;
+        labels.insert(id, category);
+    }
+    Ok((labels, parsed.intrinsics.map(|k| [k.fx, k.fy, k.cx, k.cy])))
+}
+
 /// Reads a user's guide into an observation, checking sizes, ids and intrinsics.
 pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
-    let img = open_image(&files.image, "image")?.to_rgba8();
+    let max_pixels = if files.max_pixels == 0 {
+        DEFAULT_MAX_GUIDE_PIXELS
+    } else {
+        files.max_pixels
+    };
+    let img = open_image(&files.image, "image", max_pixels)?.to_rgba8();
     let (width, height) = img.dimensions();
     let depth_path = need(&files.depth, "metric depth", "--depth", "16-bit PNG in millimetres")?;
-    let depth_img = open_image(depth_path, "depth map")?;
+    let depth_img = open_image(depth_path, "depth map", max_pixels)?;
     let depth: Vec<f32> = match &depth_img {
         image::DynamicImage::ImageLuma16(d) => d.pixels().map(|p| p[0] as f32 / 1000.0).collect(),
         other => {
@@ -86,7 +144,7 @@ pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
         "--instances",
         "8- or 16-bit grey PNG of instance ids",
     )?;
-    let mask_img = open_image(mask_path, "instance mask")?;
+    let mask_img = open_image(mask_path, "instance mask", max_pixels)?;
     if mask_img.width() != width || mask_img.height() != height {
         return Err(PipelineError::Input(format!(
             "instance mask {} is {}×{} but the image is {width}×{height}",
@@ -95,33 +153,49 @@ pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
             mask_img.height()
         )));
     }
-    let instances: Vec<u32> = mask_img.to_luma16().pixels().map(|p| u32::from(p[0])).collect();
+    // Ids are the stored values: widening an 8-bit mask to 16 bits would multiply them by 257.
+    let instances: Vec<u32> = match &mask_img {
+        image::DynamicImage::ImageLuma8(m) => m.pixels().map(|p| u32::from(p[0])).collect(),
+        image::DynamicImage::ImageLuma16(m) => m.pixels().map(|p| u32::from(p[0])).collect(),
+        other => {
+            return Err(PipelineError::Input(format!(
+                "instance mask {} is {:?}; it must be an 8- or 16-bit grey PNG of ids",
+                mask_path.display(),
+                other.color()
+            )));
+        }
+    };
+    if instances.iter().all(|&i| i == 0) {
+        return Err(PipelineError::Input(format!(
+            "instance mask {} holds no object (every pixel is 0)",
+            mask_path.display()
+        )));
+    }
     let labels_path = need(
         &files.labels,
         "category labels",
         "--labels",
         "JSON {\"labels\": {\"1\": \"bed\"}}",
     )?;
+    let size = std::fs::metadata(labels_path)
+        .map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?
+        .len();
+    if size > MAX_LABELS_BYTES {
+        return Err(PipelineError::Input(format!(
+            "labels {}: {size} bytes is more than the limit of {MAX_LABELS_BYTES}",
+            labels_path.display()
+        )));
+    }
     let text = std::fs::read_to_string(labels_path)
         .map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?;
-    let parsed: LabelsFile = serde_json::from_str(&text)
-        .map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?;
-    let mut labels = BTreeMap::new();
-    for (id, category) in parsed.labels {
-        let id: u32 = id.parse().map_err(|_| {
-            PipelineError::Input(format!(
-                "labels {}: '{id}' is not an instance id",
-                labels_path.display()
-            ))
-        })?;
-        labels.insert(id, category);
-    }
-    let intrinsics = match (parsed.intrinsics, files.fov_deg) {
-        (Some(k), _) => Intrinsics {
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
+    let (labels, intrinsics) =
+        parse_labels(&text).map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?;
+    let intrinsics = match (intrinsics, files.fov_deg) {
+        (Some([fx, fy, cx, cy]), _) => Intrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
             width,
             height,
         },

@@ -11,7 +11,7 @@ use lapin::options::{
     BasicAckOptions, BasicConsumeOptions, BasicPublishOptions, BasicQosOptions, ConfirmSelectOptions,
     QueueDeclareOptions, QueueDeleteOptions,
 };
-use lapin::types::{AMQPValue, FieldTable, LongString, ShortString};
+use lapin::types::{AMQPValue, FieldTable, LongString};
 use lapin::{BasicProperties, Channel, Connection, ConnectionProperties};
 use tokio::sync::watch;
 
@@ -30,6 +30,29 @@ pub struct WorkSummary {
     pub done: usize,
     pub retried: usize,
     pub dead: usize,
+    pub end: Option<WorkEnd>,
+}
+
+/// When a worker stops by itself, for batch runs (a Kubernetes Job, a KEDA ScaledJob): after a
+/// number of messages, or once no message has come for a while. Neither set: it runs until shut
+/// down.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WorkLimits {
+    pub max_messages: Option<usize>,
+    pub exit_when_idle: Option<std::time::Duration>,
+}
+
+/// Why [`Broker::work`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WorkEnd {
+    /// Shutdown was asked for.
+    Shutdown,
+    /// `max_messages` were handled.
+    MaxMessages,
+    /// No message came for `exit_when_idle`.
+    Idle,
+    /// The broker cancelled the consumers.
+    Cancelled,
 }
 
 impl WorkSummary {
@@ -108,7 +131,7 @@ impl Broker {
         Ok(broker)
     }
 
-    /// Work queues, their retry queues (expired messages return to the work queue), the
+    /// Work queues, their retry queues (one per back-off; expired messages return to the work queue), the
     /// dead-letter queue and the events queue (bounded: old events are dropped first), all durable.
     async fn declare(&self) -> Result<(), QueueError> {
         let c = &self.config;
@@ -127,22 +150,28 @@ impl Broker {
             )
             .await?;
         for work in [c.generate_queue(), c.index_queue()] {
-            let mut retry_args = FieldTable::default();
-            retry_args.insert(
-                "x-dead-letter-exchange".into(),
-                AMQPValue::LongString(LongString::from("")),
-            );
-            retry_args.insert(
-                "x-dead-letter-routing-key".into(),
-                AMQPValue::LongString(LongString::from(work.as_str())),
-            );
-            self.channel
-                .queue_declare(
-                    c.retry_queue(&work).as_str().into(),
-                    QueueDeclareOptions::durable(),
-                    retry_args,
-                )
-                .await?;
+            for delay_ms in c.retry_delays() {
+                let mut retry_args = FieldTable::default();
+                retry_args.insert(
+                    "x-dead-letter-exchange".into(),
+                    AMQPValue::LongString(LongString::from("")),
+                );
+                retry_args.insert(
+                    "x-dead-letter-routing-key".into(),
+                    AMQPValue::LongString(LongString::from(work.as_str())),
+                );
+                retry_args.insert(
+                    "x-message-ttl".into(),
+                    AMQPValue::LongLongInt(i64::try_from(delay_ms).unwrap_or(i64::MAX)),
+                );
+                self.channel
+                    .queue_declare(
+                        c.retry_queue(&work, delay_ms).as_str().into(),
+                        QueueDeclareOptions::durable(),
+                        retry_args,
+                    )
+                    .await?;
+            }
         }
         Ok(())
     }
@@ -227,10 +256,11 @@ impl Broker {
                 delay_ms,
                 error,
             } => {
-                let props = persistent()
-                    .with_headers(headers(*attempt, error))
-                    .with_expiration(ShortString::from(delay_ms.to_string()));
-                self.publish(&self.config.retry_queue(queue), body, props).await
+                // The delay is the retry queue's own TTL ([`QueueConfig::retry_delays`] holds
+                // every delay `decide` can choose, and `declare` made a queue for each).
+                let props = persistent().with_headers(headers(*attempt, error));
+                self.publish(&self.config.retry_queue(queue, *delay_ms), body, props)
+                    .await
             }
             Outcome::Dead { attempt, error } => {
                 self.publish(
@@ -243,15 +273,16 @@ impl Broker {
         }
     }
 
-    /// Consumes both work queues until `shutdown` turns true: each message is decided, its
-    /// outcome made durable, its event published, then it is acknowledged. A job in flight at
-    /// shutdown is finished first.
+    /// Consumes both work queues until `shutdown` turns true (or a [`WorkLimits`] is reached):
+    /// each message is decided, its outcome made durable, its event published, then it is
+    /// acknowledged. A job in flight at shutdown is finished first.
     pub async fn work(
         &self,
         consumer_tag: &str,
         handle: Handler,
         mut shutdown: watch::Receiver<bool>,
         metrics: Option<Arc<Metrics>>,
+        limits: WorkLimits,
     ) -> Result<WorkSummary, QueueError> {
         let consume = |queue: String| {
             let tag = format!("{consumer_tag}-{queue}");
@@ -275,12 +306,27 @@ impl Broker {
             m.connected.set(1);
         }
         let mut summary = WorkSummary::default();
+        let idle = limits.exit_when_idle.unwrap_or(std::time::Duration::MAX);
         loop {
+            if limits.max_messages.is_some_and(|n| summary.total() >= n) {
+                summary.end = Some(WorkEnd::MaxMessages);
+                break;
+            }
             let next = tokio::select! {
                 d = deliveries.next() => d,
-                _ = shutdown.changed() => None,
+                _ = shutdown.changed() => {
+                    summary.end = Some(WorkEnd::Shutdown);
+                    None
+                }
+                _ = tokio::time::sleep(idle) => {
+                    summary.end = Some(WorkEnd::Idle);
+                    None
+                }
             };
-            let Some((queue, delivery)) = next else { break };
+            let Some((queue, delivery)) = next else {
+                summary.end.get_or_insert(WorkEnd::Cancelled);
+                break;
+            };
             let delivery = delivery?;
             let attempt = delivery
                 .properties
@@ -320,6 +366,7 @@ impl Broker {
             delivery.ack(BasicAckOptions::default()).await?;
             summary.count(&outcome);
             if *shutdown.borrow() {
+                summary.end = Some(WorkEnd::Shutdown);
                 break;
             }
         }

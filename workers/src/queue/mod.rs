@@ -48,9 +48,17 @@ impl QueueConfig {
             JobSpec::IndexShard { .. } => self.index_queue(),
         }
     }
-    /// Where a failed message of `work_queue` waits out its back-off before returning there.
-    pub fn retry_queue(&self, work_queue: &str) -> String {
-        format!("{work_queue}.retry")
+    /// Where a failed message of `work_queue` waits out a back-off of `delay_ms` before returning
+    /// there. One queue per delay, with the delay as the queue's TTL: RabbitMQ expires messages
+    /// only at the head of a queue, so in one shared queue a 1 s retry would wait behind a 60 s one.
+    pub fn retry_queue(&self, work_queue: &str, delay_ms: u64) -> String {
+        format!("{work_queue}.retry.{delay_ms}ms")
+    }
+    /// Every back-off a retry can wait, shortest first (one per attempt that can still retry).
+    pub fn retry_delays(&self) -> Vec<u64> {
+        let mut delays: Vec<u64> = (1..self.max_attempts.max(1)).map(|a| self.backoff(a)).collect();
+        delays.dedup();
+        delays
     }
     pub fn dead_queue(&self) -> String {
         format!("{}.dead", self.prefix)
@@ -62,14 +70,13 @@ impl QueueConfig {
     /// Every queue of this configuration.
     pub fn all_queues(&self) -> Vec<String> {
         let (g, i) = (self.generate_queue(), self.index_queue());
-        vec![
-            self.retry_queue(&g),
-            self.retry_queue(&i),
-            g,
-            i,
-            self.dead_queue(),
-            self.events_queue(),
-        ]
+        let mut queues: Vec<String> = self
+            .retry_delays()
+            .into_iter()
+            .flat_map(|d| [self.retry_queue(&g, d), self.retry_queue(&i, d)])
+            .collect();
+        queues.extend([g, i, self.dead_queue(), self.events_queue()]);
+        queues
     }
     /// Wait before retry number `attempt` (1-based).
     pub fn backoff(&self, attempt: u32) -> u64 {
@@ -233,6 +240,8 @@ mod tests {
             Outcome::Dead { attempt: 3, error } => assert!(error.contains("failed 3 times") && error.contains("boom")),
             other => panic!("{other:?}"),
         }
+        assert_eq!(c.retry_delays(), vec![1000, 2000], "one retry queue per back-off");
+        assert_eq!(c.retry_queue("p.generate", 2000), "p.generate.retry.2000ms");
         let bad = |_: &Job| Err(JobFailure::permanent("no such asset"));
         assert!(matches!(
             decide(&job("c"), 0, &c, &bad),

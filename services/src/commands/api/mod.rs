@@ -8,10 +8,12 @@
 //! - `GET /healthz`, `GET /metrics` (Prometheus), `GET /openapi.json` — no token needed.
 //!
 //! Every `/v1` route needs `Authorization: Bearer <token>`, the token coming only from the
-//! environment. States are kept in an fsync'd log ([`store`]) fed by the workers' events queue,
+//! environment; it is checked before a byte of the body is read. Bodies, headers, requests and
+//! connections are bounded ([`serve::ServerLimits`]); every error is an RFC 9457 problem document. States are kept in an fsync'd log ([`store`]) fed by the workers' events queue,
 //! so they survive a restart; a job whose scene is in the dataset reads `done` even if its event
 //! was never seen.
 
+mod serve;
 mod store;
 
 use std::net::SocketAddr;
@@ -63,6 +65,41 @@ pub struct Args {
     /// The environment variable that holds the bearer token.
     #[arg(long, default_value = "IMAGINARIUM_API_TOKEN")]
     token_env: String,
+    /// Connections open at once; more clients wait in the listen backlog.
+    #[arg(long, default_value_t = 512)]
+    max_connections: usize,
+    /// Seconds a client may take to send a request's headers (and to sit idle between requests).
+    #[arg(long, default_value_t = 10.0)]
+    header_timeout_secs: f64,
+    /// Seconds one request may take, body included.
+    #[arg(long, default_value_t = 30.0)]
+    request_timeout_secs: f64,
+    /// Seconds one connection may stay open, however busy.
+    #[arg(long, default_value_t = 120.0)]
+    connection_lifetime_secs: f64,
+    /// Largest request body in bytes.
+    #[arg(long, default_value_t = 4 << 20)]
+    max_body_bytes: usize,
+}
+
+impl Args {
+    fn limits(&self) -> anyhow::Result<serve::ServerLimits> {
+        let secs = |name: &str, v: f64| {
+            anyhow::ensure!(
+                v.is_finite() && v > 0.0 && v <= 86_400.0,
+                "--{name} must be in (0, 86400] seconds, not {v}"
+            );
+            Ok(Duration::from_secs_f64(v))
+        };
+        anyhow::ensure!(self.max_connections > 0, "--max-connections must be at least 1");
+        Ok(serve::ServerLimits {
+            max_connections: self.max_connections,
+            header_timeout: secs("header-timeout-secs", self.header_timeout_secs)?,
+            request_timeout: secs("request-timeout-secs", self.request_timeout_secs)?,
+            connection_lifetime: secs("connection-lifetime-secs", self.connection_lifetime_secs)?,
+            max_body_bytes: self.max_body_bytes,
+        })
+    }
 }
 
 struct ApiMetrics {
@@ -114,25 +151,50 @@ struct AppState {
 
 type Shared = Arc<AppState>;
 
-/// An error answer: a status and a message naming what was wrong.
+/// An error answer: a status and a problem document (RFC 9457) whose `detail` names what was
+/// wrong; extension members (`errors`) carry the itemised reasons where there are several.
 #[derive(Debug)]
 struct ApiError(StatusCode, Value);
 
 impl ApiError {
     fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
-        ApiError(status, json!({ "error": message.into() }))
+        ApiError(status, problem(status, message.into()))
     }
+}
+
+/// The RFC 9457 problem document for `status` with `detail`.
+fn problem(status: StatusCode, detail: String) -> Value {
+    json!({
+        "type": "about:blank",
+        "title": status.canonical_reason().unwrap_or("Error"),
+        "status": status.as_u16(),
+        "detail": detail,
+    })
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        (self.0, Json(self.1)).into_response()
+        let mut response = (self.0, Json(self.1)).into_response();
+        response.headers_mut().insert(
+            header::CONTENT_TYPE,
+            header::HeaderValue::from_static("application/problem+json"),
+        );
+        response
     }
 }
 
 /// Constant-time comparison, so the token cannot be guessed byte by byte from response times.
 fn same_secret(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// Shortest bearer token accepted, in characters, none of them whitespace.
+const MIN_TOKEN_CHARS: usize = 16;
+
+/// Whether `token` is a usable secret: at least [`MIN_TOKEN_CHARS`] characters and no whitespace
+/// (sixteen spaces are not a secret, and a header cannot carry them faithfully).
+fn token_is_acceptable(token: &str) -> bool {
+    token.chars().count() >= MIN_TOKEN_CHARS && !token.chars().any(char::is_whitespace)
 }
 
 fn authorize(state: &AppState, headers: &HeaderMap, route: &str) -> Result<(), ApiError> {
@@ -150,6 +212,31 @@ fn authorize(state: &AppState, headers: &HeaderMap, route: &str) -> Result<(), A
             ))
         }
     }
+}
+
+/// Every `/v1` request: the token is checked from the headers alone, before the handler reads a
+/// byte of the body, so an unauthenticated client cannot make the API buffer anything.
+async fn require_token(
+    State(state): State<Shared>,
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Result<Response, ApiError> {
+    authorize(&state, request.headers(), "/v1")?;
+    Ok(next.run(request).await)
+}
+
+/// Every request: answered 408 when it (body included) takes longer than the limit.
+async fn request_deadline(
+    State(limit): State<Duration>,
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Result<Response, ApiError> {
+    tokio::time::timeout(limit, next.run(request)).await.map_err(|_| {
+        ApiError::new(
+            StatusCode::REQUEST_TIMEOUT,
+            format!("the request took longer than {:.1} s", limit.as_secs_f64()),
+        )
+    })
 }
 
 async fn broker(state: &AppState) -> Result<Arc<Broker>, ApiError> {
@@ -205,22 +292,21 @@ fn parse_jobs(body: Value, roots: &Roots) -> Result<Vec<Job>, ApiError> {
         }
     }
     if !errors.is_empty() {
-        return Err(ApiError(
-            StatusCode::BAD_REQUEST,
-            json!({ "error": errors.join("; "), "errors": errors }),
-        ));
+        let mut body = problem(StatusCode::BAD_REQUEST, errors.join("; "));
+        body["errors"] = json!(errors);
+        return Err(ApiError(StatusCode::BAD_REQUEST, body));
     }
     Ok(jobs)
 }
 
 async fn submit(
     State(state): State<Shared>,
-    headers: HeaderMap,
-    body: axum::body::Bytes,
+    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
 ) -> Result<Response, ApiError> {
     const ROUTE: &str = "/v1/jobs";
-    authorize(&state, &headers, ROUTE)?;
     let result = async {
+        let body =
+            body.map_err(|e| ApiError::new(e.status(), format!("the body could not be read: {}", e.body_text())))?;
         let body: Value = serde_json::from_slice(&body)
             .map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("the body is not JSON: {e}")))?;
         let jobs = parse_jobs(body, &state.roots)?;
@@ -278,13 +364,8 @@ fn current_state(state: &AppState, id: &str) -> Option<JobRecord> {
     Some(record)
 }
 
-async fn job_state(
-    State(state): State<Shared>,
-    headers: HeaderMap,
-    UrlPath(id): UrlPath<String>,
-) -> Result<Response, ApiError> {
+async fn job_state(State(state): State<Shared>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
     const ROUTE: &str = "/v1/jobs/{id}";
-    authorize(&state, &headers, ROUTE)?;
     let result = match current_state(&state, &id) {
         Some(r) => Ok(Json(r).into_response()),
         None => Err(ApiError::new(
@@ -298,9 +379,8 @@ async fn job_state(
     result
 }
 
-async fn queues(State(state): State<Shared>, headers: HeaderMap) -> Result<Response, ApiError> {
+async fn queues(State(state): State<Shared>) -> Result<Response, ApiError> {
     const ROUTE: &str = "/v1/queues";
-    authorize(&state, &headers, ROUTE)?;
     let broker = broker(&state).await?;
     let mut depths = serde_json::Map::new();
     for q in state.config.all_queues() {
@@ -342,14 +422,23 @@ async fn openapi() -> impl IntoResponse {
     ([(header::CONTENT_TYPE, "application/json")], OPENAPI)
 }
 
-fn router(state: Shared) -> axum::Router {
-    axum::Router::new()
+fn router(state: Shared, limits: &serve::ServerLimits) -> axum::Router {
+    let authenticated = axum::Router::new()
         .route("/v1/jobs", post(submit))
         .route("/v1/jobs/{id}", get(job_state))
         .route("/v1/queues", get(queues))
+        .route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), require_token));
+    axum::Router::new()
+        .merge(authenticated)
         .route("/healthz", get(health))
         .route("/metrics", get(metrics))
         .route("/openapi.json", get(openapi))
+        .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
+        .layer(axum::extract::DefaultBodyLimit::max(limits.max_body_bytes))
+        .layer(axum::middleware::from_fn_with_state(
+            limits.request_timeout,
+            request_deadline,
+        ))
         .with_state(state)
 }
 
@@ -431,10 +520,11 @@ async fn consume_events(
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let token = std::env::var(&a.token_env).unwrap_or_default();
     anyhow::ensure!(
-        token.len() >= 16,
-        "set {} to a bearer token of at least 16 characters (secrets come only from the environment)",
+        token_is_acceptable(&token),
+        "set {} to a bearer token of at least {MIN_TOKEN_CHARS} characters, none of them whitespace (secrets come only from the environment)",
         a.token_env
     );
+    let limits = a.limits()?;
     let store = JobStore::open(&a.state).with_context(|| format!("job state in {}", a.state.display()))?;
     if !a.dataset.is_dir() {
         tracing::warn!(
@@ -463,9 +553,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             state.store.path().display(),
             state.store.len()
         );
-        axum::serve(listener, router(Arc::clone(&state)))
-            .with_graceful_shutdown(terminated())
-            .await?;
+        serve::serve(listener, router(Arc::clone(&state), &limits), limits, terminated()).await?;
         let _ = stop.send(true);
         let _ = tokio::time::timeout(Duration::from_secs(5), events).await;
         Ok(ExitCode::SUCCESS)
@@ -514,5 +602,17 @@ mod tests {
         assert!(errors[1].as_str().unwrap().contains("/etc/passwd"), "{body}");
         assert!(errors[2].as_str().unwrap().contains("not a job message"), "{body}");
         assert!(same_secret(b"abc", b"abc") && !same_secret(b"abc", b"abd") && !same_secret(b"ab", b"abc"));
+        assert_eq!(body["status"], 400);
+        assert_eq!(body["title"], "Bad Request");
+        assert!(body["detail"].as_str().unwrap().contains("relative path"), "{body}");
+    }
+
+    #[test]
+    fn tokens_need_sixteen_characters_and_no_whitespace() {
+        assert!(token_is_acceptable("0123456789abcdef"));
+        assert!(!token_is_acceptable("0123456789abcde"));
+        assert!(!token_is_acceptable(&" ".repeat(16)));
+        assert!(!token_is_acceptable("0123456789 abcdef"));
+        assert!(!token_is_acceptable("\t0123456789abcdef"));
     }
 }

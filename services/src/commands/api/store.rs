@@ -3,10 +3,11 @@
 
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Read, Seek, SeekFrom, Write};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
+use imaginarium_indexer::store::{durable, write_atomic};
 use imaginarium_workers::queue::JobEvent;
 use serde::{Deserialize, Serialize};
 
@@ -45,6 +46,41 @@ fn rank(state: &str) -> u8 {
     }
 }
 
+/// A log shorter than this is never compacted.
+const COMPACT_MIN_LINES: usize = 1000;
+
+/// The table a log's bytes describe (the last whole record of each job wins), and how many lines
+/// it had.
+fn replay(path: &Path, bytes: &[u8]) -> (HashMap<String, JobRecord>, usize) {
+    let mut jobs = HashMap::new();
+    let mut lines = 0;
+    for (i, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        if line.iter().all(u8::is_ascii_whitespace) {
+            continue;
+        }
+        lines += 1;
+        match serde_json::from_slice::<JobRecord>(line) {
+            Ok(r) => {
+                jobs.insert(r.job_id.clone(), r);
+            }
+            Err(e) => tracing::warn!("{}:{}: skipped ({e})", path.display(), i + 1),
+        }
+    }
+    (jobs, lines)
+}
+
+/// Rewrites the log as one record per job, atomically and durably.
+fn compact(path: &Path, jobs: &HashMap<String, JobRecord>) -> std::io::Result<()> {
+    let mut records: Vec<&JobRecord> = jobs.values().collect();
+    records.sort_by(|a, b| a.job_id.cmp(&b.job_id));
+    let mut text = Vec::new();
+    for r in records {
+        serde_json::to_writer(&mut text, r).map_err(std::io::Error::other)?;
+        text.push(b'\n');
+    }
+    write_atomic(path, &text).map_err(std::io::Error::other)
+}
+
 pub struct JobStore {
     path: PathBuf,
     log: Mutex<File>,
@@ -52,27 +88,32 @@ pub struct JobStore {
 }
 
 impl JobStore {
-    /// Opens (or creates) the log in `dir` and replays it. A torn last line — the API killed in
-    /// the middle of a write — is skipped with a warning.
+    /// Opens (or creates) the log in `dir` and replays it. Any line that is not a whole record —
+    /// a torn tail left by a crash mid-write, cut anywhere, even inside a UTF-8 character — is
+    /// skipped with a warning. When the log holds many more lines than jobs it is compacted first
+    /// (one record per job, written aside, fsync'd and renamed over it), so start-up does not
+    /// replay every event ever written.
     pub fn open(dir: &Path) -> std::io::Result<JobStore> {
-        std::fs::create_dir_all(dir)?;
+        durable::create_dir_all(dir)?;
         let path = dir.join(STATE_FILE);
-        let mut jobs = HashMap::new();
-        if let Ok(file) = File::open(&path) {
-            for (i, line) in BufReader::new(file).lines().enumerate() {
-                let line = line?;
-                if line.trim().is_empty() {
-                    continue;
-                }
-                match serde_json::from_str::<JobRecord>(&line) {
-                    Ok(r) => {
-                        jobs.insert(r.job_id.clone(), r);
-                    }
-                    Err(e) => tracing::warn!("{}:{}: skipped ({e})", path.display(), i + 1),
-                }
-            }
+        let (jobs, lines) = match std::fs::read(&path) {
+            Ok(bytes) => replay(&path, &bytes),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => (HashMap::new(), 0),
+            Err(e) => return Err(e),
+        };
+        if lines > COMPACT_MIN_LINES && lines > 2 * jobs.len() {
+            compact(&path, &jobs)?;
+            tracing::info!(
+                "{}: compacted {lines} lines into {} records",
+                path.display(),
+                jobs.len()
+            );
         }
+        let created = !path.exists();
         let mut log = OpenOptions::new().create(true).append(true).open(&path)?;
+        if created {
+            durable::sync_parent(&path)?;
+        }
         // After a torn line, start the next record on a line of its own.
         let len = log.metadata()?.len();
         if len > 0 {
@@ -251,5 +292,54 @@ mod tests {
             "a record written after a torn line"
         );
         assert_eq!(s.get("a").unwrap().state, "done");
+    }
+
+    /// Regression: a log whose torn last line ended inside a UTF-8 character stopped the API from
+    /// starting.
+    #[test]
+    fn a_tail_torn_inside_a_character_is_skipped() {
+        let tmp = tempfile::tempdir().unwrap();
+        {
+            let s = JobStore::open(tmp.path()).unwrap();
+            s.queued(&[("a".into(), "generate".into(), "scènes".into())]).unwrap();
+        }
+        let mut bytes = std::fs::read(tmp.path().join(STATE_FILE)).unwrap();
+        let record = bytes.clone();
+        let cut = record.iter().position(|&b| b == 0xC3).unwrap() + 1;
+        bytes.extend_from_slice(&record[..cut]);
+        std::fs::write(tmp.path().join(STATE_FILE), &bytes).unwrap();
+        let s = JobStore::open(tmp.path()).unwrap();
+        assert_eq!(s.get("a").unwrap().output, "scènes");
+    }
+
+    #[test]
+    fn a_long_log_is_compacted_at_start() {
+        let tmp = tempfile::tempdir().unwrap();
+        {
+            let s = JobStore::open(tmp.path()).unwrap();
+            s.queued(&[("a".into(), "generate".into(), "scenes".into())]).unwrap();
+            let ev = |state: &str| JobEvent {
+                job_id: "a".into(),
+                state: state.into(),
+                attempt: 1,
+                error: None,
+            };
+            for _ in 0..1500 {
+                s.apply(&[ev("retrying")]).unwrap();
+            }
+            s.apply(&[ev("done")]).unwrap();
+        }
+        let lines = |dir: &Path| std::fs::read_to_string(dir.join(STATE_FILE)).unwrap().lines().count();
+        assert_eq!(lines(tmp.path()), 1502);
+        let s = JobStore::open(tmp.path()).unwrap();
+        assert_eq!(s.get("a").unwrap().state, "done");
+        assert_eq!(lines(tmp.path()), 1, "one record per job after compaction");
+        s.queued(&[("b".into(), "generate".into(), "scenes".into())]).unwrap();
+        drop(s);
+        let s = JobStore::open(tmp.path()).unwrap();
+        assert_eq!(
+            (s.get("a").unwrap().state.as_str(), s.get("b").unwrap().state.as_str()),
+            ("done", "queued")
+        );
     }
 }
