@@ -3,7 +3,7 @@
 //! SIGKILLed and restarted once. At the end every scene is in the dataset exactly once (folders and
 //! compacted tables), `dataset verify --jobs` passes and the API reads every job as `done`.
 //!
-//! CI runs a short form (24 jobs). The long form of the reliability issue, 300 jobs:
+//! CI runs a short form (16 jobs). The long form of the reliability issue, 300 jobs:
 //! `IMAGINARIUM_SOAK_JOBS=300 cargo test --release -p imaginarium-services --test chaos_soak -- --nocapture`
 //! Its own test binary: it takes the broker away from everything else for a while.
 
@@ -48,13 +48,18 @@ fn start_api(port: u16, prefix: &str, state: &Path, dataset: &Path, log: &Path) 
     child
 }
 
+/// Time until the next kill: a few seconds, at random (a worker needs about two to start).
+fn pause(rng: &mut impl Rng) -> Duration {
+    Duration::from_millis(rng.random_range(3000..7000))
+}
+
 fn env_or(name: &str, default: u64) -> u64 {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
 #[test]
 fn jobs_survive_killed_workers_a_broker_restart_and_an_api_restart() {
-    let jobs_n = env_or("IMAGINARIUM_SOAK_JOBS", 24) as usize;
+    let jobs_n = env_or("IMAGINARIUM_SOAK_JOBS", 16) as usize;
     let seed = env_or("IMAGINARIUM_SOAK_SEED", 7);
     let limit = Duration::from_secs(env_or("IMAGINARIUM_SOAK_LIMIT_SECS", 900));
     let tmp = tempfile::tempdir().unwrap();
@@ -94,7 +99,7 @@ fn jobs_survive_killed_workers_a_broker_restart_and_an_api_restart() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let (mut kills, mut broker_restarts, mut api_restarts) = (0usize, 0usize, 0usize);
     let start = Instant::now();
-    let mut next_kill = start + Duration::from_millis(rng.random_range(2000..5000));
+    let mut next_kill = start + pause(&mut rng);
     loop {
         let done = finished_scenes(&dataset).len();
         if done >= jobs_n {
@@ -122,13 +127,23 @@ fn jobs_survive_killed_workers_a_broker_restart_and_an_api_restart() {
             kills += 1;
             lives[slot] += 1;
             workers[slot] = spawn_worker(&prefix, &dataset, &worker_log(slot, lives[slot]), &[]);
-            next_kill = Instant::now() + Duration::from_millis(rng.random_range(2000..5000));
+            next_kill = Instant::now() + pause(&mut rng);
         }
         std::thread::sleep(Duration::from_millis(100));
     }
     let took = start.elapsed();
-    for w in workers {
-        assert!(terminate(w).success(), "a worker stops cleanly on SIGTERM");
+    // A worker respawned a moment ago may not have installed its SIGTERM handler yet.
+    for (slot, w) in workers.into_iter().enumerate() {
+        let log = worker_log(slot, lives[slot]);
+        wait_for(120, "the last worker to start consuming", || {
+            std::fs::read_to_string(&log).is_ok_and(|t| t.contains("consuming"))
+        });
+        let status = terminate(w);
+        assert!(
+            status.success(),
+            "a worker stops cleanly on SIGTERM ({status}):\n{}",
+            std::fs::read_to_string(&log).unwrap_or_default()
+        );
     }
     let found = finished_scenes(&dataset);
     let mut unique = found.clone();

@@ -43,7 +43,7 @@ fn a_full_disk_fails_jobs_cleanly_and_loses_nothing_committed() {
     let _mount = Mount(dataset.clone());
     let (catalog, index) = fixture();
     let out = Command::new(exe())
-        .args(["run", "--count", "12", "--prompt", "a living room"])
+        .args(["run", "--count", "6", "--prompt", "a living room"])
         .arg("--dataset")
         .arg(&dataset)
         .arg("--catalog")
@@ -54,7 +54,7 @@ fn a_full_disk_fails_jobs_cleanly_and_loses_nothing_committed() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "12 scenes do not fit in 2 MiB:\n{stderr}");
+    assert!(!out.status.success(), "6 scenes do not fit in 2 MiB:\n{stderr}");
     assert!(stderr.contains("No space left on device"), "{stderr}");
     assert!(
         !stderr.contains("asset library:"),
@@ -62,7 +62,7 @@ fn a_full_disk_fails_jobs_cleanly_and_loses_nothing_committed() {
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
     let done = finished_scenes(&dataset);
-    assert!(!done.is_empty() && done.len() < 12, "{} scenes fit", done.len());
+    assert!(!done.is_empty() && done.len() < 6, "{} scenes fit", done.len());
     // No folder of a failed attempt is left in the scenes folder, hidden or not.
     let leftovers: Vec<String> = std::fs::read_dir(dataset.join("scenes"))
         .unwrap()

@@ -4,8 +4,9 @@
 pub enum PipelineError {
     #[error("bad guide input: {0}")]
     Input(String),
-    #[error("asset library: {0}")]
-    Library(imaginarium_indexer::IndexerError),
+    /// The catalog, the index or a Parquet table: the message names the file and what was wrong.
+    #[error(transparent)]
+    Indexer(imaginarium_indexer::IndexerError),
     #[error("render: {0}")]
     Render(#[from] imaginarium_indexer::render::RenderError),
     /// A file could not be read or written (a full disk, a read-only dataset; the message names
@@ -19,12 +20,12 @@ pub enum PipelineError {
 pub type Result<T, E = PipelineError> = std::result::Result<T, E>;
 
 /// File-system errors are about where they happened (a full dataset disk is not the asset
-/// library's fault); everything else the indexer reports is about the library.
+/// library's fault); everything else the indexer reports keeps its own words.
 impl From<imaginarium_indexer::IndexerError> for PipelineError {
     fn from(e: imaginarium_indexer::IndexerError) -> Self {
         match e {
             imaginarium_indexer::IndexerError::Io { .. } => PipelineError::Io(e.to_string()),
-            other => PipelineError::Library(other),
+            other => PipelineError::Indexer(other),
         }
     }
 }
