@@ -152,6 +152,16 @@ fn jobs_survive_killed_workers_a_broker_restart_and_an_api_restart() {
     let lost: Vec<&String> = ids.iter().filter(|id| !unique.contains(id)).collect();
     assert_eq!(found, ids, "every scene exactly once on disk");
     assert_eq!(compact_verify_and_read(&dataset, &ids), ids, "and in the tables");
+    let temporaries: Vec<String> = std::fs::read_dir(dataset.join("scenes"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(
+        temporaries.is_empty(),
+        "compaction removed the killed attempts' folders: {temporaries:?}"
+    );
     // Every job reads `done` in the API (from its events, or from its scene in the dataset).
     let not_done: Vec<String> = ids
         .iter()

@@ -147,8 +147,28 @@ fn compaction_keeps_every_scene_exactly_once() {
     let c = PartWriter::new(root, "worker-c");
     finish(&writer, &c, &job("c0", 20), 1);
     drop(c);
+    // A temporary folder of a job that never finished (killed, then dead-lettered) goes once it
+    // is older than any attempt could be; a fresh one of a job in flight stays.
+    for name in [".gone.tmp-5", ".running.tmp-6", ".c0.tmp-8"] {
+        std::fs::create_dir_all(root.join("scenes").join(name)).unwrap();
+    }
+    // Killed between its last file and the rename: a complete layout.json in a temporary folder
+    // of a job (c0) that another worker finished.
+    std::fs::write(root.join("scenes/.c0.tmp-8/layout.json"), b"{}").unwrap();
+    let old = std::time::SystemTime::now() - std::time::Duration::from_secs(7 * 3600);
+    std::fs::File::open(root.join("scenes/.gone.tmp-5"))
+        .unwrap()
+        .set_modified(old)
+        .unwrap();
     let report = compact(root).unwrap();
     assert_eq!((report.scenes, report.duplicates_dropped), (7, 0), "{report:?}");
+    assert_eq!(report.stale_temp_removed, 2, "{report:?}");
+    assert!(!root.join("scenes/.gone.tmp-5").exists());
+    assert!(
+        !root.join("scenes/.c0.tmp-8").exists(),
+        "a finished job's temporary folder, layout.json and all"
+    );
+    assert!(root.join("scenes/.running.tmp-6").exists());
 
     // What verify catches: a missing job, and a scene folder that disappeared.
     let mut more = expected.clone();

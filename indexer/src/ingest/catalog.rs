@@ -126,6 +126,14 @@ fn read_sidecars(library: &Path) -> Discovery {
     }
     sidecars.sort();
     for path in sidecars {
+        if std::fs::metadata(&path).is_ok_and(|m| m.len() > MAX_SIDECAR_BYTES) {
+            out.failures.push(failure(
+                None,
+                &path,
+                format!("larger than {MAX_SIDECAR_BYTES} bytes; not read"),
+            ));
+            continue;
+        }
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) => {
@@ -257,6 +265,9 @@ fn find_model(root: &Path, id: &str, name: &str) -> Option<PathBuf> {
     found.sort();
     found.into_iter().next()
 }
+
+/// Largest `asset.json` read (a sidecar is a few hundred bytes).
+pub const MAX_SIDECAR_BYTES: u64 = 1 << 20;
 
 /// Largest catalog CSV read (the authors' 2,043 rows are 0.7 MB).
 pub const MAX_CATALOG_BYTES: u64 = 256 << 20;

@@ -92,6 +92,10 @@ pub struct LibraryArgs {
     pub catalog: PathBuf,
     #[arg(long, default_value = "out/index")]
     pub index: PathBuf,
+    /// Largest user guide image a job may name, in pixels (width × height); bigger ones fail the
+    /// job with the reason, before they are decoded.
+    #[arg(long, env = "IMAGINARIUM_MAX_GUIDE_PIXELS", default_value_t = imaginarium_workers::guide::image::DEFAULT_MAX_GUIDE_PIXELS)]
+    pub max_guide_pixels: u64,
 }
 
 impl LibraryArgs {
@@ -101,6 +105,7 @@ impl LibraryArgs {
         ensure_index(&self.catalog, &self.index)?;
         let mut runner = JobRunner::new(&self.catalog, &self.index, dataset)?;
         runner.roots.inputs.extend(input_roots.iter().cloned());
+        runner.max_guide_pixels = self.max_guide_pixels;
         Ok(runner)
     }
 }

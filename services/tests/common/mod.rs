@@ -191,6 +191,9 @@ pub fn finished_scenes(dataset: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dataset.join("scenes"))
         .map(|it| {
             it.flatten()
+                // Hidden folders are attempts in flight or killed (one killed just before its
+                // rename holds a complete layout.json); only the renamed folder is the scene.
+                .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
                 .filter(|e| e.path().join("layout.json").is_file())
                 .map(|e| e.file_name().to_string_lossy().to_string())
                 .collect()

@@ -247,20 +247,38 @@ pub fn compact(root: &Path) -> Result<CompactReport> {
     Ok(report)
 }
 
-/// Removes temporary folders left by killed attempts of jobs that have since been finished.
+/// A temporary folder older than this belongs to no attempt still running (a job's write phase
+/// takes seconds; an index shard minutes), whatever became of its job.
+pub const STALE_TEMP_AGE: std::time::Duration = std::time::Duration::from_secs(6 * 3600);
+
+/// Removes temporary folders left by killed attempts: those of jobs that have since been finished,
+/// and any not touched for [`STALE_TEMP_AGE`] (a job that was killed and then dead-lettered).
 fn remove_stale_temporaries(root: &Path, finished: &BTreeSet<String>) -> usize {
+    fn stale(path: &Path) -> bool {
+        std::fs::metadata(path)
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age > STALE_TEMP_AGE)
+    }
     fn walk(dir: &Path, finished: &BTreeSet<String>, removed: &mut usize, depth: usize) {
         let Ok(entries) = std::fs::read_dir(dir) else { return };
         for e in entries.flatten() {
             let name = e.file_name().to_string_lossy().to_string();
             let path = e.path();
-            if !path.is_dir() || path.join(SCENE_MARKER).is_file() {
+            if !e.file_type().is_ok_and(|t| t.is_dir()) {
                 continue;
             }
+            // A temporary folder is one by its name, whatever it holds: a worker killed between
+            // writing the last file and the rename leaves one with a complete layout.json.
             match temp_job_id(&name) {
-                Some(id) if finished.contains(id) && std::fs::remove_dir_all(&path).is_ok() => *removed += 1,
+                Some(id) if (finished.contains(id) || stale(&path)) && std::fs::remove_dir_all(&path).is_ok() => {
+                    *removed += 1
+                }
                 Some(_) => {}
-                None if depth < 8 && !name.starts_with('.') => walk(&path, finished, removed, depth + 1),
+                None if depth < 8 && !name.starts_with('.') && !path.join(SCENE_MARKER).is_file() => {
+                    walk(&path, finished, removed, depth + 1)
+                }
                 None => {}
             }
         }

@@ -86,6 +86,7 @@ impl DatasetWriter {
         };
         Ok(entries
             .flatten()
+            .filter(|e| temp_job_id(&e.file_name().to_string_lossy()).is_none())
             .filter(|e| e.path().join(SCENE_MARKER).is_file())
             .count())
     }

@@ -163,8 +163,17 @@ pub enum Outcome {
     },
 }
 
+/// Largest job message read; a job is a few hundred bytes.
+pub const MAX_MESSAGE_BYTES: usize = 1 << 20;
+
 /// Decodes and validates a message body.
 pub fn decode(body: &[u8]) -> Result<Job, String> {
+    if body.len() > MAX_MESSAGE_BYTES {
+        return Err(format!(
+            "malformed job message: {} bytes is more than the limit of {MAX_MESSAGE_BYTES}",
+            body.len()
+        ));
+    }
     let job: Job = serde_json::from_slice(body).map_err(|e| format!("malformed job message: {e}"))?;
     job.validate().map_err(|e| format!("invalid job {}: {e}", job.job_id))?;
     Ok(job)
@@ -217,6 +226,11 @@ mod tests {
         );
         match decide(b"{not json", 0, &c, &|_| Ok(())) {
             Outcome::Dead { error, .. } => assert!(error.contains("malformed")),
+            other => panic!("{other:?}"),
+        }
+        let huge = vec![b' '; MAX_MESSAGE_BYTES + 1];
+        match decide(&huge, 0, &c, &|_| panic!("never run")) {
+            Outcome::Dead { error, .. } => assert!(error.contains("more than the limit"), "{error}"),
             other => panic!("{other:?}"),
         }
         let fail = |_: &Job| Err(JobFailure::retryable("boom"));

@@ -547,7 +547,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         let listener = tokio::net::TcpListener::bind(a.listen)
             .await
             .with_context(|| format!("listen address {}", a.listen))?;
-        eprintln!(
+        tracing::info!(
             "job API at http://{} (state {}, {} jobs known)",
             listener.local_addr()?,
             state.store.path().display(),
