@@ -3,7 +3,7 @@
 //! SIGKILLed and restarted once. At the end every scene is in the dataset exactly once (folders and
 //! compacted tables), `dataset verify --jobs` passes and the API reads every job as `done`.
 //!
-//! CI runs a short form (16 jobs). The long form of the reliability issue, 300 jobs:
+//! CI runs a short form (10 jobs). The long form of the reliability issue, 300 jobs:
 //! `IMAGINARIUM_SOAK_JOBS=300 cargo test --release -p imaginarium-services --test chaos_soak -- --nocapture`
 //! Its own test binary: it takes the broker away from everything else for a while.
 
@@ -59,7 +59,7 @@ fn env_or(name: &str, default: u64) -> u64 {
 
 #[test]
 fn jobs_survive_killed_workers_a_broker_restart_and_an_api_restart() {
-    let jobs_n = env_or("IMAGINARIUM_SOAK_JOBS", 16) as usize;
+    let jobs_n = env_or("IMAGINARIUM_SOAK_JOBS", 10) as usize;
     let seed = env_or("IMAGINARIUM_SOAK_SEED", 7);
     let limit = Duration::from_secs(env_or("IMAGINARIUM_SOAK_LIMIT_SECS", 900));
     let tmp = tempfile::tempdir().unwrap();

@@ -57,8 +57,11 @@ pub mod fuzz {
         }
     }
 
+    /// A fuzz target: arbitrary bytes in, a panic on a broken promise.
+    pub type Target = fn(&[u8]);
+
     /// Every target by name, for the corpus replay.
-    pub const TARGETS: [(&str, fn(&[u8])); 4] = [
+    pub const TARGETS: [(&str, Target); 4] = [
         ("job_json", job_json),
         ("catalog_csv", catalog_csv),
         ("labels_json", labels_json),

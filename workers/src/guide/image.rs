@@ -98,15 +98,24 @@ fn need<'a>(p: &'a Option<PathBuf>, what: &str, flag: &str, format: &str) -> Res
     })
 }
 
-/// A labels file's instance ids → categories and its intrinsics (fx, fy, cx, cy) if it has them.
-pub fn parse_labels(text: &str) -> std::result::Result<(BTreeMap<u32, String>, Option<[f32; 4]>), String> {
+/// What a labels file says: instance id → category, and the intrinsics `[fx, fy, cx, cy]` if given.
+pub struct Labels {
+    pub labels: BTreeMap<u32, String>,
+    pub intrinsics: Option<[f32; 4]>,
+}
+
+/// Parses a labels file.
+pub fn parse_labels(text: &str) -> std::result::Result<Labels, String> {
     let parsed: LabelsFile = serde_json::from_str(text).map_err(|e| e.to_string())?;
     let mut labels = BTreeMap::new();
     for (id, category) in parsed.labels {
         let id: u32 = id.parse().map_err(|_| format!("'{id}' is not an instance id"))?;
         labels.insert(id, category);
     }
-    Ok((labels, parsed.intrinsics.map(|k| [k.fx, k.fy, k.cx, k.cy])))
+    Ok(Labels {
+        labels,
+        intrinsics: parsed.intrinsics.map(|k| [k.fx, k.fy, k.cx, k.cy]),
+    })
 }
 
 /// Reads a user's guide into an observation, checking sizes, ids and intrinsics.
@@ -188,7 +197,7 @@ pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
     }
     let text = std::fs::read_to_string(labels_path)
         .map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?;
-    let (labels, intrinsics) =
+    let Labels { labels, intrinsics } =
         parse_labels(&text).map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?;
     let intrinsics = match (intrinsics, files.fov_deg) {
         (Some([fx, fy, cx, cy]), _) => Intrinsics {
