@@ -5,35 +5,10 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::{Command, Stdio};
-
 use common::*;
 use serde_json::{Value, json};
 
 const TOKEN: &str = "test-token-0123456789";
-
-fn start_api(port: u16, prefix: &str, state: &Path, dataset: &Path, input_root: &Path, log: &Path) -> Process {
-    let child = Command::new(exe())
-        .args(["api", "--listen", &format!("127.0.0.1:{port}"), "--amqp", BROKER])
-        .args(["--queue-prefix", prefix])
-        .arg("--state")
-        .arg(state)
-        .arg("--dataset")
-        .arg(dataset)
-        .arg("--input-root")
-        .arg(input_root)
-        .env("IMAGINARIUM_API_TOKEN", TOKEN)
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(log).unwrap())
-        .spawn()
-        .map(Process::new)
-        .unwrap();
-    wait_for(60, "the API to be healthy", || {
-        matches!(http(port, "GET", "/healthz", None, None), Some((200, _)))
-    });
-    child
-}
 
 fn state_of(port: u16, id: &str) -> Value {
     let (status, body) = http(port, "GET", &format!("/v1/jobs/{id}"), Some(TOKEN), None).unwrap();
@@ -50,7 +25,15 @@ fn jobs_through_the_api() {
     let state = tmp.path().join("api-state");
     let prefix = unique_prefix("api");
     let port = free_port();
-    let api = start_api(port, &prefix, &state, &dataset, &inputs, &tmp.path().join("api.log"));
+    let api = start_api(
+        port,
+        &prefix,
+        TOKEN,
+        &state,
+        &dataset,
+        Some(&inputs),
+        &tmp.path().join("api.log"),
+    );
 
     // Without the token, nothing.
     let (status, _) = http(port, "GET", "/v1/queues", None, None).unwrap();
@@ -143,7 +126,15 @@ fn jobs_through_the_api() {
 
     // The API restarts: what it knew, it still knows.
     assert!(terminate(api).success());
-    let api = start_api(port, &prefix, &state, &dataset, &inputs, &tmp.path().join("api2.log"));
+    let api = start_api(
+        port,
+        &prefix,
+        TOKEN,
+        &state,
+        &dataset,
+        Some(&inputs),
+        &tmp.path().join("api2.log"),
+    );
     assert_eq!(state_of(port, "api-b")["state"], "done");
     assert_eq!(state_of(port, "api-bad-image")["state"], "failed");
     let (status, doc) = http(port, "GET", "/openapi.json", None, None).unwrap();

@@ -9,8 +9,7 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::*;
@@ -26,26 +25,6 @@ fn rabbitmqctl(action: &str) {
         "rabbitmqctl {action}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-}
-
-fn start_api(port: u16, prefix: &str, state: &Path, dataset: &Path, log: &Path) -> Process {
-    let child = Command::new(exe())
-        .args(["api", "--listen", &format!("127.0.0.1:{port}"), "--amqp", BROKER])
-        .args(["--queue-prefix", prefix])
-        .arg("--state")
-        .arg(state)
-        .arg("--dataset")
-        .arg(dataset)
-        .env("IMAGINARIUM_API_TOKEN", TOKEN)
-        .stdout(Stdio::null())
-        .stderr(std::fs::OpenOptions::new().create(true).append(true).open(log).unwrap())
-        .spawn()
-        .map(Process::new)
-        .unwrap();
-    wait_for(60, "the API to answer", || {
-        http(port, "GET", "/healthz", None, None).is_some()
-    });
-    child
 }
 
 /// Time until the next kill: a few seconds, at random (a worker needs about two to start).
@@ -69,10 +48,7 @@ fn jobs_survive_killed_workers_a_broker_restart_and_an_api_restart() {
     let port = free_port();
     fixture();
     let api_log = tmp.path().join("api.log");
-    let mut api = start_api(port, &prefix, &state, &dataset, &api_log);
-    wait_for(60, "the API to reach the broker", || {
-        matches!(http(port, "GET", "/healthz", None, None), Some((200, _)))
-    });
+    let mut api = start_api(port, &prefix, TOKEN, &state, &dataset, None, &api_log);
 
     let prompts = ["a bedroom", "an office", "a kitchen", "a living room", "a dining room"];
     let jobs: Vec<_> = (0..jobs_n)
@@ -118,7 +94,7 @@ fn jobs_survive_killed_workers_a_broker_restart_and_an_api_restart() {
         }
         if api_restarts == 0 && done >= 2 * jobs_n / 3 {
             api.kill();
-            api = start_api(port, &prefix, &state, &dataset, &api_log);
+            api = start_api(port, &prefix, TOKEN, &state, &dataset, None, &api_log);
             api_restarts += 1;
         }
         if Instant::now() >= next_kill {

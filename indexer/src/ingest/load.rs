@@ -84,13 +84,7 @@ pub fn load_model_in(path: &Path, folder: &AssetFolder, limits: &LoadLimits) -> 
         return Err(IndexerError::model(path, "file does not exist"));
     }
     let real = folder.check("model", path).map_err(|e| IndexerError::model(path, e))?;
-    let size = std::fs::metadata(&real).map_err(|e| IndexerError::io(path, e))?.len();
-    if size > limits.max_file_bytes {
-        return Err(IndexerError::model(
-            path,
-            format!("{size} bytes is more than the limit of {} bytes", limits.max_file_bytes),
-        ));
-    }
+    // Each loader reads the file through `read_bounded`, which refuses one over the size limit.
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| loader.load(&real, folder, limits))).unwrap_or_else(
         |panic| {
             let what = panic

@@ -129,6 +129,40 @@ pub fn spawn_worker(prefix: &str, dataset: &Path, log: &Path, extra: &[&str]) ->
         .unwrap()
 }
 
+/// The job API with `token`, reading inputs from `input_root` (if any), appending its log to
+/// `log`; returned once `/healthz` says it reached the broker.
+pub fn start_api(
+    port: u16,
+    prefix: &str,
+    token: &str,
+    state: &Path,
+    dataset: &Path,
+    input_root: Option<&Path>,
+    log: &Path,
+) -> Process {
+    let mut cmd = Command::new(exe());
+    cmd.args(["api", "--listen", &format!("127.0.0.1:{port}"), "--amqp", BROKER])
+        .args(["--queue-prefix", prefix])
+        .arg("--state")
+        .arg(state)
+        .arg("--dataset")
+        .arg(dataset);
+    if let Some(root) = input_root {
+        cmd.arg("--input-root").arg(root);
+    }
+    let child = cmd
+        .env("IMAGINARIUM_API_TOKEN", token)
+        .stdout(Stdio::null())
+        .stderr(std::fs::OpenOptions::new().create(true).append(true).open(log).unwrap())
+        .spawn()
+        .map(Process::new)
+        .unwrap();
+    wait_for(60, "the API to be healthy", || {
+        matches!(http(port, "GET", "/healthz", None, None), Some((200, _)))
+    });
+    child
+}
+
 /// SIGTERM, then wait; the exit status.
 pub fn terminate(mut process: Process) -> std::process::ExitStatus {
     let mut child = process.0.take().expect("a running process");
