@@ -114,9 +114,22 @@ pub struct Provenance {
     pub versions: BTreeMap<String, String>,
     /// Wall-clock milliseconds per stage.
     pub stage_timings_ms: BTreeMap<String, f64>,
-    /// Constraints a refinement could not satisfy, in words.
+    /// Constraints a refinement could not satisfy and objects left out, in words.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub violations: Vec<String>,
+    /// How the guide's depth was corrected before the layout was built, where it was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_correction: Option<DepthCorrection>,
+}
+
+/// A correction of the guide's depth found from the scene itself (the real sizes of the retrieved
+/// assets): the true depth is `(d − shift_m) / scale` for a guide depth `d`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DepthCorrection {
+    pub scale: f32,
+    pub shift_m: f32,
+    /// Objects whose heights agreed on it.
+    pub objects: usize,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -38,13 +38,15 @@ pub struct ObjectScore {
 /// onto the other — the evaluation may use the true camera, the pipeline never sees it.
 /// Objects with fewer guide pixels than this are not in the picture and are not scored.
 pub const MIN_VISIBLE_PIXELS: usize = 100;
+/// Farthest an estimate without a true object's id may be from the true object it stands for.
+pub const MATCH_RADIUS_M: f32 = 0.5;
 
-/// Scores every true object the guide shows (at least [`MIN_VISIBLE_PIXELS`] pixels; `visible`
-/// gives the pixel count of true object `i`).
+/// Scores every true object the guide shows (`shown(i)` for true object `i`; callers usually ask
+/// for at least [`MIN_VISIBLE_PIXELS`] pixels).
 pub fn score_layout(
     truth: &Layout,
     estimate: &Layout,
-    visible: impl Fn(usize) -> usize,
+    shown: impl Fn(usize) -> bool,
     symmetry: impl Fn(&str) -> Symmetry,
 ) -> Vec<ObjectScore> {
     let align_rot: Quat = truth.camera.pose.rotation * estimate.camera.pose.rotation.inverse();
@@ -54,14 +56,42 @@ pub fn score_layout(
             .pose
             .camera_to_world(estimate.camera.pose.world_to_camera(p))
     };
+    // Estimates match true objects by mask id; an estimate of no true object's id (a part split
+    // off a mask, a mask the segmenter added) stands for the nearest unmatched true object of its
+    // category within [`MATCH_RADIUS_M`], as a position-based evaluation would count it.
+    let mut matched: Vec<Option<&imaginarium_shared::layout::PlacedObject>> = truth
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, _)| estimate.objects.iter().find(|o| o.id == object_id(i as u32 + 1)))
+        .collect();
+    let truth_ids: std::collections::HashSet<String> =
+        (0..truth.objects.len()).map(|i| object_id(i as u32 + 1)).collect();
+    let mut extra: Vec<&imaginarium_shared::layout::PlacedObject> =
+        estimate.objects.iter().filter(|o| !truth_ids.contains(&o.id)).collect();
+    for (i, t) in truth.objects.iter().enumerate() {
+        if matched[i].is_some() || !shown(i) {
+            continue;
+        }
+        let nearest = extra
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.category == t.category)
+            .map(|(k, e)| (k, (align(e.translation) - t.translation).length()))
+            .filter(|&(_, d)| d < MATCH_RADIUS_M)
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((k, _)) = nearest {
+            matched[i] = Some(extra.remove(k));
+        }
+    }
     truth
         .objects
         .iter()
         .enumerate()
-        .filter(|(i, _)| visible(*i) >= MIN_VISIBLE_PIXELS)
+        .filter(|(i, _)| shown(*i))
         .map(|(i, t)| {
             let primary = matches!(t.relation, Relation::Floor | Relation::Wall | Relation::Ceiling);
-            let est = estimate.objects.iter().find(|o| o.id == object_id(i as u32 + 1));
+            let est = matched[i];
             match est {
                 None => ObjectScore {
                     object: t.id.clone(),

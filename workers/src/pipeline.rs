@@ -78,17 +78,65 @@ impl Pipeline {
     /// [`Pipeline::run`], keeping the unrefined layout and what refinement did.
     pub fn generate(&self, observation: &Observation, seed: u64, job_id: &str) -> Result<Generated> {
         let t = Instant::now();
-        let analysis = analyse(observation, &self.priors, seed)?;
+        observation.validate()?;
+        let denoised = crate::analysis::denoise_depth(observation);
+        let observation = &denoised;
+        let mut analysis = analyse(observation, &self.priors, seed)?;
         let analysis_ms = t.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        // The depth's scale from the retrieved assets' real heights: a quick first pass (retrieval
+        // and templates, no depth fit), then the scene again on corrected depth where it is off.
+        let mut corrected = None;
+        let mut depth_correction = None;
+        if self.options.depth_scale {
+            let quick = ReconstructOptions {
+                depth_fit: false,
+                ..self.options
+            };
+            let (probe, _) = reconstruct(
+                observation,
+                &analysis,
+                &self.index,
+                &self.shapes,
+                &quick,
+                Provenance::default(),
+            )?;
+            let evidence = crate::reconstruct::height_evidence(observation, &analysis, &probe, &self.index);
+            if std::env::var_os("IMAGINARIUM_DEBUG_SCALE").is_some() {
+                for e in &evidence {
+                    eprintln!(
+                        "scale evidence {:.3} / {:.3} = {:.3} at {:.2} m",
+                        e.observed_m,
+                        e.real_m,
+                        e.observed_m / e.real_m,
+                        e.depth_m
+                    );
+                }
+            }
+            if let Some(c) = crate::reconstruct::depth_scale::estimate(&evidence) {
+                let o = crate::reconstruct::corrected_depth(observation, &c);
+                analysis = analyse(&o, &self.priors, seed)?;
+                corrected = Some(o);
+                depth_correction = Some(c);
+            }
+        }
+        let observation = corrected.as_ref().unwrap_or(observation);
+        let depth_scale_ms = t.elapsed().as_secs_f64() * 1e3;
         let mut provenance = Provenance {
             job_id: job_id.to_owned(),
             seed,
             guide_hash: blake3::hash(&observation.rgba).to_hex().to_string(),
+            depth_correction,
             ..Default::default()
         };
         provenance
             .stage_timings_ms
             .insert("analysis".into(), (analysis_ms * 1000.0).round() / 1000.0);
+        if self.options.depth_scale {
+            provenance
+                .stage_timings_ms
+                .insert("depth_scale".into(), (depth_scale_ms * 1000.0).round() / 1000.0);
+        }
         provenance
             .versions
             .insert("imaginarium".into(), env!("CARGO_PKG_VERSION").into());

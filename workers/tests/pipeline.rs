@@ -57,12 +57,22 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
         );
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
-        scores.extend(score_layout(truth, &layout, |i| pixels[i + 1], symmetry));
+        scores.extend(score_layout(
+            truth,
+            &layout,
+            |i| pixels[i + 1] >= imaginarium_workers::evaluate::MIN_VISIBLE_PIXELS,
+            symmetry,
+        ));
         // The same scene with the paper's box translation and scale instead of the depth fit.
         pipeline.options.depth_fit = false;
         let (boxed, _) = pipeline.run(&guide.observation, seed, "test").unwrap();
         pipeline.options.depth_fit = true;
-        box_scores.extend(score_layout(truth, &boxed, |i| pixels[i + 1], symmetry));
+        box_scores.extend(score_layout(
+            truth,
+            &boxed,
+            |i| pixels[i + 1] >= imaginarium_workers::evaluate::MIN_VISIBLE_PIXELS,
+            symmetry,
+        ));
         // The scene's glTF passes the Khronos glTF-Validator (what Blender and three.js import).
         let glb = tmp.path().join(format!("scene-{seed}.glb"));
         imaginarium_workers::output::write_scene_glb(&glb, &layout, &mut library).unwrap();
@@ -198,10 +208,28 @@ fn bad_observations_get_clear_errors() {
             .to_string()
             .contains("has no label")
     );
-    let mut flat = o.clone();
-    flat.depth.iter_mut().for_each(|d| *d = 0.0);
-    let e = imaginarium_workers::analysis::analyse(&flat, &priors, 0)
-        .unwrap_err()
-        .to_string();
+    let analyse_err = |o: &imaginarium_workers::guide::Observation| {
+        imaginarium_workers::analysis::analyse(o, &priors, 0)
+            .unwrap_err()
+            .to_string()
+    };
+    let mut zeros = o.clone();
+    zeros.depth.iter_mut().for_each(|d| *d = 0.0);
+    let e = analyse_err(&zeros);
+    assert!(e.contains("depth at only 0 of 9216 pixels"), "{e}");
+    let mut constant = o.clone();
+    constant.depth.iter_mut().for_each(|d| *d = 2.5);
+    let e = analyse_err(&constant);
+    assert!(e.contains("depth map is flat") && e.contains("2.500 m"), "{e}");
+    // One mask over the whole image: nothing is floor.
+    let mut whole = o.clone();
+    whole.instances.iter_mut().for_each(|i| *i = 1);
+    let e = analyse_err(&whole);
     assert!(e.contains("no floor plane"), "{e}");
+    // No object masks at all: the room is found and no object (the reconstruction says so in the
+    // provenance, see tests/perception.rs).
+    let mut no_objects = o.clone();
+    no_objects.instances.iter_mut().for_each(|i| *i = 0);
+    let a = imaginarium_workers::analysis::analyse(&no_objects, &priors, 0).unwrap();
+    assert!(a.objects.is_empty());
 }

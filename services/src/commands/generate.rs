@@ -5,6 +5,9 @@ use anyhow::Context;
 use imaginarium_indexer::index::{IndexOptions, build_index};
 use imaginarium_indexer::render::{GpuContext, Renderer};
 use imaginarium_workers::evaluate::{FidelityRow, score_layout, summarise};
+use imaginarium_workers::guide::perception::{
+    DepthError, ErrorKind, PerceptionLevel, PerceptionModel, Vocabulary, depth_error, perturb,
+};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::output::write_layout;
@@ -125,8 +128,24 @@ pub struct EvalArgs {
     #[arg(long, default_value = "instance")]
     level: String,
     /// Apply the default perception-noise model to every guide.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "perception")]
     noise: bool,
+    /// Apply the perception-error model at this level (exact, mild, realistic, severe) to every
+    /// guide: depth errors as a monocular depth model makes them, mask and label errors as a
+    /// detector and segmenter do.
+    #[arg(long)]
+    perception: Option<String>,
+    /// Switch error kinds of `--perception` off (comma-separated: depth-scale, depth-shift,
+    /// depth-warp, depth-noise, flying-pixels, depth-holes, mask-boundary, missed-small, merge,
+    /// split, false-positive, confusion, out-of-vocabulary).
+    #[arg(long, value_delimiter = ',')]
+    perception_off: Vec<String>,
+    /// Score only objects with at least this many pixels in the guide.
+    #[arg(long, default_value_t = imaginarium_workers::evaluate::MIN_VISIBLE_PIXELS)]
+    min_pixels: usize,
+    /// Trust the guide's depth scale (no correction from the assets' real heights).
+    #[arg(long)]
+    no_depth_scale: bool,
     /// Skip every refinement stage, to measure reconstruction alone.
     #[arg(long)]
     no_refine: bool,
@@ -221,24 +240,22 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
             ..Default::default()
         }
     };
-    let noise = imaginarium_workers::guide::noise::PerceptionNoise::default();
-    let mut confusable: std::collections::BTreeMap<String, Vec<String>> = Default::default();
-    for r in &pipeline.index.assets {
-        for o in pipeline
+    pipeline.options.depth_scale = !a.no_depth_scale;
+    let perception = EvalPerception::from_args(&a)?;
+    let vocabulary = Vocabulary::new(
+        pipeline
             .index
             .assets
             .iter()
-            .filter(|o| o.meta.retrieval_class == r.meta.retrieval_class && o.meta.category != r.meta.category)
-        {
-            let e = confusable.entry(r.meta.category.clone()).or_default();
-            if !e.contains(&o.meta.category) {
-                e.push(o.meta.category.clone());
-            }
-        }
-    }
+            .map(|r| (r.meta.category.as_str(), r.meta.retrieval_class.as_str())),
+    );
     if a.refine_ablation {
-        return refine_ablation(&a, &mut pipeline, &mut source, &confusable);
+        return refine_ablation(&a, &mut pipeline, &mut source, &perception, &vocabulary);
     }
+    let shown = |pixels: &[usize], i: usize| pixels.get(i + 1).is_some_and(|&p| p >= a.min_pixels);
+    let mut unrefined_scores = Vec::new();
+    let mut depth_errors = Vec::new();
+    let mut corrections = Vec::new();
     let mut scores = Vec::new();
     // The scene (seed) of each score, for the JSON.
     let mut scene_of = Vec::new();
@@ -247,9 +264,12 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     let mut physical = (0usize, 0usize, 0usize);
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
-        let (guide, observation) = eval_guide(&a, &mut source, s, &noise, &confusable)?;
+        let (guide, observation) = eval_guide(&a, &mut source, s, &perception, &vocabulary)?;
         let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
+        if !matches!(perception, EvalPerception::Exact) {
+            depth_errors.push(depth_error(&observation.depth, &guide.observation.depth));
+        }
         if a.rotation_ablation {
             for (k, (_, homography, obb, fit)) in ABLATION.iter().enumerate() {
                 pipeline.options.use_homography = *homography;
@@ -258,7 +278,7 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
                 let (layout, _) = pipeline.run(&observation, seed, &format!("eval-{seed}"))?;
                 let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
                 ablation[k].extend(
-                    score_layout(truth, &layout, |i| pixels[i + 1], symmetry)
+                    score_layout(truth, &layout, |i| shown(&pixels, i), symmetry)
                         .iter()
                         .filter(|s| s.recovered)
                         .map(|s| s.rotation_error),
@@ -266,7 +286,9 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
             }
             continue;
         }
-        let (layout, _) = pipeline.run(&observation, seed, &format!("eval-{seed}"))?;
+        let generated = pipeline.generate(&observation, seed, &format!("eval-{seed}"))?;
+        let layout = generated.layout;
+        corrections.push(layout.provenance.depth_correction);
         let v = validity(&layout, &pipeline.shapes);
         physical.0 += v.objects;
         physical.1 += v.supported;
@@ -284,15 +306,19 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
                 .get("analysis")
                 .copied()
                 .unwrap_or(0.0)
-                + layout
-                    .provenance
-                    .stage_timings_ms
-                    .get("reconstruct_total")
-                    .copied()
-                    .unwrap_or(0.0),
+                + ["depth_scale", "reconstruct_total"]
+                    .iter()
+                    .filter_map(|k| layout.provenance.stage_timings_ms.get(*k))
+                    .sum::<f64>(),
         );
         let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
-        let scored = score_layout(truth, &layout, |i| pixels[i + 1], symmetry);
+        unrefined_scores.extend(score_layout(
+            truth,
+            &generated.unrefined,
+            |i| shown(&pixels, i),
+            symmetry,
+        ));
+        let scored = score_layout(truth, &layout, |i| shown(&pixels, i), symmetry);
         scene_of.extend(std::iter::repeat_n(seed, scored.len()));
         scores.extend(scored);
     }
@@ -323,20 +349,19 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let all: Vec<_> = scores.iter().collect();
-    let primary: Vec<_> = scores.iter().filter(|s| s.primary).collect();
-    let secondary: Vec<_> = scores.iter().filter(|s| !s.primary).collect();
-    let rows = [
-        ("all", summarise(&all)),
-        ("primary", summarise(&primary)),
-        ("secondary", summarise(&secondary)),
-    ];
-    times.sort_by(f64::total_cmp);
-    let perception = if a.noise {
-        "default perception noise"
-    } else {
-        "exact perception"
+    let table = |scores: &[imaginarium_workers::evaluate::ObjectScore]| {
+        let pick = |f: &dyn Fn(&&imaginarium_workers::evaluate::ObjectScore) -> bool| {
+            scores.iter().filter(f).collect::<Vec<_>>()
+        };
+        [
+            ("all", summarise(&pick(&|_| true))),
+            ("primary", summarise(&pick(&|s| s.primary))),
+            ("secondary", summarise(&pick(&|s| !s.primary))),
+        ]
     };
+    let rows = table(&scores);
+    let unrefined_rows = table(&unrefined_scores);
+    times.sort_by(f64::total_cmp);
     let r = &pipeline.refine;
     let stages: Vec<&str> = [(r.local, "local"), (r.global, "global"), (r.physics, "physics")]
         .iter()
@@ -349,35 +374,63 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
         format!("refinement: {}", stages.join(" + "))
     };
     println!(
-        "{} level, {perception}, {refinement}: {} scenes ({}², seeds {}..{}), {} visible objects (≥ 100 px)",
+        "{} level, {}, {refinement}: {} scenes ({}², seeds {}..{}), {} visible objects (≥ {} px)",
         a.level,
+        perception.describe(),
         a.scenes,
         a.size,
         a.seed,
         a.seed + a.scenes as u64,
-        scores.len()
+        scores.len(),
+        a.min_pixels
     );
-    println!(
-        "{:<10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "objects", "count", "recovery", "category", "rot@60°", "trans@.5m", "graph"
-    );
-    let pct = |v: f64| format!("{:.2} %", 100.0 * v);
-    for (name, r) in &rows {
-        let FidelityRow {
-            objects,
-            recovery,
-            category,
-            rotation_auc_60,
-            translation_auc_05,
-            scene_graph,
-        } = r;
+    let print_rows = |rows: &[(&str, FidelityRow)]| {
         println!(
-            "{name:<10} {objects:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
-            pct(*recovery),
-            pct(*category),
-            pct(*rotation_auc_60),
-            pct(*translation_auc_05),
-            pct(*scene_graph)
+            "{:<10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "objects", "count", "recovery", "category", "rot@60°", "trans@.5m", "graph"
+        );
+        let pct = |v: f64| format!("{:.2} %", 100.0 * v);
+        for (name, r) in rows {
+            let FidelityRow {
+                objects,
+                recovery,
+                category,
+                rotation_auc_60,
+                translation_auc_05,
+                scene_graph,
+            } = r;
+            println!(
+                "{name:<10} {objects:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+                pct(*recovery),
+                pct(*category),
+                pct(*rotation_auc_60),
+                pct(*translation_auc_05),
+                pct(*scene_graph)
+            );
+        }
+    };
+    print_rows(&rows);
+    if !stages.is_empty() {
+        println!("before refinement:");
+        print_rows(&unrefined_rows);
+    }
+    if !depth_errors.is_empty() {
+        let mean = |f: &dyn Fn(&DepthError) -> f32| depth_errors.iter().map(f).sum::<f32>() / depth_errors.len() as f32;
+        println!(
+            "perturbed depth against the truth: AbsRel {:.3}, δ1 {:.3}, {:.2} % of pixels without depth (means over scenes)",
+            mean(&|e| e.abs_rel),
+            mean(&|e| e.delta1),
+            100.0 * mean(&|e| e.missing)
+        );
+    }
+    let corrected: Vec<f32> = corrections.iter().flatten().map(|c| c.scale).collect();
+    if !corrected.is_empty() {
+        println!(
+            "depth scale corrected in {} of {} scenes (factors {:.3} … {:.3})",
+            corrected.len(),
+            corrections.len(),
+            corrected.iter().copied().fold(f32::INFINITY, f32::min),
+            corrected.iter().copied().fold(f32::NEG_INFINITY, f32::max)
         );
     }
     println!(
@@ -402,21 +455,71 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let json = serde_json::json!({ "level": a.level, "noise": a.noise.then_some(noise), "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": rows.iter().map(|(n, r)| (n.to_string(), r)).collect::<std::collections::BTreeMap<_, _>>(), "objects": objects });
+        let named = |rows: &[(&str, FidelityRow)]| {
+            rows.iter()
+                .map(|(n, r)| (n.to_string(), r.clone()))
+                .collect::<std::collections::BTreeMap<_, _>>()
+        };
+        let json = serde_json::json!({ "level": a.level, "perception": perception.describe(), "min_pixels": a.min_pixels, "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": named(&rows), "unrefined_rows": named(&unrefined_rows), "objects": objects });
         std::fs::write(&path, serde_json::to_string_pretty(&json)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }
 
+/// What the pipeline sees of an evaluation's guides.
+enum EvalPerception {
+    Exact,
+    /// The default noise model (`--noise`).
+    Noise(imaginarium_workers::guide::noise::PerceptionNoise),
+    /// The perception-error model at a level, less the kinds switched off.
+    Model(PerceptionLevel, PerceptionModel, Vec<ErrorKind>),
+}
+
+impl EvalPerception {
+    fn from_args(a: &EvalArgs) -> anyhow::Result<Self> {
+        if a.noise {
+            return Ok(Self::Noise(Default::default()));
+        }
+        let Some(level) = &a.perception else {
+            anyhow::ensure!(a.perception_off.is_empty(), "--perception-off needs --perception");
+            return Ok(Self::Exact);
+        };
+        let level: PerceptionLevel = level.parse().map_err(anyhow::Error::msg)?;
+        let off = a
+            .perception_off
+            .iter()
+            .map(|k| k.parse::<ErrorKind>().map_err(anyhow::Error::msg))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let model = off.iter().fold(PerceptionModel::level(level), |m, &k| m.without(k));
+        Ok(if level == PerceptionLevel::Exact {
+            Self::Exact
+        } else {
+            Self::Model(level, model, off)
+        })
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            Self::Exact => "exact perception".into(),
+            Self::Noise(_) => "default perception noise".into(),
+            Self::Model(level, _, off) if off.is_empty() => format!("{level} perception"),
+            Self::Model(level, _, off) => format!(
+                "{level} perception without {}",
+                off.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+            ),
+        }
+    }
+}
+
 /// Scene `s` of an evaluation: its procedural guide and what the pipeline sees of it (the guide's
-/// own observation, or a noisy copy).
+/// own observation, or a perturbed copy).
 fn eval_guide(
     a: &EvalArgs,
     source: &mut ProceduralGuide,
     s: usize,
-    noise: &imaginarium_workers::guide::noise::PerceptionNoise,
-    confusable: &std::collections::BTreeMap<String, Vec<String>>,
+    perception: &EvalPerception,
+    vocabulary: &Vocabulary,
 ) -> anyhow::Result<(
     imaginarium_workers::guide::Guide,
     imaginarium_workers::guide::Observation,
@@ -427,10 +530,12 @@ fn eval_guide(
         seed,
         size: a.size,
     })?;
-    let observation = if a.noise {
-        imaginarium_workers::guide::noise::apply(&guide.observation, noise, confusable, seed)
-    } else {
-        guide.observation.clone()
+    let observation = match perception {
+        EvalPerception::Exact => guide.observation.clone(),
+        EvalPerception::Noise(noise) => {
+            imaginarium_workers::guide::noise::apply(&guide.observation, noise, &vocabulary.confusable, seed)
+        }
+        EvalPerception::Model(_, model, _) => perturb(&guide.observation, model, vocabulary, seed),
     };
     Ok((guide, observation))
 }
@@ -440,9 +545,9 @@ fn refine_ablation(
     a: &EvalArgs,
     pipeline: &mut Pipeline,
     source: &mut ProceduralGuide,
-    confusable: &std::collections::BTreeMap<String, Vec<String>>,
+    perception: &EvalPerception,
+    vocabulary: &Vocabulary,
 ) -> anyhow::Result<ExitCode> {
-    let noise = imaginarium_workers::guide::noise::PerceptionNoise::default();
     use imaginarium_workers::refine::refine;
     const STAGES: [&str; 4] = ["initial", "+ local", "+ global", "+ physics"];
     /// One row of the table, summed over scenes.
@@ -460,7 +565,7 @@ fn refine_ablation(
     pipeline.refine = RefineOptions::none();
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
-        let (guide, observation) = eval_guide(a, source, s, &noise, confusable)?;
+        let (guide, observation) = eval_guide(a, source, s, perception, vocabulary)?;
         let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
         let g = pipeline.generate(&observation, seed, &format!("eval-{seed}"))?;
@@ -492,7 +597,7 @@ fn refine_ablation(
         for (k, (layout, ms)) in layouts.iter().enumerate() {
             let row = &mut rows[k];
             row.scores
-                .extend(score_layout(truth, layout, |i| pixels[i + 1], symmetry));
+                .extend(score_layout(truth, layout, |i| pixels[i + 1] >= a.min_pixels, symmetry));
             let v = validity(layout, &pipeline.shapes);
             row.objects += v.objects;
             row.supported += v.supported;
@@ -503,11 +608,7 @@ fn refine_ablation(
     println!(
         "refinement ablation, {} level, {}: {} scenes ({}², seeds {}..{})",
         a.level,
-        if a.noise {
-            "default perception noise"
-        } else {
-            "exact perception"
-        },
+        perception.describe(),
         a.scenes,
         a.size,
         a.seed,

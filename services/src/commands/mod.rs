@@ -10,6 +10,7 @@ mod guide;
 mod index;
 mod ingest;
 mod library;
+mod perturb;
 mod search;
 
 use std::process::ExitCode;
@@ -53,6 +54,8 @@ enum Command {
     Worker(cluster::WorkerArgs),
     /// Reconstruct a layout from a user's guide image with depth, instance masks and labels.
     Reconstruct(generate::ReconstructArgs),
+    /// Write a copy of a guide folder with a depth model's and a segmenter's errors applied.
+    Perturb(perturb::Args),
     /// Reconstruct procedural scenes and print the paper's fidelity table.
     Eval(generate::EvalArgs),
     /// Compose a procedural scene for a prompt and render its guide (image, depth, masks, labels)
@@ -87,6 +90,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Generate(a) => generate::run(a),
         Command::Eval(a) => generate::eval(a),
         Command::Reconstruct(a) => generate::reconstruct(a),
+        Command::Perturb(a) => perturb::run(a),
         Command::Run(a) => cluster::run(a),
         Command::Submit(a) => cluster::submit(a),
         Command::Worker(a) => cluster::worker(a),

@@ -3,6 +3,7 @@
 //! and the scene graph (floor support tree with the ε test, containment with d_vertical, ceiling-hung,
 //! against-wall), with floor-supported boxes extended down to the floor.
 
+mod denoise;
 mod planes;
 
 use std::collections::BTreeMap;
@@ -15,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::guide::Observation;
 use crate::{PipelineError, Result};
+pub use denoise::denoise_depth;
 pub use planes::{ransac_plane, ransac_vertical_plane};
 
 /// Support tests (metres): a top and a bottom closer than this touch.
@@ -25,7 +27,11 @@ pub const WALL_EPSILON: f32 = 0.2;
 /// One object as the image shows it, in the estimated world frame.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ObservedObject {
+    /// The object's id (its layout id is `obj_<instance>`).
     pub instance: u32,
+    /// The mask id its pixels carry: the instance, or for one of two objects found in one mask,
+    /// that mask's id.
+    pub mask: u32,
     pub category: String,
     pub obb: Obb,
     pub pixels: usize,
@@ -61,14 +67,14 @@ fn is_surface(label: &str) -> bool {
     label == "floor" || label == "wall" || label == "ceiling"
 }
 
-/// Camera-space points of every pixel with depth, with their instance ids.
-fn lift(o: &Observation) -> Vec<(Vec3, u32)> {
+/// Camera-space points of every usable pixel (depth known, no flying pixel), with instance ids.
+fn lift(o: &Observation, flying: &[bool]) -> Vec<(Vec3, u32)> {
     let k = &o.intrinsics;
     let w = o.width as usize;
     o.depth
         .iter()
         .enumerate()
-        .filter(|(_, d)| **d > 0.0 && d.is_finite())
+        .filter(|(i, d)| **d > 0.0 && d.is_finite() && !flying[*i])
         .map(|(i, &d)| {
             (
                 k.back_project((i % w) as f32 + 0.5, (i / w) as f32 + 0.5, d),
@@ -78,21 +84,143 @@ fn lift(o: &Observation) -> Vec<(Vec3, u32)> {
         .collect()
 }
 
-/// Pixels whose four neighbours share their id: depth at mask borders mixes surfaces.
-fn interior(o: &Observation, i: usize) -> bool {
+/// Relative depth difference within which a neighbour agrees with a pixel.
+const NEIGHBOUR_AGREES: f32 = 0.03;
+
+/// Pixels whose depth agrees with none of their eight neighbours: depth models blend the two
+/// sides of a discontinuity into points that belong to neither. A real surface, however thin (a
+/// lamp's pole), continues in some direction.
+fn flying_pixels(o: &Observation) -> Vec<bool> {
     let (w, h) = (o.width as usize, o.height as usize);
-    let (x, y) = (i % w, i / w);
-    if x == 0 || y == 0 || x + 1 >= w || y + 1 >= h {
-        return false;
+    let mut flying = vec![false; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let d = o.depth[y * w + x];
+            if d <= 0.0 || !d.is_finite() {
+                continue;
+            }
+            let (mut known, mut agree) = (0, false);
+            for ny in y.saturating_sub(1)..(y + 2).min(h) {
+                for nx in x.saturating_sub(1)..(x + 2).min(w) {
+                    let n = o.depth[ny * w + nx];
+                    if (nx, ny) == (x, y) || n <= 0.0 || !n.is_finite() {
+                        continue;
+                    }
+                    known += 1;
+                    agree |= (n - d).abs() <= NEIGHBOUR_AGREES * d;
+                }
+            }
+            flying[y * w + x] = known > 0 && !agree;
+        }
     }
-    let id = o.instances[i];
-    [i - 1, i + 1, i - w, i + w].iter().all(|&j| o.instances[j] == id)
+    flying
+}
+
+/// Distance (capped at [`ERODE_PX`] + 1) from each pixel to its mask's outline: 1 on the outline
+/// (a 4-neighbour of another instance, or the image border), then rings of 8-connected steps.
+fn mask_depth(o: &Observation) -> Vec<u8> {
+    let (w, h) = (o.width as usize, o.height as usize);
+    let cap = ERODE_PX as u8 + 1;
+    let mut dist = vec![cap; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let id = o.instances[y * w + x];
+            let edge = x == 0
+                || y == 0
+                || x + 1 == w
+                || y + 1 == h
+                || [(x - 1, y), (x + 1, y), (x, y - 1), (x, y + 1)]
+                    .iter()
+                    .any(|&(nx, ny)| o.instances[ny * w + nx] != id);
+            if edge {
+                dist[y * w + x] = 1;
+            }
+        }
+    }
+    // Two chamfer passes with unit steps in all eight directions.
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let mut d = dist[i];
+            if x > 0 {
+                d = d.min(dist[i - 1] + 1);
+            }
+            if y > 0 {
+                d = d.min(dist[i - w] + 1);
+                if x > 0 {
+                    d = d.min(dist[i - w - 1] + 1);
+                }
+                if x + 1 < w {
+                    d = d.min(dist[i - w + 1] + 1);
+                }
+            }
+            dist[i] = d.min(cap);
+        }
+    }
+    for y in (0..h).rev() {
+        for x in (0..w).rev() {
+            let i = y * w + x;
+            let mut d = dist[i];
+            if x + 1 < w {
+                d = d.min(dist[i + 1] + 1);
+            }
+            if y + 1 < h {
+                d = d.min(dist[i + w] + 1);
+                if x + 1 < w {
+                    d = d.min(dist[i + w + 1] + 1);
+                }
+                if x > 0 {
+                    d = d.min(dist[i + w - 1] + 1);
+                }
+            }
+            dist[i] = d.min(cap);
+        }
+    }
+    dist
+}
+
+/// Pixels a mask's outline may be off by (segmenters err by a pixel or two).
+pub const ERODE_PX: usize = 2;
+/// Fewest points an object keeps before the doubtful ones near its outline count too.
+const MIN_SURE_POINTS: usize = 40;
+/// Relative depth step that makes a pixel the far side of a discontinuity.
+const DEPTH_STEP: f32 = 0.05;
+
+/// Whether, walking from a pixel in any of eight directions for up to [`ERODE_PX`] + 1 pixels of
+/// its mask, the depth jumps nearer by more than [`DEPTH_STEP`] from one pixel to the next: then
+/// the pixel lies behind a silhouette, on background its mask may have spilled onto. A surface
+/// seen at a grazing angle deepens gradually and does not count.
+fn behind_a_step(o: &Observation, i: usize) -> bool {
+    let (w, h) = (o.width as i64, o.height as i64);
+    let (x, y, id) = ((i as i64) % w, (i as i64) / w, o.instances[i]);
+    const DIRECTIONS: [(i64, i64); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
+    DIRECTIONS.iter().any(|&(dx, dy)| {
+        let mut previous = o.depth[i];
+        for step in 1..=(ERODE_PX as i64 + 1) {
+            let (nx, ny) = (x + dx * step, y + dy * step);
+            if nx < 0 || ny < 0 || nx >= w || ny >= h {
+                return false;
+            }
+            let j = (ny * w + nx) as usize;
+            let n = o.depth[j];
+            if o.instances[j] != id || n <= 0.0 {
+                return false;
+            }
+            if n < previous * (1.0 - DEPTH_STEP) {
+                return true;
+            }
+            previous = n;
+        }
+        false
+    })
 }
 
 pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<SceneAnalysis> {
     o.validate()?;
+    check_depth(o)?;
     let label = |id: u32| o.labels.get(&id).map(String::as_str).unwrap_or("");
-    let points = lift(o);
+    let flying = flying_pixels(o);
+    let points = lift(o, &flying);
     let floor_pts: Vec<Vec3> = points
         .iter()
         .filter(|(_, id)| label(*id) == "floor")
@@ -158,9 +286,13 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
         .map(|(p, _)| to_world(*p).z)
         .fold(0.0f32, f32::max);
 
-    // Objects: interior points of each instance, in the world frame.
+    // Objects: the points of each instance's mask in the world frame — never the outline (depth
+    // there mixes surfaces), never a flying pixel, and not the far side of a depth step within
+    // [`ERODE_PX`] of it inside the same mask: a mask dilated by a pixel or two reaches onto the
+    // background behind the object, while thin near parts (a table's edge, a lamp's arm) stay.
     let w = o.width as usize;
-    let mut per_instance: BTreeMap<u32, Vec<Vec3>> = BTreeMap::new();
+    let inside = mask_depth(o);
+    let mut per_instance: BTreeMap<u32, (Vec<Vec3>, Vec<Vec3>)> = BTreeMap::new();
     let mut pixels: BTreeMap<u32, usize> = BTreeMap::new();
     for (i, &id) in o.instances.iter().enumerate() {
         if id == 0 || is_surface(label(id)) {
@@ -168,11 +300,26 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
         }
         *pixels.entry(id).or_default() += 1;
         let d = o.depth[i];
-        if d > 0.0 && interior(o, i) {
-            let p = o.intrinsics.back_project((i % w) as f32 + 0.5, (i / w) as f32 + 0.5, d);
-            per_instance.entry(id).or_default().push(to_world(p));
+        if d > 0.0 && d.is_finite() && inside[i] >= 2 && !flying[i] {
+            let p = to_world(o.intrinsics.back_project((i % w) as f32 + 0.5, (i / w) as f32 + 0.5, d));
+            let entry = per_instance.entry(id).or_default();
+            if (inside[i] as usize) <= ERODE_PX && behind_a_step(o, i) {
+                entry.1.push(p);
+            } else {
+                entry.0.push(p);
+            }
         }
     }
+    // Where the test leaves too few points (a small object all edge), the doubtful ones too.
+    let per_instance: BTreeMap<u32, Vec<Vec3>> = per_instance
+        .into_iter()
+        .map(|(id, (mut sure, doubtful))| {
+            if sure.len() < MIN_SURE_POINTS {
+                sure.extend(doubtful);
+            }
+            (id, sure)
+        })
+        .collect();
     let mut objects: Vec<ObservedObject> = Vec::new();
     for (id, pts) in per_instance {
         if pts.len() < 8 {
@@ -184,6 +331,7 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
         };
         objects.push(ObservedObject {
             instance: id,
+            mask: id,
             category: label(id).to_owned(),
             obb,
             pixels: pixels[&id],
@@ -221,6 +369,32 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
         },
         objects,
     })
+}
+
+/// Refuses depth no scene can come from: almost no pixel with depth, or one value everywhere (a
+/// depth model's failure, or the wrong file).
+fn check_depth(o: &Observation) -> Result<()> {
+    let mut known: Vec<f32> = o.depth.iter().copied().filter(|d| *d > 0.0 && d.is_finite()).collect();
+    if known.len() < o.depth.len() / 100 + 3 {
+        return Err(PipelineError::Input(format!(
+            "the depth map has depth at only {} of {} pixels; give a depth map (0 means unknown)",
+            known.len(),
+            o.depth.len()
+        )));
+    }
+    known.sort_by(f32::total_cmp);
+    let (lo, median, hi) = (
+        known[known.len() / 100],
+        known[known.len() / 2],
+        known[known.len() - 1 - known.len() / 100],
+    );
+    if hi - lo < 0.01 * median {
+        return Err(PipelineError::Input(format!(
+            "the depth map is flat: 98 % of its pixels lie within {:.4} of {median:.3} m; a room's depth varies",
+            hi - lo
+        )));
+    }
+    Ok(())
 }
 
 /// Drops the 1 % extremes along each world axis (stray depth at silhouettes).

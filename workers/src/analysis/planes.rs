@@ -48,7 +48,13 @@ pub fn ransac_plane(
         .copied()
         .filter(|q| p.signed_distance(*q).abs() < tolerance)
         .collect();
-    let refined = Plane::fit(&inliers).unwrap_or(p);
+    // Most points within the tolerance: a flat surface, fitted on them. Fewer: a surface the depth
+    // bent, fitted as a whole.
+    let refined = if inliers.len() as f32 >= FLAT_SHARE * points.len() as f32 {
+        Plane::fit(&inliers).unwrap_or(p)
+    } else {
+        refine_tukey(points, p, 4.0 * tolerance)
+    };
     Some(if refined.normal.dot(p.normal) < 0.0 {
         Plane {
             normal: -refined.normal,
@@ -57,6 +63,60 @@ pub fn ransac_plane(
     } else {
         refined
     })
+}
+
+/// Share of a surface's points within RANSAC's tolerance above which it is taken as flat.
+const FLAT_SHARE: f32 = 0.9;
+
+/// Least squares with Tukey's biweight (cut-off `c` metres), three rounds from `start`: every
+/// point within `c` counts, the nearer the more, so a floor that a depth model bent slightly is
+/// fitted as a whole rather than by the thin band RANSAC's tolerance kept, and what lies on it
+/// (a rug's edge, flying pixels) weighs little.
+pub fn refine_tukey(points: &[Vec3], start: Plane, c: f32) -> Plane {
+    let mut plane = start;
+    for _ in 0..3 {
+        let (mut sw, mut mean) = (0f64, [0f64; 3]);
+        let weights: Vec<f64> = points
+            .iter()
+            .map(|q| {
+                let r = plane.signed_distance(*q) / c;
+                if r.abs() < 1.0 {
+                    f64::from((1.0 - r * r).powi(2))
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        for (q, &w) in points.iter().zip(&weights) {
+            sw += w;
+            for k in 0..3 {
+                mean[k] += w * f64::from(q[k]);
+            }
+        }
+        if sw < 3.0 {
+            break;
+        }
+        let mean = Vec3::new((mean[0] / sw) as f32, (mean[1] / sw) as f32, (mean[2] / sw) as f32);
+        let mut cov = [[0f64; 3]; 3];
+        for (q, &w) in points.iter().zip(&weights) {
+            let e = *q - mean;
+            for a in 0..3 {
+                for b in 0..3 {
+                    cov[a][b] += w * f64::from(e[a] * e[b]);
+                }
+            }
+        }
+        let m = glam::Mat3::from_cols_array_2d(&cov.map(|row| row.map(|v| (v / sw) as f32)));
+        let (_, vecs) = imaginarium_shared::geometry::linalg::symmetric_eigen(m);
+        let normal = vecs.col(2);
+        let normal = if normal.dot(start.normal) < 0.0 {
+            -normal
+        } else {
+            normal
+        };
+        plane = Plane::from_point_normal(mean, normal);
+    }
+    plane
 }
 
 /// A plane containing the direction `up` (a wall), by two-point RANSAC.
@@ -130,6 +190,17 @@ pub fn perpendicular_walls(points: &[Vec3], up: Vec3, seed: u64) -> Vec<Plane> {
             };
             let on = -plane.d * plane.normal;
             plane = Plane::from_point_normal(on, n);
+        }
+        // The offset from the median distance of the points near it: two sampled points fix it
+        // only to within the noise of the depth.
+        let mut near: Vec<f32> = remaining
+            .iter()
+            .map(|q| plane.signed_distance(*q))
+            .filter(|r| r.abs() < 0.03)
+            .collect();
+        if !near.is_empty() {
+            near.sort_by(f32::total_cmp);
+            plane.d -= near[near.len() / 2];
         }
         let plane = plane.facing(Vec3::ZERO);
         remaining.retain(|q| plane.signed_distance(*q).abs() >= 0.05);

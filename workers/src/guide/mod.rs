@@ -4,6 +4,7 @@
 
 pub mod image;
 pub mod noise;
+pub mod perception;
 pub mod procedural;
 pub mod prompt;
 

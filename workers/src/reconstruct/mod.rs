@@ -2,6 +2,7 @@
 //! object's retrieval class by feature similarity minus α·ΔS, rotation coarse to fine (best templates,
 //! then the OBB's faces within τ), translation from the OBB, scale under the asset's strategy.
 
+pub mod depth_scale;
 pub mod fit;
 mod rotation;
 mod scale;
@@ -14,8 +15,8 @@ use imaginarium_indexer::ann::dot;
 use imaginarium_indexer::features::{ViewFeatures, ViewInput, normals_from_depth};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::asset::AssetRecord;
-use imaginarium_shared::geometry::ViewSet;
 use imaginarium_shared::geometry::rotation::{look_rotation, yaw_of};
+use imaginarium_shared::geometry::{Obb, ViewSet};
 use imaginarium_shared::layout::{
     CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, SceneGraph,
 };
@@ -60,6 +61,9 @@ pub struct ReconstructOptions {
     /// toward the camera: such an object stands with its back to a wall and the camera is in the
     /// room, so the face it sees is not the back — even where the wall itself is out of view.
     pub wall_furniture_back: f32,
+    /// Correct the depth map's scale (and shift) from the real heights of the retrieved assets
+    /// before the pose estimate (see [`depth_scale`]).
+    pub depth_scale: bool,
 }
 
 impl Default for ReconstructOptions {
@@ -79,6 +83,7 @@ impl Default for ReconstructOptions {
             fit_candidates: 3,
             fit_candidate_gap: 0.1,
             wall_furniture_back: 0.5,
+            depth_scale: true,
         }
     }
 }
@@ -172,17 +177,53 @@ pub fn reconstruct(
     // A ceiling the camera did not see sits on the tops of ceiling-hung objects; fitted whole,
     // they reach higher than their boxes did.
     let mut ceiling = analysis.room.ceiling_height;
-    for obs in &analysis.objects {
-        let Some(&class) = class_of.get(obs.category.as_str()) else {
+    if analysis.objects.is_empty() {
+        provenance
+            .violations
+            .push("no object in the guide: every mask pixel is 0, a room surface, or too small to fit".into());
+    }
+    if !(0.2..=10.0).contains(&analysis.camera.position.z) {
+        provenance.violations.push(format!(
+            "the camera stands {:.2} m above the floor the depth shows; is the depth in metres (16-bit PNG: millimetres)?",
+            analysis.camera.position.z
+        ));
+    }
+    // Objects still to place; a mask found to hold two objects comes back as its two parts.
+    let mut work: Vec<ObservedObject> = analysis.objects.iter().rev().cloned().collect();
+    let mut next_instance = o
+        .instances
+        .iter()
+        .copied()
+        .chain(analysis.objects.iter().map(|a| a.instance))
+        .max()
+        .unwrap_or(0)
+        + 1;
+    while let Some(obs) = work.pop() {
+        let obs = &obs;
+        // A label the catalog does not use (an open-vocabulary detector's "couch", "object"):
+        // retrieval looks in every class and the appearance decides.
+        let class = class_of.get(obs.category.as_str()).copied();
+        if class.is_none() {
             provenance.violations.push(format!(
-                "{}: no asset of category '{}' in the index",
+                "{}: label '{}' is no category of the index; retrieved by appearance from every class",
                 object_id(obs.instance),
                 obs.category
             ));
-            continue;
-        };
+        }
+        if let Some(surface) = lies_on_room_surface(obs, &analysis.room) {
+            // A mask whose depth is a patch of floor or wall holds no object unless the object is
+            // flat (a rug, a picture); which it is, retrieval tells below.
+            if !class.is_some_and(|c| flat_class(index, c)) {
+                provenance.violations.push(format!(
+                    "{}: dropped: its depth lies on the {surface}, no '{}' is that flat (a false detection?)",
+                    object_id(obs.instance),
+                    obs.category
+                ));
+                continue;
+            }
+        }
         let t = Instant::now();
-        let mask: Vec<bool> = o.instances.iter().map(|&i| i == obs.instance).collect();
+        let mask: Vec<bool> = o.instances.iter().map(|&i| i == obs.mask).collect();
         let view = ViewInput {
             width: o.width,
             height: o.height,
@@ -202,7 +243,7 @@ pub fn reconstruct(
         let observed = obs.obb.size();
         // Candidates: the class's assets (the inverse M⁻¹ of the merge map); where the label names
         // an asset category of that class exactly, M⁻¹ of it is just that category.
-        let hits = index.search(&features.global, 64, Some(class));
+        let hits = index.search(&features.global, 64, class);
         let same_category = hits.iter().any(|h| h.category == obs.category);
         let mut candidates: Vec<(f32, &AssetRecord)> = hits
             .into_iter()
@@ -218,12 +259,26 @@ pub fn reconstruct(
         candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
         let Some(&(best_score, _)) = candidates.first() else {
             provenance.violations.push(format!(
-                "{}: retrieval found nothing in class '{class}'",
-                object_id(obs.instance)
+                "{}: retrieval found nothing in class '{}'",
+                object_id(obs.instance),
+                class.unwrap_or("any")
             ));
             continue;
         };
         t_retrieval += t.elapsed().as_secs_f64();
+        if let Some((a, b)) = split_merged(obs, candidates[0].1, index, next_instance) {
+            provenance.violations.push(format!(
+                "{}: its mask holds two '{}' side by side; placed as {} and {}",
+                object_id(obs.instance),
+                obs.category,
+                object_id(a.instance),
+                object_id(b.instance)
+            ));
+            next_instance += 1;
+            work.push(b);
+            work.push(a);
+            continue;
+        }
 
         let pose_context = PoseContext {
             index,
@@ -306,6 +361,33 @@ pub fn reconstruct(
             obb_used,
             fit_cost,
         });
+    }
+    // One object in two masks (an occluder cut it): both fit the same asset in the same place.
+    let pixels: HashMap<String, usize> = analysis
+        .objects
+        .iter()
+        .map(|o| (object_id(o.instance), o.pixels))
+        .collect();
+    for (dropped, kept) in duplicates(&objects, index, &pixels) {
+        provenance.violations.push(format!(
+            "{dropped}: dropped: the same object as {kept} (one object in two masks?)"
+        ));
+        objects.retain(|o| o.id != dropped);
+        edges.retain(|e| e.child != dropped);
+        against.retain(|(id, _)| *id != dropped);
+        choices.retain(|c| object_id(c.instance) != dropped);
+        for o in objects
+            .iter_mut()
+            .filter(|o| o.parent.as_deref() == Some(dropped.as_str()))
+        {
+            o.parent = Some(kept.clone());
+        }
+        for e in edges
+            .iter_mut()
+            .filter(|e| e.parent.as_deref() == Some(dropped.as_str()))
+        {
+            e.parent = Some(kept.clone());
+        }
     }
     let ms = |s: f64| (s * 1e3 * 1000.0).round() / 1000.0;
     provenance.stage_timings_ms.insert("features".into(), ms(t_features));
@@ -494,22 +576,23 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
         let best = starts
             .iter()
             .map(|&y0| {
-                let fit = fit_pose(&obs.points, &model, depth_view, obs.instance, y0, start);
+                let fit = fit_pose(&obs.points, &model, depth_view, obs.mask, y0, start);
                 let c = fit.cost()
+                    + implausible_scale(fit.scale)
                     + options.fit_appearance * (1.0 - appearance(fit.yaw))
                     + back_weight * back_toward(fit.yaw, fit.translation, analysis.camera.position);
                 (c, fit)
             })
             .min_by(|a, b| a.0.total_cmp(&b.0));
         if let Some((cost, fit)) = best {
-            let polished = polish(&obs.points, &model, depth_view, obs.instance, fit);
+            let polished = polish(&obs.points, &model, depth_view, obs.mask, fit);
             let cost = cost - fit.cost() + polished.cost();
             let fit = polished;
             yaw = fit.yaw;
             fit_cost = Some(cost);
             // A shape unlike the object's (another variant of its category) still tells which
             // way it faces, but where its parts sit says little about where the object is.
-            if fit.unexplained <= options.fit_max_unexplained {
+            if fit.unexplained <= options.fit_max_unexplained && implausible_scale(fit.scale) < 0.5 {
                 fitted = Some((fit.translation, fit.scale));
             }
         }
@@ -534,11 +617,235 @@ fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeature
     }
 }
 
+/// A box this many times as long as the longest asset of its category holds more than one object.
+const MERGED_LENGTH: f32 = 1.7;
+
+/// Longest horizontal side of a size.
+fn footprint_length(size: Vec3) -> f32 {
+    size.x.max(size.y)
+}
+
+/// The two objects a mask holds where a segmenter merged two touching instances of one category:
+/// the mask's box is far longer than any asset of the category, and its points fall into two
+/// groups along the box's long side each the size of such an asset. The first part keeps the
+/// instance id, the second gets `new_instance`; both keep the mask's id for the depth checks.
+fn split_merged(
+    obs: &ObservedObject,
+    best: &AssetRecord,
+    index: &AssetIndex,
+    new_instance: u32,
+) -> Option<(ObservedObject, ObservedObject)> {
+    let longest = index
+        .assets
+        .iter()
+        .filter(|a| a.meta.category == best.meta.category)
+        .map(|a| footprint_length(Vec3::from(a.extent_m)))
+        .fold(0.0f32, f32::max);
+    if longest <= 0.0
+        || footprint_length(obs.obb.size()) < MERGED_LENGTH * longest
+        || obs.points.len() < 2 * MIN_FIT_POINTS
+    {
+        return None;
+    }
+    // Two means along the box's long horizontal axis, started at its ends.
+    let axes = glam::Mat3::from_quat(obs.obb.rotation);
+    let along = if obs.obb.half_extents.x >= obs.obb.half_extents.y {
+        axes.x_axis
+    } else {
+        axes.y_axis
+    };
+    let t: Vec<f32> = obs.points.iter().map(|p| (*p - obs.obb.center).dot(along)).collect();
+    let (mut a, mut b) = (
+        t.iter().copied().fold(f32::INFINITY, f32::min),
+        t.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+    );
+    for _ in 0..10 {
+        let cut = 0.5 * (a + b);
+        let mean = |f: &dyn Fn(f32) -> bool| {
+            let v: Vec<f32> = t.iter().copied().filter(|x| f(*x)).collect();
+            v.iter().sum::<f32>() / v.len().max(1) as f32
+        };
+        (a, b) = (mean(&|x| x < cut), mean(&|x| x >= cut));
+    }
+    let cut = 0.5 * (a + b);
+    let part = |first: bool| -> Option<ObservedObject> {
+        let pts: Vec<Vec3> = obs
+            .points
+            .iter()
+            .zip(&t)
+            .filter(|(_, x)| (**x < cut) == first)
+            .map(|(p, _)| *p)
+            .collect();
+        if pts.len() < MIN_FIT_POINTS {
+            return None;
+        }
+        let mut obb = Obb::fit_upright(&pts)?;
+        let length = footprint_length(obb.size());
+        if !(0.4 * longest..=1.3 * longest).contains(&length) {
+            return None;
+        }
+        if obs.relation == Relation::Floor {
+            let (_, hi) = obb.z_range();
+            obb.center.z = 0.5 * hi;
+            obb.half_extents.z = 0.5 * hi;
+        }
+        let share = pts.len() as f32 / obs.points.len() as f32;
+        Some(ObservedObject {
+            instance: if first { obs.instance } else { new_instance },
+            obb,
+            pixels: (obs.pixels as f32 * share) as usize,
+            points: pts,
+            ..obs.clone()
+        })
+    };
+    Some((part(true)?, part(false)?))
+}
+
+/// Two placed objects of one category whose boxes overlap this much (intersection over union of
+/// their world-axis bounds) are one object.
+const DUPLICATE_IOU: f32 = 0.4;
+
+/// Pairs (dropped, kept) of same-category objects placed on top of each other; the one with fewer
+/// pixels goes.
+fn duplicates(objects: &[PlacedObject], index: &AssetIndex, pixels: &HashMap<String, usize>) -> Vec<(String, String)> {
+    let bounds: Vec<Option<(Vec3, Vec3)>> = objects
+        .iter()
+        .map(|o| {
+            let extent = Vec3::from(index.asset(&o.asset_id)?.extent_m);
+            let corners = o.obb(extent).corners();
+            Some(
+                corners
+                    .iter()
+                    .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), c| {
+                        (lo.min(*c), hi.max(*c))
+                    }),
+            )
+        })
+        .collect();
+    let volume = |lo: Vec3, hi: Vec3| (hi - lo).max(Vec3::ZERO).element_product();
+    let mut gone = std::collections::HashSet::new();
+    let mut out = Vec::new();
+    for i in 0..objects.len() {
+        for j in i + 1..objects.len() {
+            let (a, b) = (&objects[i], &objects[j]);
+            if a.category != b.category || gone.contains(&i) || gone.contains(&j) {
+                continue;
+            }
+            let (Some((alo, ahi)), Some((blo, bhi))) = (bounds[i], bounds[j]) else {
+                continue;
+            };
+            let inter = volume(alo.max(blo), ahi.min(bhi));
+            let union = volume(alo, ahi) + volume(blo, bhi) - inter;
+            if union > 0.0 && inter / union > DUPLICATE_IOU {
+                let size = |o: &PlacedObject| pixels.get(&o.id).copied().unwrap_or(0);
+                let (drop, keep) = if size(a) >= size(b) { (j, i) } else { (i, j) };
+                gone.insert(drop);
+                out.push((objects[drop].id.clone(), objects[keep].id.clone()));
+            }
+        }
+    }
+    out
+}
+
+/// How implausible a fitted scale is against the asset's real size: 0 within ×1.5 either way,
+/// rising to 1 at the clamp of the fit (×5 or ×0.2): a fit that needs an asset five times its
+/// size explains the points with the wrong asset or the wrong pose.
+fn implausible_scale(scale: Vec3) -> f32 {
+    let log = (scale.x * scale.y * scale.z).max(1e-9).cbrt().ln().abs();
+    ((log - 1.5f32.ln()) / (5f32.ln() - 1.5f32.ln())).clamp(0.0, 1.0)
+}
+
+/// Points within this distance of a room surface lie on it.
+const ON_SURFACE_M: f32 = 0.025;
+/// Share of an object's points that must lie on one floor or wall plane for its mask to be a patch
+/// of that surface.
+const ON_SURFACE_SHARE: f32 = 0.9;
+/// Assets thinner than this (m) can lie flat on a surface.
+const FLAT_M: f32 = 0.08;
+
+/// The room surface (`floor` or `wall`) nearly all of an object's points lie on, if any.
+fn lies_on_room_surface(obs: &ObservedObject, room: &imaginarium_shared::layout::Room) -> Option<&'static str> {
+    let n = obs.points.len();
+    if n < MIN_FIT_POINTS {
+        return None;
+    }
+    let share =
+        |f: &dyn Fn(Vec3) -> f32| obs.points.iter().filter(|p| f(**p).abs() < ON_SURFACE_M).count() as f32 / n as f32;
+    if share(&|p| p.z) >= ON_SURFACE_SHARE {
+        return Some("floor");
+    }
+    room.walls
+        .iter()
+        .any(|w| share(&|p| w.plane.signed_distance(p)) >= ON_SURFACE_SHARE)
+        .then_some("wall")
+}
+
+/// Whether a retrieval class has assets thin enough to lie flat on a floor or hang flat on a wall.
+fn flat_class(index: &AssetIndex, class: &str) -> bool {
+    index
+        .assets
+        .iter()
+        .filter(|a| a.meta.retrieval_class == class)
+        .any(|a| a.extent_m.iter().copied().fold(f32::INFINITY, f32::min) < FLAT_M)
+}
+
 /// How squarely an asset at `at` turned by `yaw` shows its back (+Y) to a camera at `camera`, seen
 /// from above: 1 back-on, 0 side-on or from the front.
 fn back_toward(yaw: f32, at: Vec3, camera: Vec3) -> f32 {
     let to_camera = (camera - at).truncate().normalize_or_zero();
     glam::Vec2::from_angle(yaw).perp().dot(to_camera).max(0.0)
+}
+
+/// Each placed object's evidence on the depth's scale (see [`depth_scale`]): objects the image
+/// does not cut off, standing on the floor or hung on a wall, with an asset at least 10 cm tall;
+/// the height the box shows against the asset's.
+pub fn height_evidence(
+    o: &Observation,
+    analysis: &SceneAnalysis,
+    layout: &Layout,
+    index: &AssetIndex,
+) -> Vec<depth_scale::HeightEvidence> {
+    let (w, h) = (o.width as usize, o.height as usize);
+    let mut cut_off = std::collections::HashSet::new();
+    for (i, &id) in o.instances.iter().enumerate() {
+        let (x, y) = (i % w, i / w);
+        if id != 0 && (x == 0 || y == 0 || x + 1 == w || y + 1 == h) {
+            cut_off.insert(id);
+        }
+    }
+    let placed: HashMap<&str, &PlacedObject> = layout.objects.iter().map(|p| (p.id.as_str(), p)).collect();
+    analysis
+        .objects
+        .iter()
+        .filter(|obs| !cut_off.contains(&obs.mask) && obs.points.len() >= MIN_FIT_POINTS)
+        .filter_map(|obs| {
+            let asset = index.asset(&placed.get(object_id(obs.instance).as_str())?.asset_id)?;
+            let real_m = asset.extent_m[2];
+            let (lo, hi) = obs.obb.z_range();
+            // Floor objects stand at 0, so their top is their height; the bottom of what stands
+            // on another object hides behind its edge, what hangs from the ceiling has a cord.
+            let observed_m = match obs.relation {
+                Relation::Floor => hi,
+                Relation::Wall => hi - lo,
+                Relation::On | Relation::Inside | Relation::Ceiling => return None,
+            };
+            (real_m >= 0.1).then(|| depth_scale::HeightEvidence {
+                observed_m,
+                real_m,
+                depth_m: analysis.camera.world_to_camera(obs.obb.center).z,
+            })
+        })
+        .collect()
+}
+
+/// The observation with its depth corrected: `(d − shift) / scale`, unknown depth left unknown.
+pub fn corrected_depth(o: &Observation, c: &imaginarium_shared::layout::DepthCorrection) -> Observation {
+    let mut out = o.clone();
+    for d in out.depth.iter_mut().filter(|d| **d > 0.0) {
+        let v = (*d - c.shift_m) / c.scale;
+        *d = if v > 0.0 && v.is_finite() { v } else { 0.0 };
+    }
+    out
 }
 
 /// Observed objects by instance, for callers matching layouts back to masks.

@@ -1,0 +1,87 @@
+//! `imaginarium perturb`: a copy of a guide folder with the perception-error model applied, so a
+//! user can see how their own guides fare under the errors of a real depth model and segmenter.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
+use imaginarium_workers::guide::perception::{
+    ErrorKind, PerceptionLevel, PerceptionModel, Vocabulary, depth_error, perturb,
+};
+use imaginarium_workers::output::write_observation;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A guide folder as `guide` and `generate` write it: guide.png, guide_depth.png,
+    /// guide_instances.png, guide_labels.json.
+    guide: PathBuf,
+    /// Where the perturbed copy goes (the same four files).
+    #[arg(long)]
+    out: PathBuf,
+    /// mild, realistic or severe (exact copies the guide).
+    #[arg(long, default_value = "realistic")]
+    level: String,
+    /// Error kinds to leave out (comma-separated; see `eval --perception-off`).
+    #[arg(long, value_delimiter = ',')]
+    off: Vec<String>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A catalog whose categories confusions and false positives draw on; without one, the
+    /// guide's own labels.
+    #[arg(long)]
+    catalog: Option<PathBuf>,
+}
+
+pub fn run(a: Args) -> anyhow::Result<ExitCode> {
+    let level: PerceptionLevel = a.level.parse().map_err(anyhow::Error::msg)?;
+    let model = a
+        .off
+        .iter()
+        .map(|k| k.parse::<ErrorKind>().map_err(anyhow::Error::msg))
+        .try_fold(PerceptionModel::level(level), |m, k| k.map(|k| m.without(k)))?;
+    let files = ImageGuideFiles {
+        image: a.guide.join("guide.png"),
+        depth: Some(a.guide.join("guide_depth.png")),
+        instances: Some(a.guide.join("guide_instances.png")),
+        labels: Some(a.guide.join("guide_labels.json")),
+        ..Default::default()
+    };
+    let observation = load_observation(&files)?;
+    let vocabulary = match &a.catalog {
+        Some(catalog) => {
+            let records = imaginarium_indexer::ingest::read_catalog(catalog)?;
+            Vocabulary::new(
+                records
+                    .iter()
+                    .map(|r| (r.meta.category.as_str(), r.meta.retrieval_class.as_str())),
+            )
+        }
+        None => Vocabulary::new(
+            observation
+                .labels
+                .values()
+                .filter(|l| !matches!(l.as_str(), "floor" | "wall" | "ceiling"))
+                .map(|l| (l.as_str(), l.as_str())),
+        ),
+    };
+    let perturbed = perturb(&observation, &model, &vocabulary, a.seed);
+    std::fs::create_dir_all(&a.out)?;
+    write_observation(&a.out, &perturbed)?;
+    let e = depth_error(&perturbed.depth, &observation.depth);
+    let objects = |o: &imaginarium_workers::guide::Observation| {
+        o.labels
+            .values()
+            .filter(|l| !matches!(l.as_str(), "floor" | "wall" | "ceiling"))
+            .count()
+    };
+    println!(
+        "{level} perception → {}: depth AbsRel {:.3}, δ1 {:.3}, {:.2} % without depth; {} → {} object masks",
+        a.out.display(),
+        e.abs_rel,
+        e.delta1,
+        100.0 * e.missing,
+        objects(&observation),
+        objects(&perturbed)
+    );
+    Ok(ExitCode::SUCCESS)
+}

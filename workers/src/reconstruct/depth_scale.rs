@@ -1,0 +1,203 @@
+//! The depth map's metric scale (and shift), from the scene itself (ours, beyond the paper, which
+//! trusts metric depth): the library knows how tall each retrieved asset really is, so the heights
+//! the depth shows, over all objects, say how far off the depth model's scale is.
+//!
+//! A depth map off by `d = s·D + t` (scale `s`, shift `t`) magnifies what lies at true depth `D` by
+//! `s + t/D`: an object of real height `H` seen at depth `d` appears `(s + t/D)·H` tall. Each object
+//! gives one ratio `observed / real`; the peak of their density over objects is the scale, and
+//! where enough objects at spread-out depths agree, a line in `1/D` gives scale and shift.
+//! Objects the image cuts off, flat objects and objects with few points give no evidence; one
+//! wrong retrieval or an unusually tall variant is an outlier the median ignores.
+
+use imaginarium_shared::layout::DepthCorrection;
+
+/// One object's evidence: the height its depth points show, the real height of the asset
+/// retrieved for it, and its depth (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeightEvidence {
+    pub observed_m: f32,
+    pub real_m: f32,
+    pub depth_m: f32,
+}
+
+/// Fewest objects for any correction.
+pub const MIN_OBJECTS: usize = 3;
+/// Fewest objects for a shift as well as a scale.
+pub const MIN_OBJECTS_FOR_SHIFT: usize = 8;
+/// Spread of 1/depth (1/m) the objects must cover for a shift to be told from a scale.
+const MIN_INVERSE_DEPTH_SPREAD: f32 = 0.15;
+/// Corrections smaller than this (relative) are left alone: within what the evidence can tell.
+const MIN_CORRECTION: f32 = 0.01;
+/// Tukey cut-off for the log ratios (an object more than ~10 % off the consensus counts nothing).
+const TUKEY_C: f32 = 0.1;
+/// Density at ratio 1, as a share of the peak's, above which no scale correction is made.
+const UNIT_DENSITY_SHARE: f32 = 0.5;
+/// Kernel width (log ratio) of the density whose peak is the estimate.
+const MODE_BANDWIDTH: f32 = 0.015;
+
+fn tukey(r: f32) -> f32 {
+    let u = r / TUKEY_C;
+    if u.abs() < 1.0 { (1.0 - u * u).powi(2) } else { 0.0 }
+}
+
+fn median(mut v: Vec<f32>) -> f32 {
+    v.sort_by(f32::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The correction the evidence supports, or `None` where it is too thin or says the depth is
+/// already right to within [`MIN_CORRECTION`] and its own spread.
+pub fn estimate(evidence: &[HeightEvidence]) -> Option<DepthCorrection> {
+    let usable: Vec<HeightEvidence> = evidence
+        .iter()
+        .copied()
+        .filter(|e| e.observed_m > 0.0 && e.real_m > 0.0 && e.depth_m > 0.0 && e.observed_m.is_finite())
+        .collect();
+    if usable.len() < MIN_OBJECTS {
+        return None;
+    }
+    let logs: Vec<f32> = usable.iter().map(|e| (e.observed_m / e.real_m).ln()).collect();
+    // Scale alone: the peak of the ratios' density (mean shift from the densest ratio). Neither
+    // the median nor a mean: a box shows an object's full height or less (its top hidden behind
+    // something nearer), seldom more, so the ratios pile up at the true scale with a tail below.
+    let kernel = |l: f32, c: f32| (-(l - c).powi(2) / (2.0 * MODE_BANDWIDTH * MODE_BANDWIDTH)).exp();
+    let density = |c: f32| logs.iter().map(|&l| kernel(l, c)).sum::<f32>();
+    let mut log_s = logs
+        .iter()
+        .copied()
+        .max_by(|a, b| density(*a).total_cmp(&density(*b)))
+        .unwrap_or(0.0);
+    for _ in 0..20 {
+        let (sw, sx) = logs.iter().fold((0.0f32, 0.0f32), |(sw, sx), &l| {
+            let k = kernel(l, log_s);
+            (sw + k, sx + k * l)
+        });
+        if sw <= 0.0 {
+            break;
+        }
+        log_s = sx / sw;
+    }
+    let inliers: Vec<usize> = (0..usable.len()).filter(|&k| tukey(logs[k] - log_s) > 0.0).collect();
+    if inliers.len() < MIN_OBJECTS {
+        return None;
+    }
+    let spread = median(inliers.iter().map(|&k| (logs[k] - log_s).abs()).collect()) * 1.4826;
+    let stderr = spread / (inliers.len() as f32).sqrt();
+    let mut scale = log_s.exp();
+    let mut shift = 0.0f32;
+    // Scale and shift: r = s + t/D by Tukey-weighted least squares in 1/D (the true depth
+    // D = (d − t)/s, from the perceived d and the current estimate), kept where it explains the
+    // ratios clearly better than the scale alone.
+    let ratios: Vec<f32> = usable.iter().map(|e| e.observed_m / e.real_m).collect();
+    let inverse_depth = |s: f32, t: f32| -> Vec<f32> { usable.iter().map(|e| s / (e.depth_m - t).max(0.05)).collect() };
+    let residual = |s: f32, t: f32| {
+        let inv = inverse_depth(s, t);
+        median(
+            inliers
+                .iter()
+                .map(|&k| (ratios[k] / (s + t * inv[k]).max(1e-3)).ln().abs())
+                .collect(),
+        )
+    };
+    let inv0 = inverse_depth(scale, 0.0);
+    let (lo, hi) = inliers.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &k| {
+        (lo.min(inv0[k]), hi.max(inv0[k]))
+    });
+    if inliers.len() >= MIN_OBJECTS_FOR_SHIFT && hi - lo >= MIN_INVERSE_DEPTH_SPREAD {
+        let (mut s, mut t) = (scale, 0.0f32);
+        for _ in 0..8 {
+            let inv = inverse_depth(s, t);
+            let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0f32, 0.0, 0.0, 0.0, 0.0);
+            for k in 0..usable.len() {
+                let w = tukey((ratios[k] / (s + t * inv[k]).max(1e-3)).ln());
+                sw += w;
+                sx += w * inv[k];
+                sy += w * ratios[k];
+                sxx += w * inv[k] * inv[k];
+                sxy += w * inv[k] * ratios[k];
+            }
+            let det = sw * sxx - sx * sx;
+            if sw <= 0.0 || det.abs() < 1e-9 {
+                break;
+            }
+            t = (sw * sxy - sx * sy) / det;
+            s = (sy - t * sx) / sw;
+        }
+        if s > 0.2 && residual(s, t) < 0.7 * residual(scale, 0.0) {
+            scale = s;
+            shift = t;
+        }
+    }
+    // Where the ratios are nearly as dense at 1 as at their peak, the depth may well be right: a
+    // few objects whose tops hide slightly lower move the peak, not the scale.
+    let plausibly_right = density(0.0) >= UNIT_DENSITY_SHARE * density(log_s);
+    let significant =
+        shift != 0.0 || (scale.ln().abs() > MIN_CORRECTION && scale.ln().abs() > 2.0 * stderr && !plausibly_right);
+    significant.then_some(DepthCorrection {
+        scale,
+        shift_m: shift,
+        objects: inliers.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn objects(scale: f32, shift: f32, depths: &[f32]) -> Vec<HeightEvidence> {
+        // Real heights 0.4 … 2 m; a perceived depth d = s·D + t magnifies by s + t/D.
+        depths
+            .iter()
+            .enumerate()
+            .map(|(k, &depth)| {
+                let real = 0.4 + 0.2 * k as f32;
+                HeightEvidence {
+                    observed_m: real * (scale + shift / depth),
+                    real_m: real,
+                    depth_m: scale * depth + shift,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_known_scale_error_is_recovered_within_a_percent() {
+        let c = estimate(&objects(1.07, 0.0, &[2.0, 2.5, 3.0, 3.5, 4.0])).expect("a correction");
+        assert!((c.scale / 1.07 - 1.0).abs() < 0.01, "{c:?}");
+        assert_eq!(c.shift_m, 0.0);
+        assert_eq!(c.objects, 5);
+    }
+
+    #[test]
+    fn an_outlier_object_does_not_move_the_scale() {
+        let mut e = objects(0.93, 0.0, &[2.0, 2.5, 3.0, 3.5, 4.0, 4.5]);
+        // A wrong retrieval: an asset half as tall as the object.
+        e[2].real_m *= 0.5;
+        let c = estimate(&e).expect("a correction");
+        assert!((c.scale / 0.93 - 1.0).abs() < 0.01, "{c:?}");
+        assert_eq!(c.objects, 5);
+    }
+
+    #[test]
+    fn right_depth_and_thin_evidence_give_no_correction() {
+        assert_eq!(estimate(&objects(1.0, 0.0, &[2.0, 3.0, 4.0, 5.0])), None);
+        assert_eq!(estimate(&objects(1.2, 0.0, &[2.0, 3.0])), None);
+        // Half a percent is within what heights can tell.
+        assert_eq!(estimate(&objects(1.005, 0.0, &[2.0, 3.0, 4.0, 5.0])), None);
+    }
+
+    #[test]
+    fn scale_and_shift_from_objects_at_spread_depths() {
+        let depths = [1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5];
+        let c = estimate(&objects(0.95, 0.15, &depths)).expect("a correction");
+        assert!(
+            (c.scale - 0.95).abs() < 0.01 && (c.shift_m - 0.15).abs() < 0.02,
+            "{c:?}"
+        );
+    }
+}

@@ -1,0 +1,138 @@
+//! The pipeline under perception errors: a known depth-scale error is found and undone, scores stay
+//! above a floor under the `realistic` error model, and guides without objects or with depth in the
+//! wrong unit come back with the reason recorded.
+
+use std::path::PathBuf;
+
+use imaginarium_indexer::index::{IndexOptions, build_index};
+use imaginarium_indexer::render::Framing;
+use imaginarium_workers::evaluate::{MIN_VISIBLE_PIXELS, ObjectScore, auc, score_layout};
+use imaginarium_workers::guide::perception::{PerceptionLevel, PerceptionModel, Vocabulary, perturb};
+use imaginarium_workers::guide::procedural::ProceduralGuide;
+use imaginarium_workers::guide::{GuideRequest, GuideSource};
+use imaginarium_workers::pipeline::Pipeline;
+
+#[test]
+fn the_pipeline_survives_realistic_perception() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
+    let cat = tmp.path().join("cat");
+    imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
+    let index = tmp.path().join("index");
+    let options = IndexOptions {
+        framing: Framing {
+            size_px: 96,
+            ..Framing::default()
+        },
+        ..Default::default()
+    };
+    build_index(&cat, &index, &options, &|_, _| {}).unwrap();
+    let pipeline = Pipeline::open(&cat, &index).unwrap();
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    let guide = |source: &mut ProceduralGuide, prompt: &str, seed: u64| {
+        source
+            .guide(&GuideRequest {
+                prompt: prompt.into(),
+                seed,
+                size: 384,
+            })
+            .unwrap()
+    };
+
+    // A depth map 8 % too deep everywhere: the assets' real heights say by how much.
+    let g = guide(&mut source, "a living room", 3);
+    let mut deep = g.observation.clone();
+    deep.depth.iter_mut().for_each(|d| *d *= 1.08);
+    let (layout, _) = pipeline.run(&deep, 3, "scaled").unwrap();
+    let c = layout.provenance.depth_correction.expect("a depth correction");
+    assert!((c.scale / 1.08 - 1.0).abs() < 0.01, "{c:?}");
+    assert!(c.objects >= 3);
+    // Exact depth needs none.
+    let (exact, _) = pipeline.run(&g.observation, 3, "exact").unwrap();
+    assert_eq!(exact.provenance.depth_correction, None);
+
+    // The realistic error model over a few scenes: a floor under each score.
+    let vocabulary = Vocabulary::new(
+        pipeline
+            .index
+            .assets
+            .iter()
+            .map(|r| (r.meta.category.as_str(), r.meta.retrieval_class.as_str())),
+    );
+    let model = PerceptionModel::level(PerceptionLevel::Realistic);
+    let mut scores: Vec<ObjectScore> = Vec::new();
+    for (prompt, seed) in [
+        ("a cozy bedroom", 1),
+        ("a dining room", 2),
+        ("a living room", 3),
+        ("a home office", 4),
+    ] {
+        let g = guide(&mut source, prompt, seed);
+        let truth = g.truth.as_ref().unwrap();
+        let seen = perturb(&g.observation, &model, &vocabulary, seed);
+        let (layout, _) = pipeline.run(&seen, seed, "realistic").unwrap();
+        let pixels = g.observation.pixel_counts(truth.objects.len() + 1);
+        let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
+        scores.extend(score_layout(
+            truth,
+            &layout,
+            |i| pixels[i + 1] >= 3 * MIN_VISIBLE_PIXELS,
+            symmetry,
+        ));
+    }
+    let n = scores.len() as f64;
+    assert!(n >= 30.0, "only {n} objects");
+    let recovered = scores.iter().filter(|s| s.recovered).count() as f64 / n;
+    let rotation = auc(&scores.iter().map(|s| s.rotation_error).collect::<Vec<_>>(), 60.0);
+    let translation = auc(&scores.iter().map(|s| s.translation_error).collect::<Vec<_>>(), 0.5);
+    eprintln!("realistic: recovery {recovered}, rotation {rotation}, translation {translation} over {n} objects");
+    assert!(recovered >= 0.85, "recovery {recovered}");
+    assert!(rotation >= 0.6, "rotation AUC@60° {rotation}");
+    // Far below the 85 % target (see docs/perception.md): a floor, so it cannot get worse unseen.
+    assert!(translation >= 0.35, "translation AUC@0.5 m {translation}");
+
+    // No object masks: a layout of the room that says why it is empty.
+    let mut bare = g.observation.clone();
+    let surfaces: Vec<u32> = bare
+        .labels
+        .iter()
+        .filter(|(_, l)| matches!(l.as_str(), "floor" | "wall" | "ceiling"))
+        .map(|(id, _)| *id)
+        .collect();
+    bare.instances
+        .iter_mut()
+        .filter(|i| !surfaces.contains(i))
+        .for_each(|i| *i = 0);
+    bare.labels.retain(|id, _| surfaces.contains(id));
+    let (layout, _) = pipeline.run(&bare, 3, "bare").unwrap();
+    assert!(layout.objects.is_empty());
+    assert!(
+        layout
+            .provenance
+            .violations
+            .iter()
+            .any(|v| v.contains("no object in the guide")),
+        "{:?}",
+        layout.provenance.violations
+    );
+    // Millimetres read as metres: the scale correction cannot be trusted that far, the camera
+    // height gives it away.
+    let mut millimetres = g.observation.clone();
+    millimetres.depth.iter_mut().for_each(|d| *d *= 1000.0);
+    let (layout, _) = pipeline.run(&millimetres, 3, "mm").unwrap();
+    let noted = layout
+        .provenance
+        .violations
+        .iter()
+        .any(|v| v.contains("is the depth in metres"));
+    let corrected = layout
+        .provenance
+        .depth_correction
+        .is_some_and(|c| (c.scale / 1000.0 - 1.0).abs() < 0.05);
+    assert!(
+        noted || corrected,
+        "{:?} {:?}",
+        layout.provenance.violations,
+        layout.provenance.depth_correction
+    );
+}
