@@ -102,16 +102,13 @@ impl Pipeline {
                 Provenance::default(),
             )?;
             let evidence = crate::reconstruct::height_evidence(observation, &analysis, &probe, &self.index);
-            if std::env::var_os("IMAGINARIUM_DEBUG_SCALE").is_some() {
-                for e in &evidence {
-                    eprintln!(
-                        "scale evidence {:.3} / {:.3} = {:.3} at {:.2} m",
-                        e.observed_m,
-                        e.real_m,
-                        e.observed_m / e.real_m,
-                        e.depth_m
-                    );
-                }
+            for e in &evidence {
+                tracing::debug!(
+                    observed_m = e.observed_m,
+                    real_m = e.real_m,
+                    depth_m = e.depth_m,
+                    "depth scale evidence"
+                );
             }
             if let Some(c) = crate::reconstruct::depth_scale::estimate(&evidence) {
                 let o = crate::reconstruct::corrected_depth(observation, &c);
