@@ -122,14 +122,18 @@ pub struct Provenance {
     pub depth_correction: Option<DepthCorrection>,
 }
 
-/// A correction of the guide's depth found from the scene itself (the real sizes of the retrieved
-/// assets): the true depth is `(d − shift_m) / scale` for a guide depth `d`.
+/// A correction of the guide's depth found from the scene itself: the true depth is
+/// `(d / warp(u, v) − shift_m) / scale` for a guide depth `d` at pixel (u, v) (both in −1..1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DepthCorrection {
+    /// From the real heights of the retrieved assets (1 where none was made).
     pub scale: f32,
     pub shift_m: f32,
-    /// Objects whose heights agreed on it.
+    /// Objects whose heights agreed on the scale.
     pub objects: usize,
+    /// The smooth warp the floor and walls showed: `1 + c·[1, u, v, u², uv, v²]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warp: Option<[f32; 6]>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_indexer::render::{GpuContext, Renderer, ViewCamera};
-use imaginarium_shared::layout::{Layout, Provenance};
+use imaginarium_shared::layout::{DepthCorrection, Layout, Provenance};
 
 use crate::analysis::{PlacementPriors, analyse};
 use crate::guide::Observation;
@@ -79,45 +79,59 @@ impl Pipeline {
     pub fn generate(&self, observation: &Observation, seed: u64, job_id: &str) -> Result<Generated> {
         let t = Instant::now();
         observation.validate()?;
-        let denoised = crate::analysis::denoise_depth(observation);
-        let observation = &denoised;
-        let mut analysis = analyse(observation, &self.priors, seed)?;
+        // What the pipeline works on: the guide with its depth denoised, then straightened where
+        // the floor and walls show a warp, then rescaled where the assets' heights show a scale.
+        let mut current = crate::analysis::denoise_depth(observation);
+        let mut analysis = analyse(&current, &self.priors, seed)?;
         let analysis_ms = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
-        // The depth's scale from the retrieved assets' real heights: a quick first pass (retrieval
-        // and templates, no depth fit), then the scene again on corrected depth where it is off.
-        let mut corrected = None;
-        let mut depth_correction = None;
+        let mut depth_correction: Option<DepthCorrection> = None;
         if self.options.depth_scale {
+            if let Some(warp) = crate::analysis::measure_warp(&current, &analysis) {
+                current = warp.apply(&current);
+                analysis = analyse(&current, &self.priors, seed)?;
+                depth_correction = Some(DepthCorrection {
+                    scale: 1.0,
+                    shift_m: 0.0,
+                    objects: 0,
+                    warp: Some(warp.coefficients),
+                });
+            }
+            // The depth's scale from the retrieved assets' real heights: a quick pass (retrieval
+            // and templates, no depth fit), then the scene again on corrected depth where it is off.
             let quick = ReconstructOptions {
                 depth_fit: false,
                 ..self.options
             };
-            let (probe, _) = reconstruct(
-                observation,
+            let (probe, probe_choices) = reconstruct(
+                &current,
                 &analysis,
                 &self.index,
                 &self.shapes,
                 &quick,
                 Provenance::default(),
             )?;
-            let evidence = crate::reconstruct::height_evidence(observation, &analysis, &probe, &self.index);
+            let evidence =
+                crate::reconstruct::height_evidence(&current, &analysis, &probe, &probe_choices, &self.index);
             for e in &evidence {
                 tracing::debug!(
                     observed_m = e.observed_m,
                     real_m = e.real_m,
                     depth_m = e.depth_m,
+                    score = e.retrieval_score,
                     "depth scale evidence"
                 );
             }
             if let Some(c) = crate::reconstruct::depth_scale::estimate(&evidence) {
-                let o = crate::reconstruct::corrected_depth(observation, &c);
-                analysis = analyse(&o, &self.priors, seed)?;
-                corrected = Some(o);
-                depth_correction = Some(c);
+                current = crate::reconstruct::corrected_depth(&current, &c);
+                analysis = analyse(&current, &self.priors, seed)?;
+                depth_correction = Some(DepthCorrection {
+                    warp: depth_correction.and_then(|d| d.warp),
+                    ..c
+                });
             }
         }
-        let observation = corrected.as_ref().unwrap_or(observation);
+        let observation = &current;
         let depth_scale_ms = t.elapsed().as_secs_f64() * 1e3;
         let mut provenance = Provenance {
             job_id: job_id.to_owned(),

@@ -5,6 +5,7 @@
 
 mod denoise;
 mod planes;
+mod rectify;
 
 use std::collections::BTreeMap;
 
@@ -18,6 +19,7 @@ use crate::guide::Observation;
 use crate::{PipelineError, Result};
 pub use denoise::denoise_depth;
 pub use planes::{ransac_plane, ransac_vertical_plane};
+pub use rectify::{DepthWarp, measure_warp};
 
 /// Support tests (metres): a top and a bottom closer than this touch.
 pub const SUPPORT_EPSILON: f32 = 0.06;

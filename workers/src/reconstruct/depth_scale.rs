@@ -18,7 +18,26 @@ pub struct HeightEvidence {
     pub observed_m: f32,
     pub real_m: f32,
     pub depth_m: f32,
+    /// How much the heights of the category's assets vary (standard deviation of their log):
+    /// where the retrieved asset may be another variant than the object, its height says less.
+    pub category_spread: f32,
+    /// The retrieved asset's category: objects of one category (four chairs of a set) are one
+    /// piece of evidence, not four.
+    pub category: u32,
+    /// How well the retrieved asset matched the object's appearance.
+    pub retrieval_score: f32,
 }
+
+/// Retrieval scores from which an object's asset starts to count (0) and counts fully (1): the
+/// classical features score the very asset at 0.8–0.97 and another variant at 0.4–0.85.
+const SCORE_RAMP: (f32, f32) = (0.7, 0.85);
+/// Spread (log height) every object's ratio has besides its category's: the box's own error.
+const BASE_SPREAD: f32 = 0.02;
+/// Share of the evidence's weight the peak must hold for a correction: ratios that do not pile
+/// up anywhere (variants of different heights) say nothing about the scale.
+const MIN_PEAK_SUPPORT: f32 = 0.4;
+/// Log-ratio distance from the peak within which an object supports it.
+const SUPPORT_WINDOW: f32 = 0.05;
 
 /// Fewest objects for any correction.
 pub const MIN_OBJECTS: usize = 3;
@@ -57,24 +76,40 @@ pub fn estimate(evidence: &[HeightEvidence]) -> Option<DepthCorrection> {
         .iter()
         .copied()
         .filter(|e| e.observed_m > 0.0 && e.real_m > 0.0 && e.depth_m > 0.0 && e.observed_m.is_finite())
+        .filter(|e| e.retrieval_score > SCORE_RAMP.0)
         .collect();
     if usable.len() < MIN_OBJECTS {
         return None;
     }
     let logs: Vec<f32> = usable.iter().map(|e| (e.observed_m / e.real_m).ln()).collect();
+    let mut per_category: std::collections::HashMap<u32, f32> = std::collections::HashMap::new();
+    for e in &usable {
+        *per_category.entry(e.category).or_default() += 1.0;
+    }
+    // An object counts by how likely its retrieved asset is the object itself (its appearance
+    // score: another variant of the category may be taller or shorter), by how much its
+    // category's heights vary, and shares its weight with the other objects of its category.
+    let weights: Vec<f32> = usable
+        .iter()
+        .map(|e| {
+            let same_asset = ((e.retrieval_score - SCORE_RAMP.0) / (SCORE_RAMP.1 - SCORE_RAMP.0)).clamp(0.0, 1.0);
+            same_asset / ((e.category_spread.powi(2) + BASE_SPREAD.powi(2)) * per_category[&e.category])
+        })
+        .collect();
+    let total: f32 = weights.iter().sum();
     // Scale alone: the peak of the ratios' density (mean shift from the densest ratio). Neither
     // the median nor a mean: a box shows an object's full height or less (its top hidden behind
     // something nearer), seldom more, so the ratios pile up at the true scale with a tail below.
     let kernel = |l: f32, c: f32| (-(l - c).powi(2) / (2.0 * MODE_BANDWIDTH * MODE_BANDWIDTH)).exp();
-    let density = |c: f32| logs.iter().map(|&l| kernel(l, c)).sum::<f32>();
+    let density = |c: f32| logs.iter().zip(&weights).map(|(&l, &w)| w * kernel(l, c)).sum::<f32>();
     let mut log_s = logs
         .iter()
         .copied()
         .max_by(|a, b| density(*a).total_cmp(&density(*b)))
         .unwrap_or(0.0);
     for _ in 0..20 {
-        let (sw, sx) = logs.iter().fold((0.0f32, 0.0f32), |(sw, sx), &l| {
-            let k = kernel(l, log_s);
+        let (sw, sx) = logs.iter().zip(&weights).fold((0.0f32, 0.0f32), |(sw, sx), (&l, &w)| {
+            let k = w * kernel(l, log_s);
             (sw + k, sx + k * l)
         });
         if sw <= 0.0 {
@@ -136,12 +171,20 @@ pub fn estimate(evidence: &[HeightEvidence]) -> Option<DepthCorrection> {
     // Where the ratios are nearly as dense at 1 as at their peak, the depth may well be right: a
     // few objects whose tops hide slightly lower move the peak, not the scale.
     let plausibly_right = density(0.0) >= UNIT_DENSITY_SHARE * density(log_s);
-    let significant =
-        shift != 0.0 || (scale.ln().abs() > MIN_CORRECTION && scale.ln().abs() > 2.0 * stderr && !plausibly_right);
+    // Support: the weight within SUPPORT_WINDOW of the peak, from at least two categories.
+    let near: Vec<usize> = (0..usable.len())
+        .filter(|&k| (logs[k] - log_s).abs() < SUPPORT_WINDOW)
+        .collect();
+    let near_weight: f32 = near.iter().map(|&k| weights[k]).sum();
+    let near_categories: std::collections::HashSet<u32> = near.iter().map(|&k| usable[k].category).collect();
+    let supported = near_weight >= MIN_PEAK_SUPPORT * total && near_categories.len() >= 2;
+    let significant = supported
+        && (shift != 0.0 || (scale.ln().abs() > MIN_CORRECTION && scale.ln().abs() > 2.0 * stderr && !plausibly_right));
     significant.then_some(DepthCorrection {
         scale,
         shift_m: shift,
         objects: inliers.len(),
+        warp: None,
     })
 }
 
@@ -160,6 +203,9 @@ mod tests {
                     observed_m: real * (scale + shift / depth),
                     real_m: real,
                     depth_m: scale * depth + shift,
+                    category_spread: 0.0,
+                    category: k as u32,
+                    retrieval_score: 1.0,
                 }
             })
             .collect()
@@ -189,6 +235,29 @@ mod tests {
         assert_eq!(estimate(&objects(1.2, 0.0, &[2.0, 3.0])), None);
         // Half a percent is within what heights can tell.
         assert_eq!(estimate(&objects(1.005, 0.0, &[2.0, 3.0, 4.0, 5.0])), None);
+    }
+
+    #[test]
+    fn a_set_of_one_category_counts_once() {
+        // Four chairs of one set, all a variant 18 % taller than the retrieved asset; three other
+        // objects of three categories at their real height: the depth is right.
+        let mut e = objects(1.0, 0.0, &[2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0]);
+        for x in e.iter_mut().take(4) {
+            x.observed_m *= 1.18;
+            x.category = 99;
+        }
+        assert_eq!(estimate(&e), None);
+    }
+
+    #[test]
+    fn ratios_that_pile_up_nowhere_give_no_correction() {
+        // Variants 10–20 % off the retrieved asset's height, spread both ways.
+        let mut e = objects(1.0, 0.0, &[2.0, 2.5, 3.0, 3.5, 4.0, 4.5]);
+        for (k, f) in [0.85f32, 1.12, 0.9, 1.18, 0.8, 1.1].iter().enumerate() {
+            e[k].observed_m *= f;
+            e[k].category_spread = 0.15;
+        }
+        assert_eq!(estimate(&e), None);
     }
 
     #[test]

@@ -803,8 +803,10 @@ pub fn height_evidence(
     o: &Observation,
     analysis: &SceneAnalysis,
     layout: &Layout,
+    choices: &[ObjectChoice],
     index: &AssetIndex,
 ) -> Vec<depth_scale::HeightEvidence> {
+    let score_of: HashMap<u32, f32> = choices.iter().map(|c| (c.instance, c.retrieval_score)).collect();
     let (w, h) = (o.width as usize, o.height as usize);
     let mut cut_off = std::collections::HashSet::new();
     for (i, &id) in o.instances.iter().enumerate() {
@@ -814,6 +816,28 @@ pub fn height_evidence(
         }
     }
     let placed: HashMap<&str, &PlacedObject> = layout.objects.iter().map(|p| (p.id.as_str(), p)).collect();
+    let category_number: HashMap<&str, u32> = {
+        let mut names: Vec<&str> = index.assets.iter().map(|a| a.meta.category.as_str()).collect();
+        names.sort_unstable();
+        names.dedup();
+        names.into_iter().zip(0..).collect()
+    };
+    // How much each category's asset heights vary (standard deviation of their logs).
+    let mut logs_of: HashMap<&str, Vec<f32>> = HashMap::new();
+    for a in index.assets.iter().filter(|a| a.extent_m[2] > 0.0) {
+        logs_of
+            .entry(a.meta.category.as_str())
+            .or_default()
+            .push(a.extent_m[2].ln());
+    }
+    let spread_of: HashMap<&str, f32> = logs_of
+        .into_iter()
+        .map(|(category, logs)| {
+            let mean = logs.iter().sum::<f32>() / logs.len() as f32;
+            let var = logs.iter().map(|l| (l - mean).powi(2)).sum::<f32>() / logs.len() as f32;
+            (category, var.sqrt())
+        })
+        .collect();
     analysis
         .objects
         .iter()
@@ -833,6 +857,9 @@ pub fn height_evidence(
                 observed_m,
                 real_m,
                 depth_m: analysis.camera.world_to_camera(obs.obb.center).z,
+                category_spread: spread_of.get(asset.meta.category.as_str()).copied().unwrap_or(0.0),
+                category: category_number[asset.meta.category.as_str()],
+                retrieval_score: score_of.get(&obs.instance).copied().unwrap_or(0.0),
             })
         })
         .collect()
