@@ -27,6 +27,9 @@ const STRAIGHTENED: f32 = 0.95;
 /// Pixels sampled (an even stride) for the fit.
 const SAMPLES: usize = 20_000;
 
+/// One surface pixel: its quadratic terms and the `m − 1` it shows.
+type Sample = ([f32; 6], f32);
+
 /// Image coordinates in [−1, 1] → the six quadratic terms.
 fn terms(u: f32, v: f32) -> [f32; 6] {
     [1.0, u, v, u * u, u * v, v * v]
@@ -74,7 +77,7 @@ pub fn measure_warp(o: &Observation, analysis: &SceneAnalysis) -> Option<DepthWa
         .chain(analysis.room.walls.iter().map(|wall| ("wall", wall.plane)))
         .collect();
     let step = (w * h).div_ceil(SAMPLES).max(1);
-    let mut samples: Vec<([f32; 6], f32)> = Vec::new();
+    let mut samples: Vec<Sample> = Vec::new();
     for i in (0..w * h).step_by(step) {
         let d = o.depth[i];
         if d <= 0.0 || !d.is_finite() {
@@ -141,7 +144,7 @@ pub fn measure_warp(o: &Observation, analysis: &SceneAnalysis) -> Option<DepthWa
     }
     // The surfaces must be bent to begin with, and the warp must straighten them: the typical
     // pixel's distance from flat shrinks by a good part.
-    let median_abs = |f: &dyn Fn(&([f32; 6], f32)) -> f32| {
+    let median_abs = |f: &dyn Fn(&Sample) -> f32| {
         let mut v: Vec<f32> = samples.iter().map(|s| f(s).abs()).collect();
         let mid = v.len() / 2;
         *v.select_nth_unstable_by(mid, f32::total_cmp).1

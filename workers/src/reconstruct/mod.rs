@@ -629,7 +629,7 @@ fn footprint_length(size: Vec3) -> f32 {
 /// the mask's box is far longer than any asset of the category, and its points fall into two
 /// groups along the box's long side each the size of such an asset. The first part keeps the
 /// instance id, the second gets `new_instance`; both keep the mask's id for the depth checks.
-fn split_merged(
+pub fn split_merged(
     obs: &ObservedObject,
     best: &AssetRecord,
     index: &AssetIndex,
