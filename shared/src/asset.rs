@@ -1,4 +1,5 @@
-//! Asset metadata: the `asset.json` contract of `DESIGN.md` §4.
+//! Asset metadata: the `asset.json` contract (these types define it; frames and units as README.md,
+//! "Conventions", states them).
 
 use std::fmt;
 use std::str::FromStr;
@@ -95,7 +96,7 @@ pub fn canonical_rotation(up: Axis, front: Axis) -> Result<Mat3> {
     Ok(Mat3::from_cols(r, -f, u).transpose())
 }
 
-/// How an asset may be resized to fit an observed box (`DESIGN.md` §4).
+/// How an asset may be resized to fit an observed box.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "SCREAMING_SNAKE_CASE")]
 pub enum ScalingStrategy {

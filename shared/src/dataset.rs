@@ -1,7 +1,8 @@
-//! Dataset rows (`DESIGN.md` §4): one scene row and one object row per placed object, written by
-//! workers into Parquet part files and merged by compaction into `scenes.parquet` and
-//! `objects.parquet`. Rows are derived from a scene's `job.json` and `layout.json` alone, so a row
-//! lost with a killed worker can always be rebuilt from the scene folder.
+//! Dataset rows (the Parquet contract; these types define it): one scene row and one object row per
+//! placed object, written by workers into Parquet part files and merged by compaction into
+//! `scenes.parquet` and `objects.parquet`. Rows are derived from a scene's `job.json` and
+//! `layout.json` alone, so a row lost with a killed worker can always be rebuilt from the scene
+//! folder.
 
 use std::sync::Arc;
 

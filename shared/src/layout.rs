@@ -1,4 +1,4 @@
-//! Layouts: what one scene is (`layout.json`, `DESIGN.md` §4).
+//! Layouts: what one scene is (`layout.json`; these types define it).
 
 use std::collections::BTreeMap;
 

@@ -5,7 +5,7 @@
 //! oriented boxes, view spheres, cameras), layouts and scene graphs ([`layout`]), generation jobs
 //! ([`job`]), dataset rows ([`dataset`]) and the Arrow schemas of the Parquet files ([`schema`]).
 //!
-//! Conventions (see `DESIGN.md` §3): metres, right-handed world with **+Z up**; assets in their
+//! Conventions (README.md, "Conventions"): metres, right-handed world with **+Z up**; assets in their
 //! canonical frame face **−Y** with the origin at the bottom centre of their bounding box; cameras use
 //! the OpenCV convention (x right, y down, z forward); quaternions are serialised `[w, x, y, z]`.
 //! No GPU and no heavy I/O in this crate.

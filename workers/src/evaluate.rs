@@ -1,4 +1,4 @@
-//! The paper's fidelity metrics for a reconstructed layout against the true one (DESIGN §6):
+//! The paper's fidelity metrics for a reconstructed layout against the true one:
 //! object recovery, category preservation, rotation AUC@60° (geodesic, modulo symmetry),
 //! translation AUC@0.5 m and scene-graph accuracy, for primary and secondary objects.
 

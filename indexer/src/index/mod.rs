@@ -1,5 +1,5 @@
 //! The index of an asset library: feature store, views, HNSW graph and manifest in one folder per
-//! library and extractor (DESIGN §4), built incrementally and in shards.
+//! library and extractor (files listed in README.md, "The index"), built incrementally and in shards.
 
 mod build;
 pub mod feature_store;

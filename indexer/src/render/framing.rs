@@ -1,4 +1,4 @@
-//! Cameras around one asset: the authors' framing rule (DESIGN §5) applied to any direction.
+//! Cameras around one asset: the authors' framing rule applied to any direction.
 
 use glam::Vec3;
 use imaginarium_shared::geometry::camera::framing_distance;

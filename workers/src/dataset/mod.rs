@@ -1,4 +1,4 @@
-//! The dataset on disk (`DESIGN.md` §4). Each job's outputs are one folder keyed by its job id,
+//! The dataset on disk. Each job's outputs are one folder keyed by its job id,
 //! written whole into a temporary folder and renamed into place, so a redelivered job finds its
 //! folder and never writes it twice. Next to the folders, each worker appends scene and object rows
 //! to Parquet part files ([`parts`]); [`compact`] merges them into `scenes.parquet` and

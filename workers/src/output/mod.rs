@@ -1,4 +1,4 @@
-//! Writing a scene's files (DESIGN §4): `layout.json`, `scene.glb`, the guide's image, depth,
+//! Writing a scene's files: `layout.json`, `scene.glb`, the guide's image, depth,
 //! instance mask and labels, and pictures. Every file is written atomically.
 
 use std::path::Path;

@@ -1,4 +1,4 @@
-//! Scale under the four strategies of the authors' implementation (DESIGN §4): fit the asset's box
+//! Scale under the four strategies of the authors' implementation: fit the asset's box
 //! to the observed box, keeping what each kind of asset must keep.
 
 use glam::Vec3;
