@@ -1,6 +1,8 @@
 //! The procedural guide source: valid, deterministic scenes, and an observation that carries
 //! nothing a perception stack could not see.
 
+mod common;
+
 use std::path::PathBuf;
 
 use imaginarium_shared::layout::Relation;
@@ -9,10 +11,7 @@ use imaginarium_workers::guide::{GuideRequest, GuideSource};
 
 fn catalog() -> (tempfile::TempDir, PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
-    let cat = tmp.path().join("cat");
-    let report = imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
-    assert!(report.failures.is_empty());
+    let cat = common::builtin_catalog(tmp.path());
     (tmp, cat)
 }
 

@@ -2,10 +2,8 @@
 //! above a floor under the `realistic` error model, a mask holding two chairs becomes two chairs,
 //! and guides without objects or with depth in the wrong unit come back with the reason recorded.
 
-use std::path::PathBuf;
+mod common;
 
-use imaginarium_indexer::index::{IndexOptions, build_index};
-use imaginarium_indexer::render::Framing;
 use imaginarium_workers::evaluate::{MIN_VISIBLE_PIXELS, ObjectScore, auc, score_layout};
 use imaginarium_workers::guide::perception::{PerceptionLevel, PerceptionModel, Vocabulary, perturb};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
@@ -15,18 +13,7 @@ use imaginarium_workers::pipeline::Pipeline;
 #[test]
 fn the_pipeline_survives_realistic_perception() {
     let tmp = tempfile::tempdir().unwrap();
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
-    let cat = tmp.path().join("cat");
-    imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
-    let index = tmp.path().join("index");
-    let options = IndexOptions {
-        framing: Framing {
-            size_px: 96,
-            ..Framing::default()
-        },
-        ..Default::default()
-    };
-    build_index(&cat, &index, &options, &|_, _| {}).unwrap();
+    let (cat, index) = common::builtin_index(tmp.path(), 96);
     let pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let guide = |source: &mut ProceduralGuide, prompt: &str, seed: u64| {
@@ -52,13 +39,7 @@ fn the_pipeline_survives_realistic_perception() {
     assert_eq!(exact.provenance.depth_correction, None);
 
     // The realistic error model over a few scenes: a floor under each score.
-    let vocabulary = Vocabulary::new(
-        pipeline
-            .index
-            .assets
-            .iter()
-            .map(|r| (r.meta.category.as_str(), r.meta.retrieval_class.as_str())),
-    );
+    let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
     let model = PerceptionModel::level(PerceptionLevel::Realistic);
     let mut scores: Vec<ObjectScore> = Vec::new();
     for (prompt, seed) in [

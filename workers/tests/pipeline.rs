@@ -1,10 +1,10 @@
 //! The whole reconstruction on procedural scenes with known layouts: objects come back where they
 //! were, deterministically, and bad inputs are named.
 
+mod common;
+
 use std::path::PathBuf;
 
-use imaginarium_indexer::index::{IndexOptions, build_index};
-use imaginarium_indexer::render::Framing;
 use imaginarium_workers::evaluate::score_layout;
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
@@ -13,19 +13,7 @@ use imaginarium_workers::pipeline::Pipeline;
 #[test]
 fn procedural_scenes_are_reconstructed_close_to_the_truth() {
     let tmp = tempfile::tempdir().unwrap();
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
-    let cat = tmp.path().join("cat");
-    imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
-    let index = tmp.path().join("index");
-    let options = IndexOptions {
-        framing: Framing {
-            size_px: 96,
-            ..Framing::default()
-        },
-        ..Default::default()
-    };
-    let report = build_index(&cat, &index, &options, &|_, _| {}).unwrap();
-    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let (cat, index) = common::builtin_index(tmp.path(), 96);
     let mut pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut library = imaginarium_workers::scene::AssetLibrary::open(&cat).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
@@ -165,9 +153,7 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
 #[test]
 fn bad_observations_get_clear_errors() {
     let tmp = tempfile::tempdir().unwrap();
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
-    let cat = tmp.path().join("cat");
-    imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
+    let cat = common::builtin_catalog(tmp.path());
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let o = source
         .guide(&GuideRequest {

@@ -2,6 +2,8 @@
 //! done once, a failing job is retried with back-off and dead-lettered with its error after the
 //! configured attempts, a malformed message is dead-lettered at once, and the others are unaffected.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -199,21 +201,9 @@ fn tables(root: &std::path::Path) -> (Vec<String>, Vec<String>) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn in_process_run_and_broker_worker_write_identical_datasets() {
-    use imaginarium_indexer::index::{IndexOptions, build_index};
     use imaginarium_workers::runner::JobRunner;
     let tmp = tempfile::tempdir().unwrap();
-    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
-    let cat = tmp.path().join("cat");
-    imaginarium_indexer::ingest::ingest(&root, &cat, &Default::default()).unwrap();
-    let index = tmp.path().join("index");
-    let options = IndexOptions {
-        framing: imaginarium_indexer::render::Framing {
-            size_px: 64,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    build_index(&cat, &index, &options, &|_, _| {}).unwrap();
+    let (cat, index) = common::builtin_index(tmp.path(), 64);
     let jobs: Vec<Job> = (0..3)
         .map(|k| Job {
             seed: k,

@@ -3,12 +3,13 @@
 //! named (never a hang), support cycles are reported, physics drops a floating object onto the
 //! floor without drifting, and the same layout refines to the same result.
 
+mod common;
+
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use glam::{Quat, Vec3};
-use imaginarium_indexer::index::{AssetIndex, IndexOptions, build_index};
-use imaginarium_indexer::render::Framing;
+use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::geometry::{CameraPose, Intrinsics, Plane};
 use imaginarium_shared::layout::{
     CameraRecord, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, Room, SceneGraph, Wall,
@@ -29,18 +30,7 @@ fn fixture() -> &'static Fixture {
     static FIXTURE: OnceLock<Fixture> = OnceLock::new();
     FIXTURE.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/builtin");
-        let catalog = dir.path().join("cat");
-        imaginarium_indexer::ingest::ingest(&root, &catalog, &Default::default()).unwrap();
-        let index_dir = dir.path().join("index");
-        let options = IndexOptions {
-            framing: Framing {
-                size_px: 32,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        build_index(&catalog, &index_dir, &options, &|_, _| {}).unwrap();
+        let (catalog, index_dir) = common::builtin_index(dir.path(), 32);
         let index = AssetIndex::open(&index_dir, None).unwrap();
         assert_eq!(index.voxels.len(), 93, "every asset got a voxel proxy at index time");
         Fixture {

@@ -242,13 +242,7 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     };
     pipeline.options.depth_scale = !a.no_depth_scale;
     let perception = EvalPerception::from_args(&a)?;
-    let vocabulary = Vocabulary::new(
-        pipeline
-            .index
-            .assets
-            .iter()
-            .map(|r| (r.meta.category.as_str(), r.meta.retrieval_class.as_str())),
-    );
+    let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
     if a.refine_ablation {
         return refine_ablation(&a, &mut pipeline, &mut source, &perception, &vocabulary);
     }

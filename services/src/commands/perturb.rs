@@ -48,14 +48,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     };
     let observation = load_observation(&files)?;
     let vocabulary = match &a.catalog {
-        Some(catalog) => {
-            let records = imaginarium_indexer::ingest::read_catalog(catalog)?;
-            Vocabulary::new(
-                records
-                    .iter()
-                    .map(|r| (r.meta.category.as_str(), r.meta.retrieval_class.as_str())),
-            )
-        }
+        Some(catalog) => Vocabulary::from_records(&imaginarium_indexer::ingest::read_catalog(catalog)?),
         None => Vocabulary::new(
             observation
                 .labels

@@ -54,6 +54,13 @@ pub fn symmetric_eigen(m: Mat3) -> ([f32; 3], Mat3) {
     (values, Mat3::from_cols(cols[0], cols[1], third))
 }
 
+/// Tukey's biweight of a residual: (1 − (r/c)²)² within the cut-off `c`, 0 beyond it — the weight
+/// robust fits give a point, so that outliers count for nothing and near misses for little.
+pub fn tukey_weight(residual: f32, cutoff: f32) -> f32 {
+    let u = residual / cutoff;
+    if u.abs() < 1.0 { (1.0 - u * u).powi(2) } else { 0.0 }
+}
+
 /// Covariance (population) and mean of a point set.
 pub fn covariance(points: &[Vec3]) -> (Vec3, Mat3) {
     let n = points.len().max(1) as f64;
@@ -117,6 +124,16 @@ mod tests {
         assert!((x[2] - 0.0).abs() < 1e-12, "{x:?}");
         assert!(solve(&[1.0, 2.0, 2.0, 4.0], &[1.0, 2.0], 2).is_none());
         assert!(solve(&[1.0], &[1.0, 2.0], 1).is_none());
+    }
+
+    #[test]
+    fn tukey_weights_by_hand() {
+        assert_eq!(tukey_weight(0.0, 1.0), 1.0);
+        // (1 − 0.25)² at half the cut-off, either sign.
+        assert_eq!(tukey_weight(0.5, 1.0), 0.5625);
+        assert_eq!(tukey_weight(-0.05, 0.1), tukey_weight(0.05, 0.1));
+        assert_eq!(tukey_weight(1.0, 1.0), 0.0);
+        assert_eq!(tukey_weight(-3.0, 1.0), 0.0);
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 use glam::Vec3;
 use imaginarium_shared::geometry::Plane;
+use imaginarium_shared::geometry::linalg::tukey_weight;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -78,14 +79,7 @@ pub fn refine_tukey(points: &[Vec3], start: Plane, c: f32) -> Plane {
         let (mut sw, mut mean) = (0f64, [0f64; 3]);
         let weights: Vec<f64> = points
             .iter()
-            .map(|q| {
-                let r = plane.signed_distance(*q) / c;
-                if r.abs() < 1.0 {
-                    f64::from((1.0 - r * r).powi(2))
-                } else {
-                    0.0
-                }
-            })
+            .map(|q| f64::from(tukey_weight(plane.signed_distance(*q), c)))
             .collect();
         for (q, &w) in points.iter().zip(&weights) {
             sw += w;

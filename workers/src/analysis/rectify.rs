@@ -9,7 +9,7 @@
 //! camera pose and stays.
 
 use glam::Vec3;
-use imaginarium_shared::geometry::linalg::solve;
+use imaginarium_shared::geometry::linalg::{solve, tukey_weight};
 
 use super::SceneAnalysis;
 use crate::guide::Observation;
@@ -119,11 +119,10 @@ pub fn measure_warp(o: &Observation, analysis: &SceneAnalysis) -> Option<DepthWa
         let mut used = 0usize;
         for (t, r) in &samples {
             let predicted: f32 = t.iter().zip(&c).map(|(a, b)| a * b).sum();
-            let e = (r - predicted) / TUKEY_C;
-            if e.abs() >= 1.0 {
+            let wgt = f64::from(tukey_weight(r - predicted, TUKEY_C));
+            if wgt <= 0.0 {
                 continue;
             }
-            let wgt = f64::from((1.0 - e * e).powi(2));
             used += 1;
             for a in 0..6 {
                 atb[a] += wgt * f64::from(t[a] * r);

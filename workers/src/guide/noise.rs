@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::Observation;
+use super::perception::{gauss, morph};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PerceptionNoise {
@@ -32,27 +33,6 @@ impl Default for PerceptionNoise {
             mask_px: 1,
             drop_below_px: 150,
             confusion: 0.03,
-        }
-    }
-}
-
-fn gauss(rng: &mut ChaCha8Rng) -> f32 {
-    let (u, v): (f32, f32) = (rng.random_range(1e-7..1.0), rng.random_range(0.0..1.0));
-    (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
-}
-
-/// Grows (`grow`) or shrinks one instance's mask by a pixel.
-fn morph(ids: &mut [u32], w: usize, h: usize, id: u32, grow: bool) {
-    let before = ids.to_vec();
-    for y in 1..h.saturating_sub(1) {
-        for x in 1..w.saturating_sub(1) {
-            let i = y * w + x;
-            let around = [i - 1, i + 1, i - w, i + w];
-            if grow && before[i] != id && around.iter().any(|&j| before[j] == id) {
-                ids[i] = id;
-            } else if !grow && before[i] == id && around.iter().any(|&j| before[j] != id) {
-                ids[i] = 0;
-            }
         }
     }
 }

@@ -302,6 +302,15 @@ pub struct Vocabulary {
 }
 
 impl Vocabulary {
+    /// Every category of a catalog's or an index's assets.
+    pub fn from_records<'a>(records: impl IntoIterator<Item = &'a imaginarium_shared::asset::AssetRecord>) -> Self {
+        Self::new(
+            records
+                .into_iter()
+                .map(|r| (r.meta.category.as_str(), r.meta.retrieval_class.as_str())),
+        )
+    }
+
     /// From `(category, retrieval class)` pairs.
     pub fn new<'a>(pairs: impl IntoIterator<Item = (&'a str, &'a str)>) -> Self {
         let pairs: BTreeSet<(&str, &str)> = pairs.into_iter().collect();
@@ -328,7 +337,8 @@ fn is_surface(label: &str) -> bool {
     matches!(label, "floor" | "wall" | "ceiling")
 }
 
-fn gauss(rng: &mut ChaCha8Rng) -> f32 {
+/// A standard normal sample (Box–Muller).
+pub(super) fn gauss(rng: &mut ChaCha8Rng) -> f32 {
     let (u, v): (f32, f32) = (rng.random_range(1e-7..1.0), rng.random_range(0.0..1.0));
     (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
 }
@@ -397,13 +407,20 @@ fn pixel_counts(ids: &[u32]) -> BTreeMap<u32, usize> {
     counts
 }
 
+/// The lowest id above every mask id and label of an observation.
+fn next_free_id(o: &Observation) -> u32 {
+    let in_masks = o.instances.iter().copied().max().unwrap_or(0);
+    let labelled = o.labels.keys().copied().max().unwrap_or(0);
+    in_masks.max(labelled) + 1
+}
+
 fn remove_instance(o: &mut Observation, id: u32) {
     o.instances.iter_mut().filter(|i| **i == id).for_each(|i| *i = 0);
     o.labels.remove(&id);
 }
 
 /// Grows (`grow`) or shrinks one instance's mask by a pixel (4-neighbourhood).
-fn morph(ids: &mut [u32], w: usize, h: usize, id: u32, grow: bool) {
+pub(super) fn morph(ids: &mut [u32], w: usize, h: usize, id: u32, grow: bool) {
     let before = ids.to_vec();
     for y in 1..h.saturating_sub(1) {
         for x in 1..w.saturating_sub(1) {
@@ -479,14 +496,7 @@ fn split_instances(o: &mut Observation, p: f32, rng: &mut ChaCha8Rng) {
     }
     let w = o.width as usize;
     let counts = pixel_counts(&o.instances);
-    let mut next = o
-        .instances
-        .iter()
-        .copied()
-        .max()
-        .unwrap_or(0)
-        .max(o.labels.keys().copied().max().unwrap_or(0))
-        + 1;
+    let mut next = next_free_id(o);
     for id in object_ids(o) {
         if counts.get(&id).copied().unwrap_or(0) < SPLIT_MIN_PX || rng.random::<f32>() >= p {
             continue;
@@ -535,14 +545,7 @@ fn add_false_positives(o: &mut Observation, expected: f32, vocabulary: &Vocabula
         let id = o.instances[i];
         id == 0 || o.labels.get(&id).is_some_and(|l| is_surface(l))
     };
-    let mut next = o
-        .instances
-        .iter()
-        .copied()
-        .max()
-        .unwrap_or(0)
-        .max(o.labels.keys().copied().max().unwrap_or(0))
-        + 1;
+    let mut next = next_free_id(o);
     for _ in 0..count {
         // A few tries for a centre on the background.
         for _ in 0..20 {

@@ -9,6 +9,7 @@
 //! Objects the image cuts off, flat objects and objects with few points give no evidence; one
 //! wrong retrieval or an unusually tall variant is an outlier the median ignores.
 
+use imaginarium_shared::geometry::linalg::tukey_weight;
 use imaginarium_shared::layout::DepthCorrection;
 
 /// One object's evidence: the height its depth points show, the real height of the asset
@@ -55,8 +56,7 @@ const UNIT_DENSITY_SHARE: f32 = 0.5;
 const MODE_BANDWIDTH: f32 = 0.015;
 
 fn tukey(r: f32) -> f32 {
-    let u = r / TUKEY_C;
-    if u.abs() < 1.0 { (1.0 - u * u).powi(2) } else { 0.0 }
+    tukey_weight(r, TUKEY_C)
 }
 
 fn median(mut v: Vec<f32>) -> f32 {
