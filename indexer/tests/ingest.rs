@@ -160,9 +160,9 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
     write(&lib.join("bad_axes/m.obj"), &cube_obj());
     write(
         &lib.join("unsupported/asset.json"),
-        r#"{"id":"unsupported","model":"m.fbx","category":"box","retrieval_class":"box","scaling_strategy":"ISOTROPIC"}"#,
+        r#"{"id":"unsupported","model":"m.blend","category":"box","retrieval_class":"box","scaling_strategy":"ISOTROPIC"}"#,
     );
-    write(&lib.join("unsupported/m.fbx"), "fbx");
+    write(&lib.join("unsupported/m.blend"), "BLENDER");
 
     let out = tmp.path().join("cat");
     let report = ingest(&lib, &out, &IngestOptions { max_triangles: 1000 }).unwrap();
@@ -394,9 +394,28 @@ fn authors_full_column_shape_ingests_every_row() {
     let tmp = tempfile::tempdir().unwrap();
     let report = ingest(&fixture, tmp.path(), &IngestOptions::default()).unwrap();
     assert!(report.failures.is_empty(), "{:#?}", report.failures);
-    assert_eq!(report.ingested.len(), 4);
+    assert_eq!(
+        report.ingested.len(),
+        5,
+        "the byte-order mark before `id` is no part of the name"
+    );
     let recs = read_catalog(tmp.path()).unwrap();
     let by_id = |id: &str| recs.iter().find(|r| r.meta.id == id).unwrap();
+    // The Chinese twins are kept: the caption as an alternate, the class names as aliases.
+    assert_eq!(by_id("7").meta.alternate_captions, vec!["浅色木凳".to_string()]);
+    assert_eq!(
+        by_id("7").meta.aliases,
+        vec!["矮凳".to_string(), "凳椅沙发".to_string()]
+    );
+    assert_eq!(
+        by_id("19").meta.aliases,
+        vec!["地毯".to_string()],
+        "one alias when both are the same"
+    );
+    // An FBX model found by name_en, in centimetres, rescaled to the row's bbx.
+    assert!(by_id("31").source_model.ends_with("0_chair_fbx_e.fbx"));
+    let extent = by_id("31").extent_m;
+    assert!((extent[2] - 0.9).abs() < 1e-3, "{extent:?}");
     assert!(by_id("12").meta.align_to_wall, "alignToWallNormal 1.0");
     assert!(by_id("23").meta.align_to_wall);
     assert!(!by_id("7").meta.align_to_wall, "an empty flag is false");
@@ -416,6 +435,17 @@ fn authors_full_column_shape_ingests_every_row() {
     // Zero extents got the minimum thickness, with a warning each.
     assert_eq!(by_id("19").meta.size_m.unwrap()[2], 0.005);
     assert_eq!(by_id("23").meta.size_m.unwrap()[1], 0.005);
-    assert_eq!(report.warnings.len(), 2, "{:#?}", report.warnings);
-    assert!(report.warnings.iter().all(|w| w.reason.contains("under 0.005 m")));
+    assert_eq!(report.warnings.len(), 3, "{:#?}", report.warnings);
+    assert_eq!(
+        report
+            .warnings
+            .iter()
+            .filter(|w| w.reason.contains("under 0.005 m"))
+            .count(),
+        2
+    );
+    assert!(
+        report.warnings.iter().any(|w| w.reason.contains("state 'abort'")),
+        "the curation flag is reported, the asset kept"
+    );
 }

@@ -242,6 +242,13 @@ pub struct AssetMeta {
     pub source: String,
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub author: String,
+    /// The caption in other languages or wordings (the authors' catalog writes a Chinese one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alternate_captions: Vec<String>,
+    /// Other names of the category and retrieval class (other languages, synonyms), for matching
+    /// a detector's or a prompt's labels to this asset.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub aliases: Vec<String>,
 }
 
 fn default_up() -> Axis {

@@ -90,6 +90,18 @@ pub struct SceneGraph {
     /// Objects standing against a wall (by wall index), whatever holds them up.
     #[serde(default)]
     pub against_wall: Vec<(String, usize)>,
+    /// Repeated objects that share one asset and one scale (four chairs around a table).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub groups: Vec<ObjectGroup>,
+}
+
+/// Objects of one kind decided together: one asset, one scale (the medoid of theirs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectGroup {
+    /// Object ids, sorted.
+    pub members: Vec<String>,
+    pub asset_id: String,
+    pub scale: [f32; 3],
 }
 
 impl SceneGraph {

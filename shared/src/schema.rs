@@ -15,6 +15,35 @@ fn vec3_type() -> DataType {
     DataType::FixedSizeList(Arc::new(Field::new("item", DataType::Float32, false)), 3)
 }
 
+fn string_list_type() -> DataType {
+    DataType::List(Arc::new(Field::new("item", DataType::Utf8, true)))
+}
+
+fn string_lists<'a>(lists: impl Iterator<Item = &'a [String]>) -> ArrayRef {
+    let mut b = ListBuilder::new(StringBuilder::new());
+    for list in lists {
+        for s in list {
+            b.values().append_value(s);
+        }
+        b.append(true);
+    }
+    Arc::new(b.finish())
+}
+
+/// The strings of row `i` of a list-of-strings column; a catalog written before the column
+/// existed reads as empty lists.
+fn string_list_at(batch: &RecordBatch, name: &str, i: usize) -> Result<Vec<String>> {
+    if batch.column_by_name(name).is_none() {
+        return Ok(Vec::new());
+    }
+    let list = column::<ListArray>(batch, name)?.value(i);
+    let items = list
+        .as_any()
+        .downcast_ref::<StringArray>()
+        .ok_or_else(|| Error::invalid(name, "items are not strings"))?;
+    Ok(items.iter().map(|s| s.unwrap_or_default().to_owned()).collect())
+}
+
 /// `assets.parquet`: one row per ingested asset.
 pub fn assets_schema() -> SchemaRef {
     Arc::new(Schema::new(vec![
@@ -41,6 +70,8 @@ pub fn assets_schema() -> SchemaRef {
         Field::new("license", DataType::Utf8, false),
         Field::new("source", DataType::Utf8, false),
         Field::new("author", DataType::Utf8, false),
+        Field::new("alternate_captions", string_list_type(), false),
+        Field::new("aliases", string_list_type(), false),
         Field::new("triangle_count", DataType::UInt64, false),
         Field::new("vertex_count", DataType::UInt64, false),
         Field::new("content_hash", DataType::Utf8, false),
@@ -124,6 +155,8 @@ pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
         strings(rows, |r| &r.meta.license),
         strings(rows, |r| &r.meta.source),
         strings(rows, |r| &r.meta.author),
+        string_lists(rows.iter().map(|r| r.meta.alternate_captions.as_slice())),
+        string_lists(rows.iter().map(|r| r.meta.aliases.as_slice())),
         Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.triangle_count))),
         Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.vertex_count))),
         strings(rows, |r| &r.content_hash),
@@ -212,6 +245,8 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
                 license: license.value(i).to_owned(),
                 source: source.value(i).to_owned(),
                 author: author.value(i).to_owned(),
+                alternate_captions: string_list_at(batch, "alternate_captions", i)?,
+                aliases: string_list_at(batch, "aliases", i)?,
             };
             Ok(AssetRecord {
                 meta,
@@ -255,6 +290,8 @@ mod tests {
                 license: "CC0-1.0".into(),
                 source: String::new(),
                 author: String::new(),
+                alternate_captions: Vec::new(),
+                aliases: Vec::new(),
             },
             mesh_path: "meshes/shelf_01.glb".into(),
             source_model: "shelf_01/model.glb".into(),

@@ -57,14 +57,39 @@ pub mod fuzz {
         }
     }
 
+    /// An FBX model, loaded by the FBX loader itself (not through `load_model`, which turns a
+    /// loader's panic into that file's error and would hide it from the fuzzer).
+    pub fn fbx_model(data: &[u8]) {
+        use imaginarium_indexer::ingest::confine::AssetFolder;
+        use imaginarium_indexer::ingest::load::{LoadLimits, ModelLoader};
+        let Ok(dir) = tempfile::tempdir() else { return };
+        let path = dir.path().join("model.fbx");
+        if std::fs::write(&path, data).is_err() {
+            return;
+        }
+        let Ok(folder) = AssetFolder::new(dir.path()) else {
+            return;
+        };
+        let limits = LoadLimits {
+            max_file_bytes: 16 << 20,
+            max_triangles: 100_000,
+            ..LoadLimits::default()
+        };
+        if let Ok(model) = imaginarium_indexer::ingest::fbx::FbxLoader.load(&path, &folder, &limits) {
+            assert!(model.mesh.triangle_count() <= limits.max_triangles);
+            let _ = model.mesh.validate("fbx");
+        }
+    }
+
     /// A fuzz target: arbitrary bytes in, a panic on a broken promise.
     pub type Target = fn(&[u8]);
 
     /// Every target by name, for the corpus replay.
-    pub const TARGETS: [(&str, Target); 4] = [
+    pub const TARGETS: [(&str, Target); 5] = [
         ("job_json", job_json),
         ("catalog_csv", catalog_csv),
         ("labels_json", labels_json),
         ("guide_png", guide_png),
+        ("fbx_model", fbx_model),
     ];
 }

@@ -140,6 +140,21 @@ pub fn score_layout(
         .collect()
 }
 
+/// Scene consistency over one scene's scores: of the groups of recovered true objects that share
+/// one asset (two or more), how many came back sharing one asset too — (consistent, groups).
+pub fn consistency(scene: &[ObjectScore]) -> (usize, usize) {
+    let mut by_asset: std::collections::BTreeMap<&str, Vec<Option<&str>>> = Default::default();
+    for s in scene.iter().filter(|s| s.recovered) {
+        by_asset
+            .entry(s.asset_id.as_str())
+            .or_default()
+            .push(s.estimated_asset_id.as_deref());
+    }
+    let groups: Vec<&Vec<Option<&str>>> = by_asset.values().filter(|v| v.len() >= 2).collect();
+    let consistent = groups.iter().filter(|v| v.iter().all(|e| *e == v[0])).count();
+    (consistent, groups.len())
+}
+
 /// Area under the accuracy-vs-threshold curve from 0 to `max`, normalised to [0, 1].
 pub fn auc(errors: &[f32], max: f32) -> f64 {
     if errors.is_empty() {

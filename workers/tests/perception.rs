@@ -178,3 +178,90 @@ fn the_pipeline_survives_realistic_perception() {
         layout.provenance.depth_correction
     );
 }
+
+/// Four dining chairs around a table: the truth gives them one asset. Each reconstructed alone
+/// under realistic perception errors they may not agree; as a group they share one asset and
+/// one scale, recorded in the scene graph.
+#[test]
+fn four_chairs_around_a_table_share_one_asset_and_scale() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (cat, index) = common::builtin_index(tmp.path(), 96);
+    let mut pipeline = Pipeline::open(&cat, &index).unwrap();
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
+    let model = PerceptionModel::level(PerceptionLevel::Realistic);
+    // The first dining room (by seed) whose four chairs all show.
+    let (seed, g) = (0..40u64)
+        .map(|seed| {
+            let g = source
+                .guide(&GuideRequest {
+                    prompt: "a dining room".into(),
+                    seed,
+                    size: 384,
+                })
+                .unwrap();
+            (seed, g)
+        })
+        .find(|(_, g)| {
+            let truth = g.truth.as_ref().unwrap();
+            let pixels = g.observation.pixel_counts(truth.objects.len() + 1);
+            let chairs: Vec<usize> = (0..truth.objects.len())
+                .filter(|&i| truth.objects[i].category == "dining_chair")
+                .collect();
+            chairs.len() == 4 && chairs.iter().all(|&i| pixels[i + 1] >= 3 * MIN_VISIBLE_PIXELS)
+        })
+        .expect("a dining room with four visible chairs");
+    let truth = g.truth.as_ref().unwrap();
+    let chair_asset = truth
+        .objects
+        .iter()
+        .find(|o| o.category == "dining_chair")
+        .unwrap()
+        .asset_id
+        .clone();
+    let chairs: Vec<String> = (0..truth.objects.len())
+        .filter(|&i| truth.objects[i].category == "dining_chair")
+        .map(|i| imaginarium_workers::reconstruct::object_id(i as u32 + 1))
+        .collect();
+    for (what, observation) in [
+        ("exact", g.observation.clone()),
+        ("realistic", perturb(&g.observation, &model, &vocabulary, seed)),
+    ] {
+        let (layout, _) = pipeline.run(&observation, seed, what).unwrap();
+        let group = layout
+            .scene_graph
+            .groups
+            .iter()
+            .find(|gr| gr.members.iter().any(|m| chairs.contains(m)))
+            .unwrap_or_else(|| panic!("{what}: no group of chairs in {:?}", layout.scene_graph.groups));
+        assert_eq!(
+            group.asset_id, chair_asset,
+            "{what}: the group's asset is the true chair"
+        );
+        let placed_chairs: Vec<_> = layout.objects.iter().filter(|o| chairs.contains(&o.id)).collect();
+        assert!(
+            placed_chairs.len() >= 3,
+            "{what}: {} chairs placed",
+            placed_chairs.len()
+        );
+        for o in &placed_chairs {
+            assert!(
+                group.members.contains(&o.id),
+                "{what}: {} is outside the group {:?}",
+                o.id,
+                group.members
+            );
+            assert_eq!(o.asset_id, chair_asset, "{what}: {}", o.id);
+            assert_eq!(
+                o.scale.to_array(),
+                group.scale,
+                "{what}: {} has the group's scale",
+                o.id
+            );
+        }
+    }
+    // Without groups the scene graph has none.
+    pipeline.options.groups = false;
+    let (alone, _) = pipeline.run(&g.observation, seed, "alone").unwrap();
+    assert!(alone.scene_graph.groups.is_empty());
+}

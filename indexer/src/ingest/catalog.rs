@@ -236,14 +236,14 @@ fn parse_subspaces(s: &str, size: Option<[f32; 3]>) -> Result<Vec<Subspace>, Str
 /// authors' pipeline looks models up as `{name_en}.{ext}`, ours by id; both are tried, next to the
 /// catalog, in `models/` and in a folder of either name.
 fn find_model(root: &Path, id: &str, name: &str) -> Option<PathBuf> {
-    let exts = ["glb", "gltf", "obj"];
+    let exts: Vec<&str> = super::load::model_extensions().collect();
     let stems: Vec<&str> = [id, name]
         .into_iter()
         .filter(|s| !s.is_empty() && !s.contains(['/', '\\']) && *s != "." && *s != "..")
         .collect();
     for stem in &stems {
         for dir in [root.to_path_buf(), root.join("models"), root.join(id), root.join(stem)] {
-            for ext in exts {
+            for ext in &exts {
                 let p = dir.join(format!("{stem}.{ext}"));
                 if p.is_file() {
                     return Some(p);
@@ -338,6 +338,16 @@ pub fn read_csv_from(path: &Path, data: impl std::io::Read) -> Discovery {
         };
         match parsed {
             Ok(mut meta) => {
+                if authors_shape && !get("state").is_empty() {
+                    out.warnings.push(failure(
+                        Some(&meta.id),
+                        path,
+                        format!(
+                            "row {row}: state '{}' (a flag of the authors' own curation) is not used; the asset is ingested",
+                            get("state")
+                        ),
+                    ));
+                }
                 if let Some(size) = meta.size_m {
                     let (thick, note) = thicken(size);
                     if let Some(note) = note {
@@ -357,9 +367,10 @@ pub fn read_csv_from(path: &Path, data: impl std::io::Read) -> Discovery {
                                 Some(&meta.id),
                                 path,
                                 format!(
-                                    "row {row}: no model file {0}.glb/.gltf/.obj or {1}.glb/.gltf/.obj next to the catalog, in models/ or in {0}/",
+                                    "row {row}: no model file {0}.{2} or {1}.{2} next to the catalog, in models/ or in {0}/",
                                     meta.id,
-                                    get("name_en")
+                                    get("name_en"),
+                                    super::load::model_extensions().collect::<Vec<_>>().join("|")
                                 ),
                             ));
                             continue;
@@ -383,6 +394,17 @@ pub fn read_csv_from(path: &Path, data: impl std::io::Read) -> Discovery {
                     format!("row {row}: {reason}"),
                 ));
             }
+        }
+    }
+    out
+}
+
+/// A `;`- or `|`-separated list cell, empty items dropped, repeats kept once.
+fn list(cell: &str) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for item in cell.split([';', '|']).map(str::trim).filter(|s| !s.is_empty()) {
+        if !out.iter().any(|o| o == item) {
+            out.push(item.to_owned());
         }
     }
     out
@@ -441,15 +463,17 @@ fn own_row(row: &Row) -> Result<AssetMeta, String> {
         license: get("license").to_owned(),
         source: get("source").to_owned(),
         author: get("author").to_owned(),
+        alternate_captions: list(get("alternate_captions")),
+        aliases: list(get("aliases")),
     })
 }
 
 /// One row of the authors' file. Columns read: `id`, `name_en` (model lookup, caption fallback),
 /// `bbx`, `caption_en`, `class_en`, `retrieval_class_en`, `scaling_strategy`, `inner_placement`,
-/// `alignToWallNormal`, `license`, `source`, `author_name`. Ignored on purpose: `caption_cn`,
-/// `class_cn`, `retrieval_class_cn` (Chinese twins of the English columns), `picture` (a preview
-/// image path), `portfolio_assets` and `state` (flags of the authors' own curation),
-/// `author_link`.
+/// `alignToWallNormal`, `license`, `source`, `author_name`, and the Chinese twins of the English
+/// columns: `caption_cn` as an alternate caption, `class_cn` and `retrieval_class_cn` as aliases.
+/// Ignored on purpose: `picture` (a preview image path, empty in the released file),
+/// `portfolio_assets` and `state` (flags of the authors' own curation), `author_link`.
 fn authors_row(row: &Row) -> Result<AssetMeta, String> {
     let get = |k: &str| row.get(k);
     let size_m = Some(parse_vec3(get("bbx")).map_err(|e| format!("bbx: {e}"))?);
@@ -478,6 +502,12 @@ fn authors_row(row: &Row) -> Result<AssetMeta, String> {
         license: get("license").to_owned(),
         source: get("source").to_owned(),
         author: get("author_name").to_owned(),
+        alternate_captions: [get("caption_cn")]
+            .into_iter()
+            .filter(|c| !c.is_empty())
+            .map(str::to_owned)
+            .collect(),
+        aliases: list(&format!("{};{}", get("class_cn"), get("retrieval_class_cn"))),
     })
 }
 

@@ -52,9 +52,15 @@ pub trait ModelLoader {
 pub struct GltfLoader;
 pub struct ObjLoader;
 
-/// The loaders known to ingestion, tried by file extension.
-pub fn loaders() -> [&'static dyn ModelLoader; 2] {
-    [&GltfLoader, &ObjLoader]
+/// The loaders known to ingestion, tried by file extension. A new format is one file
+/// implementing [`ModelLoader`] and one entry here.
+pub fn loaders() -> [&'static dyn ModelLoader; 3] {
+    [&GltfLoader, &ObjLoader, &super::fbx::FbxLoader]
+}
+
+/// Every extension some loader reads, lower case, in the loaders' order.
+pub fn model_extensions() -> impl Iterator<Item = &'static str> {
+    loaders().into_iter().flat_map(|l| l.extensions().iter().copied())
 }
 
 /// Loads a model whose files all lie in its own folder, with the default limits.
@@ -77,7 +83,10 @@ pub fn load_model_in(path: &Path, folder: &AssetFolder, limits: &LoadLimits) -> 
         .ok_or_else(|| {
             IndexerError::model(
                 path,
-                format!("unsupported model format '.{ext}' (glb, gltf and obj are read)"),
+                format!(
+                    "unsupported model format '.{ext}' ({} are read)",
+                    model_extensions().collect::<Vec<_>>().join(", ")
+                ),
             )
         })?;
     if !path.is_file() {
@@ -101,7 +110,7 @@ pub fn load_model_in(path: &Path, folder: &AssetFolder, limits: &LoadLimits) -> 
 }
 
 /// Reads a whole file that the limits allow.
-fn read_bounded(path: &Path, limits: &LoadLimits) -> Result<Vec<u8>> {
+pub(super) fn read_bounded(path: &Path, limits: &LoadLimits) -> Result<Vec<u8>> {
     let size = std::fs::metadata(path).map_err(|e| IndexerError::io(path, e))?.len();
     if size > limits.max_file_bytes {
         return Err(IndexerError::model(

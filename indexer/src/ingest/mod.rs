@@ -4,6 +4,7 @@
 
 pub mod catalog;
 pub mod confine;
+pub mod fbx;
 pub mod load;
 pub mod normalize;
 

@@ -253,6 +253,8 @@ pub fn generate_library() -> Vec<GeneratedAsset> {
                     license: "CC0-1.0".into(),
                     source: "imaginarium built-in generator".into(),
                     author: "Imaginarium developers".into(),
+                    alternate_captions: Vec::new(),
+                    aliases: Vec::new(),
                 },
                 mesh: made.mesh,
             });

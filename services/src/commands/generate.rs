@@ -146,6 +146,9 @@ pub struct EvalArgs {
     /// Trust the guide's depth scale (no correction from the assets' real heights).
     #[arg(long)]
     no_depth_scale: bool,
+    /// Decide every object alone: no groups of repeated objects sharing one asset and scale.
+    #[arg(long)]
+    no_groups: bool,
     /// Skip every refinement stage, to measure reconstruction alone.
     #[arg(long)]
     no_refine: bool,
@@ -241,6 +244,7 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
         }
     };
     pipeline.options.depth_scale = !a.no_depth_scale;
+    pipeline.options.groups = !a.no_groups;
     let perception = EvalPerception::from_args(&a)?;
     let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
     if a.refine_ablation {
@@ -256,6 +260,7 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     let mut times = Vec::new();
     let mut refine_times = Vec::new();
     let mut physical = (0usize, 0usize, 0usize);
+    let mut consistency = (0usize, 0usize);
     for s in 0..a.scenes {
         let seed = a.seed + s as u64;
         let (guide, observation) = eval_guide(&a, &mut source, s, &perception, &vocabulary)?;
@@ -313,6 +318,9 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
             symmetry,
         ));
         let scored = score_layout(truth, &layout, |i| shown(&pixels, i), symmetry);
+        let (same, groups) = imaginarium_workers::evaluate::consistency(&scored);
+        consistency.0 += same;
+        consistency.1 += groups;
         scene_of.extend(std::iter::repeat_n(seed, scored.len()));
         scores.extend(scored);
     }
@@ -428,6 +436,12 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
         );
     }
     println!(
+        "repeated objects: {} of {} groups of true objects sharing one asset came back sharing one ({:.2} %)",
+        consistency.0,
+        consistency.1,
+        100.0 * consistency.0 as f64 / consistency.1.max(1) as f64
+    );
+    println!(
         "analysis + reconstruction: median {:.0} ms per scene",
         times.get(times.len() / 2).copied().unwrap_or(0.0)
     );
@@ -454,7 +468,7 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
                 .map(|(n, r)| (n.to_string(), r.clone()))
                 .collect::<std::collections::BTreeMap<_, _>>()
         };
-        let json = serde_json::json!({ "level": a.level, "perception": perception.describe(), "min_pixels": a.min_pixels, "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": named(&rows), "unrefined_rows": named(&unrefined_rows), "objects": objects });
+        let json = serde_json::json!({ "level": a.level, "perception": perception.describe(), "min_pixels": a.min_pixels, "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": named(&rows), "unrefined_rows": named(&unrefined_rows), "consistency": { "consistent": consistency.0, "groups": consistency.1 }, "objects": objects });
         std::fs::write(&path, serde_json::to_string_pretty(&json)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }

@@ -302,6 +302,7 @@ impl ProceduralGuide {
             scene_graph: SceneGraph {
                 edges,
                 against_wall: against,
+                groups: Vec::new(),
             },
             provenance,
         })

@@ -4,6 +4,7 @@
 
 pub mod depth_scale;
 pub mod fit;
+mod groups;
 mod rotation;
 mod scale;
 
@@ -27,6 +28,7 @@ use crate::guide::Observation;
 use crate::refine::ShapeCache;
 use crate::{PipelineError, Result};
 use fit::{DepthView, FitModel, fit_pose, polish};
+pub use groups::GroupOptions;
 pub use rotation::{GridShape, fine_select};
 pub use scale::fit_scale;
 
@@ -64,6 +66,10 @@ pub struct ReconstructOptions {
     /// Correct the depth map's scale (and shift) from the real heights of the retrieved assets
     /// before the pose estimate (see [`depth_scale`]).
     pub depth_scale: bool,
+    /// Let repeated objects of one category that look alike share one asset and the medoid of
+    /// their scales (see [`groups`]).
+    pub groups: bool,
+    pub group: GroupOptions,
 }
 
 impl Default for ReconstructOptions {
@@ -84,6 +90,8 @@ impl Default for ReconstructOptions {
             fit_candidate_gap: 0.1,
             wall_furniture_back: 0.5,
             depth_scale: true,
+            groups: true,
+            group: GroupOptions::default(),
         }
     }
 }
@@ -163,6 +171,7 @@ pub fn reconstruct(
     let mut provenance = provenance;
     let mut objects = Vec::new();
     let mut choices = Vec::new();
+    let mut members = Vec::new();
     let mut edges = Vec::new();
     let mut against = Vec::new();
     let depth_view = DepthView {
@@ -361,6 +370,11 @@ pub fn reconstruct(
             obb_used,
             fit_cost,
         });
+        members.push(groups::Member {
+            obs: obs.clone(),
+            features,
+            candidates,
+        });
     }
     // One object in two masks (an occluder cut it): both fit the same asset in the same place.
     let pixels: HashMap<String, usize> = analysis
@@ -389,6 +403,19 @@ pub fn reconstruct(
             e.parent = Some(kept.clone());
         }
     }
+    let groups = if options.groups {
+        let ctx = PoseContext {
+            index,
+            shapes,
+            options,
+            analysis,
+            depth_view: &depth_view,
+            templates_views: &templates_views,
+        };
+        groups::share(&ctx, &members, &mut objects, &mut choices, &options.group)
+    } else {
+        Vec::new()
+    };
     let ms = |s: f64| (s * 1e3 * 1000.0).round() / 1000.0;
     provenance.stage_timings_ms.insert("features".into(), ms(t_features));
     provenance.stage_timings_ms.insert("retrieval".into(), ms(t_retrieval));
@@ -414,6 +441,7 @@ pub fn reconstruct(
         scene_graph: SceneGraph {
             edges,
             against_wall: against,
+            groups,
         },
         provenance,
     };
