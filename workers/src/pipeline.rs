@@ -101,6 +101,7 @@ impl Pipeline {
             // and templates, no depth fit), then the scene again on corrected depth where it is off.
             let quick = ReconstructOptions {
                 depth_fit: false,
+                groups: false,
                 ..self.options
             };
             let (probe, probe_choices) = reconstruct(

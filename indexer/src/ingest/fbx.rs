@@ -277,7 +277,7 @@ fn file_frame(doc: &Document) -> std::result::Result<DMat4, String> {
     // mirrored X, which `polygons` answers by reversing the winding.
     let to_frame = DMat3::from_cols(coord, up, front).transpose();
     let centimetres = get("UnitScaleFactor", 1.0);
-    if !(centimetres > 0.0) {
+    if centimetres.is_nan() || centimetres <= 0.0 {
         return Err(format!(
             "GlobalSettings UnitScaleFactor is {centimetres}, not a positive size"
         ));

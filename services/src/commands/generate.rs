@@ -149,6 +149,10 @@ pub struct EvalArgs {
     /// Decide every object alone: no groups of repeated objects sharing one asset and scale.
     #[arg(long)]
     no_groups: bool,
+    /// Largest shortfall of a group's asset below a member's own best retrieval score for the
+    /// member to join (default 0.15).
+    #[arg(long)]
+    group_score_gap: Option<f32>,
     /// Skip every refinement stage, to measure reconstruction alone.
     #[arg(long)]
     no_refine: bool,
@@ -245,6 +249,9 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     };
     pipeline.options.depth_scale = !a.no_depth_scale;
     pipeline.options.groups = !a.no_groups;
+    if let Some(gap) = a.group_score_gap {
+        pipeline.options.group.score_gap = gap;
+    }
     let perception = EvalPerception::from_args(&a)?;
     let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
     if a.refine_ablation {

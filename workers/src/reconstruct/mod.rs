@@ -304,17 +304,25 @@ pub fn reconstruct(
         } else {
             1
         };
-        let (score, asset, pose) = candidates
+        // Each fitted candidate with its key: the fit's cost plus the retrieval deficit (infinite
+        // without a fit, so the best-scoring candidate stands).
+        let fits: Vec<(f32, &AssetRecord, Pose)> = candidates
             .iter()
             .take(tried)
             .filter(|(s, _)| *s >= best_score - options.fit_candidate_gap)
-            .map(|&(s, a)| (s, a, estimate_pose(&pose_context, obs, &features, a)))
-            .min_by(|a, b| {
-                let key =
-                    |(s, _, p): &(f32, &AssetRecord, Pose)| p.fit_cost.map_or(f32::INFINITY, |c| c + (best_score - s));
-                key(a).total_cmp(&key(b))
+            .map(|&(s, a)| {
+                let pose = estimate_pose(&pose_context, obs, &features, a);
+                (pose.fit_cost.map_or(f32::INFINITY, |c| c + (best_score - s)), a, pose)
             })
+            .collect();
+        let (_, asset, pose) = *fits
+            .iter()
+            .min_by(|a, b| a.0.total_cmp(&b.0))
             .expect("the best candidate is always tried");
+        let score = candidates
+            .iter()
+            .find(|(_, a)| a.meta.id == asset.meta.id)
+            .map_or(best_score, |(s, _)| *s);
         t_rotation += pose.rotation_s;
         t_fit += pose.fit_s;
         let Pose {
@@ -374,6 +382,7 @@ pub fn reconstruct(
             obs: obs.clone(),
             features,
             candidates,
+            fitted: fits,
         });
     }
     // One object in two masks (an occluder cut it): both fit the same asset in the same place.
@@ -459,6 +468,7 @@ struct PoseContext<'a> {
 }
 
 /// One asset's pose for one object, how it was decided and what it cost.
+#[derive(Debug, Clone, Copy)]
 struct Pose {
     yaw: f32,
     translation: Vec3,
