@@ -62,7 +62,7 @@ pub fn rows_for_scene(job: &Job, scene_path: &str, layout: &Layout) -> (SceneRow
         object_count: layout.objects.len() as u32,
         guide_hash: layout.provenance.guide_hash.clone(),
         ceiling_height_m: layout.room.ceiling_height,
-        total_ms: layout.provenance.stage_timings_ms.values().sum::<f64>() as f32,
+        total_ms: layout.provenance.total_ms() as f32,
         violation_count: layout.provenance.violations.len() as u32,
     };
     let objects = layout
