@@ -180,3 +180,22 @@ fn an_fbx_asset_is_ingested_at_its_own_units() {
         "canonical extent",
     );
 }
+
+/// A concave n-gon (Blender keeps it as one polygon): covered exactly once, in one winding.
+#[test]
+fn concave_polygons_are_triangulated_inside_their_outline() {
+    let mesh = load_model(&fixture("blender_ngon.fbx")).unwrap().mesh;
+    let p = &mesh.primitives[0];
+    let corner = |i: u32| Vec3::from(p.positions[i as usize]);
+    let normals: Vec<Vec3> = p
+        .indices
+        .chunks_exact(3)
+        .map(|t| (corner(t[1]) - corner(t[0])).cross(corner(t[2]) - corner(t[0])))
+        .collect();
+    let area: f32 = normals.iter().map(|n| 0.5 * n.length()).sum();
+    // The "C": 0.3 × 0.3 m less a 0.2 × 0.1 m notch = 0.07 m²; a fan from its first corner covers 0.11.
+    assert!((area - 0.07).abs() < 1e-4, "area {area}");
+    assert!(normals.iter().all(|n| n.dot(normals[0]) > 0.0), "one winding");
+    // Blender's +Z (the C's normal) is +Y here.
+    assert!(normals[0].normalize().y > 0.99, "{}", normals[0]);
+}

@@ -454,6 +454,8 @@ fn polygons(
     let to_frame_f = to_frame.as_mat4();
     let normal_m = Mat3::from_mat4(to_frame_f).inverse().transpose();
     let mirrored = to_frame.determinant() < 0.0;
+    let mut ear = earcut::Earcut::new();
+    let mut local: Vec<u32> = Vec::new();
     let mut out: Vec<(usize, Primitive)> = Vec::new();
     for (polygon, range) in polygon_ranges(corners).enumerate() {
         if range.len() < 3 {
@@ -493,13 +495,12 @@ fn polygons(
                 p.uvs.push([uv[0] as f32, 1.0 - uv[1] as f32]);
             }
         }
-        for k in 1..range.len() as u32 - 1 {
-            let (b, c) = if mirrored {
-                (first + k + 1, first + k)
-            } else {
-                (first + k, first + k + 1)
-            };
-            p.indices.extend([first, b, c]);
+        let corners: Vec<Vec3> = p.positions[first as usize..].iter().map(|&v| Vec3::from(v)).collect();
+        triangulate(&corners, &mut ear, &mut local);
+        for t in local.chunks_exact(3) {
+            // The frame's mirror (a left-handed file) turned every polygon over; turn it back.
+            let (b, c) = if mirrored { (t[2], t[1]) } else { (t[1], t[2]) };
+            p.indices.extend([first + t[0], first + b, first + c]);
         }
     }
     for (_, p) in &mut out {
@@ -512,6 +513,35 @@ fn polygons(
         }
     }
     Ok(out)
+}
+
+/// Triangles (corner indices, in the polygon's own winding) covering one planar polygon: a
+/// triangle as it is, larger polygons by ear clipping (`earcut`), which also handles concave ones
+/// a fan would leave; a fan where the polygon is too degenerate to project.
+fn triangulate(corners: &[Vec3], ear: &mut earcut::Earcut<f32>, out: &mut Vec<u32>) {
+    out.clear();
+    let n = corners.len() as u32;
+    if n >= 4 {
+        let points: Vec<[f32; 3]> = corners.iter().map(|c| c.to_array()).collect();
+        let mut flat = Vec::with_capacity(points.len());
+        if earcut::utils3d::project3d_to_2d(&points, points.len(), &mut flat) {
+            ear.earcut(flat.iter().copied(), &[] as &[u32], out);
+        }
+    }
+    if out.is_empty() {
+        out.extend((1..n.saturating_sub(1)).flat_map(|k| [0, k, k + 1]));
+        return;
+    }
+    // Ear clipping may emit either winding; the polygon's (Newell) normal says which is front.
+    let normal: Vec3 = (0..corners.len())
+        .map(|i| corners[i].cross(corners[(i + 1) % corners.len()]))
+        .sum();
+    for t in out.chunks_exact_mut(3) {
+        let [a, b, c] = [t[0], t[1], t[2]].map(|i| corners[i as usize]);
+        if (b - a).cross(c - a).dot(normal) < 0.0 {
+            t.swap(1, 2);
+        }
+    }
 }
 
 /// The corner ranges of each polygon: FBX ends a polygon with a negative (bit-inverted) index; a
@@ -630,6 +660,33 @@ fn texture(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn concave_polygons_are_covered_exactly_once() {
+        // A "C" of area 7 (3 x 3 less a 2 x 1 notch), listed from a corner a fan leaves it from.
+        let corners: Vec<Vec3> = [(3, 1), (1, 1), (1, 2), (3, 2), (3, 3), (0, 3), (0, 0), (3, 0)]
+            .iter()
+            .map(|&(x, y)| Vec3::new(x as f32, y as f32, 0.0))
+            .collect();
+        let mut ear = earcut::Earcut::new();
+        let mut tris = Vec::new();
+        triangulate(&corners, &mut ear, &mut tris);
+        assert_eq!(tris.len(), 3 * 6);
+        let normal = Vec3::Z; // the corners run counter-clockwise seen from +Z
+        let mut area = 0.0;
+        for t in tris.chunks_exact(3) {
+            let [a, b, c] = [t[0], t[1], t[2]].map(|i| corners[i as usize]);
+            let n = (b - a).cross(c - a);
+            assert!(n.dot(normal) > 0.0, "every triangle keeps the polygon's winding");
+            area += 0.5 * n.length();
+        }
+        assert!((area - 7.0).abs() < 1e-4, "covered once: area {area}");
+        // A fan from the first corner covers 9 (part of the notch twice over).
+        let fan: f32 = (1..7)
+            .map(|k| 0.5 * (corners[k] - corners[0]).cross(corners[k + 1] - corners[0]).length())
+            .sum();
+        assert!(fan > 7.5, "{fan}");
+    }
 
     #[test]
     fn polygons_end_at_negative_indices() {
