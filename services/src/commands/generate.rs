@@ -125,8 +125,8 @@ pub struct EvalArgs {
     json: Option<PathBuf>,
     /// `instance`: guide assets are in the target library; `category`: one variant of every
     /// category (`*_02`) is held out of the target library and used alone for the guides.
-    #[arg(long, default_value = "instance")]
-    level: String,
+    #[arg(long, value_enum, default_value_t = EvalLevel::Instance)]
+    level: EvalLevel,
     /// Apply the default perception-noise model to every guide.
     #[arg(long, conflicts_with = "perception")]
     noise: bool,
@@ -206,12 +206,32 @@ const PROMPTS: [&str; 5] = [
     "a kitchen",
 ];
 
+/// What the evaluation's guides are made of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+enum EvalLevel {
+    /// The guides' assets are in the target library.
+    Instance,
+    /// One variant of every category (`*_02`) is held out of the target library and used alone
+    /// for the guides.
+    Category,
+}
+
+impl std::fmt::Display for EvalLevel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            EvalLevel::Instance => "instance",
+            EvalLevel::Category => "category",
+        })
+    }
+}
+
 pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     a.rotation_ablation |= a.table.as_deref() == Some("rotation");
     ensure_catalog(&a.catalog)?;
-    let (target, index, guides) = match a.level.as_str() {
-        "instance" => (a.catalog.clone(), a.index.clone(), a.catalog.clone()),
-        "category" => {
+    let (target, index, guides) = match a.level {
+        EvalLevel::Instance => (a.catalog.clone(), a.index.clone(), a.catalog.clone()),
+        EvalLevel::Category => {
             let held_out = |r: &imaginarium_shared::asset::AssetRecord| r.meta.id.ends_with("_02");
             let (target, guides) = (a.catalog.with_extension("target"), a.catalog.with_extension("heldout"));
             if !target.join("assets.parquet").is_file() {
@@ -220,7 +240,6 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
             }
             (target, a.index.with_extension("target"), guides)
         }
-        other => anyhow::bail!("--level is instance or category, not '{other}'"),
     };
     ensure_index(&target, &index)?;
     let mut pipeline = Pipeline::open(&target, &index)?;
