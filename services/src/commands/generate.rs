@@ -134,12 +134,12 @@ pub struct EvalArgs {
     /// guide: depth errors as a monocular depth model makes them, mask and label errors as a
     /// detector and segmenter do.
     #[arg(long)]
-    perception: Option<String>,
+    perception: Option<PerceptionLevel>,
     /// Switch error kinds of `--perception` off (comma-separated: depth-scale, depth-shift,
     /// depth-warp, depth-noise, flying-pixels, depth-holes, mask-boundary, missed-small, merge,
     /// split, false-positive, confusion, out-of-vocabulary).
     #[arg(long, value_delimiter = ',')]
-    perception_off: Vec<String>,
+    perception_off: Vec<ErrorKind>,
     /// Score only objects with at least this many pixels in the guide.
     #[arg(long, default_value_t = imaginarium_workers::evaluate::MIN_VISIBLE_PIXELS)]
     min_pixels: usize,
@@ -515,16 +515,11 @@ impl EvalPerception {
         if a.noise {
             return Ok(Self::Noise(Default::default()));
         }
-        let Some(level) = &a.perception else {
+        let Some(level) = a.perception else {
             anyhow::ensure!(a.perception_off.is_empty(), "--perception-off needs --perception");
             return Ok(Self::Exact);
         };
-        let level: PerceptionLevel = level.parse().map_err(anyhow::Error::msg)?;
-        let off = a
-            .perception_off
-            .iter()
-            .map(|k| k.parse::<ErrorKind>().map_err(anyhow::Error::msg))
-            .collect::<anyhow::Result<Vec<_>>>()?;
+        let off = a.perception_off.clone();
         let model = off.iter().fold(PerceptionModel::level(level), |m, &k| m.without(k));
         Ok(if level == PerceptionLevel::Exact {
             Self::Exact

@@ -20,10 +20,10 @@ pub struct Args {
     out: PathBuf,
     /// mild, realistic or severe (exact copies the guide).
     #[arg(long, default_value = "realistic")]
-    level: String,
+    level: PerceptionLevel,
     /// Error kinds to leave out (comma-separated; see `eval --perception-off`).
     #[arg(long, value_delimiter = ',')]
-    off: Vec<String>,
+    off: Vec<ErrorKind>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// A catalog whose categories confusions and false positives draw on; without one, the
@@ -33,12 +33,8 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
-    let level: PerceptionLevel = a.level.parse().map_err(anyhow::Error::msg)?;
-    let model = a
-        .off
-        .iter()
-        .map(|k| k.parse::<ErrorKind>().map_err(anyhow::Error::msg))
-        .try_fold(PerceptionModel::level(level), |m, k| k.map(|k| m.without(k)))?;
+    let level = a.level;
+    let model = a.off.iter().fold(PerceptionModel::level(level), |m, &k| m.without(k));
     let files = ImageGuideFiles {
         image: a.guide.join("guide.png"),
         depth: Some(a.guide.join("guide_depth.png")),
