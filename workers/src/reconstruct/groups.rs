@@ -33,8 +33,8 @@ fn is_stretched(scale: Vec3) -> bool {
 /// How alike the members of a group must be.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GroupOptions {
-    /// Largest shortfall of the shared asset's retrieval score below a member's own best: the
-    /// appearance test (a member that looks unlike the shared asset stays alone).
+    /// Largest shortfall of the shared asset's retrieval score below a member's own best, for a
+    /// member its fit never tried: the appearance test (one that looks unlike it stays alone).
     pub score_gap: f32,
     /// Largest relative differences between a member's placed height, and its longer footprint
     /// side, and the group's typical (medoid) ones: the size test. The footprint is looser: a
@@ -54,8 +54,8 @@ impl Default for GroupOptions {
 }
 
 /// Forms the groups among `objects` (placed from `members`, matched by id), gives every member of
-/// a group the group's asset (re-estimating the pose of those that had another) and the medoid
-/// scale, and returns the groups for the scene graph.
+/// a group the group's asset (with the pose fitted for it, or a fresh estimate where it was not
+/// fitted) and the medoid scale, and returns the groups for the scene graph.
 pub(super) fn share(
     ctx: &PoseContext<'_>,
     members: &[Member<'_>],
