@@ -199,3 +199,24 @@ fn concave_polygons_are_triangulated_inside_their_outline() {
     // Blender's +Z (the C's normal) is +Y here.
     assert!(normals[0].normalize().y > 0.99, "{}", normals[0]);
 }
+
+/// One geometry with two materials: the material layer assigns each polygon its slot.
+#[test]
+fn polygons_get_the_material_their_layer_names() {
+    let mesh = load_model(&fixture("blender_two_materials.fbx")).unwrap().mesh;
+    let named = |p: &imaginarium_shared::mesh::Primitive| mesh.materials[p.material].name.clone();
+    let red: Vec<_> = mesh.primitives.iter().filter(|p| named(p) == "red").collect();
+    let grey: Vec<_> = mesh.primitives.iter().filter(|p| named(p) == "grey").collect();
+    assert_eq!(red.iter().map(|p| p.triangle_count()).sum::<usize>(), 2, "the top face");
+    assert_eq!(
+        grey.iter().map(|p| p.triangle_count()).sum::<usize>(),
+        10,
+        "the other five"
+    );
+    // The red face is the top: Blender's +Z is +Y here.
+    assert!(
+        red[0].positions.iter().all(|v| (v[1] - 0.5).abs() < 1e-4),
+        "{:?}",
+        red[0].positions
+    );
+}

@@ -376,7 +376,15 @@ fn child_string<'a>(node: NodeHandle<'a>, name: &str) -> Option<&'a str> {
 
 impl<'a> Layer<'a> {
     /// The first `element` child of a geometry (`LayerElementNormal`, `LayerElementUV`, ...).
-    fn read(geometry: NodeHandle<'a>, element: &str, data: &str, index: &str, width: usize) -> Option<Layer<'a>> {
+    /// `index` names its index array; `None` for a material layer, whose data are the slot
+    /// numbers themselves although FBX writes it as `IndexToDirect`.
+    fn read(
+        geometry: NodeHandle<'a>,
+        element: &str,
+        data: &str,
+        index: Option<&str>,
+        width: usize,
+    ) -> Option<Layer<'a>> {
         let node = geometry.first_child_by_name(element)?;
         let mapping = match child_string(node, "MappingInformationType")? {
             "ByPolygonVertex" => Mapping::PolygonVertex,
@@ -385,17 +393,16 @@ impl<'a> Layer<'a> {
             "AllSame" => Mapping::AllSame,
             _ => return None,
         };
-        let direct = matches!(child_string(node, "ReferenceInformationType"), Some("Direct") | None);
+        let direct = index.is_none() || matches!(child_string(node, "ReferenceInformationType"), Some("Direct") | None);
         let values = match node.first_child_by_name(data)?.attributes().first()? {
             AttributeValue::ArrF64(v) => v.clone(),
             AttributeValue::ArrF32(v) => v.iter().map(|&x| f64::from(x)).collect(),
             AttributeValue::ArrI32(v) => v.iter().map(|&x| f64::from(x)).collect(),
             _ => return None,
         };
-        let index = if direct {
-            None
-        } else {
-            Some(node.first_child_by_name(index)?.attributes().first()?.get_arr_i32()?)
+        let index = match index {
+            Some(name) if !direct => Some(node.first_child_by_name(name)?.attributes().first()?.get_arr_i32()?),
+            _ => None,
         };
         Some(Layer {
             mapping,
@@ -448,9 +455,9 @@ fn polygons(
             "{triangles} triangles is more than the {triangle_budget} the triangle limit leaves"
         ));
     }
-    let normals = Layer::read(geometry, "LayerElementNormal", "Normals", "NormalsIndex", 3);
-    let uvs = Layer::read(geometry, "LayerElementUV", "UV", "UVIndex", 2);
-    let slots = Layer::read(geometry, "LayerElementMaterial", "Materials", "", 1);
+    let normals = Layer::read(geometry, "LayerElementNormal", "Normals", Some("NormalsIndex"), 3);
+    let uvs = Layer::read(geometry, "LayerElementUV", "UV", Some("UVIndex"), 2);
+    let slots = Layer::read(geometry, "LayerElementMaterial", "Materials", None, 1);
     let to_frame_f = to_frame.as_mat4();
     let normal_m = Mat3::from_mat4(to_frame_f).inverse().transpose();
     let mirrored = to_frame.determinant() < 0.0;
