@@ -30,14 +30,20 @@ fn string_lists<'a>(lists: impl Iterator<Item = &'a [String]>) -> ArrayRef {
     Arc::new(b.finish())
 }
 
-/// The strings of row `i` of a list-of-strings column; a catalog written before the column
-/// existed reads as empty lists.
-fn string_list_at(batch: &RecordBatch, name: &str, i: usize) -> Result<Vec<String>> {
+/// A list-of-strings column, `None` in a catalog written before the column existed (its rows
+/// read as empty lists).
+fn optional_string_lists<'a>(batch: &'a RecordBatch, name: &str) -> Result<Option<&'a ListArray>> {
     if batch.column_by_name(name).is_none() {
-        return Ok(Vec::new());
+        return Ok(None);
     }
-    let list = column::<ListArray>(batch, name)?.value(i);
-    let items = list
+    column::<ListArray>(batch, name).map(Some)
+}
+
+/// The strings of row `i` of such a column.
+fn string_list_at(list: Option<&ListArray>, name: &str, i: usize) -> Result<Vec<String>> {
+    let Some(list) = list else { return Ok(Vec::new()) };
+    let row = list.value(i);
+    let items = row
         .as_any()
         .downcast_ref::<StringArray>()
         .ok_or_else(|| Error::invalid(name, "items are not strings"))?;
@@ -214,16 +220,13 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
     let align = column::<BooleanArray>(batch, "align_to_wall")?;
     let tris = column::<UInt64Array>(batch, "triangle_count")?;
     let verts = column::<UInt64Array>(batch, "vertex_count")?;
+    let alternate_captions = optional_string_lists(batch, "alternate_captions")?;
+    let aliases = optional_string_lists(batch, "aliases")?;
     (0..batch.num_rows())
         .map(|i| {
-            let places = placement.value(i);
-            let places = places
-                .as_any()
-                .downcast_ref::<StringArray>()
-                .ok_or_else(|| Error::invalid("placement", "items are not strings"))?;
-            let placement: Vec<Placement> = places
+            let placement: Vec<Placement> = string_list_at(Some(placement), "placement", i)?
                 .iter()
-                .map(|p| p.unwrap_or_default().parse())
+                .map(|p| p.parse())
                 .collect::<Result<_>>()?;
             let meta = AssetMeta {
                 id: id.value(i).to_owned(),
@@ -245,8 +248,8 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
                 license: license.value(i).to_owned(),
                 source: source.value(i).to_owned(),
                 author: author.value(i).to_owned(),
-                alternate_captions: string_list_at(batch, "alternate_captions", i)?,
-                aliases: string_list_at(batch, "aliases", i)?,
+                alternate_captions: string_list_at(alternate_captions, "alternate_captions", i)?,
+                aliases: string_list_at(aliases, "aliases", i)?,
             };
             Ok(AssetRecord {
                 meta,

@@ -19,7 +19,7 @@ use fbxcel_dom::v7400::object::property::ObjectProperties;
 use glam::{DMat3, DMat4, DVec3, Mat3, Vec3};
 use imaginarium_shared::mesh::{Material, Mesh, Primitive, Texture};
 
-use super::confine::{AssetFolder, Unreadable};
+use super::confine::AssetFolder;
 use super::load::{LoadLimits, LoadedModel, ModelLoader, decode_texture, read_bounded};
 use crate::{IndexerError, Result};
 
@@ -61,6 +61,7 @@ impl ModelLoader for FbxLoader {
         let mut files = vec![path.to_path_buf()];
         let mut mesh = Mesh::default();
         let mut materials: HashMap<i64, usize> = HashMap::new();
+        let mut fallback: Option<usize> = None;
         let mut triangles = 0usize;
         for object in doc.objects() {
             let TypedObjectHandle::Model(TypedModelHandle::Mesh(model)) = object.get_typed() else {
@@ -90,7 +91,11 @@ impl ModelLoader for FbxLoader {
             for (slot, mut p) in prims {
                 p.material = match slots.get(slot) {
                     Some(&i) => i,
-                    None => default_material(&mut mesh),
+                    // A slot the node has no material for: one grey material, made once.
+                    None => *fallback.get_or_insert_with(|| {
+                        mesh.materials.push(Material::colored("default", [0.8, 0.8, 0.8]));
+                        mesh.materials.len() - 1
+                    }),
                 };
                 if mesh.materials[p.material].texture.is_none() {
                     p.uvs.clear();
@@ -104,14 +109,6 @@ impl ModelLoader for FbxLoader {
         }
         Ok(LoadedModel { mesh, files })
     }
-}
-
-fn default_material(mesh: &mut Mesh) -> usize {
-    if let Some(i) = mesh.materials.iter().position(|m| m.name == "default") {
-        return i;
-    }
-    mesh.materials.push(Material::colored("default", [0.8, 0.8, 0.8]));
-    mesh.materials.len() - 1
 }
 
 /// Walks the binary node records without decoding them and sums what the arrays in them declare
@@ -628,22 +625,13 @@ fn texture(
                 .filter(|s| !s.is_empty())
                 .map(|s| s.replace('\\', "/"))
                 .collect();
-            let mut found = None;
-            for name in &names {
+            // Each name as written, then its bare file name; missing and refused alike pass on.
+            let found = names.iter().find_map(|name| {
                 let bare = name.rsplit('/').next().unwrap_or(name);
-                for candidate in [name.as_str(), bare] {
-                    match folder.resolve("texture", dir, candidate) {
-                        Ok(file) => {
-                            found = Some(file);
-                            break;
-                        }
-                        Err(Unreadable::Missing(_) | Unreadable::Refused(_)) => {}
-                    }
-                }
-                if found.is_some() {
-                    break;
-                }
-            }
+                [name.as_str(), bare]
+                    .into_iter()
+                    .find_map(|candidate| folder.resolve("texture", dir, candidate).ok())
+            });
             match found {
                 Some(file) => {
                     let b = read_bounded(&file, limits)?;

@@ -182,6 +182,15 @@ pub fn reconstruct(
         intrinsics: &o.intrinsics,
         camera: &analysis.camera,
     };
+    // What every pose estimate needs besides the object and the asset: the same for the whole scene.
+    let pose_context = PoseContext {
+        index,
+        shapes,
+        options,
+        analysis,
+        depth_view: &depth_view,
+        templates_views: &templates_views,
+    };
     let (mut t_features, mut t_retrieval, mut t_rotation, mut t_fit) = (0.0, 0.0, 0.0, 0.0);
     // A ceiling the camera did not see sits on the tops of ceiling-hung objects; fitted whole,
     // they reach higher than their boxes did.
@@ -289,14 +298,6 @@ pub fn reconstruct(
             continue;
         }
 
-        let pose_context = PoseContext {
-            index,
-            shapes,
-            options,
-            analysis,
-            depth_view: &depth_view,
-            templates_views: &templates_views,
-        };
         // With the depth fit, the best-scoring few candidates are each fitted and the one whose
         // shape explains the object best (less its retrieval deficit) wins.
         let tried = if surface_fit_possible(options, obs) {
@@ -413,15 +414,7 @@ pub fn reconstruct(
         }
     }
     let groups = if options.groups {
-        let ctx = PoseContext {
-            index,
-            shapes,
-            options,
-            analysis,
-            depth_view: &depth_view,
-            templates_views: &templates_views,
-        };
-        groups::share(&ctx, &members, &mut objects, &mut choices, &options.group)
+        groups::share(&pose_context, &members, &mut objects, &mut choices, &options.group)
     } else {
         Vec::new()
     };
