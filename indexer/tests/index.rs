@@ -132,21 +132,15 @@ fn index_search_and_templates_work_and_errors_are_clear() {
         .expect("not an index")
         .to_string();
     assert!(err.contains("not an index"), "{err}");
-    let err = build_index(
-        &cat,
-        &out,
-        &IndexOptions {
-            extractor: imaginarium_indexer::features::ExtractorSpec {
-                name: "sift".into(),
-                onnx: None,
-            },
-            ..options()
-        },
-        &|_, _| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let err = imaginarium_indexer::features::ExtractorSpec::named("sift", None)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("unknown feature extractor 'sift'"), "{err}");
+    // A manifest naming an extractor this build does not know is refused with the known ones.
+    let err = serde_json::from_str::<imaginarium_indexer::features::ExtractorSpec>(r#"{"name":"sift"}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("sift") && err.contains("classical"), "{err}");
     let blocker = tmp.path().join("blocker");
     std::fs::write(&blocker, "x").unwrap();
     let err = build_index(&cat, &blocker.join("index"), &options(), &|_, _| {})

@@ -125,14 +125,7 @@ fn onnx_extractor_matches_onnxruntime_python_and_reports_bad_models() {
     .unwrap()
     .to_string();
     assert!(garbage.contains("garbage.onnx"), "{garbage}");
-    let no_model = ExtractorSpec {
-        name: "onnx".into(),
-        onnx: None,
-    }
-    .build()
-    .err()
-    .unwrap()
-    .to_string();
+    let no_model = ExtractorSpec::named("onnx", None).err().unwrap().to_string();
     assert!(no_model.contains("--onnx-model"), "{no_model}");
 
     // A whole index built with it: the manifest records the spec, so the reader rebuilds it.
@@ -147,7 +140,9 @@ fn onnx_extractor_matches_onnxruntime_python_and_reports_bad_models() {
     let cat = tmp.path().join("cat");
     imaginarium_indexer::ingest::ingest(&lib, &cat, &Default::default()).unwrap();
     let options = imaginarium_indexer::index::IndexOptions {
-        extractor: ExtractorSpec::onnx(config(tmp.path(), &runtime)),
+        extractor: ExtractorSpec::Onnx {
+            onnx: config(tmp.path(), &runtime),
+        },
         framing: imaginarium_indexer::render::Framing {
             size_px: 48,
             ..Default::default()

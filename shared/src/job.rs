@@ -6,6 +6,59 @@ use crate::{Error, Result};
 
 pub const JOB_SCHEMA_VERSION: u32 = 1;
 
+/// Where a job stands: the one vocabulary of the queue's events, the workers' metrics and the
+/// API's records. The order is progress: a state never gives way to an earlier one (a late
+/// `retrying` event after `done` is ignored).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobState {
+    /// Accepted and published; no worker has settled it yet.
+    Queued,
+    /// Failed and waiting out a back-off before the next attempt.
+    Retrying,
+    /// Dead-lettered: bad input, or out of attempts.
+    Failed,
+    /// Its outputs are in the dataset.
+    Done,
+}
+
+impl JobState {
+    pub const ALL: [JobState; 4] = [JobState::Queued, JobState::Retrying, JobState::Failed, JobState::Done];
+
+    /// The name used in JSON, metric labels and logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            JobState::Queued => "queued",
+            JobState::Retrying => "retrying",
+            JobState::Failed => "failed",
+            JobState::Done => "done",
+        }
+    }
+}
+
+impl std::fmt::Display for JobState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What a job asks for, without its arguments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobKind {
+    Generate,
+    IndexShard,
+}
+
+impl JobKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            JobKind::Generate => "generate",
+            JobKind::IndexShard => "index_shard",
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum JobSpec {
@@ -18,6 +71,15 @@ pub enum JobSpec {
     },
     /// Index one shard `shard` of `shards` of a catalog.
     IndexShard { catalog: String, shard: u32, shards: u32 },
+}
+
+impl JobSpec {
+    pub fn kind(&self) -> JobKind {
+        match self {
+            JobSpec::Generate { .. } => JobKind::Generate,
+            JobSpec::IndexShard { .. } => JobKind::IndexShard,
+        }
+    }
 }
 
 /// Guide and template sides a job may ask for, in pixels.
@@ -154,6 +216,18 @@ mod tests {
         )
         .unwrap();
         assert!(shard.validate().is_err());
+    }
+
+    #[test]
+    fn job_states_serialise_by_name_and_order_by_progress() {
+        for s in JobState::ALL {
+            assert_eq!(serde_json::to_value(s).unwrap(), s.name());
+            assert_eq!(serde_json::from_value::<JobState>(s.name().into()).unwrap(), s);
+        }
+        assert!(JobState::Queued < JobState::Retrying);
+        assert!(JobState::Retrying < JobState::Failed);
+        assert!(JobState::Failed < JobState::Done);
+        assert!(serde_json::from_str::<JobState>(r#""dead""#).is_err());
     }
 
     #[test]

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::rotation::wxyz;
 use crate::geometry::{CameraPose, Intrinsics, Obb, Plane};
+use crate::timings::StageTimings;
 
 pub const LAYOUT_VERSION: u32 = 1;
 
@@ -124,9 +125,8 @@ pub struct Provenance {
     /// Backend chosen per stage (`guide`, `features`, ...).
     pub backends: BTreeMap<String, String>,
     pub versions: BTreeMap<String, String>,
-    /// Wall-clock milliseconds per stage, and per part of reconstruction (see
-    /// [`RECONSTRUCTION_PARTS`]); the whole is [`Provenance::total_ms`].
-    pub stage_timings_ms: BTreeMap<String, f64>,
+    /// Wall-clock milliseconds per stage; the whole is [`StageTimings::total_ms`].
+    pub stage_timings_ms: StageTimings,
     /// Constraints a refinement could not satisfy and objects left out, in words.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub violations: Vec<String>,
@@ -135,18 +135,10 @@ pub struct Provenance {
     pub depth_correction: Option<DepthCorrection>,
 }
 
-/// Timing entries that are parts of `reconstruct_total`, not stages of their own: summing them
-/// with it would count reconstruction twice.
-pub const RECONSTRUCTION_PARTS: [&str; 4] = ["features", "retrieval", "rotation", "depth_fit"];
-
 impl Provenance {
     /// The time of every stage together, each counted once.
     pub fn total_ms(&self) -> f64 {
-        self.stage_timings_ms
-            .iter()
-            .filter(|(k, _)| !RECONSTRUCTION_PARTS.contains(&k.as_str()))
-            .map(|(_, v)| v)
-            .sum()
+        self.stage_timings_ms.total_ms()
     }
 }
 
@@ -176,23 +168,6 @@ pub struct Layout {
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn total_time_counts_reconstruction_once() {
-        let mut p = Provenance::default();
-        for (k, v) in [
-            ("analysis", 10.0),
-            ("reconstruct_total", 30.0),
-            ("features", 5.0),
-            ("retrieval", 6.0),
-            ("rotation", 7.0),
-            ("depth_fit", 8.0),
-            ("refine_global", 2.0),
-        ] {
-            p.stage_timings_ms.insert(k.into(), v);
-        }
-        assert_eq!(p.total_ms(), 42.0);
-    }
-
     use super::*;
 
     #[test]

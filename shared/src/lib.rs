@@ -2,8 +2,8 @@
 //!
 //! Everything another crate needs to agree on lives here and nowhere else: asset metadata
 //! ([`asset`]), CPU meshes ([`mesh`]), geometry in the world frame ([`geometry`]: rotations, planes,
-//! oriented boxes, view spheres, cameras), layouts and scene graphs ([`layout`]), generation jobs
-//! ([`job`]), dataset rows ([`dataset`]) and the Arrow schemas of the Parquet files ([`schema`]).
+//! oriented boxes, view spheres, cameras), layouts and scene graphs ([`layout`]), generation jobs and their states
+//! ([`job`]), stage timings ([`timings`]), dataset rows ([`dataset`]) and the Arrow schemas of the Parquet files ([`schema`]).
 //!
 //! Conventions (README.md, "Conventions"): metres, right-handed world with **+Z up**; assets in their
 //! canonical frame face **−Y** with the origin at the bottom centre of their bounding box; cameras use
@@ -18,5 +18,6 @@ pub mod job;
 pub mod layout;
 pub mod mesh;
 pub mod schema;
+pub mod timings;
 
 pub use error::{Error, Result};

@@ -11,6 +11,9 @@ use prometheus_client::metrics::gauge::Gauge;
 use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
 use prometheus_client::registry::Registry;
 
+use imaginarium_shared::job::JobState;
+use imaginarium_shared::timings::StageTimings;
+
 use crate::queue::Outcome;
 
 type Labels = Vec<(String, String)>;
@@ -103,7 +106,7 @@ impl Metrics {
         let mut registry = Registry::with_prefix("imaginarium");
         registry.register(
             "jobs",
-            "Messages handled, by queue and outcome (done, retried, dead)",
+            "Messages handled, by queue and the state they left the job in (done, retrying, failed)",
             jobs.clone(),
         );
         registry.register(
@@ -148,14 +151,9 @@ impl Metrics {
     }
 
     pub fn observe_outcome(&self, queue: &str, outcome: &Outcome, took: Duration) {
-        let name = match outcome {
-            Outcome::Done { .. } => "done",
-            Outcome::Retry { .. } => "retried",
-            Outcome::Dead { .. } => "dead",
-        };
         let labels = vec![
             ("queue".to_string(), queue.to_string()),
-            ("outcome".to_string(), name.to_string()),
+            ("outcome".to_string(), outcome.state().name().to_string()),
         ];
         self.jobs.get_or_create(&labels).inc();
         self.job_seconds
@@ -164,19 +162,19 @@ impl Metrics {
     }
 
     /// Stage timings in milliseconds, as a layout's provenance records them.
-    pub fn observe_stages(&self, timings_ms: &BTreeMap<String, f64>) {
-        for (stage, ms) in timings_ms {
+    pub fn observe_stages(&self, timings: &StageTimings) {
+        for (stage, ms) in timings.iter() {
             self.stage_seconds
-                .get_or_create(&vec![("stage".to_string(), stage.clone())])
+                .get_or_create(&vec![("stage".to_string(), stage.name().to_string())])
                 .observe(ms / 1e3);
         }
     }
 
-    /// How many messages of `queue` ended with `outcome` (`done`, `retried`, `dead`).
-    pub fn count(&self, queue: &str, outcome: &str) -> u64 {
+    /// How many messages of `queue` left their job in `state`.
+    pub fn count(&self, queue: &str, state: JobState) -> u64 {
         let labels = vec![
             ("queue".to_string(), queue.to_string()),
-            ("outcome".to_string(), outcome.to_string()),
+            ("outcome".to_string(), state.name().to_string()),
         ];
         self.jobs.get_or_create(&labels).get()
     }
@@ -211,7 +209,9 @@ mod tests {
             },
             Duration::from_millis(1),
         );
-        m.observe_stages(&[("analysis".to_string(), 12.0)].into());
+        let mut timings = StageTimings::default();
+        timings.insert_ms(imaginarium_shared::timings::Stage::Analysis, 12.0);
+        m.observe_stages(&timings);
         let text = m.encode();
         assert!(text.contains("imaginarium_build_info{version="), "{text}");
         let rss_line = text
@@ -230,7 +230,7 @@ mod tests {
             text.contains(r#"imaginarium_stage_seconds_count{stage="analysis"} 1"#),
             "{text}"
         );
-        assert_eq!(m.count("generate", "dead"), 1);
-        assert_eq!(m.count("index", "done"), 0);
+        assert_eq!(m.count("generate", JobState::Failed), 1);
+        assert_eq!(m.count("index", JobState::Done), 0);
     }
 }

@@ -1,19 +1,18 @@
-//! The whole generation for one guide: analysis → reconstruction, timed per stage, and the files
-//! of a scene.
+//! The whole generation for one guide: analysis → depth correction → reconstruction → refinement,
+//! timed per stage. Writing the result is [`crate::output::folder`]'s.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use imaginarium_indexer::index::AssetIndex;
-use imaginarium_indexer::render::{GpuContext, Renderer, ViewCamera};
 use imaginarium_shared::layout::{DepthCorrection, Layout, Provenance};
+use imaginarium_shared::timings::Stage;
 
 use crate::analysis::{PlacementPriors, analyse};
 use crate::guide::Observation;
-use crate::output::{side_by_side, write_depth_png, write_ids_png, write_layout, write_observation, write_scene_glb};
 use crate::reconstruct::{ObjectChoice, ReconstructOptions, reconstruct};
 use crate::refine::{RefineOptions, RefineReport, ShapeCache, refine};
-use crate::scene::{AssetLibrary, render_layout};
+use crate::scene::AssetLibrary;
 use crate::{PipelineError, Result};
 
 pub struct Pipeline {
@@ -141,13 +140,9 @@ impl Pipeline {
             depth_correction,
             ..Default::default()
         };
-        provenance
-            .stage_timings_ms
-            .insert("analysis".into(), (analysis_ms * 1000.0).round() / 1000.0);
+        provenance.stage_timings_ms.insert_ms(Stage::Analysis, analysis_ms);
         if self.options.depth_scale {
-            provenance
-                .stage_timings_ms
-                .insert("depth_scale".into(), (depth_scale_ms * 1000.0).round() / 1000.0);
+            provenance.stage_timings_ms.insert_ms(Stage::DepthScale, depth_scale_ms);
         }
         provenance
             .versions
@@ -173,68 +168,4 @@ impl Pipeline {
             refinement,
         })
     }
-}
-
-/// Files of one generated scene.
-pub struct SceneFiles {
-    pub dir: PathBuf,
-}
-
-/// Writes a scene's files: the guide, `layout.json`, `scene.glb`, `result.png` (the layout rendered
-/// from the guide's camera) with `result_depth.png` (mm) and `result_instances.png` (object k has
-/// id k + 1; floor and walls 60000 and 60001), and `compare.png` (guide | result); given the layout before refinement,
-/// also `result_unrefined.png` and `refinement.png` (before | after).
-pub fn write_scene(
-    dir: &Path,
-    observation: &Observation,
-    layout: &Layout,
-    unrefined: Option<&Layout>,
-    library: &mut AssetLibrary,
-    ctx: &GpuContext,
-    renderer: &mut Renderer,
-) -> Result<SceneFiles> {
-    std::fs::create_dir_all(dir).map_err(|e| PipelineError::Other(format!("{}: {e}", dir.display())))?;
-    write_observation(dir, observation)?;
-    write_layout(&dir.join("layout.json"), layout)?;
-    write_scene_glb(&dir.join("scene.glb"), layout, library)?;
-    let cam = ViewCamera {
-        intrinsics: layout.camera.intrinsics,
-        pose: layout.camera.pose,
-        near: 0.05,
-        far: 30.0,
-    };
-    let view = render_layout(ctx, renderer, library, &layout.room, &layout.objects, &[cam])?
-        .into_iter()
-        .next()
-        .ok_or_else(|| PipelineError::Other("no render".into()))?;
-    let result = view.rgb_image();
-    write_depth_png(&dir.join("result_depth.png"), view.width, view.height, &view.depth)?;
-    write_ids_png(
-        &dir.join("result_instances.png"),
-        view.width,
-        view.height,
-        &view.instance,
-    )?;
-    let save = |img: &image::RgbImage, name: &str| {
-        img.save(dir.join(name))
-            .map_err(|e| PipelineError::Other(format!("{name}: {e}")))
-    };
-    save(&result, "result.png")?;
-    let guide_rgb: Vec<u8> = observation
-        .rgba
-        .chunks_exact(4)
-        .flat_map(|p| [p[0], p[1], p[2]])
-        .collect();
-    let guide = image::RgbImage::from_raw(observation.width, observation.height, guide_rgb).unwrap_or_default();
-    save(&side_by_side(&guide, &result), "compare.png")?;
-    if let Some(before) = unrefined {
-        let view = render_layout(ctx, renderer, library, &before.room, &before.objects, &[cam])?
-            .into_iter()
-            .next()
-            .ok_or_else(|| PipelineError::Other("no render".into()))?;
-        let before = view.rgb_image();
-        save(&before, "result_unrefined.png")?;
-        save(&side_by_side(&before, &result), "refinement.png")?;
-    }
-    Ok(SceneFiles { dir: dir.to_path_buf() })
 }

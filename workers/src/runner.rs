@@ -1,6 +1,7 @@
 //! Running jobs: the handler a queue worker (or the in-process queue) calls for each job. It owns
-//! the pipeline, the guide source and a renderer; it resolves every path a job names against the
-//! configured roots; it writes the job's folder atomically and its rows to the worker's part files.
+//! the pipeline, the guide sources (chosen by name: one for prompts, the `image` source for user
+//! images) and a renderer; it resolves every path a job names against the configured roots; it
+//! writes the job's folder atomically and its rows to the worker's part files.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -9,24 +10,45 @@ use imaginarium_indexer::index::{IndexOptions, Shard, build_index};
 use imaginarium_indexer::render::{Framing, GpuContext, Renderer};
 use imaginarium_shared::dataset::rows_for_scene;
 use imaginarium_shared::job::{Job, JobSpec};
+use imaginarium_shared::timings::{Stage, StageTimings};
 
 use crate::Result;
 use crate::dataset::DatasetWriter;
 use crate::dataset::parts::{PartWriter, worker_name};
-use crate::guide::image::{ImageGuideFiles, load_observation};
-use crate::guide::procedural::ProceduralGuide;
-use crate::guide::{GuideRequest, GuideSource, Observation};
+use crate::guide::image::ImageGuideFiles;
+use crate::guide::registry::{GuideSourceKind, PerceptionKind, SourceConfig};
+use crate::guide::{GuideRequest, GuideSource};
 use crate::metrics::Metrics;
 use crate::output::write_layout;
-use crate::pipeline::{Pipeline, write_scene};
+use crate::output::folder::write_scene;
+use crate::pipeline::Pipeline;
 use crate::queue::{Handler, JobFailure};
 use crate::roots::Roots;
 
 struct State {
     pipeline: Pipeline,
-    guides: ProceduralGuide,
+    /// Guides of prompt jobs.
+    prompted: Box<dyn GuideSource>,
+    /// Guides of image jobs.
+    images: Box<dyn GuideSource>,
     ctx: GpuContext,
     renderer: Renderer,
+}
+
+/// Which guide source serves prompt jobs, and how the `image` source sees user images.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GuideConfig {
+    pub prompts: GuideSourceKind,
+    pub perception: PerceptionKind,
+}
+
+impl Default for GuideConfig {
+    fn default() -> Self {
+        GuideConfig {
+            prompts: GuideSourceKind::Procedural,
+            perception: PerceptionKind::ExactFiles,
+        }
+    }
 }
 
 pub struct JobRunner {
@@ -55,10 +77,16 @@ fn retryable(job: &Job) -> impl Fn(crate::PipelineError) -> JobFailure + '_ {
 }
 
 impl JobRunner {
-    /// A runner whose jobs may read from `input_roots` (the catalog's folder is always one).
-    pub fn new(catalog: &Path, index: &Path, dataset: &Path) -> Result<JobRunner> {
+    /// A runner over the catalog and its index writing into `dataset`; jobs may read from the
+    /// catalog's folder (add more to [`JobRunner::roots`]).
+    pub fn new(catalog: &Path, index: &Path, dataset: &Path, guides: GuideConfig) -> Result<JobRunner> {
         let pipeline = Pipeline::open(catalog, index)?;
-        let guides = ProceduralGuide::new(catalog)?;
+        let config = SourceConfig {
+            catalog,
+            perception: guides.perception,
+        };
+        let prompted = guides.prompts.open(&config)?;
+        let images = GuideSourceKind::Image.open(&config)?;
         let ctx = GpuContext::new()?;
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.75, 0.78, 0.82];
@@ -71,7 +99,8 @@ impl JobRunner {
         Ok(JobRunner {
             state: Mutex::new(State {
                 pipeline,
-                guides,
+                prompted,
+                images,
                 ctx,
                 renderer,
             }),
@@ -111,9 +140,9 @@ impl JobRunner {
         .transpose()
     }
 
-    /// The guide of a user's image job: every file resolved inside the input roots.
-    fn image_observation(&self, job: &Job, image: &str) -> std::result::Result<Observation, JobFailure> {
-        let files = ImageGuideFiles {
+    /// The files of a user's image job, every one resolved inside the input roots.
+    fn image_files(&self, job: &Job, image: &str) -> std::result::Result<ImageGuideFiles, JobFailure> {
+        Ok(ImageGuideFiles {
             image: self
                 .roots
                 .input("guide_image", image)
@@ -123,8 +152,7 @@ impl JobRunner {
             labels: self.path_option(job, "labels", job.options.labels.as_deref())?,
             fov_deg: job.options.fov_deg,
             max_pixels: self.max_guide_pixels,
-        };
-        load_observation(&files).map_err(permanent(job))
+        })
     }
 
     fn generate(&self, job: &Job, prompt: Option<&str>, image: Option<&str>) -> std::result::Result<(), JobFailure> {
@@ -135,22 +163,29 @@ impl JobRunner {
             .map_err(|_| JobFailure::retryable("worker state poisoned"))?;
         let State {
             pipeline,
-            guides,
+            prompted,
+            images,
             ctx,
             renderer,
         } = &mut *state;
-        let (observation, truth) = match (prompt, image) {
-            (_, Some(image)) => (self.image_observation(job, image)?, None),
-            (Some(prompt), None) => {
-                let guide = guides
-                    .guide(&GuideRequest {
-                        prompt: prompt.to_owned(),
-                        seed: job.seed,
-                        size,
-                    })
-                    .map_err(retryable(job))?;
-                (guide.observation, guide.truth)
-            }
+        let guide = match (prompt, image) {
+            // A user's files are read once; what is wrong with them stays wrong.
+            (_, Some(image)) => images
+                .guide(&GuideRequest {
+                    seed: job.seed,
+                    size,
+                    image: Some(self.image_files(job, image)?),
+                    ..Default::default()
+                })
+                .map_err(permanent(job))?,
+            (Some(prompt), None) => prompted
+                .guide(&GuideRequest {
+                    prompt: prompt.to_owned(),
+                    seed: job.seed,
+                    size,
+                    ..Default::default()
+                })
+                .map_err(retryable(job))?,
             (None, None) => {
                 return Err(JobFailure::permanent(format!(
                     "job {}: no prompt and no guide_image",
@@ -158,6 +193,7 @@ impl JobRunner {
                 )));
             }
         };
+        let (observation, truth) = (guide.observation, guide.truth);
         let generated = pipeline
             .generate(&observation, job.seed, &job.job_id)
             .map_err(retryable(job))?;
@@ -224,7 +260,9 @@ impl JobRunner {
             })
             .map_err(retryable(job))?;
         if let Some(m) = &self.metrics {
-            m.observe_stages(&[("index_shard".to_string(), start.elapsed().as_secs_f64() * 1e3)].into());
+            let mut timings = StageTimings::default();
+            timings.record(Stage::IndexShard, start);
+            m.observe_stages(&timings);
         }
         Ok(())
     }

@@ -37,6 +37,7 @@ fn composed_rooms_are_valid_and_deterministic() {
                 prompt: prompt.into(),
                 seed,
                 size: 64,
+                ..Default::default()
             };
             let layout = source.compose(&request).unwrap();
             for c in must {
@@ -110,6 +111,7 @@ fn composed_rooms_are_valid_and_deterministic() {
             prompt: "a bedroom".into(),
             seed: 1,
             size: 64,
+            ..Default::default()
         })
         .unwrap();
     let b = source
@@ -117,6 +119,7 @@ fn composed_rooms_are_valid_and_deterministic() {
             prompt: "a bedroom".into(),
             seed: 2,
             size: 64,
+            ..Default::default()
         })
         .unwrap();
     assert_ne!(
@@ -134,6 +137,7 @@ fn observation_holds_only_what_perception_could_give() {
             prompt: "a living room".into(),
             seed: 4,
             size: 128,
+            ..Default::default()
         })
         .unwrap();
     let o = &guide.observation;
@@ -187,6 +191,7 @@ fn image_guides_round_trip_and_say_what_is_missing() {
             prompt: "a dining room".into(),
             seed: 2,
             size: 96,
+            ..Default::default()
         })
         .unwrap()
         .observation;

@@ -22,6 +22,7 @@ fn the_pipeline_survives_realistic_perception() {
                 prompt: prompt.into(),
                 seed,
                 size: 384,
+                ..Default::default()
             })
             .unwrap()
     };
@@ -198,6 +199,7 @@ fn four_chairs_around_a_table_share_one_asset_and_scale() {
                     prompt: "a dining room".into(),
                     seed,
                     size: 384,
+                    ..Default::default()
                 })
                 .unwrap();
             (seed, g)

@@ -5,6 +5,7 @@ mod common;
 
 use std::path::PathBuf;
 
+use imaginarium_shared::timings::Stage;
 use imaginarium_workers::evaluate::score_layout;
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
@@ -27,6 +28,7 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
                 prompt: prompt.into(),
                 seed,
                 size: 384,
+                ..Default::default()
             })
             .unwrap();
         let truth = guide.truth.as_ref().unwrap();
@@ -79,8 +81,8 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             String::from_utf8_lossy(&out.stderr)
         );
         assert!(
-            layout.provenance.stage_timings_ms.contains_key("analysis")
-                && layout.provenance.stage_timings_ms.contains_key("retrieval")
+            layout.provenance.stage_timings_ms.contains(Stage::Analysis)
+                && layout.provenance.stage_timings_ms.contains(Stage::Retrieval)
         );
         // Wall furniture the truth stands against a wall is against a wall in the estimate too
         // (its seen box may stop short of the wall; its fitted shape does not).
@@ -160,6 +162,7 @@ fn bad_observations_get_clear_errors() {
             prompt: "an office".into(),
             seed: 5,
             size: 96,
+            ..Default::default()
         })
         .unwrap()
         .observation;

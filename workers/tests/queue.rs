@@ -106,7 +106,7 @@ async fn jobs_retries_and_dead_letters_through_rabbitmq() {
     unique.dedup();
     assert_eq!(unique.len(), 20, "every good job once");
     assert_eq!(done.len(), 20, "and no good job twice");
-    assert_eq!(summary.retried, 2, "{summary:?}");
+    assert_eq!(summary.retrying, 2, "{summary:?}");
     assert_eq!(summary.done, 20, "{summary:?}");
 
     let mut errors = BTreeMap::new();
@@ -215,7 +215,7 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
         .collect();
 
     // In process.
-    let mut runner = JobRunner::new(&cat, &index, &tmp.path().join("run")).unwrap();
+    let mut runner = JobRunner::new(&cat, &index, &tmp.path().join("run"), Default::default()).unwrap();
     runner.size = 128;
     let run_parts = Arc::clone(&runner.parts);
     let handler = runner.into_handler();
@@ -242,7 +242,7 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     for j in jobs.iter().chain(jobs.iter()) {
         broker.submit(j).await.unwrap();
     }
-    let mut runner = JobRunner::new(&cat, &index, &tmp.path().join("worker")).unwrap();
+    let mut runner = JobRunner::new(&cat, &index, &tmp.path().join("worker"), Default::default()).unwrap();
     runner.size = 128;
     let worker_parts = Arc::clone(&runner.parts);
     let handler = runner.into_handler();

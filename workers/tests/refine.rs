@@ -11,6 +11,7 @@ use std::sync::OnceLock;
 use glam::{Quat, Vec3};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::geometry::{CameraPose, Intrinsics, Plane};
+use imaginarium_shared::timings::Stage;
 use imaginarium_shared::layout::{
     CameraRecord, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, Room, SceneGraph, Wall,
 };
@@ -282,8 +283,8 @@ fn every_stage_records_its_time_and_can_be_switched_off() {
     );
     let mut all = base.clone();
     refine(&mut all, &f.index, &shapes, &RefineOptions::default());
-    for stage in ["refine_local", "refine_global", "refine_physics"] {
-        assert!(all.provenance.stage_timings_ms.contains_key(stage), "{stage}");
+    for stage in [Stage::RefineLocal, Stage::RefineGlobal, Stage::RefinePhysics] {
+        assert!(all.provenance.stage_timings_ms.contains(stage), "{stage}");
     }
     assert!(all.objects[0].translation.z.abs() < 1e-4);
     let mut none = base.clone();

@@ -1,8 +1,10 @@
-//! Feature extractors behind one trait, chosen by name: a global vector per view (retrieval) and a
-//! patch grid per view (template matching).
+//! Feature extractors behind one trait: a global vector per view (retrieval) and a patch grid per
+//! view (template matching).
 //!
-//! `classical` needs no model weights and is the default; `onnx` runs a DINOv2-style ViT the user
-//! supplies as a file.
+//! [`ExtractorSpec`] is the registry: one variant per extractor, carrying its settings, and
+//! [`ExtractorSpec::build`] the one place a spec becomes an extractor. Adding an extractor is a
+//! file implementing [`FeatureExtractor`] and a variant with its arm here. `classical` needs no
+//! model weights and is the default; `onnx` runs a DINOv2-style ViT the user supplies as a file.
 
 pub mod classical;
 pub mod crop;
@@ -20,44 +22,53 @@ pub enum FeatureError {
     EmptyMask,
     #[error("view buffers disagree: {0}")]
     Shape(String),
-    #[error("unknown feature extractor '{0}' (known: classical, onnx)")]
+    #[error("unknown feature extractor '{0}' (known: {known})", known = ExtractorSpec::NAMES.join(", "))]
     Unknown(String),
     #[error("{0}")]
     Model(String),
 }
 
-/// Which extractor, with its settings: what an index records so readers rebuild the same one.
+/// Which extractor, with its settings: what an index records (as `{"name": "onnx", "onnx": {…}}`)
+/// so readers rebuild the same one.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ExtractorSpec {
-    pub name: String,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub onnx: Option<OnnxConfig>,
+#[serde(tag = "name", rename_all = "snake_case")]
+pub enum ExtractorSpec {
+    /// Colour, shape and depth-relief features computed by hand; no weights.
+    Classical,
+    /// A ViT exported to ONNX.
+    Onnx { onnx: OnnxConfig },
 }
 
 impl ExtractorSpec {
-    pub fn classical() -> ExtractorSpec {
-        ExtractorSpec {
-            name: "classical".into(),
-            onnx: None,
+    /// Every extractor's name, for help texts and errors.
+    pub const NAMES: [&'static str; 2] = ["classical", "onnx"];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            ExtractorSpec::Classical => "classical",
+            ExtractorSpec::Onnx { .. } => "onnx",
         }
     }
 
-    pub fn onnx(config: OnnxConfig) -> ExtractorSpec {
-        ExtractorSpec {
-            name: "onnx".into(),
-            onnx: Some(config),
-        }
-    }
-
-    pub fn build(&self) -> Result<Box<dyn FeatureExtractor>, FeatureError> {
-        match (self.name.as_str(), &self.onnx) {
-            ("classical", _) => Ok(Box::new(Classical::default())),
-            ("onnx", Some(config)) => Ok(Box::new(OnnxExtractor::new(config.clone())?)),
+    /// The spec a user names, with the ONNX settings they gave (needed by `onnx`, ignored by the
+    /// others).
+    pub fn named(name: &str, onnx: Option<OnnxConfig>) -> Result<ExtractorSpec, FeatureError> {
+        match (name, onnx) {
+            ("classical", _) => Ok(ExtractorSpec::Classical),
+            ("onnx", Some(onnx)) => Ok(ExtractorSpec::Onnx { onnx }),
             ("onnx", None) => Err(FeatureError::Model(
                 "the onnx extractor needs a model file (--onnx-model PATH)".into(),
             )),
             (other, _) => Err(FeatureError::Unknown(other.to_owned())),
         }
+    }
+
+    /// The extractor this spec describes.
+    pub fn build(&self) -> Result<Box<dyn FeatureExtractor>, FeatureError> {
+        Ok(match self {
+            ExtractorSpec::Classical => Box::new(Classical::default()),
+            ExtractorSpec::Onnx { onnx } => Box::new(OnnxExtractor::new(onnx.clone())?),
+        })
     }
 }
 

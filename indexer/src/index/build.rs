@@ -39,7 +39,7 @@ pub struct IndexOptions {
 impl Default for IndexOptions {
     fn default() -> Self {
         IndexOptions {
-            extractor: ExtractorSpec::classical(),
+            extractor: ExtractorSpec::Classical,
             framing: Framing::default(),
             ann: AnnParams::default(),
             shard: None,

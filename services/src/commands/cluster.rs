@@ -12,7 +12,8 @@ use imaginarium_workers::metrics::Metrics;
 use imaginarium_workers::queue::QueueConfig;
 use imaginarium_workers::queue::amqp::{Broker, WorkEnd, WorkLimits};
 use imaginarium_workers::queue::memory::MemoryQueue;
-use imaginarium_workers::runner::JobRunner;
+use imaginarium_workers::guide::registry::{GuideSourceKind, PerceptionKind};
+use imaginarium_workers::runner::{GuideConfig, JobRunner};
 use indicatif::ProgressBar;
 
 use super::generate::ensure_index;
@@ -96,6 +97,13 @@ pub struct LibraryArgs {
     /// job with the reason, before they are decoded.
     #[arg(long, env = "IMAGINARIUM_MAX_GUIDE_PIXELS", default_value_t = imaginarium_workers::guide::image::DEFAULT_MAX_GUIDE_PIXELS)]
     pub max_guide_pixels: u64,
+    /// Where prompt jobs' guides come from (known: procedural).
+    #[arg(long, env = "IMAGINARIUM_GUIDE_SOURCE", default_value_t = GuideSourceKind::Procedural)]
+    pub guide_source: GuideSourceKind,
+    /// How image jobs' pictures are seen (known: exact-files: depth, masks and labels from the
+    /// job's files).
+    #[arg(long, env = "IMAGINARIUM_PERCEPTION", default_value_t = PerceptionKind::ExactFiles)]
+    pub perception: PerceptionKind,
 }
 
 impl LibraryArgs {
@@ -103,7 +111,11 @@ impl LibraryArgs {
     fn runner(&self, dataset: &Path, input_roots: &[PathBuf]) -> anyhow::Result<JobRunner> {
         ensure_catalog(&self.catalog)?;
         ensure_index(&self.catalog, &self.index)?;
-        let mut runner = JobRunner::new(&self.catalog, &self.index, dataset)?;
+        let guides = GuideConfig {
+            prompts: self.guide_source,
+            perception: self.perception,
+        };
+        let mut runner = JobRunner::new(&self.catalog, &self.index, dataset, guides)?;
         runner.roots.inputs.extend(input_roots.iter().cloned());
         runner.max_guide_pixels = self.max_guide_pixels;
         Ok(runner)

@@ -4,16 +4,18 @@ use std::process::ExitCode;
 use anyhow::Context;
 use imaginarium_indexer::index::{IndexOptions, build_index};
 use imaginarium_indexer::render::{GpuContext, Renderer};
-use imaginarium_workers::evaluate::{FidelityRow, score_layout, summarise};
-use imaginarium_workers::guide::perception::{
-    DepthError, ErrorKind, PerceptionLevel, PerceptionModel, Vocabulary, depth_error, perturb,
+use imaginarium_shared::timings::Stage;
+use imaginarium_workers::evaluate::harness::{
+    EvalConfig, EvalLevel, EvalLibrary, EvalPerception, Evaluation, FidelityReport, FidelityTable, RefinementAblation,
+    RotationRow, median,
 };
+use imaginarium_workers::guide::perception::{DepthError, ErrorKind, PerceptionLevel};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::output::write_layout;
-use imaginarium_workers::pipeline::{Pipeline, write_scene};
+use imaginarium_workers::output::folder::write_scene;
+use imaginarium_workers::pipeline::Pipeline;
 use imaginarium_workers::refine::RefineOptions;
-use imaginarium_workers::validity::validity;
 
 use super::guide::ensure_catalog;
 
@@ -64,6 +66,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         prompt: a.prompt.clone(),
         seed: a.seed,
         size: a.size,
+        ..Default::default()
     })?;
     let job_id = format!("local-{}", a.seed);
     let generated = pipeline.generate(&guide.observation, a.seed, &job_id)?;
@@ -92,12 +95,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         a.prompt,
         a.seed,
         a.out.display(),
-        t.get("analysis").copied().unwrap_or(0.0),
-        t.get("reconstruct_total").copied().unwrap_or(0.0),
-        imaginarium_workers::refine::TIMING_KEYS
-            .iter()
-            .filter_map(|k| t.get(*k))
-            .fold(0.0, |a, b| a + b)
+        t.ms(Stage::Analysis),
+        t.ms(Stage::ReconstructTotal),
+        t.refinement_ms()
     );
     for v in &layout.provenance.violations {
         eprintln!("note: {v}");
@@ -125,7 +125,7 @@ pub struct EvalArgs {
     json: Option<PathBuf>,
     /// `instance`: guide assets are in the target library; `category`: one variant of every
     /// category (`*_02`) is held out of the target library and used alone for the guides.
-    #[arg(long, value_enum, default_value_t = EvalLevel::Instance)]
+    #[arg(long, default_value_t = EvalLevel::Instance)]
     level: EvalLevel,
     /// Apply the default perception-noise model to every guide.
     #[arg(long, conflicts_with = "perception")]
@@ -188,63 +188,43 @@ pub struct EvalArgs {
     rotation_ablation: bool,
 }
 
-/// The rows of the paper's Table 7 and ours: (name, homography, OBB geometry, depth fit).
-const ABLATION: [(&str, bool, bool, bool); 6] = [
-    ("features only", false, false, false),
-    ("+ homography", true, false, false),
-    ("+ geometry", false, true, false),
-    ("all (paper)", true, true, false),
-    ("+ depth fit", false, false, true),
-    ("geometry + fit", false, true, true),
-];
-
-const PROMPTS: [&str; 5] = [
-    "a cozy bedroom",
-    "a living room with a sofa",
-    "a dining room",
-    "a home office",
-    "a kitchen",
-];
-
-/// What the evaluation's guides are made of.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-enum EvalLevel {
-    /// The guides' assets are in the target library.
-    Instance,
-    /// One variant of every category (`*_02`) is held out of the target library and used alone
-    /// for the guides.
-    Category,
-}
-
-impl std::fmt::Display for EvalLevel {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            EvalLevel::Instance => "instance",
-            EvalLevel::Category => "category",
-        })
-    }
-}
-
 pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     a.rotation_ablation |= a.table.as_deref() == Some("rotation");
     ensure_catalog(&a.catalog)?;
-    let (target, index, guides) = match a.level {
-        EvalLevel::Instance => (a.catalog.clone(), a.index.clone(), a.catalog.clone()),
-        EvalLevel::Category => {
-            let held_out = |r: &imaginarium_shared::asset::AssetRecord| r.meta.id.ends_with("_02");
-            let (target, guides) = (a.catalog.with_extension("target"), a.catalog.with_extension("heldout"));
-            if !target.join("assets.parquet").is_file() {
-                imaginarium_indexer::ingest::write_subset(&a.catalog, &target, |r| !held_out(r))?;
-                imaginarium_indexer::ingest::write_subset(&a.catalog, &guides, held_out)?;
-            }
-            (target, a.index.with_extension("target"), guides)
-        }
+    let library = EvalLibrary::prepare(&a.catalog, &a.index, a.level)?;
+    ensure_index(&library.target, &library.index)?;
+    let mut pipeline = Pipeline::open(&library.target, &library.index)?;
+    let mut guides = ProceduralGuide::new(&library.guides)?;
+    configure(&mut pipeline, &a);
+    let config = EvalConfig {
+        level: a.level,
+        scenes: a.scenes,
+        seed: a.seed,
+        size: a.size,
+        min_pixels: a.min_pixels,
+        prompt: a.prompt.clone(),
+        perception: perception(&a)?,
     };
-    ensure_index(&target, &index)?;
-    let mut pipeline = Pipeline::open(&target, &index)?;
-    let mut source = ProceduralGuide::new(&guides)?;
-    let mut ablation: Vec<Vec<f32>> = vec![Vec::new(); ABLATION.len()];
+    let mut evaluation = Evaluation::new(&mut pipeline, &mut guides, config.clone());
+    if a.refine_ablation {
+        let ablation = evaluation.refinement_ablation()?;
+        print_refinement_ablation(&config, &ablation);
+    } else if a.rotation_ablation {
+        let rows = evaluation.rotation_ablation()?;
+        print_rotation_ablation(&config, a.no_refine, &rows);
+    } else {
+        let report = evaluation.fidelity()?;
+        print_fidelity(&report);
+        if let Some(path) = &a.json {
+            std::fs::write(path, serde_json::to_string_pretty(&report.to_json()?)?)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The pipeline's options from the command line.
+fn configure(pipeline: &mut Pipeline, a: &EvalArgs) {
     pipeline.options.depth_fit = !a.no_depth_fit;
     if let Some(w) = a.fit_appearance {
         pipeline.options.fit_appearance = w;
@@ -271,179 +251,96 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     if let Some(gap) = a.group_score_gap {
         pipeline.options.group.score_gap = gap;
     }
-    let perception = EvalPerception::from_args(&a)?;
-    let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
-    if a.refine_ablation {
-        return refine_ablation(&a, &mut pipeline, &mut source, &perception, &vocabulary);
+}
+
+fn perception(a: &EvalArgs) -> anyhow::Result<EvalPerception> {
+    if a.noise {
+        return Ok(EvalPerception::Noise(Default::default()));
     }
-    let shown = |pixels: &[usize], i: usize| pixels.get(i + 1).is_some_and(|&p| p >= a.min_pixels);
-    let mut unrefined_scores = Vec::new();
-    let mut depth_errors = Vec::new();
-    let mut corrections = Vec::new();
-    let mut scores = Vec::new();
-    // The scene (seed) of each score, for the JSON.
-    let mut scene_of = Vec::new();
-    let mut times = Vec::new();
-    let mut refine_times = Vec::new();
-    let mut physical = (0usize, 0usize, 0usize);
-    let mut consistency = (0usize, 0usize);
-    for s in 0..a.scenes {
-        let seed = a.seed + s as u64;
-        let (guide, observation) = eval_guide(&a, &mut source, s, &perception, &vocabulary)?;
-        let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
-        let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
-        if !matches!(perception, EvalPerception::Exact) {
-            depth_errors.push(depth_error(&observation.depth, &guide.observation.depth));
-        }
-        if a.rotation_ablation {
-            for (k, (_, homography, obb, fit)) in ABLATION.iter().enumerate() {
-                pipeline.options.use_homography = *homography;
-                pipeline.options.use_obb = *obb;
-                pipeline.options.depth_fit = *fit;
-                let (layout, _) = pipeline.run(&observation, seed, &format!("eval-{seed}"))?;
-                let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
-                ablation[k].extend(
-                    score_layout(truth, &layout, |i| shown(&pixels, i), symmetry)
-                        .iter()
-                        .filter(|s| s.recovered)
-                        .map(|s| s.rotation_error),
-                );
-            }
-            continue;
-        }
-        let generated = pipeline.generate(&observation, seed, &format!("eval-{seed}"))?;
-        let layout = generated.layout;
-        corrections.push(layout.provenance.depth_correction);
-        let v = validity(&layout, &pipeline.shapes);
-        physical.0 += v.objects;
-        physical.1 += v.supported;
-        physical.2 += v.intersecting_pairs;
-        refine_times.push(
-            imaginarium_workers::refine::TIMING_KEYS
-                .iter()
-                .filter_map(|k| layout.provenance.stage_timings_ms.get(*k))
-                .fold(0.0, |a, b| a + b),
-        );
-        times.push(
-            layout
-                .provenance
-                .stage_timings_ms
-                .get("analysis")
-                .copied()
-                .unwrap_or(0.0)
-                + ["depth_scale", "reconstruct_total"]
-                    .iter()
-                    .filter_map(|k| layout.provenance.stage_timings_ms.get(*k))
-                    .sum::<f64>(),
-        );
-        let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
-        unrefined_scores.extend(score_layout(
-            truth,
-            &generated.unrefined,
-            |i| shown(&pixels, i),
-            symmetry,
-        ));
-        let scored = score_layout(truth, &layout, |i| shown(&pixels, i), symmetry);
-        let (same, groups) = imaginarium_workers::evaluate::consistency(&scored);
-        consistency.0 += same;
-        consistency.1 += groups;
-        scene_of.extend(std::iter::repeat_n(seed, scored.len()));
-        scores.extend(scored);
-    }
-    if a.rotation_ablation {
-        println!(
-            "rotation ablation{}, {} level, {} scenes ({}², seeds {}..{}), {} recovered objects:",
-            if a.no_refine { " without refinement" } else { "" },
-            a.level,
-            a.scenes,
-            a.size,
-            a.seed,
-            a.seed + a.scenes as u64,
-            ablation[0].len()
-        );
-        println!(
-            "{:<15} {:>9} {:>8} {:>8} {:>8}",
-            "", "AUC@60°", "acc@5°", "acc@15°", "acc@45°"
-        );
-        for ((name, ..), errors) in ABLATION.iter().zip(&ablation) {
-            let acc = |t: f32| 100.0 * errors.iter().filter(|&&e| e <= t).count() as f64 / errors.len().max(1) as f64;
-            println!(
-                "{name:<15} {:>8.2} % {:>6.2} % {:>6.2} % {:>6.2} %",
-                100.0 * imaginarium_workers::evaluate::auc(errors, 60.0),
-                acc(5.0),
-                acc(15.0),
-                acc(45.0)
-            );
-        }
-        return Ok(ExitCode::SUCCESS);
-    }
-    let table = |scores: &[imaginarium_workers::evaluate::ObjectScore]| {
-        let pick = |f: &dyn Fn(&&imaginarium_workers::evaluate::ObjectScore) -> bool| {
-            scores.iter().filter(f).collect::<Vec<_>>()
-        };
-        [
-            ("all", summarise(&pick(&|_| true))),
-            ("primary", summarise(&pick(&|s| s.primary))),
-            ("secondary", summarise(&pick(&|s| !s.primary))),
-        ]
+    let Some(level) = a.perception else {
+        anyhow::ensure!(a.perception_off.is_empty(), "--perception-off needs --perception");
+        return Ok(EvalPerception::Exact);
     };
-    let rows = table(&scores);
-    let unrefined_rows = table(&unrefined_scores);
-    times.sort_by(f64::total_cmp);
-    let r = &pipeline.refine;
-    let stages: Vec<&str> = [(r.local, "local"), (r.global, "global"), (r.physics, "physics")]
-        .iter()
-        .filter(|(on, _)| *on)
-        .map(|(_, n)| *n)
-        .collect();
-    let refinement = if stages.is_empty() {
+    Ok(EvalPerception::model(level, a.perception_off.clone()))
+}
+
+/// "N scenes (size², seeds a..b)" of a configuration.
+fn scenes_line(c: &EvalConfig) -> String {
+    format!(
+        "{} scenes ({}², seeds {}..{})",
+        c.scenes,
+        c.size,
+        c.seed,
+        c.seed + c.scenes as u64
+    )
+}
+
+fn print_rotation_ablation(c: &EvalConfig, no_refine: bool, rows: &[RotationRow]) {
+    println!(
+        "rotation ablation{}, {} level, {}, {} recovered objects:",
+        if no_refine { " without refinement" } else { "" },
+        c.level,
+        scenes_line(c),
+        rows.first().map_or(0, |r| r.errors.len())
+    );
+    println!(
+        "{:<15} {:>9} {:>8} {:>8} {:>8}",
+        "", "AUC@60°", "acc@5°", "acc@15°", "acc@45°"
+    );
+    for row in rows {
+        println!(
+            "{:<15} {:>8.2} % {:>6.2} % {:>6.2} % {:>6.2} %",
+            row.name,
+            100.0 * row.auc_60(),
+            100.0 * row.accuracy(5.0),
+            100.0 * row.accuracy(15.0),
+            100.0 * row.accuracy(45.0)
+        );
+    }
+}
+
+fn print_table(table: &FidelityTable) {
+    println!(
+        "{:<10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "objects", "count", "recovery", "category", "rot@60°", "trans@.5m", "graph"
+    );
+    let pct = |v: f64| format!("{:.2} %", 100.0 * v);
+    for (name, r) in table.rows() {
+        println!(
+            "{name:<10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            r.objects,
+            pct(r.recovery),
+            pct(r.category),
+            pct(r.rotation_auc_60),
+            pct(r.translation_auc_05),
+            pct(r.scene_graph)
+        );
+    }
+}
+
+fn print_fidelity(r: &FidelityReport) {
+    let c = &r.config;
+    let refinement = if r.refinement.is_empty() {
         "no refinement".to_string()
     } else {
-        format!("refinement: {}", stages.join(" + "))
+        format!("refinement: {}", r.refinement.join(" + "))
     };
     println!(
-        "{} level, {}, {refinement}: {} scenes ({}², seeds {}..{}), {} visible objects (≥ {} px)",
-        a.level,
-        perception.describe(),
-        a.scenes,
-        a.size,
-        a.seed,
-        a.seed + a.scenes as u64,
-        scores.len(),
-        a.min_pixels
+        "{} level, {}, {refinement}: {}, {} visible objects (≥ {} px)",
+        c.level,
+        c.perception.describe(),
+        scenes_line(c),
+        r.objects.len(),
+        c.min_pixels
     );
-    let print_rows = |rows: &[(&str, FidelityRow)]| {
-        println!(
-            "{:<10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
-            "objects", "count", "recovery", "category", "rot@60°", "trans@.5m", "graph"
-        );
-        let pct = |v: f64| format!("{:.2} %", 100.0 * v);
-        for (name, r) in rows {
-            let FidelityRow {
-                objects,
-                recovery,
-                category,
-                rotation_auc_60,
-                translation_auc_05,
-                scene_graph,
-            } = r;
-            println!(
-                "{name:<10} {objects:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
-                pct(*recovery),
-                pct(*category),
-                pct(*rotation_auc_60),
-                pct(*translation_auc_05),
-                pct(*scene_graph)
-            );
-        }
-    };
-    print_rows(&rows);
-    if !stages.is_empty() {
+    print_table(&r.table);
+    if !r.refinement.is_empty() {
         println!("before refinement:");
-        print_rows(&unrefined_rows);
+        print_table(&r.unrefined);
     }
-    if !depth_errors.is_empty() {
-        let mean = |f: &dyn Fn(&DepthError) -> f32| depth_errors.iter().map(f).sum::<f32>() / depth_errors.len() as f32;
+    if !r.depth_errors.is_empty() {
+        let n = r.depth_errors.len() as f32;
+        let mean = |f: &dyn Fn(&DepthError) -> f32| r.depth_errors.iter().map(f).sum::<f32>() / n;
         println!(
             "perturbed depth against the truth: AbsRel {:.3}, δ1 {:.3}, {:.2} % of pixels without depth (means over scenes)",
             mean(&|e| e.abs_rel),
@@ -451,234 +348,68 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
             100.0 * mean(&|e| e.missing)
         );
     }
-    let corrected: Vec<f32> = corrections.iter().flatten().map(|c| c.scale).collect();
+    let corrected: Vec<f32> = r.depth_corrections.iter().flatten().map(|c| c.scale).collect();
     if !corrected.is_empty() {
         println!(
             "depth scale corrected in {} of {} scenes (factors {:.3} … {:.3})",
             corrected.len(),
-            corrections.len(),
+            r.depth_corrections.len(),
             corrected.iter().copied().fold(f32::INFINITY, f32::min),
             corrected.iter().copied().fold(f32::NEG_INFINITY, f32::max)
         );
     }
+    let k = r.consistency;
     println!(
         "repeated objects: {} of {} groups of true objects sharing one asset came back sharing one ({:.2} %)",
-        consistency.0,
-        consistency.1,
-        100.0 * consistency.0 as f64 / consistency.1.max(1) as f64
+        k.consistent,
+        k.groups,
+        100.0 * k.consistent as f64 / k.groups.max(1) as f64
     );
     println!(
         "analysis + reconstruction: median {:.0} ms per scene",
-        times.get(times.len() / 2).copied().unwrap_or(0.0)
+        median(&r.reconstruction_ms)
     );
-    refine_times.sort_by(f64::total_cmp);
+    let p = r.physical;
     println!(
         "physical validity: {:.2} % of objects supported, {:.2} intersecting pairs per scene; refinement median {:.0} ms per scene",
-        100.0 * physical.1 as f64 / physical.0.max(1) as f64,
-        physical.2 as f64 / a.scenes.max(1) as f64,
-        refine_times.get(refine_times.len() / 2).copied().unwrap_or(0.0)
+        100.0 * p.supported as f64 / p.objects.max(1) as f64,
+        p.intersecting_pairs as f64 / c.scenes.max(1) as f64,
+        median(&r.refinement_ms)
     );
-    if let Some(path) = a.json {
-        let objects = scores
-            .iter()
-            .zip(&scene_of)
-            .map(|(s, seed)| {
-                serde_json::to_value(s).map(|mut v| {
-                    v["seed"] = (*seed).into();
-                    v
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        let named = |rows: &[(&str, FidelityRow)]| {
-            rows.iter()
-                .map(|(n, r)| (n.to_string(), r.clone()))
-                .collect::<std::collections::BTreeMap<_, _>>()
-        };
-        let json = serde_json::json!({ "level": a.level, "perception": perception.describe(), "min_pixels": a.min_pixels, "seed": a.seed, "scenes": a.scenes, "size": a.size, "rows": named(&rows), "unrefined_rows": named(&unrefined_rows), "consistency": { "consistent": consistency.0, "groups": consistency.1 }, "objects": objects });
-        std::fs::write(&path, serde_json::to_string_pretty(&json)?)
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    Ok(ExitCode::SUCCESS)
 }
 
-/// What the pipeline sees of an evaluation's guides.
-enum EvalPerception {
-    Exact,
-    /// The default noise model (`--noise`).
-    Noise(imaginarium_workers::guide::noise::PerceptionNoise),
-    /// The perception-error model at a level, less the kinds switched off.
-    Model(PerceptionLevel, PerceptionModel, Vec<ErrorKind>),
-}
-
-impl EvalPerception {
-    fn from_args(a: &EvalArgs) -> anyhow::Result<Self> {
-        if a.noise {
-            return Ok(Self::Noise(Default::default()));
-        }
-        let Some(level) = a.perception else {
-            anyhow::ensure!(a.perception_off.is_empty(), "--perception-off needs --perception");
-            return Ok(Self::Exact);
-        };
-        let off = a.perception_off.clone();
-        let model = off.iter().fold(PerceptionModel::level(level), |m, &k| m.without(k));
-        Ok(if level == PerceptionLevel::Exact {
-            Self::Exact
-        } else {
-            Self::Model(level, model, off)
-        })
-    }
-
-    fn describe(&self) -> String {
-        match self {
-            Self::Exact => "exact perception".into(),
-            Self::Noise(_) => "default perception noise".into(),
-            Self::Model(level, _, off) if off.is_empty() => format!("{level} perception"),
-            Self::Model(level, _, off) => format!(
-                "{level} perception without {}",
-                off.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
-            ),
-        }
-    }
-}
-
-/// Scene `s` of an evaluation: its procedural guide and what the pipeline sees of it (the guide's
-/// own observation, or a perturbed copy).
-fn eval_guide(
-    a: &EvalArgs,
-    source: &mut ProceduralGuide,
-    s: usize,
-    perception: &EvalPerception,
-    vocabulary: &Vocabulary,
-) -> anyhow::Result<(
-    imaginarium_workers::guide::Guide,
-    imaginarium_workers::guide::Observation,
-)> {
-    let seed = a.seed + s as u64;
-    let guide = source.guide(&GuideRequest {
-        prompt: a.prompt.clone().unwrap_or_else(|| PROMPTS[s % PROMPTS.len()].into()),
-        seed,
-        size: a.size,
-    })?;
-    let observation = match perception {
-        EvalPerception::Exact => guide.observation.clone(),
-        EvalPerception::Noise(noise) => {
-            imaginarium_workers::guide::noise::apply(&guide.observation, noise, &vocabulary.confusable, seed)
-        }
-        EvalPerception::Model(_, model, _) => perturb(&guide.observation, model, vocabulary, seed),
-    };
-    Ok((guide, observation))
-}
-
-/// The paper's Table 8 on procedural scenes: each stage applied to the previous one's layout.
-fn refine_ablation(
-    a: &EvalArgs,
-    pipeline: &mut Pipeline,
-    source: &mut ProceduralGuide,
-    perception: &EvalPerception,
-    vocabulary: &Vocabulary,
-) -> anyhow::Result<ExitCode> {
-    use imaginarium_workers::refine::refine;
-    const STAGES: [&str; 4] = ["initial", "+ local", "+ global", "+ physics"];
-    /// One row of the table, summed over scenes.
-    #[derive(Default)]
-    struct StageRow {
-        scores: Vec<imaginarium_workers::evaluate::ObjectScore>,
-        objects: usize,
-        supported: usize,
-        pairs: usize,
-        ms: Vec<f64>,
-    }
-    let mut rows: Vec<StageRow> = (0..4).map(|_| StageRow::default()).collect();
-    let (mut largest_physics, mut dynamic, mut violations) = (0.0f32, 0usize, 0usize);
-    let global_options = pipeline.refine.global_options.clone();
-    pipeline.refine = RefineOptions::none();
-    for s in 0..a.scenes {
-        let seed = a.seed + s as u64;
-        let (guide, observation) = eval_guide(a, source, s, perception, vocabulary)?;
-        let truth = guide.truth.as_ref().context("procedural guides carry their truth")?;
-        let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
-        let g = pipeline.generate(&observation, seed, &format!("eval-{seed}"))?;
-        // Each stage alone, through the pipeline's own `refine`, on the previous stage's layout.
-        let mut layouts = vec![(g.unrefined.clone(), 0.0)];
-        let mut l = g.unrefined;
-        for (stage, key) in [(0, "refine_local"), (1, "refine_global"), (2, "refine_physics")] {
-            let only = RefineOptions {
-                local: stage == 0,
-                global: stage == 1,
-                physics: stage == 2,
-                global_options: global_options.clone(),
-                ..Default::default()
-            };
-            let report = refine(&mut l, &pipeline.index, &pipeline.shapes, &only);
-            violations += report.global.violations.len() + report.physics.violations.len();
-            largest_physics = largest_physics.max(report.physics.largest_displacement_m);
-            dynamic += report.physics.dynamic;
-            let t = &l.provenance.stage_timings_ms;
-            let proxies = if stage > 0 {
-                t.get("refine_proxies").copied().unwrap_or(0.0)
-            } else {
-                0.0
-            };
-            let ms = t.get(key).copied().unwrap_or(0.0) + proxies;
-            layouts.push((l.clone(), ms));
-        }
-        let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
-        for (k, (layout, ms)) in layouts.iter().enumerate() {
-            let row = &mut rows[k];
-            row.scores
-                .extend(score_layout(truth, layout, |i| pixels[i + 1] >= a.min_pixels, symmetry));
-            let v = validity(layout, &pipeline.shapes);
-            row.objects += v.objects;
-            row.supported += v.supported;
-            row.pairs += v.intersecting_pairs;
-            row.ms.push(*ms);
-        }
-    }
+fn print_refinement_ablation(c: &EvalConfig, ablation: &RefinementAblation) {
     println!(
-        "refinement ablation, {} level, {}: {} scenes ({}², seeds {}..{})",
-        a.level,
-        perception.describe(),
-        a.scenes,
-        a.size,
-        a.seed,
-        a.seed + a.scenes as u64
+        "refinement ablation, {} level, {}: {}",
+        c.level,
+        c.perception.describe(),
+        scenes_line(c)
     );
     println!(
         "{:<10} {:>9} {:>12} {:>10} {:>9} {:>12}",
         "stage", "support", "pairs/scene", "trans@.5m", "rot@60°", "stage ms"
     );
-    let mut cumulative: Vec<f64> = vec![0.0; a.scenes];
-    for (k, row) in rows.iter().enumerate() {
-        let StageRow {
-            scores,
-            objects,
-            supported,
-            pairs,
-            ms,
-        } = row;
-        let all: Vec<_> = scores.iter().collect();
-        let f = summarise(&all);
-        for (c, m) in cumulative.iter_mut().zip(ms) {
-            *c += m;
-        }
-        let mut sorted = ms.clone();
-        sorted.sort_by(f64::total_cmp);
+    for row in &ablation.rows {
+        let f = row.fidelity();
+        let mut ms = row.ms.clone();
+        ms.sort_by(f64::total_cmp);
         println!(
             "{:<10} {:>7.2} % {:>12.2} {:>8.2} % {:>7.2} % {:>12.1}",
-            STAGES[k],
-            100.0 * *supported as f64 / (*objects).max(1) as f64,
-            *pairs as f64 / a.scenes.max(1) as f64,
+            row.name,
+            100.0 * row.supported as f64 / row.objects.max(1) as f64,
+            row.intersecting_pairs as f64 / c.scenes.max(1) as f64,
             100.0 * f.translation_auc_05,
             100.0 * f.rotation_auc_60,
-            sorted.get(sorted.len() / 2).copied().unwrap_or(0.0)
+            median(&ms)
         );
     }
-    cumulative.sort_by(f64::total_cmp);
     println!(
-        "all three stages: median {:.0} ms per scene; physics made {dynamic} bodies dynamic, largest displacement {largest_physics:.3} m; {violations} violations reported",
-        cumulative.get(cumulative.len() / 2).copied().unwrap_or(0.0)
+        "all three stages: median {:.0} ms per scene; physics made {} bodies dynamic, largest displacement {:.3} m; {} violations reported",
+        ablation.median_total_ms(),
+        ablation.dynamic,
+        ablation.largest_physics_m,
+        ablation.violations
     );
-    Ok(ExitCode::SUCCESS)
 }
 
 #[derive(clap::Args)]

@@ -52,6 +52,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         prompt: a.prompt.clone(),
         seed: a.seed,
         size: a.size,
+        ..Default::default()
     })?;
     write_observation(&a.out, &guide.observation)?;
     if let Some(truth) = &guide.truth {

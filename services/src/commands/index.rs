@@ -54,10 +54,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         runtime: None,
     });
     let options = IndexOptions {
-        extractor: ExtractorSpec {
-            name: a.extractor,
-            onnx,
-        },
+        extractor: ExtractorSpec::named(&a.extractor, onnx)?,
         framing: Framing {
             size_px: a.size,
             ..Framing::default()

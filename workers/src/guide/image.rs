@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use imaginarium_shared::geometry::Intrinsics;
 use serde::Deserialize;
 
-use super::{Guide, GuideRequest, GuideSource, Observation};
+use super::{Guide, GuideRequest, GuideSource, Observation, Perception};
 use crate::{PipelineError, Result};
 
 #[derive(Debug, Clone, Default)]
@@ -229,9 +229,24 @@ pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
     Ok(o)
 }
 
-/// The `image` guide source: the user's files, the same for every request.
+/// The `exact-files` perception: depth, masks, labels and intrinsics read from the files the user
+/// supplied, exactly as given ([`load_observation`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ExactFiles;
+
+impl Perception for ExactFiles {
+    fn name(&self) -> &'static str {
+        "exact-files"
+    }
+
+    fn perceive(&self, files: &ImageGuideFiles) -> Result<Observation> {
+        load_observation(files)
+    }
+}
+
+/// The `image` guide source: a user's image, seen through a perception backend.
 pub struct ImageGuide {
-    pub files: ImageGuideFiles,
+    pub perception: Box<dyn Perception>,
 }
 
 impl GuideSource for ImageGuide {
@@ -239,9 +254,13 @@ impl GuideSource for ImageGuide {
         "image"
     }
 
-    fn guide(&mut self, _request: &GuideRequest) -> Result<Guide> {
+    fn guide(&mut self, request: &GuideRequest) -> Result<Guide> {
+        let files = request
+            .image
+            .as_ref()
+            .ok_or_else(|| PipelineError::Input("the image guide source needs a guide image".into()))?;
         Ok(Guide {
-            observation: load_observation(&self.files)?,
+            observation: self.perception.perceive(files)?,
             truth: None,
         })
     }

@@ -7,6 +7,7 @@ pub mod noise;
 pub mod perception;
 pub mod procedural;
 pub mod prompt;
+pub mod registry;
 
 use std::collections::BTreeMap;
 
@@ -90,15 +91,28 @@ pub struct Guide {
     pub truth: Option<Layout>,
 }
 
-/// A request to a guide source.
-#[derive(Debug, Clone)]
+/// A request to a guide source: what a job says about its guide. Each source reads what it needs
+/// (a prompt, or a user's image and its files) and refuses a request without it.
+#[derive(Debug, Clone, Default)]
 pub struct GuideRequest {
     pub prompt: String,
     pub seed: u64,
+    /// Guide side in pixels, for sources that make the picture.
     pub size: u32,
+    /// A user's image and the files beside it, for the `image` source.
+    pub image: Option<image::ImageGuideFiles>,
 }
 
-pub trait GuideSource {
+/// Where guides come from. Implementations are registered in [`registry`].
+pub trait GuideSource: Send {
     fn name(&self) -> &'static str;
     fn guide(&mut self, request: &GuideRequest) -> crate::Result<Guide>;
+}
+
+/// Perception: a guide picture (and whatever the user supplied beside it) in, the observation the
+/// pipeline works on out — depth, instance masks, labels and intrinsics. Implementations are
+/// registered in [`registry`]; a depth model or a segmenter plugs in here.
+pub trait Perception: Send {
+    fn name(&self) -> &'static str;
+    fn perceive(&self, files: &image::ImageGuideFiles) -> crate::Result<Observation>;
 }

@@ -1,5 +1,9 @@
 //! Writing a scene's files: `layout.json`, `scene.glb`, the guide's image, depth,
-//! instance mask and labels, and pictures. Every file is written atomically.
+//! instance mask and labels, and pictures. Every file is written atomically. [`export`] holds the
+//! formats other tools load; [`folder`] writes a whole scene folder, with or without a renderer.
+
+pub mod export;
+pub mod folder;
 
 use std::path::Path;
 

@@ -17,7 +17,7 @@ use tokio::sync::watch;
 
 use super::{Handler, JobEvent, Outcome, QueueConfig, decide};
 use crate::metrics::Metrics;
-use imaginarium_shared::job::Job;
+use imaginarium_shared::job::{Job, JobState};
 
 pub const ATTEMPT_HEADER: &str = "x-imaginarium-attempt";
 pub const ERROR_HEADER: &str = "x-imaginarium-error";
@@ -28,8 +28,8 @@ const EVENTS_MAX_LENGTH: i64 = 100_000;
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct WorkSummary {
     pub done: usize,
-    pub retried: usize,
-    pub dead: usize,
+    pub retrying: usize,
+    pub failed: usize,
     pub end: Option<WorkEnd>,
 }
 
@@ -57,15 +57,15 @@ pub enum WorkEnd {
 
 impl WorkSummary {
     fn count(&mut self, outcome: &Outcome) {
-        match outcome {
-            Outcome::Done { .. } => self.done += 1,
-            Outcome::Retry { .. } => self.retried += 1,
-            Outcome::Dead { .. } => self.dead += 1,
+        match outcome.state() {
+            JobState::Done => self.done += 1,
+            JobState::Retrying => self.retrying += 1,
+            JobState::Failed | JobState::Queued => self.failed += 1,
         }
     }
 
     pub fn total(&self) -> usize {
-        self.done + self.retried + self.dead
+        self.done + self.retrying + self.failed
     }
 }
 

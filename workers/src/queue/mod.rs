@@ -6,7 +6,7 @@
 pub mod amqp;
 pub mod memory;
 
-use imaginarium_shared::job::{Job, JobSpec};
+use imaginarium_shared::job::{Job, JobSpec, JobState};
 use serde::{Deserialize, Serialize};
 
 /// Queue names and retry policy.
@@ -89,8 +89,8 @@ impl QueueConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JobEvent {
     pub job_id: String,
-    /// `done`, `retrying` or `failed`.
-    pub state: String,
+    /// Never [`JobState::Queued`]: only the API queues jobs.
+    pub state: JobState,
     pub attempt: u32,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -104,14 +104,13 @@ impl JobEvent {
             .get("job_id")?
             .as_str()?
             .to_owned();
-        let (state, attempt, error) = match outcome {
-            Outcome::Done { .. } => ("done", 0, None),
-            Outcome::Retry { attempt, error, .. } => ("retrying", *attempt, Some(error.clone())),
-            Outcome::Dead { attempt, error } => ("failed", *attempt, Some(error.clone())),
+        let (attempt, error) = match outcome {
+            Outcome::Done { .. } => (0, None),
+            Outcome::Retry { attempt, error, .. } | Outcome::Dead { attempt, error } => (*attempt, Some(error.clone())),
         };
         Some(JobEvent {
             job_id,
-            state: state.into(),
+            state: outcome.state(),
             attempt,
             error,
         })
@@ -161,6 +160,17 @@ pub enum Outcome {
         attempt: u32,
         error: String,
     },
+}
+
+impl Outcome {
+    /// The job's state once this outcome is applied.
+    pub fn state(&self) -> JobState {
+        match self {
+            Outcome::Done { .. } => JobState::Done,
+            Outcome::Retry { .. } => JobState::Retrying,
+            Outcome::Dead { .. } => JobState::Failed,
+        }
+    }
 }
 
 /// Largest job message read; a job is a few hundred bytes.

@@ -3,9 +3,10 @@
 //! then the OBB's faces within τ), translation from the OBB, scale under the asset's strategy.
 
 pub mod depth_scale;
-pub mod fit;
 mod groups;
-mod rotation;
+mod masks;
+mod pose;
+mod retrieval;
 mod scale;
 
 use std::collections::HashMap;
@@ -21,15 +22,20 @@ use imaginarium_shared::geometry::{Obb, ViewSet};
 use imaginarium_shared::layout::{
     CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, SceneGraph,
 };
+use imaginarium_shared::timings::Stage;
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::{ObservedObject, SceneAnalysis, wall_behind};
 use crate::guide::Observation;
 use crate::refine::ShapeCache;
 use crate::{PipelineError, Result};
-use fit::{DepthView, FitModel, fit_pose, polish};
+use masks::{duplicates, flat_class, lies_on_room_surface};
+use pose::fit::DepthView;
+use pose::{MIN_FIT_POINTS, Pose, PoseContext, estimate_pose, surface_fit_possible};
 pub use groups::GroupOptions;
-pub use rotation::{GridShape, fine_select};
+pub use masks::split_merged;
+pub use pose::fit;
+pub use pose::{GridShape, fine_select};
 pub use scale::fit_scale;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -109,46 +115,8 @@ pub struct ObjectChoice {
     pub fit_cost: Option<f32>,
 }
 
-/// Axes sharing one scale factor under a scaling strategy (for the depth fit).
-fn scale_groups(strategy: imaginarium_shared::asset::ScalingStrategy) -> [usize; 3] {
-    use imaginarium_shared::asset::ScalingStrategy::*;
-    match strategy {
-        Isotropic => [0, 0, 0],
-        Radial => [0, 0, 1],
-        AlignedAnisotropic | SortedAnisotropic => [0, 1, 2],
-    }
-}
-
-/// Fewest depth points for a depth fit.
-const MIN_FIT_POINTS: usize = 30;
-
-/// Signed angle a − b wrapped to (−π, π].
-fn angle_between(a: f32, b: f32) -> f32 {
-    (a - b + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI
-}
-
 pub fn object_id(instance: u32) -> String {
     format!("obj_{instance:03}")
-}
-
-/// The angle from `a` to the nearest of `b + k·π/2`, and that angle.
-fn nearest_face(yaw: f32, obb_yaw: f32) -> (f32, f32) {
-    (0..4)
-        .map(|k| obb_yaw + k as f32 * std::f32::consts::FRAC_PI_2)
-        .map(|c| (angle_between(yaw, c).abs(), c))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .unwrap_or((f32::INFINITY, yaw))
-}
-
-/// ΔS = |l/h − l'/h'| + |w/h − w'/h'| with extents sorted long to short in the horizontal plane.
-fn aspect_difference(observed: Vec3, asset: Vec3) -> f32 {
-    let norm = |e: Vec3| {
-        let (l, w) = if e.x >= e.y { (e.x, e.y) } else { (e.y, e.x) };
-        let h = e.z.max(1e-3);
-        (l / h, w / h)
-    };
-    let (a, b) = (norm(observed), norm(asset));
-    (a.0 - b.0).abs() + (a.1 - b.1).abs()
 }
 
 pub fn reconstruct(
@@ -418,14 +386,16 @@ pub fn reconstruct(
     } else {
         Vec::new()
     };
-    let ms = |s: f64| (s * 1e3 * 1000.0).round() / 1000.0;
-    provenance.stage_timings_ms.insert("features".into(), ms(t_features));
-    provenance.stage_timings_ms.insert("retrieval".into(), ms(t_retrieval));
-    provenance.stage_timings_ms.insert("rotation".into(), ms(t_rotation));
-    provenance.stage_timings_ms.insert("depth_fit".into(), ms(t_fit));
-    provenance
-        .stage_timings_ms
-        .insert("reconstruct_total".into(), ms(start.elapsed().as_secs_f64()));
+    let timings = &mut provenance.stage_timings_ms;
+    for (stage, seconds) in [
+        (Stage::Features, t_features),
+        (Stage::Retrieval, t_retrieval),
+        (Stage::Rotation, t_rotation),
+        (Stage::DepthFit, t_fit),
+    ] {
+        timings.insert_ms(stage, seconds * 1e3);
+    }
+    timings.record(Stage::ReconstructTotal, start);
     provenance
         .backends
         .insert("features".into(), index.manifest.extractor.clone());
@@ -448,383 +418,6 @@ pub fn reconstruct(
         provenance,
     };
     Ok((layout, choices))
-}
-
-/// What the pose estimate of one asset needs besides the object and the asset.
-struct PoseContext<'a> {
-    index: &'a AssetIndex,
-    shapes: &'a ShapeCache,
-    options: &'a ReconstructOptions,
-    analysis: &'a SceneAnalysis,
-    depth_view: &'a DepthView<'a>,
-    templates_views: &'a [imaginarium_indexer::index::views::View],
-}
-
-/// One asset's pose for one object, how it was decided and what it cost.
-#[derive(Debug, Clone, Copy)]
-struct Pose {
-    yaw: f32,
-    translation: Vec3,
-    scale: Vec3,
-    template: usize,
-    visual_yaw: f32,
-    obb_used: bool,
-    fit_cost: Option<f32>,
-    /// Translation and scale come from the depth fit (not the box).
-    fitted: bool,
-    rotation_s: f64,
-    fit_s: f64,
-}
-
-fn surface_fit_possible(options: &ReconstructOptions, obs: &ObservedObject) -> bool {
-    options.depth_fit && obs.points.len() >= MIN_FIT_POINTS
-}
-
-/// Rotation coarse to fine (templates, optional homography, OBB faces), then the depth fit where
-/// it can run; translation and scale from the fit or the box.
-fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeatures, asset: &AssetRecord) -> Pose {
-    let PoseContext {
-        index,
-        shapes,
-        options,
-        analysis,
-        depth_view,
-        templates_views,
-    } = *ctx;
-    let t = Instant::now();
-    let templates = index.templates(&asset.meta.id).unwrap_or(&[]);
-    let mut ranked: Vec<(usize, f32)> = templates
-        .iter()
-        .enumerate()
-        .filter(|(_, g)| g.len() == features.grid.len())
-        .map(|(i, g)| (i, dot(g, &features.grid)))
-        .collect();
-    ranked.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let top = &ranked[..ranked.len().min(options.top_templates.max(1))];
-    let shape = GridShape {
-        side: index.manifest.grid_shape[0],
-        channels: index.manifest.grid_shape[2],
-    };
-    let candidates: Vec<usize> = if options.use_homography {
-        fine_select(
-            &features.grid,
-            templates,
-            top,
-            shape,
-            options.fine_candidates.max(1),
-            u64::from(obs.instance),
-        )
-    } else {
-        top.iter().take(1).map(|r| r.0).collect()
-    };
-    // Templates look straight at the asset's centre; an object off the optical axis is seen
-    // along the ray from the camera to it, so the matched view turns into a rotation through a
-    // virtual camera on that ray, not through the real camera's axis.
-    let virtual_camera = look_rotation(obs.obb.center - analysis.camera.position);
-    let yaw_of_template = |t: usize| {
-        templates_views
-            .get(t)
-            .map(|v| yaw_of(virtual_camera * v.rotation.inverse()))
-            .unwrap_or(0.0)
-    };
-    let template = candidates.first().copied().unwrap_or(0);
-    let visual_yaw = yaw_of_template(template);
-    let obb_yaw = yaw_of(obs.obb.rotation);
-    // The OBB step: the candidate closest to one of the box's vertical faces, if within τ.
-    let (gap, face_yaw) = candidates
-        .iter()
-        .map(|&t| nearest_face(yaw_of_template(t), obb_yaw))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .unwrap_or((f32::INFINITY, visual_yaw));
-    let obb_used = options.use_obb && gap < options.tau;
-    let mut yaw = if obb_used { face_yaw } else { visual_yaw };
-    let rotation_s = t.elapsed().as_secs_f64();
-
-    let extent = Vec3::from(asset.extent_m);
-    let strategy = asset.meta.scaling_strategy;
-    let (lo, hi) = obs.obb.z_range();
-    let bottom = |scale: Vec3| match obs.relation {
-        Relation::Floor => 0.0,
-        Relation::Ceiling => hi - extent.z * scale.z,
-        _ => lo,
-    };
-    let mut fit_cost = None;
-    // Translation and scale, where the depth fit sets them.
-    let mut fitted: Option<(Vec3, Vec3)> = None;
-    let mut fit_s = 0.0;
-    let surface = surface_fit_possible(options, obs)
-        .then(|| shapes.surface(&asset.meta.id))
-        .flatten();
-    if let Some(surface) = surface {
-        let t = Instant::now();
-        // Starts: every coarse template's yaw and, with the OBB step, the box's four faces.
-        let mut starts: Vec<f32> = Vec::new();
-        let faces = (0..4).map(|k| obb_yaw + k as f32 * std::f32::consts::FRAC_PI_2);
-        for y in top
-            .iter()
-            .map(|r| yaw_of_template(r.0))
-            .chain(faces.filter(|_| options.use_obb))
-        {
-            if starts.iter().all(|s| angle_between(*s, y).abs() > 8f32.to_radians()) {
-                starts.push(y);
-            }
-        }
-        // Appearance near a yaw: the best template seen from within 20° of it, between the
-        // median template (0) and the best one (1).
-        let (best_sim, median_sim) = (
-            ranked.first().map_or(0.0, |r| r.1),
-            ranked.get(ranked.len() / 2).map_or(0.0, |r| r.1),
-        );
-        let seen_from: Vec<(f32, f32)> = ranked.iter().map(|&(t, sim)| (yaw_of_template(t), sim)).collect();
-        let appearance = |y: f32| {
-            let near = seen_from
-                .iter()
-                .filter(|(yaw, _)| angle_between(*yaw, y).abs() < 20f32.to_radians())
-                .map(|(_, sim)| *sim)
-                .fold(f32::NEG_INFINITY, f32::max);
-            ((near - median_sim) / (best_sim - median_sim).max(1e-6)).clamp(0.0, 1.0)
-        };
-        // The fit starts at the asset's own size with its bottom where the box's is (the
-        // paper's box-fitted scale shrinks the asset to the part the camera saw; a pendant
-        // lamp's thin cord is not in the box at all).
-        let model = FitModel {
-            surface: &surface,
-            scale: Vec3::ONE,
-            scale_groups: Some(scale_groups(strategy)),
-            prior_scale: Vec3::ONE,
-            on_floor: obs.relation == Relation::Floor,
-        };
-        let start = obs
-            .obb
-            .center
-            .with_z(if obs.relation == Relation::Floor { 0.0 } else { lo });
-        // Wall furniture pays for showing the camera its back (+Y).
-        let back_weight = if asset.meta.align_to_wall && obs.relation == Relation::Floor {
-            options.wall_furniture_back
-        } else {
-            0.0
-        };
-        let best = starts
-            .iter()
-            .map(|&y0| {
-                let fit = fit_pose(&obs.points, &model, depth_view, obs.mask, y0, start);
-                let c = fit.cost()
-                    + implausible_scale(fit.scale)
-                    + options.fit_appearance * (1.0 - appearance(fit.yaw))
-                    + back_weight * back_toward(fit.yaw, fit.translation, analysis.camera.position);
-                (c, fit)
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some((cost, fit)) = best {
-            let polished = polish(&obs.points, &model, depth_view, obs.mask, fit);
-            let cost = cost - fit.cost() + polished.cost();
-            let fit = polished;
-            yaw = fit.yaw;
-            fit_cost = Some(cost);
-            // A shape unlike the object's (another variant of its category) still tells which
-            // way it faces, but where its parts sit says little about where the object is.
-            if fit.unexplained <= options.fit_max_unexplained && implausible_scale(fit.scale) < 0.5 {
-                fitted = Some((fit.translation, fit.scale));
-            }
-        }
-        fit_s = t.elapsed().as_secs_f64();
-    }
-
-    let (translation, scale) = fitted.unwrap_or_else(|| {
-        let scale = fit_scale(&obs.obb, yaw, extent, strategy);
-        (obs.obb.center.with_z(bottom(scale)), scale)
-    });
-    Pose {
-        yaw,
-        translation,
-        scale,
-        template,
-        visual_yaw,
-        obb_used,
-        fit_cost,
-        fitted: fitted.is_some(),
-        rotation_s,
-        fit_s,
-    }
-}
-
-/// A box this many times as long as the longest asset of its category holds more than one object.
-const MERGED_LENGTH: f32 = 1.7;
-
-/// Longest horizontal side of a size.
-fn footprint_length(size: Vec3) -> f32 {
-    size.x.max(size.y)
-}
-
-/// The two objects a mask holds where a segmenter merged two touching instances of one category:
-/// the mask's box is far longer than any asset of the category, and its points fall into two
-/// groups along the box's long side each the size of such an asset. The first part keeps the
-/// instance id, the second gets `new_instance`; both keep the mask's id for the depth checks.
-pub fn split_merged(
-    obs: &ObservedObject,
-    best: &AssetRecord,
-    index: &AssetIndex,
-    new_instance: u32,
-) -> Option<(ObservedObject, ObservedObject)> {
-    let longest = index
-        .assets
-        .iter()
-        .filter(|a| a.meta.category == best.meta.category)
-        .map(|a| footprint_length(Vec3::from(a.extent_m)))
-        .fold(0.0f32, f32::max);
-    if longest <= 0.0
-        || footprint_length(obs.obb.size()) < MERGED_LENGTH * longest
-        || obs.points.len() < 2 * MIN_FIT_POINTS
-    {
-        return None;
-    }
-    // Two means along the box's long horizontal axis, started at its ends.
-    let axes = glam::Mat3::from_quat(obs.obb.rotation);
-    let along = if obs.obb.half_extents.x >= obs.obb.half_extents.y {
-        axes.x_axis
-    } else {
-        axes.y_axis
-    };
-    let t: Vec<f32> = obs.points.iter().map(|p| (*p - obs.obb.center).dot(along)).collect();
-    let (mut a, mut b) = (
-        t.iter().copied().fold(f32::INFINITY, f32::min),
-        t.iter().copied().fold(f32::NEG_INFINITY, f32::max),
-    );
-    for _ in 0..10 {
-        let cut = 0.5 * (a + b);
-        let mean = |f: &dyn Fn(f32) -> bool| {
-            let v: Vec<f32> = t.iter().copied().filter(|x| f(*x)).collect();
-            v.iter().sum::<f32>() / v.len().max(1) as f32
-        };
-        (a, b) = (mean(&|x| x < cut), mean(&|x| x >= cut));
-    }
-    let cut = 0.5 * (a + b);
-    let part = |first: bool| -> Option<ObservedObject> {
-        let pts: Vec<Vec3> = obs
-            .points
-            .iter()
-            .zip(&t)
-            .filter(|(_, x)| (**x < cut) == first)
-            .map(|(p, _)| *p)
-            .collect();
-        if pts.len() < MIN_FIT_POINTS {
-            return None;
-        }
-        let mut obb = Obb::fit_upright(&pts)?;
-        let length = footprint_length(obb.size());
-        if !(0.4 * longest..=1.3 * longest).contains(&length) {
-            return None;
-        }
-        if obs.relation == Relation::Floor {
-            let (_, hi) = obb.z_range();
-            obb.center.z = 0.5 * hi;
-            obb.half_extents.z = 0.5 * hi;
-        }
-        let share = pts.len() as f32 / obs.points.len() as f32;
-        Some(ObservedObject {
-            instance: if first { obs.instance } else { new_instance },
-            obb,
-            pixels: (obs.pixels as f32 * share) as usize,
-            points: pts,
-            ..obs.clone()
-        })
-    };
-    Some((part(true)?, part(false)?))
-}
-
-/// Two placed objects of one category whose boxes overlap this much (intersection over union of
-/// their world-axis bounds) are one object.
-const DUPLICATE_IOU: f32 = 0.4;
-
-/// Pairs (dropped, kept) of same-category objects placed on top of each other; the one with fewer
-/// pixels goes.
-fn duplicates(objects: &[PlacedObject], index: &AssetIndex, pixels: &HashMap<String, usize>) -> Vec<(String, String)> {
-    let bounds: Vec<Option<(Vec3, Vec3)>> = objects
-        .iter()
-        .map(|o| {
-            let extent = Vec3::from(index.asset(&o.asset_id)?.extent_m);
-            let corners = o.obb(extent).corners();
-            Some(
-                corners
-                    .iter()
-                    .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), c| {
-                        (lo.min(*c), hi.max(*c))
-                    }),
-            )
-        })
-        .collect();
-    let volume = |lo: Vec3, hi: Vec3| (hi - lo).max(Vec3::ZERO).element_product();
-    let mut gone = std::collections::HashSet::new();
-    let mut out = Vec::new();
-    for i in 0..objects.len() {
-        for j in i + 1..objects.len() {
-            let (a, b) = (&objects[i], &objects[j]);
-            if a.category != b.category || gone.contains(&i) || gone.contains(&j) {
-                continue;
-            }
-            let (Some((alo, ahi)), Some((blo, bhi))) = (bounds[i], bounds[j]) else {
-                continue;
-            };
-            let inter = volume(alo.max(blo), ahi.min(bhi));
-            let union = volume(alo, ahi) + volume(blo, bhi) - inter;
-            if union > 0.0 && inter / union > DUPLICATE_IOU {
-                let size = |o: &PlacedObject| pixels.get(&o.id).copied().unwrap_or(0);
-                let (drop, keep) = if size(a) >= size(b) { (j, i) } else { (i, j) };
-                gone.insert(drop);
-                out.push((objects[drop].id.clone(), objects[keep].id.clone()));
-            }
-        }
-    }
-    out
-}
-
-/// How implausible a fitted scale is against the asset's real size: 0 within ×1.5 either way,
-/// rising to 1 at the clamp of the fit (×5 or ×0.2): a fit that needs an asset five times its
-/// size explains the points with the wrong asset or the wrong pose.
-fn implausible_scale(scale: Vec3) -> f32 {
-    let log = (scale.x * scale.y * scale.z).max(1e-9).cbrt().ln().abs();
-    ((log - 1.5f32.ln()) / (5f32.ln() - 1.5f32.ln())).clamp(0.0, 1.0)
-}
-
-/// Points within this distance of a room surface lie on it.
-const ON_SURFACE_M: f32 = 0.025;
-/// Share of an object's points that must lie on one floor or wall plane for its mask to be a patch
-/// of that surface.
-const ON_SURFACE_SHARE: f32 = 0.9;
-/// Assets thinner than this (m) can lie flat on a surface.
-const FLAT_M: f32 = 0.08;
-
-/// The room surface (`floor` or `wall`) nearly all of an object's points lie on, if any.
-fn lies_on_room_surface(obs: &ObservedObject, room: &imaginarium_shared::layout::Room) -> Option<&'static str> {
-    let n = obs.points.len();
-    if n < MIN_FIT_POINTS {
-        return None;
-    }
-    let share =
-        |f: &dyn Fn(Vec3) -> f32| obs.points.iter().filter(|p| f(**p).abs() < ON_SURFACE_M).count() as f32 / n as f32;
-    if share(&|p| p.z) >= ON_SURFACE_SHARE {
-        return Some("floor");
-    }
-    room.walls
-        .iter()
-        .any(|w| share(&|p| w.plane.signed_distance(p)) >= ON_SURFACE_SHARE)
-        .then_some("wall")
-}
-
-/// Whether a retrieval class has assets thin enough to lie flat on a floor or hang flat on a wall.
-fn flat_class(index: &AssetIndex, class: &str) -> bool {
-    index
-        .assets
-        .iter()
-        .filter(|a| a.meta.retrieval_class == class)
-        .any(|a| a.extent_m.iter().copied().fold(f32::INFINITY, f32::min) < FLAT_M)
-}
-
-/// How squarely an asset at `at` turned by `yaw` shows its back (+Y) to a camera at `camera`, seen
-/// from above: 1 back-on, 0 side-on or from the front.
-fn back_toward(yaw: f32, at: Vec3, camera: Vec3) -> f32 {
-    let to_camera = (camera - at).truncate().normalize_or_zero();
-    glam::Vec2::from_angle(yaw).perp().dot(to_camera).max(0.0)
 }
 
 /// Each placed object's evidence on the depth's scale (see [`depth_scale`]): objects the image
@@ -909,35 +502,4 @@ pub fn corrected_depth(o: &Observation, c: &imaginarium_shared::layout::DepthCor
 /// Observed objects by instance, for callers matching layouts back to masks.
 pub fn by_instance(analysis: &SceneAnalysis) -> HashMap<u32, &ObservedObject> {
     analysis.objects.iter().map(|o| (o.instance, o)).collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn backs_toward_the_camera_by_hand() {
-        let camera = Vec3::new(0.0, 5.0, 1.5);
-        // Unturned, the back (+Y) faces a camera on +Y.
-        assert!((back_toward(0.0, Vec3::ZERO, camera) - 1.0).abs() < 1e-6);
-        // Turned half round, the camera sees the front.
-        assert_eq!(back_toward(std::f32::consts::PI, Vec3::ZERO, camera), 0.0);
-        // A quarter turn shows a side; 45° shows the back at cos 45°.
-        assert!(back_toward(std::f32::consts::FRAC_PI_2, Vec3::ZERO, camera) < 1e-6);
-        assert!((back_toward(std::f32::consts::FRAC_PI_4, Vec3::ZERO, camera) - 0.5f32.sqrt()).abs() < 1e-5);
-    }
-
-    #[test]
-    fn faces_and_aspects_by_hand() {
-        // Faces of a box at yaw 1.6 lie every quarter turn; the nearest to 0.1 is 1.6 − π/2 ≈ 0.029.
-        let (gap, face) = nearest_face(0.1, 1.6);
-        let wrapped = (face - (1.6 - std::f32::consts::FRAC_PI_2)).rem_euclid(std::f32::consts::TAU);
-        assert!(!(1e-4..=std::f32::consts::TAU - 1e-4).contains(&wrapped), "{face}");
-        assert!(
-            (gap - (0.1 - (1.6 - std::f32::consts::FRAC_PI_2))).abs() < 1e-4,
-            "{gap}"
-        );
-        assert!(aspect_difference(Vec3::new(2.0, 1.0, 1.0), Vec3::new(1.0, 2.0, 1.0)) < 1e-6);
-        assert!((aspect_difference(Vec3::new(2.0, 1.0, 1.0), Vec3::new(1.0, 1.0, 1.0)) - 1.0).abs() < 1e-6);
-    }
 }

@@ -12,6 +12,7 @@ use std::time::Instant;
 
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::layout::Layout;
+use imaginarium_shared::timings::Stage;
 
 pub use global::{GlobalOptions, GlobalReport, refine_global};
 pub use local::refine_local;
@@ -39,6 +40,14 @@ impl Default for RefineOptions {
 }
 
 impl RefineOptions {
+    /// The names of the stages that run, in order (`local`, `global`, `physics`).
+    pub fn stages(&self) -> Vec<&'static str> {
+        [(self.local, "local"), (self.global, "global"), (self.physics, "physics")]
+            .into_iter()
+            .filter_map(|(on, name)| on.then_some(name))
+            .collect()
+    }
+
     /// No refinement at all.
     pub fn none() -> RefineOptions {
         RefineOptions {
@@ -50,9 +59,6 @@ impl RefineOptions {
     }
 }
 
-/// The provenance timings refinement writes; their sum is its cost.
-pub const TIMING_KEYS: [&str; 4] = ["refine_local", "refine_proxies", "refine_global", "refine_physics"];
-
 /// What the stages did.
 #[derive(Debug, Clone, Default)]
 pub struct RefineReport {
@@ -61,11 +67,8 @@ pub struct RefineReport {
     pub physics: PhysicsReport,
 }
 
-fn time(layout: &mut Layout, stage: &str, start: Instant) {
-    layout
-        .provenance
-        .stage_timings_ms
-        .insert(stage.into(), (start.elapsed().as_secs_f64() * 1e6).round() / 1000.0);
+fn time(layout: &mut Layout, stage: Stage, start: Instant) {
+    layout.provenance.stage_timings_ms.record(stage, start);
 }
 
 /// Runs the enabled stages in order on `layout`.
@@ -74,7 +77,7 @@ pub fn refine(layout: &mut Layout, index: &AssetIndex, shapes: &ShapeCache, opti
     if options.local {
         let t = Instant::now();
         report.local_changed = refine_local(layout, index);
-        time(layout, "refine_local", t);
+        time(layout, Stage::RefineLocal, t);
     }
     if !(options.global || options.physics) {
         return report;
@@ -82,7 +85,7 @@ pub fn refine(layout: &mut Layout, index: &AssetIndex, shapes: &ShapeCache, opti
     // Built once: the stages move objects but never change which asset each one is.
     let t = Instant::now();
     let proxies = proxies::layout_proxies(index, layout);
-    time(layout, "refine_proxies", t);
+    time(layout, Stage::RefineProxies, t);
     if options.global {
         let t = Instant::now();
         report.global = refine_global(layout, &proxies, &options.global_options);
@@ -90,7 +93,7 @@ pub fn refine(layout: &mut Layout, index: &AssetIndex, shapes: &ShapeCache, opti
             .provenance
             .violations
             .extend(report.global.violations.iter().cloned());
-        time(layout, "refine_global", t);
+        time(layout, Stage::RefineGlobal, t);
     }
     if options.physics {
         let t = Instant::now();
@@ -99,7 +102,7 @@ pub fn refine(layout: &mut Layout, index: &AssetIndex, shapes: &ShapeCache, opti
             .provenance
             .violations
             .extend(report.physics.violations.iter().cloned());
-        time(layout, "refine_physics", t);
+        time(layout, Stage::RefinePhysics, t);
     }
     report
 }

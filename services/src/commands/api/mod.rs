@@ -29,7 +29,7 @@ use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use futures_lite::StreamExt;
-use imaginarium_shared::job::{Job, JobSpec};
+use imaginarium_shared::job::{Job, JobKind, JobSpec, JobState};
 use imaginarium_workers::dataset::{INDEX_MARKER, SCENE_MARKER};
 use imaginarium_workers::queue::amqp::Broker;
 use imaginarium_workers::queue::{JobEvent, QueueConfig};
@@ -248,13 +248,6 @@ async fn broker(state: &AppState) -> Result<Arc<Broker>, ApiError> {
     })
 }
 
-fn kind(job: &Job) -> &'static str {
-    match job.spec {
-        JobSpec::Generate { .. } => "generate",
-        JobSpec::IndexShard { .. } => "index_shard",
-    }
-}
-
 /// Every job of a submission, checked; all errors reported together, nothing published unless
 /// every job is good.
 fn parse_jobs(body: Value, roots: &Roots) -> Result<Vec<Job>, ApiError> {
@@ -317,9 +310,9 @@ async fn submit(
             .submit_many(&jobs, 1000, &|_| {})
             .await
             .map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, e.to_string()))?;
-        let records: Vec<(String, String, String)> = jobs
+        let records: Vec<(String, JobKind, String)> = jobs
             .iter()
-            .map(|j| (j.job_id.clone(), kind(j).to_string(), j.output.clone()))
+            .map(|j| (j.job_id.clone(), j.spec.kind(), j.output.clone()))
             .collect();
         state
             .store
@@ -345,8 +338,8 @@ async fn submit(
 /// The job's record, promoted to `done` when its outputs are in the dataset.
 fn current_state(state: &AppState, id: &str) -> Option<JobRecord> {
     let mut record = state.store.get(id)?;
-    if record.state != "done" {
-        let marker = if record.kind == "index_shard" {
+    if record.state != JobState::Done {
+        let marker = if record.kind == Some(JobKind::IndexShard) {
             INDEX_MARKER
         } else {
             SCENE_MARKER
@@ -357,7 +350,7 @@ fn current_state(state: &AppState, id: &str) -> Option<JobRecord> {
             .map(|dir| dir.join(id).join(marker).is_file())
             .unwrap_or(false);
         if finished {
-            record.state = "done".into();
+            record.state = JobState::Done;
             record.error = None;
         }
     }
@@ -508,7 +501,7 @@ async fn consume_events(
             state
                 .metrics
                 .events
-                .get_or_create(&vec![("state".to_string(), e.state.clone())])
+                .get_or_create(&vec![("state".to_string(), e.state.name().to_string())])
                 .inc();
         }
         if let Some(last) = batch.last() {

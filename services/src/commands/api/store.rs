@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use imaginarium_indexer::store::{durable, write_atomic};
+use imaginarium_shared::job::{JobKind, JobState};
 use imaginarium_workers::queue::JobEvent;
 use serde::{Deserialize, Serialize};
 
@@ -16,10 +17,10 @@ pub const STATE_FILE: &str = "jobs.jsonl";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JobRecord {
     pub job_id: String,
-    /// `generate` or `index_shard`; empty for jobs the API only heard of through events.
-    pub kind: String,
-    /// `queued`, `retrying`, `done` or `failed`.
-    pub state: String,
+    /// `None` (written `""`) for jobs the API only heard of through events.
+    #[serde(with = "kind_or_empty")]
+    pub kind: Option<JobKind>,
+    pub state: JobState,
     pub attempt: u32,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -35,14 +36,23 @@ fn now_ms() -> u64 {
         .unwrap_or(0)
 }
 
-/// How far along a state is: an event never moves a job backwards (a late `retrying` after `done`).
-fn rank(state: &str) -> u8 {
-    match state {
-        "queued" => 0,
-        "retrying" => 1,
-        "failed" => 2,
-        "done" => 3,
-        _ => 0,
+/// A record's kind as the log has always written it: the kind's name, or `""` when unknown.
+mod kind_or_empty {
+    use imaginarium_shared::job::JobKind;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(kind: &Option<JobKind>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(kind.map(JobKind::name).unwrap_or(""))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<JobKind>, D::Error> {
+        let name = String::deserialize(d)?;
+        if name.is_empty() {
+            return Ok(None);
+        }
+        serde_json::from_value(serde_json::Value::String(name))
+            .map(Some)
+            .map_err(serde::de::Error::custom)
     }
 }
 
@@ -173,7 +183,7 @@ impl JobStore {
     }
 
     /// Records for newly submitted jobs (already known ones keep their state).
-    pub fn queued(&self, jobs: &[(String, String, String)]) -> std::io::Result<()> {
+    pub fn queued(&self, jobs: &[(String, JobKind, String)]) -> std::io::Result<()> {
         let known: Vec<bool> = {
             let table = self
                 .jobs
@@ -188,8 +198,8 @@ impl JobStore {
                 .filter(|(_, k)| !k)
                 .map(|((id, kind, output), _)| JobRecord {
                     job_id: id.clone(),
-                    kind: kind.clone(),
-                    state: "queued".into(),
+                    kind: Some(*kind),
+                    state: JobState::Queued,
                     attempt: 0,
                     error: None,
                     output: output.clone(),
@@ -213,13 +223,14 @@ impl JobStore {
                     .get(e.job_id.as_str())
                     .cloned()
                     .or_else(|| table.get(&e.job_id).cloned());
-                if current.as_ref().is_some_and(|c| rank(&c.state) > rank(&e.state)) {
+                // An event never moves a job backwards (a late `retrying` after `done`).
+                if current.as_ref().is_some_and(|c| c.state > e.state) {
                     continue;
                 }
                 let base = current.unwrap_or_else(|| JobRecord {
                     job_id: e.job_id.clone(),
-                    kind: String::new(),
-                    state: String::new(),
+                    kind: None,
+                    state: e.state,
                     attempt: 0,
                     error: None,
                     output: String::new(),
@@ -228,7 +239,7 @@ impl JobStore {
                 latest.insert(
                     e.job_id.as_str(),
                     JobRecord {
-                        state: e.state.clone(),
+                        state: e.state,
                         attempt: e.attempt,
                         error: e.error.clone(),
                         updated_unix_ms: now,
@@ -251,19 +262,19 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         {
             let s = JobStore::open(tmp.path()).unwrap();
-            s.queued(&[("a".into(), "generate".into(), "scenes".into())]).unwrap();
-            s.queued(&[("b".into(), "generate".into(), "scenes".into())]).unwrap();
-            let ev = |id: &str, state: &str| JobEvent {
+            s.queued(&[("a".into(), JobKind::Generate, "scenes".into())]).unwrap();
+            s.queued(&[("b".into(), JobKind::Generate, "scenes".into())]).unwrap();
+            let ev = |id: &str, state: JobState| JobEvent {
                 job_id: id.into(),
-                state: state.into(),
+                state,
                 attempt: 1,
-                error: (state != "done").then(|| "boom".to_string()),
+                error: (state != JobState::Done).then(|| "boom".to_string()),
             };
             s.apply(&[
-                ev("a", "retrying"),
-                ev("a", "done"),
-                ev("a", "retrying"),
-                ev("b", "failed"),
+                ev("a", JobState::Retrying),
+                ev("a", JobState::Done),
+                ev("a", JobState::Retrying),
+                ev("b", JobState::Failed),
             ])
             .unwrap();
         }
@@ -275,23 +286,23 @@ mod tests {
         f.write_all(b"{\"job_id\":\"c\",\"ki").unwrap();
         drop(f);
         let s = JobStore::open(tmp.path()).unwrap();
-        assert_eq!(s.get("a").unwrap().state, "done");
+        assert_eq!(s.get("a").unwrap().state, JobState::Done);
         assert_eq!(s.get("a").unwrap().output, "scenes");
-        assert_eq!(s.get("b").unwrap().state, "failed");
+        assert_eq!(s.get("b").unwrap().state, JobState::Failed);
         assert_eq!(s.get("b").unwrap().error.as_deref(), Some("boom"));
         assert!(s.get("c").is_none());
-        s.queued(&[("d".into(), "generate".into(), "scenes".into())]).unwrap();
+        s.queued(&[("d".into(), JobKind::Generate, "scenes".into())]).unwrap();
         // Resubmitting a known job keeps its state.
-        s.queued(&[("a".into(), "generate".into(), "scenes".into())]).unwrap();
-        assert_eq!(s.get("a").unwrap().state, "done");
+        s.queued(&[("a".into(), JobKind::Generate, "scenes".into())]).unwrap();
+        assert_eq!(s.get("a").unwrap().state, JobState::Done);
         drop(s);
         let s = JobStore::open(tmp.path()).unwrap();
         assert_eq!(
             s.get("d").unwrap().state,
-            "queued",
+            JobState::Queued,
             "a record written after a torn line"
         );
-        assert_eq!(s.get("a").unwrap().state, "done");
+        assert_eq!(s.get("a").unwrap().state, JobState::Done);
     }
 
     /// Regression: a log whose torn last line ended inside a UTF-8 character stopped the API from
@@ -301,7 +312,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         {
             let s = JobStore::open(tmp.path()).unwrap();
-            s.queued(&[("a".into(), "generate".into(), "scènes".into())]).unwrap();
+            s.queued(&[("a".into(), JobKind::Generate, "scènes".into())]).unwrap();
         }
         let mut bytes = std::fs::read(tmp.path().join(STATE_FILE)).unwrap();
         let record = bytes.clone();
@@ -312,34 +323,49 @@ mod tests {
         assert_eq!(s.get("a").unwrap().output, "scènes");
     }
 
+    /// The log's record shape is a contract with logs written before the states were typed.
+    #[test]
+    fn records_read_and_write_the_logged_shape() {
+        let line = r#"{"job_id":"x","kind":"","state":"retrying","attempt":2,"output":"o","updated_unix_ms":5}"#;
+        let r: JobRecord = serde_json::from_str(line).unwrap();
+        assert_eq!((r.kind, r.state), (None, JobState::Retrying));
+        assert_eq!(serde_json::to_string(&r).unwrap(), line);
+        let shard = JobRecord {
+            kind: Some(JobKind::IndexShard),
+            ..r
+        };
+        assert!(serde_json::to_string(&shard).unwrap().contains(r#""kind":"index_shard""#));
+        assert!(serde_json::from_str::<JobRecord>(&line.replace(r#""kind":"""#, r#""kind":"bake""#)).is_err());
+    }
+
     #[test]
     fn a_long_log_is_compacted_at_start() {
         let tmp = tempfile::tempdir().unwrap();
         {
             let s = JobStore::open(tmp.path()).unwrap();
-            s.queued(&[("a".into(), "generate".into(), "scenes".into())]).unwrap();
-            let ev = |state: &str| JobEvent {
+            s.queued(&[("a".into(), JobKind::Generate, "scenes".into())]).unwrap();
+            let ev = |state: JobState| JobEvent {
                 job_id: "a".into(),
-                state: state.into(),
+                state,
                 attempt: 1,
                 error: None,
             };
             for _ in 0..1500 {
-                s.apply(&[ev("retrying")]).unwrap();
+                s.apply(&[ev(JobState::Retrying)]).unwrap();
             }
-            s.apply(&[ev("done")]).unwrap();
+            s.apply(&[ev(JobState::Done)]).unwrap();
         }
         let lines = |dir: &Path| std::fs::read_to_string(dir.join(STATE_FILE)).unwrap().lines().count();
         assert_eq!(lines(tmp.path()), 1502);
         let s = JobStore::open(tmp.path()).unwrap();
-        assert_eq!(s.get("a").unwrap().state, "done");
+        assert_eq!(s.get("a").unwrap().state, JobState::Done);
         assert_eq!(lines(tmp.path()), 1, "one record per job after compaction");
-        s.queued(&[("b".into(), "generate".into(), "scenes".into())]).unwrap();
+        s.queued(&[("b".into(), JobKind::Generate, "scenes".into())]).unwrap();
         drop(s);
         let s = JobStore::open(tmp.path()).unwrap();
         assert_eq!(
-            (s.get("a").unwrap().state.as_str(), s.get("b").unwrap().state.as_str()),
-            ("done", "queued")
+            (s.get("a").unwrap().state, s.get("b").unwrap().state),
+            (JobState::Done, JobState::Queued)
         );
     }
 }

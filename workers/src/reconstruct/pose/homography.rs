@@ -1,8 +1,7 @@
-//! Rotation, coarse to fine (paper §3.3, App. A.1.3): rank the 162 templates by patch-grid
-//! similarity and keep the top k; for each, fit a homography between template and query from cell
-//! correspondences by RANSAC and keep the 4 whose homography is closest to a pure rotation-free
-//! warp (smallest ‖UVᵀ − I‖²_F, H = UΣVᵀ); then compare with the OBB's four vertical faces and take
-//! the face when one is within τ, else the best visual candidate.
+//! The homography step of rotation (paper §3.3, App. A.1.3): for each of the top-k templates, fit
+//! a homography between template and query from patch-cell correspondences by RANSAC and keep the
+//! few whose homography is closest to a rotation-free warp (smallest ‖UVᵀ − I‖²_F, H = UΣVᵀ). The
+//! rest of the rotation estimate is [`super::estimate_pose`]'s.
 
 use glam::{Mat3, Vec2, Vec3};
 use imaginarium_indexer::ann::dot;

@@ -1,6 +1,9 @@
 //! The paper's fidelity metrics for a reconstructed layout against the true one:
 //! object recovery, category preservation, rotation AUC@60° (geodesic, modulo symmetry),
-//! translation AUC@0.5 m and scene-graph accuracy, for primary and secondary objects.
+//! translation AUC@0.5 m and scene-graph accuracy, for primary and secondary objects; and, in
+//! [`harness`], the evaluation that runs a pipeline on procedural scenes and fills the tables.
+
+pub mod harness;
 
 use glam::Quat;
 use imaginarium_shared::asset::Symmetry;

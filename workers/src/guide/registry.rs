@@ -1,0 +1,139 @@
+//! The guide sources and perception backends a runner can be configured with, by name. Adding one
+//! is a file implementing [`GuideSource`] or [`Perception`], a variant below and its arm in `open`.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::image::{ExactFiles, ImageGuide};
+use super::procedural::ProceduralGuide;
+use super::{GuideSource, Perception};
+use crate::{PipelineError, Result};
+
+/// A guide source by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuideSourceKind {
+    /// Scenes composed from a prompt out of the library and rendered; the true layout comes along.
+    Procedural,
+    /// A user's image, seen through a [`PerceptionKind`].
+    Image,
+}
+
+/// A perception backend by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PerceptionKind {
+    /// Depth, masks and labels from the user's files.
+    ExactFiles,
+}
+
+/// What opening a source may need.
+#[derive(Debug, Clone, Copy)]
+pub struct SourceConfig<'a> {
+    /// The library procedural scenes are composed from.
+    pub catalog: &'a Path,
+    /// How the `image` source sees a picture.
+    pub perception: PerceptionKind,
+}
+
+macro_rules! named {
+    ($kind:ident, $what:literal, [$($variant:ident => $name:literal),+ $(,)?]) => {
+        impl $kind {
+            pub const ALL: &'static [$kind] = &[$($kind::$variant),+];
+
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($kind::$variant => $name),+
+                }
+            }
+        }
+
+        impl std::fmt::Display for $kind {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+
+        impl std::str::FromStr for $kind {
+            type Err = String;
+            fn from_str(s: &str) -> std::result::Result<Self, String> {
+                Self::ALL.iter().copied().find(|k| k.name() == s).ok_or_else(|| {
+                    let known: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
+                    format!(concat!("'{}' is not a ", $what, " (known: {})"), s, known.join(", "))
+                })
+            }
+        }
+    };
+}
+
+named!(GuideSourceKind, "guide source", [Procedural => "procedural", Image => "image"]);
+named!(PerceptionKind, "perception backend", [ExactFiles => "exact-files"]);
+
+impl GuideSourceKind {
+    pub fn open(self, config: &SourceConfig<'_>) -> Result<Box<dyn GuideSource>> {
+        Ok(match self {
+            GuideSourceKind::Procedural => Box::new(ProceduralGuide::new(config.catalog)?),
+            GuideSourceKind::Image => Box::new(ImageGuide {
+                perception: config.perception.open()?,
+            }),
+        })
+    }
+}
+
+impl PerceptionKind {
+    pub fn open(self) -> Result<Box<dyn Perception>> {
+        Ok(match self {
+            PerceptionKind::ExactFiles => Box::new(ExactFiles),
+        })
+    }
+}
+
+/// Opens the named source, with the known names in the error.
+pub fn open_source(name: &str, config: &SourceConfig<'_>) -> Result<Box<dyn GuideSource>> {
+    name.parse::<GuideSourceKind>()
+        .map_err(PipelineError::Input)?
+        .open(config)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kinds_round_trip_by_name_and_unknown_names_list_the_known() {
+        for k in GuideSourceKind::ALL {
+            assert_eq!(k.name().parse::<GuideSourceKind>().unwrap(), *k);
+            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+        }
+        for k in PerceptionKind::ALL {
+            assert_eq!(k.name().parse::<PerceptionKind>().unwrap(), *k);
+            assert_eq!(serde_json::to_value(k).unwrap(), k.name());
+        }
+        let e = "dreams".parse::<GuideSourceKind>().unwrap_err();
+        assert!(e.contains("procedural, image"), "{e}");
+    }
+
+    #[test]
+    fn the_image_source_sees_through_its_perception_and_needs_an_image() {
+        let config = SourceConfig {
+            catalog: Path::new("/nonexistent"),
+            perception: PerceptionKind::ExactFiles,
+        };
+        let mut source = GuideSourceKind::Image.open(&config).unwrap();
+        assert_eq!(source.name(), "image");
+        let e = source.guide(&Default::default()).err().unwrap().to_string();
+        assert!(e.contains("needs a guide image"), "{e}");
+        let request = super::super::GuideRequest {
+            image: Some(super::super::image::ImageGuideFiles {
+                image: "/nonexistent/guide.png".into(),
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        let e = source.guide(&request).err().unwrap().to_string();
+        assert!(e.contains("/nonexistent/guide.png"), "{e}");
+        let e = open_source("dreams", &config).err().unwrap().to_string();
+        assert!(e.contains("known: procedural, image"), "{e}");
+    }
+}
