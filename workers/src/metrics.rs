@@ -1,7 +1,6 @@
 //! Prometheus metrics of a worker (or of the job API): jobs by queue and outcome, time per job and
 //! per pipeline stage. Exposed as text by whoever serves `/metrics`.
 
-use std::collections::BTreeMap;
 use std::time::Duration;
 
 use prometheus_client::encoding::text::encode;

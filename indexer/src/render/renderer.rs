@@ -367,8 +367,38 @@ impl Renderer {
         let cols = (n as f32).sqrt().ceil() as u32;
         let cols = cols.min(self.max_side / w).max(1);
         let rows = n.div_ceil(cols);
-        let (aw, ah) = (cols * w, rows * h);
+        let grid = AtlasGrid { cols, w, h };
+        let (camera_group, object_group) = self.uniform_groups(device, instances, cameras);
+        self.ensure_targets(device, cols * w, rows * h);
+        let targets = self
+            .targets
+            .as_ref()
+            .ok_or_else(|| RenderError::Invalid("render targets missing".into()))?;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
+        self.encode_pass(&mut encoder, targets, [&camera_group, &object_group], instances, cameras.len(), grid);
+        let pending = vec![
+            copy_out(device, &mut encoder, &targets.color, wgpu::TextureAspect::All, 4),
+            copy_out(device, &mut encoder, &targets.normal, wgpu::TextureAspect::All, 4),
+            copy_out(device, &mut encoder, &targets.id, wgpu::TextureAspect::All, 4),
+            copy_out(device, &mut encoder, &targets.depth, wgpu::TextureAspect::DepthOnly, 4),
+        ];
+        ctx.queue.submit([encoder.finish()]);
+        let mut data = finish(device, pending)?.into_iter();
+        let (color, normal, id, depth) = match (data.next(), data.next(), data.next(), data.next()) {
+            (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
+            _ => return Err(RenderError::Readback("missing read-back buffer".into())),
+        };
+        Ok(grid.views(cameras, [&color[..], &normal[..], &id[..], &depth[..]]))
+    }
 
+    /// The per-camera and per-object uniforms, each in one buffer at [`UNIFORM_STRIDE`] offsets,
+    /// bound as groups 0 and 1.
+    fn uniform_groups(
+        &self,
+        device: &wgpu::Device,
+        instances: &[SceneInstance<'_>],
+        cameras: &[ViewCamera],
+    ) -> (wgpu::BindGroup, wgpu::BindGroup) {
         let light = Vec3::new(-0.3, -0.6, -0.75).normalize();
         let camera_data: Vec<u8> = cameras
             .iter()
@@ -436,97 +466,106 @@ impl Renderer {
             &object_buffer,
             std::mem::size_of::<ObjectUniform>(),
         );
+        (camera_group, object_group)
+    }
+
+    /// One render pass drawing every instance into every camera's tile of the atlas targets.
+    fn encode_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        targets: &Targets,
+        [camera_group, object_group]: [&wgpu::BindGroup; 2],
+        instances: &[SceneInstance<'_>],
+        cameras: usize,
+        grid: AtlasGrid,
+    ) {
+        let AtlasGrid { cols, w, h } = grid;
         let background = self.settings.background;
-        self.ensure_targets(device, aw, ah);
-        let targets = self
-            .targets
-            .as_ref()
-            .ok_or_else(|| RenderError::Invalid("render targets missing".into()))?;
         let views = [&targets.color, &targets.normal, &targets.id]
             .map(|t| t.create_view(&wgpu::TextureViewDescriptor::default()));
         let depth_view = targets.depth.create_view(&wgpu::TextureViewDescriptor::default());
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
-        {
-            let clear = |c: wgpu::Color| wgpu::Operations {
-                load: wgpu::LoadOp::Clear(c),
-                store: wgpu::StoreOp::Store,
-            };
-            let bg = wgpu::Color {
-                r: background[0] as f64,
-                g: background[1] as f64,
-                b: background[2] as f64,
-                a: 1.0,
-            };
-            let attachments = [
-                Some(wgpu::RenderPassColorAttachment {
-                    view: &views[0],
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(bg),
+        let clear = |c: wgpu::Color| wgpu::Operations {
+            load: wgpu::LoadOp::Clear(c),
+            store: wgpu::StoreOp::Store,
+        };
+        let bg = wgpu::Color {
+            r: background[0] as f64,
+            g: background[1] as f64,
+            b: background[2] as f64,
+            a: 1.0,
+        };
+        let attachments = [
+            Some(wgpu::RenderPassColorAttachment {
+                view: &views[0],
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear(bg),
+            }),
+            Some(wgpu::RenderPassColorAttachment {
+                view: &views[1],
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear(wgpu::Color {
+                    r: 0.5,
+                    g: 0.5,
+                    b: 0.5,
+                    a: 0.0,
                 }),
-                Some(wgpu::RenderPassColorAttachment {
-                    view: &views[1],
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(wgpu::Color {
-                        r: 0.5,
-                        g: 0.5,
-                        b: 0.5,
-                        a: 0.0,
-                    }),
+            }),
+            Some(wgpu::RenderPassColorAttachment {
+                view: &views[2],
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear(wgpu::Color::TRANSPARENT),
+            }),
+        ];
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("atlas"),
+            color_attachments: &attachments,
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &depth_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Store,
                 }),
-                Some(wgpu::RenderPassColorAttachment {
-                    view: &views[2],
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(wgpu::Color::TRANSPARENT),
-                }),
-            ];
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("atlas"),
-                color_attachments: &attachments,
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            for (v, _) in cameras.iter().enumerate() {
-                let (tx, ty) = (v as u32 % cols, v as u32 / cols);
-                pass.set_viewport((tx * w) as f32, (ty * h) as f32, w as f32, h as f32, 0.0, 1.0);
-                pass.set_scissor_rect(tx * w, ty * h, w, h);
-                pass.set_bind_group(0, &camera_group, &[(v as u64 * UNIFORM_STRIDE) as u32]);
-                for (i, inst) in instances.iter().enumerate() {
-                    pass.set_bind_group(1, &object_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
-                    for p in &inst.mesh.primitives {
-                        pass.set_bind_group(2, &p.material, &[]);
-                        pass.set_vertex_buffer(0, p.vertices.slice(..));
-                        pass.set_index_buffer(p.indices.slice(..), wgpu::IndexFormat::Uint32);
-                        pass.draw_indexed(0..p.index_count, 0, 0..1);
-                    }
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        for v in 0..cameras {
+            let (tx, ty) = (v as u32 % cols, v as u32 / cols);
+            pass.set_viewport((tx * w) as f32, (ty * h) as f32, w as f32, h as f32, 0.0, 1.0);
+            pass.set_scissor_rect(tx * w, ty * h, w, h);
+            pass.set_bind_group(0, camera_group, &[(v as u64 * UNIFORM_STRIDE) as u32]);
+            for (i, inst) in instances.iter().enumerate() {
+                pass.set_bind_group(1, object_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
+                for p in &inst.mesh.primitives {
+                    pass.set_bind_group(2, &p.material, &[]);
+                    pass.set_vertex_buffer(0, p.vertices.slice(..));
+                    pass.set_index_buffer(p.indices.slice(..), wgpu::IndexFormat::Uint32);
+                    pass.draw_indexed(0..p.index_count, 0, 0..1);
                 }
             }
         }
-        let pending = vec![
-            copy_out(device, &mut encoder, &targets.color, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.normal, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.id, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.depth, wgpu::TextureAspect::DepthOnly, 4),
-        ];
-        ctx.queue.submit([encoder.finish()]);
-        let mut data = finish(device, pending)?.into_iter();
-        let (color, normal, id, depth) = match (data.next(), data.next(), data.next(), data.next()) {
-            (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
-            _ => return Err(RenderError::Readback("missing read-back buffer".into())),
-        };
-        let atlas_row = (aw * 4) as usize;
+    }
+}
+
+/// How the cameras of one request tile the atlas: `cols` tiles of `w × h` per row.
+#[derive(Debug, Clone, Copy)]
+struct AtlasGrid {
+    cols: u32,
+    w: u32,
+    h: u32,
+}
+
+impl AtlasGrid {
+    /// Each camera's view cut out of the read-back atlas buffers (colour, normals, ids, depth).
+    fn views(self, cameras: &[ViewCamera], [color, normal, id, depth]: [&[u8]; 4]) -> Vec<RenderedView> {
+        let AtlasGrid { cols, w, h } = self;
+        let atlas_row = (cols * w * 4) as usize;
         let tile = |buf: &[u8], v: u32| -> Vec<u8> {
             let (tx, ty) = (v % cols, v / cols);
             let mut out = Vec::with_capacity((w * h * 4) as usize);
@@ -536,18 +575,18 @@ impl Renderer {
             }
             out
         };
-        Ok(cameras
+        cameras
             .iter()
             .enumerate()
             .map(|(v, cam)| {
                 let v = v as u32;
-                let depth_bytes = tile(&depth, v);
-                let id_bytes = tile(&id, v);
+                let depth_bytes = tile(depth, v);
+                let id_bytes = tile(id, v);
                 RenderedView {
                     width: w,
                     height: h,
-                    rgba: tile(&color, v),
-                    normal: tile(&normal, v),
+                    rgba: tile(color, v),
+                    normal: tile(normal, v),
                     depth: depth_bytes
                         .chunks_exact(4)
                         .map(|b| cam.linear_depth(f32::from_le_bytes([b[0], b[1], b[2], b[3]])))
@@ -558,6 +597,6 @@ impl Renderer {
                         .collect(),
                 }
             })
-            .collect())
+            .collect()
     }
 }

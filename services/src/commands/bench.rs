@@ -1,6 +1,6 @@
 //! Benchmarks people rerun: each reports medians over several runs, measured in one process.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -167,6 +167,124 @@ fn hnsw_curve(vectors: &FlatVectors, queries: &FlatVectors, params: AnnParams) {
     }
 }
 
+fn bench_ingest(library: &Path, runs: usize) -> anyhow::Result<()> {
+    let mut secs = Vec::new();
+    let mut assets = 0;
+    let mut triangles = 0;
+    for _ in 0..runs.max(1) {
+        let out = tempfile::tempdir()?;
+        let start = Instant::now();
+        let report = ingest(library, out.path(), &IngestOptions::default())?;
+        secs.push(start.elapsed().as_secs_f64());
+        assets = report.ingested.len();
+        triangles = report.triangles;
+    }
+    let (lo, hi) = (
+        secs.iter().cloned().fold(f64::INFINITY, f64::min),
+        secs.iter().cloned().fold(0.0, f64::max),
+    );
+    let m = median(secs);
+    println!(
+        "ingest {}: {assets} assets, {triangles} triangles, {runs} runs",
+        library.display()
+    );
+    println!(
+        "  median {:.1} ms per library ({:.3} ms per asset), {:.0} assets/s [min {:.1} ms, max {:.1} ms]",
+        m * 1e3,
+        m * 1e3 / assets.max(1) as f64,
+        assets as f64 / m,
+        lo * 1e3,
+        hi * 1e3
+    );
+    Ok(())
+}
+
+fn bench_index(catalog: &Path, runs: usize) -> anyhow::Result<()> {
+    let mut totals = Vec::new();
+    let mut last = None;
+    for _ in 0..runs.max(1) {
+        let out = tempfile::tempdir()?;
+        let r = build_index(catalog, out.path(), &IndexOptions::default(), &|_, _| {})?;
+        totals.push(r.total_s);
+        last = Some(r);
+    }
+    let r = last.unwrap_or_default();
+    let m = median(totals);
+    println!(
+        "index {}: {} assets, {} views, {runs} runs",
+        catalog.display(),
+        r.indexed,
+        r.views_rendered
+    );
+    println!(
+        "  median {m:.2} s: {:.2} assets/s, {:.0} views/s",
+        r.indexed as f64 / m,
+        r.views_rendered as f64 / m
+    );
+    println!(
+        "  last run split: render {:.2} s (own thread), features {:.2} s, write {:.2} s, total {:.2} s",
+        r.render_s, r.features_s, r.write_s, r.total_s
+    );
+    Ok(())
+}
+
+/// The synthetic vectors of `bench hnsw` without an index.
+struct Synthetic {
+    n: usize,
+    dim: usize,
+    clusters: usize,
+    intrinsic: usize,
+    spread: f32,
+}
+
+/// HNSW recall and speed against exact search, on an index's retrieval vectors or on synthetic
+/// clustered ones.
+fn bench_hnsw(index: Option<&Path>, synthetic: &Synthetic, queries: usize, params: AnnParams) -> anyhow::Result<()> {
+    let Synthetic {
+        n,
+        dim,
+        clusters,
+        intrinsic,
+        spread,
+    } = *synthetic;
+    match index {
+        Some(dir) => {
+            let idx = AssetIndex::open(dir, None)?;
+            let vectors = idx.retrieval();
+            // Queries: every 7th stored vector, lightly perturbed so none is its own answer.
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+            let mut data = Vec::new();
+            for r in (0..vectors.len()).step_by(7).take(queries) {
+                let mut v: Vec<f32> = vectors
+                    .row(r)
+                    .iter()
+                    .map(|x| x + rng.random_range(-0.02..0.02))
+                    .collect();
+                unit(&mut v);
+                data.extend(v);
+            }
+            println!("hnsw on {} retrieval vectors:", dir.display());
+            hnsw_curve(vectors, &FlatVectors { dim: vectors.dim, data }, AnnParams::default());
+        }
+        None => {
+            let t = Instant::now();
+            // Queries come from the same clusters but are not in the index.
+            let mut all = clustered(n + queries, dim, clusters, intrinsic, spread, 1);
+            let queries = FlatVectors {
+                dim,
+                data: all.data.split_off(n * dim),
+            };
+            let vectors = all;
+            println!(
+                "hnsw on {n} synthetic {dim}-d vectors ({clusters} clusters of intrinsic dimension {intrinsic}, spread {spread}), generated in {:.1} s:",
+                t.elapsed().as_secs_f64()
+            );
+            hnsw_curve(&vectors, &queries, params);
+        }
+    }
+    Ok(())
+}
+
 pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
@@ -174,63 +292,8 @@ pub fn median(mut v: Vec<f64>) -> f64 {
 
 pub fn run(c: Command) -> anyhow::Result<ExitCode> {
     match c {
-        Command::Ingest { library, runs } => {
-            let mut secs = Vec::new();
-            let mut assets = 0;
-            let mut triangles = 0;
-            for _ in 0..runs.max(1) {
-                let out = tempfile::tempdir()?;
-                let start = Instant::now();
-                let report = ingest(&library, out.path(), &IngestOptions::default())?;
-                secs.push(start.elapsed().as_secs_f64());
-                assets = report.ingested.len();
-                triangles = report.triangles;
-            }
-            let (lo, hi) = (
-                secs.iter().cloned().fold(f64::INFINITY, f64::min),
-                secs.iter().cloned().fold(0.0, f64::max),
-            );
-            let m = median(secs);
-            println!(
-                "ingest {}: {assets} assets, {triangles} triangles, {runs} runs",
-                library.display()
-            );
-            println!(
-                "  median {:.1} ms per library ({:.3} ms per asset), {:.0} assets/s [min {:.1} ms, max {:.1} ms]",
-                m * 1e3,
-                m * 1e3 / assets.max(1) as f64,
-                assets as f64 / m,
-                lo * 1e3,
-                hi * 1e3
-            );
-        }
-        Command::Index { catalog, runs } => {
-            let mut totals = Vec::new();
-            let mut last = None;
-            for _ in 0..runs.max(1) {
-                let out = tempfile::tempdir()?;
-                let r = build_index(&catalog, out.path(), &IndexOptions::default(), &|_, _| {})?;
-                totals.push(r.total_s);
-                last = Some(r);
-            }
-            let r = last.unwrap_or_default();
-            let m = median(totals);
-            println!(
-                "index {}: {} assets, {} views, {runs} runs",
-                catalog.display(),
-                r.indexed,
-                r.views_rendered
-            );
-            println!(
-                "  median {m:.2} s: {:.2} assets/s, {:.0} views/s",
-                r.indexed as f64 / m,
-                r.views_rendered as f64 / m
-            );
-            println!(
-                "  last run split: render {:.2} s (own thread), features {:.2} s, write {:.2} s, total {:.2} s",
-                r.render_s, r.features_s, r.write_s, r.total_s
-            );
-        }
+        Command::Ingest { library, runs } => bench_ingest(&library, runs)?,
+        Command::Index { catalog, runs } => bench_index(&catalog, runs)?,
         Command::Queue { amqp, jobs } => super::bench_queue::run(&amqp, jobs)?,
         Command::QueueConsumer { amqp, prefix, dataset } => super::bench_queue::consumer(&amqp, &prefix, &dataset)?,
         Command::Retrieval {
@@ -292,41 +355,14 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 ef_construction,
                 ..AnnParams::default()
             };
-            match index {
-                Some(dir) => {
-                    let idx = AssetIndex::open(&dir, None)?;
-                    let vectors = idx.retrieval();
-                    // Queries: every 7th stored vector, lightly perturbed so none is its own answer.
-                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-                    let mut data = Vec::new();
-                    for r in (0..vectors.len()).step_by(7).take(queries) {
-                        let mut v: Vec<f32> = vectors
-                            .row(r)
-                            .iter()
-                            .map(|x| x + rng.random_range(-0.02..0.02))
-                            .collect();
-                        unit(&mut v);
-                        data.extend(v);
-                    }
-                    println!("hnsw on {} retrieval vectors:", dir.display());
-                    hnsw_curve(vectors, &FlatVectors { dim: vectors.dim, data }, AnnParams::default());
-                }
-                None => {
-                    let t = Instant::now();
-                    // Queries come from the same clusters but are not in the index.
-                    let mut all = clustered(n + queries, dim, clusters, intrinsic, spread, 1);
-                    let queries = FlatVectors {
-                        dim,
-                        data: all.data.split_off(n * dim),
-                    };
-                    let vectors = all;
-                    println!(
-                        "hnsw on {n} synthetic {dim}-d vectors ({clusters} clusters of intrinsic dimension {intrinsic}, spread {spread}), generated in {:.1} s:",
-                        t.elapsed().as_secs_f64()
-                    );
-                    hnsw_curve(&vectors, &queries, params);
-                }
-            }
+            let synthetic = Synthetic {
+                n,
+                dim,
+                clusters,
+                intrinsic,
+                spread,
+            };
+            bench_hnsw(index.as_deref(), &synthetic, queries, params)?;
         }
     }
     Ok(ExitCode::SUCCESS)

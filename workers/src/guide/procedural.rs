@@ -150,6 +150,24 @@ pub struct ProceduralGuide {
     by_category: BTreeMap<String, Vec<String>>,
 }
 
+/// What a placement rule asks for: an asset of a category with its size.
+#[derive(Clone, Copy)]
+struct Item<'a> {
+    asset: &'a str,
+    category: &'a str,
+    extent: Vec3,
+}
+
+/// One try of a placement rule.
+enum Proposal {
+    /// The object, the wall it stands at, and whether it is off the floor.
+    Object((PlacedObject, Option<usize>, bool)),
+    /// Nothing this try (no room at the chosen spot); try again.
+    Retry,
+    /// The rule cannot be met in this room (no anchor, no container that fits).
+    Impossible,
+}
+
 /// One placed object with what the composer needs to know about it.
 struct Placed {
     object: PlacedObject,
@@ -326,6 +344,8 @@ impl ProceduralGuide {
                 .all(|p| p.obb.intersection_volume(obb) < 1e-6)
     }
 
+    /// One object placed by its rule among those already placed, clear of them and inside the room;
+    /// `None` when the rule cannot be met (no anchor, no room) within 80 tries.
     #[allow(clippy::too_many_arguments)] // one placement decision needs all of these
     fn place(
         &mut self,
@@ -337,7 +357,53 @@ impl ProceduralGuide {
         rule: Rule,
         k: usize,
     ) -> Option<Placed> {
-        let extent = self.extent(asset);
+        let item = Item {
+            asset,
+            category,
+            extent: self.extent(asset),
+        };
+        for _attempt in 0..80 {
+            let (object, wall, hung) = match self.propose(rng, room, placed, &item, rule, k) {
+                Proposal::Object(candidate) => candidate,
+                Proposal::Retry => continue,
+                Proposal::Impossible => return None,
+            };
+            let extent = item.extent;
+            let obb = object.obb(extent);
+            let clear = if category == "rug" {
+                Self::free(room, &[], &obb, None)
+            } else {
+                Self::free(room, placed, &obb, object.parent.as_ref())
+            };
+            if clear {
+                return Some(Placed {
+                    object,
+                    extent,
+                    obb,
+                    wall,
+                    hung,
+                });
+            }
+        }
+        None
+    }
+
+    /// Where the rule puts the `k`-th object of its kind this try (with the wall it stands at and
+    /// whether it is off the floor).
+    fn propose(
+        &mut self,
+        rng: &mut ChaCha8Rng,
+        room: &Room,
+        placed: &[Placed],
+        item: &Item<'_>,
+        rule: Rule,
+        k: usize,
+    ) -> Proposal {
+        let Item {
+            asset,
+            category,
+            extent,
+        } = *item;
         let (w, d) = (
             room.walls[0].end.x - room.walls[0].start.x,
             room.walls[0].start.y - room.walls[1].start.y,
@@ -362,217 +428,208 @@ impl ProceduralGuide {
                 _ => (Vec2::new(w / 2.0, 0.0), Vec2::Y, d, Vec2::NEG_X),
             }
         };
-        for _attempt in 0..80 {
-            let candidate: Option<(PlacedObject, Option<usize>, bool)> = match rule {
-                Rule::Wall(which) => {
-                    let wi = which.unwrap_or_else(|| rng.random_range(0..3));
-                    let (centre, along, len, inward) = wall_frame(wi);
-                    let room_left = 0.5 * (len - extent.x) - 0.05;
-                    if room_left < 0.0 {
-                        continue;
-                    }
-                    let s = rng.random_range(-room_left..=room_left);
-                    let p = centre + along * s + inward * (0.5 * extent.y + 0.01);
-                    Some((
-                        base(p.extend(0.0), yaw_facing(inward), Relation::Floor, None),
-                        Some(wi),
-                        false,
-                    ))
+    match rule {
+            Rule::Wall(which) => {
+                let wi = which.unwrap_or_else(|| rng.random_range(0..3));
+                let (centre, along, len, inward) = wall_frame(wi);
+                let room_left = 0.5 * (len - extent.x) - 0.05;
+                if room_left < 0.0 {
+                    return Proposal::Retry;
                 }
-                Rule::Beside(anchor) => {
-                    let a = first(anchor)?;
-                    let side = if k.is_multiple_of(2) { -1.0 } else { 1.0 };
-                    let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
-                    let right = Vec2::from_angle(yaw);
-                    let back = Vec2::from_angle(yaw).perp();
-                    let offset = side * (0.5 * a.extent.x + 0.5 * extent.x + rng.random_range(0.03..0.12));
-                    let p =
-                        a.object.translation.truncate() + right * offset + back * (0.5 * a.extent.y - 0.5 * extent.y);
-                    Some((base(p.extend(0.0), yaw, Relation::Floor, None), a.wall, false))
-                }
-                Rule::Front(anchor, face_it) => {
-                    let a = first(anchor)?;
-                    let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
-                    let forward = -Vec2::from_angle(yaw).perp();
-                    let gap = rng.random_range(0.25..0.6);
-                    let p = a.object.translation.truncate() + forward * (0.5 * a.extent.y + gap + 0.5 * extent.y);
-                    Some((
-                        base(
-                            p.extend(0.0),
-                            if face_it { yaw + PI } else { yaw },
-                            Relation::Floor,
-                            None,
-                        ),
+                let s = rng.random_range(-room_left..=room_left);
+                let p = centre + along * s + inward * (0.5 * extent.y + 0.01);
+                Proposal::Object((
+                    base(p.extend(0.0), yaw_facing(inward), Relation::Floor, None),
+                    Some(wi),
+                    false,
+                ))
+            }
+            Rule::Beside(anchor) => {
+                let Some(a) = first(anchor) else {
+ return Proposal::Impossible;
+ };
+                let side = if k.is_multiple_of(2) { -1.0 } else { 1.0 };
+                let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
+                let right = Vec2::from_angle(yaw);
+                let back = Vec2::from_angle(yaw).perp();
+                let offset = side * (0.5 * a.extent.x + 0.5 * extent.x + rng.random_range(0.03..0.12));
+                let p =
+                    a.object.translation.truncate() + right * offset + back * (0.5 * a.extent.y - 0.5 * extent.y);
+                Proposal::Object((base(p.extend(0.0), yaw, Relation::Floor, None), a.wall, false))
+            }
+            Rule::Front(anchor, face_it) => {
+                let Some(a) = first(anchor) else {
+ return Proposal::Impossible;
+ };
+                let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
+                let forward = -Vec2::from_angle(yaw).perp();
+                let gap = rng.random_range(0.25..0.6);
+                let p = a.object.translation.truncate() + forward * (0.5 * a.extent.y + gap + 0.5 * extent.y);
+                Proposal::Object((
+                    base(
+                        p.extend(0.0),
+                        if face_it { yaw + PI } else { yaw },
+                        Relation::Floor,
                         None,
-                        false,
-                    ))
-                }
-                Rule::Around(anchor) => {
-                    let a = first(anchor)?;
-                    let centre = a.object.translation.truncate();
-                    let angle = a.object.rotation.to_euler(glam::EulerRot::ZYX).0
-                        + k as f32 * std::f32::consts::TAU / 4.0
-                        + if k >= 4 { 0.6 } else { 0.0 };
-                    let dir = Vec2::from_angle(angle);
-                    let reach = 0.5 * (a.extent.x * dir.x.abs() + a.extent.y * dir.y.abs()) + 0.5 * extent.y + 0.06;
-                    let p = centre + dir * reach;
-                    Some((
-                        base(p.extend(0.0), yaw_facing(centre - p), Relation::Floor, None),
-                        None,
-                        false,
-                    ))
-                }
-                Rule::Centre => {
-                    let p = Vec2::new(
-                        rng.random_range(-0.3..0.3) * w * 0.5,
-                        rng.random_range(-0.3..0.3) * d * 0.5,
-                    );
-                    let yaw = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 };
-                    Some((base(p.extend(0.0), yaw, Relation::Floor, None), None, false))
-                }
-                Rule::Free => {
-                    let p = Vec2::new(rng.random_range(-w / 2.0..w / 2.0), rng.random_range(-d / 2.0..d / 2.0));
-                    Some((base(p.extend(0.0), yaw_facing(-p), Relation::Floor, None), None, false))
-                }
-                Rule::Under(anchor) => {
-                    let a = first(anchor).or_else(|| {
-                        placed
-                            .iter()
-                            .find(|p| p.object.relation == Relation::Floor && p.object.category != "rug")
-                    })?;
-                    let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
-                    let forward = -Vec2::from_angle(yaw).perp();
-                    let p = a.object.translation.truncate() + forward * (0.25 * a.extent.y);
-                    Some((base(p.extend(0.0), yaw, Relation::Floor, None), None, false))
-                }
-                Rule::Hung => {
-                    let wi = rng.random_range(0..3);
-                    let (centre, along, len, inward) = wall_frame(wi);
-                    let room_left = 0.5 * (len - extent.x) - 0.1;
-                    if room_left < 0.0 {
-                        continue;
-                    }
-                    let s = rng.random_range(-room_left..=room_left);
-                    let yaw = yaw_facing(inward);
-                    let p = centre + along * s + inward * (0.5 * extent.y + 0.005);
-                    let z = if category == "curtain" {
-                        room.ceiling_height - extent.z - 0.05
-                    } else {
-                        rng.random_range(1.35..1.65) - 0.5 * extent.z
-                    };
-                    Some((base(p.extend(z.max(0.05)), yaw, Relation::Wall, None), Some(wi), true))
-                }
-                Rule::Ceiling(anchor) => {
-                    let p = anchor
-                        .and_then(first)
-                        .map(|a| a.object.translation.truncate())
-                        .unwrap_or(Vec2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)));
-                    Some((
-                        base(p.extend(room.ceiling_height - extent.z), 0.0, Relation::Ceiling, None),
-                        None,
-                        true,
-                    ))
-                }
-                Rule::On(supporters) => {
-                    let options: Vec<&Placed> = placed
+                    ),
+                    None,
+                    false,
+                ))
+            }
+            Rule::Around(anchor) => {
+                let Some(a) = first(anchor) else {
+ return Proposal::Impossible;
+ };
+                let centre = a.object.translation.truncate();
+                let angle = a.object.rotation.to_euler(glam::EulerRot::ZYX).0
+                    + k as f32 * std::f32::consts::TAU / 4.0
+                    + if k >= 4 { 0.6 } else { 0.0 };
+                let dir = Vec2::from_angle(angle);
+                let reach = 0.5 * (a.extent.x * dir.x.abs() + a.extent.y * dir.y.abs()) + 0.5 * extent.y + 0.06;
+                let p = centre + dir * reach;
+                Proposal::Object((
+                    base(p.extend(0.0), yaw_facing(centre - p), Relation::Floor, None),
+                    None,
+                    false,
+                ))
+            }
+            Rule::Centre => {
+                let p = Vec2::new(
+                    rng.random_range(-0.3..0.3) * w * 0.5,
+                    rng.random_range(-0.3..0.3) * d * 0.5,
+                );
+                let yaw = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 };
+                Proposal::Object((base(p.extend(0.0), yaw, Relation::Floor, None), None, false))
+            }
+            Rule::Free => {
+                let p = Vec2::new(rng.random_range(-w / 2.0..w / 2.0), rng.random_range(-d / 2.0..d / 2.0));
+                Proposal::Object((base(p.extend(0.0), yaw_facing(-p), Relation::Floor, None), None, false))
+            }
+            Rule::Under(anchor) => {
+                let Some(a) = first(anchor).or_else(|| {
+                    placed
                         .iter()
-                        .filter(|p| supporters.contains(&p.object.category.as_str()))
-                        .collect();
-                    if options.is_empty() {
-                        return None;
-                    }
-                    let s = options[rng.random_range(0..options.len())];
-                    let room_x = 0.5 * (s.extent.x - extent.x) - 0.02;
-                    let room_y = 0.5 * (s.extent.y - extent.y) - 0.02;
-                    if room_x < 0.0 || room_y < 0.0 {
-                        continue;
-                    }
-                    let local = Vec2::new(rng.random_range(-room_x..=room_x), rng.random_range(-room_y..=room_y));
-                    let mesh = self.library.mesh(&s.object.asset_id).ok()?;
-                    let corners = [
-                        Vec2::ZERO,
-                        Vec2::new(1.0, 1.0),
-                        Vec2::new(-1.0, 1.0),
-                        Vec2::new(1.0, -1.0),
-                        Vec2::new(-1.0, -1.0),
-                    ];
-                    let z = corners
-                        .iter()
-                        .filter_map(|c| surface_height(mesh, local + *c * 0.45 * extent.truncate()))
-                        .fold(f32::NEG_INFINITY, f32::max);
-                    if !z.is_finite() {
-                        continue;
-                    }
-                    let syaw = s.object.rotation.to_euler(glam::EulerRot::ZYX).0;
-                    let p = s.object.translation + Quat::from_rotation_z(syaw) * local.extend(z);
-                    Some((
-                        base(
-                            p,
-                            syaw + rng.random_range(-0.4..0.4),
-                            Relation::On,
-                            Some(s.object.id.clone()),
-                        ),
-                        None,
-                        true,
-                    ))
+                        .find(|p| p.object.relation == Relation::Floor && p.object.category != "rug")
+                }) else {
+ return Proposal::Impossible;
+ };
+                let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
+                let forward = -Vec2::from_angle(yaw).perp();
+                let p = a.object.translation.truncate() + forward * (0.25 * a.extent.y);
+                Proposal::Object((base(p.extend(0.0), yaw, Relation::Floor, None), None, false))
+            }
+            Rule::Hung => {
+                let wi = rng.random_range(0..3);
+                let (centre, along, len, inward) = wall_frame(wi);
+                let room_left = 0.5 * (len - extent.x) - 0.1;
+                if room_left < 0.0 {
+                    return Proposal::Retry;
                 }
-                Rule::Inside(containers) => {
-                    let options: Vec<&Placed> = placed
-                        .iter()
-                        .filter(|p| containers.contains(&p.object.category.as_str()))
-                        .collect();
-                    if options.is_empty() {
-                        return None;
-                    }
-                    let c = options[rng.random_range(0..options.len())];
-                    let rec = self.library.record(&c.object.asset_id)?;
-                    let fits: Vec<_> = rec
-                        .meta
-                        .subspaces
-                        .iter()
-                        .filter(|s| s.size[0] > extent.x + 0.02 && s.size[1] > extent.y && s.size[2] > extent.z + 0.01)
-                        .collect();
-                    if fits.is_empty() {
-                        return None;
-                    }
-                    let sub = fits[rng.random_range(0..fits.len())];
-                    let span = 0.5 * (sub.size[0] - extent.x) - 0.01;
-                    let local = Vec3::new(
-                        sub.center[0] + rng.random_range(-span..=span),
-                        sub.center[1],
-                        sub.center[2] - 0.5 * sub.size[2],
-                    );
-                    let p = c.object.translation + c.object.rotation * local;
-                    let mut o = base(
+                let s = rng.random_range(-room_left..=room_left);
+                let yaw = yaw_facing(inward);
+                let p = centre + along * s + inward * (0.5 * extent.y + 0.005);
+                let z = if category == "curtain" {
+                    room.ceiling_height - extent.z - 0.05
+                } else {
+                    rng.random_range(1.35..1.65) - 0.5 * extent.z
+                };
+                Proposal::Object((base(p.extend(z.max(0.05)), yaw, Relation::Wall, None), Some(wi), true))
+            }
+            Rule::Ceiling(anchor) => {
+                let p = anchor
+                    .and_then(first)
+                    .map(|a| a.object.translation.truncate())
+                    .unwrap_or(Vec2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)));
+                Proposal::Object((
+                    base(p.extend(room.ceiling_height - extent.z), 0.0, Relation::Ceiling, None),
+                    None,
+                    true,
+                ))
+            }
+            Rule::On(supporters) => {
+                let options: Vec<&Placed> = placed
+                    .iter()
+                    .filter(|p| supporters.contains(&p.object.category.as_str()))
+                    .collect();
+                if options.is_empty() {
+                    return Proposal::Impossible;
+                }
+                let s = options[rng.random_range(0..options.len())];
+                let room_x = 0.5 * (s.extent.x - extent.x) - 0.02;
+                let room_y = 0.5 * (s.extent.y - extent.y) - 0.02;
+                if room_x < 0.0 || room_y < 0.0 {
+                    return Proposal::Retry;
+                }
+                let local = Vec2::new(rng.random_range(-room_x..=room_x), rng.random_range(-room_y..=room_y));
+                let Ok(mesh) = self.library.mesh(&s.object.asset_id) else {
+ return Proposal::Impossible;
+ };
+                let corners = [
+                    Vec2::ZERO,
+                    Vec2::new(1.0, 1.0),
+                    Vec2::new(-1.0, 1.0),
+                    Vec2::new(1.0, -1.0),
+                    Vec2::new(-1.0, -1.0),
+                ];
+                let z = corners
+                    .iter()
+                    .filter_map(|c| surface_height(mesh, local + *c * 0.45 * extent.truncate()))
+                    .fold(f32::NEG_INFINITY, f32::max);
+                if !z.is_finite() {
+                    return Proposal::Retry;
+                }
+                let syaw = s.object.rotation.to_euler(glam::EulerRot::ZYX).0;
+                let p = s.object.translation + Quat::from_rotation_z(syaw) * local.extend(z);
+                Proposal::Object((
+                    base(
                         p,
-                        c.object.rotation.to_euler(glam::EulerRot::ZYX).0,
-                        Relation::Inside,
-                        Some(c.object.id.clone()),
-                    );
-                    o.subspace = Some(sub.name.clone());
-                    Some((o, None, true))
+                        syaw + rng.random_range(-0.4..0.4),
+                        Relation::On,
+                        Some(s.object.id.clone()),
+                    ),
+                    None,
+                    true,
+                ))
+            }
+            Rule::Inside(containers) => {
+                let options: Vec<&Placed> = placed
+                    .iter()
+                    .filter(|p| containers.contains(&p.object.category.as_str()))
+                    .collect();
+                if options.is_empty() {
+                    return Proposal::Impossible;
                 }
-            };
-            let Some((object, wall, hung)) = candidate else {
-                continue;
-            };
-            let obb = object.obb(extent);
-            let clear = if category == "rug" {
-                Self::free(room, &[], &obb, None)
-            } else {
-                Self::free(room, placed, &obb, object.parent.as_ref())
-            };
-            if clear {
-                return Some(Placed {
-                    object,
-                    extent,
-                    obb,
-                    wall,
-                    hung,
-                });
+                let c = options[rng.random_range(0..options.len())];
+                let Some(rec) = self.library.record(&c.object.asset_id) else {
+ return Proposal::Impossible;
+ };
+                let fits: Vec<_> = rec
+                    .meta
+                    .subspaces
+                    .iter()
+                    .filter(|s| s.size[0] > extent.x + 0.02 && s.size[1] > extent.y && s.size[2] > extent.z + 0.01)
+                    .collect();
+                if fits.is_empty() {
+                    return Proposal::Impossible;
+                }
+                let sub = fits[rng.random_range(0..fits.len())];
+                let span = 0.5 * (sub.size[0] - extent.x) - 0.01;
+                let local = Vec3::new(
+                    sub.center[0] + rng.random_range(-span..=span),
+                    sub.center[1],
+                    sub.center[2] - 0.5 * sub.size[2],
+                );
+                let p = c.object.translation + c.object.rotation * local;
+                let mut o = base(
+                    p,
+                    c.object.rotation.to_euler(glam::EulerRot::ZYX).0,
+                    Relation::Inside,
+                    Some(c.object.id.clone()),
+                );
+                o.subspace = Some(sub.name.clone());
+                Proposal::Object((o, None, true))
             }
         }
-        None
     }
 }
 

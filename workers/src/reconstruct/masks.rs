@@ -7,7 +7,8 @@ use std::collections::HashMap;
 use glam::Vec3;
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::asset::AssetRecord;
-use imaginarium_shared::layout::PlacedObject;
+use imaginarium_shared::geometry::Obb;
+use imaginarium_shared::layout::{PlacedObject, Relation};
 
 use super::pose::MIN_FIT_POINTS;
 use crate::analysis::ObservedObject;

@@ -13,12 +13,10 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use glam::{Quat, Vec3};
-use imaginarium_indexer::ann::dot;
-use imaginarium_indexer::features::{ViewFeatures, ViewInput, normals_from_depth};
+use imaginarium_indexer::features::{ViewInput, normals_from_depth};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::asset::AssetRecord;
-use imaginarium_shared::geometry::rotation::{look_rotation, yaw_of};
-use imaginarium_shared::geometry::{Obb, ViewSet};
+use imaginarium_shared::geometry::ViewSet;
 use imaginarium_shared::layout::{
     CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, SceneGraph,
 };
@@ -119,6 +117,9 @@ pub fn object_id(instance: u32) -> String {
     format!("obj_{instance:03}")
 }
 
+/// Every object of the analysed scene placed as a library asset: retrieval, pose, placement and
+/// scale per object ([`place_object`]), one object in two masks dropped, then the groups of
+/// repeated objects decided together. Timed per part into the provenance.
 pub fn reconstruct(
     o: &Observation,
     analysis: &SceneAnalysis,
@@ -128,20 +129,21 @@ pub fn reconstruct(
     provenance: Provenance,
 ) -> Result<(Layout, Vec<ObjectChoice>)> {
     let start = Instant::now();
-    let class_of: HashMap<&str, &str> = index
-        .assets
-        .iter()
-        .map(|a| (a.meta.category.as_str(), a.meta.retrieval_class.as_str()))
-        .collect();
     let k = &o.intrinsics;
-    let normals = normals_from_depth(&o.depth, o.width, o.height, [k.fx, k.fy, k.cx, k.cy]);
+    let scene = Scene {
+        o,
+        analysis,
+        index,
+        options,
+        normals: normals_from_depth(&o.depth, o.width, o.height, [k.fx, k.fy, k.cx, k.cy]),
+        class_of: index
+            .assets
+            .iter()
+            .map(|a| (a.meta.category.as_str(), a.meta.retrieval_class.as_str()))
+            .collect(),
+    };
     let templates_views = index.views(ViewSet::Pose162);
     let mut provenance = provenance;
-    let mut objects = Vec::new();
-    let mut choices = Vec::new();
-    let mut members = Vec::new();
-    let mut edges = Vec::new();
-    let mut against = Vec::new();
     let depth_view = DepthView {
         depth: &o.depth,
         instances: &o.instances,
@@ -159,21 +161,12 @@ pub fn reconstruct(
         depth_view: &depth_view,
         templates_views: &templates_views,
     };
-    let (mut t_features, mut t_retrieval, mut t_rotation, mut t_fit) = (0.0, 0.0, 0.0, 0.0);
+    let mut times = PartTimes::default();
+    let mut scene_objects = Assembly::default();
     // A ceiling the camera did not see sits on the tops of ceiling-hung objects; fitted whole,
     // they reach higher than their boxes did.
     let mut ceiling = analysis.room.ceiling_height;
-    if analysis.objects.is_empty() {
-        provenance
-            .violations
-            .push("no object in the guide: every mask pixel is 0, a room surface, or too small to fit".into());
-    }
-    if !(0.2..=10.0).contains(&analysis.camera.position.z) {
-        provenance.violations.push(format!(
-            "the camera stands {:.2} m above the floor the depth shows; is the depth in metres (16-bit PNG: millimetres)?",
-            analysis.camera.position.z
-        ));
-    }
+    provenance.violations.extend(scene_warnings(analysis));
     // Objects still to place; a mask found to hold two objects comes back as its two parts.
     let mut work: Vec<ObservedObject> = analysis.objects.iter().rev().cloned().collect();
     let mut next_instance = o
@@ -185,202 +178,29 @@ pub fn reconstruct(
         .unwrap_or(0)
         + 1;
     while let Some(obs) = work.pop() {
-        let obs = &obs;
-        // A label the catalog does not use (an open-vocabulary detector's "couch", "object"):
-        // retrieval looks in every class and the appearance decides.
-        let class = class_of.get(obs.category.as_str()).copied();
-        if class.is_none() {
-            provenance.violations.push(format!(
-                "{}: label '{}' is no category of the index; retrieved by appearance from every class",
-                object_id(obs.instance),
-                obs.category
-            ));
-        }
-        if let Some(surface) = lies_on_room_surface(obs, &analysis.room) {
-            // A mask whose depth is a patch of floor or wall holds no object unless the object is
-            // flat (a rug, a picture); which it is, retrieval tells below.
-            if !class.is_some_and(|c| flat_class(index, c)) {
-                provenance.violations.push(format!(
-                    "{}: dropped: its depth lies on the {surface}, no '{}' is that flat (a false detection?)",
-                    object_id(obs.instance),
-                    obs.category
-                ));
-                continue;
+        match place_object(&scene, &pose_context, &obs, next_instance, &mut provenance.violations, &mut times)? {
+            Step::Dropped => {}
+            Step::Split(a, b) => {
+                next_instance += 1;
+                work.push(b);
+                work.push(a);
+            }
+            Step::Placed(placed) => {
+                if let Some(top) = placed.reaches {
+                    ceiling = ceiling.max(top);
+                }
+                scene_objects.add(*placed);
             }
         }
-        let t = Instant::now();
-        let mask: Vec<bool> = o.instances.iter().map(|&i| i == obs.mask).collect();
-        let view = ViewInput {
-            width: o.width,
-            height: o.height,
-            rgba: &o.rgba,
-            depth: &o.depth,
-            normals: &normals,
-            mask: &mask,
-            focal_px: k.fx,
-        };
-        let features = index
-            .extractor()
-            .extract(&view)
-            .map_err(|e| PipelineError::Other(format!("{}: {e}", object_id(obs.instance))))?;
-        t_features += t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        let observed = obs.obb.size();
-        // Candidates: the class's assets (the inverse M⁻¹ of the merge map); where the label names
-        // an asset category of that class exactly, M⁻¹ of it is just that category.
-        let hits = index.search(&features.global, 64, class);
-        let same_category = hits.iter().any(|h| h.category == obs.category);
-        let mut candidates: Vec<(f32, &AssetRecord)> = hits
-            .into_iter()
-            .filter(|h| !same_category || h.category == obs.category)
-            .filter_map(|h| {
-                let a = index.asset(&h.asset_id)?;
-                Some((
-                    h.score - options.alpha * aspect_difference(observed, Vec3::from(a.extent_m)),
-                    a,
-                ))
-            })
-            .collect();
-        candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
-        let Some(&(best_score, _)) = candidates.first() else {
-            provenance.violations.push(format!(
-                "{}: retrieval found nothing in class '{}'",
-                object_id(obs.instance),
-                class.unwrap_or("any")
-            ));
-            continue;
-        };
-        t_retrieval += t.elapsed().as_secs_f64();
-        if let Some((a, b)) = split_merged(obs, candidates[0].1, index, next_instance) {
-            provenance.violations.push(format!(
-                "{}: its mask holds two '{}' side by side; placed as {} and {}",
-                object_id(obs.instance),
-                obs.category,
-                object_id(a.instance),
-                object_id(b.instance)
-            ));
-            next_instance += 1;
-            work.push(b);
-            work.push(a);
-            continue;
-        }
-
-        // With the depth fit, the best-scoring few candidates are each fitted and the one whose
-        // shape explains the object best (less its retrieval deficit) wins.
-        let tried = if surface_fit_possible(options, obs) {
-            options.fit_candidates.max(1)
-        } else {
-            1
-        };
-        // Each fitted candidate with its key: the fit's cost plus the retrieval deficit (infinite
-        // without a fit, so the best-scoring candidate stands).
-        let fits: Vec<(f32, &AssetRecord, Pose)> = candidates
-            .iter()
-            .take(tried)
-            .filter(|(s, _)| *s >= best_score - options.fit_candidate_gap)
-            .map(|&(s, a)| {
-                let pose = estimate_pose(&pose_context, obs, &features, a);
-                (pose.fit_cost.map_or(f32::INFINITY, |c| c + (best_score - s)), a, pose)
-            })
-            .collect();
-        let (_, asset, pose) = *fits
-            .iter()
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .expect("the best candidate is always tried");
-        let score = candidates
-            .iter()
-            .find(|(_, a)| a.meta.id == asset.meta.id)
-            .map_or(best_score, |(s, _)| *s);
-        t_rotation += pose.rotation_s;
-        t_fit += pose.fit_s;
-        let Pose {
-            yaw,
-            translation,
-            scale,
-            template,
-            visual_yaw,
-            obb_used,
-            fit_cost,
-            fitted,
-            ..
-        } = pose;
-        let extent = Vec3::from(asset.extent_m);
-        let rotation = Quat::from_rotation_z(yaw);
-        if obs.relation == Relation::Ceiling && fitted {
-            ceiling = ceiling.max(translation.z + extent.z * scale.z);
-        }
-        let id = object_id(obs.instance);
-        let placed = PlacedObject {
-            id: id.clone(),
-            asset_id: asset.meta.id.clone(),
-            category: asset.meta.category.clone(),
-            rotation,
-            translation,
-            scale,
-            parent: obs.parent.map(object_id),
-            relation: obs.relation,
-            subspace: None,
-        };
-        // The box of what the camera saw of a wardrobe or a fridge is its front; the fitted shape
-        // reaches back to the wall it stands against.
-        let wall = match obs.wall {
-            None if fitted && obs.relation == Relation::Floor => wall_behind(&placed.obb(extent), &analysis.room.walls),
-            seen => seen,
-        };
-        objects.push(placed);
-        edges.push(GraphEdge {
-            child: id.clone(),
-            parent: obs.parent.map(object_id),
-            relation: obs.relation,
-            wall,
-        });
-        if let (Some(w), Relation::Floor) = (wall, obs.relation) {
-            against.push((id, w));
-        }
-        choices.push(ObjectChoice {
-            instance: obs.instance,
-            asset_id: asset.meta.id.clone(),
-            retrieval_score: score,
-            template,
-            visual_yaw,
-            obb_used,
-            fit_cost,
-        });
-        members.push(groups::Member {
-            obs: obs.clone(),
-            features,
-            candidates,
-            fitted: fits,
-        });
     }
-    // One object in two masks (an occluder cut it): both fit the same asset in the same place.
-    let pixels: HashMap<String, usize> = analysis
-        .objects
-        .iter()
-        .map(|o| (object_id(o.instance), o.pixels))
-        .collect();
-    for (dropped, kept) in duplicates(&objects, index, &pixels) {
-        provenance.violations.push(format!(
-            "{dropped}: dropped: the same object as {kept} (one object in two masks?)"
-        ));
-        objects.retain(|o| o.id != dropped);
-        edges.retain(|e| e.child != dropped);
-        against.retain(|(id, _)| *id != dropped);
-        choices.retain(|c| object_id(c.instance) != dropped);
-        for o in objects
-            .iter_mut()
-            .filter(|o| o.parent.as_deref() == Some(dropped.as_str()))
-        {
-            o.parent = Some(kept.clone());
-        }
-        for e in edges
-            .iter_mut()
-            .filter(|e| e.parent.as_deref() == Some(dropped.as_str()))
-        {
-            e.parent = Some(kept.clone());
-        }
-    }
+    drop_duplicates(&mut scene_objects, analysis, index, &mut provenance.violations);
+    let Assembly {
+        mut objects,
+        mut choices,
+        members,
+        edges,
+        against,
+    } = scene_objects;
     let groups = if options.groups {
         groups::share(&pose_context, &members, &mut objects, &mut choices, &options.group)
     } else {
@@ -388,10 +208,10 @@ pub fn reconstruct(
     };
     let timings = &mut provenance.stage_timings_ms;
     for (stage, seconds) in [
-        (Stage::Features, t_features),
-        (Stage::Retrieval, t_retrieval),
-        (Stage::Rotation, t_rotation),
-        (Stage::DepthFit, t_fit),
+        (Stage::Features, times.features),
+        (Stage::Retrieval, times.retrieval),
+        (Stage::Rotation, times.rotation),
+        (Stage::DepthFit, times.fit),
     ] {
         timings.insert_ms(stage, seconds * 1e3);
     }
@@ -418,6 +238,271 @@ pub fn reconstruct(
         provenance,
     };
     Ok((layout, choices))
+}
+
+/// The scene-wide inputs of placing one object.
+struct Scene<'a> {
+    o: &'a Observation,
+    analysis: &'a SceneAnalysis,
+    index: &'a AssetIndex,
+    options: &'a ReconstructOptions,
+    /// Camera-space normals of the guide's depth, for the feature extractor.
+    normals: Vec<Vec3>,
+    /// Each category's retrieval class.
+    class_of: HashMap<&'a str, &'a str>,
+}
+
+/// Seconds spent per part of reconstruction, over the scene.
+#[derive(Debug, Default)]
+struct PartTimes {
+    features: f64,
+    retrieval: f64,
+    rotation: f64,
+    fit: f64,
+}
+
+/// What became of one observed object.
+enum Step<'a> {
+    Placed(Box<Placed<'a>>),
+    /// Left out, with the reason in the violations.
+    Dropped,
+    /// Its mask held two objects: these two, to place instead.
+    Split(ObservedObject, ObservedObject),
+}
+
+/// One placed object with its scene-graph entries and how it was decided.
+struct Placed<'a> {
+    object: PlacedObject,
+    edge: GraphEdge,
+    /// The wall a floor object stands against.
+    against: Option<(String, usize)>,
+    choice: ObjectChoice,
+    member: groups::Member<'a>,
+    /// How high a fitted ceiling-hung object reaches (the ceiling is at least there).
+    reaches: Option<f32>,
+}
+
+/// The placed objects of a scene so far, in placement order.
+#[derive(Default)]
+struct Assembly<'a> {
+    objects: Vec<PlacedObject>,
+    choices: Vec<ObjectChoice>,
+    members: Vec<groups::Member<'a>>,
+    edges: Vec<GraphEdge>,
+    against: Vec<(String, usize)>,
+}
+
+impl<'a> Assembly<'a> {
+    fn add(&mut self, p: Placed<'a>) {
+        self.objects.push(p.object);
+        self.edges.push(p.edge);
+        self.against.extend(p.against);
+        self.choices.push(p.choice);
+        self.members.push(p.member);
+    }
+}
+
+/// What is wrong with the scene as a whole, in words.
+fn scene_warnings(analysis: &SceneAnalysis) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if analysis.objects.is_empty() {
+        warnings.push("no object in the guide: every mask pixel is 0, a room surface, or too small to fit".into());
+    }
+    if !(0.2..=10.0).contains(&analysis.camera.position.z) {
+        warnings.push(format!(
+            "the camera stands {:.2} m above the floor the depth shows; is the depth in metres (16-bit PNG: millimetres)?",
+            analysis.camera.position.z
+        ));
+    }
+    warnings
+}
+
+/// One observed object as a library asset: its features, the retrieval candidates, and the pose of
+/// the best few (with the depth fit, the one whose shape explains the object best, less its
+/// retrieval deficit, wins). A mask on a bare room surface is dropped and a mask holding two
+/// objects comes back split (the second part as `next_instance`), each with the reason in
+/// `violations`.
+fn place_object<'a>(
+    scene: &Scene<'a>,
+    pose_context: &PoseContext<'_>,
+    obs: &ObservedObject,
+    next_instance: u32,
+    violations: &mut Vec<String>,
+    times: &mut PartTimes,
+) -> Result<Step<'a>> {
+    let Scene {
+        o,
+        analysis,
+        index,
+        options,
+        ..
+    } = *scene;
+    // A label the catalog does not use (an open-vocabulary detector's "couch", "object"):
+    // retrieval looks in every class and the appearance decides.
+    let class = scene.class_of.get(obs.category.as_str()).copied();
+    if class.is_none() {
+        violations.push(format!(
+            "{}: label '{}' is no category of the index; retrieved by appearance from every class",
+            object_id(obs.instance),
+            obs.category
+        ));
+    }
+    if let Some(surface) = lies_on_room_surface(obs, &analysis.room) {
+        // A mask whose depth is a patch of floor or wall holds no object unless the object is
+        // flat (a rug, a picture); which it is, retrieval tells below.
+        if !class.is_some_and(|c| flat_class(index, c)) {
+            violations.push(format!(
+                "{}: dropped: its depth lies on the {surface}, no '{}' is that flat (a false detection?)",
+                object_id(obs.instance),
+                obs.category
+            ));
+            return Ok(Step::Dropped);
+        }
+    }
+    let t = Instant::now();
+    let mask: Vec<bool> = o.instances.iter().map(|&i| i == obs.mask).collect();
+    let view = ViewInput {
+        width: o.width,
+        height: o.height,
+        rgba: &o.rgba,
+        depth: &o.depth,
+        normals: &scene.normals,
+        mask: &mask,
+        focal_px: o.intrinsics.fx,
+    };
+    let features = index
+        .extractor()
+        .extract(&view)
+        .map_err(|e| PipelineError::Other(format!("{}: {e}", object_id(obs.instance))))?;
+    times.features += t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let candidates = retrieval::candidates(index, &features.global, obs, class, options.alpha);
+    let Some(&(best_score, _)) = candidates.first() else {
+        violations.push(format!(
+            "{}: retrieval found nothing in class '{}'",
+            object_id(obs.instance),
+            class.unwrap_or("any")
+        ));
+        return Ok(Step::Dropped);
+    };
+    times.retrieval += t.elapsed().as_secs_f64();
+    if let Some((a, b)) = split_merged(obs, candidates[0].1, index, next_instance) {
+        violations.push(format!(
+            "{}: its mask holds two '{}' side by side; placed as {} and {}",
+            object_id(obs.instance),
+            obs.category,
+            object_id(a.instance),
+            object_id(b.instance)
+        ));
+        return Ok(Step::Split(a, b));
+    }
+
+    let tried = if surface_fit_possible(options, obs) {
+        options.fit_candidates.max(1)
+    } else {
+        1
+    };
+    // Each fitted candidate with its key: the fit's cost plus the retrieval deficit (infinite
+    // without a fit, so the best-scoring candidate stands).
+    let fits: Vec<(f32, &AssetRecord, Pose)> = candidates
+        .iter()
+        .take(tried)
+        .filter(|(s, _)| *s >= best_score - options.fit_candidate_gap)
+        .map(|&(s, a)| {
+            let pose = estimate_pose(pose_context, obs, &features, a);
+            (pose.fit_cost.map_or(f32::INFINITY, |c| c + (best_score - s)), a, pose)
+        })
+        .collect();
+    let (_, asset, pose) = *fits
+        .iter()
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .expect("the best candidate is always tried");
+    let score = candidates
+        .iter()
+        .find(|(_, a)| a.meta.id == asset.meta.id)
+        .map_or(best_score, |(s, _)| *s);
+    times.rotation += pose.rotation_s;
+    times.fit += pose.fit_s;
+    let extent = Vec3::from(asset.extent_m);
+    let reaches = (obs.relation == Relation::Ceiling && pose.fitted).then(|| pose.translation.z + extent.z * pose.scale.z);
+    let id = object_id(obs.instance);
+    let object = PlacedObject {
+        id: id.clone(),
+        asset_id: asset.meta.id.clone(),
+        category: asset.meta.category.clone(),
+        rotation: Quat::from_rotation_z(pose.yaw),
+        translation: pose.translation,
+        scale: pose.scale,
+        parent: obs.parent.map(object_id),
+        relation: obs.relation,
+        subspace: None,
+    };
+    // The box of what the camera saw of a wardrobe or a fridge is its front; the fitted shape
+    // reaches back to the wall it stands against.
+    let wall = match obs.wall {
+        None if pose.fitted && obs.relation == Relation::Floor => wall_behind(&object.obb(extent), &analysis.room.walls),
+        seen => seen,
+    };
+    Ok(Step::Placed(Box::new(Placed {
+        object,
+        edge: GraphEdge {
+            child: id.clone(),
+            parent: obs.parent.map(object_id),
+            relation: obs.relation,
+            wall,
+        },
+        against: wall.filter(|_| obs.relation == Relation::Floor).map(|w| (id, w)),
+        choice: ObjectChoice {
+            instance: obs.instance,
+            asset_id: asset.meta.id.clone(),
+            retrieval_score: score,
+            template: pose.template,
+            visual_yaw: pose.visual_yaw,
+            obb_used: pose.obb_used,
+            fit_cost: pose.fit_cost,
+        },
+        member: groups::Member {
+            obs: obs.clone(),
+            features,
+            candidates,
+            fitted: fits,
+        },
+        reaches,
+    })))
+}
+
+/// One object in two masks (an occluder cut it): both fit the same asset in the same place; the
+/// one with fewer pixels goes, and its children move to the one kept.
+fn drop_duplicates(scene: &mut Assembly<'_>, analysis: &SceneAnalysis, index: &AssetIndex, violations: &mut Vec<String>) {
+    let pixels: HashMap<String, usize> = analysis
+        .objects
+        .iter()
+        .map(|o| (object_id(o.instance), o.pixels))
+        .collect();
+    for (dropped, kept) in duplicates(&scene.objects, index, &pixels) {
+        violations.push(format!(
+            "{dropped}: dropped: the same object as {kept} (one object in two masks?)"
+        ));
+        scene.objects.retain(|o| o.id != dropped);
+        scene.edges.retain(|e| e.child != dropped);
+        scene.against.retain(|(id, _)| *id != dropped);
+        scene.choices.retain(|c| object_id(c.instance) != dropped);
+        for o in scene
+            .objects
+            .iter_mut()
+            .filter(|o| o.parent.as_deref() == Some(dropped.as_str()))
+        {
+            o.parent = Some(kept.clone());
+        }
+        for e in scene
+            .edges
+            .iter_mut()
+            .filter(|e| e.parent.as_deref() == Some(dropped.as_str()))
+        {
+            e.parent = Some(kept.clone());
+        }
+    }
 }
 
 /// Each placed object's evidence on the depth's scale (see [`depth_scale`]): objects the image

@@ -325,6 +325,90 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
             children[*p].push(i);
         }
     }
+    let slide = apply_hard_constraints(layout, proxies, options, &order, &parent, &children, &mut report);
+
+    // Annealing over what is left in conflict.
+    let placed = placements(layout, proxies, false);
+    let t0: Vec<Vec3> = layout.objects.iter().map(|o| o.translation).collect();
+    let exempt = exempt_pairs(layout);
+    let mut s = State {
+        layout,
+        proxies,
+        placed,
+        pair: vec![vec![0.0; n]; n],
+        room: vec![0.0; n],
+        t0,
+        px0: vec![None; n],
+        exempt,
+    };
+    s.px0 = (0..n).map(|i| s.pixel(s.centre(i))).collect();
+    let all: Vec<usize> = (0..n).collect();
+    s.refresh(&all);
+    report.hard_before = s.hard();
+    let movable: Vec<usize> = (0..n)
+        .filter(|&i| {
+            matches!(
+                s.layout.objects[i].relation,
+                Relation::Floor | Relation::On | Relation::Ceiling | Relation::Wall
+            ) && s.proxies[i].as_ref().is_some_and(|p| p.collides)
+        })
+        .collect();
+    // Annealing starts only where something exceeds the tolerance, and then works on the exact terms.
+    let needed = s.excess(options.tolerated_overlap, options.tolerated_out_of_room_m) > 1e-6;
+    if needed && !movable.is_empty() {
+        anneal(&mut s, options, &movable, &slide, &children, &parent, &mut report);
+        s.placed = placements(s.layout, s.proxies, false);
+        s.refresh(&all);
+        undo_needless_moves(&mut s, &movable, &children, &parent);
+        report.largest_move_m = s
+            .layout
+            .objects
+            .iter()
+            .zip(&s.t0)
+            .map(|(o, t)| (o.translation - *t).truncate().length())
+            .fold(0.0, f32::max);
+    }
+
+
+    // What stayed violated, measured with every voxel.
+    s.placed = placements(s.layout, s.proxies, true);
+    s.refresh(&all);
+    report.hard_after = s.hard();
+    for i in 0..n {
+        for j in i + 1..n {
+            if s.pair[i][j] > options.report_overlap {
+                report.violations.push(format!(
+                    "{} and {} still intersect ({:.0} % of the smaller)",
+                    s.layout.objects[i].id,
+                    s.layout.objects[j].id,
+                    100.0 * s.pair[i][j]
+                ));
+            }
+        }
+        if s.room[i] > 0.02 {
+            report.violations.push(format!(
+                "{} extends {:.2} m through the walls",
+                s.layout.objects[i].id, s.room[i]
+            ));
+        }
+    }
+    report
+}
+
+/// The hard constraints, parents first (descendants move with their parent): floor objects onto
+/// the floor, supported ones onto their support, ceiling ones up to the ceiling, nothing through a
+/// wall past the tolerance; objects against a wall may from then on only slide along it (their
+/// slide direction, returned per object).
+fn apply_hard_constraints(
+    layout: &mut Layout,
+    proxies: &[Option<ObjectProxy>],
+    options: &GlobalOptions,
+    order: &[usize],
+    parent: &[Option<usize>],
+    children: &[Vec<usize>],
+    report: &mut GlobalReport,
+) -> Vec<Option<Vec3>> {
+    let n = layout.objects.len();
     let wall_of = layout.scene_graph.wall_of();
     let floor_z = |p: Vec3, layout: &Layout| {
         let f = &layout.room.floor;
@@ -334,10 +418,8 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
             0.0
         }
     };
-
-    // 1. Hard constraints, parents first; descendants move with their parent.
     let mut slide: Vec<Option<Vec3>> = vec![None; n];
-    for &i in &order {
+    for &i in order {
         let Some(proxy) = proxies[i].as_ref() else { continue };
         let extent = proxy.extent;
         let o = &layout.objects[i];
@@ -387,159 +469,113 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
                 }
             }
         }
-        for k in descendants(&children, i) {
+        for k in descendants(children, i) {
             layout.objects[k].translation += d;
         }
     }
+    slide
+}
 
-    // 2. Annealing over what is left in conflict.
-    let placed = placements(layout, proxies, false);
-    let t0: Vec<Vec3> = layout.objects.iter().map(|o| o.translation).collect();
-    let exempt = exempt_pairs(layout);
-    let mut s = State {
-        layout,
-        proxies,
-        placed,
-        pair: vec![vec![0.0; n]; n],
-        room: vec![0.0; n],
-        t0,
-        px0: vec![None; n],
-        exempt,
+/// Simulated annealing over the translations of the movable objects (mostly those in conflict),
+/// within an iteration and time budget; leaves the best state found.
+fn anneal(
+    s: &mut State,
+    options: &GlobalOptions,
+    movable: &[usize],
+    slide: &[Option<Vec3>],
+    children: &[Vec<usize>],
+    parent: &[Option<usize>],
+    report: &mut GlobalReport,
+) {
+    let n = s.layout.objects.len();
+    let start = Instant::now();
+    let mut rng = ChaCha8Rng::seed_from_u64(s.layout.provenance.seed ^ 0x5eed_a11e);
+    let mut temperature = options.t0;
+    let energy = |s: &State| {
+        options.violation_weight * s.hard() + (0..n).map(|i| s.soft(i, options.lambda_move)).sum::<f64>()
     };
-    s.px0 = (0..n).map(|i| s.pixel(s.centre(i))).collect();
-    let all: Vec<usize> = (0..n).collect();
-    s.refresh(&all);
-    report.hard_before = s.hard();
-    let movable: Vec<usize> = (0..n)
-        .filter(|&i| {
-            matches!(
-                s.layout.objects[i].relation,
-                Relation::Floor | Relation::On | Relation::Ceiling | Relation::Wall
-            ) && s.proxies[i].as_ref().is_some_and(|p| p.collides)
-        })
-        .collect();
-    // Annealing starts only where something exceeds the tolerance, and then works on the exact terms.
-    let needed = s.excess(options.tolerated_overlap, options.tolerated_out_of_room_m) > 1e-6;
-    if needed && !movable.is_empty() {
-        let start = Instant::now();
-        let mut rng = ChaCha8Rng::seed_from_u64(s.layout.provenance.seed ^ 0x5eed_a11e);
-        let mut temperature = options.t0;
-        let energy = |s: &State| {
-            options.violation_weight * s.hard() + (0..n).map(|i| s.soft(i, options.lambda_move)).sum::<f64>()
+    let mut current = energy(s);
+    let mut best = (
+        current,
+        s.layout.objects.iter().map(|o| o.translation).collect::<Vec<_>>(),
+    );
+    for k in 0..options.iterations {
+        if start.elapsed().as_secs_f64() * 1e3 > options.budget_ms {
+            report.violations.push(format!(
+                "annealing stopped at its time budget ({:.0} ms) after {k} iterations",
+                options.budget_ms
+            ));
+            break;
+        }
+        report.iterations = k + 1;
+        // Mostly move an object in conflict; sometimes any.
+        let conflicted: Vec<usize> = movable
+            .iter()
+            .copied()
+            .filter(|&i| s.room[i] > 0.0 || s.pair[i].iter().any(|v| *v > 0.0))
+            .collect();
+        let i = if !conflicted.is_empty() && rng.random::<f32>() < 0.8 {
+            conflicted[rng.random_range(0..conflicted.len())]
+        } else {
+            movable[rng.random_range(0..movable.len())]
         };
-        let mut current = energy(&s);
-        let mut best = (
-            current,
-            s.layout.objects.iter().map(|o| o.translation).collect::<Vec<_>>(),
-        );
-        for k in 0..options.iterations {
-            if start.elapsed().as_secs_f64() * 1e3 > options.budget_ms {
-                report.violations.push(format!(
-                    "annealing stopped at its time budget ({:.0} ms) after {k} iterations",
-                    options.budget_ms
-                ));
+        let frac = k as f32 / options.iterations.max(1) as f32;
+        let step = options.step_max_m + (options.step_min_m - options.step_max_m) * frac;
+        let mut d = Vec3::new(rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0, 0.0) * step;
+        if let Some(t) = slide[i] {
+            d = t * d.dot(t);
+        }
+        let moved = descendants(children, i);
+        let before_hard = s.hard_of(&moved);
+        let before_soft: f64 = moved.iter().map(|&m| s.soft(m, options.lambda_move)).sum();
+        let Some(d) = s.shift_on_support(i, &moved, d, parent[i]) else {
+            continue;
+        };
+        s.refresh(&moved);
+        let after_hard = s.hard_of(&moved);
+        let after_soft: f64 = moved.iter().map(|&m| s.soft(m, options.lambda_move)).sum();
+        let delta = options.violation_weight * (after_hard - before_hard) + (after_soft - before_soft);
+        if delta <= 0.0 || rng.random::<f64>() < (-delta / temperature.max(1e-12)).exp() {
+            current += delta;
+            report.accepted += 1;
+            if current < best.0 - 1e-12 {
+                best = (current, s.layout.objects.iter().map(|o| o.translation).collect());
+            }
+        } else {
+            s.shift(&moved, -d);
+            s.refresh(&moved);
+        }
+        temperature *= options.cooling;
+        if s.hard() < 1e-9 && frac > 0.2 {
+            break;
+        }
+    }
+    for (o, t) in s.layout.objects.iter_mut().zip(&best.1) {
+        o.translation = *t;
+    }
+}
+
+/// Undoes what annealing moved without need: each object goes back towards where the hard
+/// constraints left it (all the way, half, a quarter) when that adds no conflict. Random moves of
+/// objects not in conflict cost accuracy, not validity.
+fn undo_needless_moves(s: &mut State, movable: &[usize], children: &[Vec<usize>], parent: &[Option<usize>]) {
+    for &i in movable {
+        for f in [1.0, 0.5, 0.25] {
+            let back = (s.t0[i] - s.layout.objects[i].translation).with_z(0.0) * f;
+            if back.length() < 1e-4 {
                 break;
             }
-            report.iterations = k + 1;
-            // Mostly move an object in conflict; sometimes any.
-            let conflicted: Vec<usize> = movable
-                .iter()
-                .copied()
-                .filter(|&i| s.room[i] > 0.0 || s.pair[i].iter().any(|v| *v > 0.0))
-                .collect();
-            let i = if !conflicted.is_empty() && rng.random::<f32>() < 0.8 {
-                conflicted[rng.random_range(0..conflicted.len())]
-            } else {
-                movable[rng.random_range(0..movable.len())]
-            };
-            let frac = k as f32 / options.iterations.max(1) as f32;
-            let step = options.step_max_m + (options.step_min_m - options.step_max_m) * frac;
-            let mut d = Vec3::new(rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0, 0.0) * step;
-            if let Some(t) = slide[i] {
-                d = t * d.dot(t);
-            }
-            let moved = descendants(&children, i);
-            let before_hard = s.hard_of(&moved);
-            let before_soft: f64 = moved.iter().map(|&m| s.soft(m, options.lambda_move)).sum();
-            let Some(d) = s.shift_on_support(i, &moved, d, parent[i]) else {
+            let moved = descendants(children, i);
+            let before = s.hard_of(&moved);
+            let Some(d) = s.shift_on_support(i, &moved, back, parent[i]) else {
                 continue;
             };
             s.refresh(&moved);
-            let after_hard = s.hard_of(&moved);
-            let after_soft: f64 = moved.iter().map(|&m| s.soft(m, options.lambda_move)).sum();
-            let delta = options.violation_weight * (after_hard - before_hard) + (after_soft - before_soft);
-            if delta <= 0.0 || rng.random::<f64>() < (-delta / temperature.max(1e-12)).exp() {
-                current += delta;
-                report.accepted += 1;
-                if current < best.0 - 1e-12 {
-                    best = (current, s.layout.objects.iter().map(|o| o.translation).collect());
-                }
-            } else {
-                s.shift(&moved, -d);
-                s.refresh(&moved);
-            }
-            temperature *= options.cooling;
-            if s.hard() < 1e-9 && frac > 0.2 {
+            if s.hard_of(&moved) <= before + 1e-9 {
                 break;
             }
-        }
-        for (o, t) in s.layout.objects.iter_mut().zip(&best.1) {
-            o.translation = *t;
-        }
-        // Undo what annealing moved without need: each object goes back towards where the hard
-        // constraints left it (all the way, half, a quarter) when that adds no conflict. Random
-        // moves of objects not in conflict cost accuracy, not validity.
-        s.placed = placements(s.layout, s.proxies, false);
-        s.refresh(&all);
-        for &i in &movable {
-            for f in [1.0, 0.5, 0.25] {
-                let back = (s.t0[i] - s.layout.objects[i].translation).with_z(0.0) * f;
-                if back.length() < 1e-4 {
-                    break;
-                }
-                let moved = descendants(&children, i);
-                let before = s.hard_of(&moved);
-                let Some(d) = s.shift_on_support(i, &moved, back, parent[i]) else {
-                    continue;
-                };
-                s.refresh(&moved);
-                if s.hard_of(&moved) <= before + 1e-9 {
-                    break;
-                }
-                s.shift(&moved, -d);
-                s.refresh(&moved);
-            }
-        }
-        report.largest_move_m = s
-            .layout
-            .objects
-            .iter()
-            .zip(&s.t0)
-            .map(|(o, t)| (o.translation - *t).truncate().length())
-            .fold(0.0, f32::max);
-    }
-
-    // 3. What stayed violated, measured with every voxel.
-    s.placed = placements(s.layout, s.proxies, true);
-    s.refresh(&all);
-    report.hard_after = s.hard();
-    for i in 0..n {
-        for j in i + 1..n {
-            if s.pair[i][j] > options.report_overlap {
-                report.violations.push(format!(
-                    "{} and {} still intersect ({:.0} % of the smaller)",
-                    s.layout.objects[i].id,
-                    s.layout.objects[j].id,
-                    100.0 * s.pair[i][j]
-                ));
-            }
-        }
-        if s.room[i] > 0.02 {
-            report.violations.push(format!(
-                "{} extends {:.2} m through the walls",
-                s.layout.objects[i].id, s.room[i]
-            ));
+            s.shift(&moved, -d);
+            s.refresh(&moved);
         }
     }
-    report
 }

@@ -29,7 +29,7 @@ use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use futures_lite::StreamExt;
-use imaginarium_shared::job::{Job, JobKind, JobSpec, JobState};
+use imaginarium_shared::job::{Job, JobKind, JobState};
 use imaginarium_workers::dataset::{INDEX_MARKER, SCENE_MARKER};
 use imaginarium_workers::queue::amqp::Broker;
 use imaginarium_workers::queue::{JobEvent, QueueConfig};
