@@ -123,7 +123,10 @@ impl StageTimings {
 
     /// The time of every stage together, each counted once (parts are inside their whole).
     pub fn total_ms(&self) -> f64 {
-        self.iter().filter(|(s, _)| s.part_of().is_none()).map(|(_, ms)| ms).sum()
+        self.iter()
+            .filter(|(s, _)| s.part_of().is_none())
+            .map(|(_, ms)| ms)
+            .sum()
     }
 
     /// The time of the refinement stages together.

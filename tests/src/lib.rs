@@ -1,6 +1,9 @@
 //! End-to-end tests live in `tests/tests/`. This library holds what the fuzz targets run
 //! ([`fuzz`]), so the same code runs under `cargo fuzz` (`tests/fuzz/`) and, over the committed
-//! corpus, in the ordinary test suite (`tests/tests/fuzz_corpus.rs`).
+//! corpus, in the ordinary test suite (`tests/tests/fuzz_corpus.rs`); and the fixtures the other
+//! crates' integration tests share ([`fixtures`]).
+
+pub mod fixtures;
 
 pub mod fuzz {
     //! One function per fuzz target. Each takes arbitrary bytes, must never panic, and asserts the

@@ -3,7 +3,15 @@
 use std::path::PathBuf;
 
 const TOP_LEVEL: [&str; 9] = [
-    "shared/", "indexer/", "workers/", "services/", "tests/", "docs/", "deploy/", "assets/", ".ci/",
+    "shared/",
+    "indexer/",
+    "workers/",
+    "services/",
+    "tests/",
+    "docs/",
+    "deploy/",
+    "assets/",
+    ".ci/",
 ];
 
 #[test]
@@ -18,5 +26,8 @@ fn every_path_the_architecture_map_names_exists() {
         .collect();
     assert!(named.len() > 20, "only {} paths found: {named:?}", named.len());
     let missing: Vec<&&str> = named.iter().filter(|p| !repo.join(p).exists()).collect();
-    assert!(missing.is_empty(), "docs/ARCHITECTURE.md names paths that do not exist: {missing:?}");
+    assert!(
+        missing.is_empty(),
+        "docs/ARCHITECTURE.md names paths that do not exist: {missing:?}"
+    );
 }

@@ -4,7 +4,9 @@
 //! Stages, one module each, with typed outputs so any stage can be run, timed or replayed alone:
 //! `guide` (an [`guide::Observation`]: image, K, depth, masks, labels — nothing else reaches the
 //! pipeline) → `analysis` (points, boxes, planes, scene graph) → `reconstruct` (retrieval, rotation,
-//! translation, scale) → `output` (layout.json, scene.glb, pictures). `scene` renders layouts.
+//! translation, scale) → `refine` → `output` (layout.json, scene.glb, pictures). `scene` renders
+//! layouts; `shapes` is the one cache of asset meshes and what is derived from them. The map of the
+//! whole repository is docs/ARCHITECTURE.md.
 
 pub mod analysis;
 pub mod dataset;
@@ -20,6 +22,7 @@ pub mod refine;
 pub mod roots;
 pub mod runner;
 pub mod scene;
+pub mod shapes;
 pub mod validity;
 
 pub use error::{PipelineError, Result};

@@ -2,45 +2,65 @@
 //! timed per stage. Writing the result is [`crate::output::folder`]'s.
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 use imaginarium_indexer::index::AssetIndex;
+use imaginarium_indexer::ingest::read_catalog;
 use imaginarium_shared::layout::{DepthCorrection, Layout, Provenance};
 use imaginarium_shared::timings::Stage;
 
 use crate::analysis::{PlacementPriors, analyse};
 use crate::guide::Observation;
 use crate::reconstruct::{ObjectChoice, ReconstructOptions, reconstruct};
-use crate::refine::{RefineOptions, RefineReport, ShapeCache, refine};
+use crate::refine::{RefineOptions, RefineReport, refine};
 use crate::scene::AssetLibrary;
+use crate::shapes::ShapeCache;
 use crate::{PipelineError, Result};
 
+/// The generation of one worker: an index, its catalog's shapes and the options every stage runs
+/// with. Built with [`Pipeline::builder`] (or [`Pipeline::open`] for the defaults); the options
+/// change only through [`Pipeline::set_options`] and [`Pipeline::set_refine`].
 pub struct Pipeline {
-    pub index: AssetIndex,
-    /// The target library's meshes (the catalog the index was built from).
-    pub library: AssetLibrary,
-    pub priors: PlacementPriors,
-    pub options: ReconstructOptions,
-    /// Which refinement stages run after reconstruction.
-    pub refine: RefineOptions,
-    /// Meshes, convex parts and fine voxels of the target library, for physics and validity.
-    pub shapes: ShapeCache,
+    index: AssetIndex,
+    /// The target library for drawing and export, over the same shapes.
+    library: AssetLibrary,
+    /// Meshes, surface samples, voxels and convex parts of the target library, for reconstruction,
+    /// refinement, physics and validity.
+    shapes: Arc<ShapeCache>,
+    priors: PlacementPriors,
+    options: ReconstructOptions,
+    refine: RefineOptions,
 }
 
-/// A pipeline result with what refinement started from.
-pub struct Generated {
-    pub layout: Layout,
-    /// The layout straight out of reconstruction, before any refinement.
-    pub unrefined: Layout,
-    pub choices: Vec<ObjectChoice>,
-    pub refinement: RefineReport,
+/// How a [`Pipeline`] is made: the index, the catalog its assets live in, and the options.
+pub struct PipelineBuilder<'a> {
+    catalog: &'a Path,
+    index: &'a Path,
+    options: ReconstructOptions,
+    refine: RefineOptions,
 }
 
-impl Pipeline {
-    /// Opens the index and the catalog its assets' meshes live in.
-    pub fn open(catalog: &Path, index: &Path) -> Result<Pipeline> {
+impl PipelineBuilder<'_> {
+    /// Reconstruction options (default: [`ReconstructOptions::default`]).
+    pub fn options(mut self, options: ReconstructOptions) -> Self {
+        self.options = options;
+        self
+    }
+
+    /// Which refinement stages run, with their options (default: all).
+    pub fn refine(mut self, refine: RefineOptions) -> Self {
+        self.refine = refine;
+        self
+    }
+
+    /// Opens the index and the catalog; every asset of the index must be in the catalog.
+    pub fn open(self) -> Result<Pipeline> {
+        let (catalog, index) = (self.catalog, self.index);
         let index = AssetIndex::open(index, None)?;
-        let library = AssetLibrary::open(catalog)?;
+        let records = read_catalog(catalog)?;
+        let shapes = Arc::new(ShapeCache::new(catalog.to_path_buf(), &records));
+        let library = AssetLibrary::with_shapes(catalog, records, shapes.clone());
         if let Some(missing) = index.assets.iter().find(|a| library.record(&a.meta.id).is_none()) {
             return Err(PipelineError::Input(format!(
                 "asset '{}' of the index is not in the catalog {}",
@@ -57,15 +77,69 @@ impl Pipeline {
                 }
             }
         }
-        let shapes = ShapeCache::new(catalog.to_path_buf(), &library.records);
         Ok(Pipeline {
             index,
             library,
+            shapes,
             priors,
+            options: self.options,
+            refine: self.refine,
+        })
+    }
+}
+
+/// A pipeline result with what refinement started from.
+pub struct Generated {
+    pub layout: Layout,
+    /// The layout straight out of reconstruction, before any refinement.
+    pub unrefined: Layout,
+    pub choices: Vec<ObjectChoice>,
+    pub refinement: RefineReport,
+}
+
+impl Pipeline {
+    /// A builder over the index at `index` and the catalog its assets' meshes live in.
+    pub fn builder<'a>(catalog: &'a Path, index: &'a Path) -> PipelineBuilder<'a> {
+        PipelineBuilder {
+            catalog,
+            index,
             options: ReconstructOptions::default(),
             refine: RefineOptions::default(),
-            shapes,
-        })
+        }
+    }
+
+    /// The pipeline with default options.
+    pub fn open(catalog: &Path, index: &Path) -> Result<Pipeline> {
+        Pipeline::builder(catalog, index).open()
+    }
+
+    pub fn index(&self) -> &AssetIndex {
+        &self.index
+    }
+
+    pub fn shapes(&self) -> &ShapeCache {
+        &self.shapes
+    }
+
+    /// The target library, for drawing and exporting layouts.
+    pub fn library_mut(&mut self) -> &mut AssetLibrary {
+        &mut self.library
+    }
+
+    pub fn options(&self) -> &ReconstructOptions {
+        &self.options
+    }
+
+    pub fn set_options(&mut self, options: ReconstructOptions) {
+        self.options = options;
+    }
+
+    pub fn refine_options(&self) -> &RefineOptions {
+        &self.refine
+    }
+
+    pub fn set_refine(&mut self, refine: RefineOptions) {
+        self.refine = refine;
     }
 
     /// Observation in, layout out. Same observation, seed and index give the same layout.

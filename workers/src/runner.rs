@@ -19,8 +19,8 @@ use crate::guide::image::ImageGuideFiles;
 use crate::guide::registry::{GuideSourceKind, PerceptionKind, SourceConfig};
 use crate::guide::{GuideRequest, GuideSource};
 use crate::metrics::Metrics;
-use crate::output::write_layout;
 use crate::output::folder::write_scene;
+use crate::output::write_layout;
 use crate::pipeline::Pipeline;
 use crate::queue::{Handler, JobFailure};
 use crate::roots::Roots;
@@ -198,7 +198,7 @@ impl JobRunner {
             .generate(&observation, job.seed, &job.job_id)
             .map_err(retryable(job))?;
         let (layout, unrefined) = (generated.layout, generated.unrefined);
-        let library = &mut pipeline.library;
+        let library = pipeline.library_mut();
         let written = self
             .dataset
             .write_outputs(job, |dir| {

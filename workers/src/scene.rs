@@ -3,43 +3,56 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use glam::{Mat4, Vec3};
-use imaginarium_indexer::ingest::{load_canonical_mesh, read_catalog};
+use imaginarium_indexer::ingest::read_catalog;
 use imaginarium_indexer::library::shapes::MeshBuilder;
 use imaginarium_indexer::render::{GpuContext, GpuMesh, RenderedView, Renderer, SceneInstance, ViewCamera};
 use imaginarium_shared::asset::AssetRecord;
 use imaginarium_shared::layout::{PlacedObject, Room};
 use imaginarium_shared::mesh::Mesh;
 
+use crate::shapes::ShapeCache;
 use crate::{PipelineError, Result};
 
 /// Instance ids of the room's surfaces; objects use 1 + their index in the layout.
 pub const FLOOR_ID: u32 = 60_000;
 pub const WALL_ID: u32 = 60_001;
 
-/// A catalog's assets, each loaded from disk at most once.
+/// A catalog's assets for drawing and export: the records, and meshes from the shared
+/// [`ShapeCache`] (each loaded from disk at most once, whoever asks first).
 pub struct AssetLibrary {
     pub dir: PathBuf,
     pub records: Vec<AssetRecord>,
     by_id: HashMap<String, usize>,
-    meshes: HashMap<String, Mesh>,
+    shapes: Arc<ShapeCache>,
+    /// Meshes this library has handed out, so [`AssetLibrary::cached`] can lend them by reference.
+    meshes: HashMap<String, Arc<Mesh>>,
 }
 
 impl AssetLibrary {
+    /// The catalog's records with a shape cache of its own.
     pub fn open(dir: &Path) -> Result<AssetLibrary> {
         let records = read_catalog(dir)?;
+        let shapes = Arc::new(ShapeCache::new(dir.to_path_buf(), &records));
+        Ok(AssetLibrary::with_shapes(dir, records, shapes))
+    }
+
+    /// The catalog's records over a shape cache shared with other stages.
+    pub fn with_shapes(dir: &Path, records: Vec<AssetRecord>, shapes: Arc<ShapeCache>) -> AssetLibrary {
         let by_id = records
             .iter()
             .enumerate()
             .map(|(i, r)| (r.meta.id.clone(), i))
             .collect();
-        Ok(AssetLibrary {
+        AssetLibrary {
             dir: dir.to_path_buf(),
             records,
             by_id,
+            shapes,
             meshes: HashMap::new(),
-        })
+        }
     }
 
     pub fn record(&self, id: &str) -> Option<&AssetRecord> {
@@ -48,16 +61,19 @@ impl AssetLibrary {
 
     /// A mesh already loaded by [`AssetLibrary::mesh`].
     pub fn cached(&self, id: &str) -> Option<&Mesh> {
-        self.meshes.get(id)
+        self.meshes.get(id).map(|m| &**m)
     }
 
     /// The asset's canonical mesh, loading it on first use.
     pub fn mesh(&mut self, id: &str) -> Result<&Mesh> {
         if !self.meshes.contains_key(id) {
-            let rec = self.record(id).ok_or_else(|| {
-                PipelineError::Input(format!("asset '{id}' is not in the library {}", self.dir.display()))
-            })?;
-            let mesh = load_canonical_mesh(&self.dir, rec)?;
+            if self.record(id).is_none() {
+                return Err(PipelineError::Input(format!(
+                    "asset '{id}' is not in the library {}",
+                    self.dir.display()
+                )));
+            }
+            let mesh = self.shapes.load_mesh(id)?;
             self.meshes.insert(id.to_owned(), mesh);
         }
         Ok(&self.meshes[id])

@@ -15,9 +15,9 @@ use imaginarium_shared::layout::{Layout, Relation};
 use imaginarium_shared::mesh::Mesh;
 use serde::Serialize;
 
-use crate::refine::ShapeCache;
 use crate::refine::proxies::{FLAT_M, box_corners, exempt_pairs, footprint};
 use crate::scene::object_transform;
+use crate::shapes::ShapeCache;
 
 pub const SUPPORT_TOLERANCE_M: f32 = 0.02;
 const MIN_OVERLAP_FRACTION: f32 = 0.01;

@@ -1,7 +1,7 @@
 //! The paper's tables reproduced from Rust code, without the binary: the evaluation harness on a
 //! few procedural scenes of the built-in library.
 
-mod common;
+use imaginarium_tests::fixtures;
 
 use imaginarium_indexer::ingest::read_catalog;
 use imaginarium_workers::evaluate::harness::{EvalConfig, EvalLevel, EvalLibrary, Evaluation, ROTATION_ABLATION};
@@ -10,8 +10,7 @@ use imaginarium_workers::pipeline::Pipeline;
 
 #[test]
 fn fidelity_and_both_ablations_come_back_as_typed_tables() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (catalog, index) = common::builtin_index(tmp.path(), 96);
+    let (catalog, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
     let library = EvalLibrary::prepare(&catalog, &index, EvalLevel::Instance).unwrap();
     assert_eq!((&library.target, &library.guides), (&catalog, &catalog));
     let mut pipeline = Pipeline::open(&library.target, &library.index).unwrap();
@@ -64,21 +63,40 @@ fn fidelity_and_both_ablations_come_back_as_typed_tables() {
     let ablation = evaluation.refinement_ablation().unwrap();
     let names: Vec<&str> = ablation.rows.iter().map(|r| r.name).collect();
     assert_eq!(names, ["initial", "+ local", "+ global", "+ physics"]);
-    assert!(ablation.rows.iter().all(|r| r.ms.len() == 2 && r.objects == ablation.rows[0].objects));
+    assert!(
+        ablation
+            .rows
+            .iter()
+            .all(|r| r.ms.len() == 2 && r.objects == ablation.rows[0].objects)
+    );
     assert!(ablation.rows[0].ms.iter().all(|&ms| ms == 0.0));
     let (initial, physics) = (&ablation.rows[0], &ablation.rows[3]);
-    assert!(physics.supported >= initial.supported, "{} < {}", physics.supported, initial.supported);
+    assert!(
+        physics.supported >= initial.supported,
+        "{} < {}",
+        physics.supported,
+        initial.supported
+    );
     assert!(ablation.median_total_ms() > 0.0);
 }
 
 #[test]
 fn category_level_holds_one_variant_of_every_category_out() {
     let tmp = tempfile::tempdir().unwrap();
-    let catalog = common::builtin_catalog(tmp.path());
+    let catalog = fixtures::builtin_catalog(tmp.path());
     let library = EvalLibrary::prepare(&catalog, &tmp.path().join("index"), EvalLevel::Category).unwrap();
-    let ids = |c: &std::path::Path| read_catalog(c).unwrap().into_iter().map(|r| r.meta.id).collect::<Vec<_>>();
+    let ids = |c: &std::path::Path| {
+        read_catalog(c)
+            .unwrap()
+            .into_iter()
+            .map(|r| r.meta.id)
+            .collect::<Vec<_>>()
+    };
     let (target, guides, all) = (ids(&library.target), ids(&library.guides), ids(&catalog));
-    assert!(!guides.is_empty() && guides.iter().all(|id| id.ends_with("_02")), "{guides:?}");
+    assert!(
+        !guides.is_empty() && guides.iter().all(|id| id.ends_with("_02")),
+        "{guides:?}"
+    );
     assert!(target.iter().all(|id| !id.ends_with("_02")));
     assert_eq!(target.len() + guides.len(), all.len());
     assert_eq!(library.index, tmp.path().join("index.target"));

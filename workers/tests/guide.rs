@@ -1,7 +1,7 @@
 //! The procedural guide source: valid, deterministic scenes, and an observation that carries
 //! nothing a perception stack could not see.
 
-mod common;
+use imaginarium_tests::fixtures;
 
 use std::path::PathBuf;
 
@@ -11,7 +11,7 @@ use imaginarium_workers::guide::{GuideRequest, GuideSource};
 
 fn catalog() -> (tempfile::TempDir, PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
-    let cat = common::builtin_catalog(tmp.path());
+    let cat = fixtures::builtin_catalog(tmp.path());
     (tmp, cat)
 }
 

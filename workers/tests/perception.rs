@@ -2,18 +2,18 @@
 //! above a floor under the `realistic` error model, a mask holding two chairs becomes two chairs,
 //! and guides without objects or with depth in the wrong unit come back with the reason recorded.
 
-mod common;
+use imaginarium_tests::fixtures;
 
 use imaginarium_workers::evaluate::{MIN_VISIBLE_PIXELS, ObjectScore, auc, score_layout};
 use imaginarium_workers::guide::perception::{PerceptionLevel, PerceptionModel, Vocabulary, perturb};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::pipeline::Pipeline;
+use imaginarium_workers::reconstruct::ReconstructOptions;
 
 #[test]
 fn the_pipeline_survives_realistic_perception() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (cat, index) = common::builtin_index(tmp.path(), 96);
+    let (cat, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
     let pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let guide = |source: &mut ProceduralGuide, prompt: &str, seed: u64| {
@@ -40,7 +40,7 @@ fn the_pipeline_survives_realistic_perception() {
     assert_eq!(exact.provenance.depth_correction, None);
 
     // The realistic error model over a few scenes: a floor under each score.
-    let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
+    let vocabulary = Vocabulary::from_records(&pipeline.index().assets);
     let model = PerceptionModel::level(PerceptionLevel::Realistic);
     let mut scores: Vec<ObjectScore> = Vec::new();
     for (prompt, seed) in [
@@ -73,66 +73,7 @@ fn the_pipeline_survives_realistic_perception() {
     // Far below the 85 % target (see docs/perception.md): a floor, so it cannot get worse unseen.
     assert!(translation >= 0.35, "translation AUC@0.5 m {translation}");
 
-    // One mask holding two dining chairs side by side (a segmenter's merge): two objects come
-    // back, each where one chair stands; one chair alone stays one.
-    let chair = pipeline
-        .index
-        .assets
-        .iter()
-        .find(|a| a.meta.category == "dining_chair")
-        .expect("a dining chair in the built-in library");
-    // Box-shaped stand-ins of the chair's size, long side along x.
-    let size = glam::Vec3::new(
-        chair.extent_m[0].max(chair.extent_m[1]),
-        chair.extent_m[0].min(chair.extent_m[1]),
-        chair.extent_m[2],
-    );
-    let gap = 0.05;
-    let centres = [
-        glam::Vec3::new(1.0, 3.0, 0.0),
-        glam::Vec3::new(1.0 + size.x + gap, 3.0, 0.0),
-    ];
-    let surface = |centre: glam::Vec3| -> Vec<glam::Vec3> {
-        // The front face and the top of a box of the chair's size, on a 2-cm grid.
-        let mut pts = Vec::new();
-        let (nx, nz) = ((size.x / 0.02) as i32, (size.z / 0.02) as i32);
-        for i in 0..=nx {
-            for k in 0..=nz {
-                pts.push(centre + glam::Vec3::new(-0.5 * size.x + 0.02 * i as f32, -0.5 * size.y, 0.02 * k as f32));
-            }
-        }
-        pts
-    };
-    let observed = |points: Vec<glam::Vec3>| {
-        let mut obb = imaginarium_shared::geometry::Obb::fit_upright(&points).unwrap();
-        let (_, hi) = obb.z_range();
-        obb.center.z = 0.5 * hi;
-        obb.half_extents.z = 0.5 * hi;
-        imaginarium_workers::analysis::ObservedObject {
-            instance: 5,
-            mask: 5,
-            category: "dining_chair".into(),
-            obb,
-            pixels: points.len(),
-            relation: imaginarium_shared::layout::Relation::Floor,
-            parent: None,
-            wall: None,
-            d_vertical: None,
-            points,
-        }
-    };
-    let both: Vec<glam::Vec3> = centres.iter().flat_map(|c| surface(*c)).collect();
-    let (a, b) = imaginarium_workers::reconstruct::split_merged(&observed(both), chair, &pipeline.index, 77)
-        .expect("two chairs in one mask are split");
-    assert_eq!((a.instance, b.instance, a.mask, b.mask), (5, 77, 5, 5));
-    for (part, centre) in [(&a, centres[0]), (&b, centres[1])] {
-        let offset = (part.obb.center - centre).truncate().x.abs();
-        assert!(offset < 0.05, "part at {} for a chair at {centre}", part.obb.center);
-    }
-    assert!(
-        imaginarium_workers::reconstruct::split_merged(&observed(surface(centres[0])), chair, &pipeline.index, 77)
-            .is_none()
-    );
+    merged_chairs_are_split(pipeline.index());
 
     // No object masks: a layout of the room that says why it is empty.
     let mut bare = g.observation.clone();
@@ -185,11 +126,10 @@ fn the_pipeline_survives_realistic_perception() {
 /// one scale, recorded in the scene graph.
 #[test]
 fn four_chairs_around_a_table_share_one_asset_and_scale() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (cat, index) = common::builtin_index(tmp.path(), 96);
+    let (cat, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
     let mut pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
-    let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
+    let vocabulary = Vocabulary::from_records(&pipeline.index().assets);
     let model = PerceptionModel::level(PerceptionLevel::Realistic);
     // The first dining room (by seed) whose four chairs all show.
     let (seed, g) = (0..40u64)
@@ -263,7 +203,69 @@ fn four_chairs_around_a_table_share_one_asset_and_scale() {
         }
     }
     // Without groups the scene graph has none.
-    pipeline.options.groups = false;
+    pipeline.set_options(ReconstructOptions {
+        groups: false,
+        ..*pipeline.options()
+    });
     let (alone, _) = pipeline.run(&g.observation, seed, "alone").unwrap();
     assert!(alone.scene_graph.groups.is_empty());
+}
+
+/// One mask holding two dining chairs side by side (a segmenter's merge): two objects come back,
+/// each where one chair stands; one chair alone stays one.
+fn merged_chairs_are_split(index: &imaginarium_indexer::index::AssetIndex) {
+    let chair = index
+        .assets
+        .iter()
+        .find(|a| a.meta.category == "dining_chair")
+        .expect("a dining chair in the built-in library");
+    // Box-shaped stand-ins of the chair's size, long side along x.
+    let size = glam::Vec3::new(
+        chair.extent_m[0].max(chair.extent_m[1]),
+        chair.extent_m[0].min(chair.extent_m[1]),
+        chair.extent_m[2],
+    );
+    let gap = 0.05;
+    let centres = [
+        glam::Vec3::new(1.0, 3.0, 0.0),
+        glam::Vec3::new(1.0 + size.x + gap, 3.0, 0.0),
+    ];
+    let surface = |centre: glam::Vec3| -> Vec<glam::Vec3> {
+        // The front face and the top of a box of the chair's size, on a 2-cm grid.
+        let mut pts = Vec::new();
+        let (nx, nz) = ((size.x / 0.02) as i32, (size.z / 0.02) as i32);
+        for i in 0..=nx {
+            for k in 0..=nz {
+                pts.push(centre + glam::Vec3::new(-0.5 * size.x + 0.02 * i as f32, -0.5 * size.y, 0.02 * k as f32));
+            }
+        }
+        pts
+    };
+    let observed = |points: Vec<glam::Vec3>| {
+        let mut obb = imaginarium_shared::geometry::Obb::fit_upright(&points).unwrap();
+        let (_, hi) = obb.z_range();
+        obb.center.z = 0.5 * hi;
+        obb.half_extents.z = 0.5 * hi;
+        imaginarium_workers::analysis::ObservedObject {
+            instance: 5,
+            mask: 5,
+            category: "dining_chair".into(),
+            obb,
+            pixels: points.len(),
+            relation: imaginarium_shared::layout::Relation::Floor,
+            parent: None,
+            wall: None,
+            d_vertical: None,
+            points,
+        }
+    };
+    let both: Vec<glam::Vec3> = centres.iter().flat_map(|c| surface(*c)).collect();
+    let (a, b) = imaginarium_workers::reconstruct::split_merged(&observed(both), chair, index, 77)
+        .expect("two chairs in one mask are split");
+    assert_eq!((a.instance, b.instance, a.mask, b.mask), (5, 77, 5, 5));
+    for (part, centre) in [(&a, centres[0]), (&b, centres[1])] {
+        let offset = (part.obb.center - centre).truncate().x.abs();
+        assert!(offset < 0.05, "part at {} for a chair at {centre}", part.obb.center);
+    }
+    assert!(imaginarium_workers::reconstruct::split_merged(&observed(surface(centres[0])), chair, index, 77).is_none());
 }

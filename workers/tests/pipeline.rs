@@ -1,7 +1,7 @@
 //! The whole reconstruction on procedural scenes with known layouts: objects come back where they
 //! were, deterministically, and bad inputs are named.
 
-mod common;
+use imaginarium_tests::fixtures;
 
 use std::path::PathBuf;
 
@@ -10,11 +10,12 @@ use imaginarium_workers::evaluate::score_layout;
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::pipeline::Pipeline;
+use imaginarium_workers::reconstruct::ReconstructOptions;
 
 #[test]
 fn procedural_scenes_are_reconstructed_close_to_the_truth() {
     let tmp = tempfile::tempdir().unwrap();
-    let (cat, index) = common::builtin_index(tmp.path(), 96);
+    let (cat, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
     let mut pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut library = imaginarium_workers::scene::AssetLibrary::open(&cat).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
@@ -54,9 +55,13 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             symmetry,
         ));
         // The same scene with the paper's box translation and scale instead of the depth fit.
-        pipeline.options.depth_fit = false;
+        let fitted = *pipeline.options();
+        pipeline.set_options(ReconstructOptions {
+            depth_fit: false,
+            ..fitted
+        });
         let (boxed, _) = pipeline.run(&guide.observation, seed, "test").unwrap();
-        pipeline.options.depth_fit = true;
+        pipeline.set_options(fitted);
         box_scores.extend(score_layout(
             truth,
             &boxed,
@@ -103,7 +108,7 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
         // Local refinement: what stands against a wall and is flagged align_to_wall faces away from it.
         for (id, w) in &layout.scene_graph.against_wall {
             let o = layout.objects.iter().find(|o| &o.id == id).unwrap();
-            if pipeline.index.asset(&o.asset_id).unwrap().meta.align_to_wall {
+            if pipeline.index().asset(&o.asset_id).unwrap().meta.align_to_wall {
                 let front = o.rotation * glam::Vec3::NEG_Y;
                 let n = layout.room.walls[*w].plane.normal;
                 assert!(
@@ -155,7 +160,7 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
 #[test]
 fn bad_observations_get_clear_errors() {
     let tmp = tempfile::tempdir().unwrap();
-    let cat = common::builtin_catalog(tmp.path());
+    let cat = fixtures::builtin_catalog(tmp.path());
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let o = source
         .guide(&GuideRequest {

@@ -2,7 +2,7 @@
 //! done once, a failing job is retried with back-off and dead-lettered with its error after the
 //! configured attempts, a malformed message is dead-lettered at once, and the others are unaffected.
 
-mod common;
+use imaginarium_tests::fixtures;
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -203,7 +203,7 @@ fn tables(root: &std::path::Path) -> (Vec<String>, Vec<String>) {
 async fn in_process_run_and_broker_worker_write_identical_datasets() {
     use imaginarium_workers::runner::JobRunner;
     let tmp = tempfile::tempdir().unwrap();
-    let (cat, index) = common::builtin_index(tmp.path(), 64);
+    let (cat, index) = fixtures::builtin_index(tmp.path(), 64);
     let jobs: Vec<Job> = (0..3)
         .map(|k| Job {
             seed: k,

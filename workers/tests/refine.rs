@@ -3,7 +3,7 @@
 //! named (never a hang), support cycles are reported, physics drops a floating object onto the
 //! floor without drifting, and the same layout refines to the same result.
 
-mod common;
+use imaginarium_tests::fixtures;
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
@@ -11,14 +11,13 @@ use std::sync::OnceLock;
 use glam::{Quat, Vec3};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::geometry::{CameraPose, Intrinsics, Plane};
-use imaginarium_shared::timings::Stage;
 use imaginarium_shared::layout::{
     CameraRecord, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, Room, SceneGraph, Wall,
 };
+use imaginarium_shared::timings::Stage;
 use imaginarium_workers::refine::proxies::layout_proxies;
-use imaginarium_workers::refine::{
-    GlobalOptions, GlobalReport, RefineOptions, ShapeCache, refine, refine_global, settle,
-};
+use imaginarium_workers::refine::{GlobalOptions, GlobalReport, RefineOptions, refine, refine_global, settle};
+use imaginarium_workers::shapes::ShapeCache;
 use imaginarium_workers::validity::validity;
 
 struct Fixture {
@@ -31,7 +30,7 @@ fn fixture() -> &'static Fixture {
     static FIXTURE: OnceLock<Fixture> = OnceLock::new();
     FIXTURE.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
-        let (catalog, index_dir) = common::builtin_index(dir.path(), 32);
+        let (catalog, index_dir) = fixtures::builtin_index(dir.path(), 32);
         let index = AssetIndex::open(&index_dir, None).unwrap();
         assert_eq!(index.voxels.len(), 93, "every asset got a voxel proxy at index time");
         Fixture {

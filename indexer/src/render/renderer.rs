@@ -375,7 +375,14 @@ impl Renderer {
             .as_ref()
             .ok_or_else(|| RenderError::Invalid("render targets missing".into()))?;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
-        self.encode_pass(&mut encoder, targets, [&camera_group, &object_group], instances, cameras.len(), grid);
+        self.encode_pass(
+            &mut encoder,
+            targets,
+            [&camera_group, &object_group],
+            instances,
+            cameras.len(),
+            grid,
+        );
         let pending = vec![
             copy_out(device, &mut encoder, &targets.color, wgpu::TextureAspect::All, 4),
             copy_out(device, &mut encoder, &targets.normal, wgpu::TextureAspect::All, 4),

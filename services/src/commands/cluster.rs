@@ -8,11 +8,11 @@ use std::time::Instant;
 use anyhow::Context;
 use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
 use imaginarium_workers::dataset::compact::compact;
+use imaginarium_workers::guide::registry::{GuideSourceKind, PerceptionKind};
 use imaginarium_workers::metrics::Metrics;
 use imaginarium_workers::queue::QueueConfig;
 use imaginarium_workers::queue::amqp::{Broker, WorkEnd, WorkLimits};
 use imaginarium_workers::queue::memory::MemoryQueue;
-use imaginarium_workers::guide::registry::{GuideSourceKind, PerceptionKind};
 use imaginarium_workers::runner::{GuideConfig, JobRunner};
 use indicatif::ProgressBar;
 

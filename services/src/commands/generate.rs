@@ -12,9 +12,10 @@ use imaginarium_workers::evaluate::harness::{
 use imaginarium_workers::guide::perception::{DepthError, ErrorKind, PerceptionLevel};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
-use imaginarium_workers::output::write_layout;
 use imaginarium_workers::output::folder::write_scene;
+use imaginarium_workers::output::write_layout;
 use imaginarium_workers::pipeline::Pipeline;
+use imaginarium_workers::reconstruct::ReconstructOptions;
 use imaginarium_workers::refine::RefineOptions;
 
 use super::guide::ensure_catalog;
@@ -60,7 +61,7 @@ pub fn ensure_index(catalog: &Path, index: &Path) -> anyhow::Result<()> {
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     ensure_catalog(&a.catalog)?;
     ensure_index(&a.catalog, &a.index)?;
-    let pipeline = Pipeline::open(&a.catalog, &a.index)?;
+    let mut pipeline = Pipeline::open(&a.catalog, &a.index)?;
     let mut source = ProceduralGuide::new(a.guide_catalog.as_ref().unwrap_or(&a.catalog))?;
     let guide = source.guide(&GuideRequest {
         prompt: a.prompt.clone(),
@@ -74,13 +75,12 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let ctx = GpuContext::new()?;
     let mut renderer = Renderer::new(&ctx);
     renderer.settings.background = [0.75, 0.78, 0.82];
-    let mut library = pipeline.library;
     write_scene(
         &a.out,
         &guide.observation,
         &layout,
         Some(&unrefined),
-        &mut library,
+        pipeline.library_mut(),
         &ctx,
         &mut renderer,
     )
@@ -193,9 +193,12 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     ensure_catalog(&a.catalog)?;
     let library = EvalLibrary::prepare(&a.catalog, &a.index, a.level)?;
     ensure_index(&library.target, &library.index)?;
-    let mut pipeline = Pipeline::open(&library.target, &library.index)?;
+    let (reconstruct, refine) = options(&a);
+    let mut pipeline = Pipeline::builder(&library.target, &library.index)
+        .options(reconstruct)
+        .refine(refine)
+        .open()?;
     let mut guides = ProceduralGuide::new(&library.guides)?;
-    configure(&mut pipeline, &a);
     let config = EvalConfig {
         level: a.level,
         scenes: a.scenes,
@@ -223,16 +226,21 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The pipeline's options from the command line.
-fn configure(pipeline: &mut Pipeline, a: &EvalArgs) {
-    pipeline.options.depth_fit = !a.no_depth_fit;
-    if let Some(w) = a.fit_appearance {
-        pipeline.options.fit_appearance = w;
+/// The pipeline's reconstruction and refinement options from the command line.
+fn options(a: &EvalArgs) -> (ReconstructOptions, RefineOptions) {
+    let defaults = ReconstructOptions::default();
+    let mut reconstruct = ReconstructOptions {
+        depth_fit: !a.no_depth_fit,
+        fit_appearance: a.fit_appearance.unwrap_or(defaults.fit_appearance),
+        wall_furniture_back: a.wall_furniture_back.unwrap_or(defaults.wall_furniture_back),
+        depth_scale: !a.no_depth_scale,
+        groups: !a.no_groups,
+        ..defaults
+    };
+    if let Some(gap) = a.group_score_gap {
+        reconstruct.group.score_gap = gap;
     }
-    if let Some(w) = a.wall_furniture_back {
-        pipeline.options.wall_furniture_back = w;
-    }
-    pipeline.refine = if a.no_refine {
+    let refine = if a.no_refine {
         RefineOptions::none()
     } else {
         RefineOptions {
@@ -246,11 +254,7 @@ fn configure(pipeline: &mut Pipeline, a: &EvalArgs) {
             ..Default::default()
         }
     };
-    pipeline.options.depth_scale = !a.no_depth_scale;
-    pipeline.options.groups = !a.no_groups;
-    if let Some(gap) = a.group_score_gap {
-        pipeline.options.group.score_gap = gap;
-    }
+    (reconstruct, refine)
 }
 
 fn perception(a: &EvalArgs) -> anyhow::Result<EvalPerception> {
@@ -455,19 +459,18 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
     let observation = load_observation(&files)?;
     ensure_catalog(&a.catalog)?;
     ensure_index(&a.catalog, &a.index)?;
-    let pipeline = Pipeline::open(&a.catalog, &a.index)?;
+    let mut pipeline = Pipeline::open(&a.catalog, &a.index)?;
     let generated = pipeline.generate(&observation, a.seed, &format!("reconstruct-{}", a.seed))?;
     let (layout, unrefined) = (generated.layout, generated.unrefined);
     let ctx = GpuContext::new()?;
     let mut renderer = Renderer::new(&ctx);
     renderer.settings.background = [0.75, 0.78, 0.82];
-    let mut library = pipeline.library;
     write_scene(
         &a.out,
         &observation,
         &layout,
         Some(&unrefined),
-        &mut library,
+        pipeline.library_mut(),
         &ctx,
         &mut renderer,
     )?;

@@ -17,6 +17,7 @@ use crate::guide::perception::{
 use crate::guide::procedural::ProceduralGuide;
 use crate::guide::{Guide, GuideRequest, GuideSource, Observation};
 use crate::pipeline::Pipeline;
+use crate::reconstruct::ReconstructOptions;
 use crate::refine::{RefineOptions, refine};
 use crate::validity::validity;
 use crate::{PipelineError, Result};
@@ -395,7 +396,7 @@ pub struct Evaluation<'a> {
 
 impl<'a> Evaluation<'a> {
     pub fn new(pipeline: &'a mut Pipeline, guides: &'a mut ProceduralGuide, config: EvalConfig) -> Self {
-        let vocabulary = Vocabulary::from_records(&pipeline.index.assets);
+        let vocabulary = Vocabulary::from_records(&pipeline.index().assets);
         Evaluation {
             pipeline,
             guides,
@@ -413,7 +414,10 @@ impl<'a> Evaluation<'a> {
             size: self.config.size,
             ..Default::default()
         })?;
-        let observation = self.config.perception.observe(&guide.observation, &self.vocabulary, seed);
+        let observation = self
+            .config
+            .perception
+            .observe(&guide.observation, &self.vocabulary, seed);
         let objects = guide.truth.as_ref().map_or(0, |t| t.objects.len());
         let pixels = guide.observation.pixel_counts(objects + 1);
         Ok(EvalScene {
@@ -437,7 +441,7 @@ impl<'a> Evaluation<'a> {
     pub fn fidelity(&mut self) -> Result<FidelityReport> {
         let mut report = FidelityReport {
             config: self.config.clone(),
-            refinement: self.pipeline.refine.stages(),
+            refinement: self.pipeline.refine_options().stages(),
             table: FidelityTable::default(),
             unrefined: FidelityTable::default(),
             objects: Vec::new(),
@@ -462,7 +466,7 @@ impl<'a> Evaluation<'a> {
                 .generate(&scene.observation, scene.seed, &format!("eval-{}", scene.seed))?;
             let layout = generated.layout;
             report.depth_corrections.push(layout.provenance.depth_correction);
-            let v = validity(&layout, &self.pipeline.shapes);
+            let v = validity(&layout, self.pipeline.shapes());
             report.physical.objects += v.objects;
             report.physical.supported += v.supported;
             report.physical.intersecting_pairs += v.intersecting_pairs;
@@ -474,7 +478,9 @@ impl<'a> Evaluation<'a> {
             let (same, groups) = consistency(&scored);
             report.consistency.consistent += same;
             report.consistency.groups += groups;
-            report.object_seeds.extend(std::iter::repeat_n(scene.seed, scored.len()));
+            report
+                .object_seeds
+                .extend(std::iter::repeat_n(scene.seed, scored.len()));
             report.objects.extend(scored);
         }
         report.table = FidelityTable::of(&report.objects);
@@ -500,10 +506,12 @@ impl<'a> Evaluation<'a> {
         for s in 0..self.config.scenes {
             let scene = self.scene(s)?;
             for row in &mut rows {
-                let options = &mut self.pipeline.options;
-                options.use_homography = row.homography;
-                options.use_obb = row.obb;
-                options.depth_fit = row.depth_fit;
+                self.pipeline.set_options(ReconstructOptions {
+                    use_homography: row.homography,
+                    use_obb: row.obb,
+                    depth_fit: row.depth_fit,
+                    ..*self.pipeline.options()
+                });
                 let (layout, _) = self
                     .pipeline
                     .run(&scene.observation, scene.seed, &format!("eval-{}", scene.seed))?;
@@ -529,8 +537,8 @@ impl<'a> Evaluation<'a> {
                 .collect(),
             ..Default::default()
         };
-        let global_options = self.pipeline.refine.global_options.clone();
-        self.pipeline.refine = RefineOptions::none();
+        let global_options = self.pipeline.refine_options().global_options.clone();
+        self.pipeline.set_refine(RefineOptions::none());
         for s in 0..self.config.scenes {
             let scene = self.scene(s)?;
             let g = self
@@ -549,7 +557,7 @@ impl<'a> Evaluation<'a> {
                     global_options: global_options.clone(),
                     ..Default::default()
                 };
-                let report = refine(&mut l, &self.pipeline.index, &self.pipeline.shapes, &only);
+                let report = refine(&mut l, self.pipeline.index(), self.pipeline.shapes(), &only);
                 ablation.violations += report.global.violations.len() + report.physics.violations.len();
                 ablation.largest_physics_m = ablation.largest_physics_m.max(report.physics.largest_displacement_m);
                 ablation.dynamic += report.physics.dynamic;
@@ -560,7 +568,7 @@ impl<'a> Evaluation<'a> {
             }
             for ((layout, ms), row) in layouts.iter().zip(&mut ablation.rows) {
                 row.scores.extend(self.score(&scene, layout)?);
-                let v = validity(layout, &self.pipeline.shapes);
+                let v = validity(layout, self.pipeline.shapes());
                 row.objects += v.objects;
                 row.supported += v.supported;
                 row.intersecting_pairs += v.intersecting_pairs;

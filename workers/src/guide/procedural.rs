@@ -158,7 +158,25 @@ struct Item<'a> {
     extent: Vec3,
 }
 
+impl Item<'_> {
+    /// The item placed at `translation`, turned by `yaw`.
+    fn object(&self, translation: Vec3, yaw: f32, relation: Relation, parent: Option<String>) -> PlacedObject {
+        PlacedObject {
+            id: String::new(),
+            asset_id: self.asset.to_owned(),
+            category: self.category.to_owned(),
+            rotation: Quat::from_rotation_z(yaw),
+            translation,
+            scale: Vec3::ONE,
+            parent,
+            relation,
+            subspace: None,
+        }
+    }
+}
+
 /// One try of a placement rule.
+#[allow(clippy::large_enum_variant)] // returned once per try and taken apart at once; no need to box
 enum Proposal {
     /// The object, the wall it stands at, and whether it is off the floor.
     Object((PlacedObject, Option<usize>, bool)),
@@ -399,27 +417,12 @@ impl ProceduralGuide {
         rule: Rule,
         k: usize,
     ) -> Proposal {
-        let Item {
-            asset,
-            category,
-            extent,
-        } = *item;
+        let Item { category, extent, .. } = *item;
         let (w, d) = (
             room.walls[0].end.x - room.walls[0].start.x,
             room.walls[0].start.y - room.walls[1].start.y,
         );
         let first = |cat: &str| placed.iter().find(|p| p.object.category == cat);
-        let base = |translation: Vec3, yaw: f32, relation: Relation, parent: Option<String>| PlacedObject {
-            id: String::new(),
-            asset_id: asset.to_owned(),
-            category: category.to_owned(),
-            rotation: Quat::from_rotation_z(yaw),
-            translation,
-            scale: Vec3::ONE,
-            parent,
-            relation,
-            subspace: None,
-        };
         // Wall i: (middle of the wall on the floor, along-wall direction, length, inward normal).
         let wall_frame = |i: usize| -> (Vec2, Vec2, f32, Vec2) {
             match i {
@@ -428,7 +431,7 @@ impl ProceduralGuide {
                 _ => (Vec2::new(w / 2.0, 0.0), Vec2::Y, d, Vec2::NEG_X),
             }
         };
-    match rule {
+        match rule {
             Rule::Wall(which) => {
                 let wi = which.unwrap_or_else(|| rng.random_range(0..3));
                 let (centre, along, len, inward) = wall_frame(wi);
@@ -439,34 +442,33 @@ impl ProceduralGuide {
                 let s = rng.random_range(-room_left..=room_left);
                 let p = centre + along * s + inward * (0.5 * extent.y + 0.01);
                 Proposal::Object((
-                    base(p.extend(0.0), yaw_facing(inward), Relation::Floor, None),
+                    item.object(p.extend(0.0), yaw_facing(inward), Relation::Floor, None),
                     Some(wi),
                     false,
                 ))
             }
             Rule::Beside(anchor) => {
                 let Some(a) = first(anchor) else {
- return Proposal::Impossible;
- };
+                    return Proposal::Impossible;
+                };
                 let side = if k.is_multiple_of(2) { -1.0 } else { 1.0 };
                 let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
                 let right = Vec2::from_angle(yaw);
                 let back = Vec2::from_angle(yaw).perp();
                 let offset = side * (0.5 * a.extent.x + 0.5 * extent.x + rng.random_range(0.03..0.12));
-                let p =
-                    a.object.translation.truncate() + right * offset + back * (0.5 * a.extent.y - 0.5 * extent.y);
-                Proposal::Object((base(p.extend(0.0), yaw, Relation::Floor, None), a.wall, false))
+                let p = a.object.translation.truncate() + right * offset + back * (0.5 * a.extent.y - 0.5 * extent.y);
+                Proposal::Object((item.object(p.extend(0.0), yaw, Relation::Floor, None), a.wall, false))
             }
             Rule::Front(anchor, face_it) => {
                 let Some(a) = first(anchor) else {
- return Proposal::Impossible;
- };
+                    return Proposal::Impossible;
+                };
                 let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
                 let forward = -Vec2::from_angle(yaw).perp();
                 let gap = rng.random_range(0.25..0.6);
                 let p = a.object.translation.truncate() + forward * (0.5 * a.extent.y + gap + 0.5 * extent.y);
                 Proposal::Object((
-                    base(
+                    item.object(
                         p.extend(0.0),
                         if face_it { yaw + PI } else { yaw },
                         Relation::Floor,
@@ -478,8 +480,8 @@ impl ProceduralGuide {
             }
             Rule::Around(anchor) => {
                 let Some(a) = first(anchor) else {
- return Proposal::Impossible;
- };
+                    return Proposal::Impossible;
+                };
                 let centre = a.object.translation.truncate();
                 let angle = a.object.rotation.to_euler(glam::EulerRot::ZYX).0
                     + k as f32 * std::f32::consts::TAU / 4.0
@@ -488,7 +490,7 @@ impl ProceduralGuide {
                 let reach = 0.5 * (a.extent.x * dir.x.abs() + a.extent.y * dir.y.abs()) + 0.5 * extent.y + 0.06;
                 let p = centre + dir * reach;
                 Proposal::Object((
-                    base(p.extend(0.0), yaw_facing(centre - p), Relation::Floor, None),
+                    item.object(p.extend(0.0), yaw_facing(centre - p), Relation::Floor, None),
                     None,
                     false,
                 ))
@@ -499,11 +501,15 @@ impl ProceduralGuide {
                     rng.random_range(-0.3..0.3) * d * 0.5,
                 );
                 let yaw = if rng.random_bool(0.5) { 0.0 } else { FRAC_PI_2 };
-                Proposal::Object((base(p.extend(0.0), yaw, Relation::Floor, None), None, false))
+                Proposal::Object((item.object(p.extend(0.0), yaw, Relation::Floor, None), None, false))
             }
             Rule::Free => {
                 let p = Vec2::new(rng.random_range(-w / 2.0..w / 2.0), rng.random_range(-d / 2.0..d / 2.0));
-                Proposal::Object((base(p.extend(0.0), yaw_facing(-p), Relation::Floor, None), None, false))
+                Proposal::Object((
+                    item.object(p.extend(0.0), yaw_facing(-p), Relation::Floor, None),
+                    None,
+                    false,
+                ))
             }
             Rule::Under(anchor) => {
                 let Some(a) = first(anchor).or_else(|| {
@@ -511,12 +517,12 @@ impl ProceduralGuide {
                         .iter()
                         .find(|p| p.object.relation == Relation::Floor && p.object.category != "rug")
                 }) else {
- return Proposal::Impossible;
- };
+                    return Proposal::Impossible;
+                };
                 let yaw = a.object.rotation.to_euler(glam::EulerRot::ZYX).0;
                 let forward = -Vec2::from_angle(yaw).perp();
                 let p = a.object.translation.truncate() + forward * (0.25 * a.extent.y);
-                Proposal::Object((base(p.extend(0.0), yaw, Relation::Floor, None), None, false))
+                Proposal::Object((item.object(p.extend(0.0), yaw, Relation::Floor, None), None, false))
             }
             Rule::Hung => {
                 let wi = rng.random_range(0..3);
@@ -533,7 +539,11 @@ impl ProceduralGuide {
                 } else {
                     rng.random_range(1.35..1.65) - 0.5 * extent.z
                 };
-                Proposal::Object((base(p.extend(z.max(0.05)), yaw, Relation::Wall, None), Some(wi), true))
+                Proposal::Object((
+                    item.object(p.extend(z.max(0.05)), yaw, Relation::Wall, None),
+                    Some(wi),
+                    true,
+                ))
             }
             Rule::Ceiling(anchor) => {
                 let p = anchor
@@ -541,95 +551,115 @@ impl ProceduralGuide {
                     .map(|a| a.object.translation.truncate())
                     .unwrap_or(Vec2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)));
                 Proposal::Object((
-                    base(p.extend(room.ceiling_height - extent.z), 0.0, Relation::Ceiling, None),
+                    item.object(p.extend(room.ceiling_height - extent.z), 0.0, Relation::Ceiling, None),
                     None,
                     true,
                 ))
             }
-            Rule::On(supporters) => {
-                let options: Vec<&Placed> = placed
-                    .iter()
-                    .filter(|p| supporters.contains(&p.object.category.as_str()))
-                    .collect();
-                if options.is_empty() {
-                    return Proposal::Impossible;
-                }
-                let s = options[rng.random_range(0..options.len())];
-                let room_x = 0.5 * (s.extent.x - extent.x) - 0.02;
-                let room_y = 0.5 * (s.extent.y - extent.y) - 0.02;
-                if room_x < 0.0 || room_y < 0.0 {
-                    return Proposal::Retry;
-                }
-                let local = Vec2::new(rng.random_range(-room_x..=room_x), rng.random_range(-room_y..=room_y));
-                let Ok(mesh) = self.library.mesh(&s.object.asset_id) else {
- return Proposal::Impossible;
- };
-                let corners = [
-                    Vec2::ZERO,
-                    Vec2::new(1.0, 1.0),
-                    Vec2::new(-1.0, 1.0),
-                    Vec2::new(1.0, -1.0),
-                    Vec2::new(-1.0, -1.0),
-                ];
-                let z = corners
-                    .iter()
-                    .filter_map(|c| surface_height(mesh, local + *c * 0.45 * extent.truncate()))
-                    .fold(f32::NEG_INFINITY, f32::max);
-                if !z.is_finite() {
-                    return Proposal::Retry;
-                }
-                let syaw = s.object.rotation.to_euler(glam::EulerRot::ZYX).0;
-                let p = s.object.translation + Quat::from_rotation_z(syaw) * local.extend(z);
-                Proposal::Object((
-                    base(
-                        p,
-                        syaw + rng.random_range(-0.4..0.4),
-                        Relation::On,
-                        Some(s.object.id.clone()),
-                    ),
-                    None,
-                    true,
-                ))
-            }
-            Rule::Inside(containers) => {
-                let options: Vec<&Placed> = placed
-                    .iter()
-                    .filter(|p| containers.contains(&p.object.category.as_str()))
-                    .collect();
-                if options.is_empty() {
-                    return Proposal::Impossible;
-                }
-                let c = options[rng.random_range(0..options.len())];
-                let Some(rec) = self.library.record(&c.object.asset_id) else {
- return Proposal::Impossible;
- };
-                let fits: Vec<_> = rec
-                    .meta
-                    .subspaces
-                    .iter()
-                    .filter(|s| s.size[0] > extent.x + 0.02 && s.size[1] > extent.y && s.size[2] > extent.z + 0.01)
-                    .collect();
-                if fits.is_empty() {
-                    return Proposal::Impossible;
-                }
-                let sub = fits[rng.random_range(0..fits.len())];
-                let span = 0.5 * (sub.size[0] - extent.x) - 0.01;
-                let local = Vec3::new(
-                    sub.center[0] + rng.random_range(-span..=span),
-                    sub.center[1],
-                    sub.center[2] - 0.5 * sub.size[2],
-                );
-                let p = c.object.translation + c.object.rotation * local;
-                let mut o = base(
-                    p,
-                    c.object.rotation.to_euler(glam::EulerRot::ZYX).0,
-                    Relation::Inside,
-                    Some(c.object.id.clone()),
-                );
-                o.subspace = Some(sub.name.clone());
-                Proposal::Object((o, None, true))
-            }
+            Rule::On(supporters) => self.propose_on(rng, placed, item, supporters),
+            Rule::Inside(containers) => self.propose_inside(rng, placed, item, containers),
         }
+    }
+
+    /// On one of the supporters placed, where its surface holds the item's corners.
+    fn propose_on(
+        &mut self,
+        rng: &mut ChaCha8Rng,
+        placed: &[Placed],
+        item: &Item<'_>,
+        supporters: &[&str],
+    ) -> Proposal {
+        let extent = item.extent;
+        let options: Vec<&Placed> = placed
+            .iter()
+            .filter(|p| supporters.contains(&p.object.category.as_str()))
+            .collect();
+        if options.is_empty() {
+            return Proposal::Impossible;
+        }
+        let s = options[rng.random_range(0..options.len())];
+        let room_x = 0.5 * (s.extent.x - extent.x) - 0.02;
+        let room_y = 0.5 * (s.extent.y - extent.y) - 0.02;
+        if room_x < 0.0 || room_y < 0.0 {
+            return Proposal::Retry;
+        }
+        let local = Vec2::new(rng.random_range(-room_x..=room_x), rng.random_range(-room_y..=room_y));
+        let Ok(mesh) = self.library.mesh(&s.object.asset_id) else {
+            return Proposal::Impossible;
+        };
+        let corners = [
+            Vec2::ZERO,
+            Vec2::new(1.0, 1.0),
+            Vec2::new(-1.0, 1.0),
+            Vec2::new(1.0, -1.0),
+            Vec2::new(-1.0, -1.0),
+        ];
+        let z = corners
+            .iter()
+            .filter_map(|c| surface_height(mesh, local + *c * 0.45 * extent.truncate()))
+            .fold(f32::NEG_INFINITY, f32::max);
+        if !z.is_finite() {
+            return Proposal::Retry;
+        }
+        let syaw = s.object.rotation.to_euler(glam::EulerRot::ZYX).0;
+        let p = s.object.translation + Quat::from_rotation_z(syaw) * local.extend(z);
+        Proposal::Object((
+            item.object(
+                p,
+                syaw + rng.random_range(-0.4..0.4),
+                Relation::On,
+                Some(s.object.id.clone()),
+            ),
+            None,
+            true,
+        ))
+    }
+
+    /// In a subspace (a shelf, a drawer) of one of the containers placed that the item fits.
+    fn propose_inside(
+        &self,
+        rng: &mut ChaCha8Rng,
+        placed: &[Placed],
+        item: &Item<'_>,
+        containers: &[&str],
+    ) -> Proposal {
+        let extent = item.extent;
+        let options: Vec<&Placed> = placed
+            .iter()
+            .filter(|p| containers.contains(&p.object.category.as_str()))
+            .collect();
+        if options.is_empty() {
+            return Proposal::Impossible;
+        }
+        let c = options[rng.random_range(0..options.len())];
+        let Some(rec) = self.library.record(&c.object.asset_id) else {
+            return Proposal::Impossible;
+        };
+        let fits: Vec<_> = rec
+            .meta
+            .subspaces
+            .iter()
+            .filter(|s| s.size[0] > extent.x + 0.02 && s.size[1] > extent.y && s.size[2] > extent.z + 0.01)
+            .collect();
+        if fits.is_empty() {
+            return Proposal::Impossible;
+        }
+        let sub = fits[rng.random_range(0..fits.len())];
+        let span = 0.5 * (sub.size[0] - extent.x) - 0.01;
+        let local = Vec3::new(
+            sub.center[0] + rng.random_range(-span..=span),
+            sub.center[1],
+            sub.center[2] - 0.5 * sub.size[2],
+        );
+        let p = c.object.translation + c.object.rotation * local;
+        let mut o = item.object(
+            p,
+            c.object.rotation.to_euler(glam::EulerRot::ZYX).0,
+            Relation::Inside,
+            Some(c.object.id.clone()),
+        );
+        o.subspace = Some(sub.name.clone());
+        Proposal::Object((o, None, true))
     }
 }
 

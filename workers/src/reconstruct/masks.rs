@@ -103,7 +103,11 @@ const DUPLICATE_IOU: f32 = 0.4;
 
 /// Pairs (dropped, kept) of same-category objects placed on top of each other; the one with fewer
 /// pixels goes.
-pub(super) fn duplicates(objects: &[PlacedObject], index: &AssetIndex, pixels: &HashMap<String, usize>) -> Vec<(String, String)> {
+pub(super) fn duplicates(
+    objects: &[PlacedObject],
+    index: &AssetIndex,
+    pixels: &HashMap<String, usize>,
+) -> Vec<(String, String)> {
     let bounds: Vec<Option<(Vec3, Vec3)>> = objects
         .iter()
         .map(|o| {
@@ -152,7 +156,10 @@ const ON_SURFACE_SHARE: f32 = 0.9;
 const FLAT_M: f32 = 0.08;
 
 /// The room surface (`floor` or `wall`) nearly all of an object's points lie on, if any.
-pub(super) fn lies_on_room_surface(obs: &ObservedObject, room: &imaginarium_shared::layout::Room) -> Option<&'static str> {
+pub(super) fn lies_on_room_surface(
+    obs: &ObservedObject,
+    room: &imaginarium_shared::layout::Room,
+) -> Option<&'static str> {
     let n = obs.points.len();
     if n < MIN_FIT_POINTS {
         return None;

@@ -25,15 +25,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::analysis::{ObservedObject, SceneAnalysis, wall_behind};
 use crate::guide::Observation;
-use crate::refine::ShapeCache;
+use crate::shapes::ShapeCache;
 use crate::{PipelineError, Result};
-use masks::{duplicates, flat_class, lies_on_room_surface};
-use pose::fit::DepthView;
-use pose::{MIN_FIT_POINTS, Pose, PoseContext, estimate_pose, surface_fit_possible};
 pub use groups::GroupOptions;
 pub use masks::split_merged;
+use masks::{duplicates, flat_class, lies_on_room_surface};
 pub use pose::fit;
+use pose::fit::DepthView;
 pub use pose::{GridShape, fine_select};
+use pose::{MIN_FIT_POINTS, Pose, PoseContext, estimate_pose, surface_fit_possible};
 pub use scale::fit_scale;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -178,7 +178,14 @@ pub fn reconstruct(
         .unwrap_or(0)
         + 1;
     while let Some(obs) = work.pop() {
-        match place_object(&scene, &pose_context, &obs, next_instance, &mut provenance.violations, &mut times)? {
+        match place_object(
+            &scene,
+            &pose_context,
+            &obs,
+            next_instance,
+            &mut provenance.violations,
+            &mut times,
+        )? {
             Step::Dropped => {}
             Step::Split(a, b) => {
                 next_instance += 1;
@@ -262,6 +269,7 @@ struct PartTimes {
 }
 
 /// What became of one observed object.
+#[allow(clippy::large_enum_variant)] // one per object, taken apart at once; no need to box the split
 enum Step<'a> {
     Placed(Box<Placed<'a>>),
     /// Left out, with the reason in the violations.
@@ -425,7 +433,8 @@ fn place_object<'a>(
     times.rotation += pose.rotation_s;
     times.fit += pose.fit_s;
     let extent = Vec3::from(asset.extent_m);
-    let reaches = (obs.relation == Relation::Ceiling && pose.fitted).then(|| pose.translation.z + extent.z * pose.scale.z);
+    let reaches =
+        (obs.relation == Relation::Ceiling && pose.fitted).then_some(pose.translation.z + extent.z * pose.scale.z);
     let id = object_id(obs.instance);
     let object = PlacedObject {
         id: id.clone(),
@@ -441,7 +450,9 @@ fn place_object<'a>(
     // The box of what the camera saw of a wardrobe or a fridge is its front; the fitted shape
     // reaches back to the wall it stands against.
     let wall = match obs.wall {
-        None if pose.fitted && obs.relation == Relation::Floor => wall_behind(&object.obb(extent), &analysis.room.walls),
+        None if pose.fitted && obs.relation == Relation::Floor => {
+            wall_behind(&object.obb(extent), &analysis.room.walls)
+        }
         seen => seen,
     };
     Ok(Step::Placed(Box::new(Placed {
@@ -474,7 +485,12 @@ fn place_object<'a>(
 
 /// One object in two masks (an occluder cut it): both fit the same asset in the same place; the
 /// one with fewer pixels goes, and its children move to the one kept.
-fn drop_duplicates(scene: &mut Assembly<'_>, analysis: &SceneAnalysis, index: &AssetIndex, violations: &mut Vec<String>) {
+fn drop_duplicates(
+    scene: &mut Assembly<'_>,
+    analysis: &SceneAnalysis,
+    index: &AssetIndex,
+    violations: &mut Vec<String>,
+) {
     let pixels: HashMap<String, usize> = analysis
         .objects
         .iter()

@@ -369,7 +369,6 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
             .fold(0.0, f32::max);
     }
 
-
     // What stayed violated, measured with every voxel.
     s.placed = placements(s.layout, s.proxies, true);
     s.refresh(&all);
@@ -491,9 +490,8 @@ fn anneal(
     let start = Instant::now();
     let mut rng = ChaCha8Rng::seed_from_u64(s.layout.provenance.seed ^ 0x5eed_a11e);
     let mut temperature = options.t0;
-    let energy = |s: &State| {
-        options.violation_weight * s.hard() + (0..n).map(|i| s.soft(i, options.lambda_move)).sum::<f64>()
-    };
+    let energy =
+        |s: &State| options.violation_weight * s.hard() + (0..n).map(|i| s.soft(i, options.lambda_move)).sum::<f64>();
     let mut current = energy(s);
     let mut best = (
         current,

@@ -14,9 +14,11 @@ use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::layout::Layout;
 use imaginarium_shared::timings::Stage;
 
+use crate::shapes::ShapeCache;
+
 pub use global::{GlobalOptions, GlobalReport, refine_global};
 pub use local::refine_local;
-pub use physics::{PhysicsOptions, PhysicsReport, ShapeCache, settle};
+pub use physics::{PhysicsOptions, PhysicsReport, settle};
 
 #[derive(Debug, Clone)]
 pub struct RefineOptions {
@@ -42,10 +44,14 @@ impl Default for RefineOptions {
 impl RefineOptions {
     /// The names of the stages that run, in order (`local`, `global`, `physics`).
     pub fn stages(&self) -> Vec<&'static str> {
-        [(self.local, "local"), (self.global, "global"), (self.physics, "physics")]
-            .into_iter()
-            .filter_map(|(on, name)| on.then_some(name))
-            .collect()
+        [
+            (self.local, "local"),
+            (self.global, "global"),
+            (self.physics, "physics"),
+        ]
+        .into_iter()
+        .filter_map(|(on, name)| on.then_some(name))
+        .collect()
     }
 
     /// No refinement at all.

@@ -6,15 +6,9 @@
 //! one second of simulation at 60 Hz, as the authors' implementation. A body that moves further
 //! than `max_displacement_m` or tips over keeps its pre-physics pose and is reported.
 
-use std::collections::HashMap;
-use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use glam::{Quat, Vec3};
-use imaginarium_indexer::ingest::load_canonical_mesh;
-use imaginarium_shared::asset::AssetRecord;
-use imaginarium_shared::geometry::surface::SurfaceSamples;
-use imaginarium_shared::geometry::voxels::VoxelGrid;
 use imaginarium_shared::layout::{Layout, Relation};
 use imaginarium_shared::mesh::Mesh;
 use rapier3d::parry::transformation::vhacd::{VHACD, VHACDParameters};
@@ -22,6 +16,7 @@ use rapier3d::prelude::*;
 
 use super::proxies::{ObjectProxy, footprint};
 use crate::scene::object_transform;
+use crate::shapes::{Hulls, ShapeCache};
 
 #[derive(Debug, Clone)]
 pub struct PhysicsOptions {
@@ -63,26 +58,6 @@ pub struct PhysicsReport {
     pub violations: Vec<String>,
 }
 
-/// Convex parts of an asset's mesh: one point set per hull, canonical frame.
-type Hulls = Arc<Vec<Vec<Vec3>>>;
-
-/// Canonical meshes, their convex decompositions and fine voxel grids, computed once per asset and
-/// shared by jobs (physics and the validity measures need the real shapes, not the index proxies).
-pub struct ShapeCache {
-    catalog: PathBuf,
-    records: HashMap<String, AssetRecord>,
-    meshes: Mutex<HashMap<String, Option<Arc<Mesh>>>>,
-    hulls: Mutex<HashMap<String, Option<Hulls>>>,
-    fine: Mutex<HashMap<String, Option<Arc<VoxelGrid>>>>,
-    surfaces: Mutex<HashMap<String, Option<Arc<SurfaceSamples>>>>,
-}
-
-/// Surface samples per asset for the depth fit: one per (1.5 cm)², within these bounds.
-pub const SURFACE_SAMPLES: (usize, usize) = (3000, 20_000);
-
-/// Voxels along the longest side of the grids the validity measures use (finer than the index's).
-pub const FINE_VOXELS: u32 = 40;
-
 fn to_vector(v: Vec3) -> Vector {
     Vector::new(v.x, v.y, v.z)
 }
@@ -106,61 +81,8 @@ fn triangles(mesh: &Mesh, m: glam::Mat4) -> (Vec<Vector>, Vec<[u32; 3]>) {
 }
 
 impl ShapeCache {
-    pub fn new(catalog: PathBuf, records: &[AssetRecord]) -> ShapeCache {
-        ShapeCache {
-            catalog,
-            records: records.iter().map(|r| (r.meta.id.clone(), r.clone())).collect(),
-            meshes: Mutex::new(HashMap::new()),
-            hulls: Mutex::new(HashMap::new()),
-            fine: Mutex::new(HashMap::new()),
-            surfaces: Mutex::new(HashMap::new()),
-        }
-    }
-
-    /// A fine voxel grid of the asset's mesh.
-    pub fn fine_grid(&self, id: &str) -> Option<Arc<VoxelGrid>> {
-        if let Some(g) = self.fine.lock().ok()?.get(id) {
-            return g.clone();
-        }
-        let grid = self
-            .mesh(id)
-            .and_then(|m| VoxelGrid::from_mesh(&m, FINE_VOXELS).ok())
-            .map(Arc::new);
-        self.fine.lock().ok()?.insert(id.to_owned(), grid.clone());
-        grid
-    }
-
-    /// Even samples of the asset's surface (canonical frame) with their closest-point grid.
-    pub fn surface(&self, id: &str) -> Option<Arc<SurfaceSamples>> {
-        if let Some(s) = self.surfaces.lock().ok()?.get(id) {
-            return s.clone();
-        }
-        let samples = self
-            .mesh(id)
-            .and_then(|m| {
-                let count =
-                    ((m.surface_area() / 0.015f32.powi(2)) as usize).clamp(SURFACE_SAMPLES.0, SURFACE_SAMPLES.1);
-                SurfaceSamples::from_mesh(&m, count).ok()
-            })
-            .map(Arc::new);
-        self.surfaces.lock().ok()?.insert(id.to_owned(), samples.clone());
-        samples
-    }
-
-    /// The asset's canonical mesh.
-    pub fn mesh(&self, id: &str) -> Option<Arc<Mesh>> {
-        let mut meshes = self.meshes.lock().ok()?;
-        meshes
-            .entry(id.to_owned())
-            .or_insert_with(|| {
-                let rec = self.records.get(id)?;
-                load_canonical_mesh(&self.catalog, rec).ok().map(Arc::new)
-            })
-            .clone()
-    }
-
     /// The convex parts of an asset (canonical frame), by V-HACD at a modest resolution.
-    fn hulls(&self, id: &str) -> Option<Hulls> {
+    pub(crate) fn hulls(&self, id: &str) -> Option<Hulls> {
         if let Some(h) = self.hulls.lock().ok()?.get(id) {
             return h.clone();
         }

@@ -334,7 +334,11 @@ mod tests {
             kind: Some(JobKind::IndexShard),
             ..r
         };
-        assert!(serde_json::to_string(&shard).unwrap().contains(r#""kind":"index_shard""#));
+        assert!(
+            serde_json::to_string(&shard)
+                .unwrap()
+                .contains(r#""kind":"index_shard""#)
+        );
         assert!(serde_json::from_str::<JobRecord>(&line.replace(r#""kind":"""#, r#""kind":"bake""#)).is_err());
     }
 

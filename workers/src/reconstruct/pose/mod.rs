@@ -22,7 +22,7 @@ use imaginarium_shared::layout::Relation;
 use super::ReconstructOptions;
 use super::scale::fit_scale;
 use crate::analysis::{ObservedObject, SceneAnalysis};
-use crate::refine::ShapeCache;
+use crate::shapes::ShapeCache;
 use fit::{DepthView, FitModel, fit_pose, polish};
 pub use homography::{GridShape, fine_select};
 
@@ -85,7 +85,12 @@ pub(super) fn surface_fit_possible(options: &ReconstructOptions, obs: &ObservedO
 
 /// Rotation coarse to fine (templates, optional homography, OBB faces), then the depth fit where
 /// it can run; translation and scale from the fit or the box.
-pub(super) fn estimate_pose(ctx: &PoseContext, obs: &ObservedObject, features: &ViewFeatures, asset: &AssetRecord) -> Pose {
+pub(super) fn estimate_pose(
+    ctx: &PoseContext,
+    obs: &ObservedObject,
+    features: &ViewFeatures,
+    asset: &AssetRecord,
+) -> Pose {
     let PoseContext {
         index,
         shapes,
