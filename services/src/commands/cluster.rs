@@ -97,12 +97,11 @@ pub struct LibraryArgs {
     /// job with the reason, before they are decoded.
     #[arg(long, env = "IMAGINARIUM_MAX_GUIDE_PIXELS", default_value_t = imaginarium_workers::guide::image::DEFAULT_MAX_GUIDE_PIXELS)]
     pub max_guide_pixels: u64,
-    /// Where prompt jobs' guides come from (known: procedural).
-    #[arg(long, env = "IMAGINARIUM_GUIDE_SOURCE", default_value_t = GuideSourceKind::Procedural)]
+    /// Where prompt jobs' guides come from.
+    #[arg(long, value_enum, env = "IMAGINARIUM_GUIDE_SOURCE", default_value_t = GuideSourceKind::Procedural)]
     pub guide_source: GuideSourceKind,
-    /// How image jobs' pictures are seen (known: exact-files: depth, masks and labels from the
-    /// job's files).
-    #[arg(long, env = "IMAGINARIUM_PERCEPTION", default_value_t = PerceptionKind::ExactFiles)]
+    /// How image jobs' pictures are seen.
+    #[arg(long, value_enum, env = "IMAGINARIUM_PERCEPTION", default_value_t = PerceptionKind::ExactFiles)]
     pub perception: PerceptionKind,
 }
 

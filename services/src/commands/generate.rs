@@ -125,7 +125,7 @@ pub struct EvalArgs {
     json: Option<PathBuf>,
     /// `instance`: guide assets are in the target library; `category`: one variant of every
     /// category (`*_02`) is held out of the target library and used alone for the guides.
-    #[arg(long, default_value_t = EvalLevel::Instance)]
+    #[arg(long, value_enum, default_value_t = EvalLevel::Instance)]
     level: EvalLevel,
     /// Apply the default perception-noise model to every guide.
     #[arg(long, conflicts_with = "perception")]
@@ -133,12 +133,12 @@ pub struct EvalArgs {
     /// Apply the perception-error model at this level (exact, mild, realistic, severe) to every
     /// guide: depth errors as a monocular depth model makes them, mask and label errors as a
     /// detector and segmenter do.
-    #[arg(long)]
+    #[arg(long, value_enum)]
     perception: Option<PerceptionLevel>,
     /// Switch error kinds of `--perception` off (comma-separated: depth-scale, depth-shift,
     /// depth-warp, depth-noise, flying-pixels, depth-holes, mask-boundary, missed-small, merge,
     /// split, false-positive, confusion, out-of-vocabulary).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_enum, value_delimiter = ',')]
     perception_off: Vec<ErrorKind>,
     /// Score only objects with at least this many pixels in the guide.
     #[arg(long, default_value_t = imaginarium_workers::evaluate::MIN_VISIBLE_PIXELS)]

@@ -19,10 +19,10 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     /// mild, realistic or severe (exact copies the guide).
-    #[arg(long, default_value = "realistic")]
+    #[arg(long, value_enum, default_value_t = PerceptionLevel::Realistic)]
     level: PerceptionLevel,
     /// Error kinds to leave out (comma-separated; see `eval --perception-off`).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_enum, value_delimiter = ',')]
     off: Vec<ErrorKind>,
     #[arg(long, default_value_t = 0)]
     seed: u64,

@@ -33,6 +33,7 @@ pub const PROMPTS: [&str; 5] = [
 
 /// What the evaluation's guides are made of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum EvalLevel {
     /// The guides' assets are in the target library.

@@ -25,6 +25,7 @@ use super::Observation;
 
 /// How bad perception is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum PerceptionLevel {
     /// No error: the guide's own depth and masks.
@@ -66,6 +67,7 @@ impl FromStr for PerceptionLevel {
 
 /// One kind of perception error, for switching it off.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum ErrorKind {
     /// One scale factor on the whole depth map (metric models get the scene's scale wrong).

@@ -12,16 +12,18 @@ use crate::{PipelineError, Result};
 
 /// A guide source by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum GuideSourceKind {
     /// Scenes composed from a prompt out of the library and rendered; the true layout comes along.
     Procedural,
-    /// A user's image, seen through a [`PerceptionKind`].
+    /// A user's image, seen through a perception backend.
     Image,
 }
 
 /// A perception backend by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum PerceptionKind {
     /// Depth, masks and labels from the user's files.

@@ -20,6 +20,7 @@ pub trait SceneExporter {
 
 /// An export format by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum SceneFormat {
     /// `layout.json`: the layout itself, the project's own contract.
