@@ -1,6 +1,8 @@
-//! From the analysed scene to library assets (paper §3.3, App. A.1.2–A.1.3): retrieval within the
-//! object's retrieval class by feature similarity minus α·ΔS, rotation coarse to fine (best templates,
-//! then the OBB's faces within τ), translation from the OBB, scale under the asset's strategy.
+//! From the analysed scene to library assets (paper §3.3, App. A.1.2–A.1.3). This module only
+//! orchestrates, per object: [`retrieval`] (the class's assets by feature similarity minus α·ΔS),
+//! [`pose`] (templates → homography → box faces → depth fit), placement and [`scale`]; then the
+//! segmenter's mistakes the scene reveals ([`masks`]) and the [`groups`] of repeated objects.
+//! [`depth_scale`] measures the depth's scale from the placed assets' real heights.
 
 pub mod depth_scale;
 mod groups;
@@ -27,13 +29,14 @@ use crate::analysis::{ObservedObject, SceneAnalysis, wall_behind};
 use crate::guide::Observation;
 use crate::shapes::ShapeCache;
 use crate::{PipelineError, Result};
+pub use depth_scale::{corrected_depth, height_evidence};
 pub use groups::GroupOptions;
 pub use masks::split_merged;
 use masks::{duplicates, flat_class, lies_on_room_surface};
 pub use pose::fit;
 use pose::fit::DepthView;
 pub use pose::{GridShape, fine_select};
-use pose::{MIN_FIT_POINTS, Pose, PoseContext, estimate_pose, surface_fit_possible};
+use pose::{Pose, PoseContext, estimate_pose, surface_fit_possible};
 pub use scale::fit_scale;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -519,85 +522,6 @@ fn drop_duplicates(
             e.parent = Some(kept.clone());
         }
     }
-}
-
-/// Each placed object's evidence on the depth's scale (see [`depth_scale`]): objects the image
-/// does not cut off, standing on the floor or hung on a wall, with an asset at least 10 cm tall;
-/// the height the box shows against the asset's.
-pub fn height_evidence(
-    o: &Observation,
-    analysis: &SceneAnalysis,
-    layout: &Layout,
-    choices: &[ObjectChoice],
-    index: &AssetIndex,
-) -> Vec<depth_scale::HeightEvidence> {
-    let score_of: HashMap<u32, f32> = choices.iter().map(|c| (c.instance, c.retrieval_score)).collect();
-    let (w, h) = (o.width as usize, o.height as usize);
-    let mut cut_off = std::collections::HashSet::new();
-    for (i, &id) in o.instances.iter().enumerate() {
-        let (x, y) = (i % w, i / w);
-        if id != 0 && (x == 0 || y == 0 || x + 1 == w || y + 1 == h) {
-            cut_off.insert(id);
-        }
-    }
-    let placed: HashMap<&str, &PlacedObject> = layout.objects.iter().map(|p| (p.id.as_str(), p)).collect();
-    let category_number: HashMap<&str, u32> = {
-        let mut names: Vec<&str> = index.assets.iter().map(|a| a.meta.category.as_str()).collect();
-        names.sort_unstable();
-        names.dedup();
-        names.into_iter().zip(0..).collect()
-    };
-    // How much each category's asset heights vary (standard deviation of their logs).
-    let mut logs_of: HashMap<&str, Vec<f32>> = HashMap::new();
-    for a in index.assets.iter().filter(|a| a.extent_m[2] > 0.0) {
-        logs_of
-            .entry(a.meta.category.as_str())
-            .or_default()
-            .push(a.extent_m[2].ln());
-    }
-    let spread_of: HashMap<&str, f32> = logs_of
-        .into_iter()
-        .map(|(category, logs)| {
-            let mean = logs.iter().sum::<f32>() / logs.len() as f32;
-            let var = logs.iter().map(|l| (l - mean).powi(2)).sum::<f32>() / logs.len() as f32;
-            (category, var.sqrt())
-        })
-        .collect();
-    analysis
-        .objects
-        .iter()
-        .filter(|obs| !cut_off.contains(&obs.mask) && obs.points.len() >= MIN_FIT_POINTS)
-        .filter_map(|obs| {
-            let asset = index.asset(&placed.get(object_id(obs.instance).as_str())?.asset_id)?;
-            let real_m = asset.extent_m[2];
-            let (lo, hi) = obs.obb.z_range();
-            // Floor objects stand at 0, so their top is their height; the bottom of what stands
-            // on another object hides behind its edge, what hangs from the ceiling has a cord.
-            let observed_m = match obs.relation {
-                Relation::Floor => hi,
-                Relation::Wall => hi - lo,
-                Relation::On | Relation::Inside | Relation::Ceiling => return None,
-            };
-            (real_m >= 0.1).then(|| depth_scale::HeightEvidence {
-                observed_m,
-                real_m,
-                depth_m: analysis.camera.world_to_camera(obs.obb.center).z,
-                category_spread: spread_of.get(asset.meta.category.as_str()).copied().unwrap_or(0.0),
-                category: category_number[asset.meta.category.as_str()],
-                retrieval_score: score_of.get(&obs.instance).copied().unwrap_or(0.0),
-            })
-        })
-        .collect()
-}
-
-/// The observation with its depth corrected: `(d − shift) / scale`, unknown depth left unknown.
-pub fn corrected_depth(o: &Observation, c: &imaginarium_shared::layout::DepthCorrection) -> Observation {
-    let mut out = o.clone();
-    for d in out.depth.iter_mut().filter(|d| **d > 0.0) {
-        let v = (*d - c.shift_m) / c.scale;
-        *d = if v > 0.0 && v.is_finite() { v } else { 0.0 };
-    }
-    out
 }
 
 /// Observed objects by instance, for callers matching layouts back to masks.
