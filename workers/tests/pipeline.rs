@@ -33,7 +33,9 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             })
             .unwrap();
         let truth = guide.truth.as_ref().unwrap();
+        let started = std::time::Instant::now();
         let (layout, choices) = pipeline.run(&guide.observation, seed, "test").unwrap();
+        total_counts_each_stage_once(&layout, prompt, seed, started.elapsed().as_secs_f64() * 1e3);
         assert!(
             layout.provenance.violations.is_empty(),
             "{prompt}: {:?}",
@@ -226,4 +228,27 @@ fn bad_observations_get_clear_errors() {
     no_objects.instances.iter_mut().for_each(|i| *i = 0);
     let a = imaginarium_workers::analysis::analyse(&no_objects, &priors, 0).unwrap();
     assert!(a.objects.is_empty());
+}
+
+/// A dataset row's time counts each stage once: never more than the run took (summing
+/// reconstruction's parts with its total would nearly double it), never less than reconstruction.
+fn total_counts_each_stage_once(layout: &imaginarium_shared::layout::Layout, prompt: &str, seed: u64, wall_ms: f64) {
+    let job = imaginarium_shared::job::Job {
+        version: imaginarium_shared::job::JOB_SCHEMA_VERSION,
+        job_id: "test".into(),
+        spec: imaginarium_shared::job::JobSpec::Generate {
+            prompt: Some(prompt.into()),
+            guide_image: None,
+        },
+        seed,
+        options: Default::default(),
+        output: "scenes".into(),
+    };
+    let (row, _) = imaginarium_shared::dataset::rows_for_scene(&job, "scenes/test", layout);
+    assert!(
+        f64::from(row.total_ms) <= wall_ms + 1.0,
+        "{} ms counted in {wall_ms:.1} ms",
+        row.total_ms
+    );
+    assert!(f64::from(row.total_ms) + 0.01 >= layout.provenance.stage_timings_ms.ms(Stage::ReconstructTotal));
 }
