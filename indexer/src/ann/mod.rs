@@ -66,33 +66,81 @@ impl FlatVectors {
             row,
             similarity: dot(self.row(row), query),
         };
-        let mut hits: Vec<Hit> = match allowed {
+        let hits: Vec<Hit> = match allowed {
             Some(rows) => rows.iter().map(|&r| score(r)).collect(),
             None => (0..self.len()).map(score).collect(),
         };
-        let k = k.min(hits.len());
-        if k == 0 {
-            return Vec::new();
+        top_k(hits, k)
+    }
+
+    /// [`FlatVectors::exact_search`] over the whole set for many queries at once: the rows are
+    /// walked in blocks that stay in cache while every query is scored against them, so the
+    /// vectors are read from memory once per batch instead of once per query. The answers are
+    /// exactly those of one query at a time.
+    pub fn exact_search_batch(&self, queries: &FlatVectors, k: usize) -> Vec<Vec<Hit>> {
+        // 256 rows of 384 floats: 384 KiB, within a core's L2.
+        const BLOCK_BYTES: usize = 384 << 10;
+        let n = self.len();
+        let block = (BLOCK_BYTES / (4 * self.dim.max(1))).clamp(1, n.max(1));
+        // Each query keeps its best hits so far, cut back to the best k whenever it doubles: the
+        // memory stays O(queries × k) whatever the number of rows.
+        let mut best: Vec<Vec<Hit>> = (0..queries.len()).map(|_| Vec::with_capacity(2 * k + block)).collect();
+        for start in (0..n).step_by(block) {
+            let rows = start..(start + block).min(n);
+            for (q, out) in best.iter_mut().enumerate() {
+                let query = queries.row(q);
+                out.extend(rows.clone().map(|row| Hit {
+                    row,
+                    similarity: dot(self.row(row), query),
+                }));
+                if out.len() >= 2 * k.max(1) + block {
+                    keep_best(out, k);
+                }
+            }
         }
-        hits.select_nth_unstable_by(k - 1, |a, b| b.similarity.total_cmp(&a.similarity));
-        hits.truncate(k);
-        hits.sort_by(|a, b| b.similarity.total_cmp(&a.similarity).then(a.row.cmp(&b.row)));
-        hits
+        best.into_iter().map(|hits| top_k(hits, k)).collect()
     }
 }
 
+/// Better first: higher similarity, then the lower row. A total order, so the best k are one set
+/// however they are found.
+fn better(a: &Hit, b: &Hit) -> std::cmp::Ordering {
+    b.similarity.total_cmp(&a.similarity).then(a.row.cmp(&b.row))
+}
+
+/// Cuts `hits` to its best `k` (in no particular order).
+fn keep_best(hits: &mut Vec<Hit>, k: usize) {
+    if k == 0 {
+        hits.clear();
+    } else if hits.len() > k {
+        hits.select_nth_unstable_by(k - 1, better);
+        hits.truncate(k);
+    }
+}
+
+/// The `k` best hits, best first.
+fn top_k(mut hits: Vec<Hit>, k: usize) -> Vec<Hit> {
+    keep_best(&mut hits, k);
+    hits.sort_by(better);
+    hits
+}
+
+/// The dot product in eight lanes, each summed in order, then the lanes in order: what two 4-wide
+/// (or one 8-wide) SIMD registers compute without fast-math, so the compiler vectorises it on
+/// any target and the result is the same bit for bit everywhere. Fixed-size chunks leave no
+/// bounds checks in the loop.
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-    // Four accumulators let the compiler vectorise without fast-math.
+    let (ca, ra) = a.as_chunks::<8>();
+    let (cb, rb) = b.as_chunks::<8>();
     let mut acc = [0.0f32; 8];
-    let chunks = a.len() / 8;
-    for c in 0..chunks {
+    for (x, y) in ca.iter().zip(cb) {
         for k in 0..8 {
-            acc[k] += a[c * 8 + k] * b[c * 8 + k];
+            acc[k] += x[k] * y[k];
         }
     }
     let mut s: f32 = acc.iter().sum();
-    for i in chunks * 8..a.len() {
-        s += a[i] * b[i];
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
     }
     s
 }
@@ -191,6 +239,38 @@ mod tests {
         let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
         v.iter_mut().for_each(|x| *x /= n);
         v
+    }
+
+    #[test]
+    fn dot_by_hand_and_as_the_plain_sum_in_eight_lanes() {
+        let a: Vec<f32> = (0..19).map(|i| i as f32 * 0.5).collect();
+        let b: Vec<f32> = (0..19).map(|i| 1.0 - i as f32 * 0.1).collect();
+        let plain: f32 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+        assert!((dot(&a, &b) - plain).abs() < 1e-4, "{} vs {plain}", dot(&a, &b));
+        assert_eq!(dot(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]), 32.0);
+        assert_eq!(dot(&[], &[]), 0.0);
+        // The lane order, written out: lane k sums elements k, k + 8, …; then lanes 0..8; then the tail.
+        let mut lanes = [0.0f32; 8];
+        for i in 0..16 {
+            lanes[i % 8] += a[i] * b[i];
+        }
+        let expected = lanes.iter().sum::<f32>() + a[16] * b[16] + a[17] * b[17] + a[18] * b[18];
+        assert_eq!(dot(&a, &b).to_bits(), expected.to_bits());
+    }
+
+    #[test]
+    fn batched_exact_search_answers_as_one_query_at_a_time() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let rows: Vec<Vec<f32>> = (0..3000).map(|_| unit(&mut rng, 48)).collect();
+        let flat = FlatVectors::from_rows(&rows);
+        let queries = FlatVectors::from_rows(&(0..17).map(|_| unit(&mut rng, 48)).collect::<Vec<_>>());
+        let batch = flat.exact_search_batch(&queries, 10);
+        assert_eq!(batch.len(), 17);
+        for (q, hits) in batch.iter().enumerate() {
+            assert_eq!(hits, &flat.exact_search(queries.row(q), 10, None));
+            assert!(hits.windows(2).all(|w| w[0].similarity >= w[1].similarity));
+        }
+        assert!(FlatVectors::from_rows(&[]).exact_search_batch(&queries, 5).iter().all(Vec::is_empty));
     }
 
     #[test]

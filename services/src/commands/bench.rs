@@ -4,6 +4,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
+use anyhow::Context;
+
 use imaginarium_indexer::ann::{AnnParams, FlatVectors, HnswIndex, recall};
 use imaginarium_indexer::index::{AssetIndex, IndexOptions, build_index};
 use imaginarium_indexer::ingest::{IngestOptions, ingest};
@@ -88,7 +90,29 @@ pub enum Command {
         max_connections: usize,
         #[arg(long, default_value_t = 100)]
         ef_construction: usize,
+        /// Also write the synthetic vectors and queries as `vectors.npy` and `queries.npy` (float32)
+        /// into this folder, for the side-by-side run (tests/scripts/ann_side_by_side.py).
+        #[arg(long)]
+        export: Option<PathBuf>,
     },
+}
+
+/// Writes a row-major float32 matrix in NumPy's `.npy` format (version 1.0).
+fn write_npy(path: &Path, rows: usize, cols: usize, data: &[f32]) -> anyhow::Result<()> {
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({rows}, {cols}), }}");
+    // Magic (6) + version (2) + length (2) + header, padded with spaces to a multiple of 64, ending in '\n'.
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = Vec::with_capacity(10 + header.len() + 4 * data.len());
+    bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
+    bytes.extend_from_slice(&u16::try_from(header.len())?.to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    for v in data {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 fn unit(v: &mut [f32]) {
@@ -146,7 +170,15 @@ fn hnsw_curve(vectors: &FlatVectors, queries: &FlatVectors, params: AnnParams) {
         .map(|q| vectors.exact_search(queries.row(q), 10, None))
         .collect();
     let exact_qps = queries.len() as f64 / t.elapsed().as_secs_f64();
-    println!("  exact search: {exact_qps:.1} queries/s (single thread)");
+    println!("  exact search: {exact_qps:.1} queries/s (one query at a time, single thread)");
+    let t = Instant::now();
+    let batched = vectors.exact_search_batch(queries, 10);
+    let batch_qps = queries.len() as f64 / t.elapsed().as_secs_f64();
+    println!(
+        "  exact search, all {} queries in one batch: {batch_qps:.1} queries/s ({})",
+        queries.len(),
+        if batched == exact { "the same answers" } else { "ANSWERS DIFFER" }
+    );
     println!(
         "  {:>5} {:>10} {:>12} {:>9}",
         "ef", "recall@10", "queries/s", "speed-up"
@@ -239,7 +271,13 @@ struct Synthetic {
 
 /// HNSW recall and speed against exact search, on an index's retrieval vectors or on synthetic
 /// clustered ones.
-fn bench_hnsw(index: Option<&Path>, synthetic: &Synthetic, queries: usize, params: AnnParams) -> anyhow::Result<()> {
+fn bench_hnsw(
+    index: Option<&Path>,
+    synthetic: &Synthetic,
+    queries: usize,
+    params: AnnParams,
+    export: Option<&Path>,
+) -> anyhow::Result<()> {
     let Synthetic {
         n,
         dim,
@@ -275,6 +313,11 @@ fn bench_hnsw(index: Option<&Path>, synthetic: &Synthetic, queries: usize, param
                 data: all.data.split_off(n * dim),
             };
             let vectors = all;
+            if let Some(dir) = export {
+                std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+                write_npy(&dir.join("vectors.npy"), vectors.len(), dim, &vectors.data)?;
+                write_npy(&dir.join("queries.npy"), queries.len(), dim, &queries.data)?;
+            }
             println!(
                 "hnsw on {n} synthetic {dim}-d vectors ({clusters} clusters of intrinsic dimension {intrinsic}, spread {spread}), generated in {:.1} s:",
                 t.elapsed().as_secs_f64()
@@ -349,6 +392,7 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
             queries,
             max_connections,
             ef_construction,
+            export,
         } => {
             let params = AnnParams {
                 max_connections,
@@ -362,7 +406,7 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 intrinsic,
                 spread,
             };
-            bench_hnsw(index.as_deref(), &synthetic, queries, params)?;
+            bench_hnsw(index.as_deref(), &synthetic, queries, params, export.as_deref())?;
         }
     }
     Ok(ExitCode::SUCCESS)

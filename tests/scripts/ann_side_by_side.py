@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""Nearest-neighbour search side by side with the anchors, on the same vectors and queries.
+
+The project's exact search and HNSW graph (`imaginarium bench hnsw`, which writes its synthetic set as
+.npy) against NumPy's matrix-vector product and hnswlib (installed from PyPI when missing), with the
+same graph parameters. Queries run one at a time on one thread on both sides; builds use every core.
+
+    cargo build --release -p imaginarium-services
+    python3 tests/scripts/ann_side_by_side.py --bin target/release/imaginarium --n 100000 --queries 100
+
+Prints build times, exact-search rates and, per ef, recall@10 (against NumPy's exact answer) and
+queries/s for both libraries, with the ratios.
+"""
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+# One thread for NumPy's BLAS, as the project's queries run on one thread.
+for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[var] = "1"
+
+import numpy as np  # noqa: E402
+
+
+def ensure_hnswlib():
+    try:
+        import hnswlib  # noqa: F401
+    except ImportError:
+        subprocess.run([sys.executable, "-m", "pip", "install", "-q", "hnswlib"], check=True)
+    import hnswlib
+
+    return hnswlib
+
+
+def run_project(args, out):
+    cmd = [
+        args.bin, "bench", "hnsw", "--n", str(args.n), "--queries", str(args.queries),
+        "--max-connections", str(args.m), "--ef-construction", str(args.ef_construction),
+        "--export", out,
+    ]
+    text = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    print(text, end="")
+    build = float(re.search(r"build: .* in ([\d.]+) s", text).group(1))
+    exact = float(re.search(r"exact search: ([\d.]+) queries/s \(one query", text).group(1))
+    batch = float(re.search(r"in one batch: ([\d.]+) queries/s", text).group(1))
+    curve = {
+        int(m.group(1)): (float(m.group(2)), float(m.group(3)))
+        for m in re.finditer(r"^\s+(\d+)\s+([\d.]+)\s+([\d.]+)\s+[\d.]+×", text, re.M)
+    }
+    return build, exact, batch, curve
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--bin", default="target/release/imaginarium")
+    p.add_argument("--n", type=int, default=100_000)
+    p.add_argument("--queries", type=int, default=100)
+    p.add_argument("--m", type=int, default=16)
+    p.add_argument("--ef-construction", type=int, default=100)
+    args = p.parse_args()
+    hnswlib = ensure_hnswlib()
+
+    with tempfile.TemporaryDirectory() as out:
+        build, exact_qps, batch_qps, curve = run_project(args, out)
+        vectors = np.load(os.path.join(out, "vectors.npy"))
+        queries = np.load(os.path.join(out, "queries.npy"))
+
+    t = time.perf_counter()
+    truth = []
+    for q in queries:
+        scores = vectors @ q
+        top = np.argpartition(-scores, 10)[:10]
+        truth.append(set(top[np.argsort(-scores[top])].tolist()))
+    np_exact = len(queries) / (time.perf_counter() - t)
+    t = time.perf_counter()
+    _ = vectors @ queries.T
+    np_batch = len(queries) / (time.perf_counter() - t)
+
+    index = hnswlib.Index(space="l2", dim=vectors.shape[1])
+    t = time.perf_counter()
+    index.init_index(max_elements=len(vectors), ef_construction=args.ef_construction, M=args.m)
+    index.add_items(vectors, np.arange(len(vectors)), num_threads=os.cpu_count())
+    hnswlib_build = time.perf_counter() - t
+    index.set_num_threads(1)
+    rows = []
+    for ef in sorted(curve):
+        index.set_ef(ef)
+        t = time.perf_counter()
+        found = [index.knn_query(q.reshape(1, -1), k=10)[0][0] for q in queries]
+        qps = len(queries) / (time.perf_counter() - t)
+        recall = np.mean([len(truth[i] & set(f.tolist())) / 10 for i, f in enumerate(found)])
+        rows.append((ef, curve[ef], (recall, qps)))
+
+    print(f"\nside by side: {len(vectors)} × {vectors.shape[1]} vectors, {len(queries)} queries, "
+          f"M = {args.m}, ef_construction = {args.ef_construction}")
+    print(f"build: imaginarium {build:.1f} s, hnswlib {hnswlib_build:.1f} s ({build / hnswlib_build:.2f}×)")
+    print(f"exact, one query at a time: imaginarium {exact_qps:.1f} q/s, numpy {np_exact:.1f} q/s "
+          f"({exact_qps / np_exact:.2f}×)")
+    print(f"exact, one batch: imaginarium {batch_qps:.1f} q/s, numpy {np_batch:.1f} q/s "
+          f"({batch_qps / np_batch:.2f}×)")
+    print(f"{'ef':>5} {'recall (ours)':>14} {'q/s (ours)':>11} {'recall (hnswlib)':>17} {'q/s (hnswlib)':>14} {'q/s ratio':>10}")
+    for ef, (r, q), (hr, hq) in rows:
+        print(f"{ef:>5} {r:>14.4f} {q:>11.0f} {hr:>17.4f} {hq:>14.0f} {q / hq:>9.2f}×")
+
+
+if __name__ == "__main__":
+    main()
