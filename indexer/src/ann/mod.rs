@@ -270,7 +270,12 @@ mod tests {
             assert_eq!(hits, &flat.exact_search(queries.row(q), 10, None));
             assert!(hits.windows(2).all(|w| w[0].similarity >= w[1].similarity));
         }
-        assert!(FlatVectors::from_rows(&[]).exact_search_batch(&queries, 5).iter().all(Vec::is_empty));
+        assert!(
+            FlatVectors::from_rows(&[])
+                .exact_search_batch(&queries, 5)
+                .iter()
+                .all(Vec::is_empty)
+        );
     }
 
     #[test]

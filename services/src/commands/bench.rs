@@ -177,7 +177,11 @@ fn hnsw_curve(vectors: &FlatVectors, queries: &FlatVectors, params: AnnParams) {
     println!(
         "  exact search, all {} queries in one batch: {batch_qps:.1} queries/s ({})",
         queries.len(),
-        if batched == exact { "the same answers" } else { "ANSWERS DIFFER" }
+        if batched == exact {
+            "the same answers"
+        } else {
+            "ANSWERS DIFFER"
+        }
     );
     println!(
         "  {:>5} {:>10} {:>12} {:>9}",
