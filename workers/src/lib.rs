@@ -8,6 +8,8 @@
 //! layouts; `shapes` is the one cache of asset meshes and what is derived from them. The map of the
 //! whole repository is docs/ARCHITECTURE.md.
 
+mod names;
+
 pub mod analysis;
 pub mod dataset;
 pub mod error;

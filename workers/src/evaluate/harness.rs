@@ -43,32 +43,7 @@ pub enum EvalLevel {
     Category,
 }
 
-impl EvalLevel {
-    pub const ALL: [EvalLevel; 2] = [EvalLevel::Instance, EvalLevel::Category];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            EvalLevel::Instance => "instance",
-            EvalLevel::Category => "category",
-        }
-    }
-}
-
-impl std::fmt::Display for EvalLevel {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for EvalLevel {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        Self::ALL
-            .into_iter()
-            .find(|l| l.name() == s)
-            .ok_or_else(|| format!("'{s}' is not an evaluation level (instance, category)"))
-    }
-}
+crate::names::named_enum!(EvalLevel, "an evaluation level", [Instance => "instance", Category => "category"]);
 
 /// The catalogs and index an evaluation level runs on.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -570,14 +570,9 @@ impl ProceduralGuide {
         supporters: &[&str],
     ) -> Proposal {
         let extent = item.extent;
-        let options: Vec<&Placed> = placed
-            .iter()
-            .filter(|p| supporters.contains(&p.object.category.as_str()))
-            .collect();
-        if options.is_empty() {
+        let Some(s) = pick_of(rng, placed, supporters) else {
             return Proposal::Impossible;
-        }
-        let s = options[rng.random_range(0..options.len())];
+        };
         let room_x = 0.5 * (s.extent.x - extent.x) - 0.02;
         let room_y = 0.5 * (s.extent.y - extent.y) - 0.02;
         if room_x < 0.0 || room_y < 0.0 {
@@ -624,14 +619,9 @@ impl ProceduralGuide {
         containers: &[&str],
     ) -> Proposal {
         let extent = item.extent;
-        let options: Vec<&Placed> = placed
-            .iter()
-            .filter(|p| containers.contains(&p.object.category.as_str()))
-            .collect();
-        if options.is_empty() {
+        let Some(c) = pick_of(rng, placed, containers) else {
             return Proposal::Impossible;
-        }
-        let c = options[rng.random_range(0..options.len())];
+        };
         let Some(rec) = self.library.record(&c.object.asset_id) else {
             return Proposal::Impossible;
         };
@@ -661,6 +651,15 @@ impl ProceduralGuide {
         o.subspace = Some(sub.name.clone());
         Proposal::Object((o, None, true))
     }
+}
+
+/// One of the placed objects of `categories`, at random; `None` when there is none.
+fn pick_of<'p>(rng: &mut ChaCha8Rng, placed: &'p [Placed], categories: &[&str]) -> Option<&'p Placed> {
+    let options: Vec<&Placed> = placed
+        .iter()
+        .filter(|p| categories.contains(&p.object.category.as_str()))
+        .collect();
+    (!options.is_empty()).then(|| options[rng.random_range(0..options.len())])
 }
 
 impl GuideSource for ProceduralGuide {

@@ -39,38 +39,8 @@ pub struct SourceConfig<'a> {
     pub perception: PerceptionKind,
 }
 
-macro_rules! named {
-    ($kind:ident, $what:literal, [$($variant:ident => $name:literal),+ $(,)?]) => {
-        impl $kind {
-            pub const ALL: &'static [$kind] = &[$($kind::$variant),+];
-
-            pub fn name(self) -> &'static str {
-                match self {
-                    $($kind::$variant => $name),+
-                }
-            }
-        }
-
-        impl std::fmt::Display for $kind {
-            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str(self.name())
-            }
-        }
-
-        impl std::str::FromStr for $kind {
-            type Err = String;
-            fn from_str(s: &str) -> std::result::Result<Self, String> {
-                Self::ALL.iter().copied().find(|k| k.name() == s).ok_or_else(|| {
-                    let known: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
-                    format!(concat!("'{}' is not a ", $what, " (known: {})"), s, known.join(", "))
-                })
-            }
-        }
-    };
-}
-
-named!(GuideSourceKind, "guide source", [Procedural => "procedural", Image => "image"]);
-named!(PerceptionKind, "perception backend", [ExactFiles => "exact-files"]);
+crate::names::named_enum!(GuideSourceKind, "a guide source", [Procedural => "procedural", Image => "image"]);
+crate::names::named_enum!(PerceptionKind, "a perception backend", [ExactFiles => "exact-files"]);
 
 impl GuideSourceKind {
     pub fn open(self, config: &SourceConfig<'_>) -> Result<Box<dyn GuideSource>> {

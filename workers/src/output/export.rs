@@ -29,37 +29,14 @@ pub enum SceneFormat {
     Glb,
 }
 
+crate::names::named_enum!(SceneFormat, "a scene format", [LayoutJson => "layout-json", Glb => "glb"]);
+
 impl SceneFormat {
-    pub const ALL: [SceneFormat; 2] = [SceneFormat::LayoutJson, SceneFormat::Glb];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            SceneFormat::LayoutJson => "layout-json",
-            SceneFormat::Glb => "glb",
-        }
-    }
-
     pub fn exporter(self) -> Box<dyn SceneExporter> {
         match self {
             SceneFormat::LayoutJson => Box::new(LayoutJson),
             SceneFormat::Glb => Box::new(Glb),
         }
-    }
-}
-
-impl std::fmt::Display for SceneFormat {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for SceneFormat {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        Self::ALL.into_iter().find(|f| f.name() == s).ok_or_else(|| {
-            let known: Vec<&str> = Self::ALL.iter().map(|f| f.name()).collect();
-            format!("'{s}' is not a scene format (known: {})", known.join(", "))
-        })
     }
 }
 
@@ -102,7 +79,7 @@ mod tests {
 
     #[test]
     fn formats_round_trip_by_name_and_write_distinct_files() {
-        for f in SceneFormat::ALL {
+        for &f in SceneFormat::ALL {
             assert_eq!(f.name().parse::<SceneFormat>().unwrap(), f);
             assert_eq!(serde_json::to_value(f).unwrap(), f.name());
         }

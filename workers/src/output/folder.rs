@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use imaginarium_indexer::render::{GpuContext, Renderer, ViewCamera};
+use imaginarium_indexer::render::{GpuContext, RenderedView, Renderer, ViewCamera};
 use imaginarium_shared::layout::Layout;
 
 use super::export::{SceneFormat, export_scene};
@@ -45,10 +45,7 @@ pub fn render_scene_pictures(
         near: 0.05,
         far: 30.0,
     };
-    let view = render_layout(ctx, renderer, library, &layout.room, &layout.objects, &[cam])?
-        .into_iter()
-        .next()
-        .ok_or_else(|| PipelineError::Other("no render".into()))?;
+    let view = render_one(ctx, renderer, library, layout, cam)?;
     let result = view.rgb_image();
     write_depth_png(&dir.join("result_depth.png"), view.width, view.height, &view.depth)?;
     write_ids_png(
@@ -70,15 +67,25 @@ pub fn render_scene_pictures(
     let guide = image::RgbImage::from_raw(observation.width, observation.height, guide_rgb).unwrap_or_default();
     save(&side_by_side(&guide, &result), "compare.png")?;
     if let Some(before) = unrefined {
-        let view = render_layout(ctx, renderer, library, &before.room, &before.objects, &[cam])?
-            .into_iter()
-            .next()
-            .ok_or_else(|| PipelineError::Other("no render".into()))?;
-        let before = view.rgb_image();
+        let before = render_one(ctx, renderer, library, before, cam)?.rgb_image();
         save(&before, "result_unrefined.png")?;
         save(&side_by_side(&before, &result), "refinement.png")?;
     }
     Ok(())
+}
+
+/// The layout seen from one camera.
+fn render_one(
+    ctx: &GpuContext,
+    renderer: &mut Renderer,
+    library: &mut AssetLibrary,
+    layout: &Layout,
+    cam: ViewCamera,
+) -> Result<RenderedView> {
+    render_layout(ctx, renderer, library, &layout.room, &layout.objects, &[cam])?
+        .into_iter()
+        .next()
+        .ok_or_else(|| PipelineError::Other("no render".into()))
 }
 
 /// A whole scene folder: [`write_scene_files`] in every format, then [`render_scene_pictures`].
@@ -91,6 +98,6 @@ pub fn write_scene(
     ctx: &GpuContext,
     renderer: &mut Renderer,
 ) -> Result<()> {
-    write_scene_files(dir, observation, layout, library, &SceneFormat::ALL)?;
+    write_scene_files(dir, observation, layout, library, SceneFormat::ALL)?;
     render_scene_pictures(dir, observation, layout, unrefined, library, ctx, renderer)
 }
