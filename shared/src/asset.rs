@@ -66,6 +66,20 @@ impl fmt::Display for Axis {
     }
 }
 
+impl schemars::JsonSchema for Axis {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Axis".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "description": "A signed coordinate axis of the model file.",
+            "type": "string",
+            "enum": ["+x", "-x", "+y", "-y", "+z", "-z"],
+        })
+    }
+}
+
 impl Serialize for Axis {
     fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
         s.collect_str(self)
@@ -97,7 +111,7 @@ pub fn canonical_rotation(up: Axis, front: Axis) -> Result<Mat3> {
 }
 
 /// How an asset may be resized to fit an observed box.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "SCREAMING_SNAKE_CASE")]
 pub enum ScalingStrategy {
     /// One factor for all axes (sculptures, vases).
@@ -142,7 +156,7 @@ impl FromStr for ScalingStrategy {
 }
 
 /// Rotational symmetry about +Z, used by pose estimation and by the rotation metric.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Symmetry {
     #[default]
@@ -177,7 +191,7 @@ impl FromStr for Symmetry {
 }
 
 /// Where an asset may stand.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Placement {
     Floor,
@@ -202,7 +216,7 @@ impl FromStr for Placement {
 }
 
 /// A placeable internal space of a container, in the asset's canonical frame (metres).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Subspace {
     pub name: String,
     pub center: [f32; 3],
@@ -210,7 +224,7 @@ pub struct Subspace {
 }
 
 /// Metadata of one asset, as written in `asset.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AssetMeta {
     pub id: String,

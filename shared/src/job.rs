@@ -59,7 +59,7 @@ impl JobKind {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum JobSpec {
     /// Turn a prompt (procedural guide) or a user's guide image into a layout.
@@ -88,7 +88,7 @@ pub const JOB_SIZE_RANGE: std::ops::RangeInclusive<u32> = 16..=4096;
 pub const JOB_FOV_RANGE: std::ops::RangeInclusive<f32> = 10.0..=170.0;
 
 /// What a job may tune. Unknown keys are refused (a misspelt option must not be silently ignored).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JobOptions {
     /// Guide image side (generate, procedural) or template side (index_shard), in pixels, within
@@ -145,7 +145,7 @@ impl JobOptions {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Job {
     pub version: u32,
     /// Chosen by the submitter (a UUID); every output is keyed by it.

@@ -12,7 +12,7 @@ use crate::timings::StageTimings;
 pub const LAYOUT_VERSION: u32 = 1;
 
 /// How an object is held up.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Relation {
     Floor,
@@ -23,22 +23,24 @@ pub enum Relation {
 }
 
 /// A wall: its plane (normal pointing into the room) and its extent along the floor.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Wall {
     pub plane: Plane,
     /// Wall segment end points on the floor.
+    #[schemars(with = "[f32; 3]")]
     pub start: Vec3,
+    #[schemars(with = "[f32; 3]")]
     pub end: Vec3,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Room {
     pub floor: Plane,
     pub walls: Vec<Wall>,
     pub ceiling_height: f32,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct CameraRecord {
     pub intrinsics: Intrinsics,
     pub pose: CameraPose,
@@ -46,14 +48,19 @@ pub struct CameraRecord {
 
 /// One library asset placed in the scene. The object's world transform is
 /// `translation · rotation · scale` applied to the asset's canonical frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PlacedObject {
     pub id: String,
     pub asset_id: String,
     pub category: String,
+    /// Unit quaternion `[w, x, y, z]`.
     #[serde(with = "wxyz")]
+    #[schemars(with = "[f32; 4]")]
     pub rotation: Quat,
+    /// Metres, +Z up; the asset's bottom centre.
+    #[schemars(with = "[f32; 3]")]
     pub translation: Vec3,
+    #[schemars(with = "[f32; 3]")]
     pub scale: Vec3,
     pub parent: Option<String>,
     pub relation: Relation,
@@ -75,7 +82,7 @@ impl PlacedObject {
 }
 
 /// One edge of the scene graph: `child` is held by `parent` (`None` = floor, ceiling or a wall).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct GraphEdge {
     pub child: String,
     pub parent: Option<String>,
@@ -85,7 +92,7 @@ pub struct GraphEdge {
     pub wall: Option<usize>,
 }
 
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SceneGraph {
     pub edges: Vec<GraphEdge>,
     /// Objects standing against a wall (by wall index), whatever holds them up.
@@ -97,7 +104,7 @@ pub struct SceneGraph {
 }
 
 /// Objects of one kind decided together: one asset, one scale (the medoid of theirs).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ObjectGroup {
     /// Object ids, sorted.
     pub members: Vec<String>,
@@ -117,7 +124,7 @@ impl SceneGraph {
 }
 
 /// Where a layout came from, so any result can be traced and replayed.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Provenance {
     pub job_id: String,
     pub seed: u64,
@@ -144,7 +151,7 @@ impl Provenance {
 
 /// A correction of the guide's depth found from the scene itself: the true depth is
 /// `(d / warp(u, v) − shift_m) / scale` for a guide depth `d` at pixel (u, v) (both in −1..1).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DepthCorrection {
     /// From the real heights of the retrieved assets (1 where none was made).
     pub scale: f32,
@@ -156,7 +163,7 @@ pub struct DepthCorrection {
     pub warp: Option<[f32; 6]>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Layout {
     pub version: u32,
     pub room: Room,

@@ -3,7 +3,8 @@
 //! Everything another crate needs to agree on lives here and nowhere else: asset metadata
 //! ([`asset`]), CPU meshes ([`mesh`]), geometry in the world frame ([`geometry`]: rotations, planes,
 //! oriented boxes, view spheres, cameras), layouts and scene graphs ([`layout`]), generation jobs and their states
-//! ([`job`]), stage timings ([`timings`]), dataset rows ([`dataset`]) and the Arrow schemas of the Parquet files ([`schema`]).
+//! ([`job`]), stage timings ([`timings`]), dataset rows ([`dataset`]), the Arrow schemas of the Parquet files ([`schema`])
+//! and the JSON Schemas of the JSON files ([`contracts`]).
 //!
 //! Conventions (README.md, "Conventions"): metres, right-handed world with **+Z up**; assets in their
 //! canonical frame face **−Y** with the origin at the bottom centre of their bounding box; cameras use
@@ -11,6 +12,7 @@
 //! No GPU and no heavy I/O in this crate.
 
 pub mod asset;
+pub mod contracts;
 pub mod dataset;
 pub mod error;
 pub mod geometry;

@@ -15,22 +15,52 @@ pub struct Texture {
     pub rgba: Vec<u8>,
 }
 
-/// The part of a material the renderer and the features use: base colour and its texture.
+/// A PBR material as glTF's metallic-roughness model has it. The renderer and the features use
+/// the base colour and its texture; the rest is carried so exported scenes keep the source look.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Material {
     pub name: String,
     /// Linear RGBA multiplier of the texture (or the colour itself when there is none).
     pub base_color: [f32; 4],
     pub texture: Option<Texture>,
+    /// Metalness, 0 (dielectric) to 1.
+    #[serde(default)]
+    pub metallic: f32,
+    /// Perceptual roughness, 0 (mirror) to 1.
+    #[serde(default = "default_roughness")]
+    pub roughness: f32,
+    /// Roughness in green, metalness in blue (glTF's packing), multiplied by the factors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub metallic_roughness_texture: Option<Texture>,
+    /// Tangent-space normal map (+Y up in the texture, as glTF).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_texture: Option<Texture>,
+}
+
+/// A matte dielectric is what a model that says nothing about its surface most likely shows.
+pub const DEFAULT_ROUGHNESS: f32 = 0.8;
+
+fn default_roughness() -> f32 {
+    DEFAULT_ROUGHNESS
 }
 
 impl Material {
+    /// A plain matte colour.
     pub fn colored(name: impl Into<String>, rgb: [f32; 3]) -> Self {
         Material {
             name: name.into(),
             base_color: [rgb[0], rgb[1], rgb[2], 1.0],
             texture: None,
+            metallic: 0.0,
+            roughness: DEFAULT_ROUGHNESS,
+            metallic_roughness_texture: None,
+            normal_texture: None,
         }
+    }
+
+    /// Whether any texture is sampled, so the primitives need texture coordinates.
+    pub fn is_textured(&self) -> bool {
+        self.texture.is_some() || self.metallic_roughness_texture.is_some() || self.normal_texture.is_some()
     }
 }
 

@@ -19,7 +19,9 @@ use crate::guide::image::ImageGuideFiles;
 use crate::guide::registry::{GuideSourceKind, PerceptionKind, SourceConfig};
 use crate::guide::{GuideRequest, GuideSource};
 use crate::metrics::Metrics;
-use crate::output::folder::write_scene;
+use crate::output::export::SceneFormat;
+use crate::output::folder::{SceneOutput, write_scene};
+use crate::output::scene_glb::{MeshStorage, SceneContext};
 use crate::output::write_layout;
 use crate::pipeline::Pipeline;
 use crate::queue::{Handler, JobFailure};
@@ -61,6 +63,10 @@ pub struct JobRunner {
     pub size: u32,
     /// Largest user guide image read (0: the default cap).
     pub max_guide_pixels: u64,
+    /// How each scene.glb holds the asset meshes.
+    pub meshes: MeshStorage,
+    /// The scene files each job writes (`layout-json`, what marks a finished scene, always).
+    pub formats: Vec<SceneFormat>,
     pub metrics: Option<Arc<Metrics>>,
 }
 
@@ -109,6 +115,8 @@ impl JobRunner {
             roots: Roots::new(inputs, dataset.to_path_buf()),
             size: 512,
             max_guide_pixels: 0,
+            meshes: MeshStorage::Embedded,
+            formats: SceneFormat::DEFAULT.to_vec(),
             metrics: None,
         })
     }
@@ -202,7 +210,17 @@ impl JobRunner {
         let written = self
             .dataset
             .write_outputs(job, |dir| {
-                write_scene(dir, &observation, &layout, Some(&unrefined), library, ctx, renderer)?;
+                let context = SceneContext {
+                    meshes: self.meshes,
+                    prompt: prompt.map(str::to_owned),
+                };
+                let scene = SceneOutput {
+                    layout: &layout,
+                    unrefined: Some(&unrefined),
+                    formats: &SceneFormat::with_layout(&self.formats),
+                    context: &context,
+                };
+                write_scene(dir, &observation, &scene, library, ctx, renderer)?;
                 if let Some(truth) = &truth {
                     write_layout(&dir.join("truth_layout.json"), truth)?;
                 }

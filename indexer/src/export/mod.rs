@@ -2,4 +2,6 @@
 
 pub mod glb;
 
-pub use glb::{GlbNode, mesh_to_glb, write_glb};
+pub use glb::{
+    ExternalGlb, GlbNode, GlbScene, MeshSource, NodeId, PerspectiveCamera, SceneNode, mesh_to_glb, write_glb,
+};

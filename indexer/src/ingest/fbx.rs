@@ -594,9 +594,9 @@ fn material(
         Some(t) => texture(t.node(), t.video_clip().map(|c| c.node()), path, folder, limits, files)?,
     };
     Ok(Material {
-        name: m.name().unwrap_or("material").to_owned(),
         base_color: [color[0], color[1], color[2], alpha],
         texture,
+        ..Material::colored(m.name().unwrap_or("material"), color)
     })
 }
 

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use glam::{Mat3, Mat4, Vec3};
-use imaginarium_shared::mesh::{Material, Mesh, Primitive, Texture};
+use imaginarium_shared::mesh::{DEFAULT_ROUGHNESS, Material, Mesh, Primitive, Texture};
 
 use super::confine::{AssetFolder, Unreadable, percent_decode};
 use crate::{IndexerError, Result};
@@ -267,7 +267,7 @@ fn gltf_image_bytes(
     }
 }
 
-/// The base-colour textures the materials use, decoded once each: a missing or undecodable image
+/// The textures the materials use (base colour, metallic-roughness, normal), decoded once each: a missing or undecodable image
 /// costs only its texture (the material keeps its colour); one that leads out of the folder
 /// fails the model.
 fn gltf_textures(
@@ -280,11 +280,16 @@ fn gltf_textures(
 ) -> Result<HashMap<usize, Texture>> {
     let mut out = HashMap::new();
     let mut tried = std::collections::HashSet::new();
-    for m in doc.materials() {
-        let Some(info) = m.pbr_metallic_roughness().base_color_texture() else {
-            continue;
-        };
-        let image = info.texture().source();
+    let used = doc.materials().flat_map(|m| {
+        let pbr = m.pbr_metallic_roughness();
+        [
+            pbr.base_color_texture().map(|t| t.texture()),
+            pbr.metallic_roughness_texture().map(|t| t.texture()),
+            m.normal_texture().map(|t| t.texture()),
+        ]
+    });
+    for texture in used.flatten() {
+        let image = texture.source();
         if !tried.insert(image.index()) {
             continue;
         }
@@ -301,6 +306,15 @@ fn gltf_textures(
         }
     }
     Ok(out)
+}
+
+/// Blinn-Phong's specular exponent (MTL `Ns`, 0–1000) as PBR roughness: the usual mapping
+/// α = √(2 / (Ns + 2)) of the exponent to a GGX width, and roughness = √α.
+fn roughness_from_shininess(ns: f32) -> f32 {
+    if !ns.is_finite() || ns < 0.0 {
+        return DEFAULT_ROUGHNESS;
+    }
+    (2.0 / (ns + 2.0)).sqrt().sqrt().clamp(0.0, 1.0)
 }
 
 impl ModelLoader for GltfLoader {
@@ -384,17 +398,19 @@ impl ModelLoader for GltfLoader {
                 let key = gmat.index();
                 let material = *material_of.entry(key).or_insert_with(|| {
                     let pbr = gmat.pbr_metallic_roughness();
-                    let texture = pbr
-                        .base_color_texture()
-                        .and_then(|info| textures.get(&info.texture().source().index()).cloned());
+                    let decoded = |t: Option<gltf::Texture>| t.and_then(|t| textures.get(&t.source().index()).cloned());
                     mesh.materials.push(Material {
                         name: gmat.name().unwrap_or("material").to_owned(),
                         base_color: pbr.base_color_factor(),
-                        texture,
+                        texture: decoded(pbr.base_color_texture().map(|i| i.texture())),
+                        metallic: pbr.metallic_factor().clamp(0.0, 1.0),
+                        roughness: pbr.roughness_factor().clamp(0.0, 1.0),
+                        metallic_roughness_texture: decoded(pbr.metallic_roughness_texture().map(|i| i.texture())),
+                        normal_texture: decoded(gmat.normal_texture().map(|i| i.texture())),
                     });
                     mesh.materials.len() - 1
                 });
-                let has_texture = mesh.materials[material].texture.is_some();
+                let has_texture = mesh.materials[material].is_textured();
                 let uvs: Vec<[f32; 2]> = if has_texture {
                     reader
                         .read_tex_coords(0)
@@ -507,9 +523,10 @@ impl ModelLoader for ObjLoader {
             };
             let d = m.diffuse.unwrap_or([0.8, 0.8, 0.8]);
             mesh.materials.push(Material {
-                name: m.name.clone(),
                 base_color: [d[0], d[1], d[2], m.dissolve.unwrap_or(1.0)],
                 texture,
+                roughness: m.shininess.map_or(DEFAULT_ROUGHNESS, roughness_from_shininess),
+                ..Material::colored(m.name.clone(), d)
             });
         }
         let default_material = mesh.materials.len();
@@ -538,7 +555,7 @@ impl ModelLoader for ObjLoader {
                     Vec::new()
                 },
                 // OBJ's v runs bottom-up, glTF's (and ours) top-down.
-                uvs: if mesh.materials[material].texture.is_some() && m.texcoords.len() / 2 == positions.len() {
+                uvs: if mesh.materials[material].is_textured() && m.texcoords.len() / 2 == positions.len() {
                     m.texcoords.chunks_exact(2).map(|c| [c[0], 1.0 - c[1]]).collect()
                 } else {
                     Vec::new()

@@ -17,9 +17,8 @@ impl MeshBuilder {
 
     pub fn textured(&mut self, name: &str, rgb: [f32; 3], texture: Option<Texture>) -> usize {
         self.mesh.materials.push(Material {
-            name: name.into(),
-            base_color: [rgb[0], rgb[1], rgb[2], 1.0],
             texture,
+            ..Material::colored(name, rgb)
         });
         self.mesh.primitives.push(Primitive {
             material: self.mesh.materials.len() - 1,

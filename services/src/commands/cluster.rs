@@ -10,6 +10,8 @@ use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
 use imaginarium_workers::dataset::compact::compact;
 use imaginarium_workers::guide::registry::{GuideSourceKind, PerceptionKind};
 use imaginarium_workers::metrics::Metrics;
+use imaginarium_workers::output::export::SceneFormat;
+use imaginarium_workers::output::scene_glb::MeshStorage;
 use imaginarium_workers::queue::QueueConfig;
 use imaginarium_workers::queue::amqp::{Broker, WorkEnd, WorkLimits};
 use imaginarium_workers::queue::memory::MemoryQueue;
@@ -103,6 +105,13 @@ pub struct LibraryArgs {
     /// How image jobs' pictures are seen.
     #[arg(long, value_enum, env = "IMAGINARIUM_PERCEPTION", default_value_t = PerceptionKind::ExactFiles)]
     pub perception: PerceptionKind,
+    /// How each scene.glb holds the asset meshes: a copy each, or references (relative URIs) to
+    /// the catalog's GLBs, so a dataset stores each asset once (the catalog must stay beside it).
+    #[arg(long, value_enum, env = "IMAGINARIUM_SCENE_MESHES", default_value_t = MeshStorage::Embedded)]
+    pub meshes: MeshStorage,
+    /// Scene files each job writes (comma-separated); layout.json is always written.
+    #[arg(long, value_enum, value_delimiter = ',', env = "IMAGINARIUM_SCENE_FORMATS", default_values_t = SceneFormat::DEFAULT.to_vec())]
+    pub formats: Vec<SceneFormat>,
 }
 
 impl LibraryArgs {
@@ -117,6 +126,8 @@ impl LibraryArgs {
         let mut runner = JobRunner::new(&self.catalog, &self.index, dataset, guides)?;
         runner.roots.inputs.extend(input_roots.iter().cloned());
         runner.max_guide_pixels = self.max_guide_pixels;
+        runner.meshes = self.meshes;
+        runner.formats = self.formats.clone();
         Ok(runner)
     }
 }

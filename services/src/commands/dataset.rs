@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use imaginarium_shared::job::Job;
 use imaginarium_workers::dataset::compact::{compact, verify};
+use imaginarium_workers::dataset::export::{DatasetFormat, ExportOptions, export_dataset};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
@@ -24,6 +25,28 @@ pub enum Command {
         /// A JSONL of the submitted jobs (as `submit --jsonl` takes), or a text file of job ids.
         #[arg(long)]
         jobs: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Export the scenes for ML tools: Hugging Face `datasets` Parquet shards (images embedded)
+    /// or WebDataset tar shards, with a dataset card (README.md). Unreadable scenes are reported
+    /// and skipped; exit 1 if any was.
+    Export {
+        root: PathBuf,
+        #[arg(long, value_enum, default_value_t = DatasetFormat::Hf)]
+        format: DatasetFormat,
+        /// Where the export goes (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// The catalog of the assets, for the licences on the card.
+        #[arg(long, default_value = "out/catalog")]
+        catalog: PathBuf,
+        /// Scenes per shard.
+        #[arg(long, default_value_t = 256)]
+        shard_scenes: usize,
+        /// Put each scene.glb into the WebDataset samples too.
+        #[arg(long)]
+        with_glb: bool,
         #[arg(long)]
         json: bool,
     },
@@ -69,6 +92,53 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 }
             }
             Ok(if r.unreadable.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            })
+        }
+        Command::Export {
+            root,
+            format,
+            out,
+            catalog,
+            shard_scenes,
+            with_glb,
+            json,
+        } => {
+            let records = match imaginarium_indexer::ingest::read_catalog(&catalog) {
+                Ok(records) => Some(records),
+                Err(e) => {
+                    eprintln!("catalog {}: {e}; the card lists licences as unknown", catalog.display());
+                    None
+                }
+            };
+            let options = ExportOptions {
+                format,
+                shard_scenes,
+                with_glb,
+                catalog: records,
+            };
+            let r = export_dataset(&root, &out, &options)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                println!(
+                    "{} → {} ({format}): {} scenes, {} objects in {} files",
+                    root.display(),
+                    out.display(),
+                    r.scenes,
+                    r.objects,
+                    r.files.len()
+                );
+                for s in &r.skipped {
+                    eprintln!("skipped: {s}");
+                }
+                for m in &r.missing {
+                    eprintln!("missing: {m}");
+                }
+            }
+            Ok(if r.skipped.is_empty() {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::FAILURE

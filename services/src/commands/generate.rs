@@ -12,7 +12,9 @@ use imaginarium_workers::evaluate::harness::{
 use imaginarium_workers::guide::perception::{DepthError, ErrorKind, PerceptionLevel};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
-use imaginarium_workers::output::folder::write_scene;
+use imaginarium_workers::output::export::SceneFormat;
+use imaginarium_workers::output::folder::{SceneOutput, write_scene};
+use imaginarium_workers::output::scene_glb::{MeshStorage, SceneContext};
 use imaginarium_workers::output::write_layout;
 use imaginarium_workers::pipeline::Pipeline;
 use imaginarium_workers::reconstruct::ReconstructOptions;
@@ -41,6 +43,12 @@ pub struct Args {
     /// holds, as `eval --level category` does.
     #[arg(long)]
     guide_catalog: Option<PathBuf>,
+    /// How scene.glb holds the asset meshes: a copy each, or references to the catalog's GLBs.
+    #[arg(long, value_enum, default_value_t = MeshStorage::Embedded)]
+    meshes: MeshStorage,
+    /// Scene files to write (comma-separated); layout.json is always written.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = SceneFormat::DEFAULT.to_vec())]
+    formats: Vec<SceneFormat>,
 }
 
 /// The catalog's index, built on first use.
@@ -75,11 +83,20 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let ctx = GpuContext::new()?;
     let mut renderer = Renderer::new(&ctx);
     renderer.settings.background = [0.75, 0.78, 0.82];
+    let context = SceneContext {
+        meshes: a.meshes,
+        prompt: Some(a.prompt.clone()),
+    };
+    let scene = SceneOutput {
+        layout: &layout,
+        unrefined: Some(&unrefined),
+        formats: &SceneFormat::with_layout(&a.formats),
+        context: &context,
+    };
     write_scene(
         &a.out,
         &guide.observation,
-        &layout,
-        Some(&unrefined),
+        &scene,
         pipeline.library_mut(),
         &ctx,
         &mut renderer,
@@ -444,6 +461,12 @@ pub struct ReconstructArgs {
     catalog: PathBuf,
     #[arg(long, default_value = "out/index")]
     index: PathBuf,
+    /// How scene.glb holds the asset meshes: a copy each, or references to the catalog's GLBs.
+    #[arg(long, value_enum, default_value_t = MeshStorage::Embedded)]
+    meshes: MeshStorage,
+    /// Scene files to write (comma-separated); layout.json is always written.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = SceneFormat::DEFAULT.to_vec())]
+    formats: Vec<SceneFormat>,
 }
 
 pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
@@ -465,11 +488,20 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
     let ctx = GpuContext::new()?;
     let mut renderer = Renderer::new(&ctx);
     renderer.settings.background = [0.75, 0.78, 0.82];
+    let context = SceneContext {
+        meshes: a.meshes,
+        prompt: None,
+    };
+    let scene = SceneOutput {
+        layout: &layout,
+        unrefined: Some(&unrefined),
+        formats: &SceneFormat::with_layout(&a.formats),
+        context: &context,
+    };
     write_scene(
         &a.out,
         &observation,
-        &layout,
-        Some(&unrefined),
+        &scene,
         pipeline.library_mut(),
         &ctx,
         &mut renderer,

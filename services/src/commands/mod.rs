@@ -11,7 +11,9 @@ mod index;
 mod ingest;
 mod library;
 mod perturb;
+mod schema;
 mod search;
+mod view;
 
 use std::process::ExitCode;
 
@@ -56,6 +58,11 @@ enum Command {
     Reconstruct(generate::ReconstructArgs),
     /// Write a copy of a guide folder with a depth model's and a segmenter's errors applied.
     Perturb(perturb::Args),
+    /// Print (or write with --out) the JSON Schemas of asset.json, layout.json and job messages.
+    Schema(schema::Args),
+    /// Serve a web page to look at a dataset: scenes, pictures, an orbitable 3D view of each
+    /// scene.glb with its objects' metadata and support tree.
+    View(view::Args),
     /// Reconstruct procedural scenes and print the paper's fidelity table.
     Eval(generate::EvalArgs),
     /// Compose a procedural scene for a prompt and render its guide (image, depth, masks, labels)
@@ -97,6 +104,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::IndexMerge(a) => index::merge(a),
         Command::Search(a) => search::run(a),
         Command::Dataset(c) => dataset::run(c),
+        Command::View(a) => view::run(a),
+        Command::Schema(a) => schema::run(a),
         Command::Api(a) => api::run(a),
     }
 }

@@ -7,7 +7,7 @@ use super::rotation::wxyz;
 use crate::{Error, Result};
 
 /// Intrinsics K in pixels, with the image size they belong to.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Intrinsics {
     pub fx: f32,
     pub fy: f32,
@@ -112,10 +112,13 @@ impl Intrinsics {
 }
 
 /// Where a camera is: world-from-camera rotation (OpenCV axes) and position.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct CameraPose {
+    /// Unit quaternion `[w, x, y, z]`.
     #[serde(with = "wxyz")]
+    #[schemars(with = "[f32; 4]")]
     pub rotation: Quat,
+    #[schemars(with = "[f32; 3]")]
     pub position: Vec3,
 }
 

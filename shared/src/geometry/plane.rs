@@ -5,8 +5,9 @@ use serde::{Deserialize, Serialize};
 
 use super::linalg::{covariance, symmetric_eigen};
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Plane {
+    #[schemars(with = "[f32; 3]")]
     pub normal: Vec3,
     pub d: f32,
 }

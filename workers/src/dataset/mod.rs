@@ -8,6 +8,7 @@
 //! `job.json` and `layout.json` at compaction.
 
 pub mod compact;
+pub mod export;
 pub mod parts;
 
 use std::path::{Path, PathBuf};

@@ -7,6 +7,7 @@ use imaginarium_indexer::render::{GpuContext, RenderedView, Renderer, ViewCamera
 use imaginarium_shared::layout::Layout;
 
 use super::export::{SceneFormat, export_scene};
+use super::scene_glb::SceneContext;
 use super::{side_by_side, write_depth_png, write_ids_png, write_observation};
 use crate::guide::Observation;
 use crate::scene::{AssetLibrary, render_layout};
@@ -20,10 +21,11 @@ pub fn write_scene_files(
     layout: &Layout,
     library: &mut AssetLibrary,
     formats: &[SceneFormat],
+    context: &SceneContext,
 ) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| PipelineError::Other(format!("{}: {e}", dir.display())))?;
     write_observation(dir, observation)?;
-    export_scene(dir, layout, library, formats)
+    export_scene(dir, layout, library, formats, context)
 }
 
 /// Renders the layout from the guide's camera into `result.png` with `result_depth.png` (mm) and
@@ -88,16 +90,30 @@ fn render_one(
         .ok_or_else(|| PipelineError::Other("no render".into()))
 }
 
-/// A whole scene folder: [`write_scene_files`] in every format, then [`render_scene_pictures`].
+/// What a scene folder holds: the layout and what to export it with.
+pub struct SceneOutput<'a> {
+    pub layout: &'a Layout,
+    /// The layout before refinement, for the before/after picture.
+    pub unrefined: Option<&'a Layout>,
+    pub formats: &'a [SceneFormat],
+    pub context: &'a SceneContext,
+}
+
+/// A whole scene folder: [`write_scene_files`], then [`render_scene_pictures`].
 pub fn write_scene(
     dir: &Path,
     observation: &Observation,
-    layout: &Layout,
-    unrefined: Option<&Layout>,
+    scene: &SceneOutput<'_>,
     library: &mut AssetLibrary,
     ctx: &GpuContext,
     renderer: &mut Renderer,
 ) -> Result<()> {
-    write_scene_files(dir, observation, layout, library, SceneFormat::ALL)?;
+    let SceneOutput {
+        layout,
+        unrefined,
+        formats,
+        context,
+    } = *scene;
+    write_scene_files(dir, observation, layout, library, formats, context)?;
     render_scene_pictures(dir, observation, layout, unrefined, library, ctx, renderer)
 }

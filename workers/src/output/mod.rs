@@ -1,18 +1,20 @@
 //! Writing a scene's files: `layout.json`, `scene.glb`, the guide's image, depth,
 //! instance mask and labels, and pictures. Every file is written atomically. [`export`] holds the
-//! formats other tools load; [`folder`] writes a whole scene folder, with or without a renderer.
+//! formats other tools load ([`scene_glb`] the richest); [`folder`] writes a whole scene folder, with or without a renderer.
 
 pub mod export;
 pub mod folder;
+pub mod interchange;
+pub mod scene_glb;
+pub mod usd;
 
 use std::path::Path;
 
-use imaginarium_indexer::export::{GlbNode, write_glb};
 use imaginarium_indexer::store::write_atomic;
 use imaginarium_shared::layout::Layout;
 
 use crate::guide::Observation;
-use crate::scene::{AssetLibrary, object_transform, room_meshes};
+use crate::scene::AssetLibrary;
 use crate::{PipelineError, Result};
 
 fn png(img: &image::DynamicImage) -> Result<Vec<u8>> {
@@ -67,39 +69,10 @@ pub fn write_layout(path: &Path, layout: &Layout) -> Result<()> {
     Ok(())
 }
 
-/// The layout as one glTF scene: room surfaces and every placed asset, +Y up for other tools.
+/// The layout as `scene.glb` with its meshes embedded (see [`scene_glb`] for the rest).
 pub fn write_scene_glb(path: &Path, layout: &Layout, library: &mut AssetLibrary) -> Result<()> {
-    for o in &layout.objects {
-        library.mesh(&o.asset_id)?;
-    }
-    let (floor, walls) = room_meshes(&layout.room);
-    let mut nodes = vec![
-        GlbNode {
-            name: "floor".into(),
-            mesh: &floor,
-            transform: glam::Mat4::IDENTITY,
-        },
-        GlbNode {
-            name: "walls".into(),
-            mesh: &walls,
-            transform: glam::Mat4::IDENTITY,
-        },
-    ];
-    let meshes: Vec<_> = layout
-        .objects
-        .iter()
-        .map(|o| (o, library.cached(&o.asset_id)))
-        .collect();
-    for (o, mesh) in meshes {
-        let mesh = mesh.ok_or_else(|| PipelineError::Other(format!("asset {} not loaded", o.asset_id)))?;
-        nodes.push(GlbNode {
-            name: format!("{} ({})", o.id, o.asset_id),
-            mesh,
-            transform: object_transform(o),
-        });
-    }
-    write_atomic(path, &write_glb(&nodes)?)?;
-    Ok(())
+    let glb = scene_glb::scene_glb(path, layout, library, &scene_glb::SceneContext::default())?;
+    Ok(write_atomic(path, &glb)?)
 }
 
 /// Two pictures side by side (guide | result) at the same height.

@@ -13,7 +13,7 @@
 //! so they survive a restart; a job whose scene is in the dataset reads `done` even if its event
 //! was never seen.
 
-mod serve;
+pub(super) mod serve;
 mod store;
 
 use std::net::SocketAddr;

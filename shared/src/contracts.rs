@@ -1,0 +1,97 @@
+//! JSON Schemas of the files people and other tools write or read — `asset.json`, `layout.json`
+//! and job messages (`job.json`) — generated from the types that define them, so the documents in
+//! `docs/schemas/` cannot drift from the code (a test compares them; `imaginarium schema --out
+//! docs/schemas` rewrites them).
+
+use serde_json::Value;
+
+use crate::asset::AssetMeta;
+use crate::job::Job;
+use crate::layout::Layout;
+
+/// The version of the schema documents' layout; bump it with a contract change.
+pub const SCHEMA_DOCS_VERSION: u32 = 1;
+
+/// Each schema by the file name it is published under.
+pub fn json_schemas() -> Vec<(&'static str, Value)> {
+    let doc = |schema: schemars::Schema, id: &str, title: &str| {
+        let mut v = schema.to_value();
+        v["$id"] = Value::String(format!("https://imaginarium.invalid/schemas/{id}"));
+        v["title"] = Value::String(title.to_owned());
+        v
+    };
+    vec![
+        (
+            "asset.schema.json",
+            doc(
+                schemars::schema_for!(AssetMeta),
+                "asset.schema.json",
+                "asset.json: one library asset",
+            ),
+        ),
+        (
+            "layout.schema.json",
+            doc(
+                schemars::schema_for!(Layout),
+                "layout.schema.json",
+                "layout.json: one scene's layout",
+            ),
+        ),
+        (
+            "job.schema.json",
+            doc(
+                schemars::schema_for!(Job),
+                "job.schema.json",
+                "A generation or index-shard job message",
+            ),
+        ),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_published_schemas_are_the_generated_ones() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/schemas");
+        for (name, schema) in json_schemas() {
+            let published = std::fs::read_to_string(dir.join(name)).unwrap_or_default();
+            let generated = serde_json::to_string_pretty(&schema).unwrap() + "\n";
+            assert!(
+                published == generated,
+                "docs/schemas/{name} is out of date: run `imaginarium schema --out docs/schemas`"
+            );
+        }
+    }
+
+    #[test]
+    fn closed_sets_are_enums_in_the_schemas() {
+        let layout = json_schemas()
+            .into_iter()
+            .find(|(n, _)| *n == "layout.schema.json")
+            .unwrap()
+            .1;
+        let relation = &layout["$defs"]["Relation"];
+        assert_eq!(
+            relation["enum"],
+            serde_json::json!(["floor", "on", "inside", "ceiling", "wall"]),
+            "{relation}"
+        );
+        let asset = json_schemas()
+            .into_iter()
+            .find(|(n, _)| *n == "asset.schema.json")
+            .unwrap()
+            .1;
+        assert_eq!(
+            asset["additionalProperties"], false,
+            "unknown asset.json keys are refused"
+        );
+        assert!(
+            asset["required"]
+                .as_array()
+                .unwrap()
+                .contains(&serde_json::json!("scaling_strategy"))
+        );
+    }
+}
