@@ -449,3 +449,64 @@ fn authors_full_column_shape_ingests_every_row() {
         "the curation flag is reported, the asset kept"
     );
 }
+
+#[test]
+fn pbr_materials_survive_ingest_and_the_catalog_glb() {
+    use imaginarium_shared::mesh::{Material, Mesh, Primitive, Texture};
+    let tmp = tempfile::tempdir().unwrap();
+    let lib = tmp.path().join("lib");
+    let texture = |v: u8| Texture {
+        width: 2,
+        height: 2,
+        rgba: vec![v; 16],
+    };
+    let mesh = Mesh {
+        primitives: vec![Primitive {
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+            normals: vec![[0.0, 0.0, 1.0]; 4],
+            uvs: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+            indices: vec![0, 1, 2, 0, 2, 3],
+            material: 0,
+        }],
+        materials: vec![Material {
+            metallic: 0.9,
+            roughness: 0.3,
+            texture: Some(texture(200)),
+            metallic_roughness_texture: Some(texture(100)),
+            normal_texture: Some(texture(128)),
+            ..Material::colored("brushed steel", [0.6, 0.6, 0.65])
+        }],
+    };
+    let glb = imaginarium_indexer::export::mesh_to_glb(&mesh, "plate").unwrap();
+    std::fs::create_dir_all(lib.join("plate")).unwrap();
+    std::fs::write(lib.join("plate/model.glb"), glb).unwrap();
+    sidecar(&lib, "plate", "model.glb", r#","up_axis":"+z","front_axis":"-y""#);
+    // An OBJ whose MTL gives a Blinn-Phong exponent: Ns 98 is roughness (2 / 100)^(1/4) = 0.376.
+    write(
+        &lib.join("cube/cube.obj"),
+        &format!("mtllib cube.mtl\nusemtl shiny\n{}", cube_obj()),
+    );
+    write(&lib.join("cube/cube.mtl"), "newmtl shiny\nKd 0.5 0.5 0.5\nNs 98\n");
+    sidecar(&lib, "cube", "cube.obj", "");
+    let cat = tmp.path().join("cat");
+    let report = ingest(&lib, &cat, &IngestOptions::default()).unwrap();
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let records = read_catalog(&cat).unwrap();
+    let plate = records.iter().find(|r| r.meta.id == "plate").unwrap();
+    let m = &load_canonical_mesh(&cat, plate).unwrap().materials[0];
+    assert!(
+        (m.metallic - 0.9).abs() < 1e-6 && (m.roughness - 0.3).abs() < 1e-6,
+        "{m:?}"
+    );
+    assert_eq!(m.texture.as_ref().map(|t| t.rgba[0]), Some(200));
+    assert_eq!(m.metallic_roughness_texture.as_ref().map(|t| t.rgba[0]), Some(100));
+    assert_eq!(m.normal_texture.as_ref().map(|t| t.rgba[0]), Some(128));
+    let cube = records.iter().find(|r| r.meta.id == "cube").unwrap();
+    let shiny = load_canonical_mesh(&cat, cube).unwrap();
+    let shiny = shiny.materials.iter().find(|m| m.name == "shiny").unwrap();
+    assert!(
+        (shiny.roughness - 0.02f32.powf(0.25)).abs() < 1e-4,
+        "{}",
+        shiny.roughness
+    );
+}

@@ -117,6 +117,10 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(dom.contains("data-nonblank=\"true\""), "the 3D view is blank:\n{dom}");
+    assert!(
+        dom.contains("data-camera=\"guide\""),
+        "the 3D view starts from the guide camera:\n{dom}"
+    );
     let mut listed: Vec<&str> = dom
         .split("data-object=\"")
         .skip(1)

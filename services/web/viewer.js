@@ -1,4 +1,5 @@
-// The viewer's behaviour: fetch the scene list, show the scene named in ?scene= (or the first),
+// The viewer's behaviour: fetch the scene list, show the scene named in ?scene= (or the first)
+// with the object in ?object= picked,
 // load its scene.glb with three.js, and keep the object list, the picked object's metadata and
 // the 3D view in step. When the 3D view has drawn, #view gets data-state="ready" and
 // data-nonblank="true|false" (whether any pixel differs from the background), which the browser
@@ -38,6 +39,8 @@ async function main() {
   const layout = await (await fetch(sceneUrl(current, 'layout.json'))).json();
   listObjects(layout);
   if (current.files.includes('scene.glb')) await show3d(current, layout);
+  const object = new URLSearchParams(location.search).get('object');
+  if (object) pick(object);
 }
 
 /// The support tree as nested lists, each entry clickable.
@@ -51,8 +54,8 @@ function listObjects(layout) {
   }
   const build = (parent, list) => {
     for (const o of children.get(parent) || []) {
-      const li = el('li', { 'data-object': o.id }, `${o.id} — ${o.category} (${o.asset_id}, ${o.relation})`);
-      li.addEventListener('click', () => pick(o.id));
+      const li = el('li', { 'data-object': o.id }, el('span', {}, `${o.id} — ${o.category} (${o.asset_id}, ${o.relation})`));
+      li.firstChild.addEventListener('click', () => pick(o.id));
       if (children.has(o.id)) {
         const sub = el('ul');
         build(o.id, sub);
@@ -79,7 +82,7 @@ async function show3d(scene, layout) {
   const view = document.getElementById('view');
   const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
   renderer.setPixelRatio(1);
-  renderer.setSize(view.clientWidth, view.clientHeight);
+  renderer.setSize(view.clientWidth, view.clientHeight, false);
   renderer.setClearColor(BACKGROUND);
   view.append(renderer.domElement);
   const world = new THREE.Scene();
@@ -90,21 +93,26 @@ async function show3d(scene, layout) {
   const gltf = await new GLTFLoader().loadAsync(sceneUrl(scene, 'scene.glb'));
   world.add(gltf.scene);
   gltf.scene.traverse((o) => { if (o.userData && o.userData.object_id) byId.set(o.userData.object_id, o); });
-  // Start from the guide camera, orbit around the middle of the room.
-  const guideCam = gltf.cameras[0];
+  // Start from the guide camera (the node in the scene: gltf.cameras holds unplaced copies),
+  // orbit around the middle of the room.
+  let guideCam = null;
+  gltf.scene.updateMatrixWorld(true);
+  gltf.scene.traverse((o) => { if (o.isCamera && !guideCam) guideCam = o; });
   const camera = new THREE.PerspectiveCamera(guideCam ? guideCam.fov : 50, view.clientWidth / view.clientHeight, 0.05, 60);
   const box = new THREE.Box3().setFromObject(gltf.scene);
   const centre = box.getCenter(new THREE.Vector3());
   if (guideCam) {
-    guideCam.updateWorldMatrix(true, false);
+    view.dataset.camera = 'guide';
     guideCam.getWorldPosition(camera.position);
     camera.quaternion.copy(guideCam.getWorldQuaternion(new THREE.Quaternion()));
   } else {
     camera.position.copy(centre).add(new THREE.Vector3(0, box.getSize(new THREE.Vector3()).length() * 0.6, 0.1));
   }
-  const controls = new OrbitControls(camera, renderer.domElement);
+  // The target before the controls exist: their constructor turns the camera to the origin.
   const forward = new THREE.Vector3(0, 0, -1).applyQuaternion(camera.quaternion);
-  controls.target.copy(camera.position).addScaledVector(forward, camera.position.distanceTo(centre));
+  const target = camera.position.clone().addScaledVector(forward, camera.position.distanceTo(centre));
+  const controls = new OrbitControls(camera, renderer.domElement);
+  controls.target.copy(target);
   controls.update();
   const raycaster = new THREE.Raycaster();
   renderer.domElement.addEventListener('click', (event) => {
@@ -119,6 +127,13 @@ async function show3d(scene, layout) {
   });
   const draw = () => renderer.render(world, camera);
   controls.addEventListener('change', draw);
+  // Fill the panel as the page settles (pictures load after the canvas is made).
+  new ResizeObserver(() => {
+    renderer.setSize(view.clientWidth, view.clientHeight, false);
+    camera.aspect = view.clientWidth / Math.max(1, view.clientHeight);
+    camera.updateProjectionMatrix();
+    draw();
+  }).observe(view);
   draw();
   view.dataset.nonblank = String(nonBlank(renderer));
   view.dataset.objects = String(byId.size);

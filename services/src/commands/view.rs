@@ -135,7 +135,7 @@ fn describe(folder: &SceneFolder) -> Value {
     json!({
         "id": folder.rel,
         "job_id": job.as_ref().and_then(|j| j.get("job_id")).cloned().or_else(|| layout.as_ref().map(|l| json!(l.provenance.job_id))),
-        "prompt": job.as_ref().and_then(|j| j.pointer("/spec/prompt")).cloned(),
+        "prompt": job.as_ref().and_then(|j| j.get("prompt")).cloned(),
         "seed": layout.as_ref().map(|l| l.provenance.seed),
         "objects": layout.as_ref().map_or(0, |l| l.objects.len()),
         "violations": layout.as_ref().map_or(0, |l| l.provenance.violations.len()),
