@@ -48,6 +48,47 @@ pub fn json_schemas() -> Vec<(&'static str, Value)> {
     ]
 }
 
+/// The job message's schema for embedding in another document (an OpenAPI file): its `$ref`s point
+/// under `prefix` (`#/components/schemas/`), and the definitions they name come alongside.
+pub fn job_schema_under(prefix: &str) -> (Value, serde_json::Map<String, Value>) {
+    let mut schema = schemars::schema_for!(Job).to_value();
+    let defs = schema
+        .as_object_mut()
+        .and_then(|o| {
+            o.remove("$schema");
+            o.remove("$defs")
+        })
+        .and_then(|d| d.as_object().cloned())
+        .unwrap_or_default();
+    fn rewrite(v: &mut Value, prefix: &str) {
+        match v {
+            Value::Object(o) => {
+                for (k, x) in o.iter_mut() {
+                    match x {
+                        Value::String(r) if k == "$ref" => {
+                            if let Some(name) = r.strip_prefix("#/$defs/") {
+                                *r = format!("{prefix}{name}");
+                            }
+                        }
+                        _ => rewrite(x, prefix),
+                    }
+                }
+            }
+            Value::Array(a) => a.iter_mut().for_each(|x| rewrite(x, prefix)),
+            _ => {}
+        }
+    }
+    rewrite(&mut schema, prefix);
+    let defs = defs
+        .into_iter()
+        .map(|(k, mut v)| {
+            rewrite(&mut v, prefix);
+            (k, v)
+        })
+        .collect();
+    (schema, defs)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

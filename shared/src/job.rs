@@ -149,6 +149,7 @@ impl JobOptions {
 pub struct Job {
     pub version: u32,
     /// Chosen by the submitter (a UUID); every output is keyed by it.
+    #[schemars(regex(pattern = r"^[A-Za-z0-9_-]{1,64}$"))]
     pub job_id: String,
     #[serde(flatten)]
     pub spec: JobSpec,

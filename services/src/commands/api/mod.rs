@@ -45,7 +45,22 @@ use tokio::sync::RwLock;
 use super::cluster::{BrokerArgs, metrics_response, terminated};
 use store::{JobRecord, JobStore};
 
-pub const OPENAPI: &str = include_str!("openapi.json");
+/// The routes, as written by hand beside the handlers; the schemas of what they carry are
+/// generated from the types (see [`openapi_document`]).
+const OPENAPI_PATHS: &str = include_str!("openapi.json");
+
+/// The OpenAPI document served at `/openapi.json`: the routes of `openapi.json` with the job
+/// message's schema — one variant per job kind — generated from `shared/src/job.rs`, so the
+/// published contract cannot drift from what the API accepts.
+pub fn openapi_document() -> Value {
+    let mut doc: Value = serde_json::from_str(OPENAPI_PATHS).unwrap_or_else(|_| json!({}));
+    let (job, defs) = imaginarium_shared::contracts::job_schema_under("#/components/schemas/");
+    doc["components"]["schemas"]["Job"] = job;
+    for (name, schema) in defs {
+        doc["components"]["schemas"][name] = schema;
+    }
+    doc
+}
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -412,7 +427,9 @@ async fn metrics(State(state): State<Shared>) -> impl IntoResponse {
 }
 
 async fn openapi() -> impl IntoResponse {
-    ([(header::CONTENT_TYPE, "application/json")], OPENAPI)
+    static DOC: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    let doc = DOC.get_or_init(|| openapi_document().to_string());
+    ([(header::CONTENT_TYPE, "application/json")], doc.as_str())
 }
 
 fn router(state: Shared, limits: &serve::ServerLimits) -> axum::Router {
@@ -559,8 +576,8 @@ mod tests {
 
     #[test]
     fn openapi_describes_every_route() {
-        let doc: Value = serde_json::from_str(OPENAPI).unwrap();
-        assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
+        let doc = openapi_document();
+        assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"));
         let paths: Vec<&String> = doc["paths"].as_object().unwrap().keys().collect();
         for route in [
             "/v1/jobs",
@@ -574,6 +591,31 @@ mod tests {
         }
         assert_eq!(paths.len(), 6, "a route in openapi.json that the router does not serve");
         assert!(doc["components"]["securitySchemes"]["bearer"].is_object());
+    }
+
+    #[test]
+    fn the_job_schema_is_generated_with_a_variant_per_kind() {
+        let doc = openapi_document();
+        let job = &doc["components"]["schemas"]["Job"];
+        let kinds: Vec<&str> = job["oneOf"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v["properties"]["kind"]["const"].as_str().unwrap())
+            .collect();
+        assert_eq!(kinds, ["generate", "index_shard"]);
+        assert_eq!(job["properties"]["options"]["$ref"], "#/components/schemas/JobOptions");
+        assert_eq!(
+            doc["components"]["schemas"]["JobOptions"]["additionalProperties"],
+            false
+        );
+        assert_eq!(job["properties"]["job_id"]["pattern"], "^[A-Za-z0-9_-]{1,64}$");
+        // Every reference resolves inside the document.
+        let text = doc.to_string();
+        for r in text.split("\"$ref\":\"#/components/schemas/").skip(1) {
+            let name = r.split('"').next().unwrap();
+            assert!(doc["components"]["schemas"][name].is_object(), "dangling $ref {name}");
+        }
     }
 
     #[test]
