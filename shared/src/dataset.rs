@@ -74,10 +74,7 @@ pub fn rows_for_scene(job: &Job, scene_path: &str, layout: &Layout) -> (SceneRow
             asset_id: o.asset_id.clone(),
             category: o.category.clone(),
             parent: o.parent.clone(),
-            relation: serde_json::to_value(o.relation)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_owned))
-                .unwrap_or_default(),
+            relation: o.relation.name().to_owned(),
             translation: o.translation.to_array(),
             rotation: [o.rotation.w, o.rotation.x, o.rotation.y, o.rotation.z],
             scale: o.scale.to_array(),

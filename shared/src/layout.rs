@@ -22,6 +22,19 @@ pub enum Relation {
     Wall,
 }
 
+impl Relation {
+    /// The name it has in `layout.json` (and in every table and file written from it).
+    pub fn name(self) -> &'static str {
+        match self {
+            Relation::Floor => "floor",
+            Relation::On => "on",
+            Relation::Inside => "inside",
+            Relation::Ceiling => "ceiling",
+            Relation::Wall => "wall",
+        }
+    }
+}
+
 /// A wall: its plane (normal pointing into the room) and its extent along the floor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Wall {
@@ -195,6 +208,15 @@ mod tests {
         assert!((r[0].as_f64().unwrap() - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-6);
         assert!((r[3].as_f64().unwrap() - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-6);
         assert_eq!(json["relation"], "floor");
+        for r in [
+            Relation::Floor,
+            Relation::On,
+            Relation::Inside,
+            Relation::Ceiling,
+            Relation::Wall,
+        ] {
+            assert_eq!(serde_json::to_value(r).unwrap(), r.name());
+        }
         let back: PlacedObject = serde_json::from_value(json).unwrap();
         assert!(back.rotation.abs_diff_eq(obj.rotation, 1e-6));
     }

@@ -474,7 +474,7 @@ fn scenes_batch(scenes: &[Scene]) -> Result<RecordBatch> {
             strings(objects.iter().map(|o| o.asset_id.as_str())),
             strings(objects.iter().map(|o| o.category.as_str())),
             Arc::new(StringArray::from_iter(objects.iter().map(|o| o.parent.as_deref()))),
-            strings(objects.iter().map(|o| relation_name(o.relation))),
+            strings(objects.iter().map(|o| o.relation.name())),
             fixed_floats(objects.iter().map(|o| o.translation.to_array()))?,
             fixed_floats(
                 objects
@@ -503,17 +503,6 @@ fn scenes_batch(scenes: &[Scene]) -> Result<RecordBatch> {
         scenes.iter().map(|s| s.layout.provenance.total_ms() as f32),
     )));
     RecordBatch::try_new(hf_schema(), columns).map_err(arrow_error)
-}
-
-fn relation_name(r: imaginarium_shared::layout::Relation) -> &'static str {
-    use imaginarium_shared::layout::Relation;
-    match r {
-        Relation::Floor => "floor",
-        Relation::On => "on",
-        Relation::Inside => "inside",
-        Relation::Ceiling => "ceiling",
-        Relation::Wall => "wall",
-    }
 }
 
 // ---- WebDataset ------------------------------------------------------------------------------

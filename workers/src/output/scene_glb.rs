@@ -110,7 +110,7 @@ fn loaded<'a>(library: &'a AssetLibrary, asset: &str) -> Result<&'a Mesh> {
 }
 
 /// The object's frame without its scale: where its children stand.
-fn rigid(o: &PlacedObject) -> Mat4 {
+pub(crate) fn rigid(o: &PlacedObject) -> Mat4 {
     Mat4::from_rotation_translation(o.rotation, o.translation)
 }
 

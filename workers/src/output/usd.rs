@@ -13,6 +13,7 @@ use imaginarium_indexer::store::write_atomic;
 use imaginarium_shared::layout::{Layout, PlacedObject};
 use imaginarium_shared::mesh::{Material, Mesh, Texture};
 
+use super::scene_glb::rigid;
 use crate::scene::{AssetLibrary, room_meshes};
 use crate::{PipelineError, Result};
 
@@ -142,7 +143,6 @@ struct ObjectTree<'a> {
 impl ObjectTree<'_> {
     fn write(&self, stage: &mut Stage, names: &mut Names, i: usize, parent: Option<usize>, depth: usize) {
         let o = &self.layout.objects[i];
-        let rigid = |o: &PlacedObject| Mat4::from_rotation_translation(o.rotation, o.translation);
         let local = parent.map_or(Mat4::IDENTITY, |p| rigid(&self.layout.objects[p]).inverse()) * rigid(o);
         let name = names.unique(&o.id);
         stage.line(depth, &format!("def Xform \"{name}\""));
@@ -154,7 +154,7 @@ impl ObjectTree<'_> {
             ("asset_id", Some(o.asset_id.as_str())),
             ("category", Some(o.category.as_str())),
             ("retrieval_class", meta.map(|m| m.retrieval_class.as_str())),
-            ("relation", Some(relation_name(o))),
+            ("relation", Some(o.relation.name())),
             ("parent", o.parent.as_deref()),
             ("license", meta.map(|m| m.license.as_str())),
             ("source", meta.map(|m| m.source.as_str())),
@@ -195,17 +195,6 @@ impl ObjectTree<'_> {
             self.write(stage, names, c, Some(i), depth + 1);
         }
         stage.line(depth, "}");
-    }
-}
-
-fn relation_name(o: &PlacedObject) -> &'static str {
-    use imaginarium_shared::layout::Relation;
-    match o.relation {
-        Relation::Floor => "floor",
-        Relation::On => "on",
-        Relation::Inside => "inside",
-        Relation::Ceiling => "ceiling",
-        Relation::Wall => "wall",
     }
 }
 
