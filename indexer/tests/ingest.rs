@@ -501,6 +501,27 @@ fn pbr_materials_survive_ingest_and_the_catalog_glb() {
     assert_eq!(m.texture.as_ref().map(|t| t.rgba[0]), Some(200));
     assert_eq!(m.metallic_roughness_texture.as_ref().map(|t| t.rgba[0]), Some(100));
     assert_eq!(m.normal_texture.as_ref().map(|t| t.rgba[0]), Some(128));
+    // The catalog's USD layer of the asset carries the same three maps, as Pixar's USD reads it.
+    let layer = cat.join(imaginarium_indexer::ingest::usd_layer_path("plate"));
+    let out = std::process::Command::new("python3")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/scripts/usd_check.py"))
+        .arg(&layer)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    let usd: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(usd["default_prim"], "/Asset", "{usd}");
+    assert_eq!(usd["errors"], serde_json::json!([]), "{usd}");
+    assert_eq!(usd["up_axis"], "Z", "{usd}");
+    assert_eq!(
+        usd["surface_inputs_from_textures"],
+        serde_json::json!(["diffuseColor", "metallic", "normal", "roughness"]),
+        "{usd}"
+    );
+    let textures = usd["textures"].as_array().unwrap();
+    assert_eq!(textures.len(), 3, "{usd}");
+    assert!(textures.iter().all(|t| t["resolved"] == true), "{usd}");
     let cube = records.iter().find(|r| r.meta.id == "cube").unwrap();
     let shiny = load_canonical_mesh(&cat, cube).unwrap();
     let shiny = shiny.materials.iter().find(|m| m.name == "shiny").unwrap();

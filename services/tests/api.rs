@@ -1,7 +1,8 @@
 //! The job API against the real broker, with a real worker behind it: token authentication,
 //! submissions checked whole (paths outside the roots refused with the reason), job states from
 //! the workers' events (done, failed with its error), an index-shard job, queue depths, and job
-//! states that survive a restart of the API.
+//! states that survive a restart of the API; every answer matches the schema the served OpenAPI
+//! document gives for its route and status.
 
 mod common;
 
@@ -14,6 +15,18 @@ fn state_of(port: u16, id: &str) -> Value {
     let (status, body) = http(port, "GET", &format!("/v1/jobs/{id}"), Some(TOKEN), None).unwrap();
     assert_eq!(status, 200, "{body}");
     serde_json::from_str(&body).unwrap()
+}
+
+/// Answers seen, to be checked against the OpenAPI document: route template, method, status, body.
+#[derive(Default)]
+struct Answers(Vec<Value>);
+
+impl Answers {
+    fn record(&mut self, route: &str, method: &str, status: u16, body: &str) {
+        let body: Value = serde_json::from_str(body).unwrap_or_else(|e| panic!("{method} {route}: {e}: {body}"));
+        self.0
+            .push(json!({"route": route, "method": method, "status": status, "body": body}));
+    }
 }
 
 #[test]
@@ -35,9 +48,11 @@ fn jobs_through_the_api() {
         &tmp.path().join("api.log"),
     );
 
+    let mut answers = Answers::default();
     // Without the token, nothing.
-    let (status, _) = http(port, "GET", "/v1/queues", None, None).unwrap();
+    let (status, body) = http(port, "GET", "/v1/queues", None, None).unwrap();
     assert_eq!(status, 401);
+    answers.record("/v1/queues", "get", status, &body);
     let (status, _) = http(port, "POST", "/v1/jobs", Some("wrong-token-0123456789"), Some("{}")).unwrap();
     assert_eq!(status, 401);
 
@@ -53,6 +68,7 @@ fn jobs_through_the_api() {
     ]);
     let (status, body) = http(port, "POST", "/v1/jobs", Some(TOKEN), Some(&bad.to_string())).unwrap();
     assert_eq!(status, 400, "{body}");
+    answers.record("/v1/jobs", "post", status, &body);
     let errors: Value = serde_json::from_str(&body).unwrap();
     let errors: Vec<&str> = errors["errors"]
         .as_array()
@@ -74,8 +90,9 @@ fn jobs_through_the_api() {
         "{errors:?}"
     );
     let _ = std::fs::remove_file(inputs.join(format!("link-out-{}", std::process::id())));
-    let (status, _) = http(port, "GET", "/v1/jobs/ok-1", Some(TOKEN), None).unwrap();
+    let (status, body) = http(port, "GET", "/v1/jobs/ok-1", Some(TOKEN), None).unwrap();
     assert_eq!(status, 404, "nothing of a refused submission was accepted");
+    answers.record("/v1/jobs/{id}", "get", status, &body);
 
     // Good jobs: two scenes, one guide image that is not an image (inside the roots, so
     // accepted, and failed by the worker with the reason), one index shard.
@@ -93,10 +110,12 @@ fn jobs_through_the_api() {
     ]});
     let (status, body) = http(port, "POST", "/v1/jobs", Some(TOKEN), Some(&jobs.to_string())).unwrap();
     assert_eq!(status, 202, "{body}");
+    answers.record("/v1/jobs", "post", status, &body);
     assert_eq!(serde_json::from_str::<Value>(&body).unwrap()["accepted"], 4);
     assert_eq!(state_of(port, "api-a")["state"], "queued");
     let (status, body) = http(port, "GET", "/v1/queues", Some(TOKEN), None).unwrap();
     assert_eq!(status, 200);
+    answers.record("/v1/queues", "get", status, &body);
     let depths: Value = serde_json::from_str(&body).unwrap();
     assert_eq!(depths["queues"][format!("{prefix}.generate")], 3, "{depths}");
     assert_eq!(depths["queues"][format!("{prefix}.index")], 1, "{depths}");
@@ -120,6 +139,8 @@ fn jobs_through_the_api() {
     assert_eq!(state_of(port, "api-shard")["state"], "done");
     assert!(dataset.join("shards/api-shard/manifest.json").is_file());
     let failed = state_of(port, "api-bad-image");
+    answers.record("/v1/jobs/{id}", "get", 200, &failed.to_string());
+    answers.record("/v1/jobs/{id}", "get", 200, &state_of(port, "api-a").to_string());
     assert_eq!(failed["state"], "failed", "{failed}");
     assert!(failed["error"].as_str().unwrap().contains("not-a-png"), "{failed}");
     assert!(terminate(worker).success());
@@ -137,9 +158,12 @@ fn jobs_through_the_api() {
     );
     assert_eq!(state_of(port, "api-b")["state"], "done");
     assert_eq!(state_of(port, "api-bad-image")["state"], "failed");
+    let (status, body) = http(port, "GET", "/healthz", None, None).unwrap();
+    answers.record("/healthz", "get", status, &body);
     let (status, doc) = http(port, "GET", "/openapi.json", None, None).unwrap();
     assert_eq!(status, 200);
     assert!(serde_json::from_str::<Value>(&doc).unwrap()["paths"]["/v1/jobs"].is_object());
+    check_answers(tmp.path(), &doc, &answers);
     let (status, metrics) = http(port, "GET", "/metrics", None, None).unwrap();
     assert_eq!(status, 200);
     assert!(metrics.contains("imaginarium_api_requests_total"), "{metrics}");
@@ -158,4 +182,27 @@ fn jobs_through_the_api() {
             .unwrap();
         b.delete_queues().await.unwrap();
     });
+}
+
+/// Every answer validates against its route's response schema in the served document
+/// (`tests/scripts/check_openapi_answers.py`, JSON Schema 2020-12 as OpenAPI 3.1 uses it).
+fn check_answers(tmp: &std::path::Path, doc: &str, answers: &Answers) {
+    let (doc_file, answers_file) = (tmp.join("openapi.json"), tmp.join("answers.json"));
+    std::fs::write(&doc_file, doc).unwrap();
+    std::fs::write(&answers_file, serde_json::to_vec(&answers.0).unwrap()).unwrap();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/scripts/check_openapi_answers.py");
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .arg(&doc_file)
+        .arg(&answers_file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "answers that do not match the OpenAPI document: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let checked: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(checked["checked"], answers.0.len(), "{checked}");
 }

@@ -51,6 +51,8 @@ pub enum JobKind {
 }
 
 impl JobKind {
+    pub const ALL: [JobKind; 2] = [JobKind::Generate, JobKind::IndexShard];
+
     pub fn name(self) -> &'static str {
         match self {
             JobKind::Generate => "generate",

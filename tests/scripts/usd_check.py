@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Opens a `scene.usda` with Pixar's USD (PyPI `usd-core`), runs every registered validator (what
 `usdchecker` runs in USD 25.x and later, through UsdValidation) and prints what the stage holds as JSON: stage metadata, the checker's findings, and per object
-Xform its metadata attributes, parent prim and world position.
+Xform its metadata attributes, parent prim and world position; the layers the stage composed
+(a scene with external meshes references the catalog's per-asset layers), composition errors,
+every texture file a shader names with whether it resolves, and which UsdPreviewSurface inputs
+are fed by a texture.
 
     python3 tests/scripts/usd_check.py out/scene/scene.usda
 """
@@ -23,7 +26,17 @@ def main(path):
     meshes = 0
     materials = 0
     cameras = 0
+    textures = []
+    connected = set()
     for prim in stage.Traverse():
+        if prim.IsA(UsdShade.Shader):
+            shader = UsdShade.Shader(prim)
+            if shader.GetIdAttr().Get() == "UsdPreviewSurface":
+                connected.update(i.GetBaseName() for i in shader.GetInputs() if i.HasConnectedSource())
+            file_input = shader.GetInput("file")
+            if file_input:
+                asset_path = file_input.Get()
+                textures.append({"file": asset_path.path, "resolved": bool(asset_path.resolvedPath)})
         if prim.IsA(UsdGeom.Mesh):
             meshes += 1
         if prim.IsA(UsdShade.Material):
@@ -54,6 +67,10 @@ def main(path):
         "meshes": meshes,
         "materials": materials,
         "cameras": cameras,
+        "layers": sorted(layer.identifier for layer in stage.GetUsedLayers() if not layer.anonymous),
+        "composition_errors": [str(e) for e in getattr(stage, "GetCompositionErrors", lambda: [])()],
+        "textures": textures,
+        "surface_inputs_from_textures": sorted(connected),
         "objects": objects,
     }))
 

@@ -1,7 +1,8 @@
 //! `scene.glb` as other tools see it: the Khronos glTF-Validator finds nothing wrong, with the
 //! meshes embedded and with references to the catalog's GLBs, and three.js's GLTFLoader (what a
 //! web page uses) loads the node tree of the support tree with the layout's metadata; the USD stage
-//! opens in Pixar's USD with nothing its validators object to.
+//! opens in Pixar's USD with nothing its validators object to, with its meshes in the stage and
+//! referenced from the catalog's per-asset layers.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -237,45 +238,81 @@ fn check_interchange(layout: &Layout, library: &AssetLibrary) {
 }
 
 fn check_usd(tmp: &Path, layout: &Layout, library: &mut AssetLibrary) {
-    // The same layout as a USD stage, opened and validated by Pixar's USD (usd-core).
-    let usda = tmp.join("usd").join("scene.usda");
-    std::fs::create_dir_all(usda.parent().unwrap()).unwrap();
-    imaginarium_workers::output::usd::write_usda(&usda, layout, library).unwrap();
-    let out = Command::new("python3")
-        .arg(repo().join("tests/scripts/usd_check.py"))
-        .arg(&usda)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "usd_check.py: {stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let usd: Value = serde_json::from_str(stdout.trim()).unwrap();
-    assert_eq!(usd["up_axis"], "Z");
-    assert_eq!(usd["meters_per_unit"], 1.0);
-    assert_eq!(usd["default_prim"], "/Scene");
-    assert_eq!(usd["errors"], serde_json::json!([]), "{usd}");
-    assert_eq!(usd["warnings"], serde_json::json!([]), "{usd}");
-    assert_eq!(usd["cameras"], 1);
-    let objects = usd["objects"].as_array().unwrap();
-    assert_eq!(objects.len(), layout.objects.len(), "one Xform per object");
-    for o in &layout.objects {
-        let prim = objects.iter().find(|p| p["object_id"] == o.id.as_str()).unwrap();
-        assert_eq!(prim["asset_id"], o.asset_id.as_str());
-        assert_eq!(prim["category"], o.category.as_str());
-        assert_eq!(prim["parent_object"].as_str(), o.parent.as_deref(), "{}", o.id);
-        assert!(prim["bound_meshes"].as_u64().unwrap() > 0, "{} has geometry", o.id);
-        let w: Vec<f64> = prim["world"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
-        let t = o.translation;
-        for (k, e) in [t.x, t.y, t.z].into_iter().enumerate() {
-            assert!((w[k] - f64::from(e)).abs() < 1e-3, "{} at {w:?}, expected {t}", o.id);
+    // The same layout as a USD stage, opened and validated by Pixar's USD (usd-core), with the
+    // meshes in the stage and referenced from the catalog's per-asset layers.
+    let mut sizes = HashMap::new();
+    for meshes in [MeshStorage::Embedded, MeshStorage::External] {
+        let usda = tmp.join("dataset").join(meshes.name()).join("scene.usda");
+        std::fs::create_dir_all(usda.parent().unwrap()).unwrap();
+        let context = SceneContext { meshes, prompt: None };
+        imaginarium_workers::output::usd::write_usda(&usda, layout, library, &context).unwrap();
+        sizes.insert(meshes, std::fs::metadata(&usda).unwrap().len());
+        let out = Command::new("python3")
+            .arg(repo().join("tests/scripts/usd_check.py"))
+            .arg(&usda)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "usd_check.py: {stdout}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let usd: Value = serde_json::from_str(stdout.trim()).unwrap();
+        let what = meshes.name();
+        assert_eq!(usd["up_axis"], "Z");
+        assert_eq!(usd["meters_per_unit"], 1.0);
+        assert_eq!(usd["default_prim"], "/Scene");
+        assert_eq!(usd["errors"], serde_json::json!([]), "{what}: {usd}");
+        assert_eq!(usd["warnings"], serde_json::json!([]), "{what}: {usd}");
+        assert_eq!(usd["composition_errors"], serde_json::json!([]), "{what}: {usd}");
+        assert_eq!(usd["cameras"], 1);
+        for t in usd["textures"].as_array().unwrap() {
+            assert_eq!(t["resolved"], true, "{what}: texture {t} does not resolve");
+        }
+        let layers = usd["layers"].as_array().unwrap();
+        let assets_used: std::collections::BTreeSet<&str> =
+            layout.objects.iter().map(|o| o.asset_id.as_str()).collect();
+        match meshes {
+            MeshStorage::Embedded => assert_eq!(layers.len(), 1, "{layers:?}"),
+            MeshStorage::External => {
+                assert_eq!(
+                    layers.len(),
+                    1 + assets_used.len(),
+                    "one layer per asset used: {layers:?}"
+                );
+                assert!(
+                    layers.iter().any(|l| l.as_str().unwrap().ends_with("/asset.usda")),
+                    "{layers:?}"
+                );
+            }
+        }
+        let objects = usd["objects"].as_array().unwrap();
+        assert_eq!(objects.len(), layout.objects.len(), "one Xform per object");
+        for o in &layout.objects {
+            let prim = objects.iter().find(|p| p["object_id"] == o.id.as_str()).unwrap();
+            assert_eq!(prim["asset_id"], o.asset_id.as_str());
+            assert_eq!(prim["category"], o.category.as_str());
+            assert_eq!(prim["parent_object"].as_str(), o.parent.as_deref(), "{}", o.id);
+            assert!(
+                prim["bound_meshes"].as_u64().unwrap() > 0,
+                "{what}: {} has geometry",
+                o.id
+            );
+            let w: Vec<f64> = prim["world"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let t = o.translation;
+            for (k, e) in [t.x, t.y, t.z].into_iter().enumerate() {
+                assert!((w[k] - f64::from(e)).abs() < 1e-3, "{} at {w:?}, expected {t}", o.id);
+            }
         }
     }
+    assert!(
+        sizes[&MeshStorage::External] * 2 < sizes[&MeshStorage::Embedded],
+        "references keep the stage small: {sizes:?}"
+    );
 }

@@ -17,6 +17,7 @@ use imaginarium_shared::schema::{assets_from_batch, assets_schema, assets_to_bat
 use serde::{Deserialize, Serialize};
 
 use crate::export::mesh_to_glb;
+use crate::export::usd::{TEXTURE_DIR, asset_layer, texture_png};
 use crate::store::{read_parquet, write_atomic, write_parquet};
 use crate::{IndexerError, Result};
 pub use catalog::{CatalogEntry, discover};
@@ -24,6 +25,28 @@ pub use catalog::{CatalogEntry, discover};
 pub const ASSETS_FILE: &str = "assets.parquet";
 pub const REPORT_FILE: &str = "ingest-report.json";
 pub const MESH_DIR: &str = "meshes";
+/// Where each asset's USD layer lives in a catalog, one folder per asset (its textures beside it).
+pub const USD_DIR: &str = "usd";
+
+/// The asset's USD layer, relative to the catalog: the normalised mesh as a stage whose default
+/// prim a scene references (`scene.usda` with external meshes).
+pub fn usd_layer_path(asset_id: &str) -> String {
+    format!("{USD_DIR}/{asset_id}/asset.usda")
+}
+
+/// Writes the asset's USD layer and its textures under the catalog `out`.
+fn write_usd_layer(out: &Path, mesh: &imaginarium_shared::mesh::Mesh, asset_id: &str) -> Result<()> {
+    let path = out.join(usd_layer_path(asset_id));
+    let dir = path.parent().unwrap_or(out);
+    let (text, textures) = asset_layer(mesh, asset_id);
+    let texture_dir = dir.join(TEXTURE_DIR);
+    std::fs::create_dir_all(if textures.is_empty() { dir } else { &texture_dir })
+        .map_err(|e| IndexerError::io(&texture_dir, e))?;
+    for t in &textures {
+        write_atomic(&texture_dir.join(&t.file), &texture_png(&t.file, t.texture)?)?;
+    }
+    write_atomic(&path, text.as_bytes())
+}
 
 #[derive(Debug, Clone)]
 pub struct IngestOptions {
@@ -153,6 +176,7 @@ fn ingest_one(
     let glb = mesh_to_glb(&normalized.mesh, &meta.id).map_err(|e| e.to_string())?;
     let mesh_path = format!("{MESH_DIR}/{}.glb", meta.id);
     write_atomic(&out.join(&mesh_path), &glb).map_err(|e| e.to_string())?;
+    write_usd_layer(out, &normalized.mesh, &meta.id).map_err(|e| e.to_string())?;
     let source_model = entry
         .model_path
         .strip_prefix(library)
@@ -200,6 +224,46 @@ pub fn load_canonical_mesh(catalog: &Path, record: &AssetRecord) -> Result<imagi
     Ok(mesh)
 }
 
+/// Copies an asset's USD layer folder (a catalog ingested before USD layers has none: skipped).
+fn copy_usd_layer(catalog: &Path, out: &Path, asset_id: &str) -> Result<()> {
+    let layer = usd_layer_path(asset_id);
+    let Some(folder) = Path::new(&layer).parent() else {
+        return Ok(());
+    };
+    let from = catalog.join(folder);
+    if !from.is_dir() {
+        return Ok(());
+    }
+    for entry in walk_files(&from)? {
+        let rel = entry.strip_prefix(&from).unwrap_or(&entry);
+        let to = out.join(folder).join(rel);
+        if let Some(parent) = to.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| IndexerError::io(parent, e))?;
+        }
+        std::fs::copy(&entry, &to).map_err(|e| IndexerError::io(&entry, e))?;
+    }
+    Ok(())
+}
+
+/// Every regular file under `dir` (two levels: the layer and its textures folder).
+fn walk_files(dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+    let mut files = Vec::new();
+    let mut pending = vec![(dir.to_path_buf(), 0)];
+    while let Some((at, depth)) = pending.pop() {
+        for entry in std::fs::read_dir(&at).map_err(|e| IndexerError::io(&at, e))? {
+            let entry = entry.map_err(|e| IndexerError::io(&at, e))?;
+            let kind = entry.file_type().map_err(|e| IndexerError::io(entry.path(), e))?;
+            if kind.is_file() {
+                files.push(entry.path());
+            } else if kind.is_dir() && depth < 1 {
+                pending.push((entry.path(), depth + 1));
+            }
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
 /// Writes a catalog holding only the assets `keep` accepts (their normalised meshes copied), for
 /// splits such as a guide library kept out of the target library.
 pub fn write_subset(catalog: &Path, out: &Path, keep: impl Fn(&AssetRecord) -> bool) -> Result<usize> {
@@ -209,6 +273,7 @@ pub fn write_subset(catalog: &Path, out: &Path, keep: impl Fn(&AssetRecord) -> b
     for r in &records {
         let (from, to) = (catalog.join(&r.mesh_path), out.join(&r.mesh_path));
         std::fs::copy(&from, &to).map_err(|e| IndexerError::io(&from, e))?;
+        copy_usd_layer(catalog, out, &r.meta.id)?;
     }
     let batch = assets_to_batch(&records).map_err(|source| IndexerError::Arrow {
         path: out.join(ASSETS_FILE),

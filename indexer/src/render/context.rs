@@ -40,7 +40,7 @@ impl GpuContext {
                 info.name, info.backend
             )));
         }
-        tracing::info!(adapter = %info.name, backend = ?info.backend, driver = %info.driver, "graphics adapter");
+        tracing::debug!(adapter = %info.name, backend = ?info.backend, driver = %info.driver, "graphics adapter");
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("imaginarium"),

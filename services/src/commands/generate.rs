@@ -107,11 +107,12 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     }
     let t = &layout.provenance.stage_timings_ms;
     println!(
-        "{} objects from '{}' (seed {}) → {}: layout.json, scene.glb, compare.png, refinement.png; analysis {:.0} ms, reconstruction {:.0} ms, refinement {:.0} ms",
+        "{} objects from '{}' (seed {}) → {}: {}, compare.png, refinement.png; analysis {:.0} ms, reconstruction {:.0} ms, refinement {:.0} ms",
         layout.objects.len(),
         a.prompt,
         a.seed,
         a.out.display(),
+        scene_files(&a.formats),
         t.ms(Stage::Analysis),
         t.ms(Stage::ReconstructTotal),
         t.refinement_ms()
@@ -507,12 +508,22 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
         &mut renderer,
     )?;
     println!(
-        "{} objects → {}: layout.json, scene.glb, compare.png",
+        "{} objects → {}: {}, compare.png",
         layout.objects.len(),
-        a.out.display()
+        a.out.display(),
+        scene_files(&a.formats)
     );
     for v in &layout.provenance.violations {
         eprintln!("note: {v}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The scene files `formats` write, as the summary line lists them.
+fn scene_files(formats: &[SceneFormat]) -> String {
+    SceneFormat::with_layout(formats)
+        .iter()
+        .map(|f| f.exporter().file_name())
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -31,7 +31,8 @@ pub enum SceneFormat {
     /// nodes nested along the support tree with the layout's metadata in `extras`.
     Glb,
     /// `scene.usda`: a USD stage (Z up, metres), one Xform per object with the metadata as
-    /// custom attributes, textures in `textures/` beside it.
+    /// custom attributes, referencing its asset's prototype (embedded) or the catalog's USD
+    /// layer of it (external).
     Usda,
     /// `scene_state.json`: SceneEval's sceneState (walls, floor, objects with 4×4 transforms).
     SceneState,
@@ -124,8 +125,8 @@ impl SceneExporter for Usda {
         "scene.usda"
     }
 
-    fn export(&self, path: &Path, layout: &Layout, library: &mut AssetLibrary, _context: &SceneContext) -> Result<()> {
-        super::usd::write_usda(path, layout, library)
+    fn export(&self, path: &Path, layout: &Layout, library: &mut AssetLibrary, context: &SceneContext) -> Result<()> {
+        super::usd::write_usda(path, layout, library, context)
     }
 }
 

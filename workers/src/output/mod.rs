@@ -6,6 +6,7 @@ pub mod export;
 pub mod folder;
 pub mod interchange;
 pub mod scene_glb;
+mod support_tree;
 pub mod usd;
 
 use std::path::Path;

@@ -16,6 +16,7 @@ use imaginarium_shared::mesh::Mesh;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
+use super::support_tree::SupportTree;
 use crate::scene::{AssetLibrary, room_meshes};
 use crate::{PipelineError, Result};
 
@@ -75,17 +76,12 @@ pub fn scene_glb(path: &Path, layout: &Layout, library: &mut AssetLibrary, conte
     scene.add(None, camera_node(&layout.camera));
 
     let walls_of = layout.scene_graph.wall_of();
-    let by_id: HashMap<&str, usize> = layout
-        .objects
-        .iter()
-        .enumerate()
-        .map(|(i, o)| (o.id.as_str(), i))
-        .collect();
     let library = &*library;
+    let tree = SupportTree::of(&layout.objects);
     let mut placed: Vec<Option<NodeId>> = vec![None; layout.objects.len()];
-    for i in support_order(&layout.objects, &by_id) {
+    for &i in &tree.order {
         let o = &layout.objects[i];
-        let parent = supporting(o, &by_id).filter(|&p| placed[p].is_some());
+        let parent = tree.parent[i];
         let parent_frame = parent.map_or(Mat4::IDENTITY, |p| rigid(&layout.objects[p]));
         let node = SceneNode::new(o.id.clone())
             .with_transform(parent_frame.inverse() * rigid(o))
@@ -112,34 +108,6 @@ fn loaded<'a>(library: &'a AssetLibrary, asset: &str) -> Result<&'a Mesh> {
 /// The object's frame without its scale: where its children stand.
 pub(crate) fn rigid(o: &PlacedObject) -> Mat4 {
     Mat4::from_rotation_translation(o.rotation, o.translation)
-}
-
-/// The index of the object holding `o` up, where it is in the layout.
-fn supporting(o: &PlacedObject, by_id: &HashMap<&str, usize>) -> Option<usize> {
-    o.parent.as_deref().and_then(|p| by_id.get(p).copied())
-}
-
-/// Objects in an order where every support comes before what it holds; an object whose parent
-/// chain loops is placed at the top level (a layout should not have one, a file must still open).
-fn support_order(objects: &[PlacedObject], by_id: &HashMap<&str, usize>) -> Vec<usize> {
-    // How many supports stand below each object (0 where the chain loops).
-    let depth: Vec<usize> = (0..objects.len())
-        .map(|i| {
-            let mut chain = vec![i];
-            let mut at = i;
-            while let Some(p) = supporting(&objects[at], by_id) {
-                if chain.contains(&p) {
-                    return 0;
-                }
-                chain.push(p);
-                at = p;
-            }
-            chain.len()
-        })
-        .collect();
-    let mut order: Vec<usize> = (0..objects.len()).collect();
-    order.sort_by_key(|&i| (depth[i], i));
-    order
 }
 
 fn object_extras(o: &PlacedObject, library: &AssetLibrary, wall: Option<usize>) -> Value {
@@ -233,7 +201,7 @@ fn external_meshes(path: &Path, layout: &Layout, library: &AssetLibrary) -> Resu
 }
 
 /// `to` relative to the folder `from` (both absolute and free of `..`).
-fn relative_path(from: &Path, to: &Path) -> PathBuf {
+pub(crate) fn relative_path(from: &Path, to: &Path) -> PathBuf {
     let (from, to): (Vec<Component>, Vec<Component>) = (from.components().collect(), to.components().collect());
     let common = from.iter().zip(&to).take_while(|(a, b)| a == b).count();
     let mut out = PathBuf::new();
@@ -268,48 +236,8 @@ fn uri_of(path: &Path) -> String {
 mod tests {
     use glam::Vec3;
     use imaginarium_shared::geometry::{CameraPose, Intrinsics};
-    use imaginarium_shared::layout::Relation;
 
     use super::*;
-
-    fn object(id: &str, parent: Option<&str>) -> PlacedObject {
-        PlacedObject {
-            id: id.into(),
-            asset_id: "a".into(),
-            category: "c".into(),
-            rotation: Quat::IDENTITY,
-            translation: Vec3::ZERO,
-            scale: Vec3::ONE,
-            parent: parent.map(Into::into),
-            relation: if parent.is_some() {
-                Relation::On
-            } else {
-                Relation::Floor
-            },
-            subspace: None,
-        }
-    }
-
-    #[test]
-    fn supports_come_before_what_they_hold_and_loops_are_cut() {
-        let objects = vec![
-            object("vase", Some("table")),
-            object("table", None),
-            object("book", Some("vase")),
-            object("x", Some("y")),
-            object("y", Some("x")),
-            object("orphan", Some("gone")),
-        ];
-        let by_id: HashMap<&str, usize> = objects.iter().enumerate().map(|(i, o)| (o.id.as_str(), i)).collect();
-        let order = support_order(&objects, &by_id);
-        let pos = |id: &str| order.iter().position(|&i| objects[i].id == id).unwrap();
-        assert!(pos("table") < pos("vase") && pos("vase") < pos("book"));
-        assert_eq!(order.len(), objects.len());
-        assert!(
-            pos("x") < pos("vase") && pos("y") < pos("vase"),
-            "a loop goes to the top level"
-        );
-    }
 
     #[test]
     fn camera_follows_the_intrinsics_and_looks_where_the_guide_camera_looks() {

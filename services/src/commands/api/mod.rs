@@ -13,6 +13,7 @@
 //! so they survive a restart; a job whose scene is in the dataset reads `done` even if its event
 //! was never seen.
 
+mod contract;
 pub(super) mod serve;
 mod store;
 
@@ -27,7 +28,9 @@ use axum::Json;
 use axum::extract::{Path as UrlPath, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
+use contract::{
+    Accepted, BrokerLink, Health, HealthStatus, JOB_SCHEMA, PROBLEM_JSON, Problem, QueueDepths, Submission,
+};
 use futures_lite::StreamExt;
 use imaginarium_shared::job::{Job, JobKind, JobState};
 use imaginarium_workers::dataset::{INDEX_MARKER, SCENE_MARKER};
@@ -39,25 +42,70 @@ use lapin::types::FieldTable;
 use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::family::Family;
 use prometheus_client::registry::Registry;
-use serde_json::{Value, json};
+use serde_json::Value;
 use tokio::sync::RwLock;
+use utoipa::OpenApi as _;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 use super::cluster::{BrokerArgs, metrics_response, terminated};
 use store::{JobRecord, JobStore};
 
-/// The routes, as written by hand beside the handlers; the schemas of what they carry are
-/// generated from the types (see [`openapi_document`]).
-const OPENAPI_PATHS: &str = include_str!("openapi.json");
+/// The document's frame; the paths come from the handlers' `#[utoipa::path]` as they are routed.
+#[derive(utoipa::OpenApi)]
+#[openapi(
+    info(
+        title = "Imaginarium job API",
+        version = "1.0.0",
+        description = "Submit generation and index-shard jobs to the cluster, follow their state, see queue depths. Every /v1 route needs a bearer token (set in the server's environment). Paths a job names must stay inside the server's input roots (guide images, catalogs) and dataset root (outputs). Every error is an RFC 9457 problem document."
+    ),
+    security(("bearer" = [])),
+    modifiers(&BearerScheme)
+)]
+struct ApiDoc;
 
-/// The OpenAPI document served at `/openapi.json`: the routes of `openapi.json` with the job
-/// message's schema — one variant per job kind — generated from `shared/src/job.rs`, so the
-/// published contract cannot drift from what the API accepts.
+struct BearerScheme;
+
+impl utoipa::Modify for BearerScheme {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
+        openapi
+            .components
+            .get_or_insert_with(Default::default)
+            .add_security_scheme("bearer", SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)));
+    }
+}
+
+/// Every route with its OpenAPI description, the ones behind the token apart: the router and
+/// the document are built from this one list, so neither can name a route the other lacks.
+fn api_routes() -> (OpenApiRouter<Shared>, OpenApiRouter<Shared>) {
+    let authenticated = OpenApiRouter::new()
+        .routes(routes!(submit))
+        .routes(routes!(job_state))
+        .routes(routes!(queues));
+    let public = OpenApiRouter::new()
+        .routes(routes!(health))
+        .routes(routes!(metrics))
+        .routes(routes!(openapi));
+    (authenticated, public)
+}
+
+/// The OpenAPI 3.1 document served at `/openapi.json` (and kept in `docs/schemas/`): paths and
+/// answer schemas from the handlers, the job message's schema — one variant per job kind —
+/// generated from `shared/src/job.rs`, so the published contract cannot drift from what the API
+/// accepts and answers.
 pub fn openapi_document() -> Value {
-    let mut doc: Value = serde_json::from_str(OPENAPI_PATHS).unwrap_or_else(|_| json!({}));
+    let (authenticated, public) = api_routes();
+    let api = OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .merge(authenticated)
+        .merge(public)
+        .into_openapi();
+    let mut doc = serde_json::to_value(&api).unwrap_or_default();
     let (job, defs) = imaginarium_shared::contracts::job_schema_under("#/components/schemas/");
-    doc["components"]["schemas"]["Job"] = job;
+    let schemas = &mut doc["components"]["schemas"];
+    schemas[JOB_SCHEMA] = job;
     for (name, schema) in defs {
-        doc["components"]["schemas"][name] = schema;
+        schemas[name] = schema;
     }
     doc
 }
@@ -169,7 +217,7 @@ type Shared = Arc<AppState>;
 /// An error answer: a status and a problem document (RFC 9457) whose `detail` names what was
 /// wrong; extension members (`errors`) carry the itemised reasons where there are several.
 #[derive(Debug)]
-struct ApiError(StatusCode, Value);
+struct ApiError(StatusCode, Problem);
 
 impl ApiError {
     fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
@@ -178,22 +226,22 @@ impl ApiError {
 }
 
 /// The RFC 9457 problem document for `status` with `detail`.
-fn problem(status: StatusCode, detail: String) -> Value {
-    json!({
-        "type": "about:blank",
-        "title": status.canonical_reason().unwrap_or("Error"),
-        "status": status.as_u16(),
-        "detail": detail,
-    })
+fn problem(status: StatusCode, detail: String) -> Problem {
+    Problem {
+        kind: "about:blank".into(),
+        title: status.canonical_reason().unwrap_or("Error").into(),
+        status: status.as_u16(),
+        detail,
+        errors: None,
+    }
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let mut response = (self.0, Json(self.1)).into_response();
-        response.headers_mut().insert(
-            header::CONTENT_TYPE,
-            header::HeaderValue::from_static("application/problem+json"),
-        );
+        response
+            .headers_mut()
+            .insert(header::CONTENT_TYPE, header::HeaderValue::from_static(PROBLEM_JSON));
         response
     }
 }
@@ -301,12 +349,31 @@ fn parse_jobs(body: Value, roots: &Roots) -> Result<Vec<Job>, ApiError> {
     }
     if !errors.is_empty() {
         let mut body = problem(StatusCode::BAD_REQUEST, errors.join("; "));
-        body["errors"] = json!(errors);
+        body.errors = Some(errors);
         return Err(ApiError(StatusCode::BAD_REQUEST, body));
     }
     Ok(jobs)
 }
 
+/// Submit one job, an array of jobs, or `{"jobs": [...]}`
+///
+/// Every job is validated (schema version, job id, spec, and every path against the roots)
+/// before any is published; a submission with any bad job is refused whole, with one reason per
+/// bad job. Jobs are published with publisher confirms to the queue of their kind. Resubmitting a
+/// job id never duplicates its outputs.
+#[utoipa::path(
+    post,
+    path = "/v1/jobs",
+    operation_id = "submitJobs",
+    request_body(content = Submission, content_type = "application/json"),
+    responses(
+        (status = 202, description = "Accepted and confirmed by the broker", body = Accepted),
+        (status = 400, description = "A job is malformed or names a path outside the roots; `errors` has one reason per bad job", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "The body is larger than the server's limit", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The broker is not reachable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
 async fn submit(
     State(state): State<Shared>,
     body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
@@ -334,14 +401,11 @@ async fn submit(
             .queued(&records)
             .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("job state log: {e}")))?;
         state.metrics.submitted.inc_by(confirmed as u64);
-        let ids: Vec<&str> = jobs.iter().map(|j| j.job_id.as_str()).collect();
-        Ok::<_, ApiError>(
-            (
-                StatusCode::ACCEPTED,
-                Json(json!({ "accepted": confirmed, "job_ids": ids })),
-            )
-                .into_response(),
-        )
+        let accepted = Accepted {
+            accepted: confirmed,
+            job_ids: jobs.iter().map(|j| j.job_id.clone()).collect(),
+        };
+        Ok::<_, ApiError>((StatusCode::ACCEPTED, Json(accepted)).into_response())
     }
     .await;
     state
@@ -372,6 +436,20 @@ fn current_state(state: &AppState, id: &str) -> Option<JobRecord> {
     Some(record)
 }
 
+/// A job's state
+///
+/// `done` as soon as the job's outputs are in the dataset, even if the worker's event was lost.
+#[utoipa::path(
+    get,
+    path = "/v1/jobs/{id}",
+    operation_id = "getJob",
+    params(("id" = String, Path, description = "The job id given at submission", pattern = r"^[A-Za-z0-9_-]{1,64}$")),
+    responses(
+        (status = 200, description = "The job's state", body = JobRecord),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such job was submitted here", body = Problem, content_type = "application/problem+json"),
+    )
+)]
 async fn job_state(State(state): State<Shared>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
     const ROUTE: &str = "/v1/jobs/{id}";
     let result = match current_state(&state, &id) {
@@ -387,45 +465,84 @@ async fn job_state(State(state): State<Shared>, UrlPath(id): UrlPath<String>) ->
     result
 }
 
+/// Messages waiting per queue
+#[utoipa::path(
+    get,
+    path = "/v1/queues",
+    operation_id = "getQueues",
+    responses(
+        (status = 200, description = "Depths of the job, retry, dead-letter and events queues", body = QueueDepths),
+        (status = 401, description = "Missing or wrong bearer token", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The broker is not reachable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
 async fn queues(State(state): State<Shared>) -> Result<Response, ApiError> {
     const ROUTE: &str = "/v1/queues";
     let broker = broker(&state).await?;
-    let mut depths = serde_json::Map::new();
+    let mut queues = std::collections::BTreeMap::new();
     for q in state.config.all_queues() {
         let n = broker
             .message_count(&q)
             .await
             .map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, e.to_string()))?;
-        depths.insert(q, json!(n));
+        queues.insert(q, n);
     }
     state.metrics.request(ROUTE, StatusCode::OK);
-    Ok(Json(json!({ "queues": depths })).into_response())
+    Ok(Json(QueueDepths { queues }).into_response())
 }
 
+/// Liveness and broker connection
+#[utoipa::path(
+    get,
+    path = "/healthz",
+    operation_id = "health",
+    security(()),
+    responses(
+        (status = 200, description = "Connected to the broker", body = Health),
+        (status = 503, description = "Running, but the broker is not reachable", body = Health),
+    )
+)]
 async fn health(State(state): State<Shared>) -> Response {
     let connected = state.broker.read().await.is_some();
-    let status = if connected {
-        StatusCode::OK
+    let (status, health, broker) = if connected {
+        (StatusCode::OK, HealthStatus::Ok, BrokerLink::Connected)
     } else {
-        StatusCode::SERVICE_UNAVAILABLE
+        (
+            StatusCode::SERVICE_UNAVAILABLE,
+            HealthStatus::Degraded,
+            BrokerLink::Disconnected,
+        )
     };
-    (
-        status,
-        Json(json!({
-            "status": if connected { "ok" } else { "degraded" },
-            "broker": if connected { "connected" } else { "disconnected" },
-            "jobs_known": state.store.len(),
-        })),
-    )
-        .into_response()
+    let body = Health {
+        status: health,
+        broker,
+        jobs_known: state.store.len(),
+    };
+    (status, Json(body)).into_response()
 }
 
+/// Prometheus metrics of the API
+#[utoipa::path(
+    get,
+    path = "/metrics",
+    operation_id = "metrics",
+    security(()),
+    responses((status = 200, description = "OpenMetrics text", body = String, content_type = "application/openmetrics-text"))
+)]
 async fn metrics(State(state): State<Shared>) -> impl IntoResponse {
     let mut text = String::new();
     let _ = prometheus_client::encoding::text::encode(&mut text, &state.metrics.registry);
     metrics_response(text)
 }
 
+/// This document
+#[utoipa::path(
+    get,
+    path = "/openapi.json",
+    operation_id = "openapi",
+    security(()),
+    responses((status = 200, description = "The OpenAPI 3.1 description of this API", body = Object))
+)]
 async fn openapi() -> impl IntoResponse {
     static DOC: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     let doc = DOC.get_or_init(|| openapi_document().to_string());
@@ -433,16 +550,11 @@ async fn openapi() -> impl IntoResponse {
 }
 
 fn router(state: Shared, limits: &serve::ServerLimits) -> axum::Router {
-    let authenticated = axum::Router::new()
-        .route("/v1/jobs", post(submit))
-        .route("/v1/jobs/{id}", get(job_state))
-        .route("/v1/queues", get(queues))
-        .route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), require_token));
-    axum::Router::new()
-        .merge(authenticated)
-        .route("/healthz", get(health))
-        .route("/metrics", get(metrics))
-        .route("/openapi.json", get(openapi))
+    let (authenticated, public) = api_routes();
+    let authenticated =
+        authenticated.route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), require_token));
+    let (routes, _) = authenticated.merge(public).split_for_parts();
+    routes
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
         .layer(axum::extract::DefaultBodyLimit::max(limits.max_body_bytes))
         .layer(axum::middleware::from_fn_with_state(
@@ -573,6 +685,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::json;
 
     #[test]
     fn openapi_describes_every_route() {
@@ -619,6 +732,41 @@ mod tests {
     }
 
     #[test]
+    fn answers_are_described_by_the_types_that_write_them() {
+        let doc = openapi_document();
+        let schemas = &doc["components"]["schemas"];
+        let names = |v: &Value| -> Vec<String> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .map(|n| n.as_str().unwrap().to_owned())
+                .collect()
+        };
+        assert_eq!(
+            names(&schemas["JobRecord"]["properties"]["state"]["enum"]),
+            JobState::ALL.map(|s| s.name().to_owned())
+        );
+        assert_eq!(
+            names(&schemas["JobRecord"]["properties"]["kind"]["enum"]),
+            ["", "generate", "index_shard"]
+        );
+        assert_eq!(schemas["Problem"]["properties"]["type"]["type"], "string");
+        let submit = &doc["paths"]["/v1/jobs"]["post"];
+        assert_eq!(
+            submit["responses"]["400"]["content"]["application/problem+json"]["schema"]["$ref"],
+            "#/components/schemas/Problem"
+        );
+        assert_eq!(
+            submit["requestBody"]["content"]["application/json"]["schema"]["$ref"],
+            "#/components/schemas/Submission"
+        );
+        // The token applies to every route but the public ones.
+        assert_eq!(doc["security"], json!([{"bearer": []}]));
+        assert_eq!(doc["paths"]["/healthz"]["get"]["security"], json!([{}]));
+        assert!(doc["paths"]["/v1/queues"]["get"].get("security").is_none());
+    }
+
+    #[test]
     fn a_submission_is_refused_whole_with_every_reason() {
         let tmp = tempfile::tempdir().unwrap();
         let roots = Roots::new(vec![tmp.path().join("in")], tmp.path().join("data"));
@@ -631,12 +779,14 @@ mod tests {
         let image = json!({"version": 1, "job_id": "c", "kind": "generate", "guide_image": "/etc/passwd", "seed": 1, "output": "s"});
         let ApiError(status, body) = parse_jobs(json!([good, escape, image, {"nonsense": true}]), &roots).unwrap_err();
         assert_eq!(status, StatusCode::BAD_REQUEST);
-        let errors = body["errors"].as_array().unwrap();
-        assert_eq!(errors.len(), 3, "{body}");
-        assert!(errors[0].as_str().unwrap().contains("relative path"), "{body}");
-        assert!(errors[1].as_str().unwrap().contains("/etc/passwd"), "{body}");
-        assert!(errors[2].as_str().unwrap().contains("not a job message"), "{body}");
+        let errors = body.errors.clone().unwrap_or_default();
+        assert_eq!(errors.len(), 3, "{body:?}");
+        assert!(errors[0].contains("relative path"), "{body:?}");
+        assert!(errors[1].contains("/etc/passwd"), "{body:?}");
+        assert!(errors[2].contains("not a job message"), "{body:?}");
         assert!(same_secret(b"abc", b"abc") && !same_secret(b"abc", b"abd") && !same_secret(b"ab", b"abc"));
+        let body = serde_json::to_value(&body).unwrap();
+        assert_eq!(body["type"], "about:blank");
         assert_eq!(body["status"], 400);
         assert_eq!(body["title"], "Bad Request");
         assert!(body["detail"].as_str().unwrap().contains("relative path"), "{body}");

@@ -14,12 +14,15 @@ use serde::{Deserialize, Serialize};
 
 pub const STATE_FILE: &str = "jobs.jsonl";
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// A job's state as the log keeps it and `GET /v1/jobs/{id}` answers it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct JobRecord {
     pub job_id: String,
     /// `None` (written `""`) for jobs the API only heard of through events.
     #[serde(with = "kind_or_empty")]
+    #[schema(schema_with = super::contract::job_kind_schema, required = true)]
     pub kind: Option<JobKind>,
+    #[schema(schema_with = super::contract::job_state_schema)]
     pub state: JobState,
     pub attempt: u32,
     #[serde(default, skip_serializing_if = "Option::is_none")]
