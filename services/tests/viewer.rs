@@ -1,7 +1,8 @@
 //! `imaginarium view` in a real browser: headless Chromium (Debian's `chromium`) loads the page for
 //! a dataset made by `run`, the 3D view draws something that is not the background, and the object
-//! list is the scene's `layout.json`; the server answers 404 for unknown scenes and files and for
-//! paths that try to leave the dataset.
+//! list is the scene's `layout.json`, also for a scene whose meshes are references to the catalog
+//! (`--meshes external`); the server answers 404 for unknown scenes and files and for paths that
+//! try to leave the dataset.
 
 mod common;
 
@@ -49,26 +50,35 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
         3,
     );
     job.options.size = Some(256);
-    std::fs::write(&jobs, serde_json::to_string(&job).unwrap()).unwrap();
-    let ok = Command::new(exe())
-        .arg("run")
-        .arg("--jsonl")
-        .arg(&jobs)
-        .arg("--dataset")
-        .arg(&dataset)
-        .arg("--catalog")
-        .arg(&catalog)
-        .arg("--index")
-        .arg(&index)
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .status()
-        .unwrap();
-    assert!(ok.success());
+    let run = |job: &imaginarium_shared::job::Job, meshes: &str| {
+        std::fs::write(&jobs, serde_json::to_string(job).unwrap()).unwrap();
+        let ok = Command::new(exe())
+            .arg("run")
+            .arg("--jsonl")
+            .arg(&jobs)
+            .arg("--dataset")
+            .arg(&dataset)
+            .arg("--catalog")
+            .arg(&catalog)
+            .arg("--index")
+            .arg(&index)
+            .args(["--meshes", meshes])
+            .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    };
+    run(&job, "embedded");
+    let mut external = generate_job("view-ext", "a bedroom with a bed and a nightstand", 5);
+    external.options.size = Some(256);
+    run(&external, "external");
 
     let mut child = Command::new(exe())
         .arg("view")
         .arg(&dataset)
         .args(["--listen", "127.0.0.1:0"])
+        .arg("--catalog")
+        .arg(&catalog)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
@@ -136,6 +146,26 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
     expected.sort_unstable();
     assert_eq!(listed, expected, "the object list is layout.json's");
 
+    // The scene with external meshes: its buffers are served from the catalog, and it draws.
+    let buffer = get_bytes(port, "/scenes/scenes/view-ext/buffers/1");
+    assert!(
+        buffer.starts_with(b"HTTP/1.1 200"),
+        "{}",
+        String::from_utf8_lossy(&buffer[..buffer.len().min(300)])
+    );
+    let body_at = buffer.windows(4).position(|w| w == b"\r\n\r\n").unwrap() + 4;
+    assert_eq!(&buffer[body_at..body_at + 4], b"glTF", "a catalog GLB");
+    let (status, _) = get("/scenes/scenes/view-ext/buffers/999");
+    assert_eq!(status, 404, "a buffer the scene does not have");
+    let out = chromium_run(&format!("{base}/?scene=scenes/view-ext"), &["--dump-dom"]);
+    let dom = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        dom.contains("data-state=\"ready\"") && dom.contains("data-nonblank=\"true\""),
+        "the 3D view of the external-mesh scene did not draw:\n{dom}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dom.contains("data-object=\"obj_"), "its object list:\n{dom}");
+
     // A screenshot of the page, not blank.
     let shot = tmp.path().join("viewer.png");
     let out = chromium_run(&url, &[&format!("--screenshot={}", shot.display())]);
@@ -154,4 +184,18 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
     if let Ok(keep) = std::env::var("IMAGINARIUM_VIEWER_SCREENSHOT") {
         std::fs::copy(&shot, keep).unwrap();
     }
+}
+
+/// The whole raw answer to a GET, bytes (a body need not be text).
+fn get_bytes(port: u16, path: &str) -> Vec<u8> {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+    write!(
+        stream,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut out = Vec::new();
+    stream.read_to_end(&mut out).unwrap();
+    out
 }

@@ -10,7 +10,6 @@
 //! per scene.
 
 use std::collections::HashMap;
-use std::io::Cursor;
 
 use glam::{Mat4, Quat, Vec3};
 use imaginarium_shared::mesh::{Material, Mesh, Texture};
@@ -237,7 +236,7 @@ impl Writer {
             self.samplers
                 .push(json!({ "magFilter": 9729, "minFilter": 9729, "wrapS": 10497, "wrapT": 10497 }));
         }
-        let png = encode_png(t)?;
+        let png = super::texture_png(t)?;
         let view = self.view(&png, None);
         self.images.push(json!({ "bufferView": view, "mimeType": "image/png" }));
         self.textures
@@ -418,23 +417,60 @@ impl Writer {
                 doc[key] = Value::Array(values);
             }
         }
-        let mut json_bytes = serde_json::to_vec(&doc).map_err(|e| IndexerError::Other(format!("glb json: {e}")))?;
-        pad_to_4(&mut json_bytes, b' ');
-        let mut bin = self.bin;
-        pad_to_4(&mut bin, 0);
-        let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
-        let mut out = Vec::with_capacity(total);
-        out.extend_from_slice(b"glTF");
-        out.extend_from_slice(&2u32.to_le_bytes());
-        out.extend_from_slice(&(total as u32).to_le_bytes());
-        out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"JSON");
-        out.extend_from_slice(&json_bytes);
-        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(&bin);
-        Ok(out)
+        assemble_glb(&doc, &self.bin)
     }
+}
+
+/// A GLB file from its JSON document and binary chunk (both padded to 4 bytes here).
+pub fn assemble_glb(doc: &Value, bin: &[u8]) -> Result<Vec<u8>> {
+    let mut json_bytes = serde_json::to_vec(doc).map_err(|e| IndexerError::Other(format!("glb json: {e}")))?;
+    pad_to_4(&mut json_bytes, b' ');
+    let padded_bin = bin.len().next_multiple_of(4);
+    let total = 12 + 8 + json_bytes.len() + 8 + padded_bin;
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&json_bytes);
+    out.extend_from_slice(&(padded_bin as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(bin);
+    out.resize(total, 0);
+    Ok(out)
+}
+
+/// A GLB file's chunks: its JSON document and where its binary chunk's data lies in the bytes
+/// (`None` without one). The error says what is wrong with the file.
+pub fn read_glb(bytes: &[u8]) -> std::result::Result<(Value, Option<std::ops::Range<usize>>), String> {
+    let word = |at: usize| -> Option<usize> {
+        bytes
+            .get(at..at + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    };
+    if bytes.get(..4) != Some(b"glTF") || word(4) != Some(2) {
+        return Err("not a glTF 2.0 binary".into());
+    }
+    let json_len = word(12).ok_or("truncated header")?;
+    if bytes.get(16..20) != Some(b"JSON") {
+        return Err("first chunk is not JSON".into());
+    }
+    let json_bytes = bytes.get(20..20 + json_len).ok_or("truncated JSON chunk")?;
+    let json = serde_json::from_slice(json_bytes).map_err(|e| format!("JSON chunk: {e}"))?;
+    let bin_header = 20 + json_len;
+    let bin = match (word(bin_header), bytes.get(bin_header + 4..bin_header + 8)) {
+        (Some(len), Some(b"BIN\0")) => {
+            let start = bin_header + 8;
+            let end = start
+                .checked_add(len)
+                .filter(|&e| e <= bytes.len())
+                .ok_or("truncated binary chunk")?;
+            Some(start..end)
+        }
+        _ => None,
+    };
+    Ok((json, bin))
 }
 
 /// Another GLB file whose mesh a scene references instead of copying it.
@@ -453,29 +489,11 @@ impl ExternalGlb {
     pub fn parse(uri: impl Into<String>, bytes: &[u8]) -> Result<ExternalGlb> {
         let uri = uri.into();
         let bad = |why: &str| IndexerError::Other(format!("external mesh {uri}: {why}"));
-        let word = |at: usize| -> Option<usize> {
-            bytes
-                .get(at..at + 4)
-                .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
-        };
-        if bytes.get(..4) != Some(b"glTF") || word(4) != Some(2) {
-            return Err(bad("not a glTF 2.0 binary"));
-        }
-        let json_len = word(12).ok_or_else(|| bad("truncated header"))?;
-        if bytes.get(16..20) != Some(b"JSON") {
-            return Err(bad("first chunk is not JSON"));
-        }
-        let json_bytes = bytes
-            .get(20..20 + json_len)
-            .ok_or_else(|| bad("truncated JSON chunk"))?;
-        let bin_header = 20 + json_len;
-        if bytes.get(bin_header + 4..bin_header + 8) != Some(b"BIN\0") {
-            return Err(bad("has no binary chunk"));
-        }
-        let json = serde_json::from_slice(json_bytes).map_err(|e| bad(&format!("JSON chunk: {e}")))?;
+        let (json, bin) = read_glb(bytes).map_err(|why| bad(&why))?;
+        let bin = bin.ok_or_else(|| bad("has no binary chunk"))?;
         Ok(ExternalGlb {
             byte_length: bytes.len(),
-            bin_offset: bin_header + 8,
+            bin_offset: bin.start,
             json,
             uri,
         })
@@ -485,18 +503,6 @@ impl ExternalGlb {
 /// GLB chunks and buffer views start on 4-byte boundaries.
 fn pad_to_4(bytes: &mut Vec<u8>, fill: u8) {
     bytes.resize(bytes.len().next_multiple_of(4), fill);
-}
-
-fn encode_png(t: &Texture) -> Result<Vec<u8>> {
-    let img = image::RgbaImage::from_raw(t.width, t.height, t.rgba.clone())
-        .ok_or_else(|| IndexerError::Other(format!("texture {}×{} has {} bytes", t.width, t.height, t.rgba.len())))?;
-    let mut out = Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png)
-        .map_err(|source| IndexerError::Image {
-            path: "texture".into(),
-            source,
-        })?;
-    Ok(out.into_inner())
 }
 
 /// Writes the nodes as one flat GLB scene, each mesh embedded once.

@@ -14,8 +14,6 @@ use std::fmt::Write as _;
 use glam::Mat4;
 use imaginarium_shared::mesh::{Material, Mesh, Texture};
 
-use crate::{IndexerError, Result};
-
 /// The folder beside a layer that holds its textures.
 pub const TEXTURE_DIR: &str = "textures";
 
@@ -326,22 +324,6 @@ pub fn asset_layer<'m>(mesh: &'m Mesh, asset_id: &str) -> (String, Vec<TextureFi
     let mut textures = Vec::new();
     usd.mesh_xform(0, "Asset", "/Asset", mesh, &mut textures);
     (usd.text, textures)
-}
-
-/// A texture as PNG bytes.
-pub fn texture_png(file: &str, t: &Texture) -> Result<Vec<u8>> {
-    let img = image::RgbaImage::from_raw(t.width, t.height, t.rgba.clone()).ok_or_else(|| {
-        IndexerError::Other(format!(
-            "texture {file}: {} bytes is not {}×{} RGBA",
-            t.rgba.len(),
-            t.width,
-            t.height
-        ))
-    })?;
-    let mut png = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut png, image::ImageFormat::Png)
-        .map_err(|e| IndexerError::Other(format!("texture {file}: {e}")))?;
-    Ok(png.into_inner())
 }
 
 /// Prim names unique within one parent: USD identifiers (`[A-Za-z_][A-Za-z0-9_]*`).

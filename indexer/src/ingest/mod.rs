@@ -17,7 +17,8 @@ use imaginarium_shared::schema::{assets_from_batch, assets_schema, assets_to_bat
 use serde::{Deserialize, Serialize};
 
 use crate::export::mesh_to_glb;
-use crate::export::usd::{TEXTURE_DIR, asset_layer, texture_png};
+use crate::export::texture_png;
+use crate::export::usd::{TEXTURE_DIR, asset_layer};
 use crate::store::{read_parquet, write_atomic, write_parquet};
 use crate::{IndexerError, Result};
 pub use catalog::{CatalogEntry, discover};
@@ -43,7 +44,7 @@ fn write_usd_layer(out: &Path, mesh: &imaginarium_shared::mesh::Mesh, asset_id: 
     std::fs::create_dir_all(if textures.is_empty() { dir } else { &texture_dir })
         .map_err(|e| IndexerError::io(&texture_dir, e))?;
     for t in &textures {
-        write_atomic(&texture_dir.join(&t.file), &texture_png(&t.file, t.texture)?)?;
+        write_atomic(&texture_dir.join(&t.file), &texture_png(t.texture)?)?;
     }
     write_atomic(&path, text.as_bytes())
 }

@@ -5,10 +5,13 @@
 //!
 //! Only files of known scene folders, from a fixed list of names, are served: a path names a
 //! scene by its folder as the dataset listing found it, never by joining what the client sent.
+//! A `scene.glb` written with external meshes is served with its buffers pointed at
+//! `buffers/<n>` beside it, and each is answered with the file the scene references — only where
+//! that file lies inside the dataset or a catalog given with `--catalog`.
 
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path as FsPath, PathBuf};
 use std::process::ExitCode;
 use std::sync::{Arc, RwLock};
 
@@ -17,6 +20,7 @@ use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
+use imaginarium_indexer::export::{assemble_glb, read_glb};
 use imaginarium_shared::layout::Layout;
 use imaginarium_workers::dataset::compact::{SceneFolder, scene_folders};
 use imaginarium_workers::evaluate::{score_layout, summarise};
@@ -31,6 +35,10 @@ pub struct Args {
     dataset: PathBuf,
     #[arg(long, default_value = "127.0.0.1:8090")]
     listen: SocketAddr,
+    /// A catalog whose meshes scenes written with `--meshes external` reference (repeatable):
+    /// the viewer serves those mesh files, and nothing else outside the dataset.
+    #[arg(long = "catalog")]
+    catalogs: Vec<PathBuf>,
 }
 
 /// The files of a scene folder the page may ask for, with their media types.
@@ -79,6 +87,9 @@ const INDEX: &str = include_str!("../../web/index.html");
 
 struct Viewer {
     root: PathBuf,
+    /// Folders (canonical) an external buffer of a scene may be read from: the dataset and the
+    /// catalogs given.
+    buffer_roots: Vec<PathBuf>,
     /// The scene folders by id (their path in the dataset), as last listed.
     scenes: RwLock<BTreeMap<String, SceneFolder>>,
 }
@@ -154,6 +165,9 @@ async fn list(State(viewer): State<Arc<Viewer>>) -> Response {
 
 /// `/scenes/<scene id>/<file>`: the scene id may hold `/` (a folder below the dataset root).
 async fn scene_file(State(viewer): State<Arc<Viewer>>, Path(path): Path<String>) -> Response {
+    if let Some((id, buffer)) = buffer_request(&path) {
+        return buffer_file(&viewer, id, buffer).await;
+    }
     let Some((id, file)) = path.rsplit_once('/') else {
         return not_found(format_args!("no scene file /scenes/{path}"));
     };
@@ -164,10 +178,107 @@ async fn scene_file(State(viewer): State<Arc<Viewer>>, Path(path): Path<String>)
         return not_found(format_args!("no scene '{id}' in the dataset"));
     };
     let file = folder.dir.join(name);
+    let is_glb = name == "scene.glb";
     match tokio::task::spawn_blocking(move || std::fs::read(file)).await {
+        Ok(Ok(bytes)) if is_glb => ([(header::CONTENT_TYPE, mime)], with_served_buffers(bytes)).into_response(),
         Ok(Ok(bytes)) => ([(header::CONTENT_TYPE, mime)], bytes).into_response(),
         _ => not_found(format_args!("scene '{id}' has no {name}")),
     }
+}
+
+/// `<scene id>/buffers/<n>`: the scene and the buffer index asked for.
+fn buffer_request(path: &str) -> Option<(&str, usize)> {
+    let (rest, n) = path.rsplit_once('/')?;
+    let id = rest.strip_suffix("/buffers")?;
+    Some((id, n.parse().ok()?))
+}
+
+/// The buffers of a GLB that live in other files (external meshes), as URIs.
+fn external_buffer_uris(doc: &Value) -> impl Iterator<Item = (usize, &str)> {
+    doc["buffers"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .enumerate()
+        .filter_map(|(i, b)| Some((i, b["uri"].as_str()?)))
+        .filter(|(_, uri)| !uri.starts_with("data:"))
+}
+
+/// The GLB with every external buffer's URI turned into `buffers/<n>`, answered by
+/// [`buffer_file`] (the browser resolves it beside the scene); unchanged without external buffers.
+fn with_served_buffers(bytes: Vec<u8>) -> Vec<u8> {
+    let Ok((mut doc, bin)) = read_glb(&bytes) else {
+        return bytes;
+    };
+    let external: Vec<usize> = external_buffer_uris(&doc).map(|(i, _)| i).collect();
+    if external.is_empty() {
+        return bytes;
+    }
+    for i in external {
+        doc["buffers"][i]["uri"] = json!(format!("buffers/{i}"));
+    }
+    let bin = bin.and_then(|r| bytes.get(r)).unwrap_or_default();
+    assemble_glb(&doc, bin).unwrap_or(bytes)
+}
+
+/// The file a scene's external buffer `n` references, if it lies inside the dataset or a catalog
+/// given to the viewer.
+async fn buffer_file(viewer: &Viewer, id: &str, n: usize) -> Response {
+    let Some(folder) = viewer.folder(id) else {
+        return not_found(format_args!("no scene '{id}' in the dataset"));
+    };
+    let roots = viewer.buffer_roots.clone();
+    let found = tokio::task::spawn_blocking(move || -> Result<Vec<u8>, String> {
+        let glb = std::fs::read(folder.dir.join("scene.glb")).map_err(|e| format!("scene.glb: {e}"))?;
+        let (doc, _) = read_glb(&glb)?;
+        let uri = external_buffer_uris(&doc)
+            .find(|&(i, _)| i == n)
+            .map(|(_, uri)| uri.to_owned())
+            .ok_or_else(|| format!("scene.glb has no external buffer {n}"))?;
+        let file = resolve_buffer(&folder.dir, &uri, &roots)?;
+        std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))
+    })
+    .await;
+    match found {
+        Ok(Ok(bytes)) => ([(header::CONTENT_TYPE, "application/octet-stream")], bytes).into_response(),
+        Ok(Err(why)) => not_found(format_args!("scene '{id}', buffer {n}: {why}")),
+        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, format!("{e}\n")).into_response(),
+    }
+}
+
+/// A buffer URI of a scene in `dir`, as the file it names — refused unless that file lies inside
+/// one of `roots` (canonical paths; symbolic links and `..` resolved first).
+fn resolve_buffer(dir: &FsPath, uri: &str, roots: &[PathBuf]) -> Result<PathBuf, String> {
+    let relative = percent_decode(uri).ok_or_else(|| format!("'{uri}' is not a file URI reference"))?;
+    let file = dir.join(relative).canonicalize().map_err(|e| format!("'{uri}': {e}"))?;
+    if !file.is_file() || !roots.iter().any(|root| file.starts_with(root)) {
+        return Err(format!(
+            "'{uri}' is outside the dataset and the catalogs given with --catalog"
+        ));
+    }
+    Ok(file)
+}
+
+/// A relative URI reference's path with its `%XX` escapes decoded (UTF-8); `None` for anything
+/// with a scheme, a query or a fragment.
+fn percent_decode(uri: &str) -> Option<String> {
+    if uri.contains([':', '?', '#']) {
+        return None;
+    }
+    let bytes = uri.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
 }
 
 fn router(viewer: Arc<Viewer>) -> axum::Router {
@@ -185,8 +296,17 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         .dataset
         .canonicalize()
         .with_context(|| a.dataset.display().to_string())?;
+    let mut buffer_roots = vec![root.clone()];
+    for catalog in &a.catalogs {
+        buffer_roots.push(
+            catalog
+                .canonicalize()
+                .with_context(|| format!("catalog {}", catalog.display()))?,
+        );
+    }
     let viewer = Arc::new(Viewer {
         root,
+        buffer_roots,
         scenes: RwLock::new(BTreeMap::new()),
     });
     let rt = tokio::runtime::Runtime::new()?;
@@ -203,4 +323,61 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         serve(listener, router(viewer), ServerLimits::default(), terminated()).await?;
         Ok(ExitCode::SUCCESS)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn buffer_paths_and_uris_are_read_strictly() {
+        assert_eq!(buffer_request("scenes/a/buffers/2"), Some(("scenes/a", 2)));
+        assert_eq!(buffer_request("scenes/a/scene.glb"), None);
+        assert_eq!(buffer_request("scenes/a/buffers/x"), None);
+        assert_eq!(percent_decode("..%2Fcat/m%20x.glb").as_deref(), Some("../cat/m x.glb"));
+        assert_eq!(percent_decode("file:///etc/passwd"), None);
+        assert_eq!(percent_decode("a%2"), None);
+        assert_eq!(percent_decode("a%FF"), None, "not UTF-8");
+    }
+
+    #[test]
+    fn external_buffers_resolve_only_inside_the_roots() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (dataset, catalog, other) = (tmp.path().join("d"), tmp.path().join("c"), tmp.path().join("o"));
+        for dir in [dataset.join("s"), catalog.join("meshes"), other.clone()] {
+            std::fs::create_dir_all(dir).unwrap();
+        }
+        std::fs::write(catalog.join("meshes/a.glb"), b"glTF").unwrap();
+        std::fs::write(other.join("secret"), b"no").unwrap();
+        let roots = [dataset.canonicalize().unwrap(), catalog.canonicalize().unwrap()];
+        let scene = dataset.join("s");
+        assert!(resolve_buffer(&scene, "../../c/meshes/a.glb", &roots).is_ok());
+        for uri in [
+            "../../o/secret",
+            "/etc/passwd",
+            "../../c/meshes",
+            "..%2F..%2Fo%2Fsecret",
+        ] {
+            let err = resolve_buffer(&scene, uri, &roots).unwrap_err();
+            assert!(err.contains("outside") || err.contains("URI"), "{uri}: {err}");
+        }
+        std::os::unix::fs::symlink(other.join("secret"), scene.join("link")).unwrap();
+        assert!(
+            resolve_buffer(&scene, "link", &roots).is_err(),
+            "a link out is followed, then refused"
+        );
+    }
+
+    #[test]
+    fn served_scenes_point_external_buffers_beside_themselves() {
+        let doc = json!({"asset": {"version": "2.0"}, "buffers": [{"byteLength": 4}, {"byteLength": 8, "uri": "../../c/meshes/a.glb"}]});
+        let glb = assemble_glb(&doc, &[1, 2, 3, 4]).unwrap();
+        let served = with_served_buffers(glb.clone());
+        let (served_doc, bin) = read_glb(&served).unwrap();
+        assert_eq!(served_doc["buffers"][1]["uri"], "buffers/1");
+        assert_eq!(served_doc["buffers"][0].get("uri"), None);
+        assert_eq!(&served[bin.unwrap()], &[1, 2, 3, 4]);
+        let embedded = assemble_glb(&json!({"asset": {"version": "2.0"}}), &[]).unwrap();
+        assert_eq!(with_served_buffers(embedded.clone()), embedded, "nothing to change");
+    }
 }

@@ -13,7 +13,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use glam::Mat4;
-use imaginarium_indexer::export::usd::{PrimNames, TEXTURE_DIR, TextureFile, UsdText, num, quote, texture_png};
+use imaginarium_indexer::export::texture_png;
+use imaginarium_indexer::export::usd::{PrimNames, TEXTURE_DIR, TextureFile, UsdText, num, quote};
 use imaginarium_indexer::ingest::usd_layer_path;
 use imaginarium_indexer::store::write_atomic;
 use imaginarium_shared::layout::Layout;
@@ -109,7 +110,7 @@ pub fn write_usda(path: &Path, layout: &Layout, library: &mut AssetLibrary, cont
         let tex_dir = dir.join(TEXTURE_DIR);
         std::fs::create_dir_all(&tex_dir).map_err(|e| PipelineError::Io(format!("{}: {e}", tex_dir.display())))?;
         for t in textures {
-            write_atomic(&tex_dir.join(&t.file), &texture_png(&t.file, t.texture)?)?;
+            write_atomic(&tex_dir.join(&t.file), &texture_png(t.texture)?)?;
         }
     }
     Ok(write_atomic(path, stage.text.as_bytes())?)
