@@ -165,7 +165,15 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
     write(&lib.join("unsupported/m.blend"), "BLENDER");
 
     let out = tmp.path().join("cat");
-    let report = ingest(&lib, &out, &IngestOptions { max_triangles: 1000 }).unwrap();
+    let report = ingest(
+        &lib,
+        &out,
+        &IngestOptions {
+            max_triangles: 1000,
+            ..IngestOptions::default()
+        },
+    )
+    .unwrap();
     assert_eq!(report.ingested, vec!["good_a", "good_b"]);
     let reason_of = |needle: &str| -> String {
         report

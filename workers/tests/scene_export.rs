@@ -282,7 +282,9 @@ fn check_usd(tmp: &Path, layout: &Layout, library: &mut AssetLibrary) {
                     "one layer per asset used: {layers:?}"
                 );
                 assert!(
-                    layers.iter().any(|l| l.as_str().unwrap().ends_with("/asset.usda")),
+                    layout.objects.iter().all(|o| layers
+                        .iter()
+                        .any(|l| l.as_str().unwrap().ends_with(&format!("/usd/{}.usda", o.asset_id)))),
                     "{layers:?}"
                 );
             }

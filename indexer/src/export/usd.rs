@@ -57,6 +57,30 @@ impl UsdText {
         self.text.push('\n');
     }
 
+    /// `name = [item, item, ...]` on one line, each item written by `item(out, index)`.
+    fn array(&mut self, depth: usize, name: &str, len: usize, mut item: impl FnMut(&mut String, usize)) {
+        for _ in 0..depth {
+            self.text.push_str("    ");
+        }
+        self.text.push_str(name);
+        self.text.push_str(" = [");
+        for i in 0..len {
+            if i > 0 {
+                self.text.push_str(", ");
+            }
+            item(&mut self.text, i);
+        }
+        self.text.push_str("]\n");
+    }
+
+    /// Ends the array line just written with per-vertex interpolation metadata.
+    fn vertex_interpolation(&mut self, depth: usize) {
+        self.text.pop();
+        self.text.push_str(" (\n");
+        self.line(depth + 1, "interpolation = \"vertex\"");
+        self.line(depth, ")");
+    }
+
     /// `xformOp:transform` (USD matrices are row-vector: glam's columns are its rows).
     pub fn transform(&mut self, depth: usize, m: Mat4) {
         let rows: Vec<String> = (0..4)
@@ -70,12 +94,12 @@ impl UsdText {
     }
 
     /// An Xform `name` at prim path `at` holding one Mesh per primitive and the materials they
-    /// bind; the textures it refers to are added to `textures` (file names unique by `at`).
+    /// bind; the textures it refers to are added to `textures`, named `<stem>_m<k>_<slot>.png`.
     pub fn mesh_xform<'m>(
         &mut self,
         depth: usize,
-        name: &str,
-        at: &str,
+        (name, at): (&str, &str),
+        stem: &str,
         mesh: &'m Mesh,
         textures: &mut Vec<TextureFile<'m>>,
     ) {
@@ -83,7 +107,6 @@ impl UsdText {
         self.line(depth, "{");
         self.line(depth + 1, "def Scope \"Materials\"");
         self.line(depth + 1, "{");
-        let stem = at.trim_start_matches('/').replace('/', "_");
         for (k, m) in mesh.materials.iter().enumerate() {
             let mut file_of = |slot: &str, t: &'m Option<Texture>| {
                 t.as_ref().map(|texture| {
@@ -107,64 +130,39 @@ impl UsdText {
             if p.indices.is_empty() {
                 continue;
             }
-            let list = |items: Vec<String>| items.join(", ");
             self.line(depth + 1, &format!("def Mesh \"part{k}\" ("));
             self.line(depth + 2, "prepend apiSchemas = [\"MaterialBindingAPI\"]");
             self.line(depth + 1, ")");
             self.line(depth + 1, "{");
             self.line(depth + 2, "uniform token subdivisionScheme = \"none\"");
             self.line(depth + 2, "uniform bool doubleSided = 1");
-            self.line(
-                depth + 2,
-                &format!(
-                    "int[] faceVertexCounts = [{}]",
-                    list(vec!["3".to_owned(); p.indices.len() / 3])
-                ),
-            );
-            self.line(
-                depth + 2,
-                &format!(
-                    "int[] faceVertexIndices = [{}]",
-                    list(p.indices.iter().map(u32::to_string).collect())
-                ),
-            );
-            let vec3s = |v: &[[f32; 3]]| {
-                list(
-                    v.iter()
-                        .map(|q| format!("({}, {}, {})", num(q[0]), num(q[1]), num(q[2])))
-                        .collect(),
-                )
-            };
-            self.line(depth + 2, &format!("point3f[] points = [{}]", vec3s(&p.positions)));
+            // The arrays are most of a layer's text: written straight into it, one number at a time.
+            self.array(depth + 2, "int[] faceVertexCounts", p.indices.len() / 3, |out, _| {
+                out.push('3')
+            });
+            self.array(depth + 2, "int[] faceVertexIndices", p.indices.len(), |out, i| {
+                let _ = write!(out, "{}", p.indices[i]);
+            });
+            self.array(depth + 2, "point3f[] points", p.positions.len(), |out, i| {
+                push_tuple(out, &p.positions[i]);
+            });
             let (lo, hi) = bounds(&p.positions);
-            self.line(
-                depth + 2,
-                &format!(
-                    "float3[] extent = [({}, {}, {}), ({}, {}, {})]",
-                    num(lo[0]),
-                    num(lo[1]),
-                    num(lo[2]),
-                    num(hi[0]),
-                    num(hi[1]),
-                    num(hi[2])
-                ),
-            );
+            self.array(depth + 2, "float3[] extent", 2, |out, i| {
+                push_tuple(out, if i == 0 { &lo } else { &hi })
+            });
             if p.normals.len() == p.positions.len() {
-                self.line(depth + 2, &format!("normal3f[] normals = [{}] (", vec3s(&p.normals)));
-                self.line(depth + 3, "interpolation = \"vertex\"");
-                self.line(depth + 2, ")");
+                self.array(depth + 2, "normal3f[] normals", p.normals.len(), |out, i| {
+                    push_tuple(out, &p.normals[i]);
+                });
+                self.vertex_interpolation(depth + 2);
             }
             if p.uvs.len() == p.positions.len() {
                 // USD's texture space has v up; the mesh's (glTF's) has v down.
-                let st = list(
-                    p.uvs
-                        .iter()
-                        .map(|t| format!("({}, {})", num(t[0]), num(1.0 - t[1])))
-                        .collect(),
-                );
-                self.line(depth + 2, &format!("texCoord2f[] primvars:st = [{st}] ("));
-                self.line(depth + 3, "interpolation = \"vertex\"");
-                self.line(depth + 2, ")");
+                self.array(depth + 2, "texCoord2f[] primvars:st", p.uvs.len(), |out, i| {
+                    let [u, v] = p.uvs[i];
+                    push_tuple(out, &[u, 1.0 - v]);
+                });
+                self.vertex_interpolation(depth + 2);
             }
             self.line(
                 depth + 2,
@@ -312,7 +310,8 @@ struct TextureShader<'a> {
 }
 
 /// A one-asset layer: the canonical mesh (Z up, metres, the floor contact at z = 0) as the Xform
-/// `/Asset`, its default prim, with its materials; and the textures it refers to.
+/// `/Asset`, its default prim, with its materials; and the textures it refers to (in `textures/`
+/// beside the layer, named after the asset so that one folder can hold every asset's).
 pub fn asset_layer<'m>(mesh: &'m Mesh, asset_id: &str) -> (String, Vec<TextureFile<'m>>) {
     let mut usd = UsdText::header(
         "Asset",
@@ -322,7 +321,7 @@ pub fn asset_layer<'m>(mesh: &'m Mesh, asset_id: &str) -> (String, Vec<TextureFi
         ],
     );
     let mut textures = Vec::new();
-    usd.mesh_xform(0, "Asset", "/Asset", mesh, &mut textures);
+    usd.mesh_xform(0, ("Asset", "/Asset"), asset_id, mesh, &mut textures);
     (usd.text, textures)
 }
 
@@ -364,11 +363,27 @@ pub fn quote(s: &str) -> String {
 
 /// A float as USD reads it (finite; `-0` written as `0`).
 pub fn num(v: f32) -> String {
-    if !v.is_finite() {
-        return "0".into();
+    let mut out = String::new();
+    push_num(&mut out, v);
+    out
+}
+
+/// Appends [`num`] of `v` without allocating.
+fn push_num(out: &mut String, v: f32) {
+    let v = if v.is_finite() && v != 0.0 { v } else { 0.0 };
+    let _ = write!(out, "{v}");
+}
+
+/// Appends `(a, b, ...)`.
+fn push_tuple(out: &mut String, values: &[f32]) {
+    out.push('(');
+    for (k, &v) in values.iter().enumerate() {
+        if k > 0 {
+            out.push_str(", ");
+        }
+        push_num(out, v);
     }
-    let v = if v == 0.0 { 0.0 } else { v };
-    format!("{v}")
+    out.push(')');
 }
 
 fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
@@ -405,6 +420,19 @@ mod tests {
         assert_eq!(num(-0.0), "0");
         assert_eq!(num(f32::NAN), "0");
         assert_eq!(num(1.5), "1.5");
+    }
+
+    #[test]
+    fn arrays_carry_per_vertex_interpolation_where_asked() {
+        let mut usd = UsdText::default();
+        usd.array(1, "normal3f[] normals", 2, |out, i| {
+            push_tuple(out, &[i as f32, -0.0, 0.5])
+        });
+        usd.vertex_interpolation(1);
+        assert_eq!(
+            usd.text,
+            "    normal3f[] normals = [(0, 0, 0.5), (1, 0, 0.5)] (\n        interpolation = \"vertex\"\n    )\n"
+        );
     }
 
     #[test]
@@ -462,6 +490,9 @@ mod tests {
             assert!(text.contains(needed), "missing {needed}:\n{text}");
         }
         let files: Vec<&str> = textures.iter().map(|t| t.file.as_str()).collect();
-        assert_eq!(files, ["Asset_m0_base.png", "Asset_m0_mr.png", "Asset_m0_normal.png"]);
+        assert_eq!(
+            files,
+            ["chair_01_m0_base.png", "chair_01_m0_mr.png", "chair_01_m0_normal.png"]
+        );
     }
 }

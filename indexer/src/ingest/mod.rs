@@ -26,38 +26,50 @@ pub use catalog::{CatalogEntry, discover};
 pub const ASSETS_FILE: &str = "assets.parquet";
 pub const REPORT_FILE: &str = "ingest-report.json";
 pub const MESH_DIR: &str = "meshes";
-/// Where each asset's USD layer lives in a catalog, one folder per asset (its textures beside it).
+/// Where the assets' USD layers live in a catalog (their textures in `usd/textures/`).
 pub const USD_DIR: &str = "usd";
 
 /// The asset's USD layer, relative to the catalog: the normalised mesh as a stage whose default
 /// prim a scene references (`scene.usda` with external meshes).
 pub fn usd_layer_path(asset_id: &str) -> String {
-    format!("{USD_DIR}/{asset_id}/asset.usda")
+    format!("{USD_DIR}/{asset_id}.usda")
 }
 
-/// Writes the asset's USD layer and its textures under the catalog `out`.
+/// Whether `file` (a name in `usd/textures/`) is one of `asset_id`'s textures:
+/// `<asset id>_m<material>_<slot>.png`.
+fn is_texture_of(file: &str, asset_id: &str) -> bool {
+    let Some(rest) = file.strip_prefix(asset_id).and_then(|r| r.strip_prefix("_m")) else {
+        return false;
+    };
+    let digits = rest.chars().take_while(char::is_ascii_digit).count();
+    digits > 0 && matches!(&rest[digits..], "_base.png" | "_mr.png" | "_normal.png")
+}
+
+/// Writes the asset's USD layer and its textures under the catalog `out` (the folders exist).
 fn write_usd_layer(out: &Path, mesh: &imaginarium_shared::mesh::Mesh, asset_id: &str) -> Result<()> {
-    let path = out.join(usd_layer_path(asset_id));
-    let dir = path.parent().unwrap_or(out);
     let (text, textures) = asset_layer(mesh, asset_id);
-    let texture_dir = dir.join(TEXTURE_DIR);
-    std::fs::create_dir_all(if textures.is_empty() { dir } else { &texture_dir })
-        .map_err(|e| IndexerError::io(&texture_dir, e))?;
+    let texture_dir = out.join(USD_DIR).join(TEXTURE_DIR);
     for t in &textures {
         write_atomic(&texture_dir.join(&t.file), &texture_png(t.texture)?)?;
     }
-    write_atomic(&path, text.as_bytes())
+    write_atomic(&out.join(usd_layer_path(asset_id)), text.as_bytes())
 }
 
 #[derive(Debug, Clone)]
 pub struct IngestOptions {
     /// Models with more triangles than this are rejected (templates need no more).
     pub max_triangles: usize,
+    /// Whether to write each asset's USD layer beside its GLB (what `scene.usda` with external
+    /// meshes references). About 2.5× the GLB's size on disk, as text.
+    pub usd_layers: bool,
 }
 
 impl Default for IngestOptions {
     fn default() -> Self {
-        IngestOptions { max_triangles: 500_000 }
+        IngestOptions {
+            max_triangles: 500_000,
+            usd_layers: true,
+        }
     }
 }
 
@@ -92,8 +104,9 @@ impl IngestReport {
 /// Fails only when the output cannot be written; per-asset problems go into the report.
 pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<IngestReport> {
     let start = Instant::now();
-    let mesh_dir = out.join(MESH_DIR);
-    std::fs::create_dir_all(&mesh_dir).map_err(|e| IndexerError::io(&mesh_dir, e))?;
+    for dir in [out.join(MESH_DIR), out.join(USD_DIR).join(TEXTURE_DIR)] {
+        std::fs::create_dir_all(&dir).map_err(|e| IndexerError::io(&dir, e))?;
+    }
     let discovery = discover(library);
     let mut report = IngestReport {
         library: library.to_path_buf(),
@@ -177,7 +190,9 @@ fn ingest_one(
     let glb = mesh_to_glb(&normalized.mesh, &meta.id).map_err(|e| e.to_string())?;
     let mesh_path = format!("{MESH_DIR}/{}.glb", meta.id);
     write_atomic(&out.join(&mesh_path), &glb).map_err(|e| e.to_string())?;
-    write_usd_layer(out, &normalized.mesh, &meta.id).map_err(|e| e.to_string())?;
+    if options.usd_layers {
+        write_usd_layer(out, &normalized.mesh, &meta.id).map_err(|e| e.to_string())?;
+    }
     let source_model = entry
         .model_path
         .strip_prefix(library)
@@ -225,52 +240,38 @@ pub fn load_canonical_mesh(catalog: &Path, record: &AssetRecord) -> Result<imagi
     Ok(mesh)
 }
 
-/// Copies an asset's USD layer folder (a catalog ingested before USD layers has none: skipped).
+/// Copies an asset's USD layer and its textures (a catalog ingested before USD layers has none:
+/// nothing to copy).
 fn copy_usd_layer(catalog: &Path, out: &Path, asset_id: &str) -> Result<()> {
     let layer = usd_layer_path(asset_id);
-    let Some(folder) = Path::new(&layer).parent() else {
-        return Ok(());
-    };
-    let from = catalog.join(folder);
-    if !from.is_dir() {
+    if !catalog.join(&layer).is_file() {
         return Ok(());
     }
-    for entry in walk_files(&from)? {
-        let rel = entry.strip_prefix(&from).unwrap_or(&entry);
-        let to = out.join(folder).join(rel);
-        if let Some(parent) = to.parent() {
-            std::fs::create_dir_all(parent).map_err(|e| IndexerError::io(parent, e))?;
+    let copy = |rel: &Path| {
+        let (from, to) = (catalog.join(rel), out.join(rel));
+        std::fs::copy(&from, &to)
+            .map(|_| ())
+            .map_err(|e| IndexerError::io(&from, e))
+    };
+    copy(Path::new(&layer))?;
+    let textures = Path::new(USD_DIR).join(TEXTURE_DIR);
+    let listing = catalog.join(&textures);
+    for entry in std::fs::read_dir(&listing).map_err(|e| IndexerError::io(&listing, e))? {
+        let name = entry.map_err(|e| IndexerError::io(&listing, e))?.file_name();
+        if name.to_str().is_some_and(|n| is_texture_of(n, asset_id)) {
+            copy(&textures.join(name))?;
         }
-        std::fs::copy(&entry, &to).map_err(|e| IndexerError::io(&entry, e))?;
     }
     Ok(())
-}
-
-/// Every regular file under `dir` (two levels: the layer and its textures folder).
-fn walk_files(dir: &Path) -> Result<Vec<std::path::PathBuf>> {
-    let mut files = Vec::new();
-    let mut pending = vec![(dir.to_path_buf(), 0)];
-    while let Some((at, depth)) = pending.pop() {
-        for entry in std::fs::read_dir(&at).map_err(|e| IndexerError::io(&at, e))? {
-            let entry = entry.map_err(|e| IndexerError::io(&at, e))?;
-            let kind = entry.file_type().map_err(|e| IndexerError::io(entry.path(), e))?;
-            if kind.is_file() {
-                files.push(entry.path());
-            } else if kind.is_dir() && depth < 1 {
-                pending.push((entry.path(), depth + 1));
-            }
-        }
-    }
-    files.sort();
-    Ok(files)
 }
 
 /// Writes a catalog holding only the assets `keep` accepts (their normalised meshes copied), for
 /// splits such as a guide library kept out of the target library.
 pub fn write_subset(catalog: &Path, out: &Path, keep: impl Fn(&AssetRecord) -> bool) -> Result<usize> {
     let records: Vec<AssetRecord> = read_catalog(catalog)?.into_iter().filter(|r| keep(r)).collect();
-    let mesh_dir = out.join(MESH_DIR);
-    std::fs::create_dir_all(&mesh_dir).map_err(|e| IndexerError::io(&mesh_dir, e))?;
+    for dir in [out.join(MESH_DIR), out.join(USD_DIR).join(TEXTURE_DIR)] {
+        std::fs::create_dir_all(&dir).map_err(|e| IndexerError::io(&dir, e))?;
+    }
     for r in &records {
         let (from, to) = (catalog.join(&r.mesh_path), out.join(&r.mesh_path));
         std::fs::copy(&from, &to).map_err(|e| IndexerError::io(&from, e))?;
@@ -282,4 +283,19 @@ pub fn write_subset(catalog: &Path, out: &Path, keep: impl Fn(&AssetRecord) -> b
     })?;
     write_parquet(&out.join(ASSETS_FILE), &[batch], assets_schema())?;
     Ok(records.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_assets_textures_are_told_apart_from_a_longer_ids() {
+        assert!(is_texture_of("chair_m0_base.png", "chair"));
+        assert!(is_texture_of("chair_m12_normal.png", "chair"));
+        assert!(!is_texture_of("chair_mini_m0_base.png", "chair"));
+        assert!(!is_texture_of("chair_m0_base.png.tmp", "chair"));
+        assert!(!is_texture_of("chair_m_base.png", "chair"));
+        assert_eq!(usd_layer_path("chair"), "usd/chair.usda");
+    }
 }

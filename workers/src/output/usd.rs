@@ -3,8 +3,8 @@
 //! `imaginarium:*` custom attributes. Each object's geometry references its asset:
 //! - embedded: a prototype per asset used, in the abstract `/Prototypes` class, so repeated assets
 //!   are stored once per stage, textures written beside the stage in `textures/`;
-//! - external: the catalog's own USD layer of the asset (`usd/<id>/asset.usda`, written at
-//!   ingest) by relative path, so a dataset stores each asset once.
+//! - external: the catalog's own USD layer of the asset (`usd/<id>.usda`, written at ingest) by
+//!   relative path, so a dataset stores each asset once.
 //!
 //! Materials are `UsdPreviewSurface` with base colour, metallic-roughness and normal maps where
 //! the asset has them (see `indexer/src/export/usd.rs`).
@@ -65,7 +65,7 @@ pub fn write_usda(path: &Path, layout: &Layout, library: &mut AssetLibrary, cont
                     .cached(&o.asset_id)
                     .ok_or_else(|| PipelineError::Other(format!("asset {} not loaded", o.asset_id)))?;
                 let at = format!("/Prototypes/{name}");
-                stage.mesh_xform(1, &name, &at, mesh, &mut textures);
+                stage.mesh_xform(1, (&name, &at), &format!("Prototypes_{name}"), mesh, &mut textures);
                 prototypes.insert(o.asset_id.clone(), format!("<{at}>"));
             }
             stage.line(0, "}");
@@ -89,8 +89,8 @@ pub fn write_usda(path: &Path, layout: &Layout, library: &mut AssetLibrary, cont
             num(layout.room.ceiling_height)
         ),
     );
-    stage.mesh_xform(2, "Floor", "/Scene/Room/Floor", &floor, &mut textures);
-    stage.mesh_xform(2, "Walls", "/Scene/Room/Walls", &walls, &mut textures);
+    stage.mesh_xform(2, ("Floor", "/Scene/Room/Floor"), "Room_Floor", &floor, &mut textures);
+    stage.mesh_xform(2, ("Walls", "/Scene/Room/Walls"), "Room_Walls", &walls, &mut textures);
     stage.line(1, "}");
     camera(&mut stage, 1, layout);
 
