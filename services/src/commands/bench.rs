@@ -203,34 +203,50 @@ fn hnsw_curve(vectors: &FlatVectors, queries: &FlatVectors, params: AnnParams) {
     }
 }
 
+/// Ingest throughput, with the per-asset USD layers and without them (the baseline), the two
+/// alternating run by run so both see the same machine.
 fn bench_ingest(library: &Path, runs: usize) -> anyhow::Result<()> {
-    let mut secs = Vec::new();
+    let variants = [("with USD layers", true), ("GLB only (--no-usd-layers)", false)];
+    let mut secs = vec![Vec::new(); variants.len()];
     let mut assets = 0;
     let mut triangles = 0;
     for _ in 0..runs.max(1) {
-        let out = tempfile::tempdir()?;
-        let start = Instant::now();
-        let report = ingest(library, out.path(), &IngestOptions::default())?;
-        secs.push(start.elapsed().as_secs_f64());
-        assets = report.ingested.len();
-        triangles = report.triangles;
+        for (k, &(_, usd_layers)) in variants.iter().enumerate() {
+            let out = tempfile::tempdir()?;
+            let options = IngestOptions {
+                usd_layers,
+                ..IngestOptions::default()
+            };
+            let start = Instant::now();
+            let report = ingest(library, out.path(), &options)?;
+            secs[k].push(start.elapsed().as_secs_f64());
+            assets = report.ingested.len();
+            triangles = report.triangles;
+        }
     }
-    let (lo, hi) = (
-        secs.iter().cloned().fold(f64::INFINITY, f64::min),
-        secs.iter().cloned().fold(0.0, f64::max),
-    );
-    let m = median(secs);
     println!(
         "ingest {}: {assets} assets, {triangles} triangles, {runs} runs",
         library.display()
     );
+    let medians: Vec<f64> = secs.iter().map(|s| median(s.clone())).collect();
+    for ((name, _), s) in variants.iter().zip(secs) {
+        let (lo, hi) = (
+            s.iter().cloned().fold(f64::INFINITY, f64::min),
+            s.iter().cloned().fold(0.0, f64::max),
+        );
+        let m = median(s);
+        println!(
+            "  {name}: median {:.1} ms per library ({:.3} ms per asset), {:.0} assets/s [min {:.1} ms, max {:.1} ms]",
+            m * 1e3,
+            m * 1e3 / assets.max(1) as f64,
+            assets as f64 / m,
+            lo * 1e3,
+            hi * 1e3
+        );
+    }
     println!(
-        "  median {:.1} ms per library ({:.3} ms per asset), {:.0} assets/s [min {:.1} ms, max {:.1} ms]",
-        m * 1e3,
-        m * 1e3 / assets.max(1) as f64,
-        assets as f64 / m,
-        lo * 1e3,
-        hi * 1e3
+        "  USD layers cost {:.2}× the GLB-only time",
+        medians[0] / medians[1].max(1e-9)
     );
     Ok(())
 }
