@@ -496,10 +496,49 @@ fn pbr_materials_survive_ingest_and_the_catalog_glb() {
     );
     write(&lib.join("cube/cube.mtl"), "newmtl shiny\nKd 0.5 0.5 0.5\nNs 98\n");
     sidecar(&lib, "cube", "cube.obj", "");
+    // An OBJ with MTL's PBR extension: a roughness map, a metallic factor, a normal map given
+    // with an option before its file name.
+    write(
+        &lib.join("panel/panel.obj"),
+        &format!("mtllib panel.mtl\nusemtl worn\n{}", cube_obj()),
+    );
+    write(
+        &lib.join("panel/panel.mtl"),
+        "newmtl worn\nKd 0.4 0.4 0.4\nPm 0.25\nmap_Pr rough.png\nnorm -bm 1.0 nrm.png\n",
+    );
+    image::RgbaImage::from_pixel(4, 2, image::Rgba([60, 60, 60, 255]))
+        .save(lib.join("panel/rough.png"))
+        .unwrap();
+    image::RgbaImage::from_pixel(2, 2, image::Rgba([128, 128, 255, 255]))
+        .save(lib.join("panel/nrm.png"))
+        .unwrap();
+    sidecar(&lib, "panel", "panel.obj", "");
     let cat = tmp.path().join("cat");
     let report = ingest(&lib, &cat, &IngestOptions::default()).unwrap();
     assert!(report.failures.is_empty(), "{:?}", report.failures);
     let records = read_catalog(&cat).unwrap();
+    let panel = records.iter().find(|r| r.meta.id == "panel").unwrap();
+    let worn = load_canonical_mesh(&cat, panel).unwrap();
+    let worn = worn.materials.iter().find(|m| m.name == "worn").unwrap();
+    assert_eq!(
+        (worn.roughness, worn.metallic),
+        (1.0, 0.25),
+        "the map carries roughness, Pm the metallic factor"
+    );
+    let mr = worn
+        .metallic_roughness_texture
+        .as_ref()
+        .expect("map_Pr became the metallic-roughness texture");
+    assert_eq!((mr.width, mr.height), (4, 2));
+    assert_eq!(
+        &mr.rgba[..4],
+        &[0, 60, 255, 255],
+        "G roughness from map_Pr, B metallic 1 (factor alone)"
+    );
+    assert_eq!(
+        worn.normal_texture.as_ref().map(|t| &t.rgba[..3]),
+        Some(&[128u8, 128, 255][..])
+    );
     let plate = records.iter().find(|r| r.meta.id == "plate").unwrap();
     let m = &load_canonical_mesh(&cat, plate).unwrap().materials[0];
     assert!(

@@ -310,6 +310,78 @@ fn gltf_textures(
 
 /// Blinn-Phong's specular exponent (MTL `Ns`, 0–1000) as PBR roughness: the usual mapping
 /// α = √(2 / (Ns + 2)) of the exponent to a GGX width, and roughness = √α.
+/// One texture slot of an MTL material, read from inside the asset's folder (`model` is the OBJ
+/// file and its folder). A missing or undecodable file falls back to the factors with a warning; a
+/// reference out of the folder fails the asset.
+fn read_mtl_texture(
+    key: &'static str,
+    spec: Option<&str>,
+    (model, dir): (&Path, &Path),
+    folder: &AssetFolder,
+    limits: &LoadLimits,
+    files: &mut Vec<PathBuf>,
+) -> Result<Option<Texture>> {
+    let Some(name) = spec.map(mtl_texture_file).filter(|n| !n.is_empty()) else {
+        return Ok(None);
+    };
+    match folder.resolve(key, dir, name) {
+        Ok(tex_path) => {
+            files.push(tex_path.clone());
+            Ok(read_bounded(&tex_path, limits)
+                .map_err(|e| e.to_string())
+                .and_then(|bytes| decode_texture(&bytes, limits))
+                .map_err(|e| {
+                    tracing::warn!(texture = %tex_path.display(), slot = key, error = %e, "texture unreadable; using the factors");
+                })
+                .ok())
+        }
+        Err(Unreadable::Missing(e)) => {
+            tracing::warn!(model = %model.display(), slot = key, error = %e, "texture missing; using the factors");
+            Ok(None)
+        }
+        Err(Unreadable::Refused(e)) => Err(IndexerError::model(model, e)),
+    }
+}
+
+/// The file of an MTL texture statement: the statement's options (`-bm 1.0 normal.png`) come
+/// first, the file name last.
+fn mtl_texture_file(spec: &str) -> &str {
+    let spec = spec.trim();
+    if spec.starts_with('-') {
+        spec.rsplit(char::is_whitespace).next().unwrap_or("")
+    } else {
+        spec
+    }
+}
+
+/// glTF's metallic-roughness texture (G roughness, B metallic) from MTL's separate greyscale maps;
+/// a missing map reads as 1 (the factor alone), the metallic map is resampled to the roughness
+/// map's size where they differ.
+fn metallic_roughness_texture(roughness: Option<&Texture>, metallic: Option<&Texture>) -> Option<Texture> {
+    let base = roughness.or(metallic)?;
+    let (w, h) = (base.width, base.height);
+    let sample = |t: Option<&Texture>, x: u32, y: u32| -> u8 {
+        t.map_or(255, |t| {
+            let (sx, sy) = (
+                (u64::from(x) * u64::from(t.width) / u64::from(w)) as usize,
+                (u64::from(y) * u64::from(t.height) / u64::from(h)) as usize,
+            );
+            t.rgba.get((sy * t.width as usize + sx) * 4).copied().unwrap_or(255)
+        })
+    };
+    let mut rgba = Vec::with_capacity(w as usize * h as usize * 4);
+    for y in 0..h {
+        for x in 0..w {
+            rgba.extend_from_slice(&[0, sample(roughness, x, y), sample(metallic, x, y), 255]);
+        }
+    }
+    Some(Texture {
+        width: w,
+        height: h,
+        rgba,
+    })
+}
+
 fn roughness_from_shininess(ns: f32) -> f32 {
     if !ns.is_finite() || ns < 0.0 {
         return DEFAULT_ROUGHNESS;
@@ -501,31 +573,42 @@ impl ModelLoader for ObjLoader {
         });
         let mut mesh = Mesh::default();
         for m in &obj_materials {
-            let texture = match m.diffuse_texture.as_deref() {
-                None => None,
-                Some(name) => match folder.resolve("map_Kd", dir, name) {
-                    Ok(tex_path) => {
-                        files.push(tex_path.clone());
-                        read_bounded(&tex_path, limits)
-                            .map_err(|e| e.to_string())
-                            .and_then(|bytes| decode_texture(&bytes, limits))
-                            .map_err(|e| {
-                                tracing::warn!(texture = %tex_path.display(), error = %e, "texture unreadable; using its colour");
-                            })
-                            .ok()
-                    }
-                    Err(Unreadable::Missing(e)) => {
-                        tracing::warn!(model = %path.display(), error = %e, "texture missing; using its colour");
-                        None
-                    }
-                    Err(Unreadable::Refused(e)) => return Err(IndexerError::model(path, e)),
-                },
+            let mut slot = |key: &'static str, spec: Option<&str>| -> Result<Option<Texture>> {
+                read_mtl_texture(key, spec, (path, dir), folder, limits, &mut files)
+            };
+            let texture = slot("map_Kd", m.diffuse_texture.as_deref())?;
+            // The PBR extension of MTL: `Pr` / `Pm` factors, `map_Pr` / `map_Pm` greyscale maps
+            // (combined into glTF's metallic-roughness texture: G roughness, B metallic), `norm`
+            // for a normal map — or `map_Bump`, which Blender's importer takes as one.
+            let param = |key: &str| m.unknown_param.get(key).map(String::as_str);
+            let factor = |key: &str| {
+                param(key)
+                    .and_then(|v| v.trim().parse::<f32>().ok())
+                    .filter(|v| v.is_finite())
+            };
+            let roughness_map = slot("map_Pr", param("map_Pr"))?;
+            let metallic_map = slot("map_Pm", param("map_Pm"))?;
+            let normal_texture = match param("norm") {
+                Some(spec) => slot("norm", Some(spec))?,
+                None => slot("map_Bump", m.normal_texture.as_deref())?,
+            };
+            let roughness = match (&roughness_map, factor("Pr")) {
+                (Some(_), _) => 1.0,
+                (None, Some(pr)) => pr.clamp(0.0, 1.0),
+                (None, None) => m.shininess.map_or(DEFAULT_ROUGHNESS, roughness_from_shininess),
+            };
+            let metallic = match (&metallic_map, factor("Pm")) {
+                (Some(_), _) => 1.0,
+                (None, pm) => pm.unwrap_or(0.0).clamp(0.0, 1.0),
             };
             let d = m.diffuse.unwrap_or([0.8, 0.8, 0.8]);
             mesh.materials.push(Material {
                 base_color: [d[0], d[1], d[2], m.dissolve.unwrap_or(1.0)],
                 texture,
-                roughness: m.shininess.map_or(DEFAULT_ROUGHNESS, roughness_from_shininess),
+                roughness,
+                metallic,
+                metallic_roughness_texture: metallic_roughness_texture(roughness_map.as_ref(), metallic_map.as_ref()),
+                normal_texture,
                 ..Material::colored(m.name.clone(), d)
             });
         }
