@@ -1,6 +1,7 @@
 //! `dataset export` as ML users meet it: a dataset made by `run`, exported to Hugging Face Parquet
 //! and WebDataset shards, loaded with `datasets`, polars, DuckDB and `webdataset` (from PyPI),
-//! agrees with the scene folders; a scene that cannot be read is reported and the rest exported.
+//! agrees with the scene folders (scenes written with external meshes export GLBs that stand
+//! alone); a scene that cannot be read is reported and the rest exported.
 
 mod common;
 
@@ -59,6 +60,8 @@ fn exported_datasets_load_in_datasets_polars_duckdb_and_webdataset() {
         .arg(&catalog)
         .arg("--index")
         .arg(&index)
+        // Scenes that reference the catalog's meshes: the exported samples must carry them.
+        .args(["--meshes", "external"])
         .env("XDG_RUNTIME_DIR", std::env::temp_dir())
         .status()
         .unwrap();
@@ -140,6 +143,10 @@ fn exported_datasets_load_in_datasets_polars_duckdb_and_webdataset() {
         assert_eq!(s["objects"], truth[s["job_id"].as_str().unwrap()]);
         assert_eq!(s["has_result"], true);
         assert_eq!(s["has_glb"], true);
+        assert_eq!(
+            s["glb_standalone"], true,
+            "the catalog meshes are copied into the sample's scene.glb"
+        );
     }
 
     // One scene's layout broken, one's picture gone: reported, the rest exported, exit 1.

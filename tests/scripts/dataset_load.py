@@ -10,6 +10,7 @@ import argparse
 import glob
 import json
 import os
+import struct
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
@@ -53,6 +54,16 @@ def hf(folder):
     }
 
 
+def glb_stands_alone(data):
+    """Whether a GLB holds every buffer itself (no `uri`: nothing to fetch from elsewhere)."""
+    magic, version, _ = struct.unpack_from("<4sII", data, 0)
+    json_len, chunk = struct.unpack_from("<I4s", data, 12)
+    if magic != b"glTF" or version != 2 or chunk != b"JSON":
+        return False
+    doc = json.loads(data[20 : 20 + json_len])
+    return all("uri" not in b for b in doc.get("buffers", []))
+
+
 def wds(folder):
     import webdataset
 
@@ -67,6 +78,7 @@ def wds(folder):
                 "guide_size": list(s["guide.png"].size),
                 "has_result": "result.png" in s,
                 "has_glb": "scene.glb" in s,
+                "glb_standalone": "scene.glb" in s and glb_stands_alone(s["scene.glb"]),
             }
         )
     return {"samples": samples}

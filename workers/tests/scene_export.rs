@@ -148,6 +148,27 @@ fn check_glb(tmp: &Path, layout: &Layout, library: &mut AssetLibrary, prompt: &s
         sizes[&MeshStorage::External] * 3 < sizes[&MeshStorage::Embedded],
         "referencing the catalog's meshes keeps the file small: {sizes:?}"
     );
+    // The external scene with its references copied in (what `dataset export --with-glb` ships)
+    // is valid glTF on its own, far from the catalog.
+    let external_dir = tmp.join("dataset").join(MeshStorage::External.name());
+    let referencing = std::fs::read(external_dir.join("scene.glb")).unwrap();
+    let standalone = imaginarium_indexer::export::embed_external_buffers(&referencing, |uri| {
+        std::fs::read(external_dir.join(uri)).map_err(|e| format!("{uri}: {e}"))
+    })
+    .unwrap();
+    let alone = tmp.join("standalone.glb");
+    std::fs::write(&alone, &standalone).unwrap();
+    let report = node("validate.js", &alone);
+    assert_eq!(report["errors"], 0, "standalone: {report}");
+    assert_eq!(report["warnings"], 0, "standalone: {report}");
+    let loaded = node("three_load.mjs", &alone);
+    assert_eq!(
+        loaded["objects"].as_array().unwrap().len(),
+        node("three_load.mjs", &external_dir.join("scene.glb"))["objects"]
+            .as_array()
+            .unwrap()
+            .len()
+    );
 }
 
 fn check_schemas(tmp: &Path, layout: &Layout) {

@@ -441,6 +441,52 @@ pub fn assemble_glb(doc: &Value, bin: &[u8]) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// The GLB with every buffer that lives in another GLB file (external meshes) copied into its own
+/// binary chunk, so that it opens on its own; `read` gives a buffer URI's bytes. Only the other
+/// file's binary chunk is copied (its views address the file from its first byte, so their offsets
+/// move by the difference); a buffer that is not a GLB file is refused, so nothing but mesh data is
+/// pulled in. Unchanged when no buffer lives elsewhere.
+pub fn embed_external_buffers(
+    glb: &[u8],
+    mut read: impl FnMut(&str) -> std::result::Result<Vec<u8>, String>,
+) -> std::result::Result<Vec<u8>, String> {
+    let (mut doc, bin) = read_glb(glb)?;
+    let buffers = doc["buffers"].as_array().cloned().unwrap_or_default();
+    if !buffers.iter().any(|b| b.get("uri").is_some()) {
+        return Ok(glb.to_vec());
+    }
+    let mut out = bin.and_then(|r| glb.get(r)).unwrap_or_default().to_vec();
+    // A view of buffer k moves from offset o to o + shift[k].
+    let mut shift = vec![0i64; buffers.len()];
+    for (k, buffer) in buffers.iter().enumerate() {
+        let Some(uri) = buffer["uri"].as_str() else {
+            if k > 0 {
+                return Err(format!(
+                    "buffer {k} has no uri (only the first buffer can be the binary chunk)"
+                ));
+            }
+            continue;
+        };
+        let bytes = read(uri)?;
+        let (_, other_bin) = read_glb(&bytes).map_err(|why| format!("buffer {k} ({uri}): {why}"))?;
+        let range = other_bin.ok_or_else(|| format!("buffer {k} ({uri}) has no binary chunk"))?;
+        pad_to_4(&mut out, 0);
+        shift[k] = out.len() as i64 - range.start as i64;
+        out.extend_from_slice(&bytes[range]);
+    }
+    for (v, view) in doc["bufferViews"].as_array_mut().into_iter().flatten().enumerate() {
+        let k = view["buffer"].as_u64().unwrap_or(0) as usize;
+        let offset = view["byteOffset"].as_i64().unwrap_or(0) + shift.get(k).copied().unwrap_or(0);
+        if offset < 0 {
+            return Err(format!("bufferView {v} starts before buffer {k}'s binary chunk"));
+        }
+        view["buffer"] = json!(0);
+        view["byteOffset"] = json!(offset);
+    }
+    doc["buffers"] = json!([{ "byteLength": out.len() }]);
+    assemble_glb(&doc, &out).map_err(|e| e.to_string())
+}
+
 /// A GLB file's chunks: its JSON document and where its binary chunk's data lies in the bytes
 /// (`None` without one). The error says what is wrong with the file.
 pub fn read_glb(bytes: &[u8]) -> std::result::Result<(Value, Option<std::ops::Range<usize>>), String> {
@@ -661,6 +707,43 @@ mod tests {
             doc["bufferViews"][doc["images"][image]["bufferView"].as_u64().unwrap() as usize]["buffer"],
             1
         );
+    }
+
+    #[test]
+    fn external_buffers_embed_into_a_file_that_stands_alone() {
+        let asset = mesh_to_glb(&quad(Material::colored("wood", [1.0, 1.0, 1.0])), "chair").unwrap();
+        let external = ExternalGlb::parse("../assets/chair.glb", &asset).unwrap();
+        let plain = quad(Material::colored("floor", [0.5, 0.5, 0.5]));
+        let mut scene = GlbScene::new();
+        scene.add(None, SceneNode::new("floor").with_mesh(MeshSource::Embedded(&plain)));
+        scene.add(None, SceneNode::new("chair").with_mesh(MeshSource::External(&external)));
+        let referencing = scene.to_glb().unwrap();
+        let mut asked = Vec::new();
+        let standalone = embed_external_buffers(&referencing, |uri| {
+            asked.push(uri.to_owned());
+            Ok(asset.clone())
+        })
+        .unwrap();
+        assert_eq!(asked, ["../assets/chair.glb"]);
+        let (doc, bin) = read_glb(&standalone).unwrap();
+        let bin = &standalone[bin.unwrap()];
+        assert_eq!(
+            doc["buffers"],
+            json!([{ "byteLength": doc["buffers"][0]["byteLength"] }])
+        );
+        assert!(doc["buffers"][0]["byteLength"].as_u64().unwrap() as usize <= bin.len());
+        // The chair's second vertex reads the same from the embedded copy.
+        let position = doc["meshes"][1]["primitives"][0]["attributes"]["POSITION"]
+            .as_u64()
+            .unwrap() as usize;
+        let view = &doc["bufferViews"][doc["accessors"][position]["bufferView"].as_u64().unwrap() as usize];
+        assert_eq!(view["buffer"], 0);
+        let at = view["byteOffset"].as_u64().unwrap() as usize;
+        assert_eq!(f32::from_le_bytes(bin[at + 12..at + 16].try_into().unwrap()), 1.0);
+        // Nothing that is not a GLB is pulled in; a file with nothing to embed is left alone.
+        let err = embed_external_buffers(&referencing, |_| Ok(b"root:x:0:0".to_vec())).unwrap_err();
+        assert!(err.contains("not a glTF 2.0 binary"), "{err}");
+        assert_eq!(embed_external_buffers(&asset, |_| unreachable!()).unwrap(), asset);
     }
 
     #[test]

@@ -4,8 +4,8 @@ pub mod glb;
 pub mod usd;
 
 pub use glb::{
-    ExternalGlb, GlbNode, GlbScene, MeshSource, NodeId, PerspectiveCamera, SceneNode, assemble_glb, mesh_to_glb,
-    read_glb, write_glb,
+    ExternalGlb, GlbNode, GlbScene, MeshSource, NodeId, PerspectiveCamera, SceneNode, assemble_glb,
+    embed_external_buffers, mesh_to_glb, read_glb, write_glb,
 };
 
 use imaginarium_shared::mesh::Texture;

@@ -21,6 +21,7 @@ use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use imaginarium_indexer::export::{assemble_glb, read_glb};
+use imaginarium_indexer::ingest::confine::percent_decode;
 use imaginarium_shared::layout::Layout;
 use imaginarium_workers::dataset::compact::{SceneFolder, scene_folders};
 use imaginarium_workers::evaluate::{score_layout, summarise};
@@ -249,7 +250,10 @@ async fn buffer_file(viewer: &Viewer, id: &str, n: usize) -> Response {
 /// A buffer URI of a scene in `dir`, as the file it names — refused unless that file lies inside
 /// one of `roots` (canonical paths; symbolic links and `..` resolved first).
 fn resolve_buffer(dir: &FsPath, uri: &str, roots: &[PathBuf]) -> Result<PathBuf, String> {
-    let relative = percent_decode(uri).ok_or_else(|| format!("'{uri}' is not a file URI reference"))?;
+    if uri.contains([':', '?', '#']) {
+        return Err(format!("'{uri}' is not a relative file URI reference"));
+    }
+    let relative = percent_decode(uri)?;
     let file = dir.join(relative).canonicalize().map_err(|e| format!("'{uri}': {e}"))?;
     if !file.is_file() || !roots.iter().any(|root| file.starts_with(root)) {
         return Err(format!(
@@ -257,28 +261,6 @@ fn resolve_buffer(dir: &FsPath, uri: &str, roots: &[PathBuf]) -> Result<PathBuf,
         ));
     }
     Ok(file)
-}
-
-/// A relative URI reference's path with its `%XX` escapes decoded (UTF-8); `None` for anything
-/// with a scheme, a query or a fragment.
-fn percent_decode(uri: &str) -> Option<String> {
-    if uri.contains([':', '?', '#']) {
-        return None;
-    }
-    let bytes = uri.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] == b'%' {
-            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
-            out.push(u8::from_str_radix(hex, 16).ok()?);
-            i += 3;
-        } else {
-            out.push(bytes[i]);
-            i += 1;
-        }
-    }
-    String::from_utf8(out).ok()
 }
 
 fn router(viewer: Arc<Viewer>) -> axum::Router {
@@ -334,10 +316,6 @@ mod tests {
         assert_eq!(buffer_request("scenes/a/buffers/2"), Some(("scenes/a", 2)));
         assert_eq!(buffer_request("scenes/a/scene.glb"), None);
         assert_eq!(buffer_request("scenes/a/buffers/x"), None);
-        assert_eq!(percent_decode("..%2Fcat/m%20x.glb").as_deref(), Some("../cat/m x.glb"));
-        assert_eq!(percent_decode("file:///etc/passwd"), None);
-        assert_eq!(percent_decode("a%2"), None);
-        assert_eq!(percent_decode("a%FF"), None, "not UTF-8");
     }
 
     #[test]
@@ -357,6 +335,7 @@ mod tests {
             "/etc/passwd",
             "../../c/meshes",
             "..%2F..%2Fo%2Fsecret",
+            "file:///etc/passwd",
         ] {
             let err = resolve_buffer(&scene, uri, &roots).unwrap_err();
             assert!(err.contains("outside") || err.contains("URI"), "{uri}: {err}");

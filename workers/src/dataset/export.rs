@@ -112,6 +112,18 @@ impl Scene {
     }
 }
 
+/// The scene's GLB standing alone: meshes it references in the catalog (`--meshes external`)
+/// copied in, since an exported sample travels without the catalog.
+fn standalone_glb(dir: &Path, glb: &[u8]) -> std::result::Result<Vec<u8>, String> {
+    imaginarium_indexer::export::embed_external_buffers(glb, |uri| {
+        if uri.contains(':') {
+            return Err(format!("buffer '{uri}' is not a relative file reference"));
+        }
+        let path = dir.join(imaginarium_indexer::ingest::confine::percent_decode(uri)?);
+        std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
+    })
+}
+
 fn read_scene(folder: &SceneFolder, with_glb: bool, report: &mut ExportReport) -> std::result::Result<Scene, String> {
     let read = |name: &str| std::fs::read(folder.dir.join(name));
     let layout: Layout = read("layout.json")
@@ -132,6 +144,8 @@ fn read_scene(folder: &SceneFolder, with_glb: bool, report: &mut ExportReport) -
     }
     let glb = if with_glb {
         read("scene.glb")
+            .map_err(|e| e.to_string())
+            .and_then(|bytes| standalone_glb(&folder.dir, &bytes))
             .map_err(|e| report.missing.push(format!("{}/scene.glb: {e}", folder.rel)))
             .ok()
     } else {
