@@ -184,6 +184,22 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
     if let Ok(keep) = std::env::var("IMAGINARIUM_VIEWER_SCREENSHOT") {
         std::fs::copy(&shot, keep).unwrap();
     }
+
+    // The list is cached per scene while its files are unchanged: an edited layout shows.
+    let mut edited = layout.clone();
+    edited["objects"].as_array_mut().unwrap().pop();
+    std::fs::write(
+        dataset.join("scenes/view-0/layout.json"),
+        serde_json::to_vec(&edited).unwrap(),
+    )
+    .unwrap();
+    let (_, body) = get("/api/scenes");
+    let scenes: Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(
+        scenes[0]["objects"],
+        layout["objects"].as_array().unwrap().len() - 1,
+        "{body}"
+    );
 }
 
 /// The whole raw answer to a GET, bytes (a body need not be text).

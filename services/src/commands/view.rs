@@ -9,11 +9,12 @@
 //! `buffers/<n>` beside it, and each is answered with the file the scene references — only where
 //! that file lies inside the dataset or a catalog given with `--catalog`.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::net::SocketAddr;
 use std::path::{Path as FsPath, PathBuf};
 use std::process::ExitCode;
-use std::sync::{Arc, RwLock};
+use std::sync::{Arc, Mutex, RwLock};
+use std::time::SystemTime;
 
 use anyhow::Context;
 use axum::extract::{Path, State};
@@ -22,6 +23,8 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use imaginarium_indexer::export::{assemble_glb, read_glb};
 use imaginarium_indexer::ingest::confine::percent_decode;
+use imaginarium_indexer::ingest::read_catalog;
+use imaginarium_shared::asset::Symmetry;
 use imaginarium_shared::layout::Layout;
 use imaginarium_workers::dataset::compact::{SceneFolder, scene_folders};
 use imaginarium_workers::evaluate::{score_layout, summarise};
@@ -36,8 +39,9 @@ pub struct Args {
     dataset: PathBuf,
     #[arg(long, default_value = "127.0.0.1:8090")]
     listen: SocketAddr,
-    /// A catalog whose meshes scenes written with `--meshes external` reference (repeatable):
-    /// the viewer serves those mesh files, and nothing else outside the dataset.
+    /// A catalog the scenes were made with (repeatable): the viewer serves the mesh files that
+    /// scenes written with `--meshes external` reference in it (nothing else outside the
+    /// dataset), and scores fidelity with its assets' symmetries.
     #[arg(long = "catalog")]
     catalogs: Vec<PathBuf>,
 }
@@ -91,6 +95,12 @@ struct Viewer {
     /// Folders (canonical) an external buffer of a scene may be read from: the dataset and the
     /// catalogs given.
     buffer_roots: Vec<PathBuf>,
+    /// Each asset's rotational symmetry, from the catalogs given (fidelity scores a round table
+    /// turned by any angle as right, as `eval` does).
+    symmetry: HashMap<String, Symmetry>,
+    /// Scene list entries by scene id, with the modification times they were made from: a
+    /// listing re-reads and re-scores only scenes that changed.
+    described: Mutex<HashMap<String, (FileTimes, Value)>>,
     /// The scene folders by id (their path in the dataset), as last listed.
     scenes: RwLock<BTreeMap<String, SceneFolder>>,
 }
@@ -129,8 +139,31 @@ async fn static_file(Path(path): Path<String>) -> Response {
     }
 }
 
+/// Modification times of the files a scene list entry is made from.
+type FileTimes = Vec<Option<SystemTime>>;
+
+impl Viewer {
+    /// One entry of the scene list, from the cache while its files are unchanged.
+    fn describe(&self, folder: &SceneFolder) -> Value {
+        let stamp: FileTimes = ["layout.json", "truth_layout.json", "job.json"]
+            .iter()
+            .map(|f| std::fs::metadata(folder.dir.join(f)).and_then(|m| m.modified()).ok())
+            .collect();
+        if let Some((seen, entry)) = self.described.lock().ok().and_then(|c| c.get(&folder.rel).cloned())
+            && seen == stamp
+        {
+            return entry;
+        }
+        let entry = describe(folder, &self.symmetry);
+        if let Ok(mut cache) = self.described.lock() {
+            cache.insert(folder.rel.clone(), (stamp, entry.clone()));
+        }
+        entry
+    }
+}
+
 /// One entry of the scene list.
-fn describe(folder: &SceneFolder) -> Value {
+fn describe(folder: &SceneFolder, symmetry: &HashMap<String, Symmetry>) -> Value {
     let read = |name: &str| std::fs::read(folder.dir.join(name)).ok();
     let layout: Option<Layout> = read("layout.json").and_then(|b| serde_json::from_slice(&b).ok());
     let job: Option<Value> = read("job.json").and_then(|b| serde_json::from_slice(&b).ok());
@@ -141,7 +174,12 @@ fn describe(folder: &SceneFolder) -> Value {
         .collect();
     let fidelity = layout.as_ref().and_then(|l| {
         let truth: Layout = serde_json::from_slice(&read("truth_layout.json")?).ok()?;
-        let scores = score_layout(&truth, l, |_| true, |_| Default::default());
+        let scores = score_layout(
+            &truth,
+            l,
+            |_| true,
+            |asset| symmetry.get(asset).copied().unwrap_or_default(),
+        );
         Some(summarise(&scores.iter().collect::<Vec<_>>()))
     });
     json!({
@@ -157,7 +195,9 @@ fn describe(folder: &SceneFolder) -> Value {
 }
 
 async fn list(State(viewer): State<Arc<Viewer>>) -> Response {
-    let scenes = tokio::task::spawn_blocking(move || viewer.rescan().values().map(describe).collect::<Vec<_>>()).await;
+    let scenes =
+        tokio::task::spawn_blocking(move || viewer.rescan().values().map(|f| viewer.describe(f)).collect::<Vec<_>>())
+            .await;
     match scenes {
         Ok(scenes) => axum::Json(scenes).into_response(),
         Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, format!("listing the scenes: {e}\n")).into_response(),
@@ -279,16 +319,22 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         .canonicalize()
         .with_context(|| a.dataset.display().to_string())?;
     let mut buffer_roots = vec![root.clone()];
+    let mut symmetry = HashMap::new();
     for catalog in &a.catalogs {
         buffer_roots.push(
             catalog
                 .canonicalize()
                 .with_context(|| format!("catalog {}", catalog.display()))?,
         );
+        for record in read_catalog(catalog).with_context(|| format!("catalog {}", catalog.display()))? {
+            symmetry.insert(record.meta.id, record.meta.symmetry);
+        }
     }
     let viewer = Arc::new(Viewer {
         root,
         buffer_roots,
+        symmetry,
+        described: Mutex::new(HashMap::new()),
         scenes: RwLock::new(BTreeMap::new()),
     });
     let rt = tokio::runtime::Runtime::new()?;
