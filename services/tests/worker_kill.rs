@@ -1,6 +1,7 @@
 //! A worker killed with SIGKILL in the middle of a job: the broker redelivers the job to another
 //! worker, and the dataset ends with every scene exactly once (folders, compacted tables, pyarrow).
-//! The surviving worker's Prometheus metrics count what it did; it stops cleanly on SIGTERM.
+//! The surviving worker's Prometheus metrics count what it did; it stops cleanly on SIGTERM. An
+//! index build killed half-way resumes from its checkpoint.
 
 mod common;
 
@@ -106,4 +107,62 @@ async fn a_killed_worker_loses_nothing_and_duplicates_nothing() {
         "the killed attempt's temporary folder was cleaned up"
     );
     broker.delete_queues().await.unwrap();
+}
+
+/// `imaginarium index` killed with SIGKILL half-way: started again, it renders only the assets it
+/// had not finished (the rest come from its checkpoint) and writes the same feature store as an
+/// uninterrupted build.
+#[test]
+fn a_killed_index_resumes_without_rendering_the_finished_assets_again() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (catalog, _) = fixture();
+    let index = |out: &std::path::Path| {
+        let mut command = std::process::Command::new(exe());
+        command
+            .arg("index")
+            .arg(&catalog)
+            .arg("--out")
+            .arg(out)
+            .args(["--size", "48"])
+            .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null());
+        command
+    };
+    let resumed = tmp.path().join("resumed");
+    let mut first = Process::new(index(&resumed).spawn().unwrap());
+    let state = resumed.join(imaginarium_indexer::index::PARTIAL_DIR).join("state.json");
+    wait_for(120, "the first checkpoint flush", || state.is_file());
+    first.kill();
+    assert!(
+        !resumed.join("manifest.json").is_file(),
+        "killed before the index was written"
+    );
+
+    let out = index(&resumed).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    let count = |what: &str| -> usize {
+        stdout
+            .split(&format!(" {what}"))
+            .next()
+            .and_then(|s| s.rsplit(|c: char| !c.is_ascii_digit()).next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no '{what}' count in: {stdout}"))
+    };
+    let (rendered, resumed_assets) = (count("rendered"), count("resumed"));
+    assert!(resumed_assets >= 8, "at least one flushed part was resumed: {stdout}");
+    assert_eq!(rendered + resumed_assets, 93, "{stdout}");
+    assert!(
+        !resumed.join(imaginarium_indexer::index::PARTIAL_DIR).exists(),
+        "the checkpoint goes once the index is written"
+    );
+
+    let whole = tmp.path().join("whole");
+    assert!(index(&whole).output().unwrap().status.success());
+    let features = "features-classical.parquet";
+    assert!(
+        std::fs::read(resumed.join(features)).unwrap() == std::fs::read(whole.join(features)).unwrap(),
+        "the resumed build's feature store is the uninterrupted one's"
+    );
 }

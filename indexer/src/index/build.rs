@@ -1,5 +1,6 @@
 //! Building an index: render every asset's 20 + 162 views, extract features, write the feature
-//! store, the HNSW graph over retrieval vectors and the manifest. Unchanged assets are skipped.
+//! store, the HNSW graph over retrieval vectors and the manifest. Unchanged assets are skipped, and
+//! the assets a killed build had finished are resumed from its checkpoint ([`super::checkpoint`]).
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -14,6 +15,7 @@ use imaginarium_shared::schema::{assets_schema, assets_to_batch};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::checkpoint::{self, Checkpoint};
 use super::feature_store::{FeatureRow, features_batch, features_file, features_from_batch, features_schema};
 use super::manifest::{MANIFEST_VERSION, Manifest, RENDERER_VERSION};
 use super::views::{VIEWS_FILE, View, all_views, views_batch, views_schema};
@@ -61,6 +63,9 @@ pub struct IndexReport {
     pub indexed: usize,
     pub rendered: usize,
     pub reused: usize,
+    /// Assets an interrupted build had finished, taken from its checkpoint instead of rendered.
+    #[serde(default)]
+    pub resumed: usize,
     pub failures: Vec<IndexFailure>,
     pub views_rendered: usize,
     pub render_s: f64,
@@ -213,6 +218,7 @@ pub fn build_index(
         && (wanted.is_empty() || out.join(format!("{HNSW_BASENAME}.hnsw.graph")).is_file())
         && out.join(VOXELS_FILE).is_file()
     {
+        checkpoint::discard(out)?;
         return Ok(IndexReport {
             indexed: wanted.len(),
             reused: wanted.len(),
@@ -222,21 +228,19 @@ pub fn build_index(
         });
     }
     let mut report = IndexReport::default();
-    // Rows of unchanged assets come from the previous feature store.
-    let mut kept: HashMap<String, Vec<FeatureRow>> = HashMap::new();
-    if let Some(p) = reusable {
-        for batch in read_parquet(&features_path)? {
-            for row in features_from_batch(&batch)? {
-                if p.assets
-                    .get(&row.asset_id)
-                    .is_some_and(|h| wanted.get(&row.asset_id) == Some(h))
-                {
-                    kept.entry(row.asset_id.clone()).or_default().push(row);
-                }
-            }
-        }
-    }
-    let todo: Vec<&AssetRecord> = records.iter().filter(|r| !kept.contains_key(&r.meta.id)).collect();
+    let mut kept = match reusable {
+        Some(p) => unchanged_rows(p, &features_path, &wanted)?,
+        None => HashMap::new(),
+    };
+    // Assets a killed build had finished (same settings, same content): their rows, not a render.
+    let mut checkpoint = Checkpoint::open(out, &manifest.settings_key())?;
+    let mut fresh: HashMap<String, Vec<FeatureRow>> = checkpoint.finished(&wanted);
+    fresh.retain(|id, _| !kept.contains_key(id));
+    report.resumed = fresh.len();
+    let todo: Vec<&AssetRecord> = records
+        .iter()
+        .filter(|r| !kept.contains_key(&r.meta.id) && !fresh.contains_key(&r.meta.id))
+        .collect();
     let views = all_views();
     let focal = imaginarium_shared::geometry::Intrinsics::from_fov(
         options.framing.size_px,
@@ -244,7 +248,6 @@ pub fn build_index(
         options.framing.fov,
     )
     .fx;
-    let mut fresh: HashMap<String, Vec<FeatureRow>> = HashMap::new();
     if !todo.is_empty() {
         let ctx = GpuContext::new().map_err(|e| IndexerError::Other(e.to_string()))?;
         let mut renderer = Renderer::new(&ctx);
@@ -278,6 +281,9 @@ pub fn build_index(
                     rows_for_asset(extractor.as_ref(), &id, views, &r, focal)
                 }) {
                     Ok(rows) => {
+                        if let Err(e) = checkpoint.add(&id, wanted.get(&id).map_or("", String::as_str), &rows) {
+                            tracing::warn!(error = %e, "index checkpoint not written; a restart renders these assets again");
+                        }
                         fresh.insert(id, rows);
                     }
                     Err(reason) => report.failures.push(IndexFailure { asset: id, reason }),
@@ -288,7 +294,7 @@ pub fn build_index(
             Ok(())
         })?;
     }
-    report.rendered = fresh.len();
+    report.rendered = fresh.len() - report.resumed;
     report.reused = kept.len();
 
     let t = Instant::now();
@@ -307,10 +313,33 @@ pub fn build_index(
     let previous_voxels = read_voxels(out).unwrap_or_default();
     let voxels = voxel_rows(catalog, &indexed_records, &previous_voxels);
     write_index_files(out, &manifest, &indexed_records, &rows, &voxels, options)?;
+    checkpoint.remove()?;
     report.write_s = t.elapsed().as_secs_f64();
     report.indexed = indexed_records.len();
     report.total_s = start.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// The rows of the previous feature store (`previous` its manifest) whose assets are unchanged in
+/// `wanted` (asset id → content hash).
+fn unchanged_rows(
+    previous: &Manifest,
+    features_path: &Path,
+    wanted: &BTreeMap<String, String>,
+) -> Result<HashMap<String, Vec<FeatureRow>>> {
+    let mut kept: HashMap<String, Vec<FeatureRow>> = HashMap::new();
+    for batch in read_parquet(features_path)? {
+        for row in features_from_batch(&batch)? {
+            if previous
+                .assets
+                .get(&row.asset_id)
+                .is_some_and(|h| wanted.get(&row.asset_id) == Some(h))
+            {
+                kept.entry(row.asset_id.clone()).or_default().push(row);
+            }
+        }
+    }
+    Ok(kept)
 }
 
 /// Writes the feature store, views, assets, voxel proxies, HNSW and (last, so a crash leaves the

@@ -2,6 +2,7 @@
 //! library and extractor (files listed in README.md, "The index"), built incrementally and in shards.
 
 mod build;
+mod checkpoint;
 pub mod feature_store;
 pub mod manifest;
 mod merge;
@@ -15,6 +16,7 @@ use std::str::FromStr;
 pub use build::{
     IndexFailure, IndexOptions, IndexReport, build_index, render_asset, render_asset_views, view_features,
 };
+pub use checkpoint::PARTIAL_DIR;
 pub use manifest::Manifest;
 pub use merge::merge_shards;
 pub use reader::{AssetHit, AssetIndex};

@@ -88,10 +88,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     } else {
         let per = report.rendered.max(1) as f64;
         println!(
-            "indexed {} assets ({} rendered, {} reused, {} failed) in {:.2} s: render {:.2} s, features {:.2} s, write {:.2} s; {:.2} assets/s, {:.0} views/s",
+            "indexed {} assets ({} rendered, {} reused, {} resumed, {} failed) in {:.2} s: render {:.2} s, features {:.2} s, write {:.2} s; {:.2} assets/s, {:.0} views/s",
             report.indexed,
             report.rendered,
             report.reused,
+            report.resumed,
             report.failures.len(),
             report.total_s,
             report.render_s,

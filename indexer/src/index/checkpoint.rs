@@ -1,0 +1,183 @@
+//! The progress of a build that has not finished: the feature rows of finished assets are flushed
+//! to Parquet part files in `<index>/.partial/` as the build goes, so that a build killed half-way
+//! and started again on the same catalog and settings renders only the assets it had not finished.
+//! The checkpoint is removed once the index itself is written.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::feature_store::{FeatureRow, features_batch, features_from_batch, features_schema};
+use crate::store::{read_parquet, write_atomic, write_parquet};
+use crate::{IndexerError, Result};
+
+/// The checkpoint's folder inside an index folder.
+pub const PARTIAL_DIR: &str = ".partial";
+const STATE_FILE: &str = "state.json";
+/// Finished assets held before they are flushed as one part: a kill loses at most these.
+const FLUSH_ASSETS: usize = 8;
+
+/// What the checkpoint holds: for which settings, and which assets (at which content hash) each
+/// part file has the rows of.
+#[derive(Debug, Default, Serialize, Deserialize)]
+struct State {
+    settings_key: String,
+    parts: Vec<Part>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Part {
+    file: String,
+    /// Asset id → content hash.
+    assets: BTreeMap<String, String>,
+}
+
+/// An open checkpoint of one build.
+pub struct Checkpoint {
+    dir: PathBuf,
+    state: State,
+    pending: Vec<(String, String, Vec<FeatureRow>)>,
+}
+
+impl Checkpoint {
+    /// The checkpoint in `out` for a build with `settings_key`. One left by a build with other
+    /// settings, or unreadable, is discarded: it only means less can be resumed.
+    pub fn open(out: &Path, settings_key: &str) -> Result<Checkpoint> {
+        let dir = out.join(PARTIAL_DIR);
+        let state = std::fs::read(dir.join(STATE_FILE))
+            .ok()
+            .and_then(|bytes| serde_json::from_slice::<State>(&bytes).ok())
+            .filter(|s| s.settings_key == settings_key);
+        let state = match state {
+            Some(state) => state,
+            None => {
+                if dir.exists() {
+                    std::fs::remove_dir_all(&dir).map_err(|e| IndexerError::io(&dir, e))?;
+                }
+                State {
+                    settings_key: settings_key.to_owned(),
+                    parts: Vec::new(),
+                }
+            }
+        };
+        std::fs::create_dir_all(&dir).map_err(|e| IndexerError::io(&dir, e))?;
+        Ok(Checkpoint {
+            dir,
+            state,
+            pending: Vec::new(),
+        })
+    }
+
+    /// The rows of every asset a previous run finished whose content hash is still the one in
+    /// `wanted` (asset id → hash). A part that cannot be read is skipped (those assets are
+    /// rendered again).
+    pub fn finished(&self, wanted: &BTreeMap<String, String>) -> HashMap<String, Vec<FeatureRow>> {
+        let mut out: HashMap<String, Vec<FeatureRow>> = HashMap::new();
+        for part in &self.state.parts {
+            let current = |id: &str| part.assets.get(id).is_some_and(|h| wanted.get(id) == Some(h));
+            if !part.assets.keys().any(|id| current(id)) {
+                continue;
+            }
+            let path = self.dir.join(&part.file);
+            let rows = read_parquet(&path).and_then(|batches| {
+                batches
+                    .iter()
+                    .map(features_from_batch)
+                    .collect::<Result<Vec<Vec<FeatureRow>>>>()
+            });
+            match rows {
+                Ok(batches) => {
+                    for row in batches.into_iter().flatten().filter(|r| current(&r.asset_id)) {
+                        out.entry(row.asset_id.clone()).or_default().push(row);
+                    }
+                }
+                Err(e) => {
+                    tracing::warn!(part = %path.display(), error = %e, "checkpoint part unreadable; its assets are rendered again")
+                }
+            }
+        }
+        out
+    }
+
+    /// Records a finished asset; every few assets they are flushed as one part.
+    pub fn add(&mut self, asset_id: &str, content_hash: &str, rows: &[FeatureRow]) -> Result<()> {
+        self.pending
+            .push((asset_id.to_owned(), content_hash.to_owned(), rows.to_vec()));
+        if self.pending.len() >= FLUSH_ASSETS {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the pending assets as a part file, then the state that names it (so a kill between
+    /// the two leaves an unnamed file, never a named file that is not whole).
+    pub fn flush(&mut self) -> Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let file = format!("part-{:06}.parquet", self.state.parts.len());
+        let rows: Vec<FeatureRow> = self.pending.iter().flat_map(|(_, _, r)| r.iter().cloned()).collect();
+        write_parquet(&self.dir.join(&file), &[features_batch(&rows)?], features_schema())?;
+        let assets = self.pending.drain(..).map(|(id, hash, _)| (id, hash)).collect();
+        self.state.parts.push(Part { file, assets });
+        let state =
+            serde_json::to_vec(&self.state).map_err(|e| IndexerError::Other(format!("checkpoint state: {e}")))?;
+        write_atomic(&self.dir.join(STATE_FILE), &state)
+    }
+
+    /// Removes the checkpoint: the index it was for is written.
+    pub fn remove(self) -> Result<()> {
+        std::fs::remove_dir_all(&self.dir).map_err(|e| IndexerError::io(&self.dir, e))
+    }
+}
+
+/// Removes a checkpoint left in `out`, if any (the index there is complete).
+pub fn discard(out: &Path) -> Result<()> {
+    let dir = out.join(PARTIAL_DIR);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).map_err(|e| IndexerError::io(&dir, e))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use imaginarium_shared::geometry::ViewSet;
+
+    use super::*;
+
+    fn rows(id: &str) -> Vec<FeatureRow> {
+        vec![FeatureRow {
+            asset_id: id.into(),
+            view_set: ViewSet::Dodeca20,
+            view_index: 0,
+            global: vec![1.0, 2.0],
+            grid: Vec::new(),
+        }]
+    }
+
+    #[test]
+    fn finished_assets_survive_a_restart_while_their_hash_and_settings_hold() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut c = Checkpoint::open(tmp.path(), "k1").unwrap();
+        for id in ["a", "b", "c"] {
+            c.add(id, &format!("h-{id}"), &rows(id)).unwrap();
+        }
+        c.flush().unwrap();
+        c.add("d", "h-d", &rows("d")).unwrap(); // pending, never flushed: lost with the kill
+        drop(c);
+        let wanted: BTreeMap<String, String> = [("a", "h-a"), ("b", "changed"), ("c", "h-c"), ("d", "h-d")]
+            .into_iter()
+            .map(|(a, h)| (a.to_owned(), h.to_owned()))
+            .collect();
+        let resumed = Checkpoint::open(tmp.path(), "k1").unwrap();
+        let mut found: Vec<String> = resumed.finished(&wanted).into_keys().collect();
+        found.sort();
+        assert_eq!(found, ["a", "c"], "b changed since, d was never flushed");
+        let other = Checkpoint::open(tmp.path(), "k2").unwrap();
+        assert!(other.finished(&wanted).is_empty(), "other settings start afresh");
+        other.remove().unwrap();
+        assert!(!tmp.path().join(PARTIAL_DIR).exists());
+    }
+}
