@@ -123,6 +123,18 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
         sidecar(&lib, id, "m.obj", "");
         write(&lib.join(id).join("m.obj"), &cube_obj());
     }
+    // Faces that index texture coordinates the file does not have: loaded without them, as
+    // Blender does.
+    sidecar(&lib, "bad_uv", "m.obj", "");
+    let faces = "f 1/1 2/2 4/3 3/4\nf 5/1 7/2 8/3 6/9\nf 1/1 5/2 6/3 2/4\nf 3/1 4/2 8/3 7/4\nf 1/1 3/2 7/3 5/4\nf 2/1 6/2 8/3 4/4\n";
+    let vts = "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n";
+    let vertices: String = cube_obj()
+        .lines()
+        .filter(|l| l.starts_with("v "))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let bad_uv = format!("{vertices}{vts}{faces}");
+    write(&lib.join("bad_uv/m.obj"), &bad_uv);
     // Planted problems, each with the words its report must contain.
     sidecar(&lib, "missing_file", "nowhere.glb", "");
     sidecar(&lib, "corrupt_glb", "m.glb", "");
@@ -174,7 +186,7 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
         },
     )
     .unwrap();
-    assert_eq!(report.ingested, vec!["good_a", "good_b"]);
+    assert_eq!(report.ingested, vec!["bad_uv", "good_a", "good_b"]);
     let reason_of = |needle: &str| -> String {
         report
             .failures
@@ -199,8 +211,14 @@ fn broken_assets_are_reported_and_the_rest_ingested() {
         .expect("duplicate reported");
     assert!(dup.file.ends_with("zz_duplicate/asset.json"), "{dup:?}");
     assert_eq!(report.failures.len(), 10, "{:#?}", report.failures);
-    // The catalog holds exactly the good assets.
-    assert_eq!(read_catalog(&out).unwrap().len(), 2);
+    // The catalog holds exactly the good assets; the one with bad face indices has no texture
+    // coordinates left.
+    let catalog = read_catalog(&out).unwrap();
+    assert_eq!(catalog.len(), 3);
+    let bad_uv = catalog.iter().find(|r| r.meta.id == "bad_uv").unwrap();
+    let mesh = load_canonical_mesh(&out, bad_uv).unwrap();
+    assert_eq!(mesh.triangle_count(), 12);
+    assert!(mesh.primitives.iter().all(|p| p.uvs.is_empty()));
 }
 
 /// A glTF file (external .bin) in glTF's own frame: +Y up, front +Z. The body spans y ∈ [1, 3]

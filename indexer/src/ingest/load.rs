@@ -310,6 +310,26 @@ fn gltf_textures(
 
 /// Blinn-Phong's specular exponent (MTL `Ns`, 0–1000) as PBR roughness: the usual mapping
 /// α = √(2 / (Ns + 2)) of the exponent to a GGX width, and roughness = √α.
+/// The OBJ text with every face corner reduced to its vertex (`f 1/2/3 …` → `f 1 …`): what is
+/// left of a file whose faces index texture coordinates or normals it does not have.
+fn faces_without_attributes(text: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(text.len());
+    for line in text.split_inclusive(|&b| b == b'\n') {
+        let body = line.trim_ascii_start();
+        if !body.starts_with(b"f ") && !body.starts_with(b"f\t") {
+            out.extend_from_slice(line);
+            continue;
+        }
+        out.push(b'f');
+        for corner in body[1..].split(|b| b.is_ascii_whitespace()).filter(|c| !c.is_empty()) {
+            out.push(b' ');
+            out.extend_from_slice(corner.split(|&b| b == b'/').next().unwrap_or_default());
+        }
+        out.push(b'\n');
+    }
+    out
+}
+
 /// One texture slot of an MTL material, read from inside the asset's folder (`model` is the OBJ
 /// file and its folder). A missing or undecodable file falls back to the factors with a warning; a
 /// reference out of the folder fails the asset.
@@ -547,7 +567,7 @@ impl ModelLoader for ObjLoader {
         // asset (it names a file it must not read), a missing one only loses its colours.
         let refused: RefCell<Option<String>> = RefCell::new(None);
         let mtl_files: RefCell<Vec<PathBuf>> = RefCell::new(Vec::new());
-        let (models, materials) = tobj::load_obj_buf(&mut std::io::Cursor::new(&text), &options, |name| {
+        let load_mtl = |name: &Path| {
             let reference = name.to_string_lossy();
             match folder.resolve("mtllib", dir, &reference) {
                 Ok(file) => {
@@ -561,7 +581,17 @@ impl ModelLoader for ObjLoader {
                     Err(tobj::LoadError::OpenFileFailed)
                 }
             }
-        })
+        };
+        let parse = |text: &[u8]| tobj::load_obj_buf(&mut std::io::Cursor::new(text), &options, load_mtl);
+        // Faces that point past the texture coordinates or normals the file has: Blender loads such
+        // files without those attributes, and so do we (normals are recomputed, the texture lost).
+        let (models, materials) = match parse(&text) {
+            Err(e @ (tobj::LoadError::FaceTexCoordOutOfBounds | tobj::LoadError::FaceNormalOutOfBounds)) => {
+                tracing::warn!(model = %path.display(), error = %e, "face attributes out of range; loading without them");
+                parse(&faces_without_attributes(&text))
+            }
+            other => other,
+        }
         .map_err(|e| IndexerError::model(path, e.to_string()))?;
         if let Some(reason) = refused.into_inner() {
             return Err(IndexerError::model(path, reason));
@@ -654,5 +684,26 @@ impl ModelLoader for ObjLoader {
             mesh.primitives.push(p);
         }
         Ok(LoadedModel { mesh, files })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faces_lose_their_attribute_indices_and_nothing_else() {
+        let text = b"v 0 0 0\nvt 0 0\nf 1/1/1 2/5/2 3//3\n  f\t4/4 5/5 6/6\nusemtl a\n";
+        assert_eq!(
+            String::from_utf8(faces_without_attributes(text)).unwrap(),
+            "v 0 0 0\nvt 0 0\nf 1 2 3\nf 4 5 6\nusemtl a\n"
+        );
+    }
+
+    #[test]
+    fn mtl_texture_statements_are_read_by_their_file_name() {
+        assert_eq!(mtl_texture_file("wood.png"), "wood.png");
+        assert_eq!(mtl_texture_file(" -bm 0.5 -o 1 1 1 normal map.png"), "map.png");
+        assert_eq!(mtl_texture_file("my wood.png"), "my wood.png");
     }
 }
