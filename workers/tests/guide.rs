@@ -315,3 +315,48 @@ fn image_guides_round_trip_and_say_what_is_missing() {
     assert_ne!(noisy.depth, o.depth);
     assert!(noisy.labels.len() <= o.labels.len());
 }
+
+/// A library whose category names are not the built-in ones: the prompt is read in its words
+/// (its `chair` is a chair, its alias `workbench` a desk), and a desk named in a bedroom prompt
+/// stands against a wall, as desks do in the rooms that plan one, where a wall is free.
+#[test]
+fn prompts_are_read_in_the_librarys_own_words() {
+    let tmp = tempfile::tempdir().unwrap();
+    let library = tmp.path().join("lib");
+    imaginarium_indexer::library::write_library(&library).unwrap();
+    for entry in std::fs::read_dir(&library).unwrap().flatten() {
+        let meta = entry.path().join("asset.json");
+        let mut asset: serde_json::Value = serde_json::from_slice(&std::fs::read(&meta).unwrap()).unwrap();
+        match asset["category"].as_str().unwrap() {
+            "office_chair" | "dining_chair" => asset["category"] = "chair".into(),
+            "desk" => asset["aliases"] = serde_json::json!(["workbench"]),
+            _ => continue,
+        }
+        std::fs::write(&meta, serde_json::to_vec(&asset).unwrap()).unwrap();
+    }
+    let catalog = tmp.path().join("cat");
+    let report = imaginarium_indexer::ingest::ingest(&library, &catalog, &Default::default()).unwrap();
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let mut source = ProceduralGuide::new(&catalog).unwrap();
+    let mut against_a_wall = 0;
+    for seed in 0..4 {
+        let layout = source
+            .compose(&GuideRequest {
+                prompt: "a bedroom with a bed, a wardrobe, a workbench and two chairs".into(),
+                seed,
+                size: 64,
+                ..Default::default()
+            })
+            .unwrap();
+        let of = |category: &str| layout.objects.iter().filter(|o| o.category == category).count();
+        assert_eq!(of("chair"), 2, "seed {seed}: {:?}", layout.objects);
+        assert_eq!(of("desk"), 1, "seed {seed}");
+        let desk = layout.objects.iter().find(|o| o.category == "desk").unwrap();
+        against_a_wall += usize::from(layout.scene_graph.against_wall.iter().any(|(id, _)| *id == desk.id));
+    }
+    // Against a wall where one is free; anywhere free when the bed, wardrobe and dresser took them.
+    assert!(
+        against_a_wall >= 2,
+        "the desk stood against a wall in {against_a_wall} of 4 rooms"
+    );
+}

@@ -19,7 +19,7 @@ use imaginarium_shared::mesh::Mesh;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::prompt::{RoomType, parse};
+use super::prompt::{RoomType, Vocabulary, parse_with};
 use super::{Guide, GuideRequest, GuideSource, Observation};
 use crate::scene::{AssetLibrary, FLOOR_ID, WALL_ID, render_layout};
 use crate::{PipelineError, Result};
@@ -133,12 +133,19 @@ const SURFACES: &[&str] = &[
     "kitchen_cabinet",
 ];
 
-fn default_rule(category: &str, placement: &[Placement]) -> Rule {
+/// The rule for a category the room's plan lacks: against a wall where another room's plan puts
+/// it there or its metadata aligns it to a wall (a desk in a bedroom), else from its placement.
+fn default_rule(category: &str, placement: &[Placement], align_to_wall: bool) -> Rule {
+    let against_a_wall_elsewhere = RoomType::ALL
+        .iter()
+        .flat_map(|&room| room_plan(room))
+        .any(|(c, _, rule)| c == category && matches!(rule, Rule::Wall(_)));
     match placement.first() {
         Some(Placement::Wall) => Rule::Hung,
         Some(Placement::Ceiling) => Rule::Ceiling(None),
         Some(Placement::On) | Some(Placement::Inside) => Rule::On(SURFACES),
         _ if category == "rug" => Rule::Under("bed"),
+        _ if against_a_wall_elsewhere || align_to_wall => Rule::Wall(None),
         _ => Rule::Free,
     }
 }
@@ -148,6 +155,8 @@ pub struct ProceduralGuide {
     renderer: Renderer,
     pub library: AssetLibrary,
     by_category: BTreeMap<String, Vec<String>>,
+    /// The words prompts name the library's categories by.
+    vocabulary: Vocabulary,
 }
 
 /// What a placement rule asks for: an asset of a category with its size.
@@ -205,12 +214,20 @@ impl ProceduralGuide {
     pub fn new(catalog: &Path) -> Result<ProceduralGuide> {
         let library = AssetLibrary::open(catalog)?;
         let mut by_category: BTreeMap<String, Vec<String>> = BTreeMap::new();
+        let mut aliases: BTreeMap<&str, Vec<String>> = BTreeMap::new();
         for r in &library.records {
             by_category
                 .entry(r.meta.category.clone())
                 .or_default()
                 .push(r.meta.id.clone());
+            let names = aliases.entry(r.meta.category.as_str()).or_default();
+            for a in &r.meta.aliases {
+                if !names.contains(a) {
+                    names.push(a.clone());
+                }
+            }
         }
+        let vocabulary = Vocabulary::for_library(aliases.iter().map(|(c, a)| (*c, a.as_slice())));
         let ctx = GpuContext::new()?;
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.75, 0.78, 0.82];
@@ -219,6 +236,7 @@ impl ProceduralGuide {
             renderer,
             library,
             by_category,
+            vocabulary,
         })
     }
 
@@ -235,22 +253,30 @@ impl ProceduralGuide {
         let mut rng = ChaCha8Rng::seed_from_u64(
             request.seed ^ u64::from_le_bytes(prompt_hash.as_bytes()[..8].try_into().unwrap_or([0; 8])),
         );
-        let intent = parse(&request.prompt);
+        let intent = parse_with(&request.prompt, &self.vocabulary);
         let room_type = intent
             .room
             .unwrap_or(RoomType::ALL[rng.random_range(0..RoomType::ALL.len())]);
-        let mut plan = room_plan(room_type);
-        for &(cat, count) in &intent.objects {
-            match plan.iter_mut().find(|(c, _, _)| *c == cat) {
-                Some(entry) => entry.1 = count,
+        let mut plan: Vec<(String, usize, Rule)> = room_plan(room_type)
+            .into_iter()
+            .map(|(c, n, rule)| (c.to_owned(), n, rule))
+            .collect();
+        // Objects the prompt asks for that the room would not have: placed anywhere free when the
+        // walls are taken rather than left out.
+        let mut asked_outside_the_plan: Vec<&str> = Vec::new();
+        for (cat, count) in &intent.objects {
+            match plan.iter_mut().find(|(c, _, _)| c == cat) {
+                Some(entry) => entry.1 = *count,
                 None => {
-                    let placement = self
+                    let meta = self
                         .by_category
                         .get(cat)
                         .and_then(|ids| self.library.record(&ids[0]))
-                        .map(|r| r.meta.placement.clone())
-                        .unwrap_or_default();
-                    plan.push((cat, count, default_rule(cat, &placement)));
+                        .map(|r| &r.meta);
+                    let placement = meta.map(|m| m.placement.clone()).unwrap_or_default();
+                    let rule = default_rule(cat, &placement, meta.is_some_and(|m| m.align_to_wall));
+                    plan.push((cat.clone(), *count, rule));
+                    asked_outside_the_plan.push(cat.as_str());
                 }
             }
         }
@@ -285,7 +311,8 @@ impl ProceduralGuide {
         let mut placed: Vec<Placed> = Vec::new();
         let mut edges = Vec::new();
         let mut against = Vec::new();
-        for (category, count, rule) in plan {
+        for (category, count, rule) in &plan {
+            let (category, count, rule) = (category.as_str(), *count, *rule);
             let Some(ids) = self.by_category.get(category).cloned() else {
                 continue;
             };
@@ -293,7 +320,12 @@ impl ProceduralGuide {
             let asset = ids[rng.random_range(0..ids.len())].clone();
             for k in 0..count {
                 let n = placed.len();
-                if let Some(p) = self.place(&mut rng, &room, &placed, &asset, category, rule, k) {
+                let fallback =
+                    (matches!(rule, Rule::Wall(_)) && asked_outside_the_plan.contains(&category)).then_some(Rule::Free);
+                let placement = self
+                    .place(&mut rng, &room, &placed, &asset, category, rule, k)
+                    .or_else(|| fallback.and_then(|r| self.place(&mut rng, &room, &placed, &asset, category, r, k)));
+                if let Some(p) = placement {
                     let id = format!("obj_{n:02}");
                     let mut p = p;
                     p.object.id = id.clone();

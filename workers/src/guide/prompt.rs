@@ -1,4 +1,6 @@
-//! Reading a prompt: the room type and the objects it names ("two nightstands", "a reading lamp").
+//! Reading a prompt: the room type and the objects it names ("two nightstands", "a reading lamp"),
+//! in the words of the library at hand ([`Vocabulary`]): its category names and aliases first, then
+//! the built-in synonyms, re-aimed at the library's categories.
 
 /// Room types the procedural composer knows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,7 +37,68 @@ impl RoomType {
 pub struct PromptIntent {
     pub room: Option<RoomType>,
     /// (category, count) pairs named in the prompt.
-    pub objects: Vec<(&'static str, usize)>,
+    pub objects: Vec<(String, usize)>,
+}
+
+/// The phrases a prompt can name categories by, each with its category; longest phrases are
+/// tried first so that "floor lamp" wins over "lamp".
+#[derive(Debug, Clone)]
+pub struct Vocabulary {
+    phrases: Vec<(Vec<String>, String)>,
+}
+
+impl Vocabulary {
+    /// The built-in library's words.
+    pub fn builtin() -> Vocabulary {
+        Vocabulary::new(NAMES.iter().map(|(p, c)| (p.to_string(), c.to_string())))
+    }
+
+    /// The words of a library with these categories, each with its aliases: the category names
+    /// themselves (`coffee_table` read as "coffee table"), the aliases, and the built-in synonyms
+    /// whose category the library has — or, where it lacks it, whose last word it has as a
+    /// category (`reading lamp` → `table_lamp` → a library's `lamp`).
+    pub fn for_library<'a>(categories: impl IntoIterator<Item = (&'a str, &'a [String])>) -> Vocabulary {
+        let mut phrases: Vec<(String, String)> = Vec::new();
+        let mut known = std::collections::BTreeSet::new();
+        for (category, aliases) in categories {
+            known.insert(category.to_owned());
+            phrases.push((category.replace('_', " "), category.to_owned()));
+            for alias in aliases {
+                phrases.push((alias.to_lowercase(), category.to_owned()));
+            }
+        }
+        for (phrase, builtin) in NAMES {
+            let last = builtin.rsplit('_').next().unwrap_or(builtin);
+            let phrase_last = phrase.rsplit(' ').next().unwrap_or(phrase);
+            let target = [*builtin, last, phrase_last].into_iter().find(|c| known.contains(*c));
+            if let Some(target) = target {
+                phrases.push((phrase.to_string(), target.to_owned()));
+            }
+        }
+        Vocabulary::new(phrases)
+    }
+
+    fn new(phrases: impl IntoIterator<Item = (String, String)>) -> Vocabulary {
+        let mut phrases: Vec<(Vec<String>, String)> = phrases
+            .into_iter()
+            .map(|(p, c)| (p.split_whitespace().map(str::to_owned).collect::<Vec<_>>(), c))
+            .filter(|(p, _)| !p.is_empty())
+            .collect();
+        // Longest first; among equals the first given (the library's own words) wins.
+        phrases.sort_by_key(|(p, _)| std::cmp::Reverse(p.len()));
+        Vocabulary { phrases }
+    }
+
+    /// The category the words at the start of `words` name, with how many words it took.
+    fn lookup(&self, words: &[&str]) -> Option<(usize, &str)> {
+        self.phrases.iter().find_map(|(parts, category)| {
+            let fits = parts.len() <= words.len()
+                && parts.iter().zip(words).all(|(p, w)| {
+                    *w == p || w.strip_suffix("es") == Some(p.as_str()) || w.strip_suffix('s') == Some(p.as_str())
+                });
+            fits.then_some((parts.len(), category.as_str()))
+        })
+    }
 }
 
 /// Words that name a category of the built-in library, longest first so "floor lamp" wins over
@@ -106,7 +169,13 @@ fn count_word(w: &str) -> Option<usize> {
     })
 }
 
+/// The prompt read with the built-in library's words.
 pub fn parse(prompt: &str) -> PromptIntent {
+    parse_with(prompt, &Vocabulary::builtin())
+}
+
+/// The prompt read with `vocabulary`.
+pub fn parse_with(prompt: &str, vocabulary: &Vocabulary) -> PromptIntent {
     let text = prompt.to_ascii_lowercase().replace([',', '.', ';', '!', '?'], " ");
     let room = [
         (RoomType::Bedroom, &["bedroom", "bed room"][..]),
@@ -119,19 +188,10 @@ pub fn parse(prompt: &str) -> PromptIntent {
     .find(|(_, words)| words.iter().any(|w| text.contains(w)))
     .map(|(r, _)| r);
     let words: Vec<&str> = text.split_whitespace().collect();
-    let mut objects: Vec<(&'static str, usize)> = Vec::new();
+    let mut objects: Vec<(String, usize)> = Vec::new();
     let mut i = 0;
     while i < words.len() {
-        let matched = NAMES.iter().find_map(|(name, cat)| {
-            let parts: Vec<&str> = name.split(' ').collect();
-            let fits = parts.iter().enumerate().all(|(k, p)| {
-                words
-                    .get(i + k)
-                    .is_some_and(|w| w.trim_end_matches('s') == *p || *w == *p || w.trim_end_matches("es") == *p)
-            });
-            fits.then_some((parts.len(), *cat))
-        });
-        match matched {
+        match vocabulary.lookup(&words[i..]) {
             Some((len, cat)) => {
                 // "dining room" and "living room" name the room, not a table or an object.
                 let room_word = words.get(i + len).is_some_and(|w| *w == "room");
@@ -140,9 +200,9 @@ pub fn parse(prompt: &str) -> PromptIntent {
                         .filter_map(|back| i.checked_sub(back).and_then(|j| count_word(words[j])))
                         .next()
                         .unwrap_or(1);
-                    match objects.iter_mut().find(|(c, _)| *c == cat) {
+                    match objects.iter_mut().find(|(c, _)| c == cat) {
                         Some(e) => e.1 = e.1.max(count),
-                        None => objects.push((cat, count)),
+                        None => objects.push((cat.to_owned(), count)),
                     }
                 }
                 i += len;
@@ -161,11 +221,37 @@ mod tests {
     fn reads_room_and_counted_objects() {
         let p = parse("A cozy bedroom with two nightstands and a reading lamp");
         assert_eq!(p.room, Some(RoomType::Bedroom));
-        assert_eq!(p.objects, vec![("nightstand", 2), ("table_lamp", 1)]);
+        assert_eq!(p.objects, named(&[("nightstand", 2), ("table_lamp", 1)]));
         let p = parse("dining room, 6 dining chairs around a round table");
         assert_eq!(p.room, Some(RoomType::DiningRoom));
-        assert!(p.objects.contains(&("dining_chair", 6)) && p.objects.contains(&("round_table", 1)));
-        assert!(!p.objects.iter().any(|(c, _)| *c == "dining_table"), "{:?}", p.objects);
+        assert!(p.objects.contains(&("dining_chair".into(), 6)) && p.objects.contains(&("round_table".into(), 1)));
+        assert!(!p.objects.iter().any(|(c, _)| c == "dining_table"), "{:?}", p.objects);
         assert_eq!(parse("something nice").room, None);
+    }
+
+    fn named(pairs: &[(&str, usize)]) -> Vec<(String, usize)> {
+        pairs.iter().map(|(c, n)| (c.to_string(), *n)).collect()
+    }
+
+    #[test]
+    fn a_librarys_own_category_names_and_aliases_come_first() {
+        let sofa_aliases = vec!["settee".to_owned()];
+        let none: Vec<String> = Vec::new();
+        let library = Vocabulary::for_library([
+            ("chair", none.as_slice()),
+            ("desk", none.as_slice()),
+            ("lamp", none.as_slice()),
+            ("three_seat_sofa", sofa_aliases.as_slice()),
+        ]);
+        let p = parse_with(
+            "a bedroom with a desk, two chairs, a reading lamp, a settee and a three seat sofa",
+            &library,
+        );
+        assert_eq!(
+            p.objects,
+            named(&[("desk", 1), ("chair", 2), ("lamp", 1), ("three_seat_sofa", 1)])
+        );
+        // A built-in name the library has no category for names nothing.
+        assert!(parse_with("a wardrobe", &library).objects.is_empty());
     }
 }
