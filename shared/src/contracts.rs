@@ -107,6 +107,48 @@ mod tests {
     }
 
     #[test]
+    fn the_job_schema_states_the_limits_validation_enforces() {
+        use crate::job::{JOB_FOV_RANGE, JOB_SCHEMA_VERSION, JOB_SIZE_RANGE};
+        let job = json_schemas()
+            .into_iter()
+            .find(|(n, _)| *n == "job.schema.json")
+            .unwrap()
+            .1;
+        let version = &job["properties"]["version"];
+        assert_eq!(
+            (version["minimum"].as_u64(), version["maximum"].as_u64()),
+            (Some(1), Some(1))
+        );
+        assert_eq!(u64::from(JOB_SCHEMA_VERSION), 1);
+        let options = &job["$defs"]["JobOptions"]["properties"];
+        assert_eq!(
+            options["size"]["minimum"].as_u64(),
+            Some(u64::from(*JOB_SIZE_RANGE.start()))
+        );
+        assert_eq!(
+            options["size"]["maximum"].as_u64(),
+            Some(u64::from(*JOB_SIZE_RANGE.end()))
+        );
+        assert_eq!(
+            options["fov_deg"]["minimum"].as_f64(),
+            Some(f64::from(*JOB_FOV_RANGE.start()))
+        );
+        assert_eq!(
+            options["fov_deg"]["maximum"].as_f64(),
+            Some(f64::from(*JOB_FOV_RANGE.end()))
+        );
+        assert_eq!(job["properties"]["output"]["minLength"], 1);
+        let shard = job["oneOf"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|v| v["properties"]["kind"]["const"] == "index_shard")
+            .unwrap();
+        assert_eq!(shard["properties"]["shards"]["minimum"], 1);
+        assert_eq!(shard["properties"]["catalog"]["minLength"], 1);
+    }
+
+    #[test]
     fn closed_sets_are_enums_in_the_schemas() {
         let layout = json_schemas()
             .into_iter()

@@ -72,7 +72,13 @@ pub enum JobSpec {
         guide_image: Option<String>,
     },
     /// Index one shard `shard` of `shards` of a catalog.
-    IndexShard { catalog: String, shard: u32, shards: u32 },
+    IndexShard {
+        #[schemars(length(min = 1))]
+        catalog: String,
+        shard: u32,
+        #[schemars(range(min = 1))]
+        shards: u32,
+    },
 }
 
 impl JobSpec {
@@ -96,6 +102,7 @@ pub struct JobOptions {
     /// Guide image side (generate, procedural) or template side (index_shard), in pixels, within
     /// [`JOB_SIZE_RANGE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 16, max = 4096))]
     pub size: Option<u32>,
     /// A user guide's depth map, instance mask and labels file (paths under the input roots).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -107,6 +114,7 @@ pub struct JobOptions {
     /// A user guide's vertical field of view when its labels file has no intrinsics, within
     /// [`JOB_FOV_RANGE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 10.0, max = 170.0))]
     pub fov_deg: Option<f32>,
 }
 
@@ -149,6 +157,8 @@ impl JobOptions {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Job {
+    /// [`JOB_SCHEMA_VERSION`]: the only version this build reads.
+    #[schemars(range(min = 1, max = 1))]
     pub version: u32,
     /// Chosen by the submitter (a UUID); every output is keyed by it.
     #[schemars(regex(pattern = r"^[A-Za-z0-9_-]{1,64}$"))]
@@ -159,6 +169,7 @@ pub struct Job {
     #[serde(default)]
     pub options: JobOptions,
     /// Where the outputs go, relative to the worker's dataset root.
+    #[schemars(length(min = 1))]
     pub output: String,
 }
 
