@@ -2,7 +2,7 @@
 //! submissions checked whole (paths outside the roots refused with the reason), job states from
 //! the workers' events (done, failed with its error), an index-shard job, queue depths, and job
 //! states that survive a restart of the API; every answer matches the schema the served OpenAPI
-//! document gives for its route and status.
+//! document gives for its route and status, and schemathesis finds nothing against it either.
 
 mod common;
 
@@ -164,6 +164,7 @@ fn jobs_through_the_api() {
     assert_eq!(status, 200);
     assert!(serde_json::from_str::<Value>(&doc).unwrap()["paths"]["/v1/jobs"].is_object());
     check_answers(tmp.path(), &doc, &answers);
+    schemathesis(port);
     let (status, metrics) = http(port, "GET", "/metrics", None, None).unwrap();
     assert_eq!(status, 200);
     assert!(metrics.contains("imaginarium_api_requests_total"), "{metrics}");
@@ -205,4 +206,29 @@ fn check_answers(tmp: &std::path::Path, doc: &str, answers: &Answers) {
     );
     let checked: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(checked["checked"], answers.0.len(), "{checked}");
+}
+
+/// Schemathesis (PyPI) generates requests from the served document — schema-valid and not, with and
+/// without the token — and checks every answer against it: documented status codes, media types and
+/// bodies, no server errors. Its check that schema-valid jobs are accepted is left out: a job's
+/// paths must also name files under the server's roots, which no schema can say.
+fn schemathesis(port: u16) {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/scripts/schemathesis_run.py");
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .arg("run")
+        .arg(format!("http://127.0.0.1:{port}/openapi.json"))
+        .args(["--header", &format!("Authorization: Bearer {TOKEN}")])
+        .args(["--max-examples", "25", "--seed", "20261216"])
+        .args(["--exclude-checks", "positive_data_acceptance"])
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("python3 with schemathesis (.ci/setup installs it)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "schemathesis found answers that break the OpenAPI document:\n{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("passed"), "{stdout}");
 }
