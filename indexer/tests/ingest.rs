@@ -48,6 +48,12 @@ fn builtin_library_ingests_without_errors() {
     let report = ingest(&lib, &tmp.path().join("cat"), &IngestOptions::default()).unwrap();
     assert!(report.failures.is_empty(), "{:?}", report.failures);
     assert_eq!(report.ingested.len(), n);
+    // Every symmetry the built-in metadata claims is in the shape; what the shapes add is roundness
+    // (a mug, two potted plants), reported, not applied.
+    for note in &report.inferred {
+        assert!(note.reason.contains("the shape is zinf"), "{note:?}");
+    }
+    assert!(report.inferred.len() <= 5, "{:#?}", report.inferred);
     let records = read_catalog(&tmp.path().join("cat")).unwrap();
     let mut per_category = std::collections::BTreeMap::<String, usize>::new();
     for r in &records {

@@ -170,6 +170,16 @@ pub enum Symmetry {
 }
 
 impl Symmetry {
+    /// The name asset.json uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Symmetry::None => "none",
+            Symmetry::Z2 => "z2",
+            Symmetry::Z4 => "z4",
+            Symmetry::Zinf => "zinf",
+        }
+    }
+
     /// The smallest non-trivial yaw (radians) that maps the asset onto itself; `None` for no
     /// symmetry, `Some(0.0)` for continuous symmetry.
     pub fn period(self) -> Option<f32> {

@@ -7,6 +7,7 @@ pub mod confine;
 pub mod fbx;
 pub mod load;
 pub mod normalize;
+pub mod symmetry;
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -89,6 +90,10 @@ pub struct IngestReport {
     /// Assets ingested with a value made usable (see [`catalog::Discovery::warnings`]).
     #[serde(default)]
     pub warnings: Vec<IngestFailure>,
+    /// What the geometry says where the metadata says otherwise (rotational symmetry about up);
+    /// reported only: explicit metadata wins.
+    #[serde(default)]
+    pub inferred: Vec<IngestFailure>,
     pub triangles: u64,
     pub seconds: f64,
 }
@@ -132,7 +137,14 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
         }))
         .unwrap_or_else(|_| Err("ingestion of this asset panicked; it is skipped".to_string()));
         match one {
-            Ok(record) => {
+            Ok((record, inferred)) => {
+                if let Some(reason) = inferred {
+                    report.inferred.push(IngestFailure {
+                        asset: Some(id.clone()),
+                        file: entry.model_path.clone(),
+                        reason,
+                    });
+                }
                 report.triangles += record.triangle_count;
                 report.ingested.push(id);
                 records.push(record);
@@ -155,13 +167,14 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
     Ok(report)
 }
 
-/// Ingests one asset; the error string says what was wrong with it.
+/// Ingests one asset, with what its geometry says that its metadata does not; the error string
+/// says what was wrong with it.
 fn ingest_one(
     entry: &CatalogEntry,
     library: &Path,
     out: &Path,
     options: &IngestOptions,
-) -> Result<AssetRecord, String> {
+) -> Result<(AssetRecord, Option<String>), String> {
     let meta = &entry.meta;
     meta.validate()
         .map_err(|e| format!("metadata {}: {e}", entry.meta_source))?;
@@ -180,6 +193,7 @@ fn ingest_one(
     }
     loaded.mesh.validate("mesh").map_err(|e| e.to_string())?;
     let normalized = normalize::normalize(loaded.mesh, meta).map_err(|e| e.to_string())?;
+    let inferred = symmetry::disagreement(&normalized.mesh, meta.symmetry);
     let mut hasher = blake3::Hasher::new();
     for f in &loaded.files {
         let bytes = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
@@ -199,7 +213,7 @@ fn ingest_one(
         .unwrap_or(&entry.model_path)
         .display()
         .to_string();
-    Ok(AssetRecord {
+    let record = AssetRecord {
         meta: meta.clone(),
         mesh_path,
         source_model,
@@ -207,7 +221,8 @@ fn ingest_one(
         vertex_count: normalized.mesh.vertex_count() as u64,
         extent_m: normalized.extent.to_array(),
         content_hash: hasher.finalize().to_hex().to_string(),
-    })
+    };
+    Ok((record, inferred))
 }
 
 /// Reads a catalog written by [`ingest`].

@@ -29,6 +29,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         usd_layers: !a.no_usd_layers,
     };
     let report = ingest(&a.library, &a.out, &options).with_context(|| format!("ingesting {}", a.library.display()))?;
+    for f in &report.inferred {
+        eprintln!("note: {}: {}", f.asset.as_deref().unwrap_or("?"), f.reason);
+    }
     for f in &report.failures {
         eprintln!(
             "skipped {}: {}: {}",

@@ -1,0 +1,296 @@
+//! Rotational symmetry about up, read from the geometry: the mesh's surface as voxels, compared
+//! with itself turned by a half, a quarter and several odd angles about the vertical axis through
+//! its footprint's centre. Voxels rather than a top view, so that a bookshelf open at the front is
+//! not taken for one that looks the same from behind. Real libraries rarely say that a vase is
+//! round; ingestion reports where the geometry disagrees with what the metadata says.
+
+use glam::{Vec2, Vec3};
+use imaginarium_shared::asset::Symmetry;
+use imaginarium_shared::mesh::Mesh;
+
+/// What to tell a user whose metadata and geometry disagree, where it is worth telling: a symmetry
+/// the metadata claims that the shape does not have (looks cannot add symmetry the shape lacks), or
+/// a round shape the metadata does not call round. A box-shaped asset the metadata calls
+/// asymmetric is left alone: its front may look unlike its back (a television, a picture).
+pub fn disagreement(mesh: &Mesh, said: Symmetry) -> Option<String> {
+    let (found, agreement) = infer_symmetry(mesh);
+    let turns = |s: Symmetry| -> &'static [u32] {
+        match s {
+            Symmetry::None => &[],
+            Symmetry::Z2 => &[180],
+            Symmetry::Z4 => &[90, 180],
+            Symmetry::Zinf => &[30, 45, 60, 75, 90, 180],
+        }
+    };
+    let claims_more = turns(said).iter().any(|t| !turns(found).contains(t));
+    let round = found == Symmetry::Zinf && said != Symmetry::Zinf;
+    (claims_more || round).then(|| {
+        format!(
+            "the metadata says symmetry {} but the shape is {} about up (its surface agrees with itself turned to {:.0} %); set \"symmetry\" in asset.json if the metadata is wrong",
+            said.name(),
+            found.name(),
+            agreement * 100.0
+        )
+    })
+}
+
+/// Voxels along each axis.
+const CELLS: usize = 32;
+/// Surface samples taken from the mesh, spread by area.
+const SAMPLES: usize = 24_000;
+/// The share of surface voxels that must land on (or next to) surface when turned.
+const ALIKE: f32 = 0.9;
+
+/// The symmetry the geometry has, with its weakest agreement score for that symmetry's turns.
+pub fn infer_symmetry(mesh: &Mesh) -> (Symmetry, f32) {
+    let Some(shell) = Shell::of(mesh) else {
+        return (Symmetry::None, 0.0);
+    };
+    let score = |deg: f32| shell.agreement(deg.to_radians());
+    let half = score(180.0);
+    if half < ALIKE {
+        return (Symmetry::None, half);
+    }
+    let quarter = score(90.0);
+    if quarter < ALIKE {
+        return (Symmetry::Z2, half);
+    }
+    let odd = [30.0f32, 45.0, 60.0, 75.0]
+        .map(score)
+        .into_iter()
+        .fold(f32::INFINITY, f32::min);
+    if odd < ALIKE {
+        return (Symmetry::Z4, half.min(quarter));
+    }
+    (Symmetry::Zinf, half.min(quarter).min(odd))
+}
+
+/// The voxels the mesh's surface passes through, in a box whose footprint is a square centred on
+/// the mesh's (wide enough for any turn of it).
+struct Shell {
+    occupied: Vec<bool>,
+    centre: Vec2,
+    floor: f32,
+    cell: Vec3,
+}
+
+impl Shell {
+    fn of(mesh: &Mesh) -> Option<Shell> {
+        let bounds = mesh.bounds()?;
+        let size = bounds.size();
+        let side = size.x.max(size.y) * std::f32::consts::SQRT_2;
+        if !(side.is_finite() && side > 0.0 && size.z.is_finite()) {
+            return None;
+        }
+        let cell = Vec3::new(side, side, size.z.max(side * 1e-3)) / CELLS as f32;
+        let mut shell = Shell {
+            occupied: vec![false; CELLS * CELLS * CELLS],
+            centre: Vec2::new(bounds.min.x + 0.5 * size.x, bounds.min.y + 0.5 * size.y),
+            floor: bounds.min.z,
+            cell,
+        };
+        let triangles: Vec<[Vec3; 3]> = mesh
+            .primitives
+            .iter()
+            .flat_map(|p| {
+                p.indices.chunks_exact(3).filter_map(move |t| {
+                    let v = |i: u32| p.positions.get(i as usize).map(|q| Vec3::from(*q));
+                    Some([v(t[0])?, v(t[1])?, v(t[2])?])
+                })
+            })
+            .collect();
+        let areas: Vec<f32> = triangles
+            .iter()
+            .map(|[a, b, c]| 0.5 * (*b - *a).cross(*c - *a).length())
+            .collect();
+        let total: f32 = areas.iter().sum();
+        if !(total.is_finite() && total > 0.0) {
+            return None;
+        }
+        // Samples spread by area on a fixed low-discrepancy pattern: the same mesh, the same voxels.
+        for (t, (&[a, b, c], &area)) in triangles.iter().zip(&areas).enumerate() {
+            let n = ((area / total) * SAMPLES as f32).ceil() as usize;
+            for k in 0..n.max(1) {
+                let (mut u, mut v) = (
+                    fract(0.5 + k as f32 * 0.618_034),
+                    fract(0.5 + (k + t) as f32 * 0.754_878),
+                );
+                if u + v > 1.0 {
+                    (u, v) = (1.0 - u, 1.0 - v);
+                }
+                shell.mark(a + (b - a) * u + (c - a) * v);
+            }
+        }
+        Some(shell)
+    }
+
+    fn voxel(&self, p: Vec3) -> Option<[usize; 3]> {
+        let q = Vec3::new(
+            (p.x - self.centre.x) / self.cell.x + CELLS as f32 / 2.0,
+            (p.y - self.centre.y) / self.cell.y + CELLS as f32 / 2.0,
+            (p.z - self.floor) / self.cell.z,
+        );
+        let inside = |v: f32| (0.0..CELLS as f32).contains(&v);
+        (inside(q.x) && inside(q.y) && inside(q.z.min(CELLS as f32 - 0.5)))
+            .then(|| [q.x as usize, q.y as usize, (q.z as usize).min(CELLS - 1)])
+    }
+
+    fn at(&self, [x, y, z]: [usize; 3]) -> bool {
+        self.occupied[(z * CELLS + y) * CELLS + x]
+    }
+
+    fn mark(&mut self, p: Vec3) {
+        if let Some([x, y, z]) = self.voxel(p) {
+            self.occupied[(z * CELLS + y) * CELLS + x] = true;
+        }
+    }
+
+    /// Whether a voxel or one of its 26 neighbours is occupied (a turned surface lands within a
+    /// voxel of where it was).
+    fn near(&self, [x, y, z]: [usize; 3]) -> bool {
+        let span = |c: usize| c.saturating_sub(1)..=(c + 1).min(CELLS - 1);
+        span(z).any(|k| span(y).any(|j| span(x).any(|i| self.at([i, j, k]))))
+    }
+
+    /// The share of surface voxels that land near surface when the shell is turned by `angle`.
+    fn agreement(&self, angle: f32) -> f32 {
+        let (sin, cos) = angle.sin_cos();
+        let (mut matched, mut total) = (0usize, 0usize);
+        for z in 0..CELLS {
+            for y in 0..CELLS {
+                for x in 0..CELLS {
+                    if !self.at([x, y, z]) {
+                        continue;
+                    }
+                    total += 1;
+                    let d =
+                        (Vec2::new(x as f32, y as f32) + Vec2::splat(0.5 - CELLS as f32 / 2.0)) * self.cell.truncate();
+                    let turned = self.centre + Vec2::new(cos * d.x - sin * d.y, sin * d.x + cos * d.y);
+                    let p = turned.extend(self.floor + (z as f32 + 0.5) * self.cell.z);
+                    if self.voxel(p).is_some_and(|v| self.near(v)) {
+                        matched += 1;
+                    }
+                }
+            }
+        }
+        if total > 0 { matched as f32 / total as f32 } else { 0.0 }
+    }
+}
+
+fn fract(x: f32) -> f32 {
+    x - x.floor()
+}
+
+#[cfg(test)]
+mod tests {
+    use imaginarium_shared::mesh::{Material, Primitive};
+
+    use super::*;
+
+    /// A closed prism over the polygon `outline` (counter-clockwise, xy), `height` tall.
+    fn prism(outline: &[Vec2], height: f32) -> Mesh {
+        let n = outline.len() as u32;
+        let mut positions = Vec::new();
+        for z in [0.0, height] {
+            positions.extend(outline.iter().map(|p| [p.x, p.y, z]));
+        }
+        let centroid = outline.iter().copied().sum::<Vec2>() / outline.len() as f32;
+        positions.push([centroid.x, centroid.y, height]);
+        let mut indices = Vec::new();
+        for i in 0..n {
+            let j = (i + 1) % n;
+            indices.extend([i, j, n + j, i, n + j, n + i, n + i, n + j, 2 * n]);
+        }
+        Mesh {
+            primitives: vec![Primitive {
+                normals: Vec::new(),
+                uvs: Vec::new(),
+                positions,
+                indices,
+                material: 0,
+            }],
+            materials: vec![Material::colored("m", [0.5; 3])],
+        }
+    }
+
+    fn polygon(points: &[(f32, f32)]) -> Vec<Vec2> {
+        points.iter().map(|&(x, y)| Vec2::new(x, y)).collect()
+    }
+
+    #[test]
+    fn round_square_oblong_and_lopsided_shapes_are_told_apart() {
+        let circle: Vec<Vec2> = (0..64)
+            .map(|k| {
+                let a = k as f32 / 64.0 * std::f32::consts::TAU;
+                Vec2::new(0.3 * a.cos(), 0.3 * a.sin())
+            })
+            .collect();
+        let square = polygon(&[(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)]);
+        let oblong = polygon(&[(-1.0, -0.4), (1.0, -0.4), (1.0, 0.4), (-1.0, 0.4)]);
+        let lopsided = polygon(&[
+            (-0.5, -0.5),
+            (0.5, -0.5),
+            (0.5, 0.0),
+            (0.0, 0.0),
+            (0.0, 0.5),
+            (-0.5, 0.5),
+        ]);
+        for (outline, expected) in [
+            (circle, Symmetry::Zinf),
+            (square, Symmetry::Z4),
+            (oblong, Symmetry::Z2),
+            (lopsided, Symmetry::None),
+        ] {
+            let (found, score) = infer_symmetry(&prism(&outline, 0.8));
+            assert_eq!(found, expected, "score {score}");
+        }
+    }
+
+    #[test]
+    fn a_shelf_open_at_the_front_is_not_the_same_from_behind() {
+        // Back panel and two side panels, no front: square from above, not from the side.
+        let panel = |outline: &[(f32, f32)]| prism(&polygon(outline), 1.5);
+        let mut shelf = panel(&[(-0.5, 0.2), (0.5, 0.2), (0.5, 0.25), (-0.5, 0.25)]);
+        for side in [
+            panel(&[(-0.5, -0.25), (-0.45, -0.25), (-0.45, 0.2), (-0.5, 0.2)]),
+            panel(&[(0.45, -0.25), (0.5, -0.25), (0.5, 0.2), (0.45, 0.2)]),
+        ] {
+            shelf.primitives.extend(side.primitives);
+        }
+        let (found, score) = infer_symmetry(&shelf);
+        assert_eq!(found, Symmetry::None, "score {score}");
+    }
+
+    #[test]
+    fn only_disagreements_worth_telling_are_told() {
+        let square = prism(&polygon(&[(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)]), 0.8);
+        assert_eq!(
+            disagreement(&square, Symmetry::None),
+            None,
+            "a square box may look different from behind"
+        );
+        assert_eq!(disagreement(&square, Symmetry::Z4), None);
+        assert!(
+            disagreement(&square, Symmetry::Zinf)
+                .unwrap()
+                .contains("says symmetry zinf but the shape is z4")
+        );
+        let circle: Vec<Vec2> = (0..64)
+            .map(|k| {
+                let a = k as f32 / 64.0 * std::f32::consts::TAU;
+                Vec2::new(0.3 * a.cos(), 0.3 * a.sin())
+            })
+            .collect();
+        assert!(
+            disagreement(&prism(&circle, 0.5), Symmetry::None)
+                .unwrap()
+                .contains("the shape is zinf")
+        );
+    }
+
+    #[test]
+    fn empty_or_flat_meshes_have_no_symmetry_to_report() {
+        let empty = Mesh::default();
+        assert_eq!(infer_symmetry(&empty).0, Symmetry::None);
+    }
+}
