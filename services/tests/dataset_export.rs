@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 
-use common::{exe, fixture, generate_job, repo};
+use common::{exe, fixture, generate_job, repo, run_command};
 use serde_json::Value;
 
 fn export(dataset: &Path, out: &Path, format: &str, catalog: &Path, extra: &[&str]) -> (bool, Value, String) {
@@ -37,7 +37,7 @@ fn export(dataset: &Path, out: &Path, format: &str, catalog: &Path, extra: &[&st
 fn exported_datasets_load_in_datasets_polars_duckdb_and_webdataset() {
     let tmp = tempfile::tempdir().unwrap();
     let dataset = tmp.path().join("dataset");
-    let (catalog, index) = fixture();
+    let (catalog, _) = fixture();
     let jobs = tmp.path().join("jobs.jsonl");
     let lines: Vec<String> = (0..3)
         .map(|seed| {
@@ -50,19 +50,11 @@ fn exported_datasets_load_in_datasets_polars_duckdb_and_webdataset() {
         })
         .collect();
     std::fs::write(&jobs, lines.join("\n")).unwrap();
-    let ok = Command::new(exe())
-        .arg("run")
+    let ok = run_command(&dataset)
         .arg("--jsonl")
         .arg(&jobs)
-        .arg("--dataset")
-        .arg(&dataset)
-        .arg("--catalog")
-        .arg(&catalog)
-        .arg("--index")
-        .arg(&index)
         // Scenes that reference the catalog's meshes: the exported samples must carry them.
         .args(["--meshes", "external"])
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
         .status()
         .unwrap();
     assert!(ok.success());

@@ -41,16 +41,8 @@ fn a_full_disk_fails_jobs_cleanly_and_loses_nothing_committed() {
         "mounting a tmpfs needs root (CI runs as root); run this test as root"
     );
     let _mount = Mount(dataset.clone());
-    let (catalog, index) = fixture();
-    let out = Command::new(exe())
-        .args(["run", "--count", "6", "--prompt", "a living room"])
-        .arg("--dataset")
-        .arg(&dataset)
-        .arg("--catalog")
-        .arg(&catalog)
-        .arg("--index")
-        .arg(&index)
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+    let out = run_command(&dataset)
+        .args(["--count", "6", "--prompt", "a living room"])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);

@@ -9,7 +9,7 @@ mod common;
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 
-use common::{Process, exe, fixture, generate_job, http};
+use common::{Process, exe, fixture, generate_job, http, run_command};
 use serde_json::Value;
 
 /// Chromium's path, or `None` where it is not installed (.ci/setup installs it).
@@ -42,7 +42,7 @@ fn chromium_run(url: &str, extra: &[&str]) -> std::process::Output {
 fn the_viewer_shows_a_dataset_in_a_real_browser() {
     let tmp = tempfile::tempdir().unwrap();
     let dataset = tmp.path().join("dataset");
-    let (catalog, index) = fixture();
+    let (catalog, _) = fixture();
     let jobs = tmp.path().join("jobs.jsonl");
     let mut job = generate_job(
         "view-0",
@@ -52,18 +52,10 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
     job.options.size = Some(256);
     let run = |job: &imaginarium_shared::job::Job, meshes: &str| {
         std::fs::write(&jobs, serde_json::to_string(job).unwrap()).unwrap();
-        let ok = Command::new(exe())
-            .arg("run")
+        let ok = run_command(&dataset)
             .arg("--jsonl")
             .arg(&jobs)
-            .arg("--dataset")
-            .arg(&dataset)
-            .arg("--catalog")
-            .arg(&catalog)
-            .arg("--index")
-            .arg(&index)
             .args(["--meshes", meshes])
-            .env("XDG_RUNTIME_DIR", std::env::temp_dir())
             .status()
             .unwrap();
         assert!(ok.success());

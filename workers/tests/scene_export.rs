@@ -39,6 +39,11 @@ fn node(script: &str, file: &Path) -> Value {
     serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{script}: {e}: {stdout}"))
 }
 
+/// A JSON array of numbers.
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
 #[test]
 fn scene_glb_is_valid_nested_and_loads_in_three_js() {
     let tmp = tempfile::tempdir().unwrap();
@@ -106,12 +111,7 @@ fn check_glb(tmp: &Path, layout: &Layout, library: &mut AssetLibrary, prompt: &s
             let expected_parent = o.parent.as_deref().unwrap_or("z_up_to_y_up");
             assert_eq!(node["parent"], expected_parent, "{meshes}: parent of {}", o.id);
             // World positions are the layout's, in glTF's +Y up: (x, z, −y).
-            let w: Vec<f64> = node["world"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_f64().unwrap())
-                .collect();
+            let w = floats(&node["world"]);
             let t = o.translation;
             let expected = [t.x, t.z, -t.y];
             for k in 0..3 {
@@ -322,12 +322,7 @@ fn check_usd(tmp: &Path, layout: &Layout, library: &mut AssetLibrary) {
                 "{what}: {} has geometry",
                 o.id
             );
-            let w: Vec<f64> = prim["world"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_f64().unwrap())
-                .collect();
+            let w = floats(&prim["world"]);
             let t = o.translation;
             for (k, e) in [t.x, t.y, t.z].into_iter().enumerate() {
                 assert!((w[k] - f64::from(e)).abs() < 1e-3, "{} at {w:?}, expected {t}", o.id);

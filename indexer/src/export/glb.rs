@@ -487,6 +487,16 @@ pub fn embed_external_buffers(
     assemble_glb(&doc, &out).map_err(|e| e.to_string())
 }
 
+/// The file a GLB buffer's URI names, relative to the folder `dir` of the GLB: `%XX` escapes
+/// decoded, as glTF writes file names. A URI with a scheme, a query or a fragment names no file
+/// beside the GLB and is refused.
+pub fn buffer_file(dir: &std::path::Path, uri: &str) -> std::result::Result<std::path::PathBuf, String> {
+    if uri.contains([':', '?', '#']) {
+        return Err(format!("'{uri}' is not a relative file URI reference"));
+    }
+    Ok(dir.join(crate::ingest::confine::percent_decode(uri)?))
+}
+
 /// A GLB file's chunks: its JSON document and where its binary chunk's data lies in the bytes
 /// (`None` without one). The error says what is wrong with the file.
 pub fn read_glb(bytes: &[u8]) -> std::result::Result<(Value, Option<std::ops::Range<usize>>), String> {

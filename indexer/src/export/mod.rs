@@ -4,7 +4,7 @@ pub mod glb;
 pub mod usd;
 
 pub use glb::{
-    ExternalGlb, GlbNode, GlbScene, MeshSource, NodeId, PerspectiveCamera, SceneNode, assemble_glb,
+    ExternalGlb, GlbNode, GlbScene, MeshSource, NodeId, PerspectiveCamera, SceneNode, assemble_glb, buffer_file,
     embed_external_buffers, mesh_to_glb, read_glb, write_glb,
 };
 

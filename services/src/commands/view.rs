@@ -22,7 +22,6 @@ use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use imaginarium_indexer::export::{assemble_glb, read_glb};
-use imaginarium_indexer::ingest::confine::percent_decode;
 use imaginarium_indexer::ingest::read_catalog;
 use imaginarium_shared::asset::Symmetry;
 use imaginarium_shared::layout::Layout;
@@ -290,11 +289,9 @@ async fn buffer_file(viewer: &Viewer, id: &str, n: usize) -> Response {
 /// A buffer URI of a scene in `dir`, as the file it names — refused unless that file lies inside
 /// one of `roots` (canonical paths; symbolic links and `..` resolved first).
 fn resolve_buffer(dir: &FsPath, uri: &str, roots: &[PathBuf]) -> Result<PathBuf, String> {
-    if uri.contains([':', '?', '#']) {
-        return Err(format!("'{uri}' is not a relative file URI reference"));
-    }
-    let relative = percent_decode(uri)?;
-    let file = dir.join(relative).canonicalize().map_err(|e| format!("'{uri}': {e}"))?;
+    let file = imaginarium_indexer::export::buffer_file(dir, uri)?
+        .canonicalize()
+        .map_err(|e| format!("'{uri}': {e}"))?;
     if !file.is_file() || !roots.iter().any(|root| file.starts_with(root)) {
         return Err(format!(
             "'{uri}' is outside the dataset and the catalogs given with --catalog"

@@ -108,6 +108,23 @@ impl Drop for Process {
     }
 }
 
+/// `imaginarium run` writing into `dataset` with the shared built-in catalog and index; the
+/// caller adds what to run (`--jsonl`, `--count`, …) and how.
+pub fn run_command(dataset: &Path) -> Command {
+    let (catalog, index) = fixture();
+    let mut command = Command::new(exe());
+    command
+        .arg("run")
+        .arg("--dataset")
+        .arg(dataset)
+        .arg("--catalog")
+        .arg(catalog)
+        .arg("--index")
+        .arg(index)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    command
+}
+
 /// A worker process; its stderr goes to `log`.
 pub fn spawn_worker(prefix: &str, dataset: &Path, log: &Path, extra: &[&str]) -> Process {
     let (catalog, index) = fixture();

@@ -116,10 +116,7 @@ impl Scene {
 /// copied in, since an exported sample travels without the catalog.
 fn standalone_glb(dir: &Path, glb: &[u8]) -> std::result::Result<Vec<u8>, String> {
     imaginarium_indexer::export::embed_external_buffers(glb, |uri| {
-        if uri.contains(':') {
-            return Err(format!("buffer '{uri}' is not a relative file reference"));
-        }
-        let path = dir.join(imaginarium_indexer::ingest::confine::percent_decode(uri)?);
+        let path = imaginarium_indexer::export::buffer_file(dir, uri)?;
         std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
     })
 }
