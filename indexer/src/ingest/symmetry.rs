@@ -6,6 +6,7 @@
 
 use glam::{Vec2, Vec3};
 use imaginarium_shared::asset::Symmetry;
+use imaginarium_shared::geometry::surface::spread_over_surface;
 use imaginarium_shared::mesh::Mesh;
 
 /// What to tell a user whose metadata and geometry disagree, where it is worth telling: a symmetry
@@ -36,7 +37,7 @@ pub fn disagreement(mesh: &Mesh, said: Symmetry) -> Option<String> {
 
 /// Voxels along each axis.
 const CELLS: usize = 32;
-/// Surface samples taken from the mesh, spread by area.
+/// Surface samples taken from the mesh, spread by area (the pose fit's pattern).
 const SAMPLES: usize = 24_000;
 /// The share of surface voxels that must land on (or next to) surface when turned.
 const ALIKE: f32 = 0.9;
@@ -89,37 +90,9 @@ impl Shell {
             floor: bounds.min.z,
             cell,
         };
-        let triangles: Vec<[Vec3; 3]> = mesh
-            .primitives
-            .iter()
-            .flat_map(|p| {
-                p.indices.chunks_exact(3).filter_map(move |t| {
-                    let v = |i: u32| p.positions.get(i as usize).map(|q| Vec3::from(*q));
-                    Some([v(t[0])?, v(t[1])?, v(t[2])?])
-                })
-            })
-            .collect();
-        let areas: Vec<f32> = triangles
-            .iter()
-            .map(|[a, b, c]| 0.5 * (*b - *a).cross(*c - *a).length())
-            .collect();
-        let total: f32 = areas.iter().sum();
-        if !(total.is_finite() && total > 0.0) {
-            return None;
-        }
-        // Samples spread by area on a fixed low-discrepancy pattern: the same mesh, the same voxels.
-        for (t, (&[a, b, c], &area)) in triangles.iter().zip(&areas).enumerate() {
-            let n = ((area / total) * SAMPLES as f32).ceil() as usize;
-            for k in 0..n.max(1) {
-                let (mut u, mut v) = (
-                    fract(0.5 + k as f32 * 0.618_034),
-                    fract(0.5 + (k + t) as f32 * 0.754_878),
-                );
-                if u + v > 1.0 {
-                    (u, v) = (1.0 - u, 1.0 - v);
-                }
-                shell.mark(a + (b - a) * u + (c - a) * v);
-            }
+        let (points, _, _) = spread_over_surface(mesh, SAMPLES).ok()?;
+        for p in points {
+            shell.mark(p);
         }
         Some(shell)
     }
@@ -175,10 +148,6 @@ impl Shell {
         }
         if total > 0 { matched as f32 / total as f32 } else { 0.0 }
     }
-}
-
-fn fract(x: f32) -> f32 {
-    x - x.floor()
 }
 
 #[cfg(test)]

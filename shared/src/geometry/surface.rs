@@ -43,45 +43,53 @@ fn r2(k: usize) -> (f32, f32) {
     ((0.5 + a1 * k).fract() as f32, (0.5 + a2 * k).fract() as f32)
 }
 
+/// About `count` points spread over the triangles in proportion to their area, on a fixed
+/// low-discrepancy pattern (the same mesh, the same points), with their unit face normals and the
+/// mesh's total area.
+pub fn spread_over_surface(mesh: &Mesh, count: usize) -> Result<(Vec<Vec3>, Vec<Vec3>, f32)> {
+    let triangles: Vec<[Vec3; 3]> = mesh
+        .primitives
+        .iter()
+        .flat_map(|p| {
+            p.indices.chunks_exact(3).filter_map(|t| {
+                let at = |i: u32| p.positions.get(i as usize).map(|v| Vec3::from(*v));
+                Some([at(t[0])?, at(t[1])?, at(t[2])?])
+            })
+        })
+        .collect();
+    let area = |t: &[Vec3; 3]| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
+    let total: f32 = triangles.iter().map(area).sum();
+    if total.is_nan() || total <= 1e-9 || !total.is_finite() {
+        return Err(Error::invalid("mesh", "it has no surface to sample"));
+    }
+    let (mut points, mut normals) = (Vec::with_capacity(count), Vec::with_capacity(count));
+    // Error diffusion: each triangle takes its share plus what smaller ones before it left over.
+    let mut owed = 0.0f32;
+    for t in &triangles {
+        owed += area(t) / total * count as f32;
+        let Some(normal) = (t[1] - t[0]).cross(t[2] - t[0]).try_normalize() else {
+            continue;
+        };
+        while owed >= 1.0 {
+            owed -= 1.0;
+            let (mut u, mut v) = r2(points.len());
+            if u + v > 1.0 {
+                (u, v) = (1.0 - u, 1.0 - v);
+            }
+            points.push(t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]));
+            normals.push(normal);
+        }
+    }
+    if points.is_empty() {
+        return Err(Error::invalid("mesh", "it has no surface to sample"));
+    }
+    Ok((points, normals, total))
+}
+
 impl SurfaceSamples {
     /// About `count` points, spread over the triangles in proportion to their area.
     pub fn from_mesh(mesh: &Mesh, count: usize) -> Result<SurfaceSamples> {
-        let triangles: Vec<[Vec3; 3]> = mesh
-            .primitives
-            .iter()
-            .flat_map(|p| {
-                p.indices.chunks_exact(3).filter_map(|t| {
-                    let at = |i: u32| p.positions.get(i as usize).map(|v| Vec3::from(*v));
-                    Some([at(t[0])?, at(t[1])?, at(t[2])?])
-                })
-            })
-            .collect();
-        let area = |t: &[Vec3; 3]| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
-        let total: f32 = triangles.iter().map(area).sum();
-        if total.is_nan() || total <= 1e-9 || !total.is_finite() {
-            return Err(Error::invalid("mesh", "it has no surface to sample"));
-        }
-        let (mut points, mut normals) = (Vec::with_capacity(count), Vec::with_capacity(count));
-        // Error diffusion: each triangle takes its share plus what smaller ones before it left over.
-        let mut owed = 0.0f32;
-        for t in &triangles {
-            owed += area(t) / total * count as f32;
-            let Some(normal) = (t[1] - t[0]).cross(t[2] - t[0]).try_normalize() else {
-                continue;
-            };
-            while owed >= 1.0 {
-                owed -= 1.0;
-                let (mut u, mut v) = r2(points.len());
-                if u + v > 1.0 {
-                    (u, v) = (1.0 - u, 1.0 - v);
-                }
-                points.push(t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]));
-                normals.push(normal);
-            }
-        }
-        if points.is_empty() {
-            return Err(Error::invalid("mesh", "it has no surface to sample"));
-        }
+        let (points, normals, total) = spread_over_surface(mesh, count)?;
         let spacing = (total / points.len() as f32).sqrt();
         Ok(Self::with_grid(points, normals, spacing))
     }
