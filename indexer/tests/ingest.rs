@@ -49,7 +49,7 @@ fn builtin_library_ingests_without_errors() {
     assert!(report.failures.is_empty(), "{:?}", report.failures);
     assert_eq!(report.ingested.len(), n);
     // Every symmetry the built-in metadata claims is in the shape; what the shapes add is roundness
-    // (a mug, two potted plants), reported, not applied.
+    // (a mug, a potted plant), reported, not applied.
     for note in &report.inferred {
         assert!(note.reason.contains("the shape is zinf"), "{note:?}");
     }
