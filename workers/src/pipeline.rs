@@ -189,6 +189,7 @@ impl Pipeline {
                 crate::reconstruct::height_evidence(&current, &analysis, &probe, &probe_choices, &self.index);
             for e in &evidence {
                 tracing::debug!(
+                    seed,
                     observed_m = e.observed_m,
                     real_m = e.real_m,
                     depth_m = e.depth_m,
@@ -197,6 +198,13 @@ impl Pipeline {
                 );
             }
             if let Some(c) = crate::reconstruct::depth_scale::estimate(&evidence) {
+                tracing::debug!(
+                    seed,
+                    scale = c.scale,
+                    shift_m = c.shift_m,
+                    objects = c.objects,
+                    "depth scale correction"
+                );
                 current = crate::reconstruct::corrected_depth(&current, &c);
                 analysis = analyse(&current, &self.priors, seed)?;
                 depth_correction = Some(DepthCorrection {
@@ -233,6 +241,24 @@ impl Pipeline {
             &self.options,
             provenance,
         )?;
+        if self.options.depth_scale {
+            // What is left of the depth's scale error, from the fitted assets' own sizes.
+            let votes = crate::reconstruct::scene_scale::votes(&layout, &choices, &self.index);
+            if let Some(factor) = crate::reconstruct::scene_scale::estimate(&votes) {
+                tracing::debug!(seed, factor, votes = votes.len(), "scene rescaled by the fitted sizes");
+                crate::reconstruct::scene_scale::rescale(&mut layout, factor);
+                layout
+                    .provenance
+                    .depth_correction
+                    .get_or_insert(DepthCorrection {
+                        scale: 1.0,
+                        shift_m: 0.0,
+                        objects: 0,
+                        warp: None,
+                    })
+                    .scale *= factor;
+            }
+        }
         let unrefined = layout.clone();
         let refinement = refine(&mut layout, &self.index, &self.shapes, &self.refine);
         Ok(Generated {

@@ -1,4 +1,5 @@
-//! The pipeline under perception errors: a known depth-scale error is found and undone, scores stay
+//! The pipeline under perception errors: a known depth-scale error is found and undone (before the
+//! fit from the heights, after it from the fitted sizes), scores stay
 //! above a floor under the `realistic` error model, a mask holding two chairs becomes two chairs,
 //! and guides without objects or with depth in the wrong unit come back with the reason recorded.
 
@@ -9,7 +10,7 @@ use imaginarium_workers::guide::perception::{PerceptionLevel, PerceptionModel, V
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::pipeline::Pipeline;
-use imaginarium_workers::reconstruct::ReconstructOptions;
+use imaginarium_workers::reconstruct::{ReconstructOptions, scene_scale};
 
 #[test]
 fn the_pipeline_survives_realistic_perception() {
@@ -36,8 +37,26 @@ fn the_pipeline_survives_realistic_perception() {
     assert!((c.scale / 1.08 - 1.0).abs() < 0.01, "{c:?}");
     assert!(c.objects >= 3);
     // Exact depth needs none.
-    let (exact, _) = pipeline.run(&g.observation, 3, "exact").unwrap();
+    let (exact, choices) = pipeline.run(&g.observation, 3, "exact").unwrap();
     assert_eq!(exact.provenance.depth_correction, None);
+    // The scale left after the fit: the exact layout blown up 6 % (objects, room and camera, so
+    // its image is unchanged) is found too large by about that from the fitted sizes, and shrunk
+    // back to where it was.
+    let mut blown = exact.clone();
+    scene_scale::rescale(&mut blown, 1.0 / 1.06);
+    let votes = scene_scale::votes(&blown, &choices, pipeline.index());
+    assert!(votes.len() >= scene_scale::MIN_OBJECTS, "{votes:?}");
+    let factor = scene_scale::estimate(&votes).expect("a factor");
+    assert!((factor / 1.06 - 1.0).abs() < 0.015, "{factor}");
+    scene_scale::rescale(&mut blown, factor);
+    for (back, was) in blown.objects.iter().zip(&exact.objects) {
+        assert!(back.translation.distance(was.translation) < 0.05, "{back:?} vs {was:?}");
+    }
+    // The exact layout itself is left as it is.
+    assert_eq!(
+        scene_scale::estimate(&scene_scale::votes(&exact, &choices, pipeline.index())),
+        None
+    );
 
     // The realistic error model over a few scenes: a floor under each score.
     let vocabulary = Vocabulary::from_records(&pipeline.index().assets);

@@ -380,6 +380,15 @@ fn print_fidelity(r: &FidelityReport) {
             corrected.iter().copied().fold(f32::NEG_INFINITY, f32::max)
         );
     }
+    if let Some(t) = imaginarium_workers::evaluate::translation_split(&r.objects, &r.object_seeds) {
+        println!(
+            "translation error along the camera ray: median {:.3} m ({:.1} % of the distance), across it {:.3} m; common to a scene: median {:.1} %",
+            t.along_ray_m,
+            100.0 * t.along_ray_share,
+            t.across_ray_m,
+            100.0 * t.scene_common_share
+        );
+    }
     let k = r.consistency;
     println!(
         "repeated objects: {} of {} groups of true objects sharing one asset came back sharing one ({:.2} %)",

@@ -33,6 +33,10 @@ pub struct ObjectScore {
     /// Estimate − truth in the true world frame (m), and the estimate's scale: where an error lies.
     pub translation_offset: Option<[f32; 3]>,
     pub scale: Option<[f32; 3]>,
+    /// The true object's distance from the camera and the part of the offset along that ray
+    /// (m, + farther): what a depth error moves, as against what a mask or a fit moves.
+    pub distance_m: f32,
+    pub range_offset_m: Option<f32>,
     pub relation_ok: bool,
 }
 
@@ -95,6 +99,7 @@ pub fn score_layout(
         .map(|(i, t)| {
             let primary = matches!(t.relation, Relation::Floor | Relation::Wall | Relation::Ceiling);
             let est = matched[i];
+            let ray = t.translation - truth.camera.pose.position;
             match est {
                 None => ObjectScore {
                     object: t.id.clone(),
@@ -109,6 +114,8 @@ pub fn score_layout(
                     translation_error: f32::INFINITY,
                     translation_offset: None,
                     scale: None,
+                    distance_m: ray.length(),
+                    range_offset_m: None,
                     relation_ok: false,
                 },
                 Some(e) => {
@@ -135,6 +142,8 @@ pub fn score_layout(
                         translation_error: (align(e.translation) - t.translation).length(),
                         translation_offset: Some((align(e.translation) - t.translation).to_array()),
                         scale: Some(e.scale.to_array()),
+                        distance_m: ray.length(),
+                        range_offset_m: Some((align(e.translation) - t.translation).dot(ray.normalize_or_zero())),
                         relation_ok: e.relation == t.relation && e.parent == truth_parent,
                     }
                 }
@@ -192,9 +201,100 @@ pub fn summarise(scores: &[&ObjectScore]) -> FidelityRow {
     }
 }
 
+/// Where the translation error of the recovered objects lies (medians): along the camera ray —
+/// what a depth error moves — and across it; and the part of the along-ray error that a scene's
+/// objects share (the median per scene of along-ray error over distance), which is what a depth
+/// scale error leaves and a per-scene scale correction can remove.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TranslationSplit {
+    pub along_ray_m: f32,
+    pub along_ray_share: f32,
+    pub across_ray_m: f32,
+    pub scene_common_share: f32,
+}
+
+/// [`TranslationSplit`] over scores, `seeds[i]` naming the scene of `scores[i]`.
+pub fn translation_split(scores: &[ObjectScore], seeds: &[u64]) -> Option<TranslationSplit> {
+    let recovered: Vec<(f32, f32, f32, u64)> = scores
+        .iter()
+        .zip(seeds)
+        .filter_map(|(s, &seed)| {
+            let (offset, along) = (s.translation_offset?, s.range_offset_m?);
+            let total2: f32 = offset.iter().map(|v| v * v).sum();
+            Some((along, (total2 - along * along).max(0.0).sqrt(), s.distance_m, seed))
+        })
+        .collect();
+    if recovered.is_empty() {
+        return None;
+    }
+    let mut per_scene: std::collections::BTreeMap<u64, Vec<f32>> = Default::default();
+    for &(along, _, distance, seed) in &recovered {
+        per_scene.entry(seed).or_default().push(along / distance.max(1e-3));
+    }
+    Some(TranslationSplit {
+        along_ray_m: median_of(recovered.iter().map(|r| r.0.abs()).collect()),
+        along_ray_share: median_of(recovered.iter().map(|r| (r.0 / r.2.max(1e-3)).abs()).collect()),
+        across_ray_m: median_of(recovered.iter().map(|r| r.1).collect()),
+        scene_common_share: median_of(per_scene.into_values().map(|v| median_of(v).abs()).collect()),
+    })
+}
+
+fn median_of(mut v: Vec<f32>) -> f32 {
+    v.sort_by(f32::total_cmp);
+    match v.len() {
+        0 => f32::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn score(offset: [f32; 3], along: f32, distance: f32) -> ObjectScore {
+        ObjectScore {
+            object: "obj_001".into(),
+            asset_id: "a".into(),
+            estimated_asset_id: Some("a".into()),
+            relation: Relation::Floor,
+            category: "c".into(),
+            primary: true,
+            recovered: true,
+            category_ok: true,
+            rotation_error: 0.0,
+            translation_error: offset.iter().map(|v| v * v).sum::<f32>().sqrt(),
+            translation_offset: Some(offset),
+            scale: Some([1.0; 3]),
+            distance_m: distance,
+            range_offset_m: Some(along),
+            relation_ok: true,
+        }
+    }
+
+    #[test]
+    fn translation_split_by_hand() {
+        // Scene 1: two objects 4 % too far (0.12 m at 3 m, 0.2 m at 5 m), one of them also 0.05 m
+        // off sideways; scene 2: one object 2 % too near.
+        let scores = [
+            score([0.12, 0.0, 0.0], 0.12, 3.0),
+            score([0.2, 0.05, 0.0], 0.2, 5.0),
+            score([-0.08, 0.0, 0.0], -0.08, 4.0),
+        ];
+        let split = translation_split(&scores, &[1, 1, 2]).unwrap();
+        assert!((split.along_ray_m - 0.12).abs() < 1e-6, "{split:?}");
+        assert!((split.along_ray_share - 0.04).abs() < 1e-6);
+        assert!(
+            split.across_ray_m.abs() < 1e-6,
+            "the median object is off along the ray only"
+        );
+        // Per scene: 4 % and 2 %; their median 3 %.
+        assert!((split.scene_common_share - 0.03).abs() < 1e-6);
+        let mut lost = score([0.0; 3], 0.0, 1.0);
+        lost.translation_offset = None;
+        lost.range_offset_m = None;
+        assert_eq!(translation_split(&[lost], &[0]), None);
+    }
 
     #[test]
     fn auc_by_hand() {

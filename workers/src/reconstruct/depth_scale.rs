@@ -39,9 +39,9 @@ pub struct HeightEvidence {
 
 /// Retrieval scores from which an object's asset starts to count (0) and counts fully (1): the
 /// classical features score the very asset at 0.8–0.97 and another variant at 0.4–0.85.
-const SCORE_RAMP: (f32, f32) = (0.7, 0.85);
+pub(super) const SCORE_RAMP: (f32, f32) = (0.7, 0.85);
 /// Spread (log height) every object's ratio has besides its category's: the box's own error.
-const BASE_SPREAD: f32 = 0.02;
+pub(super) const BASE_SPREAD: f32 = 0.02;
 /// Share of the evidence's weight the peak must hold for a correction: ratios that do not pile
 /// up anywhere (variants of different heights) say nothing about the scale.
 const MIN_PEAK_SUPPORT: f32 = 0.4;
@@ -62,6 +62,31 @@ const TUKEY_C: f32 = 0.1;
 const UNIT_DENSITY_SHARE: f32 = 0.5;
 /// Kernel width (log ratio) of the density whose peak is the estimate.
 const MODE_BANDWIDTH: f32 = 0.015;
+
+/// How likely an object's retrieved asset is the object itself, from its appearance score: 0 below
+/// [`SCORE_RAMP`], 1 above.
+pub(super) fn same_asset(retrieval_score: f32) -> f32 {
+    ((retrieval_score - SCORE_RAMP.0) / (SCORE_RAMP.1 - SCORE_RAMP.0)).clamp(0.0, 1.0)
+}
+
+/// How much each category's asset heights vary (standard deviation of their logs).
+pub(super) fn category_spreads(index: &AssetIndex) -> HashMap<&str, f32> {
+    let mut logs_of: HashMap<&str, Vec<f32>> = HashMap::new();
+    for a in index.assets.iter().filter(|a| a.extent_m[2] > 0.0) {
+        logs_of
+            .entry(a.meta.category.as_str())
+            .or_default()
+            .push(a.extent_m[2].ln());
+    }
+    logs_of
+        .into_iter()
+        .map(|(category, logs)| {
+            let mean = logs.iter().sum::<f32>() / logs.len() as f32;
+            let var = logs.iter().map(|l| (l - mean).powi(2)).sum::<f32>() / logs.len() as f32;
+            (category, var.sqrt())
+        })
+        .collect()
+}
 
 fn tukey(r: f32) -> f32 {
     tukey_weight(r, TUKEY_C)
@@ -100,8 +125,8 @@ pub fn estimate(evidence: &[HeightEvidence]) -> Option<DepthCorrection> {
     let weights: Vec<f32> = usable
         .iter()
         .map(|e| {
-            let same_asset = ((e.retrieval_score - SCORE_RAMP.0) / (SCORE_RAMP.1 - SCORE_RAMP.0)).clamp(0.0, 1.0);
-            same_asset / ((e.category_spread.powi(2) + BASE_SPREAD.powi(2)) * per_category[&e.category])
+            same_asset(e.retrieval_score)
+                / ((e.category_spread.powi(2) + BASE_SPREAD.powi(2)) * per_category[&e.category])
         })
         .collect();
     let total: f32 = weights.iter().sum();
@@ -222,22 +247,7 @@ pub fn height_evidence(
         names.dedup();
         names.into_iter().zip(0..).collect()
     };
-    // How much each category's asset heights vary (standard deviation of their logs).
-    let mut logs_of: HashMap<&str, Vec<f32>> = HashMap::new();
-    for a in index.assets.iter().filter(|a| a.extent_m[2] > 0.0) {
-        logs_of
-            .entry(a.meta.category.as_str())
-            .or_default()
-            .push(a.extent_m[2].ln());
-    }
-    let spread_of: HashMap<&str, f32> = logs_of
-        .into_iter()
-        .map(|(category, logs)| {
-            let mean = logs.iter().sum::<f32>() / logs.len() as f32;
-            let var = logs.iter().map(|l| (l - mean).powi(2)).sum::<f32>() / logs.len() as f32;
-            (category, var.sqrt())
-        })
-        .collect();
+    let spread_of = category_spreads(index);
     analysis
         .objects
         .iter()

@@ -142,6 +142,7 @@ pub(super) fn share(
                     c.visual_yaw = pose.visual_yaw;
                     c.obb_used = pose.obb_used;
                     c.fit_cost = pose.fit_cost;
+                    c.fitted = pose.fitted;
                 }
             }
             group.push((at, members[m].obs.pixels));

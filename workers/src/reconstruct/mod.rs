@@ -2,7 +2,8 @@
 //! orchestrates, per object: [`retrieval`] (the class's assets by feature similarity minus α·ΔS),
 //! [`pose`] (templates → homography → box faces → depth fit), placement and [`scale`]; then the
 //! segmenter's mistakes the scene reveals ([`masks`]) and the [`groups`] of repeated objects.
-//! [`depth_scale`] measures the depth's scale from the placed assets' real heights.
+//! [`depth_scale`] measures the depth's scale from the placed assets' real heights before the
+//! fit; [`scene_scale`] what is left of it from the fitted scales after.
 
 pub mod depth_scale;
 mod groups;
@@ -10,6 +11,7 @@ mod masks;
 mod pose;
 mod retrieval;
 mod scale;
+pub mod scene_scale;
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -114,6 +116,9 @@ pub struct ObjectChoice {
     pub obb_used: bool,
     /// Cost of the depth fit that set the pose (unexplained points + surface in free space).
     pub fit_cost: Option<f32>,
+    /// Translation and scale came from the depth fit (not the box).
+    #[serde(default)]
+    pub fitted: bool,
 }
 
 pub fn object_id(instance: u32) -> String {
@@ -475,6 +480,7 @@ fn place_object<'a>(
             visual_yaw: pose.visual_yaw,
             obb_used: pose.obb_used,
             fit_cost: pose.fit_cost,
+            fitted: pose.fitted,
         },
         member: groups::Member {
             obs: obs.clone(),

@@ -63,13 +63,30 @@ impl DepthView<'_> {
                 continue;
             }
             seen += 1;
-            if c.z < d - tolerance || id != own {
+            if c.z < d - tolerance || (id != own && !self.near_own(px.x as usize, px.y as usize, own)) {
                 wrong += 1;
             }
         }
         if seen == 0 { 0.0 } else { wrong as f32 / seen as f32 }
     }
 }
+
+impl DepthView<'_> {
+    /// Whether a pixel of `own` lies within [`MASK_SLACK_PX`] of pixel (x, y): a segmenter's mask
+    /// boundary is uncertain by a pixel or two, so surface landing just outside the mask is no
+    /// evidence against the pose (it would pull every fit a little smaller).
+    fn near_own(&self, x: usize, y: usize, own: u32) -> bool {
+        let r = MASK_SLACK_PX;
+        let (w, h) = (self.width as usize, self.height as usize);
+        (y.saturating_sub(r)..(y + r + 1).min(h))
+            .any(|yy| (x.saturating_sub(r)..(x + r + 1).min(w)).any(|xx| self.instances[yy * w + xx] == own))
+    }
+}
+
+/// How far (pixels) outside its own mask a surface sample may land without counting as
+/// contradicted: the segmenter's boundary error. Without it, boundaries eroded or dilated by 2 px
+/// made every fit about 1.4 % smaller on the eval scenes; with it the bias is that of exact masks.
+const MASK_SLACK_PX: usize = 2;
 
 /// The asset to fit: its surface (canonical frame), how it may scale, where it stands.
 pub struct FitModel<'a> {
@@ -406,5 +423,50 @@ mod tests {
         };
         let on_other = fit_pose(&points, &fixed, &elsewhere, 1, yaw, t);
         assert!(on_other.contradicted > 0.9, "{on_other:?}");
+    }
+
+    /// `ids` with the mask of instance 1 eroded by `r` pixels (Chebyshev), the pixels taken given
+    /// to instance 7 — a segmenter's boundary error where a neighbour's mask bleeds over.
+    fn eroded(ids: &[u32], w: usize, h: usize, r: usize) -> Vec<u32> {
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let inside = ids[i] == 1
+                    && (y.saturating_sub(r)..(y + r + 1).min(h))
+                        .all(|yy| (x.saturating_sub(r)..(x + r + 1).min(w)).all(|xx| ids[yy * w + xx] == 1));
+                if ids[i] == 1 && !inside { 7 } else { ids[i] }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_mask_boundary_off_by_two_pixels_does_not_contradict_the_true_pose() {
+        let mesh = chair();
+        let surface = SurfaceSamples::from_mesh(&mesh, 3000).unwrap();
+        let k = Intrinsics::from_fov(160, 120, 0.9);
+        let cam = CameraPose::look_at(Vec3::new(0.4, -2.5, 1.6), Vec3::new(0.0, 0.0, 0.4));
+        let (yaw, t) = (0.3f32, Vec3::new(0.1, 0.2, 0.0));
+        let (depth, ids, _) = observe(&mesh, yaw, t, &k, &cam);
+        let (w, h) = (k.width as usize, k.height as usize);
+        let at_truth = || surface.points.iter().map(|q| t + Quat::from_rotation_z(yaw) * *q);
+        let contradicted = |instances: &[u32]| {
+            DepthView {
+                depth: &depth,
+                instances,
+                width: k.width,
+                height: k.height,
+                intrinsics: &k,
+                camera: &cam,
+            }
+            .contradicted(at_truth(), 1)
+        };
+        let exact = contradicted(&ids);
+        assert!(exact < 0.02, "{exact}");
+        // Eroded by the slack: the surface just outside the mask is no evidence against the pose.
+        let within = contradicted(&eroded(&ids, w, h, MASK_SLACK_PX));
+        assert!(within < exact + 0.01, "{within} vs {exact}");
+        // Eroded by twice as much, the outer ring of the surface lies on the neighbour.
+        let beyond = contradicted(&eroded(&ids, w, h, 2 * MASK_SLACK_PX));
+        assert!(beyond > exact + 0.05, "{beyond} vs {exact}");
     }
 }

@@ -1,0 +1,202 @@
+//! The depth's scale error that is left after the fit, measured on the fitted assets themselves
+//! (ours, beyond the paper). [`super::depth_scale`] judges the depth's scale before the pose
+//! estimate from the heights of the objects' boxes, which mask and depth errors blur by several
+//! per cent; the depth fit then matches each retrieved asset's whole surface to its points, and
+//! where the retrieved asset is the object itself its fitted size says how much the depth
+//! magnifies the scene. A depth map `s` times too deep shows every object `s` times too large and
+//! too far, so where the fitted assets agree on a common factor the scene is that factor too
+//! large: the whole layout — objects, room and camera — shrinks by it about the floor's origin,
+//! which leaves every object's image where it was.
+
+use std::collections::HashMap;
+
+use imaginarium_indexer::index::AssetIndex;
+use imaginarium_shared::layout::{Layout, Relation};
+
+use super::ObjectChoice;
+use super::depth_scale::{BASE_SPREAD, category_spreads, same_asset};
+
+/// Fewest fitted objects that must vote.
+pub const MIN_OBJECTS: usize = 4;
+/// Common factors smaller than this (log) are left alone: the fits of exact depth scatter by up
+/// to 2–3 % (their median sits 0.5–1 % under 1 on the eval scenes), and at 2 % two of 50 exact
+/// scenes were rescaled, wrongly.
+pub const MIN_CORRECTION: f32 = 0.03;
+/// Fitted scales further from 1 than this (log of 1.5) are another variant or a wrong retrieval,
+/// not the depth's scale.
+const PLAUSIBLE_LOG: f32 = 0.405;
+
+/// One fitted object's vote: the log of its fitted size against the asset's and its weight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScaleVote {
+    pub log_scale: f32,
+    pub weight: f32,
+}
+
+/// The votes of the objects whose translation and scale came from the depth fit: the log of the
+/// geometric mean of their scale factors, weighted as [`super::depth_scale`] weights heights (how
+/// likely the asset is the object itself, how much its category's sizes vary, one category one
+/// piece of evidence).
+pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> Vec<ScaleVote> {
+    let spreads = category_spreads(index);
+    let by_id: HashMap<String, &ObjectChoice> = choices
+        .iter()
+        .filter(|c| c.fitted)
+        .map(|c| (super::object_id(c.instance), c))
+        .collect();
+    let voting: Vec<(&str, f32, f32)> = layout
+        .objects
+        .iter()
+        // What sits inside a container was shrunk to fit it.
+        .filter(|o| o.relation != Relation::Inside)
+        .filter_map(|o| {
+            let choice = by_id.get(&o.id)?;
+            let log_scale = (o.scale.x * o.scale.y * o.scale.z).max(1e-9).ln() / 3.0;
+            (log_scale.abs() < PLAUSIBLE_LOG).then_some((o.category.as_str(), log_scale, choice.retrieval_score))
+        })
+        .collect();
+    let mut per_category: HashMap<&str, f32> = HashMap::new();
+    for (category, _, _) in &voting {
+        *per_category.entry(category).or_default() += 1.0;
+    }
+    voting
+        .iter()
+        .map(|&(category, log_scale, score)| {
+            let spread = spreads.get(category).copied().unwrap_or(0.0);
+            ScaleVote {
+                log_scale,
+                weight: same_asset(score) / ((spread.powi(2) + BASE_SPREAD.powi(2)) * per_category[category]),
+            }
+        })
+        .collect()
+}
+
+/// The factor the scene is too large by (the weighted median of the votes), where enough objects
+/// vote and it is beyond what fits of exact depth scatter by.
+pub fn estimate(votes: &[ScaleVote]) -> Option<f32> {
+    let mut usable: Vec<ScaleVote> = votes
+        .iter()
+        .copied()
+        .filter(|v| v.weight > 0.0 && v.log_scale.is_finite())
+        .collect();
+    if usable.len() < MIN_OBJECTS {
+        return None;
+    }
+    usable.sort_by(|a, b| a.log_scale.total_cmp(&b.log_scale));
+    let total: f32 = usable.iter().map(|v| v.weight).sum();
+    let mut below = 0.0;
+    let median = usable
+        .iter()
+        .find(|v| {
+            below += v.weight;
+            below >= 0.5 * total
+        })
+        .map_or(0.0, |v| v.log_scale);
+    (median.abs() > MIN_CORRECTION).then(|| median.exp())
+}
+
+/// Shrinks the whole layout by `factor` about the world origin (on the floor): object positions
+/// and sizes, the room and the camera's position. The camera's orientation and intrinsics stay,
+/// so every object projects where it did.
+pub fn rescale(layout: &mut Layout, factor: f32) {
+    let k = 1.0 / factor;
+    for o in &mut layout.objects {
+        o.translation *= k;
+        o.scale *= k;
+    }
+    let room = &mut layout.room;
+    room.floor.d *= k;
+    room.ceiling_height *= k;
+    for wall in &mut room.walls {
+        wall.plane.d *= k;
+        wall.start *= k;
+        wall.end *= k;
+    }
+    layout.camera.pose.position *= k;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::{Quat, Vec3};
+    use imaginarium_shared::geometry::{CameraPose, Intrinsics, Plane};
+    use imaginarium_shared::layout::{CameraRecord, PlacedObject, Room, Wall};
+
+    fn vote(log_scale: f32) -> ScaleVote {
+        ScaleVote { log_scale, weight: 1.0 }
+    }
+
+    #[test]
+    fn a_common_factor_is_found_and_outvotes_a_stray_fit() {
+        // Five fits 6 % large, one 20 % small (another variant): the scene is 6 % too large.
+        let v: Vec<ScaleVote> = [0.06, 0.058, 0.062, 0.061, 0.059, -0.2].map(|l: f32| vote(l)).to_vec();
+        let f = estimate(&v).expect("a correction");
+        assert!((f.ln() - 0.06).abs() < 0.003, "{f}");
+        // Within what exact fits scatter by, or too few voters: nothing.
+        assert_eq!(estimate(&[0.02, -0.005, 0.025, 0.018].map(vote)), None);
+        assert_eq!(estimate(&[0.06, 0.06, 0.06].map(vote)), None);
+        // Votes without weight (retrievals that are not the object) do not count.
+        let mut weak = v.clone();
+        weak.iter_mut().take(5).for_each(|x| x.weight = 0.0);
+        assert_eq!(estimate(&weak), None);
+    }
+
+    #[test]
+    fn rescaling_keeps_every_object_where_the_camera_sees_it() {
+        let k = Intrinsics::from_fov(64, 48, 1.0);
+        let camera = CameraPose::look_at(Vec3::new(0.5, -3.0, 1.5), Vec3::new(0.0, 0.0, 0.5));
+        let object = PlacedObject {
+            id: "obj_001".into(),
+            asset_id: "a".into(),
+            category: "chair".into(),
+            rotation: Quat::from_rotation_z(0.4),
+            translation: Vec3::new(0.3, 0.8, 0.0),
+            scale: Vec3::splat(1.06),
+            parent: None,
+            relation: Relation::Floor,
+            subspace: None,
+        };
+        let wall_plane = Plane::from_point_normal(Vec3::new(0.0, 2.0, 0.0), Vec3::new(0.0, -1.0, 0.0));
+        let mut layout = Layout {
+            version: imaginarium_shared::layout::LAYOUT_VERSION,
+            room: Room {
+                floor: Plane::from_point_normal(Vec3::ZERO, Vec3::Z),
+                walls: vec![Wall {
+                    plane: wall_plane,
+                    start: Vec3::new(-2.0, 2.0, 0.0),
+                    end: Vec3::new(2.0, 2.0, 0.0),
+                }],
+                ceiling_height: 2.65,
+            },
+            camera: CameraRecord {
+                intrinsics: k,
+                pose: camera,
+            },
+            objects: vec![object],
+            scene_graph: Default::default(),
+            provenance: Default::default(),
+        };
+        let top = |l: &Layout| l.objects[0].translation + Vec3::new(0.0, 0.0, 0.8 * l.objects[0].scale.z);
+        let seen = |l: &Layout, p: Vec3| k.project(l.camera.pose.world_to_camera(p)).unwrap();
+        let (foot, head) = (
+            seen(&layout, layout.objects[0].translation),
+            seen(&layout, top(&layout)),
+        );
+        rescale(&mut layout, 1.06);
+        let o = &layout.objects[0];
+        assert!((o.scale - Vec3::ONE).length() < 1e-5, "{:?}", o.scale);
+        assert!((o.translation - Vec3::new(0.3, 0.8, 0.0) / 1.06).length() < 1e-5);
+        assert!((layout.room.ceiling_height - 2.5).abs() < 1e-5);
+        assert!(
+            (layout.room.walls[0]
+                .plane
+                .signed_distance(Vec3::new(0.0, 2.0 / 1.06, 0.0)))
+            .abs()
+                < 1e-5
+        );
+        assert!(layout.room.floor.signed_distance(Vec3::ZERO).abs() < 1e-6);
+        // The object's foot and head project to the same pixels.
+        assert!((seen(&layout, o.translation) - foot).length() < 1e-3);
+        assert!((seen(&layout, top(&layout)) - head).length() < 1e-3);
+    }
+}
