@@ -41,7 +41,7 @@ pub struct HeightEvidence {
 /// classical features score the very asset at 0.8–0.97 and another variant at 0.4–0.85.
 pub(super) const SCORE_RAMP: (f32, f32) = (0.7, 0.85);
 /// Spread (log height) every object's ratio has besides its category's: the box's own error.
-pub(super) const BASE_SPREAD: f32 = 0.02;
+const BASE_SPREAD: f32 = 0.02;
 /// Share of the evidence's weight the peak must hold for a correction: ratios that do not pile
 /// up anywhere (variants of different heights) say nothing about the scale.
 const MIN_PEAK_SUPPORT: f32 = 0.4;

@@ -14,7 +14,7 @@ use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::layout::{Layout, Relation};
 
 use super::ObjectChoice;
-use super::depth_scale::{BASE_SPREAD, category_spreads, same_asset};
+use super::depth_scale::{category_spreads, same_asset};
 
 /// Fewest fitted objects that must vote.
 pub const MIN_OBJECTS: usize = 4;
@@ -22,9 +22,15 @@ pub const MIN_OBJECTS: usize = 4;
 /// to 2–3 % (their median sits 0.5–1 % under 1 on the eval scenes), and at 2 % two of 50 exact
 /// scenes were rescaled, wrongly.
 pub const MIN_CORRECTION: f32 = 0.03;
-/// Fitted scales further from 1 than this (log of 1.5) are another variant or a wrong retrieval,
-/// not the depth's scale.
-const PLAUSIBLE_LOG: f32 = 0.405;
+/// Fitted scales further from 1 than this (log of about 1.22) are another variant, a wrong
+/// retrieval or a poor fit rather than the depth's scale (a depth model's scale error is a few
+/// per cent, rarely ten).
+const PLAUSIBLE_LOG: f32 = 0.2;
+
+/// Spread of a category's sizes (log) at which its objects count half: where variants differ by
+/// more, the retrieved one may not be the object. Bounded so that no one category outvotes the
+/// rest (weights by inverse variance let one category of identical variants decide the scene).
+const VARIANT_SPREAD: f32 = 0.05;
 
 /// One fitted object's vote: the log of its fitted size against the asset's and its weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,9 +40,9 @@ pub struct ScaleVote {
 }
 
 /// The votes of the objects whose translation and scale came from the depth fit: the log of the
-/// geometric mean of their scale factors, weighted as [`super::depth_scale`] weights heights (how
-/// likely the asset is the object itself, how much its category's sizes vary, one category one
-/// piece of evidence).
+/// geometric mean of their scale factors, weighted by how likely the asset is the object itself
+/// (its retrieval score), by how much its category's sizes vary, and one category one piece of
+/// evidence.
 pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> Vec<ScaleVote> {
     let spreads = category_spreads(index);
     let by_id: HashMap<String, &ObjectChoice> = choices
@@ -65,13 +71,14 @@ pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> V
             let spread = spreads.get(category).copied().unwrap_or(0.0);
             ScaleVote {
                 log_scale,
-                weight: same_asset(score) / ((spread.powi(2) + BASE_SPREAD.powi(2)) * per_category[category]),
+                weight: same_asset(score) / ((1.0 + (spread / VARIANT_SPREAD).powi(2)) * per_category[category]),
             }
         })
         .collect()
 }
 
-/// The factor the scene is too large by (the weighted median of the votes), where enough objects
+/// The factor the scene is too large by — the weighted mean of the middle half of the votes (by
+/// weight), which neither one heavy vote nor a few stray fits move far — where enough objects
 /// vote and it is beyond what fits of exact depth scatter by.
 pub fn estimate(votes: &[ScaleVote]) -> Option<f32> {
     let mut usable: Vec<ScaleVote> = votes
@@ -84,15 +91,17 @@ pub fn estimate(votes: &[ScaleVote]) -> Option<f32> {
     }
     usable.sort_by(|a, b| a.log_scale.total_cmp(&b.log_scale));
     let total: f32 = usable.iter().map(|v| v.weight).sum();
-    let mut below = 0.0;
-    let median = usable
-        .iter()
-        .find(|v| {
-            below += v.weight;
-            below >= 0.5 * total
-        })
-        .map_or(0.0, |v| v.log_scale);
-    (median.abs() > MIN_CORRECTION).then(|| median.exp())
+    // Each vote's share of the weight between the first and the third quartile.
+    let (mut below, mut sum, mut weight) = (0.0f32, 0.0f32, 0.0f32);
+    for v in &usable {
+        let (from, to) = (below, below + v.weight);
+        below = to;
+        let kept = (to.min(0.75 * total) - from.max(0.25 * total)).max(0.0);
+        sum += kept * v.log_scale;
+        weight += kept;
+    }
+    let centre = if weight > 0.0 { sum / weight } else { 0.0 };
+    (centre.abs() > MIN_CORRECTION).then(|| centre.exp())
 }
 
 /// Shrinks the whole layout by `factor` about the world origin (on the floor): object positions
