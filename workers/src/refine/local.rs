@@ -1,5 +1,5 @@
-//! Local refinement along the scene graph: objects flagged `align_to_wall` and wall-hung ones turn
-//! to face away from their wall; objects inside a container take its
+//! Local refinement along the scene graph: objects flagged `align_to_wall` turn to face away from
+//! their wall (and wall-hung ones move into contact with it); objects inside a container take its
 //! orientation and sit on the nearest internal subspace by d_vertical, shrunk to fit it.
 
 use glam::{Quat, Vec3};
@@ -26,12 +26,13 @@ pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
         if n == glam::Vec2::ZERO {
             continue;
         }
-        // Turned only: a wall-hung object keeps the distance its own depth gave it. The wall plane
-        // is fitted over the whole wall, so where a depth model bends the wall it is off by the
-        // bend at the object, while the object's depth bends with the wall right behind it —
-        // moving it into contact with the plane cost pictures and curtains 10 cm on average under
-        // `realistic` perception errors and gained nothing with exact depth.
         o.rotation = Quat::from_rotation_z(yaw_facing(n));
+        if o.relation == Relation::Wall {
+            // Back (+Y in the asset frame) against the wall: centre half a depth in front of it.
+            let depth = asset.extent_m[1] * o.scale.y;
+            let along = o.translation - wall.plane.signed_distance(o.translation) * wall.plane.normal;
+            o.translation = along + wall.plane.normal * (0.5 * depth);
+        }
         changed += 1;
     }
     // Inside containers: the container's yaw, on the nearest subspace floor.
