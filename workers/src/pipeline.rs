@@ -241,7 +241,7 @@ impl Pipeline {
             &self.options,
             provenance,
         )?;
-        if self.options.depth_scale {
+        if self.options.scene_scale {
             // What is left of the depth's scale error, from the fitted assets' own sizes.
             let votes = crate::reconstruct::scene_scale::votes(&layout, &choices, &self.index);
             tracing::debug!(seed, ?votes, "scene scale votes");

@@ -164,6 +164,12 @@ pub struct EvalArgs {
     /// Trust the guide's depth scale (no correction from the assets' real heights).
     #[arg(long)]
     no_depth_scale: bool,
+    /// Rescale the scene where the depth-fitted assets agree it is too large or too small
+    /// (`reconstruct/scene_scale.rs`): for catalogs that hold the very objects of the guide and
+    /// depth from a monocular model. Off by default: a library whose variants all run larger or
+    /// smaller than the guide's objects looks the same and would be rescaled wrongly.
+    #[arg(long)]
+    scene_scale: bool,
     /// Decide every object alone: no groups of repeated objects sharing one asset and scale.
     #[arg(long)]
     no_groups: bool,
@@ -252,6 +258,7 @@ fn options(a: &EvalArgs) -> (ReconstructOptions, RefineOptions) {
         fit_appearance: a.fit_appearance.unwrap_or(defaults.fit_appearance),
         wall_furniture_back: a.wall_furniture_back.unwrap_or(defaults.wall_furniture_back),
         depth_scale: !a.no_depth_scale,
+        scene_scale: a.scene_scale,
         groups: !a.no_groups,
         ..defaults
     };
@@ -477,6 +484,12 @@ pub struct ReconstructArgs {
     /// Scene files to write (comma-separated); layout.json is always written.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = SceneFormat::DEFAULT.to_vec())]
     formats: Vec<SceneFormat>,
+    /// Rescale the scene where the depth-fitted assets agree it is too large or too small
+    /// (`reconstruct/scene_scale.rs`): for catalogs that hold the very objects of the guide and
+    /// depth from a monocular model. Off by default: a library whose variants all run larger or
+    /// smaller than the guide's objects looks the same and would be rescaled wrongly.
+    #[arg(long)]
+    scene_scale: bool,
 }
 
 pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
@@ -493,6 +506,10 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
     ensure_catalog(&a.catalog)?;
     ensure_index(&a.catalog, &a.index)?;
     let mut pipeline = Pipeline::open(&a.catalog, &a.index)?;
+    pipeline.set_options(imaginarium_workers::reconstruct::ReconstructOptions {
+        scene_scale: a.scene_scale,
+        ..*pipeline.options()
+    });
     let generated = pipeline.generate(&observation, a.seed, &format!("reconstruct-{}", a.seed))?;
     let (layout, unrefined) = (generated.layout, generated.unrefined);
     let ctx = GpuContext::new()?;

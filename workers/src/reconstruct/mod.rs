@@ -75,6 +75,12 @@ pub struct ReconstructOptions {
     /// Correct the depth map's scale (and shift) from the real heights of the retrieved assets
     /// before the pose estimate (see [`depth_scale`]).
     pub depth_scale: bool,
+    /// After the fit, rescale the whole layout where the depth-fitted assets agree on a common
+    /// size factor (see [`scene_scale`]). Off by default: it cannot tell a depth scale error from
+    /// a library whose variants all run larger or smaller than the objects (at category level
+    /// on the eval scenes it shrank 16 of 50 scenes by 5–15 %).
+    #[serde(default)]
+    pub scene_scale: bool,
     /// Let repeated objects of one category that look alike share one asset and the medoid of
     /// their scales (see [`groups`]).
     pub groups: bool,
@@ -99,6 +105,7 @@ impl Default for ReconstructOptions {
             fit_candidate_gap: 0.1,
             wall_furniture_back: 0.5,
             depth_scale: true,
+            scene_scale: false,
             groups: true,
             group: GroupOptions::default(),
         }

@@ -7,6 +7,10 @@
 //! too far, so where the fitted assets agree on a common factor the scene is that factor too
 //! large: the whole layout — objects, room and camera — shrinks by it about the floor's origin,
 //! which leaves every object's image where it was.
+//!
+//! The same fitted sizes are what a library whose variants all run larger or smaller than the
+//! guide's objects shows, so this is an option (`ReconstructOptions::scene_scale`, off by
+//! default): for catalogs that hold the very objects and depth from a monocular model.
 
 use std::collections::HashMap;
 
