@@ -111,7 +111,14 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
 
     // The page in Chromium: the DOM after the scripts ran.
     let url = format!("{base}/?scene=scenes/view-0");
-    let out = chromium_run(&url, &["--dump-dom"]);
+    let mut out = chromium_run(&url, &["--dump-dom"]);
+    // Under a full test run on two cores the page's modules have been seen not to have run at
+    // all within the virtual-time budget (the view still in its initial "empty" state, no error):
+    // one more try then. A page that fails ("error") or loads wrong fails at once.
+    if String::from_utf8_lossy(&out.stdout).contains("data-state=\"empty\"") {
+        eprintln!("the 3D view had not started; trying once more");
+        out = chromium_run(&url, &["--dump-dom"]);
+    }
     let dom = String::from_utf8_lossy(&out.stdout);
     assert!(
         dom.contains("data-state=\"ready\""),

@@ -15,7 +15,7 @@ use imaginarium_workers::reconstruct::{ReconstructOptions, scene_scale};
 #[test]
 fn the_pipeline_survives_realistic_perception() {
     let (cat, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
-    let pipeline = Pipeline::open(&cat, &index).unwrap();
+    let mut pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let guide = |source: &mut ProceduralGuide, prompt: &str, seed: u64| {
         source
@@ -52,11 +52,22 @@ fn the_pipeline_survives_realistic_perception() {
     for (back, was) in blown.objects.iter().zip(&exact.objects) {
         assert!(back.translation.distance(was.translation) < 0.05, "{back:?} vs {was:?}");
     }
-    // The exact layout itself is left as it is.
+    // The exact layout itself is left as it is, also by the pipeline with the option on.
     assert_eq!(
         scene_scale::estimate(&scene_scale::votes(&exact, &choices, pipeline.index())),
         None
     );
+    let defaults = *pipeline.options();
+    pipeline.set_options(ReconstructOptions {
+        scene_scale: true,
+        ..defaults
+    });
+    let (kept, _) = pipeline.run(&g.observation, 3, "exact").unwrap();
+    assert_eq!(
+        (&kept.objects, &kept.room, &kept.camera),
+        (&exact.objects, &exact.room, &exact.camera)
+    );
+    pipeline.set_options(defaults);
 
     // The realistic error model over a few scenes: a floor under each score.
     let vocabulary = Vocabulary::from_records(&pipeline.index().assets);
