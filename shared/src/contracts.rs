@@ -93,6 +93,14 @@ pub fn job_schema_under(prefix: &str) -> (Value, serde_json::Map<String, Value>)
 mod tests {
     use super::*;
 
+    fn schema_named(name: &str) -> serde_json::Value {
+        json_schemas()
+            .into_iter()
+            .find(|(n, _)| *n == name)
+            .unwrap_or_else(|| panic!("no schema {name}"))
+            .1
+    }
+
     #[test]
     fn the_published_schemas_are_the_generated_ones() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/schemas");
@@ -109,11 +117,7 @@ mod tests {
     #[test]
     fn the_job_schema_states_the_limits_validation_enforces() {
         use crate::job::{JOB_FOV_RANGE, JOB_SCHEMA_VERSION, JOB_SIZE_RANGE};
-        let job = json_schemas()
-            .into_iter()
-            .find(|(n, _)| *n == "job.schema.json")
-            .unwrap()
-            .1;
+        let job = schema_named("job.schema.json");
         let version = &job["properties"]["version"];
         assert_eq!(
             (version["minimum"].as_u64(), version["maximum"].as_u64()),
@@ -150,22 +154,14 @@ mod tests {
 
     #[test]
     fn closed_sets_are_enums_in_the_schemas() {
-        let layout = json_schemas()
-            .into_iter()
-            .find(|(n, _)| *n == "layout.schema.json")
-            .unwrap()
-            .1;
+        let layout = schema_named("layout.schema.json");
         let relation = &layout["$defs"]["Relation"];
         assert_eq!(
             relation["enum"],
             serde_json::json!(["floor", "on", "inside", "ceiling", "wall"]),
             "{relation}"
         );
-        let asset = json_schemas()
-            .into_iter()
-            .find(|(n, _)| *n == "asset.schema.json")
-            .unwrap()
-            .1;
+        let asset = schema_named("asset.schema.json");
         assert_eq!(
             asset["additionalProperties"], false,
             "unknown asset.json keys are refused"

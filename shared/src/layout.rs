@@ -176,6 +176,16 @@ pub struct DepthCorrection {
     pub warp: Option<[f32; 6]>,
 }
 
+impl DepthCorrection {
+    /// No correction at all: what a later step starts from.
+    pub const IDENTITY: DepthCorrection = DepthCorrection {
+        scale: 1.0,
+        shift_m: 0.0,
+        objects: 0,
+        warp: None,
+    };
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Layout {
     pub version: u32,

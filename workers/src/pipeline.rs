@@ -164,10 +164,8 @@ impl Pipeline {
                 current = warp.apply(&current);
                 analysis = analyse(&current, &self.priors, seed)?;
                 depth_correction = Some(DepthCorrection {
-                    scale: 1.0,
-                    shift_m: 0.0,
-                    objects: 0,
                     warp: Some(warp.coefficients),
+                    ..DepthCorrection::IDENTITY
                 });
             }
             // The depth's scale from the retrieved assets' real heights: a quick pass (retrieval
@@ -251,12 +249,7 @@ impl Pipeline {
                 layout
                     .provenance
                     .depth_correction
-                    .get_or_insert(DepthCorrection {
-                        scale: 1.0,
-                        shift_m: 0.0,
-                        objects: 0,
-                        warp: None,
-                    })
+                    .get_or_insert(DepthCorrection::IDENTITY)
                     .scale *= factor;
             }
         }

@@ -61,6 +61,16 @@ pub fn tukey_weight(residual: f32, cutoff: f32) -> f32 {
     if u.abs() < 1.0 { (1.0 - u * u).powi(2) } else { 0.0 }
 }
 
+/// The median of `values` (the mean of the middle two for an even count; NaN for none).
+pub fn median(mut values: Vec<f32>) -> f32 {
+    values.sort_by(f32::total_cmp);
+    match values.len() {
+        0 => f32::NAN,
+        n if n % 2 == 1 => values[n / 2],
+        n => 0.5 * (values[n / 2 - 1] + values[n / 2]),
+    }
+}
+
 /// Covariance (population) and mean of a point set.
 pub fn covariance(points: &[Vec3]) -> (Vec3, Mat3) {
     let n = points.len().max(1) as f64;

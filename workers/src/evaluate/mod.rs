@@ -7,6 +7,7 @@ pub mod harness;
 
 use glam::Quat;
 use imaginarium_shared::asset::Symmetry;
+use imaginarium_shared::geometry::linalg::median;
 use imaginarium_shared::geometry::rotation::symmetric_geodesic_angle;
 use imaginarium_shared::layout::{Layout, Relation};
 use serde::Serialize;
@@ -124,6 +125,7 @@ pub fn score_layout(
                         .as_ref()
                         .and_then(|p| truth.objects.iter().position(|o| &o.id == p))
                         .map(|k| object_id(k as u32 + 1));
+                    let offset = align(e.translation) - t.translation;
                     ObjectScore {
                         object: t.id.clone(),
                         asset_id: t.asset_id.clone(),
@@ -139,11 +141,11 @@ pub fn score_layout(
                             symmetry(&t.asset_id),
                         )
                         .to_degrees(),
-                        translation_error: (align(e.translation) - t.translation).length(),
-                        translation_offset: Some((align(e.translation) - t.translation).to_array()),
+                        translation_error: offset.length(),
+                        translation_offset: Some(offset.to_array()),
                         scale: Some(e.scale.to_array()),
                         distance_m: ray.length(),
-                        range_offset_m: Some((align(e.translation) - t.translation).dot(ray.normalize_or_zero())),
+                        range_offset_m: Some(offset.dot(ray.normalize_or_zero())),
                         relation_ok: e.relation == t.relation && e.parent == truth_parent,
                     }
                 }
@@ -232,20 +234,11 @@ pub fn translation_split(scores: &[ObjectScore], seeds: &[u64]) -> Option<Transl
         per_scene.entry(seed).or_default().push(along / distance.max(1e-3));
     }
     Some(TranslationSplit {
-        along_ray_m: median_of(recovered.iter().map(|r| r.0.abs()).collect()),
-        along_ray_share: median_of(recovered.iter().map(|r| (r.0 / r.2.max(1e-3)).abs()).collect()),
-        across_ray_m: median_of(recovered.iter().map(|r| r.1).collect()),
-        scene_common_share: median_of(per_scene.into_values().map(|v| median_of(v).abs()).collect()),
+        along_ray_m: median(recovered.iter().map(|r| r.0.abs()).collect()),
+        along_ray_share: median(recovered.iter().map(|r| (r.0 / r.2.max(1e-3)).abs()).collect()),
+        across_ray_m: median(recovered.iter().map(|r| r.1).collect()),
+        scene_common_share: median(per_scene.into_values().map(|v| median(v).abs()).collect()),
     })
-}
-
-fn median_of(mut v: Vec<f32>) -> f32 {
-    v.sort_by(f32::total_cmp);
-    match v.len() {
-        0 => f32::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@
 //! Objects the image cuts off, flat objects and objects with few points give no evidence; one
 //! wrong retrieval or an unusually tall variant is an outlier the median ignores.
 
-use imaginarium_shared::geometry::linalg::tukey_weight;
+use imaginarium_shared::geometry::linalg::{median, tukey_weight};
 use std::collections::HashMap;
 
 use imaginarium_indexer::index::AssetIndex;
@@ -90,16 +90,6 @@ pub(super) fn category_spreads(index: &AssetIndex) -> HashMap<&str, f32> {
 
 fn tukey(r: f32) -> f32 {
     tukey_weight(r, TUKEY_C)
-}
-
-fn median(mut v: Vec<f32>) -> f32 {
-    v.sort_by(f32::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// The correction the evidence supports, or `None` where it is too thin or says the depth is

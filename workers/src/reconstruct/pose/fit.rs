@@ -69,18 +69,21 @@ impl DepthView<'_> {
         }
         if seen == 0 { 0.0 } else { wrong as f32 / seen as f32 }
     }
-}
 
-impl DepthView<'_> {
     /// Whether a pixel of `own` lies within [`MASK_SLACK_PX`] of pixel (x, y): a segmenter's mask
     /// boundary is uncertain by a pixel or two, so surface landing just outside the mask is no
     /// evidence against the pose (it would pull every fit a little smaller).
     fn near_own(&self, x: usize, y: usize, own: u32) -> bool {
-        let r = MASK_SLACK_PX;
         let (w, h) = (self.width as usize, self.height as usize);
-        (y.saturating_sub(r)..(y + r + 1).min(h))
-            .any(|yy| (x.saturating_sub(r)..(x + r + 1).min(w)).any(|xx| self.instances[yy * w + xx] == own))
+        pixels_within(x, y, MASK_SLACK_PX, w, h).any(|i| self.instances[i] == own)
     }
+}
+
+/// The indices of the pixels of a `w × h` image within `r` of pixel (x, y) (a square window,
+/// cut at the image's edges).
+fn pixels_within(x: usize, y: usize, r: usize, w: usize, h: usize) -> impl Iterator<Item = usize> {
+    (y.saturating_sub(r)..(y + r + 1).min(h))
+        .flat_map(move |yy| (x.saturating_sub(r)..(x + r + 1).min(w)).map(move |xx| yy * w + xx))
 }
 
 /// How far (pixels) outside its own mask a surface sample may land without counting as
@@ -364,13 +367,38 @@ mod tests {
         (depth, ids, who.into_iter().flatten().collect())
     }
 
+    /// The chair turned by `yaw` at `t`, its surface samples, and the camera that sees it.
+    struct ChairScene {
+        mesh: Mesh,
+        surface: SurfaceSamples,
+        k: Intrinsics,
+        cam: CameraPose,
+        yaw: f32,
+        t: Vec3,
+    }
+
+    fn chair_scene() -> ChairScene {
+        let mesh = chair();
+        ChairScene {
+            surface: SurfaceSamples::from_mesh(&mesh, 3000).unwrap(),
+            mesh,
+            k: Intrinsics::from_fov(160, 120, 0.9),
+            cam: CameraPose::look_at(Vec3::new(0.4, -2.5, 1.6), Vec3::new(0.0, 0.0, 0.4)),
+            yaw: 0.3,
+            t: Vec3::new(0.1, 0.2, 0.0),
+        }
+    }
+
     #[test]
     fn the_fit_recovers_pose_and_size_and_tells_back_from_front() {
-        let mesh = chair();
-        let surface = SurfaceSamples::from_mesh(&mesh, 3000).unwrap();
-        let k = Intrinsics::from_fov(160, 120, 0.9);
-        let cam = CameraPose::look_at(Vec3::new(0.4, -2.5, 1.6), Vec3::new(0.0, 0.0, 0.4));
-        let (yaw, t) = (0.3f32, Vec3::new(0.1, 0.2, 0.0));
+        let ChairScene {
+            mesh,
+            surface,
+            k,
+            cam,
+            yaw,
+            t,
+        } = chair_scene();
         let (depth, ids, points) = observe(&mesh, yaw, t, &k, &cam);
         assert!(points.len() > 500, "{}", points.len());
         let view = DepthView {
@@ -430,10 +458,7 @@ mod tests {
     fn eroded(ids: &[u32], w: usize, h: usize, r: usize) -> Vec<u32> {
         (0..w * h)
             .map(|i| {
-                let (x, y) = (i % w, i / w);
-                let inside = ids[i] == 1
-                    && (y.saturating_sub(r)..(y + r + 1).min(h))
-                        .all(|yy| (x.saturating_sub(r)..(x + r + 1).min(w)).all(|xx| ids[yy * w + xx] == 1));
+                let inside = ids[i] == 1 && pixels_within(i % w, i / w, r, w, h).all(|j| ids[j] == 1);
                 if ids[i] == 1 && !inside { 7 } else { ids[i] }
             })
             .collect()
@@ -441,11 +466,14 @@ mod tests {
 
     #[test]
     fn a_mask_boundary_off_by_two_pixels_does_not_contradict_the_true_pose() {
-        let mesh = chair();
-        let surface = SurfaceSamples::from_mesh(&mesh, 3000).unwrap();
-        let k = Intrinsics::from_fov(160, 120, 0.9);
-        let cam = CameraPose::look_at(Vec3::new(0.4, -2.5, 1.6), Vec3::new(0.0, 0.0, 0.4));
-        let (yaw, t) = (0.3f32, Vec3::new(0.1, 0.2, 0.0));
+        let ChairScene {
+            mesh,
+            surface,
+            k,
+            cam,
+            yaw,
+            t,
+        } = chair_scene();
         let (depth, ids, _) = observe(&mesh, yaw, t, &k, &cam);
         let (w, h) = (k.width as usize, k.height as usize);
         let at_truth = || surface.points.iter().map(|q| t + Quat::from_rotation_z(yaw) * *q);
