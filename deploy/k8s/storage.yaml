@@ -7,3 +7,12 @@ metadata: { name: imaginarium-data }
 spec:
   accessModes: [ReadWriteMany]
   resources: { requests: { storage: 200Gi } }
+---
+# Perception models and their imaginarium.toml (deploy/imaginarium.toml), for workers that take
+# plain RGB guides: written once, mounted read-only by every GPU worker.
+apiVersion: v1
+kind: PersistentVolumeClaim
+metadata: { name: imaginarium-models }
+spec:
+  accessModes: [ReadOnlyMany]
+  resources: { requests: { storage: 20Gi } }

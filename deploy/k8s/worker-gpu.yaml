@@ -1,7 +1,8 @@
 # GPU workers for batch runs (a render farm): a KEDA ScaledJob starts one Kubernetes Job per 50
 # waiting generation jobs, each worker handles up to 500 messages or stops after 60 s without one
 # (`--max-jobs`, `--exit-when-idle`), and the pod ends. Needs the NVIDIA device plugin and
-# container toolkit on the nodes; the image is deploy/Containerfile.gpu.
+# container toolkit on the nodes; the image is deploy/Containerfile.gpu. The perception models
+# (depth, segmentation) and their imaginarium.toml come from the read-only models volume.
 apiVersion: keda.sh/v1alpha1
 kind: ScaledJob
 metadata: { name: imaginarium-worker-gpu }
@@ -29,6 +30,7 @@ spec:
                 valueFrom: { secretKeyRef: { name: imaginarium-amqp, key: url } }
               - { name: NVIDIA_DRIVER_CAPABILITIES, value: "graphics,compute,utility" }
               - { name: WGPU_BACKEND, value: vulkan }
+              - { name: IMAGINARIUM_CONFIG, value: /models/imaginarium.toml }
             ports: [{ name: metrics, containerPort: 9464 }]
             livenessProbe: { httpGet: { path: /healthz, port: metrics }, periodSeconds: 10 }
             readinessProbe: { httpGet: { path: /readyz, port: metrics }, periodSeconds: 5 }
@@ -36,10 +38,12 @@ spec:
             resources:
               requests: { cpu: "4", memory: 8Gi, nvidia.com/gpu: 1 }
               limits: { nvidia.com/gpu: 1 }
-            volumeMounts: [{ name: data, mountPath: /data }]
+            volumeMounts: [{ name: data, mountPath: /data }, { name: models, mountPath: /models, readOnly: true }]
         volumes:
           - name: data
             persistentVolumeClaim: { claimName: imaginarium-data }
+          - name: models
+            persistentVolumeClaim: { claimName: imaginarium-models, readOnly: true }
   triggers:
     - type: rabbitmq
       metadata: { queueName: imaginarium.generate, mode: QueueLength, value: "50" }

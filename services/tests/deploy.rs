@@ -114,6 +114,24 @@ fn compose_and_kubernetes_manifests_parse_and_match_the_binary() {
         args.contains(&"--max-jobs") && args.contains(&"--exit-when-idle"),
         "{args:?}"
     );
+    // The GPU workers read their perception models' configuration from the models volume, and
+    // the example there is one the binary accepts.
+    let mounts = gpu["volumeMounts"].as_array().unwrap();
+    assert!(
+        mounts
+            .iter()
+            .any(|m| m["mountPath"] == "/models" && m["readOnly"] == true),
+        "{mounts:?}"
+    );
+    let config_env = gpu["env"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["name"] == "IMAGINARIUM_CONFIG");
+    assert_eq!(config_env.unwrap()["value"], "/models/imaginarium.toml");
+    let example = std::fs::read_to_string(deploy().join("imaginarium.toml")).unwrap();
+    let example = imaginarium_workers::config::Config::parse(&example, std::path::Path::new("/models")).unwrap();
+    assert!(example.perception.depth.is_some() && example.perception.segmentation.is_some());
     let gpu_image = std::fs::read_to_string(deploy().join("Containerfile.gpu")).unwrap();
     assert!(gpu_image.contains("NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility"));
     assert!(gpu_image.contains("libonnxruntime") && gpu_image.contains("USER 10001"));

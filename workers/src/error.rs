@@ -7,6 +7,10 @@ pub enum PipelineError {
     /// The catalog, the index or a Parquet table: the message names the file and what was wrong.
     #[error(transparent)]
     Indexer(imaginarium_indexer::IndexerError),
+    /// A perception model could not be loaded or run, or answered tensors of the wrong shape: the
+    /// worker's configuration, not the job, is at fault.
+    #[error("perception backend: {0}")]
+    Backend(String),
     #[error("render: {0}")]
     Render(#[from] imaginarium_indexer::render::RenderError),
     /// A file could not be read or written (a full disk, a read-only dataset; the message names

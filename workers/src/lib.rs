@@ -11,6 +11,7 @@
 mod names;
 
 pub mod analysis;
+pub mod config;
 pub mod dataset;
 pub mod error;
 pub mod evaluate;

@@ -218,6 +218,8 @@ impl Pipeline {
             seed,
             guide_hash: blake3::hash(&observation.rgba).to_hex().to_string(),
             depth_correction,
+            backends: observation.provenance.backends.clone(),
+            violations: observation.provenance.notes.clone(),
             ..Default::default()
         };
         provenance.stage_timings_ms.insert_ms(Stage::Analysis, analysis_ms);

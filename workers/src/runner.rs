@@ -16,6 +16,7 @@ use crate::Result;
 use crate::dataset::DatasetWriter;
 use crate::dataset::parts::{PartWriter, worker_name};
 use crate::guide::image::ImageGuideFiles;
+use crate::guide::models::PerceptionConfig;
 use crate::guide::registry::{GuideSourceKind, PerceptionKind, SourceConfig};
 use crate::guide::{GuideRequest, GuideSource};
 use crate::metrics::Metrics;
@@ -38,17 +39,20 @@ struct State {
 }
 
 /// Which guide source serves prompt jobs, and how the `image` source sees user images.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct GuideConfig {
     pub prompts: GuideSourceKind,
     pub perception: PerceptionKind,
+    /// The models of the `models` perception, loaded once per runner.
+    pub models: PerceptionConfig,
 }
 
 impl Default for GuideConfig {
     fn default() -> Self {
         GuideConfig {
             prompts: GuideSourceKind::Procedural,
-            perception: PerceptionKind::ExactFiles,
+            perception: PerceptionKind::Models,
+            models: PerceptionConfig::default(),
         }
     }
 }
@@ -90,6 +94,7 @@ impl JobRunner {
         let config = SourceConfig {
             catalog,
             perception: guides.perception,
+            models: &guides.models,
         };
         let prompted = guides.prompts.open(&config)?;
         let images = GuideSourceKind::Image.open(&config)?;

@@ -165,6 +165,7 @@ fn observation_holds_only_what_perception_could_give() {
         depth: _,
         instances: _,
         labels: _,
+        provenance: _,
     } = o.clone();
     // Bad inputs are named.
     let mut bad = o.clone();

@@ -71,8 +71,9 @@ impl OnnxConfig {
     }
 }
 
-/// The process's one ONNX Runtime environment, loaded from `runtime` or `ORT_DYLIB_PATH`.
-fn environment(runtime: Option<&std::path::Path>) -> Result<&'static ort::environment::Environment, FeatureError> {
+/// The process's one ONNX Runtime environment, loaded from `runtime` or `ORT_DYLIB_PATH`; shared by
+/// every model of the process (feature extractors, perception backends).
+pub fn environment(runtime: Option<&std::path::Path>) -> Result<&'static ort::environment::Environment, FeatureError> {
     static ENV: OnceLock<Result<ort::environment::Environment, String>> = OnceLock::new();
     ENV.get_or_init(|| {
         let path = runtime.map(|p| p.as_os_str().to_owned()).or_else(|| std::env::var_os("ORT_DYLIB_PATH")).ok_or_else(|| {

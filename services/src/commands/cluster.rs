@@ -102,9 +102,12 @@ pub struct LibraryArgs {
     /// Where prompt jobs' guides come from.
     #[arg(long, value_enum, env = "IMAGINARIUM_GUIDE_SOURCE", default_value_t = GuideSourceKind::Procedural)]
     pub guide_source: GuideSourceKind,
-    /// How image jobs' pictures are seen.
-    #[arg(long, value_enum, env = "IMAGINARIUM_PERCEPTION", default_value_t = PerceptionKind::ExactFiles)]
+    /// How image jobs' pictures are seen: `models` takes each stage from the job's files where
+    /// given, else from the configured model; `exact-files` only from the files.
+    #[arg(long, value_enum, env = "IMAGINARIUM_PERCEPTION", default_value_t = PerceptionKind::Models)]
     pub perception: PerceptionKind,
+    #[command(flatten)]
+    pub models: super::perception_args::PerceptionArgs,
     /// How each scene.glb holds the asset meshes: a copy each, or references (relative URIs) to
     /// the catalog's GLBs, so a dataset stores each asset once (the catalog must stay beside it).
     #[arg(long, value_enum, env = "IMAGINARIUM_SCENE_MESHES", default_value_t = MeshStorage::Embedded)]
@@ -122,6 +125,7 @@ impl LibraryArgs {
         let guides = GuideConfig {
             prompts: self.guide_source,
             perception: self.perception,
+            models: self.models.perception()?,
         };
         let mut runner = JobRunner::new(&self.catalog, &self.index, dataset, guides)?;
         runner.roots.inputs.extend(input_roots.iter().cloned());

@@ -490,10 +490,14 @@ pub struct ReconstructArgs {
     /// smaller than the guide's objects looks the same and would be rescaled wrongly.
     #[arg(long)]
     scene_scale: bool,
+    #[command(flatten)]
+    perception: super::perception_args::PerceptionArgs,
 }
 
 pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
-    use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
+    use imaginarium_workers::guide::Perception;
+    use imaginarium_workers::guide::image::ImageGuideFiles;
+    use imaginarium_workers::guide::models::ModelPerception;
     let files = ImageGuideFiles {
         image: a.image,
         depth: a.depth,
@@ -502,9 +506,10 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
         fov_deg: a.fov,
         max_pixels: a.max_pixels,
     };
-    let observation = load_observation(&files)?;
     ensure_catalog(&a.catalog)?;
     ensure_index(&a.catalog, &a.index)?;
+    let perception = ModelPerception::open(&a.perception.perception()?, &a.catalog)?;
+    let observation = perception.perceive(&files)?;
     let mut pipeline = Pipeline::open(&a.catalog, &a.index)?;
     pipeline.set_options(imaginarium_workers::reconstruct::ReconstructOptions {
         scene_scale: a.scene_scale,

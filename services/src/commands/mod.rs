@@ -10,6 +10,7 @@ mod guide;
 mod index;
 mod ingest;
 mod library;
+mod perception_args;
 mod perturb;
 mod schema;
 mod search;
@@ -54,7 +55,8 @@ enum Command {
     /// Consume generation and index-shard jobs from RabbitMQ and write their outputs into the
     /// dataset; Prometheus metrics with --metrics-listen.
     Worker(cluster::WorkerArgs),
-    /// Reconstruct a layout from a user's guide image with depth, instance masks and labels.
+    /// Reconstruct a layout from a user's guide image: depth, instance masks and labels from the
+    /// given files, or from the perception models configured (docs/backends.md).
     Reconstruct(generate::ReconstructArgs),
     /// Write a copy of a guide folder with a depth model's and a segmenter's errors applied.
     Perturb(perturb::Args),

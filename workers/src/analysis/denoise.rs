@@ -91,6 +91,7 @@ mod tests {
             depth,
             instances,
             labels: BTreeMap::new(),
+            provenance: Default::default(),
         }
     }
 

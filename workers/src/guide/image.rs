@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use imaginarium_shared::geometry::Intrinsics;
 use serde::Deserialize;
 
-use super::{Guide, GuideRequest, GuideSource, Observation, Perception};
+use super::{Guide, GuideRequest, GuideSource, Observation, ObservationProvenance, Perception};
 use crate::{PipelineError, Result};
 
 #[derive(Debug, Clone, Default)]
@@ -93,7 +93,7 @@ pub fn decode_image(bytes: &[u8], max_pixels: u64) -> std::result::Result<image:
 fn need<'a>(p: &'a Option<PathBuf>, what: &str, flag: &str, format: &str) -> Result<&'a PathBuf> {
     p.as_ref().ok_or_else(|| {
         PipelineError::Input(format!(
-            "the pipeline needs {what}, and no backend here can estimate it: add {flag} FILE ({format})"
+            "the pipeline needs {what}, and the exact-files perception estimates none: add {flag} FILE ({format}), or see docs/backends.md for the models that can"
         ))
     })
 }
@@ -118,23 +118,31 @@ pub fn parse_labels(text: &str) -> std::result::Result<Labels, String> {
     })
 }
 
-/// Reads a user's guide into an observation, checking sizes, ids and intrinsics.
-pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
-    let max_pixels = if files.max_pixels == 0 {
-        DEFAULT_MAX_GUIDE_PIXELS
-    } else {
-        files.max_pixels
-    };
-    let img = open_image(&files.image, "image", max_pixels)?.to_rgba8();
-    let (width, height) = img.dimensions();
-    let depth_path = need(&files.depth, "metric depth", "--depth", "16-bit PNG in millimetres")?;
-    let depth_img = open_image(depth_path, "depth map", max_pixels)?;
+impl ImageGuideFiles {
+    /// The pixel cap these files are read under.
+    pub fn pixel_limit(&self) -> u64 {
+        if self.max_pixels == 0 {
+            DEFAULT_MAX_GUIDE_PIXELS
+        } else {
+            self.max_pixels
+        }
+    }
+}
+
+/// The guide picture, as sRGB RGBA8.
+pub fn read_picture(files: &ImageGuideFiles) -> Result<image::RgbaImage> {
+    Ok(open_image(&files.image, "image", files.pixel_limit())?.to_rgba8())
+}
+
+/// A metric depth map (16-bit grey PNG in millimetres) for a `width`×`height` picture, in metres.
+pub fn read_depth(path: &Path, width: u32, height: u32, max_pixels: u64) -> Result<Vec<f32>> {
+    let depth_img = open_image(path, "depth map", max_pixels)?;
     let depth: Vec<f32> = match &depth_img {
         image::DynamicImage::ImageLuma16(d) => d.pixels().map(|p| p[0] as f32 / 1000.0).collect(),
         other => {
             return Err(PipelineError::Input(format!(
                 "depth map {} is {:?}; it must be a 16-bit grey PNG in millimetres",
-                depth_path.display(),
+                path.display(),
                 other.color()
             )));
         }
@@ -142,22 +150,21 @@ pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
     if depth_img.width() != width || depth_img.height() != height {
         return Err(PipelineError::Input(format!(
             "depth map {} is {}×{} but the image is {width}×{height}",
-            depth_path.display(),
+            path.display(),
             depth_img.width(),
             depth_img.height()
         )));
     }
-    let mask_path = need(
-        &files.instances,
-        "instance masks",
-        "--instances",
-        "8- or 16-bit grey PNG of instance ids",
-    )?;
-    let mask_img = open_image(mask_path, "instance mask", max_pixels)?;
+    Ok(depth)
+}
+
+/// An instance mask (8- or 16-bit grey PNG of ids) for a `width`×`height` picture.
+pub fn read_instances(path: &Path, width: u32, height: u32, max_pixels: u64) -> Result<Vec<u32>> {
+    let mask_img = open_image(path, "instance mask", max_pixels)?;
     if mask_img.width() != width || mask_img.height() != height {
         return Err(PipelineError::Input(format!(
             "instance mask {} is {}×{} but the image is {width}×{height}",
-            mask_path.display(),
+            path.display(),
             mask_img.width(),
             mask_img.height()
         )));
@@ -169,7 +176,7 @@ pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
         other => {
             return Err(PipelineError::Input(format!(
                 "instance mask {} is {:?}; it must be an 8- or 16-bit grey PNG of ids",
-                mask_path.display(),
+                path.display(),
                 other.color()
             )));
         }
@@ -177,45 +184,72 @@ pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
     if instances.iter().all(|&i| i == 0) {
         return Err(PipelineError::Input(format!(
             "instance mask {} holds no object (every pixel is 0)",
-            mask_path.display()
+            path.display()
         )));
     }
-    let labels_path = need(
-        &files.labels,
-        "category labels",
-        "--labels",
-        "JSON {\"labels\": {\"1\": \"bed\"}}",
-    )?;
-    let size = std::fs::metadata(labels_path)
-        .map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?
+    Ok(instances)
+}
+
+/// A labels file, read under [`MAX_LABELS_BYTES`].
+pub fn read_labels(path: &Path) -> Result<Labels> {
+    let size = std::fs::metadata(path)
+        .map_err(|e| PipelineError::Input(format!("labels {}: {e}", path.display())))?
         .len();
     if size > MAX_LABELS_BYTES {
         return Err(PipelineError::Input(format!(
             "labels {}: {size} bytes is more than the limit of {MAX_LABELS_BYTES}",
-            labels_path.display()
+            path.display()
         )));
     }
-    let text = std::fs::read_to_string(labels_path)
-        .map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?;
-    let Labels { labels, intrinsics } =
-        parse_labels(&text).map_err(|e| PipelineError::Input(format!("labels {}: {e}", labels_path.display())))?;
-    let intrinsics = match (intrinsics, files.fov_deg) {
-        (Some([fx, fy, cx, cy]), _) => Intrinsics {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| PipelineError::Input(format!("labels {}: {e}", path.display())))?;
+    parse_labels(&text).map_err(|e| PipelineError::Input(format!("labels {}: {e}", path.display())))
+}
+
+/// The camera of a `width`×`height` guide: the labels file's intrinsics, else a vertical field of
+/// view in degrees.
+pub fn camera(intrinsics: Option<[f32; 4]>, fov_deg: Option<f32>, width: u32, height: u32) -> Option<Intrinsics> {
+    match (intrinsics, fov_deg) {
+        (Some([fx, fy, cx, cy]), _) => Some(Intrinsics {
             fx,
             fy,
             cx,
             cy,
             width,
             height,
-        },
-        (None, Some(fov)) => Intrinsics::from_fov(width, height, fov.to_radians()),
-        (None, None) => {
-            return Err(PipelineError::Input(format!(
-                "no camera intrinsics: add \"intrinsics\": {{\"fx\", \"fy\", \"cx\", \"cy\"}} to {} or give --fov DEGREES",
-                labels_path.display()
-            )));
-        }
-    };
+        }),
+        (None, Some(fov)) => Some(Intrinsics::from_fov(width, height, fov.to_radians())),
+        (None, None) => None,
+    }
+}
+
+/// Reads a user's guide into an observation, checking sizes, ids and intrinsics.
+pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
+    let max_pixels = files.pixel_limit();
+    let img = read_picture(files)?;
+    let (width, height) = img.dimensions();
+    let depth_path = need(&files.depth, "metric depth", "--depth", "16-bit PNG in millimetres")?;
+    let depth = read_depth(depth_path, width, height, max_pixels)?;
+    let mask_path = need(
+        &files.instances,
+        "instance masks",
+        "--instances",
+        "8- or 16-bit grey PNG of instance ids",
+    )?;
+    let instances = read_instances(mask_path, width, height, max_pixels)?;
+    let labels_path = need(
+        &files.labels,
+        "category labels",
+        "--labels",
+        "JSON {\"labels\": {\"1\": \"bed\"}}",
+    )?;
+    let Labels { labels, intrinsics } = read_labels(labels_path)?;
+    let intrinsics = camera(intrinsics, files.fov_deg, width, height).ok_or_else(|| {
+        PipelineError::Input(format!(
+            "no camera intrinsics: add \"intrinsics\": {{\"fx\", \"fy\", \"cx\", \"cy\"}} to {} or give --fov DEGREES",
+            labels_path.display()
+        ))
+    })?;
     let o = Observation {
         width,
         height,
@@ -224,6 +258,7 @@ pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
         depth,
         instances,
         labels,
+        provenance: ObservationProvenance::files(),
     };
     o.validate()?;
     Ok(o)

@@ -2,7 +2,9 @@
 //! receives only an [`Observation`] — what a real perception stack could give it. The true layout
 //! of a procedural scene travels beside it, for the evaluation alone.
 
+pub mod backends;
 pub mod image;
+pub mod models;
 pub mod noise;
 pub mod perception;
 pub mod procedural;
@@ -28,6 +30,36 @@ pub struct Observation {
     pub instances: Vec<u32>,
     /// Category of each instance id (`floor` and `wall` for the room's surfaces).
     pub labels: BTreeMap<u32, String>,
+    /// Where the depth, masks and labels came from, and what perception left out.
+    pub provenance: ObservationProvenance,
+}
+
+/// What made an observation: the backend of each perception stage (`depth`, `segmentation`,
+/// `labels`, with model hashes) and what perception dropped or doubted, in words. The pipeline
+/// copies both into the layout's provenance (`backends`, `violations`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ObservationProvenance {
+    pub backends: BTreeMap<String, String>,
+    pub notes: Vec<String>,
+}
+
+impl ObservationProvenance {
+    /// Every stage from the user's own files.
+    pub fn files() -> ObservationProvenance {
+        ObservationProvenance::exact("files")
+    }
+
+    /// Every stage exact, from `source` (`files`, `renderer`).
+    pub fn exact(source: &str) -> ObservationProvenance {
+        let backends = ["depth", "segmentation", "labels"]
+            .into_iter()
+            .map(|stage| (stage.to_owned(), source.to_owned()))
+            .collect();
+        ObservationProvenance {
+            backends,
+            notes: Vec::new(),
+        }
+    }
 }
 
 impl Observation {

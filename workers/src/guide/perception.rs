@@ -749,6 +749,7 @@ mod tests {
             depth,
             instances,
             labels: BTreeMap::from([(1, "chair".into()), (2, "chair".into()), (3, "lamp".into())]),
+            provenance: Default::default(),
         }
     }
 

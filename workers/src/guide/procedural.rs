@@ -214,20 +214,13 @@ impl ProceduralGuide {
     pub fn new(catalog: &Path) -> Result<ProceduralGuide> {
         let library = AssetLibrary::open(catalog)?;
         let mut by_category: BTreeMap<String, Vec<String>> = BTreeMap::new();
-        let mut aliases: BTreeMap<&str, Vec<String>> = BTreeMap::new();
         for r in &library.records {
             by_category
                 .entry(r.meta.category.clone())
                 .or_default()
                 .push(r.meta.id.clone());
-            let names = aliases.entry(r.meta.category.as_str()).or_default();
-            for a in &r.meta.aliases {
-                if !names.contains(a) {
-                    names.push(a.clone());
-                }
-            }
         }
-        let vocabulary = Vocabulary::for_library(aliases.iter().map(|(c, a)| (*c, a.as_slice())));
+        let vocabulary = Vocabulary::for_records(&library.records);
         let ctx = GpuContext::new()?;
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.75, 0.78, 0.82];
@@ -734,6 +727,7 @@ impl GuideSource for ProceduralGuide {
             depth: view.depth,
             instances: view.instance,
             labels,
+            provenance: super::ObservationProvenance::exact("renderer"),
         };
         layout.provenance.guide_hash = blake3::hash(&observation.rgba).to_hex().to_string();
         Ok(Guide {

@@ -78,6 +78,43 @@ impl Vocabulary {
         Vocabulary::new(phrases)
     }
 
+    /// The words of a catalog: each category with the aliases its assets' metadata give.
+    pub fn for_records<'a>(
+        records: impl IntoIterator<Item = &'a imaginarium_shared::asset::AssetRecord>,
+    ) -> Vocabulary {
+        let mut aliases: std::collections::BTreeMap<&str, Vec<String>> = std::collections::BTreeMap::new();
+        for r in records {
+            let names = aliases.entry(r.meta.category.as_str()).or_default();
+            for a in &r.meta.aliases {
+                if !names.contains(a) {
+                    names.push(a.clone());
+                }
+            }
+        }
+        Vocabulary::for_library(aliases.iter().map(|(c, a)| (*c, a.as_slice())))
+    }
+
+    /// The category a detector's whole label names ("couch", "Night table", "potted_plant"),
+    /// if any: every word of the label must be used by one phrase.
+    pub fn category_of(&self, label: &str) -> Option<&str> {
+        let text = label.to_lowercase().replace(['_', '-'], " ");
+        let words: Vec<&str> = text.split_whitespace().collect();
+        if words.is_empty() {
+            return None;
+        }
+        self.phrases.iter().find_map(|(parts, category)| {
+            let whole = parts.len() == words.len() && Self::fits(parts, &words);
+            whole.then_some(category.as_str())
+        })
+    }
+
+    fn fits(parts: &[String], words: &[&str]) -> bool {
+        parts.len() <= words.len()
+            && parts.iter().zip(words).all(|(p, w)| {
+                *w == p || w.strip_suffix("es") == Some(p.as_str()) || w.strip_suffix('s') == Some(p.as_str())
+            })
+    }
+
     fn new(phrases: impl IntoIterator<Item = (String, String)>) -> Vocabulary {
         let mut phrases: Vec<(Vec<String>, String)> = phrases
             .into_iter()
@@ -91,13 +128,9 @@ impl Vocabulary {
 
     /// The category the words at the start of `words` name, with how many words it took.
     fn lookup(&self, words: &[&str]) -> Option<(usize, &str)> {
-        self.phrases.iter().find_map(|(parts, category)| {
-            let fits = parts.len() <= words.len()
-                && parts.iter().zip(words).all(|(p, w)| {
-                    *w == p || w.strip_suffix("es") == Some(p.as_str()) || w.strip_suffix('s') == Some(p.as_str())
-                });
-            fits.then_some((parts.len(), category.as_str()))
-        })
+        self.phrases
+            .iter()
+            .find_map(|(parts, category)| Self::fits(parts, words).then_some((parts.len(), category.as_str())))
     }
 }
 
@@ -119,8 +152,11 @@ const NAMES: &[(&str, &str)] = &[
     ("chandelier", "pendant_lamp"),
     ("tv stand", "tv_stand"),
     ("television", "television"),
+    ("tv monitor", "television"),
     ("tv", "television"),
     ("nightstand", "nightstand"),
+    ("night stand", "nightstand"),
+    ("night table", "nightstand"),
     ("bedside table", "nightstand"),
     ("wardrobe", "wardrobe"),
     ("dresser", "dresser"),
@@ -143,6 +179,8 @@ const NAMES: &[(&str, &str)] = &[
     ("poster", "picture"),
     ("mirror", "mirror"),
     ("curtain", "curtain"),
+    ("potted plant", "potted_plant"),
+    ("houseplant", "potted_plant"),
     ("plant", "potted_plant"),
     ("vase", "vase"),
     ("book", "book"),
@@ -253,5 +291,21 @@ mod tests {
         );
         // A built-in name the library has no category for names nothing.
         assert!(parse_with("a wardrobe", &library).objects.is_empty());
+    }
+
+    #[test]
+    fn a_detectors_whole_label_maps_to_a_category_or_to_none() {
+        let v = Vocabulary::builtin();
+        assert_eq!(v.category_of("couch"), Some("sofa"));
+        assert_eq!(v.category_of("Night table"), Some("nightstand"));
+        assert_eq!(v.category_of("potted plant"), Some("potted_plant"));
+        assert_eq!(v.category_of("potted_plant"), Some("potted_plant"));
+        assert_eq!(v.category_of("chairs"), Some("dining_chair"));
+        assert_eq!(v.category_of("dining_table"), Some("dining_table"));
+        // A label names a category only as a whole: "person" and "teddy bear" name none, and
+        // "lamp post" is no lamp.
+        assert_eq!(v.category_of("person"), None);
+        assert_eq!(v.category_of("lamp post"), None);
+        assert_eq!(v.category_of("  "), None);
     }
 }

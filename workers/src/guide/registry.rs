@@ -6,6 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::image::{ExactFiles, ImageGuide};
+use super::models::{ModelPerception, PerceptionConfig};
 use super::procedural::ProceduralGuide;
 use super::{GuideSource, Perception};
 use crate::{PipelineError, Result};
@@ -28,35 +29,41 @@ pub enum GuideSourceKind {
 pub enum PerceptionKind {
     /// Depth, masks and labels from the user's files.
     ExactFiles,
+    /// Each stage from the user's file where given, else from the model configured for it
+    /// (`[perception]` in `imaginarium.toml`); with no model configured, the same as `exact-files`.
+    Models,
 }
 
 /// What opening a source may need.
 #[derive(Debug, Clone, Copy)]
 pub struct SourceConfig<'a> {
-    /// The library procedural scenes are composed from.
+    /// The library procedural scenes are composed from, and whose words perception labels in.
     pub catalog: &'a Path,
     /// How the `image` source sees a picture.
     pub perception: PerceptionKind,
+    /// The models of the `models` perception.
+    pub models: &'a PerceptionConfig,
 }
 
 crate::names::named_enum!(GuideSourceKind, "a guide source", [Procedural => "procedural", Image => "image"]);
-crate::names::named_enum!(PerceptionKind, "a perception backend", [ExactFiles => "exact-files"]);
+crate::names::named_enum!(PerceptionKind, "a perception backend", [ExactFiles => "exact-files", Models => "models"]);
 
 impl GuideSourceKind {
     pub fn open(self, config: &SourceConfig<'_>) -> Result<Box<dyn GuideSource>> {
         Ok(match self {
             GuideSourceKind::Procedural => Box::new(ProceduralGuide::new(config.catalog)?),
             GuideSourceKind::Image => Box::new(ImageGuide {
-                perception: config.perception.open()?,
+                perception: config.perception.open(config)?,
             }),
         })
     }
 }
 
 impl PerceptionKind {
-    pub fn open(self) -> Result<Box<dyn Perception>> {
+    pub fn open(self, config: &SourceConfig<'_>) -> Result<Box<dyn Perception>> {
         Ok(match self {
             PerceptionKind::ExactFiles => Box::new(ExactFiles),
+            PerceptionKind::Models => Box::new(ModelPerception::open(config.models, config.catalog)?),
         })
     }
 }
@@ -88,9 +95,11 @@ mod tests {
 
     #[test]
     fn the_image_source_sees_through_its_perception_and_needs_an_image() {
+        let models = PerceptionConfig::default();
         let config = SourceConfig {
             catalog: Path::new("/nonexistent"),
             perception: PerceptionKind::ExactFiles,
+            models: &models,
         };
         let mut source = GuideSourceKind::Image.open(&config).unwrap();
         assert_eq!(source.name(), "image");

@@ -1,0 +1,109 @@
+//! `imaginarium.toml`: the settings a deployment chooses once — today the perception backend of
+//! each stage. Read from the file named by `--config` or `IMAGINARIUM_CONFIG`, else from
+//! `imaginarium.toml` in the working folder if there is one; relative paths in it are taken from
+//! the file's folder. Command-line flags (`--depth-model`, `--segmentation-model`) override it.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::guide::models::PerceptionConfig;
+use crate::{PipelineError, Result};
+
+/// The file looked for in the working folder when none is named.
+pub const DEFAULT_CONFIG_FILE: &str = "imaginarium.toml";
+/// Largest configuration file read.
+const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    #[serde(default)]
+    pub perception: PerceptionConfig,
+}
+
+impl Config {
+    /// Parses a configuration whose relative paths are taken from `base`.
+    pub fn parse(text: &str, base: &Path) -> std::result::Result<Config, String> {
+        let mut config: Config = toml::from_str(text).map_err(|e| e.to_string())?;
+        let p = &mut config.perception;
+        p.depth = p.depth.take().map(|d| d.resolved(base));
+        p.segmentation = p.segmentation.take().map(|s| s.resolved(base));
+        Ok(config)
+    }
+
+    /// The file at `path`.
+    pub fn read(path: &Path) -> Result<Config> {
+        let bad = |e: String| PipelineError::Input(format!("configuration {}: {e}", path.display()));
+        let size = std::fs::metadata(path).map_err(|e| bad(e.to_string()))?.len();
+        if size > MAX_CONFIG_BYTES {
+            return Err(bad(format!(
+                "{size} bytes is more than the limit of {MAX_CONFIG_BYTES}"
+            )));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+        let base = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        Config::parse(&text, base).map_err(bad)
+    }
+
+    /// The named file (which must exist), else `imaginarium.toml` in the working folder if there
+    /// is one, else the defaults (no models). Also returns the file read.
+    pub fn load(named: Option<&Path>) -> Result<(Config, Option<PathBuf>)> {
+        let path = match named {
+            Some(p) => Some(p.to_path_buf()),
+            None => Some(PathBuf::from(DEFAULT_CONFIG_FILE)).filter(|p| p.is_file()),
+        };
+        match path {
+            Some(p) => Ok((Config::read(&p)?, Some(p))),
+            None => Ok((Config::default(), None)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::guide::backends::{DepthBackendConfig, SegmentationBackendConfig};
+
+    #[test]
+    fn relative_model_paths_are_the_config_files_and_absolute_ones_stay() {
+        let text = r#"
+            [perception.depth]
+            backend = "onnx"
+            model = "models/depth.onnx"
+            [perception.segmentation]
+            backend = "onnx"
+            model = "/opt/models/seg.onnx"
+            classes = "names.txt"
+        "#;
+        let c = Config::parse(text, Path::new("/etc/imaginarium")).unwrap();
+        let Some(DepthBackendConfig::Onnx(d)) = &c.perception.depth else {
+            panic!()
+        };
+        assert_eq!(d.model, Path::new("/etc/imaginarium/models/depth.onnx"));
+        let Some(SegmentationBackendConfig::Onnx(s)) = &c.perception.segmentation else {
+            panic!()
+        };
+        assert_eq!(s.model, Path::new("/opt/models/seg.onnx"));
+        assert_eq!(s.classes.as_deref(), Some(Path::new("/etc/imaginarium/names.txt")));
+        assert!(
+            Config::parse("[perceptoin]", Path::new("."))
+                .unwrap_err()
+                .contains("perceptoin")
+        );
+    }
+
+    #[test]
+    fn a_named_file_must_exist_and_none_named_means_the_defaults() {
+        let e = Config::load(Some(Path::new("/nonexistent/imaginarium.toml"))).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/imaginarium.toml"), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("imaginarium.toml");
+        std::fs::write(&file, "[perception.camera]\nfov_deg = 55\n").unwrap();
+        let (c, read) = Config::load(Some(&file)).unwrap();
+        assert_eq!((c.perception.camera.fov_deg, read), (Some(55.0), Some(file)));
+    }
+}

@@ -1,0 +1,102 @@
+//! One ONNX model file run by ONNX Runtime (loaded at run time from the user's `libonnxruntime`,
+//! the process's one environment, shared with the indexer's extractors): read and hashed once, its
+//! tensor names checked when it is opened, run on one NCHW input.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use ndarray::Array4;
+
+use crate::{PipelineError, Result};
+
+/// Largest model file read: a ViT-L depth model is ≈ 1.3 GB.
+pub const MAX_MODEL_BYTES: u64 = 4 << 30;
+
+/// An output tensor: its shape and values, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tensor {
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+pub struct OnnxModel {
+    path: PathBuf,
+    session: Mutex<ort::session::Session>,
+    /// The first 16 hex digits of the file's BLAKE3 hash.
+    pub hash: String,
+}
+
+impl OnnxModel {
+    /// Loads `path` and checks that it has the input and outputs named.
+    pub fn open(path: &Path, runtime: Option<&Path>, input: &str, outputs: &[&str]) -> Result<OnnxModel> {
+        let bad = |e: String| PipelineError::Backend(format!("{}: {e}", path.display()));
+        let size = std::fs::metadata(path)
+            .map_err(|e| bad(format!("cannot read the ONNX model: {e}")))?
+            .len();
+        if size > MAX_MODEL_BYTES {
+            return Err(bad(format!("{size} bytes is more than the limit of {MAX_MODEL_BYTES}")));
+        }
+        let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read the ONNX model: {e}")))?;
+        let env = imaginarium_indexer::features::onnx::environment(runtime).map_err(|e| bad(e.to_string()))?;
+        let session = ort::session::Session::builder(env)
+            .map_err(|e| bad(e.to_string()))?
+            .commit_from_memory(&bytes)
+            .map_err(|e| bad(format!("not a model ONNX Runtime can load: {e}")))?;
+        if !session.inputs().iter().any(|i| i.name() == input) {
+            let names: Vec<&str> = session.inputs().iter().map(|i| i.name()).collect();
+            return Err(bad(format!("no input '{input}' (inputs: {names:?})")));
+        }
+        for output in outputs {
+            if !session.outputs().iter().any(|o| o.name() == *output) {
+                let names: Vec<&str> = session.outputs().iter().map(|o| o.name()).collect();
+                return Err(bad(format!("no output '{output}' (outputs: {names:?})")));
+            }
+        }
+        Ok(OnnxModel {
+            path: path.to_path_buf(),
+            session: Mutex::new(session),
+            hash: blake3::hash(&bytes).to_hex()[..16].to_string(),
+        })
+    }
+
+    /// The model file and its hash, as provenance records it.
+    pub fn describe(&self, backend: &str) -> String {
+        let file = self.path.file_name().map(|f| f.to_string_lossy()).unwrap_or_default();
+        format!("{backend} {file} blake3:{}", self.hash)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// A value of the model's custom metadata (Ultralytics stores class names under `names`).
+    pub fn metadata(&self, key: &str) -> Option<String> {
+        let session = self.session.lock().ok()?;
+        session.metadata().ok()?.custom(key)
+    }
+
+    /// Runs the model on `tensor` as `input` and returns the named outputs, in order.
+    pub fn run(&self, input: &str, tensor: &Array4<f32>, outputs: &[&str]) -> Result<Vec<Tensor>> {
+        let bad = |e: String| PipelineError::Backend(format!("{}: {e}", self.path.display()));
+        let mut session = self
+            .session
+            .lock()
+            .map_err(|_| bad("the ONNX session is poisoned".into()))?;
+        let value = ort::value::TensorRef::from_array_view(tensor.view()).map_err(|e| bad(e.to_string()))?;
+        let results = session
+            .run(ort::inputs![input => value])
+            .map_err(|e| bad(format!("inference failed: {e}")))?;
+        outputs
+            .iter()
+            .map(|name| {
+                let array = results[*name]
+                    .try_extract_array::<f32>()
+                    .map_err(|e| bad(format!("output '{name}': {e}")))?;
+                Ok(Tensor {
+                    shape: array.shape().to_vec(),
+                    data: array.iter().copied().collect(),
+                })
+            })
+            .collect()
+    }
+}

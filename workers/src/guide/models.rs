@@ -1,0 +1,352 @@
+//! The `models` perception: each stage from the user's own file where one is given, else from the
+//! model configured for it (`[perception]` in `imaginarium.toml`, see `docs/backends.md`) — so
+//! `reconstruct --image room.png` alone works once a depth and a segmentation model are set up,
+//! and a user with a depth map of their own can still let a segmenter find the objects.
+//!
+//! A segmenter's class names are read as the catalog's categories through its vocabulary (category
+//! names, the assets' aliases, the shipped synonyms: "couch" is a `sofa`); a detection whose class
+//! names no category (a "person") is skipped, and the reason goes into the layout's provenance.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::backends::{DepthBackendConfig, DepthEstimator, Detection, Picture, SegmentationBackendConfig, Segmenter};
+use super::image::{ImageGuideFiles, Labels, camera, read_depth, read_instances, read_labels, read_picture};
+use super::prompt::Vocabulary;
+use super::{Observation, ObservationProvenance, Perception};
+use crate::{PipelineError, Result};
+
+/// The `[perception]` section: a backend per stage, and the camera to assume.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerceptionConfig {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<DepthBackendConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segmentation: Option<SegmentationBackendConfig>,
+    #[serde(default)]
+    pub camera: CameraConfig,
+    /// Fewest pixels a segmenter's mask keeps after nearer, better-scored masks took theirs.
+    #[serde(default = "default_min_mask_pixels")]
+    pub min_mask_pixels: usize,
+}
+
+/// The camera of guides that say nothing of theirs (a generated picture has no intrinsics).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Vertical field of view in degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fov_deg: Option<f32>,
+}
+
+fn default_min_mask_pixels() -> usize {
+    64
+}
+
+impl PerceptionConfig {
+    /// Whether any stage has a model.
+    pub fn has_models(&self) -> bool {
+        self.depth.is_some() || self.segmentation.is_some()
+    }
+}
+
+pub struct ModelPerception {
+    depth: Option<Box<dyn DepthEstimator>>,
+    segmenter: Option<Box<dyn Segmenter>>,
+    vocabulary: Vocabulary,
+    fov_deg: Option<f32>,
+    min_mask_pixels: usize,
+}
+
+impl ModelPerception {
+    /// Loads the configured models once; class names are read in `catalog`'s words.
+    pub fn open(config: &PerceptionConfig, catalog: &Path) -> Result<ModelPerception> {
+        let records = imaginarium_indexer::ingest::read_catalog(catalog)?;
+        ModelPerception::with_vocabulary(config, Vocabulary::for_records(&records))
+    }
+
+    pub fn with_vocabulary(config: &PerceptionConfig, vocabulary: Vocabulary) -> Result<ModelPerception> {
+        if let Some(fov) = config.camera.fov_deg
+            && !(fov.is_finite() && fov > 1.0 && fov < 179.0)
+        {
+            return Err(PipelineError::Backend(format!(
+                "[perception.camera] fov_deg = {fov} is no field of view (1 … 179 degrees)"
+            )));
+        }
+        Ok(ModelPerception {
+            depth: config.depth.as_ref().map(DepthBackendConfig::open).transpose()?,
+            segmenter: config
+                .segmentation
+                .as_ref()
+                .map(SegmentationBackendConfig::open)
+                .transpose()?,
+            vocabulary,
+            fov_deg: config.camera.fov_deg,
+            min_mask_pixels: config.min_mask_pixels,
+        })
+    }
+}
+
+/// The error for a stage with neither a file nor a model.
+fn missing(what: &str, files: &str, section: &str) -> PipelineError {
+    PipelineError::Input(format!(
+        "the pipeline needs {what}: add {files}, or configure a model in {section} of imaginarium.toml (docs/backends.md)"
+    ))
+}
+
+impl Perception for ModelPerception {
+    fn name(&self) -> &'static str {
+        "models"
+    }
+
+    fn perceive(&self, files: &ImageGuideFiles) -> Result<Observation> {
+        let limit = files.pixel_limit();
+        let img = read_picture(files)?;
+        let (width, height) = img.dimensions();
+        let picture = Picture {
+            width,
+            height,
+            rgba: img.as_raw(),
+        };
+        let mut provenance = ObservationProvenance::default();
+        let mut backend = |stage: &str, what: String| provenance.backends.insert(stage.to_owned(), what);
+        let depth = match (&files.depth, &self.depth) {
+            (Some(path), _) => {
+                backend("depth", "files".into());
+                read_depth(path, width, height, limit)?
+            }
+            (None, Some(model)) => {
+                backend("depth", model.describe());
+                model.estimate(&picture)?
+            }
+            (None, None) => {
+                return Err(missing(
+                    "metric depth",
+                    "--depth FILE (16-bit PNG in millimetres)",
+                    "[perception.depth]",
+                ));
+            }
+        };
+        // A labels file gives the camera too, with or without a mask of its own.
+        let labels_file = files.labels.as_deref().map(read_labels).transpose()?;
+        let given_intrinsics = labels_file.as_ref().and_then(|l| l.intrinsics);
+        let (instances, labels, notes) = match (&files.instances, &self.segmenter, labels_file) {
+            (Some(path), _, Some(Labels { labels, .. })) => {
+                backend("segmentation", "files".into());
+                backend("labels", "files".into());
+                (read_instances(path, width, height, limit)?, labels, Vec::new())
+            }
+            (Some(_), _, None) => {
+                return Err(PipelineError::Input(
+                    "an instance mask needs its labels: add --labels FILE (JSON {\"labels\": {\"1\": \"bed\"}})".into(),
+                ));
+            }
+            (None, Some(segmenter), _) => {
+                backend("segmentation", segmenter.describe());
+                backend("labels", "catalog vocabulary".into());
+                let detections = segmenter.segment(&picture)?;
+                let found = instances_from(&detections, width, height, &self.vocabulary, self.min_mask_pixels);
+                if found.labels.is_empty() {
+                    return Err(PipelineError::Input(format!(
+                        "the segmenter found no object of the catalog's categories in {} ({})",
+                        files.image.display(),
+                        summary(&detections)
+                    )));
+                }
+                (found.instances, found.labels, found.notes)
+            }
+            (None, None, _) => {
+                return Err(missing(
+                    "instance masks with labels",
+                    "--instances FILE and --labels FILE",
+                    "[perception.segmentation]",
+                ));
+            }
+        };
+        let intrinsics = camera(given_intrinsics, files.fov_deg.or(self.fov_deg), width, height).ok_or_else(|| {
+            PipelineError::Input(
+                "no camera intrinsics: give --fov DEGREES, \"intrinsics\" in a labels file, or fov_deg in [perception.camera] of imaginarium.toml"
+                    .into(),
+            )
+        })?;
+        provenance.notes = notes;
+        let o = Observation {
+            width,
+            height,
+            rgba: img.into_raw(),
+            intrinsics,
+            depth,
+            instances,
+            labels,
+            provenance,
+        };
+        o.validate()?;
+        Ok(o)
+    }
+}
+
+/// Detections as the pipeline's instance mask.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Instances {
+    pub instances: Vec<u32>,
+    pub labels: BTreeMap<u32, String>,
+    /// What was skipped, and why.
+    pub notes: Vec<String>,
+}
+
+/// Paints detections (best first) into an instance mask: each pixel goes to the best-scored mask
+/// that covers it, ids run 1, 2, … in that order, and a detection is skipped when its class names
+/// no category of `vocabulary` (room surfaces are kept as such) or fewer than `min_pixels` of its
+/// pixels are left to it.
+pub fn instances_from(
+    detections: &[Detection],
+    width: u32,
+    height: u32,
+    vocabulary: &Vocabulary,
+    min_pixels: usize,
+) -> Instances {
+    let mut instances = vec![0u32; width as usize * height as usize];
+    let mut labels = BTreeMap::new();
+    let mut notes = Vec::new();
+    for d in detections {
+        let category = match d.class.as_str() {
+            surface @ ("floor" | "wall" | "ceiling") => Some(surface),
+            class => vocabulary.category_of(class),
+        };
+        let Some(category) = category else {
+            notes.push(format!(
+                "segmenter: a '{}' (score {:.2}) is no category of the catalog; skipped",
+                d.class, d.score
+            ));
+            continue;
+        };
+        let [x0, y0, w, h] = d.window;
+        let free: Vec<usize> = (y0..(y0 + h).min(height))
+            .flat_map(|y| (x0..(x0 + w).min(width)).map(move |x| (x, y)))
+            .filter(|&(x, y)| d.covers(x, y))
+            .map(|(x, y)| (y * width + x) as usize)
+            .filter(|&i| instances[i] == 0)
+            .collect();
+        if free.len() < min_pixels {
+            notes.push(format!(
+                "segmenter: a '{}' (score {:.2}) keeps {} pixels after better masks, fewer than {min_pixels}; skipped",
+                d.class,
+                d.score,
+                free.len()
+            ));
+            continue;
+        }
+        let id = labels.len() as u32 + 1;
+        for i in free {
+            instances[i] = id;
+        }
+        if category != d.class {
+            tracing::debug!(class = %d.class, category, id, "segmenter class read as a catalog category");
+        }
+        labels.insert(id, category.to_owned());
+    }
+    Instances {
+        instances,
+        labels,
+        notes,
+    }
+}
+
+/// "person 0.91, dog 0.40" for an error message (the first few).
+fn summary(detections: &[Detection]) -> String {
+    if detections.is_empty() {
+        return "it detected nothing".into();
+    }
+    let mut parts: Vec<String> = detections
+        .iter()
+        .take(8)
+        .map(|d| format!("{} {:.2}", d.class, d.score))
+        .collect();
+    if detections.len() > 8 {
+        parts.push(format!("… {} in all", detections.len()));
+    }
+    format!("detections: {}", parts.join(", "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn detection(class: &str, score: f32, window: [u32; 4]) -> Detection {
+        let [x0, y0, w, h] = window;
+        Detection {
+            class: class.into(),
+            score,
+            bounds: [x0 as f32, y0 as f32, (x0 + w) as f32, (y0 + h) as f32],
+            window,
+            mask: vec![true; (w * h) as usize],
+        }
+    }
+
+    #[test]
+    fn better_masks_take_their_pixels_classes_become_categories_and_the_rest_is_noted() {
+        let detections = [
+            detection("couch", 0.9, [0, 0, 6, 4]),
+            // Overlaps the couch; keeps only its free columns 6 … 8.
+            detection("chair", 0.8, [4, 0, 4, 4]),
+            detection("person", 0.7, [0, 4, 8, 4]),
+            // Entirely under the couch: nothing left.
+            detection("book", 0.6, [1, 1, 2, 2]),
+            detection("floor", 0.5, [0, 6, 8, 2]),
+        ];
+        let found = instances_from(&detections, 8, 8, &Vocabulary::builtin(), 4);
+        assert_eq!(
+            found.labels,
+            BTreeMap::from([(1, "sofa".into()), (2, "dining_chair".into()), (3, "floor".into())])
+        );
+        let row = |y: usize| found.instances[y * 8..y * 8 + 8].to_vec();
+        assert_eq!(row(0), vec![1, 1, 1, 1, 1, 1, 2, 2]);
+        assert_eq!(row(5), vec![0; 8]);
+        assert_eq!(row(7), vec![3; 8]);
+        assert_eq!(found.notes.len(), 2, "{:?}", found.notes);
+        assert!(
+            found.notes[0].contains("'person' (score 0.70) is no category"),
+            "{:?}",
+            found.notes
+        );
+        assert!(found.notes[1].contains("'book'") && found.notes[1].contains("keeps 0 pixels"));
+    }
+
+    #[test]
+    fn configuration_reads_each_stage_and_refuses_what_it_does_not_know() {
+        let text = r#"
+            min_mask_pixels = 100
+            [depth]
+            backend = "onnx"
+            model = "depth.onnx"
+            input_size = [518, 392]
+            resize = "keep-aspect"
+            [segmentation]
+            backend = "onnx"
+            model = "yolo11n-seg.onnx"
+            classes = "coco.names"
+            confidence = 0.3
+            [camera]
+            fov_deg = 60
+        "#;
+        let c: PerceptionConfig = toml::from_str(text).unwrap();
+        let Some(DepthBackendConfig::Onnx(depth)) = &c.depth else {
+            panic!("{c:?}")
+        };
+        assert_eq!(depth.input_size, [518, 392]);
+        assert_eq!(depth.output, "predicted_depth");
+        let Some(SegmentationBackendConfig::Onnx(seg)) = &c.segmentation else {
+            panic!("{c:?}")
+        };
+        assert_eq!((seg.confidence, seg.iou, seg.input_size), (0.3, 0.7, 640));
+        assert_eq!(c.camera.fov_deg, Some(60.0));
+        assert_eq!(c.min_mask_pixels, 100);
+        let e = toml::from_str::<PerceptionConfig>("[depth]\nbackend = \"magic\"\nmodel = \"m\"").unwrap_err();
+        assert!(e.to_string().contains("magic") && e.to_string().contains("onnx"), "{e}");
+        let e = toml::from_str::<PerceptionConfig>("[labels]\nx = 1").unwrap_err();
+        assert!(e.to_string().contains("labels"), "{e}");
+    }
+}

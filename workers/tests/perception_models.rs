@@ -1,0 +1,354 @@
+//! The perception models through ONNX Runtime, on small models in the real export layouts that
+//! `tests/fixtures/onnx/make_perception_models.py` writes (no real weights can be had here): a
+//! depth model whose answer is known by hand, a YOLO-seg model that has memorised a mask, and both
+//! memorising one procedural guide — with which the `models` perception, given the picture alone,
+//! must hand the pipeline what the exact files give it.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use imaginarium_tests::fixtures;
+use imaginarium_workers::guide::backends::onnx_depth::{OnnxDepth, OnnxDepthConfig};
+use imaginarium_workers::guide::backends::onnx_segmenter::{OnnxSegmenter, OnnxSegmenterConfig};
+use imaginarium_workers::guide::backends::{
+    DepthBackendConfig, DepthEstimator, Picture, SegmentationBackendConfig, Segmenter,
+};
+use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
+use imaginarium_workers::guide::models::{ModelPerception, PerceptionConfig, instances_from};
+use imaginarium_workers::guide::procedural::ProceduralGuide;
+use imaginarium_workers::guide::prompt::Vocabulary;
+use imaginarium_workers::guide::{GuideRequest, GuideSource, Perception};
+use imaginarium_workers::pipeline::Pipeline;
+
+/// Runs the fixture script; returns nothing, panics with its stderr on failure.
+fn make(args: &[&Path]) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/onnx/make_perception_models.py");
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .args(args)
+        .output()
+        .expect("python3 runs (.ci/setup installs onnx)");
+    assert!(
+        out.status.success(),
+        "model script failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The ONNX Runtime library of Python's onnxruntime wheel.
+fn runtime() -> PathBuf {
+    let out = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import onnxruntime, pathlib; print(sorted((pathlib.Path(onnxruntime.__file__).parent / 'capi').glob('libonnxruntime.so*'))[0])",
+        ])
+        .output()
+        .expect("python3 runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}
+
+fn write_ids(path: &Path, width: u32, ids: &[u32]) {
+    let ids: Vec<u16> = ids.iter().map(|&i| i as u16).collect();
+    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, ids.len() as u32 / width, ids).unwrap();
+    img.save(path).unwrap();
+}
+
+#[test]
+fn the_depth_backend_reads_a_depth_anything_layout_and_resizes_its_answer_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("depth_rg.onnx");
+    make(&[Path::new("depth-rg"), &model]);
+    let config = OnnxDepthConfig {
+        input_size: [8, 6],
+        max_depth_m: 100.0,
+        runtime: Some(runtime()),
+        ..OnnxDepthConfig::new(&model)
+    };
+    let depth = OnnxDepth::open(config.clone()).unwrap();
+    assert!(
+        depth.describe().starts_with("onnx depth_rg.onnx blake3:"),
+        "{}",
+        depth.describe()
+    );
+    // At the model's own size: depth = (256·R + G) / 1000 m, by hand.
+    let rgba: Vec<u8> = (0..6u8)
+        .flat_map(|y| (0..8u8).map(move |x| [10 * x + y, 37 * y + 3 * x, 200, 255]))
+        .flatten()
+        .collect();
+    let got = depth
+        .estimate(&Picture {
+            width: 8,
+            height: 6,
+            rgba: &rgba,
+        })
+        .unwrap();
+    for (i, p) in rgba.chunks_exact(4).enumerate() {
+        let want = (256.0 * f32::from(p[0]) + f32::from(p[1])) / 1000.0;
+        assert!((got[i] - want).abs() < 1e-3, "pixel {i}: {} vs {want}", got[i]);
+    }
+    // A 16×12 picture of four flat quadrants goes in at 8×6 and its answer comes back at 16×12:
+    // inside each quadrant the depth is the quadrant's.
+    let quadrant = |x: u32, y: u32| -> [u8; 4] {
+        match (x < 8, y < 6) {
+            (true, true) => [4, 0, 0, 255],
+            (false, true) => [8, 100, 0, 255],
+            (true, false) => [12, 50, 0, 255],
+            (false, false) => [2, 250, 0, 255],
+        }
+    };
+    let rgba: Vec<u8> = (0..12)
+        .flat_map(|y| (0..16).map(move |x| quadrant(x, y)))
+        .flatten()
+        .collect();
+    let got = depth
+        .estimate(&Picture {
+            width: 16,
+            height: 12,
+            rgba: &rgba,
+        })
+        .unwrap();
+    assert_eq!(got.len(), 16 * 12);
+    for (x, y) in [(2, 2), (13, 2), (2, 9), (13, 9)] {
+        let p = quadrant(x, y);
+        let want = (256.0 * f32::from(p[0]) + f32::from(p[1])) / 1000.0;
+        let d = got[(y * 16 + x) as usize];
+        assert!((d - want).abs() < 2e-3, "({x}, {y}): {d} vs {want}");
+    }
+    // Bad models are named with what is wrong.
+    let e = OnnxDepth::open(OnnxDepthConfig {
+        output: "depth".into(),
+        ..config.clone()
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("no output 'depth'") && e.contains("predicted_depth"), "{e}");
+    let junk = tmp.path().join("junk.onnx");
+    std::fs::write(&junk, b"not a model at all").unwrap();
+    let e = OnnxDepth::open(OnnxDepthConfig {
+        model: junk,
+        ..config.clone()
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("junk.onnx") && e.contains("not a model"), "{e}");
+    let e = OnnxDepth::open(OnnxDepthConfig {
+        model: tmp.path().join("missing.onnx"),
+        ..config
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("missing.onnx"), "{e}");
+}
+
+#[test]
+fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A 64×64 mask: a couch, a chair and a vase.
+    let mut ids = vec![0u32; 64 * 64];
+    for (id, (x0, x1, y0, y1)) in [(1, (4, 30, 10, 40)), (2, (34, 60, 20, 50)), (3, (5, 20, 45, 60))] {
+        for y in y0..y1 {
+            for x in x0..x1 {
+                ids[y * 64 + x] = id;
+            }
+        }
+    }
+    let (mask, labels, model) = (
+        tmp.path().join("mask.png"),
+        tmp.path().join("labels.json"),
+        tmp.path().join("seg.onnx"),
+    );
+    write_ids(&mask, 64, &ids);
+    std::fs::write(&labels, r#"{"labels": {"1": "couch", "2": "chair", "3": "vase"}}"#).unwrap();
+    make(&[Path::new("yolo-seg-memorised"), &mask, &labels, &model]);
+    let config = OnnxSegmenterConfig {
+        input_size: 64,
+        runtime: Some(runtime()),
+        ..OnnxSegmenterConfig::new(&model)
+    };
+    // Class names from the model's metadata, or from the file beside it: the same.
+    let segmenter = OnnxSegmenter::open(config.clone()).unwrap();
+    assert_eq!(segmenter.class_names(), ["chair", "couch", "vase", "person"]);
+    let beside = OnnxSegmenter::open(OnnxSegmenterConfig {
+        classes: Some(tmp.path().join("seg.onnx.names.json")),
+        ..config.clone()
+    })
+    .unwrap();
+    assert_eq!(beside.class_names(), segmenter.class_names());
+
+    let grey = vec![128u8; 64 * 64 * 4];
+    let found = segmenter
+        .segment(&Picture {
+            width: 64,
+            height: 64,
+            rgba: &grey,
+        })
+        .unwrap();
+    // The duplicate is suppressed and the person is below the confidence threshold.
+    let classes: Vec<&str> = found.iter().map(|d| d.class.as_str()).collect();
+    assert_eq!(classes, ["couch", "chair", "vase"]);
+    let painted = instances_from(&found, 64, 64, &Vocabulary::builtin(), 16);
+    assert_eq!(
+        painted.labels,
+        BTreeMap::from([(1, "sofa".into()), (2, "dining_chair".into()), (3, "vase".into())])
+    );
+    assert_eq!(painted.instances, ids);
+    assert!(painted.notes.is_empty(), "{:?}", painted.notes);
+
+    // A 64×48 picture sits in the input at rows 8 … 56: its pixel (x, y) is input pixel (x, y + 8).
+    let wide = vec![128u8; 64 * 48 * 4];
+    let found = segmenter
+        .segment(&Picture {
+            width: 64,
+            height: 48,
+            rgba: &wide,
+        })
+        .unwrap();
+    let painted = instances_from(&found, 64, 48, &Vocabulary::builtin(), 16);
+    for y in 0..48 {
+        for x in 0..64 {
+            assert_eq!(painted.instances[y * 64 + x], ids[(y + 8) * 64 + x], "({x}, {y})");
+        }
+    }
+    // A wrong class list is named against the model's outputs.
+    let three = tmp.path().join("three.txt");
+    std::fs::write(&three, "a\nb\nc\n").unwrap();
+    let wrong = OnnxSegmenter::open(OnnxSegmenterConfig {
+        classes: Some(three),
+        ..config
+    })
+    .unwrap();
+    let e = wrong
+        .segment(&Picture {
+            width: 64,
+            height: 64,
+            rgba: &grey,
+        })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("3 class names"), "{e}");
+}
+
+#[test]
+fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_give() {
+    let (cat, index) = fixtures::shared_builtin_index(Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    let g = source
+        .guide(&GuideRequest {
+            prompt: "a living room".into(),
+            seed: 5,
+            size: 256,
+            ..Default::default()
+        })
+        .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    imaginarium_workers::output::write_observation(dir, &g.observation).unwrap();
+    let (depth_model, seg_model) = (dir.join("depth.onnx"), dir.join("seg.onnx"));
+    make(&[Path::new("depth-memorised"), &dir.join("guide_depth.png"), &depth_model]);
+    make(&[
+        Path::new("yolo-seg-memorised"),
+        &dir.join("guide_instances.png"),
+        &dir.join("guide_labels.json"),
+        &seg_model,
+    ]);
+    let runtime = runtime();
+    let config = PerceptionConfig {
+        depth: Some(DepthBackendConfig::Onnx(OnnxDepthConfig {
+            input_size: [256, 256],
+            runtime: Some(runtime.clone()),
+            ..OnnxDepthConfig::new(&depth_model)
+        })),
+        segmentation: Some(SegmentationBackendConfig::Onnx(OnnxSegmenterConfig {
+            input_size: 256,
+            runtime: Some(runtime),
+            ..OnnxSegmenterConfig::new(&seg_model)
+        })),
+        // The exact mask keeps every sliver; so must the segmenter's, for the layouts to agree.
+        min_mask_pixels: 1,
+        ..Default::default()
+    };
+    let k = g.observation.intrinsics;
+    let fov = (2.0 * (k.height as f32 / 2.0 / k.fy).atan()).to_degrees();
+    let records = imaginarium_indexer::ingest::read_catalog(&cat).unwrap();
+    let perception = ModelPerception::with_vocabulary(&config, Vocabulary::for_records(&records)).unwrap();
+    let seen = perception
+        .perceive(&ImageGuideFiles {
+            image: dir.join("guide.png"),
+            fov_deg: Some(fov),
+            ..Default::default()
+        })
+        .unwrap();
+    let exact = load_observation(&ImageGuideFiles {
+        image: dir.join("guide.png"),
+        depth: Some(dir.join("guide_depth.png")),
+        instances: Some(dir.join("guide_instances.png")),
+        labels: Some(dir.join("guide_labels.json")),
+        ..Default::default()
+    })
+    .unwrap();
+
+    // The same depth, the same masks under ids in score order, the same categories.
+    assert!(seen.depth.iter().zip(&exact.depth).all(|(a, b)| (a - b).abs() < 1e-5));
+    let present: Vec<u32> = exact
+        .labels
+        .keys()
+        .copied()
+        .filter(|id| exact.instances.contains(id))
+        .collect();
+    let rank: BTreeMap<u32, u32> = present.iter().enumerate().map(|(r, &id)| (id, r as u32 + 1)).collect();
+    for (i, (&s, &e)) in seen.instances.iter().zip(&exact.instances).enumerate() {
+        assert_eq!(s, rank.get(&e).copied().unwrap_or(0), "pixel {i}");
+    }
+    for (id, r) in &rank {
+        assert_eq!(seen.labels[r], exact.labels[id], "instance {id}");
+    }
+    assert!((seen.intrinsics.fx - exact.intrinsics.fx).abs() < 1e-3);
+
+    let pipeline = Pipeline::open(&cat, &index).unwrap();
+    let (from_files, _) = pipeline.run(&exact, 5, "files").unwrap();
+    let (from_models, _) = pipeline.run(&seen, 5, "models").unwrap();
+    let placed = |l: &imaginarium_shared::layout::Layout| {
+        let mut v: Vec<(String, String, [i64; 3])> = l
+            .objects
+            .iter()
+            .map(|o| {
+                let t = o.translation;
+                let mm = |v: f32| (v * 1000.0).round() as i64;
+                (o.category.clone(), o.asset_id.clone(), [mm(t.x), mm(t.y), mm(t.z)])
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    assert!(from_files.objects.len() >= 3);
+    let (a, b) = (placed(&from_files), placed(&from_models));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!((&x.0, &x.1), (&y.0, &y.1));
+        assert!(x.2.iter().zip(&y.2).all(|(p, q)| (p - q).abs() <= 2), "{x:?} vs {y:?}");
+    }
+    let backends = &from_models.provenance.backends;
+    assert!(backends["depth"].starts_with("onnx depth.onnx blake3:"), "{backends:?}");
+    assert!(
+        backends["segmentation"].starts_with("onnx yolo-seg seg.onnx blake3:"),
+        "{backends:?}"
+    );
+    assert_eq!(backends["labels"], "catalog vocabulary");
+    assert_eq!(from_files.provenance.backends["depth"], "files");
+
+    // Without a model or a file for a stage, the error says what to add or configure.
+    let none = ModelPerception::with_vocabulary(&PerceptionConfig::default(), Vocabulary::builtin()).unwrap();
+    let e = none
+        .perceive(&ImageGuideFiles {
+            image: dir.join("guide.png"),
+            fov_deg: Some(60.0),
+            ..Default::default()
+        })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--depth FILE") && e.contains("[perception.depth]"), "{e}");
+}
