@@ -66,6 +66,7 @@ fn compose_and_kubernetes_manifests_parse_and_match_the_binary() {
         [
             "ConfigMap",
             "PersistentVolumeClaim",
+            "PersistentVolumeClaim",
             "StatefulSet",
             "Service",
             "Deployment",

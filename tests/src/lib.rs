@@ -4,6 +4,7 @@
 //! crates' integration tests share ([`fixtures`]).
 
 pub mod fixtures;
+pub mod http_server;
 
 pub mod fuzz {
     //! One function per fuzz target. Each takes arbitrary bytes, must never panic, and asserts the

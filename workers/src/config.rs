@@ -1,5 +1,5 @@
-//! `imaginarium.toml`: the settings a deployment chooses once — today the perception backend of
-//! each stage. Read from the file named by `--config` or `IMAGINARIUM_CONFIG`, else from
+//! `imaginarium.toml`: the settings a deployment chooses once — the guide source of prompt jobs
+//! and the perception backend of each stage. Read from the file named by `--config` or `IMAGINARIUM_CONFIG`, else from
 //! `imaginarium.toml` in the working folder if there is one; relative paths in it are taken from
 //! the file's folder. Command-line flags (`--depth-model`, `--segmentation-model`) override it.
 
@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::guide::http_images::HttpImagesConfig;
 use crate::guide::models::PerceptionConfig;
+use crate::guide::registry::GuideSourceKind;
 use crate::{PipelineError, Result};
 
 /// The file looked for in the working folder when none is named.
@@ -19,7 +21,21 @@ const MAX_CONFIG_BYTES: u64 = 1 << 20;
 #[serde(deny_unknown_fields)]
 pub struct Config {
     #[serde(default)]
+    pub guide: GuideSection,
+    #[serde(default)]
     pub perception: PerceptionConfig,
+}
+
+/// `[guide]`: where prompt jobs' pictures come from.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GuideSection {
+    /// The source of prompt jobs' guides (`--guide-source` overrides it; `procedural` if neither).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<GuideSourceKind>,
+    /// The OpenAI-compatible image generator of the `http-images` source.
+    #[serde(default, rename = "http-images", skip_serializing_if = "Option::is_none")]
+    pub http_images: Option<HttpImagesConfig>,
 }
 
 impl Config {

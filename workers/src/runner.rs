@@ -15,6 +15,7 @@ use imaginarium_shared::timings::{Stage, StageTimings};
 use crate::Result;
 use crate::dataset::DatasetWriter;
 use crate::dataset::parts::{PartWriter, worker_name};
+use crate::guide::http_images::HttpImagesConfig;
 use crate::guide::image::ImageGuideFiles;
 use crate::guide::models::PerceptionConfig;
 use crate::guide::registry::{GuideSourceKind, PerceptionKind, SourceConfig};
@@ -45,6 +46,8 @@ pub struct GuideConfig {
     pub perception: PerceptionKind,
     /// The models of the `models` perception, loaded once per runner.
     pub models: PerceptionConfig,
+    /// The image generator of the `http-images` source.
+    pub http_images: Option<HttpImagesConfig>,
 }
 
 impl Default for GuideConfig {
@@ -53,6 +56,7 @@ impl Default for GuideConfig {
             prompts: GuideSourceKind::Procedural,
             perception: PerceptionKind::Models,
             models: PerceptionConfig::default(),
+            http_images: None,
         }
     }
 }
@@ -95,6 +99,7 @@ impl JobRunner {
             catalog,
             perception: guides.perception,
             models: &guides.models,
+            http_images: guides.http_images.as_ref(),
         };
         let prompted = guides.prompts.open(&config)?;
         let images = GuideSourceKind::Image.open(&config)?;

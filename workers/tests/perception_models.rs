@@ -352,3 +352,55 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
         .to_string();
     assert!(e.contains("--depth FILE") && e.contains("[perception.depth]"), "{e}");
 }
+
+#[test]
+fn a_guide_whose_segmenter_names_no_room_surfaces_still_has_its_floor_and_walls() {
+    use imaginarium_workers::scene::{FLOOR_ID, WALL_ID};
+    let (cat, _) = fixtures::shared_builtin_index(Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    for (prompt, seed) in [("a bedroom", 2), ("an office with a desk and a bookshelf", 7)] {
+        let g = source
+            .guide(&GuideRequest {
+                prompt: prompt.into(),
+                seed,
+                size: 256,
+                ..Default::default()
+            })
+            .unwrap();
+        // What a COCO segmenter sees: objects only; floor and walls are unmasked background.
+        let mut bare = g.observation.clone();
+        for id in bare.instances.iter_mut() {
+            if *id == FLOOR_ID || *id == WALL_ID {
+                *id = 0;
+            }
+        }
+        bare.labels.retain(|_, l| l != "floor" && l != "wall");
+        let priors = Default::default();
+        let full = imaginarium_workers::analysis::analyse(&g.observation, &priors, seed).unwrap();
+        let seen = imaginarium_workers::analysis::analyse(&bare, &priors, seed).unwrap();
+        assert!(
+            (full.camera.position.z - seen.camera.position.z).abs() < 0.02,
+            "{prompt}"
+        );
+        assert!(!full.room.walls.is_empty(), "{prompt}");
+        // Each wall as the camera sees it (the world frame follows the first wall found): its
+        // normal in camera axes and its distance from the camera.
+        let as_seen = |a: &imaginarium_workers::analysis::SceneAnalysis| -> Vec<(glam::Vec3, f32)> {
+            a.room
+                .walls
+                .iter()
+                .map(|w| {
+                    let n = a.camera.rotation.inverse() * w.plane.normal;
+                    (n, w.plane.signed_distance(a.camera.position))
+                })
+                .collect()
+        };
+        let walls = as_seen(&seen);
+        for (n, d) in as_seen(&full) {
+            let twin = walls
+                .iter()
+                .any(|(m, e)| m.dot(n) > 5f32.to_radians().cos() && (e - d).abs() < 0.05);
+            assert!(twin, "{prompt}: wall {n} at {d} m not among {walls:?}");
+        }
+    }
+}

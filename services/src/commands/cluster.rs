@@ -99,9 +99,10 @@ pub struct LibraryArgs {
     /// job with the reason, before they are decoded.
     #[arg(long, env = "IMAGINARIUM_MAX_GUIDE_PIXELS", default_value_t = imaginarium_workers::guide::image::DEFAULT_MAX_GUIDE_PIXELS)]
     pub max_guide_pixels: u64,
-    /// Where prompt jobs' guides come from.
-    #[arg(long, value_enum, env = "IMAGINARIUM_GUIDE_SOURCE", default_value_t = GuideSourceKind::Procedural)]
-    pub guide_source: GuideSourceKind,
+    /// Where prompt jobs' guides come from (default: `[guide] source` of imaginarium.toml, else
+    /// procedural).
+    #[arg(long, value_enum, env = "IMAGINARIUM_GUIDE_SOURCE")]
+    pub guide_source: Option<GuideSourceKind>,
     /// How image jobs' pictures are seen: `models` takes each stage from the job's files where
     /// given, else from the configured model; `exact-files` only from the files.
     #[arg(long, value_enum, env = "IMAGINARIUM_PERCEPTION", default_value_t = PerceptionKind::Models)]
@@ -122,10 +123,15 @@ impl LibraryArgs {
     fn runner(&self, dataset: &Path, input_roots: &[PathBuf]) -> anyhow::Result<JobRunner> {
         ensure_catalog(&self.catalog)?;
         ensure_index(&self.catalog, &self.index)?;
+        let config = self.models.load()?;
         let guides = GuideConfig {
-            prompts: self.guide_source,
+            prompts: self
+                .guide_source
+                .or(config.guide.source)
+                .unwrap_or(GuideSourceKind::Procedural),
             perception: self.perception,
-            models: self.models.perception()?,
+            models: config.perception,
+            http_images: config.guide.http_images,
         };
         let mut runner = JobRunner::new(&self.catalog, &self.index, dataset, guides)?;
         runner.roots.inputs.extend(input_roots.iter().cloned());

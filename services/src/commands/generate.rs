@@ -9,9 +9,10 @@ use imaginarium_workers::evaluate::harness::{
     EvalConfig, EvalLevel, EvalLibrary, EvalPerception, Evaluation, FidelityReport, FidelityTable, RefinementAblation,
     RotationRow, median,
 };
+use imaginarium_workers::guide::GuideRequest;
 use imaginarium_workers::guide::perception::{DepthError, ErrorKind, PerceptionLevel};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
-use imaginarium_workers::guide::{GuideRequest, GuideSource};
+use imaginarium_workers::guide::registry::{GuideSourceKind, PerceptionKind, SourceConfig};
 use imaginarium_workers::output::export::SceneFormat;
 use imaginarium_workers::output::folder::{SceneOutput, write_scene};
 use imaginarium_workers::output::scene_glb::{MeshStorage, SceneContext};
@@ -49,6 +50,13 @@ pub struct Args {
     /// Scene files to write (comma-separated); layout.json is always written.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = SceneFormat::DEFAULT.to_vec())]
     formats: Vec<SceneFormat>,
+    /// Where the guide comes from: the procedural composer (default: `[guide] source` of
+    /// imaginarium.toml, else procedural), or `http-images`, an OpenAI-compatible image generator
+    /// whose picture the configured perception models read (docs/backends.md).
+    #[arg(long, value_enum, env = "IMAGINARIUM_GUIDE_SOURCE")]
+    guide_source: Option<GuideSourceKind>,
+    #[command(flatten)]
+    backends: super::perception_args::PerceptionArgs,
 }
 
 /// The catalog's index, built on first use.
@@ -70,7 +78,17 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     ensure_catalog(&a.catalog)?;
     ensure_index(&a.catalog, &a.index)?;
     let mut pipeline = Pipeline::open(&a.catalog, &a.index)?;
-    let mut source = ProceduralGuide::new(a.guide_catalog.as_ref().unwrap_or(&a.catalog))?;
+    let config = a.backends.load()?;
+    let kind = a
+        .guide_source
+        .or(config.guide.source)
+        .unwrap_or(GuideSourceKind::Procedural);
+    let mut source = kind.open(&SourceConfig {
+        catalog: a.guide_catalog.as_ref().unwrap_or(&a.catalog),
+        perception: PerceptionKind::Models,
+        models: &config.perception,
+        http_images: config.guide.http_images.as_ref(),
+    })?;
     let guide = source.guide(&GuideRequest {
         prompt: a.prompt.clone(),
         seed: a.seed,

@@ -1,4 +1,4 @@
-//! The perception flags every command that reads user guides shares: the configuration file and
+//! The backend flags every command that makes or reads guides shares: the configuration file and
 //! per-stage model overrides (`docs/backends.md`).
 
 use std::path::PathBuf;
@@ -26,13 +26,22 @@ pub struct PerceptionArgs {
 }
 
 impl PerceptionArgs {
-    /// The configured perception with the flags applied.
-    pub fn perception(&self) -> anyhow::Result<PerceptionConfig> {
-        let (config, file) = Config::load(self.config.as_deref())?;
+    /// The configuration with the flags applied.
+    pub fn load(&self) -> anyhow::Result<Config> {
+        let (mut config, file) = Config::load(self.config.as_deref())?;
         if let Some(file) = file {
             tracing::info!(config = %file.display(), "configuration read");
         }
-        let mut p = config.perception;
+        config.perception = self.apply(config.perception);
+        Ok(config)
+    }
+
+    /// The configured perception with the flags applied.
+    pub fn perception(&self) -> anyhow::Result<PerceptionConfig> {
+        Ok(self.load()?.perception)
+    }
+
+    fn apply(&self, mut p: PerceptionConfig) -> PerceptionConfig {
         if let Some(model) = &self.depth_model {
             p.depth = Some(match p.depth {
                 Some(d) => d.with_model(model),
@@ -45,6 +54,6 @@ impl PerceptionArgs {
                 None => SegmentationBackendConfig::Onnx(OnnxSegmenterConfig::new(model)),
             });
         }
-        Ok(p)
+        p
     }
 }

@@ -65,6 +65,11 @@ pub struct SceneAnalysis {
 /// metadata), the stand-in for the paper's VLM question "is this supported by the floor?".
 pub type PlacementPriors = BTreeMap<String, Vec<Placement>>;
 
+/// Fewest wall-labelled points taken as the guide's wall mask.
+const MIN_WALL_POINTS: usize = 200;
+/// Height above the floor from which unmasked points may be wall.
+const OFF_FLOOR_M: f32 = 0.15;
+
 fn is_surface(label: &str) -> bool {
     label == "floor" || label == "wall" || label == "ceiling"
 }
@@ -247,11 +252,22 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
     })?;
     let floor_cam = floor_cam.facing(Vec3::ZERO);
     let up_cam = floor_cam.normal;
-    let wall_pts: Vec<Vec3> = points
+    let labelled_walls: Vec<Vec3> = points
         .iter()
         .filter(|(_, id)| label(*id) == "wall")
         .map(|(p, _)| *p)
         .collect();
+    let wall_pts = if labelled_walls.len() >= MIN_WALL_POINTS {
+        labelled_walls
+    } else {
+        // No wall mask (a segmenter trained on COCO names no walls): the walls are among what no
+        // mask covers, off the floor.
+        points
+            .iter()
+            .filter(|(p, id)| *id == 0 && floor_cam.signed_distance(*p) > OFF_FLOOR_M)
+            .map(|(p, _)| *p)
+            .collect()
+    };
     let walls_cam = planes::perpendicular_walls(&wall_pts, up_cam, seed);
     // World frame: z = up; x along the first wall (its normal is −y), or the camera's right.
     let x_dir = walls_cam

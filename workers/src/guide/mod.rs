@@ -3,6 +3,7 @@
 //! of a procedural scene travels beside it, for the evaluation alone.
 
 pub mod backends;
+pub mod http_images;
 pub mod image;
 pub mod models;
 pub mod noise;

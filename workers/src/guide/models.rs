@@ -103,8 +103,15 @@ impl Perception for ModelPerception {
     }
 
     fn perceive(&self, files: &ImageGuideFiles) -> Result<Observation> {
+        self.perceive_picture(read_picture(files)?, files)
+    }
+}
+
+impl ModelPerception {
+    /// The observation of a picture already in memory (a generated one), with whatever files
+    /// beside it `files` names.
+    pub fn perceive_picture(&self, img: image::RgbaImage, files: &ImageGuideFiles) -> Result<Observation> {
         let limit = files.pixel_limit();
-        let img = read_picture(files)?;
         let (width, height) = img.dimensions();
         let picture = Picture {
             width,
@@ -152,7 +159,11 @@ impl Perception for ModelPerception {
                 if found.labels.is_empty() {
                     return Err(PipelineError::Input(format!(
                         "the segmenter found no object of the catalog's categories in {} ({})",
-                        files.image.display(),
+                        if files.image.as_os_str().is_empty() {
+                            "the picture".into()
+                        } else {
+                            files.image.display().to_string()
+                        },
                         summary(&detections)
                     )));
                 }

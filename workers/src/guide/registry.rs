@@ -5,6 +5,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use super::http_images::{HttpImageGuide, HttpImagesConfig};
 use super::image::{ExactFiles, ImageGuide};
 use super::models::{ModelPerception, PerceptionConfig};
 use super::procedural::ProceduralGuide;
@@ -20,6 +21,9 @@ pub enum GuideSourceKind {
     Procedural,
     /// A user's image, seen through a perception backend.
     Image,
+    /// A picture drawn for the prompt by an OpenAI-compatible image generator
+    /// (`[guide.http-images]`), seen through the `models` perception.
+    HttpImages,
 }
 
 /// A perception backend by name.
@@ -43,9 +47,11 @@ pub struct SourceConfig<'a> {
     pub perception: PerceptionKind,
     /// The models of the `models` perception.
     pub models: &'a PerceptionConfig,
+    /// The image generator of the `http-images` source.
+    pub http_images: Option<&'a HttpImagesConfig>,
 }
 
-crate::names::named_enum!(GuideSourceKind, "a guide source", [Procedural => "procedural", Image => "image"]);
+crate::names::named_enum!(GuideSourceKind, "a guide source", [Procedural => "procedural", Image => "image", HttpImages => "http-images"]);
 crate::names::named_enum!(PerceptionKind, "a perception backend", [ExactFiles => "exact-files", Models => "models"]);
 
 impl GuideSourceKind {
@@ -55,6 +61,17 @@ impl GuideSourceKind {
             GuideSourceKind::Image => Box::new(ImageGuide {
                 perception: config.perception.open(config)?,
             }),
+            GuideSourceKind::HttpImages => {
+                let endpoint = config.http_images.ok_or_else(|| {
+                    PipelineError::Input(
+                        "the http-images guide source needs [guide.http-images] with base_url and model in imaginarium.toml (docs/backends.md)".into(),
+                    )
+                })?;
+                Box::new(HttpImageGuide::open(
+                    endpoint,
+                    ModelPerception::open(config.models, config.catalog)?,
+                )?)
+            }
         })
     }
 }
@@ -90,7 +107,7 @@ mod tests {
             assert_eq!(serde_json::to_value(k).unwrap(), k.name());
         }
         let e = "dreams".parse::<GuideSourceKind>().unwrap_err();
-        assert!(e.contains("procedural, image"), "{e}");
+        assert!(e.contains("procedural, image, http-images"), "{e}");
     }
 
     #[test]
@@ -100,6 +117,7 @@ mod tests {
             catalog: Path::new("/nonexistent"),
             perception: PerceptionKind::ExactFiles,
             models: &models,
+            http_images: None,
         };
         let mut source = GuideSourceKind::Image.open(&config).unwrap();
         assert_eq!(source.name(), "image");
@@ -116,5 +134,7 @@ mod tests {
         assert!(e.contains("/nonexistent/guide.png"), "{e}");
         let e = open_source("dreams", &config).err().unwrap().to_string();
         assert!(e.contains("known: procedural, image"), "{e}");
+        let e = GuideSourceKind::HttpImages.open(&config).err().unwrap().to_string();
+        assert!(e.contains("[guide.http-images]"), "{e}");
     }
 }

@@ -7,6 +7,7 @@
 //! No model weights ship with the project. The tests run small models in the real export layouts
 //! that `tests/fixtures/onnx/make_perception_models.py` writes.
 
+pub mod http;
 pub mod onnx_depth;
 pub mod onnx_model;
 pub mod onnx_segmenter;

@@ -1,0 +1,225 @@
+//! Plain RGB guides through the binary, as a user runs it: `reconstruct --image` with perception
+//! models from `imaginarium.toml`, and `generate --guide-source http-images` against an
+//! OpenAI-compatible image server on 127.0.0.1 — both write the usual scene folder. The models are
+//! small ONNX files in the real export layouts that have memorised one procedural guide, and the
+//! server answers that guide's picture, so both must give back the layout the guide's own files give.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use imaginarium_tests::http_server::{json, serve};
+
+fn layout(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("layout.json")).unwrap()).unwrap()
+}
+
+/// (category, asset, translation in mm) of every object, sorted.
+fn placed(layout: &serde_json::Value) -> Vec<(String, String, [i64; 3])> {
+    let mut v: Vec<_> = layout["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| {
+            let t = &o["translation"];
+            let mm = |i: usize| (t[i].as_f64().unwrap() * 1000.0).round() as i64;
+            (
+                o["category"].as_str().unwrap().to_owned(),
+                o["asset_id"].as_str().unwrap().to_owned(),
+                [mm(0), mm(1), mm(2)],
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn make_model(args: &[&Path]) {
+    let script = common::repo().join("tests/fixtures/onnx/make_perception_models.py");
+    let out = Command::new("python3").arg(script).args(args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
+    let (catalog, index) = common::fixture();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let run = |args: &[&str]| {
+        let out = Command::new(common::exe())
+            .args(args)
+            .arg("--catalog")
+            .arg(&catalog)
+            .arg("--index")
+            .arg(&index)
+            .current_dir(dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let prompt = "a bedroom with a bed and a nightstand";
+    run(&[
+        "generate",
+        "--prompt",
+        prompt,
+        "--seed",
+        "3",
+        "--size",
+        "256",
+        "--out",
+        "procedural",
+    ]);
+    let guide = dir.join("procedural");
+    make_model(&[
+        Path::new("depth-memorised"),
+        &guide.join("guide_depth.png"),
+        &dir.join("depth.onnx"),
+    ]);
+    make_model(&[
+        Path::new("yolo-seg-memorised"),
+        &guide.join("guide_instances.png"),
+        &guide.join("guide_labels.json"),
+        &dir.join("seg.onnx"),
+    ]);
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(guide.join("guide_labels.json")).unwrap()).unwrap();
+    let fy = labels["intrinsics"]["fy"].as_f64().unwrap();
+    let fov = (2.0 * (128.0 / fy).atan()).to_degrees();
+
+    // The picture the image server will draw: the procedural guide's.
+    use base64::Engine as _;
+    let picture = base64::engine::general_purpose::STANDARD.encode(std::fs::read(guide.join("guide.png")).unwrap());
+    let server = serve(vec![json(200, serde_json::json!({"data": [{"b64_json": picture}]}))]);
+    // imaginarium.toml in the working folder: read without being named.
+    std::fs::write(
+        dir.join("imaginarium.toml"),
+        format!(
+            r#"[guide.http-images]
+base_url = "{}"
+model = "test-painter"
+sizes = [256]
+
+[perception.depth]
+backend = "onnx"
+model = "depth.onnx"
+input_size = [256, 256]
+
+[perception.segmentation]
+backend = "onnx"
+model = "seg.onnx"
+input_size = 256
+
+[perception]
+min_mask_pixels = 1
+
+[perception.camera]
+fov_deg = {fov}
+"#,
+            server.url
+        ),
+    )
+    .unwrap();
+    // The reference: the guide's own files (depth in whole millimetres, as the models learnt it).
+    let g = |f: &str| guide.join(f).to_string_lossy().into_owned();
+    let (image, depth, ids, labels_file) = (
+        g("guide.png"),
+        g("guide_depth.png"),
+        g("guide_instances.png"),
+        g("guide_labels.json"),
+    );
+    run(&[
+        "reconstruct",
+        "--image",
+        &image,
+        "--depth",
+        &depth,
+        "--instances",
+        &ids,
+        "--labels",
+        &labels_file,
+        "--seed",
+        "3",
+        "--out",
+        "from_files",
+    ]);
+    let expected = placed(&layout(&dir.join("from_files")));
+    assert!(expected.len() >= 3, "{expected:?}");
+
+    // The picture alone.
+    std::fs::copy(guide.join("guide.png"), dir.join("room.png")).unwrap();
+    let said = run(&[
+        "reconstruct",
+        "--image",
+        "room.png",
+        "--seed",
+        "3",
+        "--out",
+        "from_picture",
+    ]);
+    assert!(said.contains("objects → from_picture"), "{said}");
+    let from_picture = layout(&dir.join("from_picture"));
+    assert!(dir.join("from_picture/scene.glb").is_file() && dir.join("from_picture/compare.png").is_file());
+    assert!(
+        from_picture["provenance"]["backends"]["depth"]
+            .as_str()
+            .unwrap()
+            .starts_with("onnx depth.onnx blake3:")
+    );
+
+    // A prompt drawn by the image server.
+    let said = run(&[
+        "generate",
+        "--guide-source",
+        "http-images",
+        "--prompt",
+        prompt,
+        "--seed",
+        "3",
+        "--size",
+        "256",
+        "--out",
+        "drawn",
+    ]);
+    assert!(said.contains("objects from"), "{said}");
+    let drawn = layout(&dir.join("drawn"));
+    assert!(!dir.join("drawn/truth_layout.json").exists());
+    assert_eq!(
+        drawn["provenance"]["backends"]["guide"],
+        format!("http-images test-painter at {}", server.url)
+    );
+    let request = &server.requests.lock().unwrap()[0];
+    let body: serde_json::Value = serde_json::from_str(&request.body).unwrap();
+    assert_eq!(
+        (body["prompt"].as_str(), body["size"].as_str()),
+        (Some(prompt), Some("256x256"))
+    );
+
+    for got in [placed(&from_picture), placed(&drawn)] {
+        assert_eq!(got.len(), expected.len(), "{got:?} vs {expected:?}");
+        for (g, e) in got.iter().zip(&expected) {
+            assert_eq!((&g.0, &g.1), (&e.0, &e.1));
+            assert_eq!(g.2, e.2, "{g:?} vs {e:?}");
+        }
+    }
+
+    // Without the models, the same picture is refused with what to configure.
+    std::fs::remove_file(dir.join("imaginarium.toml")).unwrap();
+    let out = Command::new(common::exe())
+        .args(["reconstruct", "--image", "room.png", "--out", "nothing", "--fov", "60"])
+        .arg("--catalog")
+        .arg(&catalog)
+        .arg("--index")
+        .arg(&index)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("[perception.depth]"), "{err}");
+}

@@ -1,0 +1,171 @@
+//! The OpenAI-compatible HTTP client and the `http-images` guide source against a real HTTP
+//! server on 127.0.0.1 (a small one in this file, answering what it is told to, as a busy, broken
+//! or hostile server would): retries on 503 and 429, errors that name what came back, a picture
+//! decoded from `b64_json`.
+
+use std::net::TcpListener;
+
+use imaginarium_tests::http_server::{json, serve};
+use imaginarium_workers::guide::backends::http::{HttpClient, HttpEndpoint};
+use imaginarium_workers::guide::http_images::{HttpImageGuide, HttpImagesConfig};
+use imaginarium_workers::guide::models::{ModelPerception, PerceptionConfig};
+use imaginarium_workers::guide::prompt::Vocabulary;
+
+fn fast(url: &str) -> HttpEndpoint {
+    HttpEndpoint {
+        backoff_s: 0.01,
+        timeout_s: 5.0,
+        ..HttpEndpoint::new(url, "test-model")
+    }
+}
+
+#[test]
+fn busy_servers_are_retried_and_broken_answers_are_named() {
+    // 503, then 429 with Retry-After, then the answer.
+    let server = serve(vec![
+        json(503, serde_json::json!({"error": {"message": "overloaded"}})),
+        (429, vec![("Retry-After", "0".into())], b"slow down".to_vec()),
+        json(200, serde_json::json!({"ok": true})),
+    ]);
+    // No key in the environment: no Authorization header.
+    let endpoint = HttpEndpoint {
+        api_key_env: "IMAGINARIUM_TEST_HTTP_KEY_UNSET".into(),
+        ..fast(&server.url)
+    };
+    let client = HttpClient::new(endpoint.clone()).unwrap();
+    let answer = client
+        .post_json("chat/completions", &serde_json::json!({"q": 1}))
+        .unwrap();
+    assert_eq!(answer["ok"], true);
+    let requests = server.requests.lock().unwrap().clone();
+    assert_eq!(requests.len(), 3);
+    assert!(
+        requests
+            .iter()
+            .all(|r| r.path == "/v1/chat/completions" && r.body == r#"{"q":1}"#)
+    );
+    assert!(!requests[0].headers.to_ascii_lowercase().contains("authorization"));
+
+    // Always 500: given up after the retries, with the server's own message.
+    let server = serve(vec![json(
+        500,
+        serde_json::json!({"error": {"message": "model crashed"}}),
+    )]);
+    let e = HttpClient::new(HttpEndpoint {
+        retries: 2,
+        ..fast(&server.url)
+    })
+    .unwrap()
+    .post_json("x", &serde_json::json!({}))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("HTTP 500: model crashed") && e.contains("after 3 tries"),
+        "{e}"
+    );
+    assert_eq!(server.requests.lock().unwrap().len(), 3);
+
+    // A 401 is not retried; garbage with 200 is named as such; nobody listening is named.
+    let server = serve(vec![json(401, serde_json::json!({"error": {"message": "bad key"}}))]);
+    let e = HttpClient::new(fast(&server.url))
+        .unwrap()
+        .post_json("x", &serde_json::json!({}))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("HTTP 401: bad key"), "{e}");
+    assert_eq!(server.requests.lock().unwrap().len(), 1);
+    let server = serve(vec![(200, vec![], b"<html>gateway</html>".to_vec())]);
+    let e = HttpClient::new(fast(&server.url))
+        .unwrap()
+        .post_json("x", &serde_json::json!({}))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not JSON") && e.contains("<html>gateway"), "{e}");
+    let huge = serve(vec![(200, vec![], vec![b' '; 5000])]);
+    let e = HttpClient::new(HttpEndpoint {
+        max_response_bytes: 1000,
+        ..fast(&huge.url)
+    })
+    .unwrap()
+    .post_json("x", &serde_json::json!({}))
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("over the limit of 1000 bytes"), "{e}");
+    let closed = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
+    let e = HttpClient::new(HttpEndpoint {
+        retries: 1,
+        ..fast(&format!("http://{closed}/v1"))
+    })
+    .unwrap()
+    .post_json("x", &serde_json::json!({}))
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains(&closed.to_string()) && e.contains("no answer"), "{e}");
+    // A server that takes the request and never answers: the timeout, named.
+    let hung = serve(vec![]);
+    let e = HttpClient::new(HttpEndpoint {
+        retries: 0,
+        timeout_s: 0.5,
+        ..fast(&hung.url)
+    })
+    .unwrap()
+    .post_json("x", &serde_json::json!({}))
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("no answer") && e.to_lowercase().contains("timeout"), "{e}");
+    // Only http:// endpoints.
+    assert!(HttpClient::new(fast("https://api.example.com/v1")).is_err());
+}
+
+#[test]
+fn the_image_generator_answers_a_picture_and_wrong_answers_are_named() {
+    let mut png = Vec::new();
+    let img = image::RgbImage::from_fn(32, 32, |x, y| image::Rgb([x as u8 * 8, y as u8 * 8, 77]));
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+    use base64::Engine as _;
+    let b64 = base64::engine::general_purpose::STANDARD.encode(&png);
+    let server = serve(vec![
+        json(200, serde_json::json!({"created": 1, "data": [{"b64_json": b64}]})),
+        json(200, serde_json::json!({"data": [{"url": "http://elsewhere/x.png"}]})),
+        json(200, serde_json::json!({"data": [{"b64_json": "bm90IGFuIGltYWdl"}]})),
+        json(200, serde_json::json!({"data": [{"b64_json": b64}]})),
+    ]);
+    let config = HttpImagesConfig {
+        endpoint: fast(&server.url),
+        send_seed: true,
+        sizes: vec![32, 1024],
+    };
+    // No perception models: a picture can still be fetched; making a guide of it names what is
+    // missing.
+    let perception = ModelPerception::with_vocabulary(&PerceptionConfig::default(), Vocabulary::builtin()).unwrap();
+    let mut guide = HttpImageGuide::open(&config, perception).unwrap();
+    let picture = guide.picture("a cozy bedroom", 32, 7).unwrap();
+    assert_eq!(picture.dimensions(), (32, 32));
+    assert_eq!(picture.get_pixel(3, 2).0, [24, 16, 77, 255]);
+    let requests = server.requests.lock().unwrap().clone();
+    let body: serde_json::Value = serde_json::from_str(&requests[0].body).unwrap();
+    assert_eq!(requests[0].path, "/v1/images/generations");
+    assert_eq!(body["prompt"], "a cozy bedroom");
+    assert_eq!((body["size"].as_str(), body["seed"].as_u64()), (Some("32x32"), Some(7)));
+    assert_eq!(body["response_format"], "b64_json");
+    let e = guide.picture("x", 32, 0).unwrap_err().to_string();
+    assert!(e.contains("no data[0].b64_json"), "{e}");
+    let e = guide.picture("x", 32, 0).unwrap_err().to_string();
+    assert!(e.contains("does not decode"), "{e}");
+    // The 32×32 picture again, asked for at 1024: the wrong size, named.
+    let e = guide.picture("x", 1024, 0).unwrap_err().to_string();
+    assert!(e.contains("32×32") && e.contains("1024×1024"), "{e}");
+    assert!(guide.picture("x", 100, 0).unwrap_err().to_string().contains("not 100"));
+    use imaginarium_workers::guide::GuideSource;
+    let e = guide
+        .guide(&imaginarium_workers::guide::GuideRequest {
+            prompt: String::new(),
+            size: 32,
+            ..Default::default()
+        })
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("needs a prompt"), "{e}");
+}
