@@ -41,6 +41,53 @@ fn make_model(args: &[&Path]) {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
+/// Writes models that have memorised the guide in `guide` into `dir` (`depth.onnx`, `seg.onnx`)
+/// and returns the guide camera's vertical field of view in degrees.
+fn memorise(guide: &Path, dir: &Path) -> f64 {
+    make_model(&[
+        Path::new("depth-memorised"),
+        &guide.join("guide_depth.png"),
+        &dir.join("depth.onnx"),
+    ]);
+    make_model(&[
+        Path::new("yolo-seg-memorised"),
+        &guide.join("guide_instances.png"),
+        &guide.join("guide_labels.json"),
+        &dir.join("seg.onnx"),
+    ]);
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(guide.join("guide_labels.json")).unwrap()).unwrap();
+    let fy = labels["intrinsics"]["fy"].as_f64().unwrap();
+    (2.0 * (128.0 / fy).atan()).to_degrees()
+}
+
+/// `imaginarium.toml` for the memorising models and the image server at `url`.
+fn config(url: &str, fov: f64) -> String {
+    format!(
+        r#"[guide.http-images]
+base_url = "{url}"
+model = "test-painter"
+sizes = [256]
+
+[perception.depth]
+backend = "onnx"
+model = "depth.onnx"
+input_size = [256, 256]
+
+[perception.segmentation]
+backend = "onnx"
+model = "seg.onnx"
+input_size = 256
+
+[perception]
+min_mask_pixels = 1
+
+[perception.camera]
+fov_deg = {fov}
+"#
+    )
+}
+
 #[test]
 fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
     let (catalog, index) = common::fixture();
@@ -77,55 +124,13 @@ fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
         "procedural",
     ]);
     let guide = dir.join("procedural");
-    make_model(&[
-        Path::new("depth-memorised"),
-        &guide.join("guide_depth.png"),
-        &dir.join("depth.onnx"),
-    ]);
-    make_model(&[
-        Path::new("yolo-seg-memorised"),
-        &guide.join("guide_instances.png"),
-        &guide.join("guide_labels.json"),
-        &dir.join("seg.onnx"),
-    ]);
-    let labels: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(guide.join("guide_labels.json")).unwrap()).unwrap();
-    let fy = labels["intrinsics"]["fy"].as_f64().unwrap();
-    let fov = (2.0 * (128.0 / fy).atan()).to_degrees();
-
+    let fov = memorise(&guide, dir);
     // The picture the image server will draw: the procedural guide's.
     use base64::Engine as _;
     let picture = base64::engine::general_purpose::STANDARD.encode(std::fs::read(guide.join("guide.png")).unwrap());
     let server = serve(vec![json(200, serde_json::json!({"data": [{"b64_json": picture}]}))]);
     // imaginarium.toml in the working folder: read without being named.
-    std::fs::write(
-        dir.join("imaginarium.toml"),
-        format!(
-            r#"[guide.http-images]
-base_url = "{}"
-model = "test-painter"
-sizes = [256]
-
-[perception.depth]
-backend = "onnx"
-model = "depth.onnx"
-input_size = [256, 256]
-
-[perception.segmentation]
-backend = "onnx"
-model = "seg.onnx"
-input_size = 256
-
-[perception]
-min_mask_pixels = 1
-
-[perception.camera]
-fov_deg = {fov}
-"#,
-            server.url
-        ),
-    )
-    .unwrap();
+    std::fs::write(dir.join("imaginarium.toml"), config(&server.url, fov)).unwrap();
     // The reference: the guide's own files (depth in whole millimetres, as the models learnt it).
     let g = |f: &str| guide.join(f).to_string_lossy().into_owned();
     let (image, depth, ids, labels_file) = (
@@ -194,6 +199,11 @@ fov_deg = {fov}
         drawn["provenance"]["backends"]["guide"],
         format!("http-images test-painter at {}", server.url)
     );
+    // Each perception stage and the drawing are timed (and so in the worker's metrics).
+    let timings = &drawn["provenance"]["stage_timings_ms"];
+    for stage in ["guide", "perception_depth", "perception_segmentation", "analysis"] {
+        assert!(timings[stage].as_f64().is_some_and(|ms| ms > 0.0), "{stage}: {timings}");
+    }
     let request = &server.requests.lock().unwrap()[0];
     let body: serde_json::Value = serde_json::from_str(&request.body).unwrap();
     assert_eq!(

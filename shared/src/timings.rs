@@ -10,6 +10,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Stage {
+    /// The guide picture drawn by an image generator (`http-images`).
+    Guide,
+    /// Depth estimated from the picture by a depth model.
+    PerceptionDepth,
+    /// Instance masks and labels from the picture by a segmenter.
+    PerceptionSegmentation,
     /// Points, boxes, planes and the scene graph from the observation.
     Analysis,
     /// The depth's warp and scale corrected from the room and the assets' heights.
@@ -29,7 +35,10 @@ pub enum Stage {
 }
 
 impl Stage {
-    pub const ALL: [Stage; 12] = [
+    pub const ALL: [Stage; 15] = [
+        Stage::Guide,
+        Stage::PerceptionDepth,
+        Stage::PerceptionSegmentation,
         Stage::Analysis,
         Stage::DepthScale,
         Stage::ReconstructTotal,
@@ -47,6 +56,9 @@ impl Stage {
     /// The name in `layout.json` and in metric labels.
     pub fn name(self) -> &'static str {
         match self {
+            Stage::Guide => "guide",
+            Stage::PerceptionDepth => "perception_depth",
+            Stage::PerceptionSegmentation => "perception_segmentation",
             Stage::Analysis => "analysis",
             Stage::DepthScale => "depth_scale",
             Stage::ReconstructTotal => "reconstruct_total",

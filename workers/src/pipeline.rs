@@ -220,6 +220,7 @@ impl Pipeline {
             depth_correction,
             backends: observation.provenance.backends.clone(),
             violations: observation.provenance.notes.clone(),
+            stage_timings_ms: observation.provenance.timings.clone(),
             ..Default::default()
         };
         provenance.stage_timings_ms.insert_ms(Stage::Analysis, analysis_ms);

@@ -101,8 +101,14 @@ impl GuideSource for HttpImageGuide {
                 "the http-images guide source needs a prompt".into(),
             ));
         }
+        let t = std::time::Instant::now();
         let picture = self.picture(&request.prompt, request.size, request.seed)?;
+        let drawn_ms = t.elapsed().as_secs_f64() * 1e3;
         let mut observation = self.perception.perceive_picture(picture, &ImageGuideFiles::default())?;
+        observation
+            .provenance
+            .timings
+            .insert_ms(imaginarium_shared::timings::Stage::Guide, drawn_ms);
         let e = &self.config.endpoint;
         observation
             .provenance

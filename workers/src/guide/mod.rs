@@ -42,6 +42,8 @@ pub struct Observation {
 pub struct ObservationProvenance {
     pub backends: BTreeMap<String, String>,
     pub notes: Vec<String>,
+    /// The time of the stages that made the observation (an image generator, perception models).
+    pub timings: imaginarium_shared::timings::StageTimings,
 }
 
 impl ObservationProvenance {
@@ -58,7 +60,7 @@ impl ObservationProvenance {
             .collect();
         ObservationProvenance {
             backends,
-            notes: Vec::new(),
+            ..Default::default()
         }
     }
 }

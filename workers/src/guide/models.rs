@@ -9,6 +9,9 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::time::Instant;
+
+use imaginarium_shared::timings::{Stage, StageTimings};
 
 use serde::{Deserialize, Serialize};
 
@@ -118,8 +121,9 @@ impl ModelPerception {
             height,
             rgba: img.as_raw(),
         };
-        let mut provenance = ObservationProvenance::default();
-        let mut backend = |stage: &str, what: String| provenance.backends.insert(stage.to_owned(), what);
+        let mut backends = std::collections::BTreeMap::new();
+        let mut timings = StageTimings::default();
+        let mut backend = |stage: &str, what: String| backends.insert(stage.to_owned(), what);
         let depth = match (&files.depth, &self.depth) {
             (Some(path), _) => {
                 backend("depth", "files".into());
@@ -127,7 +131,10 @@ impl ModelPerception {
             }
             (None, Some(model)) => {
                 backend("depth", model.describe());
-                model.estimate(&picture)?
+                let t = Instant::now();
+                let depth = model.estimate(&picture)?;
+                timings.record(Stage::PerceptionDepth, t);
+                depth
             }
             (None, None) => {
                 return Err(missing(
@@ -154,7 +161,9 @@ impl ModelPerception {
             (None, Some(segmenter), _) => {
                 backend("segmentation", segmenter.describe());
                 backend("labels", "catalog vocabulary".into());
+                let t = Instant::now();
                 let detections = segmenter.segment(&picture)?;
+                timings.record(Stage::PerceptionSegmentation, t);
                 let found = instances_from(&detections, width, height, &self.vocabulary, self.min_mask_pixels);
                 if found.labels.is_empty() {
                     return Err(PipelineError::Input(format!(
@@ -183,7 +192,11 @@ impl ModelPerception {
                     .into(),
             )
         })?;
-        provenance.notes = notes;
+        let provenance = ObservationProvenance {
+            backends,
+            notes,
+            timings,
+        };
         let o = Observation {
             width,
             height,
