@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use imaginarium_tests::fixtures;
 use imaginarium_workers::guide::backends::onnx_depth::{OnnxDepth, OnnxDepthConfig};
+use imaginarium_workers::guide::backends::onnx_model::ExecutionProvider;
 use imaginarium_workers::guide::backends::onnx_segmenter::{OnnxSegmenter, OnnxSegmenterConfig};
 use imaginarium_workers::guide::backends::{
     DepthBackendConfig, DepthEstimator, Picture, SegmentationBackendConfig, Segmenter,
@@ -134,6 +135,15 @@ fn the_depth_backend_reads_a_depth_anything_layout_and_resizes_its_answer_back()
     .unwrap()
     .to_string();
     assert!(e.contains("junk.onnx") && e.contains("not a model"), "{e}");
+    // Asked for the GPU: used where the runtime has CUDA and a GPU, else refused with the reason
+    // (never run on the CPU unnoticed).
+    match OnnxDepth::open(OnnxDepthConfig {
+        execution_provider: ExecutionProvider::Cuda,
+        ..config.clone()
+    }) {
+        Ok(on_gpu) => assert!(on_gpu.describe().ends_with(" on cuda"), "{}", on_gpu.describe()),
+        Err(e) => assert!(e.to_string().contains("CUDA execution provider"), "{e}"),
+    }
     let e = OnnxDepth::open(OnnxDepthConfig {
         model: tmp.path().join("missing.onnx"),
         ..config

@@ -13,7 +13,7 @@ use image::imageops::FilterType;
 use ndarray::Array4;
 use serde::{Deserialize, Serialize};
 
-use super::onnx_model::{OnnxModel, Tensor};
+use super::onnx_model::{ExecutionProvider, OnnxModel, Tensor};
 use super::{DepthEstimator, Picture};
 use crate::{PipelineError, Result};
 
@@ -70,6 +70,9 @@ pub struct OnnxDepthConfig {
     /// Depth beyond this is no room's and is dropped (0, unknown).
     #[serde(default = "default_max_depth")]
     pub max_depth_m: f32,
+    /// Where the model runs (`cpu`, `cuda`).
+    #[serde(default)]
+    pub execution_provider: ExecutionProvider,
     /// `libonnxruntime.so` to load; `ORT_DYLIB_PATH` when unset.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub runtime: Option<PathBuf>,
@@ -115,6 +118,7 @@ impl OnnxDepthConfig {
             output_kind: DepthOutput::default(),
             unit_m: default_unit(),
             max_depth_m: default_max_depth(),
+            execution_provider: ExecutionProvider::default(),
             runtime: None,
         }
     }
@@ -173,6 +177,7 @@ impl OnnxDepth {
         let model = OnnxModel::open(
             &config.model,
             config.runtime.as_deref(),
+            config.execution_provider,
             &config.input,
             &[&config.output],
         )?;

@@ -6,11 +6,32 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use ndarray::Array4;
+use serde::{Deserialize, Serialize};
 
 use crate::{PipelineError, Result};
 
 /// Largest model file read: a ViT-L depth model is ≈ 1.3 GB.
 pub const MAX_MODEL_BYTES: u64 = 4 << 30;
+
+/// Where ONNX Runtime runs a model.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExecutionProvider {
+    #[default]
+    Cpu,
+    /// NVIDIA GPUs (the runtime must be a CUDA build, e.g. the `onnxruntime-gpu` wheel's); a model
+    /// that cannot be put there is refused rather than run on the CPU unnoticed.
+    Cuda,
+}
+
+impl ExecutionProvider {
+    fn name(self) -> &'static str {
+        match self {
+            ExecutionProvider::Cpu => "cpu",
+            ExecutionProvider::Cuda => "cuda",
+        }
+    }
+}
 
 /// An output tensor: its shape and values, row-major.
 #[derive(Debug, Clone, PartialEq)]
@@ -24,11 +45,18 @@ pub struct OnnxModel {
     session: Mutex<ort::session::Session>,
     /// The first 16 hex digits of the file's BLAKE3 hash.
     pub hash: String,
+    provider: ExecutionProvider,
 }
 
 impl OnnxModel {
-    /// Loads `path` and checks that it has the input and outputs named.
-    pub fn open(path: &Path, runtime: Option<&Path>, input: &str, outputs: &[&str]) -> Result<OnnxModel> {
+    /// Loads `path` onto `provider` and checks that it has the input and outputs named.
+    pub fn open(
+        path: &Path,
+        runtime: Option<&Path>,
+        provider: ExecutionProvider,
+        input: &str,
+        outputs: &[&str],
+    ) -> Result<OnnxModel> {
         let bad = |e: String| PipelineError::Backend(format!("{}: {e}", path.display()));
         let size = std::fs::metadata(path)
             .map_err(|e| bad(format!("cannot read the ONNX model: {e}")))?
@@ -38,8 +66,13 @@ impl OnnxModel {
         }
         let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read the ONNX model: {e}")))?;
         let env = imaginarium_indexer::features::onnx::environment(runtime).map_err(|e| bad(e.to_string()))?;
-        let session = ort::session::Session::builder(env)
-            .map_err(|e| bad(e.to_string()))?
+        let mut builder = ort::session::Session::builder(env).map_err(|e| bad(e.to_string()))?;
+        if provider == ExecutionProvider::Cuda {
+            builder = builder
+                .with_execution_providers([ort::ep::CUDA::default().build().error_on_failure()])
+                .map_err(|e| bad(format!("the CUDA execution provider cannot be used: {e}")))?;
+        }
+        let session = builder
             .commit_from_memory(&bytes)
             .map_err(|e| bad(format!("not a model ONNX Runtime can load: {e}")))?;
         if !session.inputs().iter().any(|i| i.name() == input) {
@@ -56,13 +89,17 @@ impl OnnxModel {
             path: path.to_path_buf(),
             session: Mutex::new(session),
             hash: blake3::hash(&bytes).to_hex()[..16].to_string(),
+            provider,
         })
     }
 
     /// The model file and its hash, as provenance records it.
     pub fn describe(&self, backend: &str) -> String {
         let file = self.path.file_name().map(|f| f.to_string_lossy()).unwrap_or_default();
-        format!("{backend} {file} blake3:{}", self.hash)
+        match self.provider {
+            ExecutionProvider::Cpu => format!("{backend} {file} blake3:{}", self.hash),
+            other => format!("{backend} {file} blake3:{} on {}", self.hash, other.name()),
+        }
     }
 
     pub fn path(&self) -> &Path {

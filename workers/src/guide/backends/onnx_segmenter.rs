@@ -10,7 +10,7 @@ use ndarray::Array4;
 use serde::{Deserialize, Serialize};
 
 use super::onnx_depth::rgb_image;
-use super::onnx_model::OnnxModel;
+use super::onnx_model::{ExecutionProvider, OnnxModel};
 use super::yolo_seg::{DecodeParams, Letterbox};
 use super::{Detection, Picture, Segmenter, parse_class_names};
 use crate::{PipelineError, Result};
@@ -55,6 +55,9 @@ pub struct OnnxSegmenterConfig {
     pub max_detections: usize,
     #[serde(default)]
     pub class_agnostic_nms: bool,
+    /// Where the model runs (`cpu`, `cuda`).
+    #[serde(default)]
+    pub execution_provider: ExecutionProvider,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub runtime: Option<PathBuf>,
 }
@@ -99,6 +102,7 @@ impl OnnxSegmenterConfig {
             mask_threshold: default_mask_threshold(),
             max_detections: default_max_detections(),
             class_agnostic_nms: false,
+            execution_provider: ExecutionProvider::default(),
             runtime: None,
         }
     }
@@ -138,6 +142,7 @@ impl OnnxSegmenter {
         let model = OnnxModel::open(
             &config.model,
             config.runtime.as_deref(),
+            config.execution_provider,
             &config.input,
             &[&config.detections, &config.prototypes],
         )?;
