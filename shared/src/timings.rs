@@ -16,6 +16,8 @@ pub enum Stage {
     PerceptionDepth,
     /// Instance masks and labels from the picture by a segmenter.
     PerceptionSegmentation,
+    /// Labels for the masks the segmenter named in no catalog word, from a vision-language model.
+    PerceptionLabels,
     /// Points, boxes, planes and the scene graph from the observation.
     Analysis,
     /// The depth's warp and scale corrected from the room and the assets' heights.
@@ -35,10 +37,11 @@ pub enum Stage {
 }
 
 impl Stage {
-    pub const ALL: [Stage; 15] = [
+    pub const ALL: [Stage; 16] = [
         Stage::Guide,
         Stage::PerceptionDepth,
         Stage::PerceptionSegmentation,
+        Stage::PerceptionLabels,
         Stage::Analysis,
         Stage::DepthScale,
         Stage::ReconstructTotal,
@@ -59,6 +62,7 @@ impl Stage {
             Stage::Guide => "guide",
             Stage::PerceptionDepth => "perception_depth",
             Stage::PerceptionSegmentation => "perception_segmentation",
+            Stage::PerceptionLabels => "perception_labels",
             Stage::Analysis => "analysis",
             Stage::DepthScale => "depth_scale",
             Stage::ReconstructTotal => "reconstruct_total",

@@ -169,3 +169,70 @@ fn the_image_generator_answers_a_picture_and_wrong_answers_are_named() {
         .to_string();
     assert!(e.contains("needs a prompt"), "{e}");
 }
+
+#[test]
+fn the_vision_language_model_names_boxes_from_the_catalogs_list_only() {
+    use imaginarium_workers::guide::backends::Picture;
+    use imaginarium_workers::guide::backends::http_vlm::{HttpVlm, HttpVlmConfig, Unnamed};
+    let reply = "```json\n{\"objects\": [{\"id\": 1, \"category\": \"Potted Plant\"}, {\"id\": 2, \"category\": \"none\"}, {\"id\": 3, \"category\": \"spaceship\"}, {\"id\": 9, \"category\": \"sofa\"}]}\n```";
+    let server = serve(vec![
+        json(
+            200,
+            serde_json::json!({"choices": [{"message": {"role": "assistant", "content": reply}}]}),
+        ),
+        json(
+            200,
+            serde_json::json!({"choices": [{"message": {"content": "I think it is a plant."}}]}),
+        ),
+        json(200, serde_json::json!({"id": "x"})),
+    ]);
+    let vlm = HttpVlm::open(&HttpVlmConfig {
+        endpoint: fast(&server.url),
+        max_boxes: 32,
+    })
+    .unwrap();
+    let rgba = vec![200u8; 16 * 8 * 4];
+    let picture = Picture {
+        width: 16,
+        height: 8,
+        rgba: &rgba,
+    };
+    let boxes: Vec<Unnamed> = (1..=4)
+        .map(|id| Unnamed {
+            id,
+            bounds: [0.0, 0.0, 4.0 * id as f32, 8.0],
+            class: "object".into(),
+        })
+        .collect();
+    let categories = vec!["potted_plant".to_owned(), "sofa".to_owned()];
+    let (naming, notes) = vlm.name(&picture, &boxes, &categories).unwrap();
+    assert_eq!(naming.get(&1), Some(&Some("potted_plant".to_owned())));
+    assert_eq!(naming.get(&2), Some(&None));
+    assert!(!naming.contains_key(&3) && !naming.contains_key(&4) && !naming.contains_key(&9));
+    let joined = notes.join(" | ");
+    assert!(joined.contains("instance 3 'spaceship'"), "{joined}");
+    assert!(joined.contains("did not name instance 4"), "{joined}");
+    assert!(joined.contains("instance 9, which was not asked"), "{joined}");
+    // What went out: the model, the catalog's categories, the boxes, the picture as a PNG.
+    let body: serde_json::Value = serde_json::from_str(&server.requests.lock().unwrap()[0].body).unwrap();
+    assert_eq!(body["model"], "test-model");
+    let text = body["messages"][1]["content"][0]["text"].as_str().unwrap();
+    assert!(
+        text.contains("potted_plant, sofa") && text.contains("3: box [0, 0, 12, 8]"),
+        "{text}"
+    );
+    let url = body["messages"][1]["content"][1]["image_url"]["url"].as_str().unwrap();
+    use base64::Engine as _;
+    let png = base64::engine::general_purpose::STANDARD
+        .decode(url.strip_prefix("data:image/png;base64,").unwrap())
+        .unwrap();
+    assert_eq!(image::load_from_memory(&png).unwrap().width(), 16);
+    // Prose instead of JSON, and an answer without choices: named.
+    let e = vlm.name(&picture, &boxes, &categories).unwrap_err().to_string();
+    assert!(
+        e.contains("is not {\"objects\"") && e.contains("I think it is a plant"),
+        "{e}"
+    );
+    let e = vlm.name(&picture, &boxes, &categories).unwrap_err().to_string();
+    assert!(e.contains("no choices[0].message.content"), "{e}");
+}

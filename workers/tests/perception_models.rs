@@ -8,14 +8,16 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use imaginarium_tests::fixtures;
+use imaginarium_workers::guide::backends::http::HttpEndpoint;
+use imaginarium_workers::guide::backends::http_vlm::HttpVlmConfig;
 use imaginarium_workers::guide::backends::onnx_depth::{OnnxDepth, OnnxDepthConfig};
 use imaginarium_workers::guide::backends::onnx_model::ExecutionProvider;
 use imaginarium_workers::guide::backends::onnx_segmenter::{OnnxSegmenter, OnnxSegmenterConfig};
 use imaginarium_workers::guide::backends::{
-    DepthBackendConfig, DepthEstimator, Picture, SegmentationBackendConfig, Segmenter,
+    DepthBackendConfig, DepthEstimator, LabelsBackendConfig, Picture, SegmentationBackendConfig, Segmenter,
 };
 use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
-use imaginarium_workers::guide::models::{ModelPerception, PerceptionConfig, instances_from};
+use imaginarium_workers::guide::models::{ModelPerception, PerceptionConfig, categories_of, instances_from};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::prompt::Vocabulary;
 use imaginarium_workers::guide::{GuideRequest, GuideSource, Perception};
@@ -200,7 +202,7 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
     // The duplicate is suppressed and the person is below the confidence threshold.
     let classes: Vec<&str> = found.iter().map(|d| d.class.as_str()).collect();
     assert_eq!(classes, ["couch", "chair", "vase"]);
-    let painted = instances_from(&found, 64, 64, &Vocabulary::builtin(), 16);
+    let painted = instances_from(&found, &categories_of(&found, &Vocabulary::builtin()), 64, 64, 16);
     assert_eq!(
         painted.labels,
         BTreeMap::from([(1, "sofa".into()), (2, "dining_chair".into()), (3, "vase".into())])
@@ -217,12 +219,62 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
             rgba: &wide,
         })
         .unwrap();
-    let painted = instances_from(&found, 64, 48, &Vocabulary::builtin(), 16);
+    let painted = instances_from(&found, &categories_of(&found, &Vocabulary::builtin()), 64, 48, 16);
     for y in 0..48 {
         for x in 0..64 {
             assert_eq!(painted.instances[y * 64 + x], ids[(y + 8) * 64 + x], "({x}, {y})");
         }
     }
+    // A class no catalog word matches goes to the vision-language model, which names it.
+    let unknown = tmp.path().join("unknown.json");
+    std::fs::write(&unknown, r#"["chair", "couch", "thingamajig", "person"]"#).unwrap();
+    let server = imaginarium_tests::http_server::serve(vec![imaginarium_tests::http_server::json(
+        200,
+        serde_json::json!({"choices": [{"message": {"content": "{\"objects\": [{\"id\": 3, \"category\": \"vase\"}]}"}}]}),
+    )]);
+    let with_vlm = PerceptionConfig {
+        segmentation: Some(SegmentationBackendConfig::Onnx(OnnxSegmenterConfig {
+            classes: Some(unknown),
+            ..config.clone()
+        })),
+        labels: Some(LabelsBackendConfig::HttpVlm(HttpVlmConfig {
+            endpoint: HttpEndpoint::new(&server.url, "test-vlm"),
+            max_boxes: 8,
+        })),
+        min_mask_pixels: 16,
+        ..Default::default()
+    };
+    let perception = ModelPerception::with_vocabulary(&with_vlm, Vocabulary::builtin()).unwrap();
+    let picture_file = tmp.path().join("grey.png");
+    image::RgbImage::from_pixel(64, 64, image::Rgb([128, 128, 128]))
+        .save(&picture_file)
+        .unwrap();
+    let depth_file = tmp.path().join("depth.png");
+    image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(64, 64, image::Luma([2000u16]))
+        .save(&depth_file)
+        .unwrap();
+    let seen = perception
+        .perceive(&ImageGuideFiles {
+            image: picture_file,
+            depth: Some(depth_file),
+            fov_deg: Some(60.0),
+            ..Default::default()
+        })
+        .unwrap();
+    assert_eq!(
+        seen.labels,
+        BTreeMap::from([(1, "sofa".into()), (2, "dining_chair".into()), (3, "vase".into())])
+    );
+    assert_eq!(seen.instances, ids);
+    assert!(
+        seen.provenance.backends["labels"].contains("http-vlm test-vlm"),
+        "{:?}",
+        seen.provenance
+    );
+    let asked: serde_json::Value = serde_json::from_str(&server.requests.lock().unwrap()[0].body).unwrap();
+    let text = asked["messages"][1]["content"][0]["text"].as_str().unwrap();
+    assert!(text.contains("'thingamajig'") && !text.contains("'couch'"), "{text}");
+
     // A wrong class list is named against the model's outputs.
     let three = tmp.path().join("three.txt");
     std::fs::write(&three, "a\nb\nc\n").unwrap();

@@ -15,7 +15,10 @@ use imaginarium_shared::timings::{Stage, StageTimings};
 
 use serde::{Deserialize, Serialize};
 
-use super::backends::{DepthBackendConfig, DepthEstimator, Detection, Picture, SegmentationBackendConfig, Segmenter};
+use super::backends::http_vlm::{HttpVlm, Unnamed};
+use super::backends::{
+    DepthBackendConfig, DepthEstimator, Detection, LabelsBackendConfig, Picture, SegmentationBackendConfig, Segmenter,
+};
 use super::image::{ImageGuideFiles, Labels, camera, read_depth, read_instances, read_labels, read_picture};
 use super::prompt::Vocabulary;
 use super::{Observation, ObservationProvenance, Perception};
@@ -29,6 +32,9 @@ pub struct PerceptionConfig {
     pub depth: Option<DepthBackendConfig>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub segmentation: Option<SegmentationBackendConfig>,
+    /// Names for the masks whose class no catalog word matches (else they are skipped).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels: Option<LabelsBackendConfig>,
     #[serde(default)]
     pub camera: CameraConfig,
     /// Fewest pixels a segmenter's mask keeps after nearer, better-scored masks took theirs.
@@ -59,6 +65,7 @@ impl PerceptionConfig {
 pub struct ModelPerception {
     depth: Option<Box<dyn DepthEstimator>>,
     segmenter: Option<Box<dyn Segmenter>>,
+    labeller: Option<HttpVlm>,
     vocabulary: Vocabulary,
     fov_deg: Option<f32>,
     min_mask_pixels: usize,
@@ -86,6 +93,7 @@ impl ModelPerception {
                 .as_ref()
                 .map(SegmentationBackendConfig::open)
                 .transpose()?,
+            labeller: config.labels.as_ref().map(LabelsBackendConfig::open).transpose()?,
             vocabulary,
             fov_deg: config.camera.fov_deg,
             min_mask_pixels: config.min_mask_pixels,
@@ -160,11 +168,25 @@ impl ModelPerception {
             }
             (None, Some(segmenter), _) => {
                 backend("segmentation", segmenter.describe());
-                backend("labels", "catalog vocabulary".into());
                 let t = Instant::now();
                 let detections = segmenter.segment(&picture)?;
                 timings.record(Stage::PerceptionSegmentation, t);
-                let found = instances_from(&detections, width, height, &self.vocabulary, self.min_mask_pixels);
+                let mut categories = categories_of(&detections, &self.vocabulary);
+                let mut notes = Vec::new();
+                match &self.labeller {
+                    Some(labeller) => {
+                        backend("labels", format!("catalog vocabulary, then {}", labeller.describe()));
+                        let t = Instant::now();
+                        notes = self.ask(labeller, &picture, &detections, &mut categories)?;
+                        timings.record(Stage::PerceptionLabels, t);
+                    }
+                    None => {
+                        backend("labels", "catalog vocabulary".into());
+                    }
+                }
+                let mut found = instances_from(&detections, &categories, width, height, self.min_mask_pixels);
+                notes.append(&mut found.notes);
+                found.notes = notes;
                 if found.labels.is_empty() {
                     return Err(PipelineError::Input(format!(
                         "the segmenter found no object of the catalog's categories in {} ({})",
@@ -212,6 +234,51 @@ impl ModelPerception {
     }
 }
 
+impl ModelPerception {
+    /// Has the labeller name the detections no catalog word matched; fills `categories` in.
+    fn ask(
+        &self,
+        labeller: &HttpVlm,
+        picture: &Picture<'_>,
+        detections: &[Detection],
+        categories: &mut [Option<String>],
+    ) -> Result<Vec<String>> {
+        let unnamed: Vec<Unnamed> = detections
+            .iter()
+            .zip(categories.iter())
+            .enumerate()
+            .filter(|(_, (_, c))| c.is_none())
+            .map(|(i, (d, _))| Unnamed {
+                id: i as u32 + 1,
+                bounds: d.bounds,
+                class: d.class.clone(),
+            })
+            .collect();
+        if unnamed.is_empty() {
+            return Ok(Vec::new());
+        }
+        let (naming, notes) = labeller.name(picture, &unnamed, &self.vocabulary.categories())?;
+        for (id, category) in naming {
+            if let (Some(slot), Some(category)) = (categories.get_mut(id as usize - 1), category) {
+                *slot = Some(category);
+            }
+        }
+        Ok(notes)
+    }
+}
+
+/// Each detection's catalog category by its class name: the vocabulary's reading, the room
+/// surfaces as themselves, `None` where no word matches.
+pub fn categories_of(detections: &[Detection], vocabulary: &Vocabulary) -> Vec<Option<String>> {
+    detections
+        .iter()
+        .map(|d| match d.class.as_str() {
+            surface @ ("floor" | "wall" | "ceiling") => Some(surface.to_owned()),
+            class => vocabulary.category_of(class).map(str::to_owned),
+        })
+        .collect()
+}
+
 /// Detections as the pipeline's instance mask.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Instances {
@@ -222,25 +289,21 @@ pub struct Instances {
 }
 
 /// Paints detections (best first) into an instance mask: each pixel goes to the best-scored mask
-/// that covers it, ids run 1, 2, … in that order, and a detection is skipped when its class names
-/// no category of `vocabulary` (room surfaces are kept as such) or fewer than `min_pixels` of its
-/// pixels are left to it.
+/// that covers it, ids run 1, 2, … in that order, and a detection is skipped when it has no
+/// category (`categories`, one per detection) or fewer than `min_pixels` of its pixels are left
+/// to it.
 pub fn instances_from(
     detections: &[Detection],
+    categories: &[Option<String>],
     width: u32,
     height: u32,
-    vocabulary: &Vocabulary,
     min_pixels: usize,
 ) -> Instances {
     let mut instances = vec![0u32; width as usize * height as usize];
     let mut labels = BTreeMap::new();
     let mut notes = Vec::new();
-    for d in detections {
-        let category = match d.class.as_str() {
-            surface @ ("floor" | "wall" | "ceiling") => Some(surface),
-            class => vocabulary.category_of(class),
-        };
-        let Some(category) = category else {
+    for (d, category) in detections.iter().zip(categories) {
+        let Some(category) = category.as_deref() else {
             notes.push(format!(
                 "segmenter: a '{}' (score {:.2}) is no category of the catalog; skipped",
                 d.class, d.score
@@ -321,7 +384,13 @@ mod tests {
             detection("book", 0.6, [1, 1, 2, 2]),
             detection("floor", 0.5, [0, 6, 8, 2]),
         ];
-        let found = instances_from(&detections, 8, 8, &Vocabulary::builtin(), 4);
+        let found = instances_from(
+            &detections,
+            &categories_of(&detections, &Vocabulary::builtin()),
+            8,
+            8,
+            4,
+        );
         assert_eq!(
             found.labels,
             BTreeMap::from([(1, "sofa".into()), (2, "dining_chair".into()), (3, "floor".into())])

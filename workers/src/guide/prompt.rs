@@ -108,6 +108,12 @@ impl Vocabulary {
         })
     }
 
+    /// Every category the vocabulary names, sorted.
+    pub fn categories(&self) -> Vec<String> {
+        let set: std::collections::BTreeSet<&str> = self.phrases.iter().map(|(_, c)| c.as_str()).collect();
+        set.into_iter().map(str::to_owned).collect()
+    }
+
     fn fits(parts: &[String], words: &[&str]) -> bool {
         parts.len() <= words.len()
             && parts.iter().zip(words).all(|(p, w)| {

@@ -8,6 +8,7 @@
 //! that `tests/fixtures/onnx/make_perception_models.py` writes.
 
 pub mod http;
+pub mod http_vlm;
 pub mod onnx_depth;
 pub mod onnx_model;
 pub mod onnx_segmenter;
@@ -130,6 +131,23 @@ impl SegmentationBackendConfig {
                     ..c
                 })
             }
+        }
+    }
+}
+
+/// A labelling backend, by `backend = "…"` in `[perception.labels]`: it names the masks whose
+/// segmenter class is no word of the catalog.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "backend", rename_all = "kebab-case")]
+pub enum LabelsBackendConfig {
+    /// A vision-language model over an OpenAI-compatible `/chat/completions` endpoint.
+    HttpVlm(http_vlm::HttpVlmConfig),
+}
+
+impl LabelsBackendConfig {
+    pub fn open(&self) -> Result<http_vlm::HttpVlm> {
+        match self {
+            LabelsBackendConfig::HttpVlm(c) => http_vlm::HttpVlm::open(c),
         }
     }
 }
