@@ -35,6 +35,19 @@ fn placed(layout: &serde_json::Value) -> Vec<(String, String, [i64; 3])> {
     v
 }
 
+/// The binary in `dir` on the test catalog and index.
+fn imaginarium(dir: &Path, catalog: &Path, index: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(common::exe())
+        .args(args)
+        .arg("--catalog")
+        .arg(catalog)
+        .arg("--index")
+        .arg(index)
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
 fn make_model(args: &[&Path]) {
     let script = common::repo().join("tests/fixtures/onnx/make_perception_models.py");
     let out = Command::new("python3").arg(script).args(args).output().unwrap();
@@ -88,21 +101,62 @@ fov_deg = {fov}
     )
 }
 
+/// Queue jobs choose among the worker's guide sources: the default (procedural) and the image
+/// server, which the job names in its options; returns the job that asked for the server.
+fn queue_jobs_choose_their_guide_source(
+    dir: &Path,
+    catalog: &Path,
+    index: &Path,
+    prompt: &str,
+    drawn: &serde_json::Value,
+) -> imaginarium_shared::job::Job {
+    let mut drawn_job = common::generate_job("drawn-by-server", prompt, 3);
+    drawn_job.options.size = Some(256);
+    drawn_job.options.guide = Some(imaginarium_shared::job::PromptGuide::HttpImages);
+    let mut composed_job = common::generate_job("composed", prompt, 3);
+    composed_job.options.size = Some(256);
+    let jobs = [&drawn_job, &composed_job]
+        .map(|j| serde_json::to_string(j).unwrap())
+        .join("\n");
+    std::fs::write(dir.join("jobs.jsonl"), jobs).unwrap();
+    succeeded(imaginarium(
+        dir,
+        catalog,
+        index,
+        &["run", "--jsonl", "jobs.jsonl", "--dataset", "dataset"],
+    ));
+    let from_queue = layout(&dir.join("dataset/scenes/drawn-by-server"));
+    assert!(
+        from_queue["provenance"]["backends"]["guide"]
+            .as_str()
+            .unwrap()
+            .starts_with("http-images")
+    );
+    assert_eq!(placed(&from_queue), placed(drawn));
+    let composed = layout(&dir.join("dataset/scenes/composed"));
+    assert_eq!(composed["provenance"]["backends"]["guide"], "procedural");
+
+    drawn_job
+}
+
+/// Stdout of a run that must have succeeded.
+fn succeeded(out: std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 #[test]
 fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
     let (catalog, index) = common::fixture();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let run = |args: &[&str]| {
-        let out = Command::new(common::exe())
-            .args(args)
-            .arg("--catalog")
-            .arg(&catalog)
-            .arg("--index")
-            .arg(&index)
-            .current_dir(dir)
-            .output()
-            .unwrap();
+        let out = imaginarium(dir, &catalog, &index, args);
         assert!(
             out.status.success(),
             "{args:?}: {}{}",
@@ -204,7 +258,7 @@ fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
     for stage in ["guide", "perception_depth", "perception_segmentation", "analysis"] {
         assert!(timings[stage].as_f64().is_some_and(|ms| ms > 0.0), "{stage}: {timings}");
     }
-    let request = &server.requests.lock().unwrap()[0];
+    let request = server.requests()[0].clone();
     let body: serde_json::Value = serde_json::from_str(&request.body).unwrap();
     assert_eq!(
         (body["prompt"].as_str(), body["size"].as_str()),
@@ -219,17 +273,29 @@ fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
         }
     }
 
+    let drawn_job = queue_jobs_choose_their_guide_source(dir, &catalog, &index, prompt, &drawn);
+
     // Without the models, the same picture is refused with what to configure.
     std::fs::remove_file(dir.join("imaginarium.toml")).unwrap();
-    let out = Command::new(common::exe())
-        .args(["reconstruct", "--image", "room.png", "--out", "nothing", "--fov", "60"])
-        .arg("--catalog")
-        .arg(&catalog)
-        .arg("--index")
-        .arg(&index)
-        .current_dir(dir)
-        .output()
-        .unwrap();
+    let out = imaginarium(
+        dir,
+        &catalog,
+        &index,
+        &["reconstruct", "--image", "room.png", "--out", "nothing", "--fov", "60"],
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("[perception.depth]"), "{err}");
+    // And a job asking for an image server this worker has none of fails for good, saying why.
+    let mut lost = drawn_job.clone();
+    lost.job_id = "no-server".into();
+    std::fs::write(dir.join("lost.jsonl"), serde_json::to_string(&lost).unwrap()).unwrap();
+    let out = imaginarium(
+        dir,
+        &catalog,
+        &index,
+        &["run", "--jsonl", "lost.jsonl", "--dataset", "dataset2"],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("[guide.http-images]"), "{err}");
+    assert!(err.contains("after 1 attempts"), "permanent, not retried: {err}");
 }

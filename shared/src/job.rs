@@ -95,6 +95,16 @@ pub const JOB_SIZE_RANGE: std::ops::RangeInclusive<u32> = 16..=4096;
 /// Vertical fields of view a job may give, in degrees.
 pub const JOB_FOV_RANGE: std::ops::RangeInclusive<f32> = 10.0..=170.0;
 
+/// Which of a worker's configured guide sources draws a prompt job's picture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum PromptGuide {
+    /// Composed from the library and rendered (the true layout comes along).
+    Procedural,
+    /// Drawn by the worker's OpenAI-compatible image generator (`[guide.http-images]`).
+    HttpImages,
+}
+
 /// What a job may tune. Unknown keys are refused (a misspelt option must not be silently ignored).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -116,6 +126,10 @@ pub struct JobOptions {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(range(min = 10.0, max = 170.0))]
     pub fov_deg: Option<f32>,
+    /// The guide source of a prompt job, among those the worker has configured (its default when
+    /// unset).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub guide: Option<PromptGuide>,
 }
 
 impl JobOptions {

@@ -20,7 +20,14 @@ pub struct Request {
 pub struct Server {
     /// The API root, `http://127.0.0.1:PORT/v1`.
     pub url: String,
-    pub requests: Arc<Mutex<Vec<Request>>>,
+    requests: Arc<Mutex<Vec<Request>>>,
+}
+
+impl Server {
+    /// What the server was sent so far (a copy: holding the lock would stall the server).
+    pub fn requests(&self) -> Vec<Request> {
+        self.requests.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
 }
 
 /// A JSON answer.

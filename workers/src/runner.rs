@@ -3,6 +3,7 @@
 //! images) and a renderer; it resolves every path a job names against the configured roots; it
 //! writes the job's folder atomically and its rows to the worker's part files.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
@@ -17,7 +18,7 @@ use crate::dataset::DatasetWriter;
 use crate::dataset::parts::{PartWriter, worker_name};
 use crate::guide::http_images::HttpImagesConfig;
 use crate::guide::image::ImageGuideFiles;
-use crate::guide::models::PerceptionConfig;
+use crate::guide::models::{ModelPerception, PerceptionConfig};
 use crate::guide::registry::{GuideSourceKind, PerceptionKind, SourceConfig};
 use crate::guide::{GuideRequest, GuideSource};
 use crate::metrics::Metrics;
@@ -31,8 +32,8 @@ use crate::roots::Roots;
 
 struct State {
     pipeline: Pipeline,
-    /// Guides of prompt jobs.
-    prompted: Box<dyn GuideSource>,
+    /// Guides of prompt jobs, by source: the default opened at start, others when a job asks.
+    prompted: BTreeMap<GuideSourceKind, Box<dyn GuideSource>>,
     /// Guides of image jobs.
     images: Box<dyn GuideSource>,
     ctx: GpuContext,
@@ -61,8 +62,30 @@ impl Default for GuideConfig {
     }
 }
 
+/// What the runner's guide sources are opened from.
+struct Sources {
+    catalog: PathBuf,
+    perception: PerceptionKind,
+    models: Arc<ModelPerception>,
+    http_images: Option<HttpImagesConfig>,
+    default_prompts: GuideSourceKind,
+}
+
+impl Sources {
+    fn config(&self) -> SourceConfig<'_> {
+        SourceConfig {
+            catalog: &self.catalog,
+            perception: self.perception,
+            models: self.models.clone(),
+            http_images: self.http_images.as_ref(),
+        }
+    }
+}
+
 pub struct JobRunner {
     state: Mutex<State>,
+    /// What opens another guide source when a job asks for one.
+    sources: Sources,
     pub dataset: DatasetWriter,
     pub parts: Arc<PartWriter>,
     /// Where jobs may read inputs from (guide images, catalogs to index).
@@ -95,14 +118,15 @@ impl JobRunner {
     /// catalog's folder (add more to [`JobRunner::roots`]).
     pub fn new(catalog: &Path, index: &Path, dataset: &Path, guides: GuideConfig) -> Result<JobRunner> {
         let pipeline = Pipeline::open(catalog, index)?;
-        let config = SourceConfig {
-            catalog,
+        let sources = Sources {
+            catalog: catalog.to_path_buf(),
             perception: guides.perception,
-            models: &guides.models,
-            http_images: guides.http_images.as_ref(),
+            models: Arc::new(ModelPerception::open(&guides.models, catalog)?),
+            http_images: guides.http_images,
+            default_prompts: guides.prompts,
         };
-        let prompted = guides.prompts.open(&config)?;
-        let images = GuideSourceKind::Image.open(&config)?;
+        let prompted = BTreeMap::from([(guides.prompts, guides.prompts.open(&sources.config())?)]);
+        let images = GuideSourceKind::Image.open(&sources.config())?;
         let ctx = GpuContext::new()?;
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.75, 0.78, 0.82];
@@ -113,6 +137,7 @@ impl JobRunner {
                 .unwrap_or_else(|| PathBuf::from(".")),
         ];
         Ok(JobRunner {
+            sources,
             state: Mutex::new(State {
                 pipeline,
                 prompted,
@@ -187,7 +212,8 @@ impl JobRunner {
             renderer,
         } = &mut *state;
         let guide = match (prompt, image) {
-            // A user's files are read once; what is wrong with them stays wrong.
+            // What is wrong with a user's files stays wrong (permanent); a model that failed to
+            // run may run on another try.
             (_, Some(image)) => images
                 .guide(&GuideRequest {
                     seed: job.seed,
@@ -195,15 +221,29 @@ impl JobRunner {
                     image: Some(self.image_files(job, image)?),
                     ..Default::default()
                 })
-                .map_err(permanent(job))?,
-            (Some(prompt), None) => prompted
-                .guide(&GuideRequest {
-                    prompt: prompt.to_owned(),
-                    seed: job.seed,
-                    size,
-                    ..Default::default()
-                })
                 .map_err(retryable(job))?,
+            (Some(prompt), None) => {
+                let kind = job
+                    .options
+                    .guide
+                    .map_or(self.sources.default_prompts, GuideSourceKind::from);
+                let source = match prompted.entry(kind) {
+                    std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+                    // A source this worker cannot open (one it has no configuration for) fails
+                    // the job for good, with the reason.
+                    std::collections::btree_map::Entry::Vacant(e) => {
+                        e.insert(kind.open(&self.sources.config()).map_err(permanent(job))?)
+                    }
+                };
+                source
+                    .guide(&GuideRequest {
+                        prompt: prompt.to_owned(),
+                        seed: job.seed,
+                        size,
+                        ..Default::default()
+                    })
+                    .map_err(retryable(job))?
+            }
             (None, None) => {
                 return Err(JobFailure::permanent(format!(
                     "job {}: no prompt and no guide_image",

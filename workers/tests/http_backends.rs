@@ -37,7 +37,7 @@ fn busy_servers_are_retried_and_broken_answers_are_named() {
         .post_json("chat/completions", &serde_json::json!({"q": 1}))
         .unwrap();
     assert_eq!(answer["ok"], true);
-    let requests = server.requests.lock().unwrap().clone();
+    let requests = server.requests();
     assert_eq!(requests.len(), 3);
     assert!(
         requests
@@ -63,7 +63,7 @@ fn busy_servers_are_retried_and_broken_answers_are_named() {
         e.contains("HTTP 500: model crashed") && e.contains("after 3 tries"),
         "{e}"
     );
-    assert_eq!(server.requests.lock().unwrap().len(), 3);
+    assert_eq!(server.requests().len(), 3);
 
     // A 401 is not retried; garbage with 200 is named as such; nobody listening is named.
     let server = serve(vec![json(401, serde_json::json!({"error": {"message": "bad key"}}))]);
@@ -73,7 +73,7 @@ fn busy_servers_are_retried_and_broken_answers_are_named() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("HTTP 401: bad key"), "{e}");
-    assert_eq!(server.requests.lock().unwrap().len(), 1);
+    assert_eq!(server.requests().len(), 1);
     let server = serve(vec![(200, vec![], b"<html>gateway</html>".to_vec())]);
     let e = HttpClient::new(fast(&server.url))
         .unwrap()
@@ -139,11 +139,11 @@ fn the_image_generator_answers_a_picture_and_wrong_answers_are_named() {
     // No perception models: a picture can still be fetched; making a guide of it names what is
     // missing.
     let perception = ModelPerception::with_vocabulary(&PerceptionConfig::default(), Vocabulary::builtin()).unwrap();
-    let mut guide = HttpImageGuide::open(&config, perception).unwrap();
+    let mut guide = HttpImageGuide::open(&config, std::sync::Arc::new(perception)).unwrap();
     let picture = guide.picture("a cozy bedroom", 32, 7).unwrap();
     assert_eq!(picture.dimensions(), (32, 32));
     assert_eq!(picture.get_pixel(3, 2).0, [24, 16, 77, 255]);
-    let requests = server.requests.lock().unwrap().clone();
+    let requests = server.requests();
     let body: serde_json::Value = serde_json::from_str(&requests[0].body).unwrap();
     assert_eq!(requests[0].path, "/v1/images/generations");
     assert_eq!(body["prompt"], "a cozy bedroom");
@@ -214,7 +214,7 @@ fn the_vision_language_model_names_boxes_from_the_catalogs_list_only() {
     assert!(joined.contains("did not name instance 4"), "{joined}");
     assert!(joined.contains("instance 9, which was not asked"), "{joined}");
     // What went out: the model, the catalog's categories, the boxes, the picture as a PNG.
-    let body: serde_json::Value = serde_json::from_str(&server.requests.lock().unwrap()[0].body).unwrap();
+    let body: serde_json::Value = serde_json::from_str(&server.requests()[0].body).unwrap();
     assert_eq!(body["model"], "test-model");
     let text = body["messages"][1]["content"][0]["text"].as_str().unwrap();
     assert!(

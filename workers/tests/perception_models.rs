@@ -271,7 +271,7 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
         "{:?}",
         seen.provenance
     );
-    let asked: serde_json::Value = serde_json::from_str(&server.requests.lock().unwrap()[0].body).unwrap();
+    let asked: serde_json::Value = serde_json::from_str(&server.requests()[0].body).unwrap();
     let text = asked["messages"][1]["content"][0]["text"].as_str().unwrap();
     assert!(text.contains("'thingamajig'") && !text.contains("'couch'"), "{text}");
 

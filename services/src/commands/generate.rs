@@ -83,10 +83,11 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         .guide_source
         .or(config.guide.source)
         .unwrap_or(GuideSourceKind::Procedural);
+    let models = imaginarium_workers::guide::models::ModelPerception::open(&config.perception, &a.catalog)?;
     let mut source = kind.open(&SourceConfig {
         catalog: a.guide_catalog.as_ref().unwrap_or(&a.catalog),
         perception: PerceptionKind::Models,
-        models: &config.perception,
+        models: std::sync::Arc::new(models),
         http_images: config.guide.http_images.as_ref(),
     })?;
     let guide = source.guide(&GuideRequest {

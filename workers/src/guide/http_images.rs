@@ -3,6 +3,8 @@
 //! `response_format: "b64_json"`), and the picture becomes an observation through the `models`
 //! perception (a depth model and a segmenter must be configured). No true layout comes along.
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use super::backends::http::{HttpClient, HttpEndpoint};
@@ -32,11 +34,11 @@ fn default_sizes() -> Vec<u32> {
 pub struct HttpImageGuide {
     client: HttpClient,
     config: HttpImagesConfig,
-    perception: ModelPerception,
+    perception: Arc<ModelPerception>,
 }
 
 impl HttpImageGuide {
-    pub fn open(config: &HttpImagesConfig, perception: ModelPerception) -> Result<HttpImageGuide> {
+    pub fn open(config: &HttpImagesConfig, perception: Arc<ModelPerception>) -> Result<HttpImageGuide> {
         Ok(HttpImageGuide {
             client: HttpClient::new(config.endpoint.clone())?,
             config: config.clone(),

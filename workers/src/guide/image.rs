@@ -8,8 +8,8 @@
 //! - labels: JSON `{"labels": {"1": "bed", ...}, "intrinsics": {"fx":…, "fy":…, "cx":…, "cy":…}}`;
 //!   intrinsics may instead come from a vertical field of view.
 //!
-//! No depth-estimation or segmentation model ships with the project, so a missing depth map,
-//! mask or labels file is an error that says what to add. Every file is read under limits: images
+//! No depth-estimation or segmentation model ships with the project: without one configured
+//! (`guide/models.rs`), a missing depth map, mask or labels file is an error that says what to add. Every file is read under limits: images
 //! over [`ImageGuideFiles::max_pixels`] are refused from their header before they are decoded,
 //! a labels file over [`MAX_LABELS_BYTES`] is refused unread.
 
@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use imaginarium_shared::geometry::Intrinsics;
 use serde::Deserialize;
 
-use super::{Guide, GuideRequest, GuideSource, Observation, ObservationProvenance, Perception};
+use super::{Guide, GuideRequest, GuideSource, Observation, Perception};
 use crate::{PipelineError, Result};
 
 #[derive(Debug, Clone, Default)]
@@ -88,14 +88,6 @@ pub fn decode_image(bytes: &[u8], max_pixels: u64) -> std::result::Result<image:
     limits.max_alloc = Some(max_pixels.saturating_mul(16));
     reader.limits(limits);
     reader.decode().map_err(|e| e.to_string())
-}
-
-fn need<'a>(p: &'a Option<PathBuf>, what: &str, flag: &str, format: &str) -> Result<&'a PathBuf> {
-    p.as_ref().ok_or_else(|| {
-        PipelineError::Input(format!(
-            "the pipeline needs {what}, and the exact-files perception estimates none: add {flag} FILE ({format}), or see docs/backends.md for the models that can"
-        ))
-    })
 }
 
 /// What a labels file says: instance id → category, and the intrinsics `[fx, fy, cx, cy]` if given.
@@ -223,45 +215,10 @@ pub fn camera(intrinsics: Option<[f32; 4]>, fov_deg: Option<f32>, width: u32, he
     }
 }
 
-/// Reads a user's guide into an observation, checking sizes, ids and intrinsics.
+/// Reads a user's guide into an observation, checking sizes, ids and intrinsics: the `models`
+/// perception with no model, so every stage must come from a file.
 pub fn load_observation(files: &ImageGuideFiles) -> Result<Observation> {
-    let max_pixels = files.pixel_limit();
-    let img = read_picture(files)?;
-    let (width, height) = img.dimensions();
-    let depth_path = need(&files.depth, "metric depth", "--depth", "16-bit PNG in millimetres")?;
-    let depth = read_depth(depth_path, width, height, max_pixels)?;
-    let mask_path = need(
-        &files.instances,
-        "instance masks",
-        "--instances",
-        "8- or 16-bit grey PNG of instance ids",
-    )?;
-    let instances = read_instances(mask_path, width, height, max_pixels)?;
-    let labels_path = need(
-        &files.labels,
-        "category labels",
-        "--labels",
-        "JSON {\"labels\": {\"1\": \"bed\"}}",
-    )?;
-    let Labels { labels, intrinsics } = read_labels(labels_path)?;
-    let intrinsics = camera(intrinsics, files.fov_deg, width, height).ok_or_else(|| {
-        PipelineError::Input(format!(
-            "no camera intrinsics: add \"intrinsics\": {{\"fx\", \"fy\", \"cx\", \"cy\"}} to {} or give --fov DEGREES",
-            labels_path.display()
-        ))
-    })?;
-    let o = Observation {
-        width,
-        height,
-        rgba: img.into_raw(),
-        intrinsics,
-        depth,
-        instances,
-        labels,
-        provenance: ObservationProvenance::files(),
-    };
-    o.validate()?;
-    Ok(o)
+    super::models::ModelPerception::files_only().perceive(files)
 }
 
 /// The `exact-files` perception: depth, masks, labels and intrinsics read from the files the user

@@ -46,25 +46,6 @@ pub struct ObservationProvenance {
     pub timings: imaginarium_shared::timings::StageTimings,
 }
 
-impl ObservationProvenance {
-    /// Every stage from the user's own files.
-    pub fn files() -> ObservationProvenance {
-        ObservationProvenance::exact("files")
-    }
-
-    /// Every stage exact, from `source` (`files`, `renderer`).
-    pub fn exact(source: &str) -> ObservationProvenance {
-        let backends = ["depth", "segmentation", "labels"]
-            .into_iter()
-            .map(|stage| (stage.to_owned(), source.to_owned()))
-            .collect();
-        ObservationProvenance {
-            backends,
-            ..Default::default()
-        }
-    }
-}
-
 impl Observation {
     /// Pixels per instance id, for ids `0..n`.
     pub fn pixel_counts(&self, n: usize) -> Vec<usize> {

@@ -78,6 +78,18 @@ impl ModelPerception {
         ModelPerception::with_vocabulary(config, Vocabulary::for_records(&records))
     }
 
+    /// No model: every stage from the user's files (the `exact-files` perception).
+    pub fn files_only() -> ModelPerception {
+        ModelPerception {
+            depth: None,
+            segmenter: None,
+            labeller: None,
+            vocabulary: Vocabulary::for_library(std::iter::empty()),
+            fov_deg: None,
+            min_mask_pixels: default_min_mask_pixels(),
+        }
+    }
+
     pub fn with_vocabulary(config: &PerceptionConfig, vocabulary: Vocabulary) -> Result<ModelPerception> {
         if let Some(fov) = config.camera.fov_deg
             && !(fov.is_finite() && fov > 1.0 && fov < 179.0)
@@ -106,6 +118,17 @@ fn missing(what: &str, files: &str, section: &str) -> PipelineError {
     PipelineError::Input(format!(
         "the pipeline needs {what}: add {files}, or configure a model in {section} of imaginarium.toml (docs/backends.md)"
     ))
+}
+
+/// One set of loaded models serves every source that sees through it.
+impl Perception for std::sync::Arc<ModelPerception> {
+    fn name(&self) -> &'static str {
+        "models"
+    }
+
+    fn perceive(&self, files: &ImageGuideFiles) -> Result<Observation> {
+        self.as_ref().perceive(files)
+    }
 }
 
 impl Perception for ModelPerception {

@@ -727,7 +727,17 @@ impl GuideSource for ProceduralGuide {
             depth: view.depth,
             instances: view.instance,
             labels,
-            provenance: super::ObservationProvenance::exact("renderer"),
+            provenance: super::ObservationProvenance {
+                backends: [
+                    ("guide", "procedural"),
+                    ("depth", "renderer"),
+                    ("segmentation", "renderer"),
+                    ("labels", "renderer"),
+                ]
+                .map(|(k, v)| (k.to_owned(), v.to_owned()))
+                .into(),
+                ..Default::default()
+            },
         };
         layout.provenance.guide_hash = blake3::hash(&observation.rgba).to_hex().to_string();
         Ok(Guide {

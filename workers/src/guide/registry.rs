@@ -2,12 +2,13 @@
 //! is a file implementing [`GuideSource`] or [`Perception`], a variant below and its arm in `open`.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 use super::http_images::{HttpImageGuide, HttpImagesConfig};
 use super::image::{ExactFiles, ImageGuide};
-use super::models::{ModelPerception, PerceptionConfig};
+use super::models::ModelPerception;
 use super::procedural::ProceduralGuide;
 use super::{GuideSource, Perception};
 use crate::{PipelineError, Result};
@@ -39,16 +40,25 @@ pub enum PerceptionKind {
 }
 
 /// What opening a source may need.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone)]
 pub struct SourceConfig<'a> {
-    /// The library procedural scenes are composed from, and whose words perception labels in.
+    /// The library procedural scenes are composed from.
     pub catalog: &'a Path,
     /// How the `image` source sees a picture.
     pub perception: PerceptionKind,
-    /// The models of the `models` perception.
-    pub models: &'a PerceptionConfig,
+    /// The `models` perception, loaded once and shared by every source that sees through it.
+    pub models: Arc<ModelPerception>,
     /// The image generator of the `http-images` source.
     pub http_images: Option<&'a HttpImagesConfig>,
+}
+
+impl From<imaginarium_shared::job::PromptGuide> for GuideSourceKind {
+    fn from(g: imaginarium_shared::job::PromptGuide) -> Self {
+        match g {
+            imaginarium_shared::job::PromptGuide::Procedural => GuideSourceKind::Procedural,
+            imaginarium_shared::job::PromptGuide::HttpImages => GuideSourceKind::HttpImages,
+        }
+    }
 }
 
 crate::names::named_enum!(GuideSourceKind, "a guide source", [Procedural => "procedural", Image => "image", HttpImages => "http-images"]);
@@ -67,10 +77,7 @@ impl GuideSourceKind {
                         "the http-images guide source needs [guide.http-images] with base_url and model in imaginarium.toml (docs/backends.md)".into(),
                     )
                 })?;
-                Box::new(HttpImageGuide::open(
-                    endpoint,
-                    ModelPerception::open(config.models, config.catalog)?,
-                )?)
+                Box::new(HttpImageGuide::open(endpoint, config.models.clone())?)
             }
         })
     }
@@ -80,7 +87,7 @@ impl PerceptionKind {
     pub fn open(self, config: &SourceConfig<'_>) -> Result<Box<dyn Perception>> {
         Ok(match self {
             PerceptionKind::ExactFiles => Box::new(ExactFiles),
-            PerceptionKind::Models => Box::new(ModelPerception::open(config.models, config.catalog)?),
+            PerceptionKind::Models => Box::new(config.models.clone()),
         })
     }
 }
@@ -112,11 +119,10 @@ mod tests {
 
     #[test]
     fn the_image_source_sees_through_its_perception_and_needs_an_image() {
-        let models = PerceptionConfig::default();
         let config = SourceConfig {
             catalog: Path::new("/nonexistent"),
             perception: PerceptionKind::ExactFiles,
-            models: &models,
+            models: Arc::new(ModelPerception::files_only()),
             http_images: None,
         };
         let mut source = GuideSourceKind::Image.open(&config).unwrap();
