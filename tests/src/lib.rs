@@ -53,6 +53,88 @@ pub mod fuzz {
         }
     }
 
+    /// A segmenter's class-name list (a file beside the model, or the model's `names` metadata):
+    /// whatever is accepted names at least one class.
+    pub fn class_names(data: &[u8]) {
+        if let Ok(text) = std::str::from_utf8(data)
+            && let Ok(names) = imaginarium_workers::guide::backends::parse_class_names(text)
+        {
+            assert!(!names.is_empty(), "an empty class list was accepted: {text:?}");
+        }
+    }
+
+    /// `imaginarium.toml`: whatever is accepted has its model paths under the config's folder
+    /// or absolute.
+    pub fn config_toml(data: &[u8]) {
+        use imaginarium_workers::guide::backends::{DepthBackendConfig, SegmentationBackendConfig};
+        let Ok(text) = std::str::from_utf8(data) else { return };
+        let base = Path::new("/etc/imaginarium");
+        if let Ok(config) = imaginarium_workers::config::Config::parse(text, base) {
+            let p = &config.perception;
+            let depth = p.depth.as_ref().map(|DepthBackendConfig::Onnx(c)| c.model.clone());
+            let seg = p
+                .segmentation
+                .as_ref()
+                .map(|SegmentationBackendConfig::Onnx(c)| c.model.clone());
+            for model in depth.into_iter().chain(seg) {
+                assert!(model.is_absolute(), "{} is relative after resolving", model.display());
+            }
+        }
+    }
+
+    /// The YOLO-seg decoder on tensors of any shape and values (NaN, infinities, huge boxes):
+    /// detections stay within the limit and their masks within the picture.
+    pub fn yolo_seg(data: &[u8]) {
+        use imaginarium_workers::guide::backends::onnx_model::Tensor;
+        use imaginarium_workers::guide::backends::yolo_seg::{DecodeParams, Letterbox, decode};
+        let [a, b, c, d, e, f, rest @ ..] = data else { return };
+        let (classes, m, n, p) = (
+            1 + *a as usize % 3,
+            1 + *b as usize % 3,
+            1 + *c as usize % 4,
+            1 + *d as usize % 6,
+        );
+        let (width, height, input) = (1 + u32::from(*e) % 48, 1 + u32::from(*f) % 48, 16 + u32::from(*a) % 48);
+        let floats: Vec<f32> = rest
+            .chunks_exact(4)
+            .map(|w| f32::from_le_bytes([w[0], w[1], w[2], w[3]]))
+            .collect();
+        let take = |k: usize| -> Vec<f32> {
+            (0..k)
+                .map(|i| floats.get(i % floats.len().max(1)).copied().unwrap_or(0.0))
+                .collect()
+        };
+        let output0 = Tensor {
+            shape: vec![1, 4 + classes + m, n],
+            data: take((4 + classes + m) * n),
+        };
+        let protos = Tensor {
+            shape: vec![1, m, p, p],
+            data: take(m * p * p).into_iter().rev().collect(),
+        };
+        let names: Vec<String> = (0..classes).map(|i| format!("c{i}")).collect();
+        let lb = Letterbox::fit(width, height, input);
+        let params = DecodeParams {
+            confidence: 0.25,
+            iou: 0.5,
+            mask_threshold: 0.5,
+            max_detections: 3,
+            class_agnostic: a & 1 == 1,
+        };
+        if let Ok(found) = decode(&output0, &protos, &names, &lb, &params) {
+            assert!(found.len() <= 3);
+            for det in found {
+                let [x0, y0, w, h] = det.window;
+                assert_eq!(det.mask.len(), (w * h) as usize);
+                assert!(
+                    x0 + w <= width && y0 + h <= height,
+                    "{:?} outside {width}×{height}",
+                    det.window
+                );
+            }
+        }
+    }
+
     /// Guide image decoding under a small pixel cap: nothing over the cap is decoded.
     pub fn guide_png(data: &[u8]) {
         const CAP: u64 = 512 * 512;
@@ -89,8 +171,11 @@ pub mod fuzz {
     pub type Target = fn(&[u8]);
 
     /// Every target by name, for the corpus replay.
-    pub const TARGETS: [(&str, Target); 5] = [
+    pub const TARGETS: [(&str, Target); 8] = [
         ("job_json", job_json),
+        ("class_names", class_names),
+        ("config_toml", config_toml),
+        ("yolo_seg", yolo_seg),
         ("catalog_csv", catalog_csv),
         ("labels_json", labels_json),
         ("guide_png", guide_png),

@@ -163,7 +163,14 @@ pub(crate) fn resolve_path(path: &mut std::path::PathBuf, base: &Path) {
 /// dict literal Ultralytics stores in a model's `names` metadata (`{0: 'person', 1: 'bicycle'}`),
 /// or one name per line.
 pub fn parse_class_names(text: &str) -> std::result::Result<Vec<String>, String> {
-    let text = text.trim();
+    let names = parse_names(text.trim())?;
+    if names.is_empty() {
+        return Err("no class names".into());
+    }
+    Ok(names)
+}
+
+fn parse_names(text: &str) -> std::result::Result<Vec<String>, String> {
     if let Ok(list) = serde_json::from_str::<Vec<String>>(text) {
         return Ok(list);
     }
@@ -266,6 +273,7 @@ mod tests {
         assert!(e.contains("do not run"), "{e}");
         assert!(parse_class_names("{0: person}").unwrap_err().contains("not quoted"));
         assert!(parse_class_names("  ").is_err());
+        assert!(parse_class_names("[]").is_err() && parse_class_names("{}").is_err());
     }
 
     #[test]

@@ -212,10 +212,11 @@ fn mask(
     let proto_at = |px: f32, py: f32| (px * sx - 0.5, py * sy - 0.5);
     let (qx0, qy0) = proto_at(c.bounds[0], c.bounds[1]);
     let (qx1, qy1) = proto_at(c.bounds[2], c.bounds[3]);
-    let gx0 = (qx0.floor() as i64 - 1).clamp(0, pw as i64 - 1) as usize;
-    let gy0 = (qy0.floor() as i64 - 1).clamp(0, ph as i64 - 1) as usize;
-    let gx1 = (qx1.ceil() as i64 + 1).clamp(0, pw as i64 - 1) as usize;
-    let gy1 = (qy1.ceil() as i64 + 1).clamp(0, ph as i64 - 1) as usize;
+    // Float casts saturate (a box out at infinity stays a number); the margin must too.
+    let cell =
+        |q: f32, margin: i64, side: usize| ((q as i64).saturating_add(margin)).clamp(0, side as i64 - 1) as usize;
+    let (gx0, gy0) = (cell(qx0.floor(), -1, pw), cell(qy0.floor(), -1, ph));
+    let (gx1, gy1) = (cell(qx1.ceil(), 1, pw), cell(qy1.ceil(), 1, ph));
     let gw = gx1 - gx0 + 1;
     let mut logits = vec![0f32; gw * (gy1 - gy0 + 1)];
     for (k, &coef) in c.coefficients.iter().enumerate().take(m) {
