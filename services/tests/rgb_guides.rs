@@ -119,12 +119,8 @@ fn queue_jobs_choose_their_guide_source(
         .map(|j| serde_json::to_string(j).unwrap())
         .join("\n");
     std::fs::write(dir.join("jobs.jsonl"), jobs).unwrap();
-    succeeded(imaginarium(
-        dir,
-        catalog,
-        index,
-        &["run", "--jsonl", "jobs.jsonl", "--dataset", "dataset"],
-    ));
+    let args = ["run", "--jsonl", "jobs.jsonl", "--dataset", "dataset"];
+    succeeded(&args, imaginarium(dir, catalog, index, &args));
     let from_queue = layout(&dir.join("dataset/scenes/drawn-by-server"));
     assert!(
         from_queue["provenance"]["backends"]["guide"]
@@ -140,10 +136,10 @@ fn queue_jobs_choose_their_guide_source(
 }
 
 /// Stdout of a run that must have succeeded.
-fn succeeded(out: std::process::Output) -> String {
+fn succeeded(args: &[&str], out: std::process::Output) -> String {
     assert!(
         out.status.success(),
-        "{}{}",
+        "{args:?}: {}{}",
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
@@ -155,16 +151,7 @@ fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
     let (catalog, index) = common::fixture();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    let run = |args: &[&str]| {
-        let out = imaginarium(dir, &catalog, &index, args);
-        assert!(
-            out.status.success(),
-            "{args:?}: {}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    };
+    let run = |args: &[&str]| succeeded(args, imaginarium(dir, &catalog, &index, args));
     let prompt = "a bedroom with a bed and a nightstand";
     run(&[
         "generate",

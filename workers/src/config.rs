@@ -38,6 +38,13 @@ pub struct GuideSection {
     pub http_images: Option<HttpImagesConfig>,
 }
 
+impl GuideSection {
+    /// The source of prompt jobs: the command line's, else the file's, else `procedural`.
+    pub fn source_or(&self, flag: Option<GuideSourceKind>) -> GuideSourceKind {
+        flag.or(self.source).unwrap_or(GuideSourceKind::Procedural)
+    }
+}
+
 impl Config {
     /// Parses a configuration whose relative paths are taken from `base`.
     pub fn parse(text: &str, base: &Path) -> std::result::Result<Config, String> {

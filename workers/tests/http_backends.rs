@@ -11,6 +11,15 @@ use imaginarium_workers::guide::http_images::{HttpImageGuide, HttpImagesConfig};
 use imaginarium_workers::guide::models::{ModelPerception, PerceptionConfig};
 use imaginarium_workers::guide::prompt::Vocabulary;
 
+/// The error of a post to `endpoint` that must fail.
+fn refusal(endpoint: HttpEndpoint) -> String {
+    HttpClient::new(endpoint)
+        .unwrap()
+        .post_json("x", &serde_json::json!({}))
+        .unwrap_err()
+        .to_string()
+}
+
 fn fast(url: &str) -> HttpEndpoint {
     HttpEndpoint {
         backoff_s: 0.01,
@@ -51,14 +60,10 @@ fn busy_servers_are_retried_and_broken_answers_are_named() {
         500,
         serde_json::json!({"error": {"message": "model crashed"}}),
     )]);
-    let e = HttpClient::new(HttpEndpoint {
+    let e = refusal(HttpEndpoint {
         retries: 2,
         ..fast(&server.url)
-    })
-    .unwrap()
-    .post_json("x", &serde_json::json!({}))
-    .unwrap_err()
-    .to_string();
+    });
     assert!(
         e.contains("HTTP 500: model crashed") && e.contains("after 3 tries"),
         "{e}"
@@ -67,51 +72,31 @@ fn busy_servers_are_retried_and_broken_answers_are_named() {
 
     // A 401 is not retried; garbage with 200 is named as such; nobody listening is named.
     let server = serve(vec![json(401, serde_json::json!({"error": {"message": "bad key"}}))]);
-    let e = HttpClient::new(fast(&server.url))
-        .unwrap()
-        .post_json("x", &serde_json::json!({}))
-        .unwrap_err()
-        .to_string();
+    let e = refusal(fast(&server.url));
     assert!(e.contains("HTTP 401: bad key"), "{e}");
     assert_eq!(server.requests().len(), 1);
     let server = serve(vec![(200, vec![], b"<html>gateway</html>".to_vec())]);
-    let e = HttpClient::new(fast(&server.url))
-        .unwrap()
-        .post_json("x", &serde_json::json!({}))
-        .unwrap_err()
-        .to_string();
+    let e = refusal(fast(&server.url));
     assert!(e.contains("not JSON") && e.contains("<html>gateway"), "{e}");
     let huge = serve(vec![(200, vec![], vec![b' '; 5000])]);
-    let e = HttpClient::new(HttpEndpoint {
+    let e = refusal(HttpEndpoint {
         max_response_bytes: 1000,
         ..fast(&huge.url)
-    })
-    .unwrap()
-    .post_json("x", &serde_json::json!({}))
-    .unwrap_err()
-    .to_string();
+    });
     assert!(e.contains("over the limit of 1000 bytes"), "{e}");
     let closed = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap();
-    let e = HttpClient::new(HttpEndpoint {
+    let e = refusal(HttpEndpoint {
         retries: 1,
         ..fast(&format!("http://{closed}/v1"))
-    })
-    .unwrap()
-    .post_json("x", &serde_json::json!({}))
-    .unwrap_err()
-    .to_string();
+    });
     assert!(e.contains(&closed.to_string()) && e.contains("no answer"), "{e}");
     // A server that takes the request and never answers: the timeout, named.
     let hung = serve(vec![]);
-    let e = HttpClient::new(HttpEndpoint {
+    let e = refusal(HttpEndpoint {
         retries: 0,
         timeout_s: 0.5,
         ..fast(&hung.url)
-    })
-    .unwrap()
-    .post_json("x", &serde_json::json!({}))
-    .unwrap_err()
-    .to_string();
+    });
     assert!(e.contains("no answer") && e.to_lowercase().contains("timeout"), "{e}");
     // Only http:// endpoints.
     assert!(HttpClient::new(fast("https://api.example.com/v1")).is_err());

@@ -17,7 +17,7 @@ use imaginarium_workers::guide::backends::{
     DepthBackendConfig, DepthEstimator, LabelsBackendConfig, Picture, SegmentationBackendConfig, Segmenter,
 };
 use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
-use imaginarium_workers::guide::models::{ModelPerception, PerceptionConfig, categories_of, instances_from};
+use imaginarium_workers::guide::models::{Instances, ModelPerception, PerceptionConfig, categories_of, instances_from};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::prompt::Vocabulary;
 use imaginarium_workers::guide::{GuideRequest, GuideSource, Perception};
@@ -156,6 +156,30 @@ fn the_depth_backend_reads_a_depth_anything_layout_and_resizes_its_answer_back()
     assert!(e.contains("missing.onnx"), "{e}");
 }
 
+/// A grey `width`×`height` picture through the segmenter: the detections' classes, best first,
+/// and their instance mask in the built-in library's words.
+fn segment_and_paint(segmenter: &OnnxSegmenter, width: u32, height: u32) -> (Vec<String>, Instances) {
+    let grey = vec![128u8; (width * height * 4) as usize];
+    let found = segmenter
+        .segment(&Picture {
+            width,
+            height,
+            rgba: &grey,
+        })
+        .unwrap();
+    let classes = found.iter().map(|d| d.class.clone()).collect();
+    (
+        classes,
+        instances_from(
+            &found,
+            &categories_of(&found, &Vocabulary::builtin()),
+            width,
+            height,
+            16,
+        ),
+    )
+}
+
 #[test]
 fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
     let tmp = tempfile::tempdir().unwrap();
@@ -192,17 +216,9 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
     assert_eq!(beside.class_names(), segmenter.class_names());
 
     let grey = vec![128u8; 64 * 64 * 4];
-    let found = segmenter
-        .segment(&Picture {
-            width: 64,
-            height: 64,
-            rgba: &grey,
-        })
-        .unwrap();
+    let (classes, painted) = segment_and_paint(&segmenter, 64, 64);
     // The duplicate is suppressed and the person is below the confidence threshold.
-    let classes: Vec<&str> = found.iter().map(|d| d.class.as_str()).collect();
     assert_eq!(classes, ["couch", "chair", "vase"]);
-    let painted = instances_from(&found, &categories_of(&found, &Vocabulary::builtin()), 64, 64, 16);
     assert_eq!(
         painted.labels,
         BTreeMap::from([(1, "sofa".into()), (2, "dining_chair".into()), (3, "vase".into())])
@@ -211,15 +227,7 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
     assert!(painted.notes.is_empty(), "{:?}", painted.notes);
 
     // A 64×48 picture sits in the input at rows 8 … 56: its pixel (x, y) is input pixel (x, y + 8).
-    let wide = vec![128u8; 64 * 48 * 4];
-    let found = segmenter
-        .segment(&Picture {
-            width: 64,
-            height: 48,
-            rgba: &wide,
-        })
-        .unwrap();
-    let painted = instances_from(&found, &categories_of(&found, &Vocabulary::builtin()), 64, 48, 16);
+    let (_, painted) = segment_and_paint(&segmenter, 64, 48);
     for y in 0..48 {
         for x in 0..64 {
             assert_eq!(painted.instances[y * 64 + x], ids[(y + 8) * 64 + x], "({x}, {y})");

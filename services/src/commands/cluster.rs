@@ -125,10 +125,7 @@ impl LibraryArgs {
         ensure_index(&self.catalog, &self.index)?;
         let config = self.models.load()?;
         let guides = GuideConfig {
-            prompts: self
-                .guide_source
-                .or(config.guide.source)
-                .unwrap_or(GuideSourceKind::Procedural),
+            prompts: config.guide.source_or(self.guide_source),
             perception: self.perception,
             models: config.perception,
             http_images: config.guide.http_images,

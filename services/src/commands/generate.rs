@@ -79,10 +79,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     ensure_index(&a.catalog, &a.index)?;
     let mut pipeline = Pipeline::open(&a.catalog, &a.index)?;
     let config = a.backends.load()?;
-    let kind = a
-        .guide_source
-        .or(config.guide.source)
-        .unwrap_or(GuideSourceKind::Procedural);
+    let kind = config.guide.source_or(a.guide_source);
     let models = imaginarium_workers::guide::models::ModelPerception::open(&config.perception, &a.catalog)?;
     let mut source = kind.open(&SourceConfig {
         catalog: a.guide_catalog.as_ref().unwrap_or(&a.catalog),

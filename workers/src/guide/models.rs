@@ -55,13 +55,6 @@ fn default_min_mask_pixels() -> usize {
     64
 }
 
-impl PerceptionConfig {
-    /// Whether any stage has a model.
-    pub fn has_models(&self) -> bool {
-        self.depth.is_some() || self.segmentation.is_some()
-    }
-}
-
 pub struct ModelPerception {
     depth: Option<Box<dyn DepthEstimator>>,
     segmenter: Option<Box<dyn Segmenter>>,
@@ -195,21 +188,21 @@ impl ModelPerception {
                 let detections = segmenter.segment(&picture)?;
                 timings.record(Stage::PerceptionSegmentation, t);
                 let mut categories = categories_of(&detections, &self.vocabulary);
-                let mut notes = Vec::new();
-                match &self.labeller {
+                let mut notes = match &self.labeller {
                     Some(labeller) => {
                         backend("labels", format!("catalog vocabulary, then {}", labeller.describe()));
                         let t = Instant::now();
-                        notes = self.ask(labeller, &picture, &detections, &mut categories)?;
+                        let asked = self.ask(labeller, &picture, &detections, &mut categories)?;
                         timings.record(Stage::PerceptionLabels, t);
+                        asked
                     }
                     None => {
                         backend("labels", "catalog vocabulary".into());
+                        Vec::new()
                     }
-                }
-                let mut found = instances_from(&detections, &categories, width, height, self.min_mask_pixels);
-                notes.append(&mut found.notes);
-                found.notes = notes;
+                };
+                let found = instances_from(&detections, &categories, width, height, self.min_mask_pixels);
+                notes.extend(found.notes);
                 if found.labels.is_empty() {
                     return Err(PipelineError::Input(format!(
                         "the segmenter found no object of the catalog's categories in {} ({})",
@@ -221,7 +214,7 @@ impl ModelPerception {
                         summary(&detections)
                     )));
                 }
-                (found.instances, found.labels, found.notes)
+                (found.instances, found.labels, notes)
             }
             (None, None, _) => {
                 return Err(missing(
@@ -255,9 +248,7 @@ impl ModelPerception {
         o.validate()?;
         Ok(o)
     }
-}
 
-impl ModelPerception {
     /// Has the labeller name the detections no catalog word matched; fills `categories` in.
     fn ask(
         &self,

@@ -130,7 +130,7 @@ impl HttpVlm {
     /// The chat request: the categories, the numbered boxes, the picture as a PNG data URL, and
     /// the answer's shape.
     fn request(&self, picture: &Picture<'_>, boxes: &[&Unnamed], categories: &[String]) -> Result<serde_json::Value> {
-        let rgb = super::onnx_depth::rgb_image(picture)?;
+        let rgb = picture.rgb()?;
         let mut png = Vec::new();
         rgb.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
             .map_err(|e| PipelineError::Other(format!("encoding the picture: {e}")))?;

@@ -29,6 +29,25 @@ pub struct Picture<'a> {
     pub rgba: &'a [u8],
 }
 
+impl Picture<'_> {
+    /// The picture's RGB, checked against its size.
+    pub fn rgb(&self) -> Result<image::RgbImage> {
+        let n = self.width as usize * self.height as usize;
+        if self.rgba.len() != 4 * n || n == 0 {
+            return Err(crate::PipelineError::Input(format!(
+                "the picture has {} bytes; a {}×{} RGBA picture has {}",
+                self.rgba.len(),
+                self.width,
+                self.height,
+                4 * n
+            )));
+        }
+        let rgb: Vec<u8> = self.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        image::RgbImage::from_raw(self.width, self.height, rgb)
+            .ok_or_else(|| crate::PipelineError::Input("the picture's size disagrees with its pixels".into()))
+    }
+}
+
 /// Metric depth from a picture.
 pub trait DepthEstimator: Send + Sync {
     /// What `provenance.backends.depth` records: the backend, the model file and its hash.

@@ -186,7 +186,7 @@ impl OnnxDepth {
 
     /// The picture as the model's input: resized, normalised, NCHW.
     fn input(&self, picture: &Picture<'_>) -> Result<Array4<f32>> {
-        let rgb = rgb_image(picture)?;
+        let rgb = picture.rgb()?;
         let (w, h) = self.config.input_for(picture.width, picture.height);
         let resized = if (w, h) == (picture.width, picture.height) {
             rgb
@@ -263,23 +263,6 @@ pub fn resize_bilinear(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) 
         }
     }
     out
-}
-
-/// The picture's RGB, checked against its size.
-pub(crate) fn rgb_image(picture: &Picture<'_>) -> Result<image::RgbImage> {
-    let n = picture.width as usize * picture.height as usize;
-    if picture.rgba.len() != 4 * n || n == 0 {
-        return Err(PipelineError::Input(format!(
-            "the picture has {} bytes; a {}×{} RGBA picture has {}",
-            picture.rgba.len(),
-            picture.width,
-            picture.height,
-            4 * n
-        )));
-    }
-    let rgb: Vec<u8> = picture.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-    image::RgbImage::from_raw(picture.width, picture.height, rgb)
-        .ok_or_else(|| PipelineError::Input("the picture's size disagrees with its pixels".into()))
 }
 
 impl DepthEstimator for OnnxDepth {

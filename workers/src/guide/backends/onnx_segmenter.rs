@@ -9,7 +9,6 @@ use image::imageops::FilterType;
 use ndarray::Array4;
 use serde::{Deserialize, Serialize};
 
-use super::onnx_depth::rgb_image;
 use super::onnx_model::{ExecutionProvider, OnnxModel};
 use super::yolo_seg::{DecodeParams, Letterbox};
 use super::{Detection, Picture, Segmenter, parse_class_names};
@@ -171,7 +170,7 @@ impl OnnxSegmenter {
 
     /// The picture letterboxed into the input, as NCHW RGB in [0, 1].
     fn input(&self, picture: &Picture<'_>) -> Result<(Array4<f32>, Letterbox)> {
-        let rgb = rgb_image(picture)?;
+        let rgb = picture.rgb()?;
         let size = self.config.input_size;
         let lb = Letterbox::fit(picture.width, picture.height, size);
         let (w, h) = lb.inner();
