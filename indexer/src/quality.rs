@@ -157,7 +157,7 @@ pub fn template_quality(catalog: &Path, index: &AssetIndex, per_asset: usize, se
                 continue;
             };
             let estimate = camera_rotation * template_views[best].rotation.inverse();
-            errors.push(symmetric_geodesic_angle(estimate, truth, rec.meta.symmetry).to_degrees() as f64);
+            errors.push(symmetric_geodesic_angle(estimate, truth, rec.symmetry()).to_degrees() as f64);
         }
     }
     let n = errors.len().max(1) as f64;

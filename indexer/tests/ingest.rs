@@ -379,7 +379,7 @@ fn own_catalog_csv_shape_parses_and_bad_rows_are_reported() {
     assert!(report.failures[1].reason.contains("row 5") && report.failures[1].reason.contains("size_m"));
     let recs = read_catalog(&cat).unwrap();
     assert_eq!(recs[0].meta.placement, vec![Placement::Floor, Placement::On]);
-    assert_eq!(recs[0].meta.symmetry, imaginarium_shared::asset::Symmetry::Z4);
+    assert_eq!(recs[0].meta.symmetry, Some(imaginarium_shared::asset::Symmetry::Z4));
     assert_eq!(recs[1].meta.subspaces[0].name, "in");
 }
 

@@ -252,8 +252,10 @@ pub struct AssetMeta {
     #[serde(default = "default_front")]
     pub front_axis: Axis,
     pub scaling_strategy: ScalingStrategy,
-    #[serde(default)]
-    pub symmetry: Symmetry,
+    /// What the metadata says about symmetry; absent where it is silent, and ingestion then infers
+    /// it from the shape and its colours (the catalog's `inferred_symmetry`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub symmetry: Option<Symmetry>,
     #[serde(default = "default_placement")]
     pub placement: Vec<Placement>,
     #[serde(default)]
@@ -336,6 +338,15 @@ pub struct AssetRecord {
     pub extent_m: [f32; 3],
     /// blake3 of the model file(s) and the metadata: what decides whether to re-index.
     pub content_hash: String,
+    /// The symmetry ingestion read from the shape and its colours, where the metadata is silent.
+    pub inferred_symmetry: Option<Symmetry>,
+}
+
+impl AssetRecord {
+    /// The asset's symmetry about up: the metadata's where it speaks, else the inferred one.
+    pub fn symmetry(&self) -> Symmetry {
+        self.meta.symmetry.or(self.inferred_symmetry).unwrap_or_default()
+    }
 }
 
 /// Asset ids are the library's own and must be `[a-z0-9_-]+` so they are safe as file names.

@@ -8,7 +8,7 @@ use arrow::array::{
 };
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 
-use crate::asset::{AssetMeta, AssetRecord, Placement};
+use crate::asset::{AssetMeta, AssetRecord, Placement, Symmetry};
 use crate::{Error, Result};
 
 fn vec3_type() -> DataType {
@@ -65,7 +65,8 @@ pub fn assets_schema() -> SchemaRef {
         Field::new("up_axis", DataType::Utf8, false),
         Field::new("front_axis", DataType::Utf8, false),
         Field::new("scaling_strategy", DataType::Utf8, false),
-        Field::new("symmetry", DataType::Utf8, false),
+        // Null where the metadata is silent.
+        Field::new("symmetry", DataType::Utf8, true),
         Field::new(
             "placement",
             DataType::List(Arc::new(Field::new("item", DataType::Utf8, true))),
@@ -81,7 +82,20 @@ pub fn assets_schema() -> SchemaRef {
         Field::new("triangle_count", DataType::UInt64, false),
         Field::new("vertex_count", DataType::UInt64, false),
         Field::new("content_hash", DataType::Utf8, false),
+        Field::new("inferred_symmetry", DataType::Utf8, true),
     ]))
+}
+
+fn symmetries(values: impl Iterator<Item = Option<Symmetry>>) -> ArrayRef {
+    Arc::new(StringArray::from_iter(values.map(|s| s.map(Symmetry::name))))
+}
+
+/// A nullable symmetry column; catalogs written before the column existed read as silent.
+fn symmetry_at(column: Option<&StringArray>, row: usize) -> Result<Option<Symmetry>> {
+    match column {
+        Some(c) if !c.is_null(row) => Ok(Some(c.value(row).parse()?)),
+        _ => Ok(None),
+    }
 }
 
 fn strings<'a>(rows: &'a [AssetRecord], f: impl Fn(&'a AssetRecord) -> &'a str) -> ArrayRef {
@@ -149,12 +163,7 @@ pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
         Arc::new(StringArray::from_iter_values(
             rows.iter().map(|r| r.meta.scaling_strategy.as_str()),
         )),
-        Arc::new(StringArray::from_iter_values(rows.iter().map(|r| {
-            serde_json::to_value(r.meta.symmetry)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_owned))
-                .unwrap_or_default()
-        }))),
+        symmetries(rows.iter().map(|r| r.meta.symmetry)),
         Arc::new(placement.finish()),
         Arc::new(BooleanArray::from_iter(rows.iter().map(|r| Some(r.meta.align_to_wall)))),
         Arc::new(StringArray::from_iter_values(subspaces)),
@@ -166,6 +175,7 @@ pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
         Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.triangle_count))),
         Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.vertex_count))),
         strings(rows, |r| &r.content_hash),
+        symmetries(rows.iter().map(|r| r.inferred_symmetry)),
     ];
     Ok(RecordBatch::try_new(assets_schema(), columns)?)
 }
@@ -222,6 +232,10 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
     let verts = column::<UInt64Array>(batch, "vertex_count")?;
     let alternate_captions = optional_string_lists(batch, "alternate_captions")?;
     let aliases = optional_string_lists(batch, "aliases")?;
+    let inferred_symmetry = batch
+        .column_by_name("inferred_symmetry")
+        .map(|_| column::<StringArray>(batch, "inferred_symmetry"))
+        .transpose()?;
     (0..batch.num_rows())
         .map(|i| {
             let placement: Vec<Placement> = string_list_at(Some(placement), "placement", i)?
@@ -238,7 +252,7 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
                 up_axis: up.value(i).parse()?,
                 front_axis: front.value(i).parse()?,
                 scaling_strategy: scaling.value(i).parse()?,
-                symmetry: symmetry.value(i).parse()?,
+                symmetry: symmetry_at(Some(symmetry), i)?,
                 placement,
                 align_to_wall: align.value(i),
                 subspaces: serde_json::from_str(subspaces.value(i)).map_err(|source| Error::Json {
@@ -259,6 +273,7 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
                 vertex_count: verts.value(i),
                 extent_m: vec3_at(extent, i)?.ok_or_else(|| Error::invalid("extent_m", "is null"))?,
                 content_hash: hash.value(i).to_owned(),
+                inferred_symmetry: symmetry_at(inferred_symmetry, i)?,
             })
         })
         .collect()
@@ -267,7 +282,7 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::asset::{Axis, ScalingStrategy, Subspace, Symmetry};
+    use crate::asset::{Axis, ScalingStrategy, Subspace};
 
     #[test]
     fn assets_round_trip_through_arrow() {
@@ -282,7 +297,7 @@ mod tests {
                 up_axis: Axis::PosY,
                 front_axis: Axis::PosZ,
                 scaling_strategy: ScalingStrategy::AlignedAnisotropic,
-                symmetry: Symmetry::None,
+                symmetry: None,
                 placement: vec![Placement::Floor, Placement::Wall],
                 align_to_wall: true,
                 subspaces: vec![Subspace {
@@ -302,10 +317,14 @@ mod tests {
             vertex_count: 240,
             extent_m: [0.8, 0.3, 1.8],
             content_hash: "abc".into(),
+            inferred_symmetry: Some(Symmetry::Z2),
         };
         let mut no_size = rec.clone();
         no_size.meta.id = "other".into();
         no_size.meta.size_m = None;
+        // Said by the metadata, nothing inferred: both columns round-trip either way.
+        no_size.meta.symmetry = Some(Symmetry::Zinf);
+        no_size.inferred_symmetry = None;
         let batch = assets_to_batch(&[rec.clone(), no_size.clone()]).unwrap();
         let back = assets_from_batch(&batch).unwrap();
         assert_eq!(back, vec![rec, no_size]);

@@ -84,7 +84,7 @@ fn the_pipeline_survives_realistic_perception() {
         let seen = perturb(&g.observation, &model, &vocabulary, seed);
         let (layout, _) = pipeline.run(&seen, seed, "realistic").unwrap();
         let pixels = g.observation.pixel_counts(truth.objects.len() + 1);
-        let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
+        let symmetry = |id: &str| source.library.record(id).map(|r| r.symmetry()).unwrap_or_default();
         scores.extend(score_layout(
             truth,
             &layout,

@@ -49,7 +49,7 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
             serde_json::to_string(&again.objects).unwrap()
         );
         let pixels = guide.observation.pixel_counts(truth.objects.len() + 1);
-        let symmetry = |id: &str| source.library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
+        let symmetry = |id: &str| source.library.record(id).map(|r| r.symmetry()).unwrap_or_default();
         scores.extend(score_layout(
             truth,
             &layout,

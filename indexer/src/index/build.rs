@@ -219,6 +219,11 @@ pub fn build_index(
         && out.join(VOXELS_FILE).is_file()
     {
         checkpoint::discard(out)?;
+        // What ingestion measured besides the content (the symmetry it inferred) may have changed
+        // without the content: the index's copy of the records follows without a render.
+        if read_catalog(out).ok().as_ref() != Some(&records) {
+            write_assets(out, &records)?;
+        }
         return Ok(IndexReport {
             indexed: wanted.len(),
             reused: wanted.len(),
@@ -342,6 +347,15 @@ fn unchanged_rows(
     Ok(kept)
 }
 
+/// The index's copy of the catalog's records.
+fn write_assets(out: &Path, records: &[AssetRecord]) -> Result<()> {
+    let assets = assets_to_batch(records).map_err(|source| IndexerError::Arrow {
+        path: out.join(ASSETS_FILE),
+        source,
+    })?;
+    write_parquet(&out.join(ASSETS_FILE), &[assets], assets_schema())
+}
+
 /// Writes the feature store, views, assets, voxel proxies, HNSW and (last, so a crash leaves the
 /// old one) the manifest.
 pub(super) fn write_index_files(
@@ -362,11 +376,7 @@ pub(super) fn write_index_files(
         &[views_batch(&all_views(), &manifest.framing)?],
         views_schema(),
     )?;
-    let assets = assets_to_batch(records).map_err(|source| IndexerError::Arrow {
-        path: out.join(ASSETS_FILE),
-        source,
-    })?;
-    write_parquet(&out.join(ASSETS_FILE), &[assets], assets_schema())?;
+    write_assets(out, records)?;
     let retrieval: Vec<Vec<f32>> = rows
         .iter()
         .filter(|r| r.view_set == ViewSet::Dodeca20 && !r.global.is_empty())

@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use imaginarium_shared::asset::{AssetMeta, Axis, Placement, Subspace, Symmetry};
+use imaginarium_shared::asset::{AssetMeta, Axis, Placement, Subspace};
 
 use super::IngestFailure;
 
@@ -449,9 +449,9 @@ fn own_row(row: &Row) -> Result<AssetMeta, String> {
             .parse()
             .map_err(|e: imaginarium_shared::Error| e.to_string())?,
         symmetry: if symmetry.is_empty() {
-            Symmetry::None
+            None
         } else {
-            symmetry.parse().map_err(|e: imaginarium_shared::Error| e.to_string())?
+            Some(symmetry.parse().map_err(|e: imaginarium_shared::Error| e.to_string())?)
         },
         placement: parse_placement(get("placement"))?,
         align_to_wall: parse_bool(get("align_to_wall")).map_err(|e| format!("align_to_wall: {e}"))?,
@@ -495,7 +495,8 @@ fn authors_row(row: &Row) -> Result<AssetMeta, String> {
         scaling_strategy: get("scaling_strategy")
             .parse()
             .map_err(|e: imaginarium_shared::Error| e.to_string())?,
-        symmetry: Symmetry::None,
+        // The authors' file has no symmetry column: silent, so ingestion infers it.
+        symmetry: None,
         placement: vec![Placement::Floor],
         align_to_wall: parse_bool(get("alignToWallNormal")).map_err(|e| format!("alignToWallNormal: {e}"))?,
         subspaces: parse_subspaces(get("inner_placement"), size_m)?,

@@ -90,8 +90,9 @@ pub struct IngestReport {
     /// Assets ingested with a value made usable (see [`catalog::Discovery::warnings`]).
     #[serde(default)]
     pub warnings: Vec<IngestFailure>,
-    /// What the geometry says where the metadata says otherwise (rotational symmetry about up);
-    /// reported only: explicit metadata wins.
+    /// Rotational symmetry about up read from the geometry: where the metadata says otherwise
+    /// (reported only, the metadata wins), and where the metadata is silent (taken, and recorded
+    /// as the record's `inferred_symmetry`).
     #[serde(default)]
     pub inferred: Vec<IngestFailure>,
     pub triangles: u64,
@@ -193,7 +194,22 @@ fn ingest_one(
     }
     loaded.mesh.validate("mesh").map_err(|e| e.to_string())?;
     let normalized = normalize::normalize(loaded.mesh, meta).map_err(|e| e.to_string())?;
-    let inferred = symmetry::disagreement(&normalized.mesh, meta.symmetry);
+    // The metadata's symmetry wins, checked against the shape; where it is silent, the shape and
+    // its colours decide.
+    let (inferred_symmetry, inferred) = match meta.symmetry {
+        Some(said) => (None, symmetry::disagreement(&normalized.mesh, said)),
+        None => {
+            let (found, agreement) = symmetry::infer_symmetry(&normalized.mesh, symmetry::Likeness::ShapeAndColour);
+            let note = (found != imaginarium_shared::asset::Symmetry::None).then(|| {
+                format!(
+                    "symmetry {} inferred from the shape and its colours (they agree with themselves turned to {:.0} %); set \"symmetry\" in asset.json to say otherwise",
+                    found.name(),
+                    agreement * 100.0
+                )
+            });
+            (Some(found), note)
+        }
+    };
     let mut hasher = blake3::Hasher::new();
     for f in &loaded.files {
         let bytes = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
@@ -221,6 +237,7 @@ fn ingest_one(
         vertex_count: normalized.mesh.vertex_count() as u64,
         extent_m: normalized.extent.to_array(),
         content_hash: hasher.finalize().to_hex().to_string(),
+        inferred_symmetry,
     };
     Ok((record, inferred))
 }

@@ -246,7 +246,7 @@ pub fn generate_library() -> Vec<GeneratedAsset> {
                     up_axis: Axis::PosY,
                     front_axis: Axis::PosZ,
                     scaling_strategy: kind.scaling,
-                    symmetry: made.symmetry.unwrap_or(kind.symmetry),
+                    symmetry: Some(made.symmetry.unwrap_or(kind.symmetry)),
                     placement: kind.placement.to_vec(),
                     align_to_wall: kind.align_to_wall,
                     subspaces: made.subspaces,

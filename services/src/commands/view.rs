@@ -324,7 +324,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("catalog {}", catalog.display()))?,
         );
         for record in read_catalog(catalog).with_context(|| format!("catalog {}", catalog.display()))? {
-            symmetry.insert(record.meta.id, record.meta.symmetry);
+            let of_record = record.symmetry();
+            symmetry.insert(record.meta.id, of_record);
         }
     }
     let viewer = Arc::new(Viewer {

@@ -43,29 +43,54 @@ fn r2(k: usize) -> (f32, f32) {
     ((0.5 + a1 * k).fract() as f32, (0.5 + a2 * k).fract() as f32)
 }
 
+/// Where on the mesh a surface sample lies: its primitive, its triangle (the `triangle`-th three
+/// indices of the primitive) and its barycentric coordinates `(u, v)` from the triangle's first
+/// corner — what a caller needs to look up the colour or texture there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceSpot {
+    pub primitive: usize,
+    pub triangle: usize,
+    pub u: f32,
+    pub v: f32,
+}
+
 /// About `count` points spread over the triangles in proportion to their area, on a fixed
 /// low-discrepancy pattern (the same mesh, the same points), with their unit face normals and the
 /// mesh's total area.
 pub fn spread_over_surface(mesh: &Mesh, count: usize) -> Result<(Vec<Vec3>, Vec<Vec3>, f32)> {
-    let triangles: Vec<[Vec3; 3]> = mesh
+    let (points, normals, _, total) = spread_over_surface_with_spots(mesh, count)?;
+    Ok((points, normals, total))
+}
+
+/// [`spread_over_surface`], also saying where on the mesh each point lies.
+pub fn spread_over_surface_with_spots(
+    mesh: &Mesh,
+    count: usize,
+) -> Result<(Vec<Vec3>, Vec<Vec3>, Vec<SurfaceSpot>, f32)> {
+    let triangles: Vec<(usize, usize, [Vec3; 3])> = mesh
         .primitives
         .iter()
-        .flat_map(|p| {
-            p.indices.chunks_exact(3).filter_map(|t| {
+        .enumerate()
+        .flat_map(|(k, p)| {
+            p.indices.chunks_exact(3).enumerate().filter_map(move |(j, t)| {
                 let at = |i: u32| p.positions.get(i as usize).map(|v| Vec3::from(*v));
-                Some([at(t[0])?, at(t[1])?, at(t[2])?])
+                Some((k, j, [at(t[0])?, at(t[1])?, at(t[2])?]))
             })
         })
         .collect();
     let area = |t: &[Vec3; 3]| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
-    let total: f32 = triangles.iter().map(area).sum();
+    let total: f32 = triangles.iter().map(|(_, _, t)| area(t)).sum();
     if total.is_nan() || total <= 1e-9 || !total.is_finite() {
         return Err(Error::invalid("mesh", "it has no surface to sample"));
     }
-    let (mut points, mut normals) = (Vec::with_capacity(count), Vec::with_capacity(count));
+    let (mut points, mut normals, mut spots) = (
+        Vec::with_capacity(count),
+        Vec::with_capacity(count),
+        Vec::with_capacity(count),
+    );
     // Error diffusion: each triangle takes its share plus what smaller ones before it left over.
     let mut owed = 0.0f32;
-    for t in &triangles {
+    for (primitive, triangle, t) in &triangles {
         owed += area(t) / total * count as f32;
         let Some(normal) = (t[1] - t[0]).cross(t[2] - t[0]).try_normalize() else {
             continue;
@@ -78,12 +103,18 @@ pub fn spread_over_surface(mesh: &Mesh, count: usize) -> Result<(Vec<Vec3>, Vec<
             }
             points.push(t[0] + u * (t[1] - t[0]) + v * (t[2] - t[0]));
             normals.push(normal);
+            spots.push(SurfaceSpot {
+                primitive: *primitive,
+                triangle: *triangle,
+                u,
+                v,
+            });
         }
     }
     if points.is_empty() {
         return Err(Error::invalid("mesh", "it has no surface to sample"));
     }
-    Ok((points, normals, total))
+    Ok((points, normals, spots, total))
 }
 
 impl SurfaceSamples {

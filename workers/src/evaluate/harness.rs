@@ -409,7 +409,7 @@ impl<'a> Evaluation<'a> {
         let min = self.config.min_pixels;
         let shown = |i: usize| scene.pixels.get(i + 1).is_some_and(|&p| p >= min);
         let library = &self.guides.library;
-        let symmetry = |id: &str| library.record(id).map(|r| r.meta.symmetry).unwrap_or_default();
+        let symmetry = |id: &str| library.record(id).map(|r| r.symmetry()).unwrap_or_default();
         Ok(score_layout(scene.truth()?, layout, shown, symmetry))
     }
 
