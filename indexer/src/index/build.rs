@@ -24,6 +24,7 @@ use super::{HNSW_BASENAME, Shard};
 use crate::ann::{AnnParams, FlatVectors, HnswIndex};
 use crate::features::{ExtractorSpec, FeatureExtractor, ViewInput};
 use crate::ingest::{ASSETS_FILE, load_canonical_mesh, read_catalog};
+use crate::render::budget::within_budget;
 use crate::render::{Framing, GpuContext, RenderedView, Renderer, SceneInstance};
 use crate::store::{read_parquet, write_parquet};
 use crate::{IndexerError, Result};
@@ -36,6 +37,8 @@ pub struct IndexOptions {
     pub shard: Option<Shard>,
     /// Re-render everything even when nothing changed.
     pub force: bool,
+    /// Triangles an asset is rendered with at most (0: all); the catalog keeps the full mesh.
+    pub triangle_budget: u32,
 }
 
 impl Default for IndexOptions {
@@ -46,6 +49,7 @@ impl Default for IndexOptions {
             ann: AnnParams::default(),
             shard: None,
             force: false,
+            triangle_budget: crate::render::budget::DEFAULT_TRIANGLE_BUDGET,
         }
     }
 }
@@ -68,6 +72,11 @@ pub struct IndexReport {
     pub resumed: usize,
     pub failures: Vec<IndexFailure>,
     pub views_rendered: usize,
+    /// Triangles of the rendered assets' meshes, and how many of them were drawn (the budget).
+    #[serde(default)]
+    pub triangles: u64,
+    #[serde(default)]
+    pub triangles_drawn: u64,
     pub render_s: f64,
     pub features_s: f64,
     pub write_s: f64,
@@ -198,6 +207,7 @@ pub fn build_index(
         assets: BTreeMap::new(),
         global_dim: extractor.global_dim(),
         grid_shape: extractor.grid_shape(),
+        triangle_budget: options.triangle_budget,
     };
     // An unreadable old manifest (another version) only means nothing can be reused.
     let previous = Manifest::read(out).unwrap_or_else(|e| {
@@ -258,7 +268,8 @@ pub fn build_index(
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.0, 0.0, 0.0];
         // Render on one thread while the features of the previous asset are computed on the others.
-        let (tx, rx) = mpsc::sync_channel::<(String, Result<Vec<RenderedView>, String>, f64)>(1);
+        type Rendered = (String, Result<(Vec<RenderedView>, [u64; 2]), String>, f64);
+        let (tx, rx) = mpsc::sync_channel::<Rendered>(1);
         std::thread::scope(|scope| -> Result<()> {
             let renderer = &mut renderer;
             let (ctx, views, todo) = (&ctx, &views, &todo);
@@ -268,7 +279,11 @@ pub fn build_index(
                     let rendered = load_canonical_mesh(catalog, rec)
                         .map_err(|e| e.to_string())
                         .and_then(|mesh| {
-                            render_asset_views(ctx, renderer, &mesh, &options.framing, views).map_err(|e| e.to_string())
+                            let drawn = within_budget(&mesh, options.triangle_budget);
+                            let counts = [mesh.triangle_count() as u64, drawn.triangle_count() as u64];
+                            render_asset_views(ctx, renderer, &drawn, &options.framing, views)
+                                .map(|r| (r, counts))
+                                .map_err(|e| e.to_string())
                         });
                     if tx
                         .send((rec.meta.id.clone(), rendered, t.elapsed().as_secs_f64()))
@@ -281,8 +296,10 @@ pub fn build_index(
             for (done, (id, rendered, render_s)) in rx.into_iter().enumerate() {
                 report.render_s += render_s;
                 let t = Instant::now();
-                match rendered.and_then(|r| {
+                match rendered.and_then(|(r, [triangles, drawn])| {
                     report.views_rendered += r.len();
+                    report.triangles += triangles;
+                    report.triangles_drawn += drawn;
                     rows_for_asset(extractor.as_ref(), &id, views, &r, focal)
                 }) {
                     Ok(rows) => {

@@ -33,12 +33,21 @@ pub struct Manifest {
     pub assets: BTreeMap<String, String>,
     pub global_dim: usize,
     pub grid_shape: [usize; 3],
+    /// Triangles an asset was rendered with at most (0: every triangle); see `render::budget`.
+    #[serde(default)]
+    pub triangle_budget: u32,
 }
 
 impl Manifest {
     /// What must match for an asset's old features to be reused.
     pub fn settings_key(&self) -> String {
-        let key = serde_json::json!([self.renderer, self.extractor, self.extractor_signature, self.framing]);
+        let key = serde_json::json!([
+            self.renderer,
+            self.extractor,
+            self.extractor_signature,
+            self.framing,
+            self.triangle_budget
+        ]);
         blake3::hash(key.to_string().as_bytes()).to_hex().to_string()
     }
 

@@ -5,6 +5,7 @@
 //! transforms. Every view is a tile of one atlas, so a whole view set is one render pass and one
 //! read-back. Outputs per view: RGB, linear depth in metres, camera-space normals, instance ids.
 
+pub mod budget;
 mod context;
 mod framing;
 mod gpu_mesh;

@@ -8,82 +8,89 @@ pub(super) fn padded_row(bytes_per_row: u32) -> u32 {
     bytes_per_row.div_ceil(align) * align
 }
 
-pub(super) struct Pending {
-    pub buffer: wgpu::Buffer,
+/// A mappable buffer one texture (one aspect) is copied into, kept with its render target so that
+/// every render reuses it: a fresh buffer per render is a fresh allocation the size of the atlas
+/// (146 MB for one asset's 182 views), zeroed page by page.
+pub(super) struct Readback {
+    buffer: wgpu::Buffer,
+    /// Bytes per row in the buffer (wgpu's aligned stride) and in the texture.
     pub padded: u32,
-    pub tight: u32,
-    pub rows: u32,
+    rows: u32,
 }
 
-/// Records a copy of the whole texture (one aspect) into a new buffer.
-pub(super) fn copy_out(
-    device: &wgpu::Device,
-    encoder: &mut wgpu::CommandEncoder,
-    texture: &wgpu::Texture,
-    aspect: wgpu::TextureAspect,
-    bytes_per_pixel: u32,
-) -> Pending {
-    let size = texture.size();
-    let tight = size.width * bytes_per_pixel;
-    let padded = padded_row(tight);
-    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("readback"),
-        size: u64::from(padded) * u64::from(size.height),
-        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-        mapped_at_creation: false,
-    });
-    encoder.copy_texture_to_buffer(
-        wgpu::TexelCopyTextureInfo {
-            texture,
-            mip_level: 0,
-            origin: wgpu::Origin3d::ZERO,
-            aspect,
-        },
-        wgpu::TexelCopyBufferInfo {
-            buffer: &buffer,
-            layout: wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(padded),
-                rows_per_image: Some(size.height),
+impl Readback {
+    pub fn for_texture(device: &wgpu::Device, texture: &wgpu::Texture, bytes_per_pixel: u32) -> Readback {
+        let size = texture.size();
+        let tight = size.width * bytes_per_pixel;
+        let padded = padded_row(tight);
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: u64::from(padded) * u64::from(size.height),
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        Readback {
+            buffer,
+            padded,
+            rows: size.height,
+        }
+    }
+
+    /// Records a copy of the whole texture (one aspect) into the buffer.
+    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, texture: &wgpu::Texture, aspect: wgpu::TextureAspect) {
+        let size = texture.size();
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect,
             },
-        },
-        wgpu::Extent3d {
-            width: size.width,
-            height: size.height,
-            depth_or_array_layers: 1,
-        },
-    );
-    Pending {
-        buffer,
-        padded,
-        tight,
-        rows: size.height,
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded),
+                    rows_per_image: Some(self.rows),
+                },
+            },
+            wgpu::Extent3d {
+                width: size.width,
+                height: size.height,
+                depth_or_array_layers: 1,
+            },
+        );
     }
 }
 
-/// Maps every pending buffer, waits once, and returns each as tight rows.
-pub(super) fn finish(device: &wgpu::Device, pending: Vec<Pending>) -> Result<Vec<Vec<u8>>, RenderError> {
-    for p in &pending {
-        p.buffer.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+/// Maps the buffers, waits once, and hands their contents (rows at each buffer's `padded`
+/// stride) to `read`; the buffers are unmapped again for the next render.
+pub(super) fn read_mapped<const N: usize, R>(
+    device: &wgpu::Device,
+    buffers: [&Readback; N],
+    read: impl FnOnce([&[u8]; N]) -> R,
+) -> Result<R, RenderError> {
+    for b in buffers {
+        b.buffer.slice(..).map_async(wgpu::MapMode::Read, |_| {});
     }
     device
         .poll(wgpu::PollType::wait_indefinitely())
         .map_err(|e| RenderError::Readback(e.to_string()))?;
-    pending
-        .into_iter()
-        .map(|p| {
-            let view = p
-                .buffer
+    let views = buffers
+        .iter()
+        .map(|b| {
+            b.buffer
                 .slice(..)
                 .get_mapped_range()
-                .map_err(|e| RenderError::Readback(e.to_string()))?;
-            let mut out = Vec::with_capacity((p.tight * p.rows) as usize);
-            for row in view.chunks(p.padded as usize).take(p.rows as usize) {
-                out.extend_from_slice(&row[..p.tight as usize]);
-            }
-            drop(view);
-            p.buffer.unmap();
-            Ok(out)
+                .map_err(|e| RenderError::Readback(e.to_string()))
         })
-        .collect()
+        .collect::<Result<Vec<_>, _>>();
+    let result = views.map(|views| {
+        let slices: [&[u8]; N] = std::array::from_fn(|k| &views[k][..]);
+        read(slices)
+    });
+    for b in buffers {
+        b.buffer.unmap();
+    }
+    result
 }

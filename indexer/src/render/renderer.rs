@@ -8,7 +8,7 @@ use imaginarium_shared::mesh::{Mesh, Texture};
 use super::RenderError;
 use super::context::GpuContext;
 use super::gpu_mesh::{GpuMesh, Vertex, upload_texture};
-use super::readback::{copy_out, finish};
+use super::readback::{Readback, read_mapped};
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const NORMAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -125,6 +125,8 @@ struct Targets {
     normal: wgpu::Texture,
     id: wgpu::Texture,
     depth: wgpu::Texture,
+    /// Where colour, normals, ids and depth are read back into, in that order.
+    readback: [Readback; 4],
 }
 
 pub struct Renderer {
@@ -308,13 +310,19 @@ impl Renderer {
             .as_ref()
             .is_some_and(|t| t.width == width && t.height == height);
         if !fits {
+            let color = target(device, "color", width, height, COLOR_FORMAT);
+            let normal = target(device, "normal", width, height, NORMAL_FORMAT);
+            let id = target(device, "id", width, height, ID_FORMAT);
+            let depth = target(device, "depth", width, height, DEPTH_FORMAT);
+            let readback = [&color, &normal, &id, &depth].map(|t| Readback::for_texture(device, t, 4));
             self.targets = Some(Targets {
                 width,
                 height,
-                color: target(device, "color", width, height, COLOR_FORMAT),
-                normal: target(device, "normal", width, height, NORMAL_FORMAT),
-                id: target(device, "id", width, height, ID_FORMAT),
-                depth: target(device, "depth", width, height, DEPTH_FORMAT),
+                color,
+                normal,
+                id,
+                depth,
+                readback,
             });
         }
     }
@@ -383,19 +391,16 @@ impl Renderer {
             cameras.len(),
             grid,
         );
-        let pending = vec![
-            copy_out(device, &mut encoder, &targets.color, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.normal, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.id, wgpu::TextureAspect::All, 4),
-            copy_out(device, &mut encoder, &targets.depth, wgpu::TextureAspect::DepthOnly, 4),
-        ];
+        let [rb_color, rb_normal, rb_id, rb_depth] = &targets.readback;
+        rb_color.record(&mut encoder, &targets.color, wgpu::TextureAspect::All);
+        rb_normal.record(&mut encoder, &targets.normal, wgpu::TextureAspect::All);
+        rb_id.record(&mut encoder, &targets.id, wgpu::TextureAspect::All);
+        rb_depth.record(&mut encoder, &targets.depth, wgpu::TextureAspect::DepthOnly);
         ctx.queue.submit([encoder.finish()]);
-        let mut data = finish(device, pending)?.into_iter();
-        let (color, normal, id, depth) = match (data.next(), data.next(), data.next(), data.next()) {
-            (Some(a), Some(b), Some(c), Some(d)) => (a, b, c, d),
-            _ => return Err(RenderError::Readback("missing read-back buffer".into())),
-        };
-        Ok(grid.views(cameras, [&color[..], &normal[..], &id[..], &depth[..]]))
+        let strides = targets.readback.each_ref().map(|r| r.padded as usize);
+        read_mapped(device, targets.readback.each_ref(), |data| {
+            grid.views(cameras, data, strides)
+        })
     }
 
     /// The per-camera and per-object uniforms, each in one buffer at [`UNIFORM_STRIDE`] offsets,
@@ -569,15 +574,17 @@ struct AtlasGrid {
 }
 
 impl AtlasGrid {
-    /// Each camera's view cut out of the read-back atlas buffers (colour, normals, ids, depth).
-    fn views(self, cameras: &[ViewCamera], [color, normal, id, depth]: [&[u8]; 4]) -> Vec<RenderedView> {
+    /// Each camera's view cut out of the read-back atlas buffers (colour, normals, ids, depth;
+    /// rows `strides` bytes apart).
+    fn views(self, cameras: &[ViewCamera], buffers: [&[u8]; 4], strides: [usize; 4]) -> Vec<RenderedView> {
         let AtlasGrid { cols, w, h } = self;
-        let atlas_row = (cols * w * 4) as usize;
-        let tile = |buf: &[u8], v: u32| -> Vec<u8> {
+        let [color, normal, id, depth] = buffers;
+        let [s_color, s_normal, s_id, s_depth] = strides;
+        let tile = |buf: &[u8], stride: usize, v: u32| -> Vec<u8> {
             let (tx, ty) = (v % cols, v / cols);
             let mut out = Vec::with_capacity((w * h * 4) as usize);
             for y in 0..h {
-                let start = (ty * h + y) as usize * atlas_row + (tx * w * 4) as usize;
+                let start = (ty * h + y) as usize * stride + (tx * w * 4) as usize;
                 out.extend_from_slice(&buf[start..start + (w * 4) as usize]);
             }
             out
@@ -587,13 +594,13 @@ impl AtlasGrid {
             .enumerate()
             .map(|(v, cam)| {
                 let v = v as u32;
-                let depth_bytes = tile(depth, v);
-                let id_bytes = tile(id, v);
+                let depth_bytes = tile(depth, s_depth, v);
+                let id_bytes = tile(id, s_id, v);
                 RenderedView {
                     width: w,
                     height: h,
-                    rgba: tile(color, v),
-                    normal: tile(normal, v),
+                    rgba: tile(color, s_color, v),
+                    normal: tile(normal, s_normal, v),
                     depth: depth_bytes
                         .chunks_exact(4)
                         .map(|b| cam.linear_depth(f32::from_le_bytes([b[0], b[1], b[2], b[3]])))

@@ -41,6 +41,10 @@ pub struct Args {
     /// Template image side in pixels.
     #[arg(long, default_value_t = Framing::default().size_px)]
     size: u32,
+    /// Render each asset with at most this many triangles (heavier meshes are simplified for the
+    /// templates only; the catalog keeps them whole). 0 renders every triangle.
+    #[arg(long, default_value_t = imaginarium_indexer::render::budget::DEFAULT_TRIANGLE_BUDGET)]
+    triangle_budget: u32,
 }
 
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
@@ -61,6 +65,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         },
         shard: a.shard,
         force: a.force,
+        triangle_budget: a.triangle_budget,
         ..Default::default()
     };
     let bar = ProgressBar::new(0)
@@ -88,7 +93,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     } else {
         let per = report.rendered.max(1) as f64;
         println!(
-            "indexed {} assets ({} rendered, {} reused, {} resumed, {} failed) in {:.2} s: render {:.2} s, features {:.2} s, write {:.2} s; {:.2} assets/s, {:.0} views/s",
+            "indexed {} assets ({} rendered, {} reused, {} resumed, {} failed) in {:.2} s: render {:.2} s, features {:.2} s, write {:.2} s; {:.2} assets/s, {:.0} views/s; {} triangles, {} drawn",
             report.indexed,
             report.rendered,
             report.reused,
@@ -99,7 +104,9 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             report.features_s,
             report.write_s,
             per / (report.total_s - report.write_s).max(1e-9),
-            report.views_rendered as f64 / (report.total_s - report.write_s).max(1e-9)
+            report.views_rendered as f64 / (report.total_s - report.write_s).max(1e-9),
+            report.triangles,
+            report.triangles_drawn
         );
     }
     Ok(if report.indexed == 0 {
