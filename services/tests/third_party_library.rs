@@ -84,7 +84,7 @@ fn the_sweet_home_subset_ingests_indexes_and_reconstructs() {
         scores.as_os_str(),
     ]);
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&scores).unwrap()).unwrap();
-    let all = &report["table"]["all"];
+    let all = &report["rows"]["all"];
     let value = |k: &str| all[k].as_f64().unwrap();
     // Floors well under what the subset reaches (release, 4 scenes at 512²: recovery 100 %, rotation
     // 96.6 %, translation 94.7 %), so that only a broken stage fails them.

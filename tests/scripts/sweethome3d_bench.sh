@@ -50,7 +50,7 @@ print("| --- | --- | --- | --- | --- | --- | --- | --- |")
 for library in ("sh3d", "builtin"):
     for seed in seeds:
         r = json.load(open(f"{work}/eval-{library}-{seed}.json"))
-        s, scenes = r["table"]["all"], r["config"]["scenes"]
+        s, scenes = r["rows"]["all"], r["scenes"]
         print(f"| {library} | {seed} | {scenes} | {s['objects'] / max(scenes, 1):.1f} | "
               f"{100 * s['recovery']:.2f} | {100 * s['rotation_auc_60']:.2f} | {100 * s['translation_auc_05']:.2f} | "
               f"{100 * s['scene_graph']:.2f} |")

@@ -119,6 +119,24 @@ pub fn render_asset_views(
     render_asset(ctx, renderer, mesh, &cams)
 }
 
+/// One catalog asset's views as the index renders them (its mesh within the triangle budget), with
+/// its triangle count and how many of them were drawn.
+fn render_for_index(
+    ctx: &GpuContext,
+    renderer: &mut Renderer,
+    catalog: &Path,
+    rec: &AssetRecord,
+    options: &IndexOptions,
+    views: &[View],
+) -> Result<(Vec<RenderedView>, [u64; 2]), String> {
+    let mesh = load_canonical_mesh(catalog, rec).map_err(|e| e.to_string())?;
+    let drawn = within_budget(&mesh, options.triangle_budget);
+    let counts = [mesh.triangle_count() as u64, drawn.triangle_count() as u64];
+    render_asset_views(ctx, renderer, &drawn, &options.framing, views)
+        .map(|r| (r, counts))
+        .map_err(|e| e.to_string())
+}
+
 /// Features of one rendered asset view.
 pub fn view_features(
     extractor: &dyn FeatureExtractor,
@@ -276,15 +294,7 @@ pub fn build_index(
             scope.spawn(move || {
                 for rec in todo {
                     let t = Instant::now();
-                    let rendered = load_canonical_mesh(catalog, rec)
-                        .map_err(|e| e.to_string())
-                        .and_then(|mesh| {
-                            let drawn = within_budget(&mesh, options.triangle_budget);
-                            let counts = [mesh.triangle_count() as u64, drawn.triangle_count() as u64];
-                            render_asset_views(ctx, renderer, &drawn, &options.framing, views)
-                                .map(|r| (r, counts))
-                                .map_err(|e| e.to_string())
-                        });
+                    let rendered = render_for_index(ctx, renderer, catalog, rec, options, views);
                     if tx
                         .send((rec.meta.id.clone(), rendered, t.elapsed().as_secs_f64()))
                         .is_err()

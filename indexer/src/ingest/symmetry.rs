@@ -155,8 +155,8 @@ impl Shell {
             floor: bounds.min.z,
             cell,
         };
-        let (points, _, spots, _) = spread_over_surface_with_spots(mesh, SAMPLES).ok()?;
-        for (p, spot) in points.into_iter().zip(spots) {
+        let spread = spread_over_surface_with_spots(mesh, SAMPLES).ok()?;
+        for (p, spot) in spread.points.into_iter().zip(spread.spots) {
             shell.mark(p, colour_at(mesh, spot));
         }
         Some(shell)

@@ -58,15 +58,24 @@ pub struct SurfaceSpot {
 /// low-discrepancy pattern (the same mesh, the same points), with their unit face normals and the
 /// mesh's total area.
 pub fn spread_over_surface(mesh: &Mesh, count: usize) -> Result<(Vec<Vec3>, Vec<Vec3>, f32)> {
-    let (points, normals, _, total) = spread_over_surface_with_spots(mesh, count)?;
-    Ok((points, normals, total))
+    let spread = spread_over_surface_with_spots(mesh, count)?;
+    Ok((spread.points, spread.normals, spread.area))
+}
+
+/// Points spread over a mesh's surface ([`spread_over_surface_with_spots`]).
+#[derive(Debug, Clone)]
+pub struct SurfaceSpread {
+    pub points: Vec<Vec3>,
+    /// Unit face normal at each point.
+    pub normals: Vec<Vec3>,
+    /// Where on the mesh each point lies.
+    pub spots: Vec<SurfaceSpot>,
+    /// The mesh's total surface area.
+    pub area: f32,
 }
 
 /// [`spread_over_surface`], also saying where on the mesh each point lies.
-pub fn spread_over_surface_with_spots(
-    mesh: &Mesh,
-    count: usize,
-) -> Result<(Vec<Vec3>, Vec<Vec3>, Vec<SurfaceSpot>, f32)> {
+pub fn spread_over_surface_with_spots(mesh: &Mesh, count: usize) -> Result<SurfaceSpread> {
     let triangles: Vec<(usize, usize, [Vec3; 3])> = mesh
         .primitives
         .iter()
@@ -114,7 +123,12 @@ pub fn spread_over_surface_with_spots(
     if points.is_empty() {
         return Err(Error::invalid("mesh", "it has no surface to sample"));
     }
-    Ok((points, normals, spots, total))
+    Ok(SurfaceSpread {
+        points,
+        normals,
+        spots,
+        area: total,
+    })
 }
 
 impl SurfaceSamples {
