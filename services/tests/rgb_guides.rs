@@ -120,7 +120,7 @@ fn queue_jobs_choose_their_guide_source(
         .join("\n");
     std::fs::write(dir.join("jobs.jsonl"), jobs).unwrap();
     let args = ["run", "--jsonl", "jobs.jsonl", "--dataset", "dataset"];
-    succeeded(&args, imaginarium(dir, catalog, index, &args));
+    common::succeeded(args, imaginarium(dir, catalog, index, &args));
     let from_queue = layout(&dir.join("dataset/scenes/drawn-by-server"));
     assert!(
         from_queue["provenance"]["backends"]["guide"]
@@ -135,23 +135,12 @@ fn queue_jobs_choose_their_guide_source(
     drawn_job
 }
 
-/// Stdout of a run that must have succeeded.
-fn succeeded(args: &[&str], out: std::process::Output) -> String {
-    assert!(
-        out.status.success(),
-        "{args:?}: {}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
 #[test]
 fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
     let (catalog, index) = common::fixture();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    let run = |args: &[&str]| succeeded(args, imaginarium(dir, &catalog, &index, args));
+    let run = |args: &[&str]| common::succeeded(args, imaginarium(dir, &catalog, &index, args));
     let prompt = "a bedroom with a bed and a nightstand";
     run(&[
         "generate",

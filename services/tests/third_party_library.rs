@@ -8,21 +8,13 @@ mod common;
 use std::path::PathBuf;
 use std::process::Command;
 
-use common::{exe, repo};
+use common::{exe, repo, succeeded};
 use imaginarium_shared::asset::Symmetry;
 
 #[test]
 fn the_conversion_script_reads_a_sweet_home_catalog_as_documented() {
-    let out = Command::new("python3")
-        .arg(repo().join("assets/sweethome3d/test_convert.py"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let script = repo().join("assets/sweethome3d/test_convert.py");
+    succeeded(&script, Command::new("python3").arg(&script).output().unwrap());
 }
 
 #[test]
@@ -30,15 +22,7 @@ fn the_sweet_home_subset_ingests_indexes_and_reconstructs() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("sweethome3d-subset");
     let _ = std::fs::remove_dir_all(&dir);
     let (catalog, index, scores) = (dir.join("catalog"), dir.join("index"), dir.join("scores.json"));
-    let run = |args: &[&std::ffi::OsStr]| {
-        let out = Command::new(exe()).args(args).output().unwrap();
-        assert!(
-            out.status.success(),
-            "{args:?}: {}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
+    let run = |args: &[&std::ffi::OsStr]| succeeded(args, Command::new(exe()).args(args).output().unwrap());
     let library = repo().join("assets/sweethome3d/subset");
     run(&[
         "ingest".as_ref(),

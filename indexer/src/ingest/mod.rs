@@ -13,7 +13,7 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use imaginarium_shared::asset::AssetRecord;
+use imaginarium_shared::asset::{AssetRecord, Symmetry};
 use imaginarium_shared::schema::{assets_from_batch, assets_schema, assets_to_batch};
 use serde::{Deserialize, Serialize};
 
@@ -200,7 +200,7 @@ fn ingest_one(
         Some(said) => (None, symmetry::disagreement(&normalized.mesh, said)),
         None => {
             let (found, agreement) = symmetry::infer_symmetry(&normalized.mesh, symmetry::Likeness::ShapeAndColour);
-            let note = (found != imaginarium_shared::asset::Symmetry::None).then(|| {
+            let note = (found != Symmetry::None).then(|| {
                 format!(
                     "symmetry {} inferred from the shape and its colours (they agree with themselves turned to {:.0} %); set \"symmetry\" in asset.json to say otherwise",
                     found.name(),

@@ -95,11 +95,10 @@ pub fn infer_symmetry(mesh: &Mesh, likeness: Likeness) -> (Symmetry, f32) {
 }
 
 /// The voxels the mesh's surface passes through, in a box whose footprint is a square centred on
-/// the mesh's (wide enough for any turn of it), each with the summed colour and count of the
-/// samples in it.
+/// the mesh's (wide enough for any turn of it): per voxel the summed colour of the surface samples
+/// in it and their count (a voxel with samples is occupied).
 struct Shell {
-    occupied: Vec<bool>,
-    colour: Vec<[f32; 4]>,
+    samples: Vec<[f32; 4]>,
     likeness: Likeness,
     centre: Vec2,
     floor: f32,
@@ -148,8 +147,7 @@ impl Shell {
         }
         let cell = Vec3::new(side, side, size.z.max(side * 1e-3)) / CELLS as f32;
         let mut shell = Shell {
-            occupied: vec![false; CELLS * CELLS * CELLS],
-            colour: vec![[0.0; 4]; CELLS * CELLS * CELLS],
+            samples: vec![[0.0; 4]; CELLS * CELLS * CELLS],
             likeness,
             centre: Vec2::new(bounds.min.x + 0.5 * size.x, bounds.min.y + 0.5 * size.y),
             floor: bounds.min.z,
@@ -173,15 +171,17 @@ impl Shell {
             .then(|| [q.x as usize, q.y as usize, (q.z as usize).min(CELLS - 1)])
     }
 
-    fn at(&self, [x, y, z]: [usize; 3]) -> bool {
-        self.occupied[(z * CELLS + y) * CELLS + x]
+    fn index([x, y, z]: [usize; 3]) -> usize {
+        (z * CELLS + y) * CELLS + x
+    }
+
+    fn at(&self, v: [usize; 3]) -> bool {
+        self.samples[Self::index(v)][3] > 0.0
     }
 
     fn mark(&mut self, p: Vec3, rgb: [f32; 3]) {
-        if let Some([x, y, z]) = self.voxel(p) {
-            let i = (z * CELLS + y) * CELLS + x;
-            self.occupied[i] = true;
-            let c = &mut self.colour[i];
+        if let Some(v) = self.voxel(p) {
+            let c = &mut self.samples[Self::index(v)];
             for k in 0..3 {
                 c[k] += rgb[k];
             }
@@ -189,8 +189,8 @@ impl Shell {
         }
     }
 
-    fn mean_colour(&self, [x, y, z]: [usize; 3]) -> [f32; 3] {
-        let c = self.colour[(z * CELLS + y) * CELLS + x];
+    fn mean_colour(&self, v: [usize; 3]) -> [f32; 3] {
+        let c = self.samples[Self::index(v)];
         let n = c[3].max(1.0);
         [c[0] / n, c[1] / n, c[2] / n]
     }

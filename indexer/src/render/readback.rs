@@ -13,8 +13,8 @@ pub(super) fn padded_row(bytes_per_row: u32) -> u32 {
 /// (146 MB for one asset's 182 views), zeroed page by page.
 pub(super) struct Readback {
     buffer: wgpu::Buffer,
-    /// Bytes per row in the buffer (wgpu's aligned stride) and in the texture.
-    pub padded: u32,
+    /// Bytes per row in the buffer: the texture's rows padded to wgpu's copy alignment.
+    padded: u32,
     rows: u32,
 }
 
@@ -63,12 +63,12 @@ impl Readback {
     }
 }
 
-/// Maps the buffers, waits once, and hands their contents (rows at each buffer's `padded`
-/// stride) to `read`; the buffers are unmapped again for the next render.
+/// Maps the buffers, waits once, and hands each one's contents with its row stride in bytes to
+/// `read`; the buffers are unmapped again for the next render.
 pub(super) fn read_mapped<const N: usize, R>(
     device: &wgpu::Device,
     buffers: [&Readback; N],
-    read: impl FnOnce([&[u8]; N]) -> R,
+    read: impl FnOnce([(&[u8], usize); N]) -> R,
 ) -> Result<R, RenderError> {
     for b in buffers {
         b.buffer.slice(..).map_async(wgpu::MapMode::Read, |_| {});
@@ -86,8 +86,8 @@ pub(super) fn read_mapped<const N: usize, R>(
         })
         .collect::<Result<Vec<_>, _>>();
     let result = views.map(|views| {
-        let slices: [&[u8]; N] = std::array::from_fn(|k| &views[k][..]);
-        read(slices)
+        let mapped: [(&[u8], usize); N] = std::array::from_fn(|k| (&views[k][..], buffers[k].padded as usize));
+        read(mapped)
     });
     for b in buffers {
         b.buffer.unmap();

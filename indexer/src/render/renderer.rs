@@ -397,9 +397,8 @@ impl Renderer {
         rb_id.record(&mut encoder, &targets.id, wgpu::TextureAspect::All);
         rb_depth.record(&mut encoder, &targets.depth, wgpu::TextureAspect::DepthOnly);
         ctx.queue.submit([encoder.finish()]);
-        let strides = targets.readback.each_ref().map(|r| r.padded as usize);
-        read_mapped(device, targets.readback.each_ref(), |data| {
-            grid.views(cameras, data, strides)
+        read_mapped(device, targets.readback.each_ref(), |mapped| {
+            grid.views(cameras, mapped)
         })
     }
 
@@ -574,13 +573,11 @@ struct AtlasGrid {
 }
 
 impl AtlasGrid {
-    /// Each camera's view cut out of the read-back atlas buffers (colour, normals, ids, depth;
-    /// rows `strides` bytes apart).
-    fn views(self, cameras: &[ViewCamera], buffers: [&[u8]; 4], strides: [usize; 4]) -> Vec<RenderedView> {
+    /// Each camera's view cut out of the read-back atlas buffers (colour, normals, ids, depth),
+    /// each with its row stride in bytes.
+    fn views(self, cameras: &[ViewCamera], [color, normal, id, depth]: [(&[u8], usize); 4]) -> Vec<RenderedView> {
         let AtlasGrid { cols, w, h } = self;
-        let [color, normal, id, depth] = buffers;
-        let [s_color, s_normal, s_id, s_depth] = strides;
-        let tile = |buf: &[u8], stride: usize, v: u32| -> Vec<u8> {
+        let tile = |(buf, stride): (&[u8], usize), v: u32| -> Vec<u8> {
             let (tx, ty) = (v % cols, v / cols);
             let mut out = Vec::with_capacity((w * h * 4) as usize);
             for y in 0..h {
@@ -594,13 +591,13 @@ impl AtlasGrid {
             .enumerate()
             .map(|(v, cam)| {
                 let v = v as u32;
-                let depth_bytes = tile(depth, s_depth, v);
-                let id_bytes = tile(id, s_id, v);
+                let depth_bytes = tile(depth, v);
+                let id_bytes = tile(id, v);
                 RenderedView {
                     width: w,
                     height: h,
-                    rgba: tile(color, s_color, v),
-                    normal: tile(normal, s_normal, v),
+                    rgba: tile(color, v),
+                    normal: tile(normal, v),
                     depth: depth_bytes
                         .chunks_exact(4)
                         .map(|b| cam.linear_depth(f32::from_le_bytes([b[0], b[1], b[2], b[3]])))

@@ -55,6 +55,17 @@ pub fn fixture() -> (PathBuf, PathBuf) {
     (catalog, index)
 }
 
+/// Stdout of a run that must have succeeded; otherwise the test fails with what it printed.
+pub fn succeeded(what: impl std::fmt::Debug, out: std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "{what:?}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 pub fn unique_prefix(name: &str) -> String {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
