@@ -276,10 +276,11 @@ def main() -> int:
         print(f"no .sh3f files in {folder} (install {PACKAGE}, or pass --fetch)", file=sys.stderr)
         return 1
 
+    # Each catalog opened once: its pieces' models are read from it below.
+    archives = {path: zipfile.ZipFile(path) for path in catalogs}
     pieces = []
     skipped: dict[str, int] = {}
-    for path in catalogs:
-        z = zipfile.ZipFile(path)
+    for path, z in archives.items():
         props = read_properties(z.read("PluginFurnitureCatalog.properties").decode("latin-1"))
         license = CATALOG_LICENSES.get(path.stem, props.get("license", "unknown"))
         indices = sorted({int(k.split("#", 1)[1]) for k in props if re.fullmatch(r"[A-Za-z]+#\d+", k)})
@@ -354,7 +355,7 @@ def main() -> int:
         while asset_id in ids:
             asset_id += "-b"
         ids.add(asset_id)
-        z = zipfile.ZipFile(p["zip"])
+        z = archives[p["zip"]]
         files, warnings = model_files(z, p["model"])
         folder_out = args.out / asset_id
         if folder_out.exists():
@@ -393,8 +394,7 @@ def main() -> int:
             f"| {asset_id} | {p['name']} | {p['creator']} | {p['license']} | {p['catalog']}.sh3f |"
         )
         written += 1
-    for path in catalogs:
-        z = zipfile.ZipFile(path)
+    for path, z in archives.items():
         for entry in z.namelist():
             if entry.upper() in {"LICENSE.TXT", "LICENSE"}:
                 (args.out / f"LICENSE-{path.stem}.txt").write_bytes(z.read(entry))
