@@ -36,6 +36,11 @@ fn options() -> IndexOptions {
     }
 }
 
+/// The bytes of an index's feature store.
+fn feature_store(index: &Path) -> Vec<u8> {
+    std::fs::read(index.join("features-classical.parquet")).unwrap()
+}
+
 const IDS: [&str; 4] = ["dining_chair_01", "dining_chair_02", "office_chair_01", "sofa_01"];
 
 #[test]
@@ -52,8 +57,9 @@ fn reindexing_skips_unchanged_assets_and_redoes_changed_ones() {
     assert!(again.up_to_date);
     assert_eq!(again.views_rendered, 0);
 
-    // Change one asset's metadata (its content hash changes) and re-ingest.
-    let sidecar = tmp.path().join("lib/sofa_01/asset.json");
+    // Change one asset's metadata (its content hash changes) and re-ingest: one between unchanged
+    // ones, so that the new store interleaves rows copied from the old store with rendered ones.
+    let sidecar = tmp.path().join("lib/dining_chair_02/asset.json");
     let text = std::fs::read_to_string(&sidecar)
         .unwrap()
         .replace("\"caption\": \"", "\"caption\": \"Changed: ");
@@ -61,6 +67,12 @@ fn reindexing_skips_unchanged_assets_and_redoes_changed_ones() {
     ingest(&tmp.path().join("lib"), &cat, &IngestOptions::default()).unwrap();
     let changed = build_index(&cat, &out, &options(), &|_, _| {}).unwrap();
     assert_eq!((changed.rendered, changed.reused, changed.views_rendered), (1, 3, 182));
+    let fresh = tmp.path().join("fresh");
+    build_index(&cat, &fresh, &options(), &|_, _| {}).unwrap();
+    assert!(
+        feature_store(&out) == feature_store(&fresh),
+        "the incremental store is the one a fresh build writes"
+    );
 
     let forced = build_index(
         &cat,
@@ -177,6 +189,12 @@ fn shards_partition_the_catalog_and_merge_into_the_whole() {
     let merged = tmp.path().join("merged");
     let paths: Vec<&Path> = dirs.iter().map(|d| d.as_path()).collect();
     assert_eq!(merge_shards(&paths, &merged).unwrap(), 4);
+    let whole = tmp.path().join("whole");
+    build_index(&cat, &whole, &options(), &|_, _| {}).unwrap();
+    assert!(
+        feature_store(&merged) == feature_store(&whole),
+        "the merged store is the whole catalog's"
+    );
     let index = AssetIndex::open(&merged, None).unwrap();
     assert_eq!(index.assets.len(), 4);
     assert!(index.manifest.shard.is_none());

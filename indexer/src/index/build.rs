@@ -2,7 +2,7 @@
 //! store, the HNSW graph over retrieval vectors and the manifest. Unchanged assets are skipped, and
 //! the assets a killed build had finished are resumed from its checkpoint ([`super::checkpoint`]).
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::sync::mpsc;
 use std::time::Instant;
@@ -16,7 +16,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, Checkpoint};
-use super::feature_store::{FeatureRow, features_batch, features_file, features_from_batch, features_schema};
+use super::feature_store::{FeatureRow, features_file};
+use super::feature_stream::{FeatureStoreWriter, SortedStoreReader, store_asset_ids};
 use super::manifest::{MANIFEST_VERSION, Manifest, RENDERER_VERSION};
 use super::views::{VIEWS_FILE, View, all_views, views_batch, views_schema};
 use super::voxels::{VOXELS_FILE, VoxelRow, read_voxels, voxel_rows, write_voxels};
@@ -26,7 +27,7 @@ use crate::features::{ExtractorSpec, FeatureExtractor, ViewInput};
 use crate::ingest::{ASSETS_FILE, load_canonical_mesh, read_catalog};
 use crate::render::budget::within_budget;
 use crate::render::{Framing, GpuContext, RenderedView, Renderer, SceneInstance};
-use crate::store::{read_parquet, write_parquet};
+use crate::store::write_parquet;
 use crate::{IndexerError, Result};
 
 #[derive(Debug, Clone)]
@@ -261,18 +262,20 @@ pub fn build_index(
         });
     }
     let mut report = IndexReport::default();
-    let mut kept = match reusable {
-        Some(p) => unchanged_rows(p, &features_path, &wanted)?,
-        None => HashMap::new(),
+    // Unchanged assets: their rows are copied from the previous store at the write.
+    let kept = match reusable {
+        Some(p) => unchanged_assets(p, &features_path, &wanted)?,
+        None => BTreeSet::new(),
     };
     // Assets a killed build had finished (same settings, same content): their rows, not a render.
+    // Rows rendered now wait in the checkpoint too, not in memory.
     let mut checkpoint = Checkpoint::open(out, &manifest.settings_key())?;
-    let mut fresh: HashMap<String, Vec<FeatureRow>> = checkpoint.finished(&wanted);
-    fresh.retain(|id, _| !kept.contains_key(id));
+    let mut fresh: BTreeSet<String> = checkpoint.finished(&wanted);
+    fresh.retain(|id| !kept.contains(id));
     report.resumed = fresh.len();
     let todo: Vec<&AssetRecord> = records
         .iter()
-        .filter(|r| !kept.contains_key(&r.meta.id) && !fresh.contains_key(&r.meta.id))
+        .filter(|r| !kept.contains(&r.meta.id) && !fresh.contains(&r.meta.id))
         .collect();
     let views = all_views();
     let focal = imaginarium_shared::geometry::Intrinsics::from_fov(
@@ -313,10 +316,8 @@ pub fn build_index(
                     rows_for_asset(extractor.as_ref(), &id, views, &r, focal)
                 }) {
                     Ok(rows) => {
-                        if let Err(e) = checkpoint.add(&id, wanted.get(&id).map_or("", String::as_str), &rows) {
-                            tracing::warn!(error = %e, "index checkpoint not written; a restart renders these assets again");
-                        }
-                        fresh.insert(id, rows);
+                        checkpoint.add(&id, wanted.get(&id).map_or("", String::as_str), rows)?;
+                        fresh.insert(id);
                     }
                     Err(reason) => report.failures.push(IndexFailure { asset: id, reason }),
                 }
@@ -330,21 +331,30 @@ pub fn build_index(
     report.reused = kept.len();
 
     let t = Instant::now();
-    let mut rows: Vec<FeatureRow> = Vec::new();
+    // The new store, asset by asset in id order: unchanged rows from the old store (read as the
+    // new one is written beside it), the others from the checkpoint's parts.
+    let mut previous_store = match kept.is_empty() {
+        true => None,
+        false => Some(SortedStoreReader::open(&features_path)?),
+    };
+    let mut store = FeatureStoreWriter::create(&features_path)?;
     let mut indexed_records = Vec::new();
     for rec in &records {
-        if let Some(r) = kept.remove(&rec.meta.id).or_else(|| fresh.remove(&rec.meta.id)) {
-            manifest.assets.insert(rec.meta.id.clone(), rec.content_hash.clone());
-            rows.extend(r);
-            indexed_records.push(rec.clone());
-        }
+        let id = rec.meta.id.as_str();
+        let rows = match &mut previous_store {
+            Some(previous) if kept.contains(id) => previous.take(id)?,
+            _ if fresh.contains(id) => checkpoint.take(id)?,
+            _ => continue,
+        };
+        manifest.assets.insert(rec.meta.id.clone(), rec.content_hash.clone());
+        store.push_asset(rows)?;
+        indexed_records.push(rec.clone());
     }
-    rows.sort_by(|a, b| {
-        (&a.asset_id, a.view_set.name(), a.view_index).cmp(&(&b.asset_id, b.view_set.name(), b.view_index))
-    });
+    let retrieval = store.finish()?;
+    drop(previous_store);
     let previous_voxels = read_voxels(out).unwrap_or_default();
     let voxels = voxel_rows(catalog, &indexed_records, &previous_voxels);
-    write_index_files(out, &manifest, &indexed_records, &rows, &voxels, options)?;
+    write_index_files(out, &manifest, &indexed_records, &retrieval, &voxels, options)?;
     checkpoint.remove()?;
     report.write_s = t.elapsed().as_secs_f64();
     report.indexed = indexed_records.len();
@@ -352,26 +362,16 @@ pub fn build_index(
     Ok(report)
 }
 
-/// The rows of the previous feature store (`previous` its manifest) whose assets are unchanged in
+/// The assets of the previous feature store (`previous` its manifest) that are unchanged in
 /// `wanted` (asset id → content hash).
-fn unchanged_rows(
+fn unchanged_assets(
     previous: &Manifest,
     features_path: &Path,
     wanted: &BTreeMap<String, String>,
-) -> Result<HashMap<String, Vec<FeatureRow>>> {
-    let mut kept: HashMap<String, Vec<FeatureRow>> = HashMap::new();
-    for batch in read_parquet(features_path)? {
-        for row in features_from_batch(&batch)? {
-            if previous
-                .assets
-                .get(&row.asset_id)
-                .is_some_and(|h| wanted.get(&row.asset_id) == Some(h))
-            {
-                kept.entry(row.asset_id.clone()).or_default().push(row);
-            }
-        }
-    }
-    Ok(kept)
+) -> Result<BTreeSet<String>> {
+    let mut ids = store_asset_ids(features_path)?;
+    ids.retain(|id| previous.assets.get(id).is_some_and(|h| wanted.get(id) == Some(h)));
+    Ok(ids)
 }
 
 /// The index's copy of the catalog's records.
@@ -383,35 +383,27 @@ fn write_assets(out: &Path, records: &[AssetRecord]) -> Result<()> {
     write_parquet(&out.join(ASSETS_FILE), &[assets], assets_schema())
 }
 
-/// Writes the feature store, views, assets, voxel proxies, HNSW and (last, so a crash leaves the
-/// old one) the manifest.
+/// Writes what goes beside the feature store (written first, asset by asset): voxel proxies,
+/// views, assets, the HNSW graph over `retrieval` (the store's retrieval vectors in store order)
+/// and, last so that a crash leaves the old one, the manifest.
 pub(super) fn write_index_files(
     out: &Path,
     manifest: &Manifest,
     records: &[AssetRecord],
-    rows: &[FeatureRow],
+    retrieval: &[Vec<f32>],
     voxels: &[VoxelRow],
     options: &IndexOptions,
 ) -> Result<()> {
     write_voxels(out, voxels)?;
-    let features_path = out.join(features_file(&manifest.extractor));
-    let chunk = 4096;
-    let batches = rows.chunks(chunk).map(features_batch).collect::<Result<Vec<_>>>()?;
-    write_parquet(&features_path, &batches, features_schema())?;
     write_parquet(
         &out.join(VIEWS_FILE),
         &[views_batch(&all_views(), &manifest.framing)?],
         views_schema(),
     )?;
     write_assets(out, records)?;
-    let retrieval: Vec<Vec<f32>> = rows
-        .iter()
-        .filter(|r| r.view_set == ViewSet::Dodeca20 && !r.global.is_empty())
-        .map(|r| r.global.clone())
-        .collect();
     // An empty shard has no graph; readers of an empty index search nothing.
     if !retrieval.is_empty() {
-        HnswIndex::build(&FlatVectors::from_rows(&retrieval), options.ann).save(out, HNSW_BASENAME)?;
+        HnswIndex::build(&FlatVectors::from_rows(retrieval), options.ann).save(out, HNSW_BASENAME)?;
     }
     manifest.write(out)
 }

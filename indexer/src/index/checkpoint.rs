@@ -1,9 +1,11 @@
 //! The progress of a build that has not finished: the feature rows of finished assets are flushed
 //! to Parquet part files in `<index>/.partial/` as the build goes, so that a build killed half-way
 //! and started again on the same catalog and settings renders only the assets it had not finished.
-//! The checkpoint is removed once the index itself is written.
+//! The parts are also where the finished rows wait for the final write (read back a part at a
+//! time), so a build holds no more than a few assets' rows whatever the library's size. The
+//! checkpoint is removed once the index itself is written.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -38,6 +40,10 @@ pub struct Checkpoint {
     dir: PathBuf,
     state: State,
     pending: Vec<(String, String, Vec<FeatureRow>)>,
+    /// Asset id → the part holding its current rows.
+    located: HashMap<String, usize>,
+    /// Parts read back for [`Checkpoint::take`], with the rows not yet taken.
+    loaded: HashMap<usize, HashMap<String, Vec<FeatureRow>>>,
 }
 
 impl Checkpoint {
@@ -66,30 +72,32 @@ impl Checkpoint {
             dir,
             state,
             pending: Vec::new(),
+            located: HashMap::new(),
+            loaded: HashMap::new(),
         })
     }
 
-    /// The rows of every asset a previous run finished whose content hash is still the one in
-    /// `wanted` (asset id → hash). A part that cannot be read is skipped (those assets are
-    /// rendered again).
-    pub fn finished(&self, wanted: &BTreeMap<String, String>) -> HashMap<String, Vec<FeatureRow>> {
-        let mut out: HashMap<String, Vec<FeatureRow>> = HashMap::new();
-        for part in &self.state.parts {
-            let current = |id: &str| part.assets.get(id).is_some_and(|h| wanted.get(id) == Some(h));
-            if !part.assets.keys().any(|id| current(id)) {
+    /// The assets a previous run finished whose content hash is still the one in `wanted` (asset
+    /// id → hash). Each part is read through once to check it; one that cannot be read is skipped
+    /// (its assets are rendered again).
+    pub fn finished(&mut self, wanted: &BTreeMap<String, String>) -> BTreeSet<String> {
+        let mut found = BTreeSet::new();
+        for (k, part) in self.state.parts.iter().enumerate() {
+            let current: Vec<&String> = part
+                .assets
+                .iter()
+                .filter(|(id, h)| wanted.get(id.as_str()) == Some(h))
+                .map(|(id, _)| id)
+                .collect();
+            if current.is_empty() {
                 continue;
             }
             let path = self.dir.join(&part.file);
-            let rows = read_parquet(&path).and_then(|batches| {
-                batches
-                    .iter()
-                    .map(features_from_batch)
-                    .collect::<Result<Vec<Vec<FeatureRow>>>>()
-            });
-            match rows {
-                Ok(batches) => {
-                    for row in batches.into_iter().flatten().filter(|r| current(&r.asset_id)) {
-                        out.entry(row.asset_id.clone()).or_default().push(row);
+            match read_part(&path) {
+                Ok(rows) => {
+                    for id in current.into_iter().filter(|id| rows.contains_key(id.as_str())) {
+                        self.located.insert(id.clone(), k);
+                        found.insert(id.clone());
                     }
                 }
                 Err(e) => {
@@ -97,13 +105,35 @@ impl Checkpoint {
                 }
             }
         }
-        out
+        found
+    }
+
+    /// The rows of a finished asset (one that [`Checkpoint::finished`] named or that was added),
+    /// read back from its part; each asset's rows can be taken once.
+    pub fn take(&mut self, asset_id: &str) -> Result<Vec<FeatureRow>> {
+        self.flush()?;
+        let Some(k) = self.located.remove(asset_id) else {
+            return Err(IndexerError::Other(format!(
+                "index checkpoint: no rows for asset '{asset_id}'"
+            )));
+        };
+        if !self.loaded.contains_key(&k) {
+            let path = self.dir.join(&self.state.parts[k].file);
+            let mut rows = read_part(&path)?;
+            // Only the assets still to be taken from this part are held.
+            rows.retain(|id, _| id == asset_id || self.located.get(id) == Some(&k));
+            self.loaded.insert(k, rows);
+        }
+        let rows = self.loaded.get_mut(&k).and_then(|part| part.remove(asset_id));
+        if self.loaded.get(&k).is_some_and(HashMap::is_empty) {
+            self.loaded.remove(&k);
+        }
+        rows.ok_or_else(|| IndexerError::Other(format!("index checkpoint: no rows for asset '{asset_id}'")))
     }
 
     /// Records a finished asset; every few assets they are flushed as one part.
-    pub fn add(&mut self, asset_id: &str, content_hash: &str, rows: &[FeatureRow]) -> Result<()> {
-        self.pending
-            .push((asset_id.to_owned(), content_hash.to_owned(), rows.to_vec()));
+    pub fn add(&mut self, asset_id: &str, content_hash: &str, rows: Vec<FeatureRow>) -> Result<()> {
+        self.pending.push((asset_id.to_owned(), content_hash.to_owned(), rows));
         if self.pending.len() >= FLUSH_ASSETS {
             self.flush()?;
         }
@@ -116,10 +146,15 @@ impl Checkpoint {
         if self.pending.is_empty() {
             return Ok(());
         }
-        let file = format!("part-{:06}.parquet", self.state.parts.len());
-        let rows: Vec<FeatureRow> = self.pending.iter().flat_map(|(_, _, r)| r.iter().cloned()).collect();
+        let k = self.state.parts.len();
+        let file = format!("part-{k:06}.parquet");
+        let (mut rows, mut assets) = (Vec::new(), BTreeMap::new());
+        for (id, hash, r) in self.pending.drain(..) {
+            rows.extend(r);
+            assets.insert(id, hash);
+        }
         write_parquet(&self.dir.join(&file), &[features_batch(&rows)?], features_schema())?;
-        let assets = self.pending.drain(..).map(|(id, hash, _)| (id, hash)).collect();
+        self.located.extend(assets.keys().map(|id| (id.clone(), k)));
         self.state.parts.push(Part { file, assets });
         let state =
             serde_json::to_vec(&self.state).map_err(|e| IndexerError::Other(format!("checkpoint state: {e}")))?;
@@ -130,6 +165,17 @@ impl Checkpoint {
     pub fn remove(self) -> Result<()> {
         std::fs::remove_dir_all(&self.dir).map_err(|e| IndexerError::io(&self.dir, e))
     }
+}
+
+/// A part's rows by asset.
+fn read_part(path: &Path) -> Result<HashMap<String, Vec<FeatureRow>>> {
+    let mut rows: HashMap<String, Vec<FeatureRow>> = HashMap::new();
+    for batch in read_parquet(path)? {
+        for row in features_from_batch(&batch)? {
+            rows.entry(row.asset_id.clone()).or_default().push(row);
+        }
+    }
+    Ok(rows)
 }
 
 /// Removes a checkpoint left in `out`, if any (the index there is complete).
@@ -162,20 +208,30 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let mut c = Checkpoint::open(tmp.path(), "k1").unwrap();
         for id in ["a", "b", "c"] {
-            c.add(id, &format!("h-{id}"), &rows(id)).unwrap();
+            c.add(id, &format!("h-{id}"), rows(id)).unwrap();
         }
         c.flush().unwrap();
-        c.add("d", "h-d", &rows("d")).unwrap(); // pending, never flushed: lost with the kill
+        c.add("d", "h-d", rows("d")).unwrap(); // pending, never flushed: lost with the kill
         drop(c);
         let wanted: BTreeMap<String, String> = [("a", "h-a"), ("b", "changed"), ("c", "h-c"), ("d", "h-d")]
             .into_iter()
             .map(|(a, h)| (a.to_owned(), h.to_owned()))
             .collect();
-        let resumed = Checkpoint::open(tmp.path(), "k1").unwrap();
-        let mut found: Vec<String> = resumed.finished(&wanted).into_keys().collect();
-        found.sort();
+        let mut resumed = Checkpoint::open(tmp.path(), "k1").unwrap();
+        let found: Vec<String> = resumed.finished(&wanted).into_iter().collect();
         assert_eq!(found, ["a", "c"], "b changed since, d was never flushed");
-        let other = Checkpoint::open(tmp.path(), "k2").unwrap();
+        assert_eq!(resumed.take("c").unwrap(), rows("c"));
+        assert!(resumed.take("c").is_err(), "taken once");
+        assert!(resumed.take("b").is_err(), "b's rows are stale");
+        resumed.add("e", "h-e", rows("e")).unwrap();
+        assert_eq!(
+            resumed.take("e").unwrap(),
+            rows("e"),
+            "a pending asset is flushed, then read back"
+        );
+        assert_eq!(resumed.take("a").unwrap(), rows("a"));
+        drop(resumed);
+        let mut other = Checkpoint::open(tmp.path(), "k2").unwrap();
         assert!(other.finished(&wanted).is_empty(), "other settings start afresh");
         other.remove().unwrap();
         assert!(!tmp.path().join(PARTIAL_DIR).exists());

@@ -3,12 +3,14 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use imaginarium_shared::asset::AssetRecord;
+
 use super::build::{IndexOptions, write_index_files};
-use super::feature_store::{features_file, features_from_batch};
+use super::feature_store::features_file;
+use super::feature_stream::{FeatureStoreWriter, SortedStoreReader};
 use super::manifest::Manifest;
 use super::voxels::read_voxels;
 use crate::ingest::read_catalog;
-use crate::store::read_parquet;
 use crate::{IndexerError, Result};
 
 /// Merges shard index folders into `out`; all shards must share renderer, extractor and framing.
@@ -41,13 +43,14 @@ pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
         assets: BTreeMap::new(),
         ..first.clone()
     };
-    let (mut records, mut rows) = (Vec::new(), Vec::new());
+    // Each asset from the first shard that holds it; the stores are read asset by asset.
+    let mut owner: BTreeMap<String, (usize, AssetRecord)> = BTreeMap::new();
     let mut voxels = std::collections::HashMap::new();
-    for (dir, m) in shards.iter().zip(&manifests) {
+    let mut stores = Vec::new();
+    for (k, (dir, m)) in shards.iter().zip(&manifests).enumerate() {
         for rec in read_catalog(dir)? {
-            if m.assets.contains_key(&rec.meta.id) && !merged.assets.contains_key(&rec.meta.id) {
-                merged.assets.insert(rec.meta.id.clone(), rec.content_hash.clone());
-                records.push(rec);
+            if m.assets.contains_key(&rec.meta.id) {
+                owner.entry(rec.meta.id.clone()).or_insert((k, rec));
             }
         }
         for (id, row) in read_voxels(dir)? {
@@ -55,21 +58,17 @@ pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
                 voxels.entry(id).or_insert(row);
             }
         }
-        for batch in read_parquet(&dir.join(features_file(&m.extractor)))? {
-            rows.extend(
-                features_from_batch(&batch)?
-                    .into_iter()
-                    .filter(|r| m.assets.contains_key(&r.asset_id)),
-            );
-        }
+        stores.push(SortedStoreReader::open(&dir.join(features_file(&m.extractor)))?);
     }
-    // A row is kept once even if two shards both held the asset.
-    records.sort_by(|a, b| a.meta.id.cmp(&b.meta.id));
-    rows.sort_by(|a, b| {
-        (&a.asset_id, a.view_set.name(), a.view_index).cmp(&(&b.asset_id, b.view_set.name(), b.view_index))
-    });
-    rows.dedup_by(|a, b| a.asset_id == b.asset_id && a.view_set == b.view_set && a.view_index == b.view_index);
     std::fs::create_dir_all(out).map_err(|e| IndexerError::io(out, e))?;
+    let mut store = FeatureStoreWriter::create(&out.join(features_file(&merged.extractor)))?;
+    let mut records = Vec::new();
+    for (id, (k, rec)) in owner {
+        store.push_asset(stores[k].take(&id)?)?;
+        merged.assets.insert(id, rec.content_hash.clone());
+        records.push(rec);
+    }
+    let retrieval = store.finish()?;
     let options = IndexOptions {
         extractor: first.extractor_spec.clone(),
         framing: first.framing,
@@ -77,6 +76,6 @@ pub fn merge_shards(shards: &[&Path], out: &Path) -> Result<usize> {
         ..Default::default()
     };
     let voxels: Vec<_> = records.iter().filter_map(|r| voxels.remove(&r.meta.id)).collect();
-    write_index_files(out, &merged, &records, &rows, &voxels, &options)?;
+    write_index_files(out, &merged, &records, &retrieval, &voxels, &options)?;
     Ok(records.len())
 }

@@ -4,6 +4,7 @@
 mod build;
 mod checkpoint;
 pub mod feature_store;
+mod feature_stream;
 pub mod manifest;
 mod merge;
 mod reader;
