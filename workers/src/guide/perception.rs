@@ -678,6 +678,7 @@ fn perturb_depth(o: &mut Observation, m: &PerceptionModel, rng: &mut ChaCha8Rng)
     }
     let scale = (m.depth_scale_sigma * gauss(rng)).exp();
     let shift = m.depth_shift_sigma_m * gauss(rng);
+    tracing::debug!(scale, shift_m = shift, "perception: depth scale and shift drawn");
     for d in o.depth.iter_mut().filter(|d| **d > 0.0) {
         let v = scale * *d + shift;
         *d = if v > 0.0 { v } else { 0.0 };
