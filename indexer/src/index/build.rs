@@ -331,15 +331,37 @@ pub fn build_index(
     report.reused = kept.len();
 
     let t = Instant::now();
-    // The new store, asset by asset in id order: unchanged rows from the old store (read as the
-    // new one is written beside it), the others from the checkpoint's parts.
+    let (indexed_records, retrieval) =
+        write_store(&features_path, &records, &kept, &fresh, &mut checkpoint, &mut manifest)?;
+    let previous_voxels = read_voxels(out).unwrap_or_default();
+    let voxels = voxel_rows(catalog, &indexed_records, &previous_voxels);
+    write_index_files(out, &manifest, &indexed_records, &retrieval, &voxels, options)?;
+    checkpoint.remove()?;
+    report.write_s = t.elapsed().as_secs_f64();
+    report.indexed = indexed_records.len();
+    report.total_s = start.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// Writes the new feature store at `path`, asset by asset in id order: the `kept` assets' rows
+/// from the old store there (read as the new one is written beside it), the `fresh` ones' from the
+/// checkpoint's parts. Returns the records indexed (also entered in the manifest) and the
+/// retrieval vectors.
+fn write_store(
+    path: &Path,
+    records: &[AssetRecord],
+    kept: &BTreeSet<String>,
+    fresh: &BTreeSet<String>,
+    checkpoint: &mut Checkpoint,
+    manifest: &mut Manifest,
+) -> Result<(Vec<AssetRecord>, Vec<Vec<f32>>)> {
     let mut previous_store = match kept.is_empty() {
         true => None,
-        false => Some(SortedStoreReader::open(&features_path)?),
+        false => Some(SortedStoreReader::open(path)?),
     };
-    let mut store = FeatureStoreWriter::create(&features_path)?;
+    let mut store = FeatureStoreWriter::create(path)?;
     let mut indexed_records = Vec::new();
-    for rec in &records {
+    for rec in records {
         let id = rec.meta.id.as_str();
         let rows = match &mut previous_store {
             Some(previous) if kept.contains(id) => previous.take(id)?,
@@ -350,16 +372,7 @@ pub fn build_index(
         store.push_asset(rows)?;
         indexed_records.push(rec.clone());
     }
-    let retrieval = store.finish()?;
-    drop(previous_store);
-    let previous_voxels = read_voxels(out).unwrap_or_default();
-    let voxels = voxel_rows(catalog, &indexed_records, &previous_voxels);
-    write_index_files(out, &manifest, &indexed_records, &retrieval, &voxels, options)?;
-    checkpoint.remove()?;
-    report.write_s = t.elapsed().as_secs_f64();
-    report.indexed = indexed_records.len();
-    report.total_s = start.elapsed().as_secs_f64();
-    Ok(report)
+    Ok((indexed_records, store.finish()?))
 }
 
 /// The assets of the previous feature store (`previous` its manifest) that are unchanged in
