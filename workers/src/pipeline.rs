@@ -242,7 +242,7 @@ impl Pipeline {
             &self.options,
             provenance,
         )?;
-        if self.options.scene_scale {
+        if self.options.scene_scale.applies_to(observation.provenance.depth_source) {
             // What is left of the depth's scale error, from the fitted assets' own sizes.
             let votes = crate::reconstruct::scene_scale::votes(&layout, &choices, &self.index);
             tracing::debug!(seed, ?votes, "scene scale votes");

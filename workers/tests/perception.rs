@@ -6,11 +6,12 @@
 use imaginarium_tests::fixtures;
 
 use imaginarium_workers::evaluate::{MIN_VISIBLE_PIXELS, ObjectScore, auc, score_layout};
+use imaginarium_workers::guide::DepthSource;
 use imaginarium_workers::guide::perception::{PerceptionLevel, PerceptionModel, Vocabulary, perturb};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::pipeline::Pipeline;
-use imaginarium_workers::reconstruct::{ReconstructOptions, scene_scale};
+use imaginarium_workers::reconstruct::{ReconstructOptions, SceneScale, scene_scale};
 
 #[test]
 fn the_pipeline_survives_realistic_perception() {
@@ -59,7 +60,7 @@ fn the_pipeline_survives_realistic_perception() {
     );
     let defaults = *pipeline.options();
     pipeline.set_options(ReconstructOptions {
-        scene_scale: true,
+        scene_scale: SceneScale::On,
         ..defaults
     });
     let (kept, _) = pipeline.run(&g.observation, 3, "exact").unwrap();
@@ -82,6 +83,11 @@ fn the_pipeline_survives_realistic_perception() {
         let g = guide(&mut source, prompt, seed);
         let truth = g.truth.as_ref().unwrap();
         let seen = perturb(&g.observation, &model, &vocabulary, seed);
+        assert_eq!(
+            (g.observation.provenance.depth_source, seen.provenance.depth_source),
+            (DepthSource::Rendered, DepthSource::Estimated),
+            "perturbed depth is no longer the scene's own"
+        );
         let (layout, _) = pipeline.run(&seen, seed, "realistic").unwrap();
         let pixels = g.observation.pixel_counts(truth.objects.len() + 1);
         let symmetry = |id: &str| source.library.record(id).map(|r| r.symmetry()).unwrap_or_default();

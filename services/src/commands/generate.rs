@@ -19,6 +19,7 @@ use imaginarium_workers::output::scene_glb::{MeshStorage, SceneContext};
 use imaginarium_workers::output::write_layout;
 use imaginarium_workers::pipeline::Pipeline;
 use imaginarium_workers::reconstruct::ReconstructOptions;
+use imaginarium_workers::reconstruct::SceneScale;
 use imaginarium_workers::refine::RefineOptions;
 
 use super::guide::ensure_catalog;
@@ -181,11 +182,12 @@ pub struct EvalArgs {
     #[arg(long)]
     no_depth_scale: bool,
     /// Rescale the scene where the depth-fitted assets agree it is too large or too small
-    /// (`reconstruct/scene_scale.rs`): for catalogs that hold the very objects of the guide and
-    /// depth from a monocular model. Off by default: a library whose variants all run larger or
-    /// smaller than the guide's objects looks the same and would be rescaled wrongly.
-    #[arg(long)]
-    scene_scale: bool,
+    /// (`reconstruct/scene_scale.rs`). By default only where the depth was estimated from the
+    /// picture (a depth model, `--perception`, `--noise`): a library whose variants all run larger
+    /// or smaller than the guide's objects looks the same, so rendered depth and depth files are
+    /// trusted unless `on` is given.
+    #[arg(long, value_enum, default_value_t = SceneScale::WhereEstimated)]
+    scene_scale: SceneScale,
     /// Decide every object alone: no groups of repeated objects sharing one asset and scale.
     #[arg(long)]
     no_groups: bool,
@@ -501,11 +503,12 @@ pub struct ReconstructArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = SceneFormat::DEFAULT.to_vec())]
     formats: Vec<SceneFormat>,
     /// Rescale the scene where the depth-fitted assets agree it is too large or too small
-    /// (`reconstruct/scene_scale.rs`): for catalogs that hold the very objects of the guide and
-    /// depth from a monocular model. Off by default: a library whose variants all run larger or
-    /// smaller than the guide's objects looks the same and would be rescaled wrongly.
-    #[arg(long)]
-    scene_scale: bool,
+    /// (`reconstruct/scene_scale.rs`). By default only where the depth was estimated from the
+    /// picture (a depth model, `--perception`, `--noise`): a library whose variants all run larger
+    /// or smaller than the guide's objects looks the same, so rendered depth and depth files are
+    /// trusted unless `on` is given.
+    #[arg(long, value_enum, default_value_t = SceneScale::WhereEstimated)]
+    scene_scale: SceneScale,
     #[command(flatten)]
     perception: super::perception_args::PerceptionArgs,
 }

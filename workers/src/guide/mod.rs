@@ -41,9 +41,25 @@ pub struct Observation {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ObservationProvenance {
     pub backends: BTreeMap<String, String>,
+    /// Whether the depth is the scene's own or a model's estimate: what decides whether its
+    /// metric scale is checked against the assets' sizes after the fit.
+    pub depth_source: DepthSource,
     pub notes: Vec<String>,
     /// The time of the stages that made the observation (an image generator, perception models).
     pub timings: imaginarium_shared::timings::StageTimings,
+}
+
+/// Where an observation's depth came from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum DepthSource {
+    /// Rendered from the scene itself (procedural guides): exact.
+    Rendered,
+    /// Read from a file: a sensor's or a model's, taken as metric.
+    #[default]
+    File,
+    /// Estimated from the picture by a monocular model, or perturbed as such a model errs: its
+    /// scale is a few per cent off.
+    Estimated,
 }
 
 impl Observation {

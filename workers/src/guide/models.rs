@@ -21,7 +21,7 @@ use super::backends::{
 };
 use super::image::{ImageGuideFiles, Labels, camera, read_depth, read_instances, read_labels, read_picture};
 use super::prompt::Vocabulary;
-use super::{Observation, ObservationProvenance, Perception};
+use super::{DepthSource, Observation, ObservationProvenance, Perception};
 use crate::{PipelineError, Result};
 
 /// The `[perception]` section: a backend per stage, and the camera to assume.
@@ -230,8 +230,14 @@ impl ModelPerception {
                     .into(),
             )
         })?;
+        let depth_source = if files.depth.is_some() {
+            DepthSource::File
+        } else {
+            DepthSource::Estimated
+        };
         let provenance = ObservationProvenance {
             backends,
+            depth_source,
             notes,
             timings,
         };

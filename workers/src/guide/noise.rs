@@ -47,6 +47,9 @@ pub fn apply(
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x006e_6f69_7365);
     let mut out = o.clone();
     let scale = 1.0 + noise.depth_scale_sigma * gauss(&mut rng);
+    if noise.depth_scale_sigma > 0.0 {
+        out.provenance.depth_source = super::DepthSource::Estimated;
+    }
     for d in out.depth.iter_mut().filter(|d| **d > 0.0) {
         *d *= scale * (1.0 + noise.depth_sigma * gauss(&mut rng));
     }

@@ -390,6 +390,10 @@ pub fn perturb(o: &Observation, model: &PerceptionModel, vocabulary: &Vocabulary
     out.labels.retain(|id, label| present.contains(id) || is_surface(label));
 
     perturb_depth(&mut out, model, &mut rng);
+    if model.depth_scale_sigma > 0.0 || model.depth_shift_sigma_m > 0.0 || model.depth_warp > 0.0 {
+        // As a depth model's would be, the scale is no longer the scene's own.
+        out.provenance.depth_source = super::DepthSource::Estimated;
+    }
     out
 }
 

@@ -736,6 +736,7 @@ impl GuideSource for ProceduralGuide {
                 ]
                 .map(|(k, v)| (k.to_owned(), v.to_owned()))
                 .into(),
+                depth_source: super::DepthSource::Rendered,
                 ..Default::default()
             },
         };

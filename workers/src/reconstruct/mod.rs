@@ -40,6 +40,7 @@ use pose::fit::DepthView;
 pub use pose::{GridShape, fine_select};
 use pose::{Pose, PoseContext, estimate_pose, surface_fit_possible};
 pub use scale::fit_scale;
+pub use scene_scale::SceneScale;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ReconstructOptions {
@@ -76,11 +77,9 @@ pub struct ReconstructOptions {
     /// before the pose estimate (see [`depth_scale`]).
     pub depth_scale: bool,
     /// After the fit, rescale the whole layout where the depth-fitted assets agree on a common
-    /// size factor (see [`scene_scale`]). Off by default: it cannot tell a depth scale error from
-    /// a library whose variants all run larger or smaller than the objects (at category level
-    /// on the eval scenes it shrank 16 of 50 scenes by 5–15 %).
+    /// size factor (see [`scene_scale`]): by default only where the depth is a model's estimate.
     #[serde(default)]
-    pub scene_scale: bool,
+    pub scene_scale: SceneScale,
     /// Let repeated objects of one category that look alike share one asset and the medoid of
     /// their scales (see [`groups`]).
     pub groups: bool,
@@ -105,7 +104,7 @@ impl Default for ReconstructOptions {
             fit_candidate_gap: 0.1,
             wall_furniture_back: 0.5,
             depth_scale: true,
-            scene_scale: false,
+            scene_scale: SceneScale::WhereEstimated,
             groups: true,
             group: GroupOptions::default(),
         }

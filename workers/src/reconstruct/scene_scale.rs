@@ -9,16 +9,44 @@
 //! which leaves every object's image where it was.
 //!
 //! The same fitted sizes are what a library whose variants all run larger or smaller than the
-//! guide's objects shows, so this is an option (`ReconstructOptions::scene_scale`, off by
-//! default): for catalogs that hold the very objects and depth from a monocular model.
+//! guide's objects shows, so by default ([`SceneScale::WhereEstimated`]) the scene is rescaled
+//! only where its depth is a model's estimate, whose scale is a few per cent off anyway: rendered
+//! depth and depth files are taken as metric.
 
 use std::collections::HashMap;
 
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::layout::{Layout, Relation};
 
+use serde::{Deserialize, Serialize};
+
 use super::ObjectChoice;
 use super::depth_scale::{category_spreads, same_asset};
+use crate::guide::DepthSource;
+
+/// When the layout is rescaled by its fitted sizes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+pub enum SceneScale {
+    /// Never: the depth's scale is trusted.
+    Off,
+    /// Where the observation's depth was estimated from the picture (`DepthSource::Estimated`).
+    #[default]
+    WhereEstimated,
+    /// Always, also for rendered depth and depth files (a catalog that holds the very objects).
+    On,
+}
+
+impl SceneScale {
+    pub fn applies_to(self, depth: DepthSource) -> bool {
+        match self {
+            SceneScale::Off => false,
+            SceneScale::WhereEstimated => depth == DepthSource::Estimated,
+            SceneScale::On => true,
+        }
+    }
+}
 
 /// Fewest fitted objects that must vote.
 pub const MIN_OBJECTS: usize = 4;
@@ -109,7 +137,8 @@ pub fn estimate(votes: &[ScaleVote]) -> Option<f32> {
 }
 
 /// Shrinks the whole layout by `factor` about the world origin (on the floor): object positions
-/// and sizes, the room and the camera's position. The camera's orientation and intrinsics stay,
+/// and sizes (and the shared scale of each group of repeated objects), the room and the camera's
+/// position. The camera's orientation and intrinsics stay,
 /// so every object projects where it did.
 pub fn rescale(layout: &mut Layout, factor: f32) {
     let k = 1.0 / factor;
@@ -126,6 +155,10 @@ pub fn rescale(layout: &mut Layout, factor: f32) {
         wall.end *= k;
     }
     layout.camera.pose.position *= k;
+    // Groups of repeated objects record the scale their members share.
+    for group in &mut layout.scene_graph.groups {
+        group.scale = group.scale.map(|s| s * k);
+    }
 }
 
 #[cfg(test)]
