@@ -3,6 +3,7 @@
 //! the assets a killed build had finished are resumed from its checkpoint ([`super::checkpoint`]).
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::ops::Range;
 use std::path::Path;
 use std::sync::mpsc;
 use std::time::Instant;
@@ -26,7 +27,7 @@ use crate::ann::{AnnParams, FlatVectors, HnswIndex};
 use crate::features::{ExtractorSpec, FeatureExtractor, ViewInput};
 use crate::ingest::{ASSETS_FILE, load_canonical_mesh, read_catalog};
 use crate::render::budget::within_budget;
-use crate::render::{Framing, GpuContext, RenderedView, Renderer, SceneInstance};
+use crate::render::{Framing, GpuContext, RenderedView, Renderer, SceneInstance, ViewCamera};
 use crate::store::write_parquet;
 use crate::{IndexerError, Result};
 
@@ -91,7 +92,7 @@ pub fn render_asset(
     ctx: &GpuContext,
     renderer: &mut Renderer,
     mesh: &Mesh,
-    cams: &[crate::render::ViewCamera],
+    cams: &[ViewCamera],
 ) -> Result<Vec<RenderedView>> {
     let gpu = renderer.upload(ctx, mesh);
     renderer
@@ -115,27 +116,133 @@ pub fn render_asset_views(
     framing: &Framing,
     views: &[View],
 ) -> Result<Vec<RenderedView>> {
-    let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
-    let cams: Vec<_> = views.iter().map(|v| framing.camera(extent, v.direction)).collect();
-    render_asset(ctx, renderer, mesh, &cams)
+    render_asset(ctx, renderer, mesh, &asset_cameras(mesh, framing, views))
 }
 
-/// One catalog asset's views as the index renders them (its mesh within the triangle budget), with
-/// its triangle count and how many of them were drawn.
-fn render_for_index(
+/// The camera of each view, framed on the mesh's extent.
+fn asset_cameras(mesh: &Mesh, framing: &Framing, views: &[View]) -> Vec<ViewCamera> {
+    let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
+    views.iter().map(|v| framing.camera(extent, v.direction)).collect()
+}
+
+/// Views an index build renders in one atlas pass. An asset's views travel to the features a pass
+/// at a time, so the atlas, its read-back and the views waiting for their features stay near
+/// 100 MB whatever the number of views (all 182 in one pass: about 600 MB).
+const VIEWS_PER_PASS: usize = 32;
+
+/// `n` views cut into passes of at most [`VIEWS_PER_PASS`], as even as they can be (so that every
+/// pass fits the atlas the first one sized).
+fn passes(n: usize) -> impl Iterator<Item = Range<usize>> {
+    let count = n.div_ceil(VIEWS_PER_PASS).max(1);
+    let size = n.div_ceil(count).max(1);
+    (0..n).step_by(size).map(move |start| start..(start + size).min(n))
+}
+
+/// One pass's views of an asset, on their way from the render thread to the features.
+struct RenderedPass {
+    asset: String,
+    /// Which of the views these are.
+    range: Range<usize>,
+    views: std::result::Result<Vec<RenderedView>, String>,
+    /// The asset's triangles and how many were drawn (the budget).
+    triangles: [u64; 2],
+    /// The asset's last pass (or the one that failed).
+    last: bool,
+    render_s: f64,
+}
+
+/// Renders every asset of `todo` from every view, a pass at a time, sending the passes in order;
+/// an asset that fails sends its reason as its last pass. Stops when the receiver is gone.
+fn render_passes(
     ctx: &GpuContext,
     renderer: &mut Renderer,
     catalog: &Path,
-    rec: &AssetRecord,
+    todo: &[&AssetRecord],
     options: &IndexOptions,
     views: &[View],
-) -> Result<(Vec<RenderedView>, [u64; 2]), String> {
-    let mesh = load_canonical_mesh(catalog, rec).map_err(|e| e.to_string())?;
-    let drawn = within_budget(&mesh, options.triangle_budget);
-    let counts = [mesh.triangle_count() as u64, drawn.triangle_count() as u64];
-    render_asset_views(ctx, renderer, &drawn, &options.framing, views)
-        .map(|r| (r, counts))
-        .map_err(|e| e.to_string())
+    tx: &mpsc::SyncSender<RenderedPass>,
+) {
+    for rec in todo {
+        let mut t = Instant::now();
+        let mesh = match load_canonical_mesh(catalog, rec) {
+            Ok(mesh) => mesh,
+            Err(e) => {
+                let failed = RenderedPass {
+                    asset: rec.meta.id.clone(),
+                    range: 0..0,
+                    views: Err(e.to_string()),
+                    triangles: [0; 2],
+                    last: true,
+                    render_s: t.elapsed().as_secs_f64(),
+                };
+                if tx.send(failed).is_err() {
+                    return;
+                }
+                continue;
+            }
+        };
+        let drawn = within_budget(&mesh, options.triangle_budget);
+        let triangles = [mesh.triangle_count() as u64, drawn.triangle_count() as u64];
+        let cams = asset_cameras(&drawn, &options.framing, views);
+        let gpu = renderer.upload(ctx, &drawn);
+        let instance = [SceneInstance {
+            mesh: &gpu,
+            transform: Mat4::IDENTITY,
+            instance_id: 1,
+        }];
+        for range in passes(cams.len()) {
+            let rendered = renderer
+                .render(ctx, &instance, &cams[range.clone()])
+                .map_err(|e| format!("render: {e}"));
+            let last = range.end == cams.len() || rendered.is_err();
+            let pass = RenderedPass {
+                asset: rec.meta.id.clone(),
+                range,
+                views: rendered,
+                triangles,
+                last,
+                render_s: t.elapsed().as_secs_f64(),
+            };
+            if tx.send(pass).is_err() || last {
+                break;
+            }
+            t = Instant::now();
+        }
+    }
+}
+
+/// The feature side of a build: each pass's views become feature rows as they arrive; an asset's
+/// rows go to the checkpoint after its last pass, or its failure to the report.
+fn extract_passes(
+    extractor: &dyn FeatureExtractor,
+    views: &[View],
+    focal: f32,
+    passes: mpsc::Receiver<RenderedPass>,
+    mut finished: impl FnMut(&mut IndexReport, String, std::result::Result<Vec<FeatureRow>, String>) -> Result<()>,
+    report: &mut IndexReport,
+) -> Result<()> {
+    let mut rows: std::result::Result<Vec<FeatureRow>, String> = Ok(Vec::new());
+    for pass in passes {
+        report.render_s += pass.render_s;
+        let t = Instant::now();
+        if let Ok(so_far) = &mut rows {
+            let more = pass.views.and_then(|r| {
+                report.views_rendered += r.len();
+                rows_for_asset(extractor, &pass.asset, &views[pass.range.clone()], &r, focal)
+            });
+            match more {
+                Ok(more) => so_far.extend(more),
+                Err(reason) => rows = Err(reason),
+            }
+        }
+        if pass.last {
+            report.triangles += pass.triangles[0];
+            report.triangles_drawn += pass.triangles[1];
+            finished(report, pass.asset, std::mem::replace(&mut rows, Ok(Vec::new())))?;
+        }
+        report.features_s += t.elapsed().as_secs_f64();
+    }
+    Ok(())
 }
 
 /// Features of one rendered asset view.
@@ -288,43 +395,32 @@ pub fn build_index(
         let ctx = GpuContext::new().map_err(|e| IndexerError::Other(e.to_string()))?;
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.0, 0.0, 0.0];
-        // Render on one thread while the features of the previous asset are computed on the others.
-        type Rendered = (String, Result<(Vec<RenderedView>, [u64; 2]), String>, f64);
-        let (tx, rx) = mpsc::sync_channel::<Rendered>(1);
+        // Render on one thread while the features of the previous pass are computed on the others.
+        let (tx, rx) = mpsc::sync_channel::<RenderedPass>(1);
+        let mut done = 0;
         std::thread::scope(|scope| -> Result<()> {
             let renderer = &mut renderer;
             let (ctx, views, todo) = (&ctx, &views, &todo);
-            scope.spawn(move || {
-                for rec in todo {
-                    let t = Instant::now();
-                    let rendered = render_for_index(ctx, renderer, catalog, rec, options, views);
-                    if tx
-                        .send((rec.meta.id.clone(), rendered, t.elapsed().as_secs_f64()))
-                        .is_err()
-                    {
-                        break;
+            scope.spawn(move || render_passes(ctx, renderer, catalog, todo, options, views, &tx));
+            extract_passes(
+                extractor.as_ref(),
+                views,
+                focal,
+                rx,
+                |report, id, rows| {
+                    match rows {
+                        Ok(rows) => {
+                            checkpoint.add(&id, wanted.get(&id).map_or("", String::as_str), rows)?;
+                            fresh.insert(id);
+                        }
+                        Err(reason) => report.failures.push(IndexFailure { asset: id, reason }),
                     }
-                }
-            });
-            for (done, (id, rendered, render_s)) in rx.into_iter().enumerate() {
-                report.render_s += render_s;
-                let t = Instant::now();
-                match rendered.and_then(|(r, [triangles, drawn])| {
-                    report.views_rendered += r.len();
-                    report.triangles += triangles;
-                    report.triangles_drawn += drawn;
-                    rows_for_asset(extractor.as_ref(), &id, views, &r, focal)
-                }) {
-                    Ok(rows) => {
-                        checkpoint.add(&id, wanted.get(&id).map_or("", String::as_str), rows)?;
-                        fresh.insert(id);
-                    }
-                    Err(reason) => report.failures.push(IndexFailure { asset: id, reason }),
-                }
-                report.features_s += t.elapsed().as_secs_f64();
-                progress(done + 1, todo.len());
-            }
-            Ok(())
+                    done += 1;
+                    progress(done, todo.len());
+                    Ok(())
+                },
+                &mut report,
+            )
         })?;
     }
     report.rendered = fresh.len() - report.resumed;
@@ -419,4 +515,26 @@ pub(super) fn write_index_files(
         HnswIndex::build(&FlatVectors::from_rows(retrieval), options.ann).save(out, HNSW_BASENAME)?;
     }
     manifest.write(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn views_are_cut_into_even_passes_of_at_most_the_pass_size() {
+        let cut = |n| passes(n).map(|r| r.len()).collect::<Vec<_>>();
+        assert_eq!(cut(182), [31, 31, 31, 31, 31, 27]);
+        assert_eq!(cut(32), [32]);
+        assert_eq!(cut(33), [17, 16]);
+        assert_eq!(cut(5), [5]);
+        assert!(cut(0).is_empty());
+        let ranges: Vec<_> = passes(182).collect();
+        assert_eq!(ranges.first().map(|r| r.start), Some(0));
+        assert_eq!(ranges.last().map(|r| r.end), Some(182));
+        assert!(
+            ranges.windows(2).all(|w| w[0].end == w[1].start),
+            "the passes tile the views"
+        );
+    }
 }

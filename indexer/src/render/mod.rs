@@ -2,8 +2,9 @@
 //!
 //! [`GpuContext`] owns the device (lavapipe on these machines, any GPU unchanged); [`Renderer`]
 //! owns the pipeline; CPU meshes become [`GpuMesh`]es once and are drawn with per-instance
-//! transforms. Every view is a tile of one atlas, so a whole view set is one render pass and one
-//! read-back. Outputs per view: RGB, linear depth in metres, camera-space normals, instance ids.
+//! transforms. Every view of a request is a tile of one atlas, so a request is one render pass and
+//! one read-back (a caller bounds the atlas by the views it asks for at a time: the index asks 32).
+//! Outputs per view: RGB, linear depth in metres, camera-space normals, instance ids.
 
 pub mod budget;
 mod context;

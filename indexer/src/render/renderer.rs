@@ -304,11 +304,13 @@ impl Renderer {
         )
     }
 
+    /// Targets of at least `width × height`: ones as large or larger are kept (a pass draws into
+    /// its corner of them), so passes of a few sizes share one set.
     fn ensure_targets(&mut self, device: &wgpu::Device, width: u32, height: u32) {
         let fits = self
             .targets
             .as_ref()
-            .is_some_and(|t| t.width == width && t.height == height);
+            .is_some_and(|t| t.width >= width && t.height >= height);
         if !fits {
             let color = target(device, "color", width, height, COLOR_FORMAT);
             let normal = target(device, "normal", width, height, NORMAL_FORMAT);
