@@ -246,7 +246,9 @@ impl Pipeline {
             // What is left of the depth's scale error, from the fitted assets' own sizes.
             let votes = crate::reconstruct::scene_scale::votes(&layout, &choices, &self.index);
             tracing::debug!(seed, ?votes, "scene scale votes");
-            if let Some(factor) = crate::reconstruct::scene_scale::estimate(&votes) {
+            let calibration =
+                crate::reconstruct::scene_scale::Calibration::for_depth(observation.provenance.depth_source);
+            if let Some(factor) = crate::reconstruct::scene_scale::estimate(&votes, calibration) {
                 tracing::debug!(seed, factor, votes = votes.len(), "scene rescaled by the fitted sizes");
                 crate::reconstruct::scene_scale::rescale(&mut layout, factor);
                 layout

@@ -47,7 +47,8 @@ fn the_pipeline_survives_realistic_perception() {
     scene_scale::rescale(&mut blown, 1.0 / 1.06);
     let votes = scene_scale::votes(&blown, &choices, pipeline.index());
     assert!(votes.len() >= scene_scale::MIN_OBJECTS, "{votes:?}");
-    let factor = scene_scale::estimate(&votes).expect("a factor");
+    let metric = scene_scale::Calibration::for_depth(DepthSource::File);
+    let factor = scene_scale::estimate(&votes, metric).expect("a factor");
     assert!((factor / 1.06 - 1.0).abs() < 0.015, "{factor}");
     scene_scale::rescale(&mut blown, factor);
     for (back, was) in blown.objects.iter().zip(&exact.objects) {
@@ -55,7 +56,7 @@ fn the_pipeline_survives_realistic_perception() {
     }
     // The exact layout itself is left as it is, also by the pipeline with the option on.
     assert_eq!(
-        scene_scale::estimate(&scene_scale::votes(&exact, &choices, pipeline.index())),
+        scene_scale::estimate(&scene_scale::votes(&exact, &choices, pipeline.index()), metric),
         None
     );
     let defaults = *pipeline.options();

@@ -50,10 +50,40 @@ impl SceneScale {
 
 /// Fewest fitted objects that must vote.
 pub const MIN_OBJECTS: usize = 4;
-/// Common factors smaller than this (log) are left alone: the fits of exact depth scatter by up
-/// to 2–3 % (their median sits 0.5–1 % under 1 on the eval scenes), and at 2 % two of 50 exact
-/// scenes were rescaled, wrongly.
-pub const MIN_CORRECTION: f32 = 0.03;
+
+/// What the fitted sizes are known to run short by on a depth map of one kind, and the smallest
+/// common factor acted on. The fit counts surface in front of the observed depth against a pose
+/// but not surface behind it, and a mask's outline pixels are no points: so its sizes come out a
+/// little small, more so where the depth is noisy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Calibration {
+    /// Log of how much smaller than the object the fitted assets come out.
+    pub fit_shortfall: f32,
+    /// Common factors (log, after the shortfall) smaller than this are left alone.
+    pub min_correction: f32,
+}
+
+impl Calibration {
+    pub fn for_depth(depth: DepthSource) -> Calibration {
+        match depth {
+            // Chosen on seed set 0 (docs/benchmarks.md, session 15): the shortfall that centres the
+            // scenes' common error is 2.5 % under `--perception realistic` and 1.2 % under
+            // `--noise`; 1.5 % serves both. A depth model's scale is a few per cent off anyway, so
+            // a 1 % correction is still one.
+            DepthSource::Estimated => Calibration {
+                fit_shortfall: 0.015,
+                min_correction: 0.01,
+            },
+            // Fits of exact depth scatter by up to 2–3 % (their median 0.5–1 % under 1 on the eval
+            // scenes), and with a 2 % band two of 50 exact scenes were rescaled, wrongly.
+            DepthSource::Rendered | DepthSource::File => Calibration {
+                fit_shortfall: 0.0,
+                min_correction: 0.03,
+            },
+        }
+    }
+}
+
 /// Fitted scales further from 1 than this (log of about 1.22) are another variant, a wrong
 /// retrieval or a poor fit rather than the depth's scale (a depth model's scale error is a few
 /// per cent, rarely ten).
@@ -110,9 +140,9 @@ pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> V
 }
 
 /// The factor the scene is too large by — the weighted mean of the middle half of the votes (by
-/// weight), which neither one heavy vote nor a few stray fits move far — where enough objects
-/// vote and it is beyond what fits of exact depth scatter by.
-pub fn estimate(votes: &[ScaleVote]) -> Option<f32> {
+/// weight), which neither one heavy vote nor a few stray fits move far, less what the fits run
+/// short by — where enough objects vote and it is beyond what the fits scatter by.
+pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
     let mut usable: Vec<ScaleVote> = votes
         .iter()
         .copied()
@@ -133,7 +163,8 @@ pub fn estimate(votes: &[ScaleVote]) -> Option<f32> {
         weight += kept;
     }
     let centre = if weight > 0.0 { sum / weight } else { 0.0 };
-    (centre.abs() > MIN_CORRECTION).then(|| centre.exp())
+    let centre = centre + calibration.fit_shortfall;
+    (centre.abs() > calibration.min_correction).then(|| centre.exp())
 }
 
 /// Shrinks the whole layout by `factor` about the world origin (on the floor): object positions
@@ -176,15 +207,35 @@ mod tests {
     fn a_common_factor_is_found_and_outvotes_a_stray_fit() {
         // Five fits 6 % large, one 20 % small (another variant): the scene is 6 % too large.
         let v: Vec<ScaleVote> = [0.06, 0.058, 0.062, 0.061, 0.059, -0.2].map(|l: f32| vote(l)).to_vec();
-        let f = estimate(&v).expect("a correction");
+        let metric = Calibration::for_depth(DepthSource::File);
+        let f = estimate(&v, metric).expect("a correction");
         assert!((f.ln() - 0.06).abs() < 0.003, "{f}");
         // Within what exact fits scatter by, or too few voters: nothing.
-        assert_eq!(estimate(&[0.02, -0.005, 0.025, 0.018].map(vote)), None);
-        assert_eq!(estimate(&[0.06, 0.06, 0.06].map(vote)), None);
+        assert_eq!(estimate(&[0.02, -0.005, 0.025, 0.018].map(vote), metric), None);
+        assert_eq!(estimate(&[0.06, 0.06, 0.06].map(vote), metric), None);
         // Votes without weight (retrievals that are not the object) do not count.
         let mut weak = v.clone();
         weak.iter_mut().take(5).for_each(|x| x.weight = 0.0);
-        assert_eq!(estimate(&weak), None);
+        assert_eq!(estimate(&weak, metric), None);
+    }
+
+    #[test]
+    fn estimated_depth_counts_what_the_fits_run_short_by() {
+        let estimated = Calibration::for_depth(DepthSource::Estimated);
+        // Fits 1.5 % small are what a correct scale looks like on a depth model's depth...
+        let short = [-0.016, -0.014, -0.015, -0.017, -0.013].map(vote);
+        assert_eq!(estimate(&short, estimated), None);
+        // ...so fits of exactly the asset's size say the depth is 1.5 % too deep, beyond the band.
+        let f = estimate(&[0.001, -0.001, 0.0, 0.002, -0.002].map(vote), estimated).expect("a correction");
+        assert!((f.ln() - 0.015).abs() < 0.002, "{f}");
+        // On metric depth the same fits are left alone.
+        assert_eq!(
+            estimate(
+                &[0.001, -0.001, 0.0, 0.002, -0.002].map(vote),
+                Calibration::for_depth(DepthSource::File)
+            ),
+            None
+        );
     }
 
     #[test]
