@@ -131,11 +131,14 @@ fn asset_cameras(mesh: &Mesh, framing: &Framing, views: &[View]) -> Vec<ViewCame
 const VIEWS_PER_PASS: usize = 32;
 
 /// `n` views cut into passes of at most [`VIEWS_PER_PASS`], as even as they can be (so that every
-/// pass fits the atlas the first one sized).
+/// pass fits the atlas the first one sized); always at least one pass, so that every asset sends
+/// its last.
 fn passes(n: usize) -> impl Iterator<Item = Range<usize>> {
     let count = n.div_ceil(VIEWS_PER_PASS).max(1);
     let size = n.div_ceil(count).max(1);
-    (0..n).step_by(size).map(move |start| start..(start + size).min(n))
+    (0..n.max(1))
+        .step_by(size)
+        .map(move |start| start..(start + size).min(n))
 }
 
 /// One pass's views of an asset, on their way from the render thread to the features.
@@ -203,7 +206,10 @@ fn render_passes(
                 last,
                 render_s: t.elapsed().as_secs_f64(),
             };
-            if tx.send(pass).is_err() || last {
+            if tx.send(pass).is_err() {
+                return;
+            }
+            if last {
                 break;
             }
             t = Instant::now();
@@ -528,7 +534,7 @@ mod tests {
         assert_eq!(cut(32), [32]);
         assert_eq!(cut(33), [17, 16]);
         assert_eq!(cut(5), [5]);
-        assert!(cut(0).is_empty());
+        assert_eq!(cut(0), [0], "no views is still one (empty) pass");
         let ranges: Vec<_> = passes(182).collect();
         assert_eq!(ranges.first().map(|r| r.start), Some(0));
         assert_eq!(ranges.last().map(|r| r.end), Some(182));
