@@ -108,17 +108,6 @@ pub fn render_asset(
         .map_err(|e| IndexerError::Other(format!("render: {e}")))
 }
 
-/// Renders an asset from every view of both view sets.
-pub fn render_asset_views(
-    ctx: &GpuContext,
-    renderer: &mut Renderer,
-    mesh: &Mesh,
-    framing: &Framing,
-    views: &[View],
-) -> Result<Vec<RenderedView>> {
-    render_asset(ctx, renderer, mesh, &asset_cameras(mesh, framing, views))
-}
-
 /// The camera of each view, framed on the mesh's extent.
 fn asset_cameras(mesh: &Mesh, framing: &Framing, views: &[View]) -> Vec<ViewCamera> {
     let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);

@@ -112,11 +112,8 @@ impl Checkpoint {
     /// read back from its part; each asset's rows can be taken once.
     pub fn take(&mut self, asset_id: &str) -> Result<Vec<FeatureRow>> {
         self.flush()?;
-        let Some(k) = self.located.remove(asset_id) else {
-            return Err(IndexerError::Other(format!(
-                "index checkpoint: no rows for asset '{asset_id}'"
-            )));
-        };
+        let missing = || IndexerError::Other(format!("index checkpoint: no rows for asset '{asset_id}'"));
+        let k = self.located.remove(asset_id).ok_or_else(missing)?;
         if !self.loaded.contains_key(&k) {
             let path = self.dir.join(&self.state.parts[k].file);
             let mut rows = read_part(&path)?;
@@ -128,7 +125,7 @@ impl Checkpoint {
         if self.loaded.get(&k).is_some_and(HashMap::is_empty) {
             self.loaded.remove(&k);
         }
-        rows.ok_or_else(|| IndexerError::Other(format!("index checkpoint: no rows for asset '{asset_id}'")))
+        rows.ok_or_else(missing)
     }
 
     /// Records a finished asset; every few assets they are flushed as one part.

@@ -14,9 +14,7 @@ pub mod voxels;
 use std::fmt;
 use std::str::FromStr;
 
-pub use build::{
-    IndexFailure, IndexOptions, IndexReport, build_index, render_asset, render_asset_views, view_features,
-};
+pub use build::{IndexFailure, IndexOptions, IndexReport, build_index, render_asset, view_features};
 pub use checkpoint::PARTIAL_DIR;
 pub use manifest::Manifest;
 pub use merge::merge_shards;

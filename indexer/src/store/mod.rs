@@ -14,12 +14,12 @@ use parquet::file::properties::WriterProperties;
 
 use crate::{IndexerError, Result};
 
-/// A Parquet file written batch by batch: the batches go to a temporary file beside `path`, which
-/// replaces `path` durably only at [`ParquetSink::finish`]; a sink dropped unfinished removes its
-/// temporary file and leaves `path` as it was, so readers never see half a file.
 /// Bytes a row group may buffer before it is written out.
 const ROW_GROUP_BYTES: usize = 32 << 20;
 
+/// A Parquet file written batch by batch: the batches go to a temporary file beside `path`, which
+/// replaces `path` durably only at [`ParquetSink::finish`]; a sink dropped unfinished removes its
+/// temporary file and leaves `path` as it was, so readers never see half a file.
 pub struct ParquetSink {
     path: PathBuf,
     tmp: PathBuf,

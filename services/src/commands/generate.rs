@@ -140,6 +140,18 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `--scene-scale`, shared by `eval` and `reconstruct`.
+#[derive(clap::Args, Debug, Clone, Copy)]
+struct SceneScaleArg {
+    /// Rescale the scene where the depth-fitted assets agree it is too large or too small
+    /// (`reconstruct/scene_scale.rs`). By default only where the depth was estimated from the
+    /// picture (a depth model, `--perception`, `--noise`): a library whose variants all run larger
+    /// or smaller than the guide's objects looks the same, so rendered depth and depth files are
+    /// trusted unless `on` is given.
+    #[arg(long = "scene-scale", value_name = "SCENE_SCALE", value_enum, default_value_t = SceneScale::WhereEstimated)]
+    value: SceneScale,
+}
+
 #[derive(clap::Args)]
 pub struct EvalArgs {
     /// `rotation`: the rotation ablation (the same as `--rotation-ablation`).
@@ -181,13 +193,8 @@ pub struct EvalArgs {
     /// Trust the guide's depth scale (no correction from the assets' real heights).
     #[arg(long)]
     no_depth_scale: bool,
-    /// Rescale the scene where the depth-fitted assets agree it is too large or too small
-    /// (`reconstruct/scene_scale.rs`). By default only where the depth was estimated from the
-    /// picture (a depth model, `--perception`, `--noise`): a library whose variants all run larger
-    /// or smaller than the guide's objects looks the same, so rendered depth and depth files are
-    /// trusted unless `on` is given.
-    #[arg(long, value_enum, default_value_t = SceneScale::WhereEstimated)]
-    scene_scale: SceneScale,
+    #[command(flatten)]
+    scene_scale: SceneScaleArg,
     /// Decide every object alone: no groups of repeated objects sharing one asset and scale.
     #[arg(long)]
     no_groups: bool,
@@ -276,7 +283,7 @@ fn options(a: &EvalArgs) -> (ReconstructOptions, RefineOptions) {
         fit_appearance: a.fit_appearance.unwrap_or(defaults.fit_appearance),
         wall_furniture_back: a.wall_furniture_back.unwrap_or(defaults.wall_furniture_back),
         depth_scale: !a.no_depth_scale,
-        scene_scale: a.scene_scale,
+        scene_scale: a.scene_scale.value,
         groups: !a.no_groups,
         ..defaults
     };
@@ -502,13 +509,8 @@ pub struct ReconstructArgs {
     /// Scene files to write (comma-separated); layout.json is always written.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = SceneFormat::DEFAULT.to_vec())]
     formats: Vec<SceneFormat>,
-    /// Rescale the scene where the depth-fitted assets agree it is too large or too small
-    /// (`reconstruct/scene_scale.rs`). By default only where the depth was estimated from the
-    /// picture (a depth model, `--perception`, `--noise`): a library whose variants all run larger
-    /// or smaller than the guide's objects looks the same, so rendered depth and depth files are
-    /// trusted unless `on` is given.
-    #[arg(long, value_enum, default_value_t = SceneScale::WhereEstimated)]
-    scene_scale: SceneScale,
+    #[command(flatten)]
+    scene_scale: SceneScaleArg,
     #[command(flatten)]
     perception: super::perception_args::PerceptionArgs,
 }
@@ -531,7 +533,7 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
     let observation = perception.perceive(&files)?;
     let mut pipeline = Pipeline::open(&a.catalog, &a.index)?;
     pipeline.set_options(imaginarium_workers::reconstruct::ReconstructOptions {
-        scene_scale: a.scene_scale,
+        scene_scale: a.scene_scale.value,
         ..*pipeline.options()
     });
     let generated = pipeline.generate(&observation, a.seed, &format!("reconstruct-{}", a.seed))?;
