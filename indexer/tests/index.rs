@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use imaginarium_indexer::ann::{AnnBackend, AnnParams};
 use imaginarium_indexer::index::{AssetIndex, IndexOptions, Shard, build_index, merge_shards};
 use imaginarium_indexer::ingest::{IngestOptions, ingest};
 use imaginarium_indexer::library::write_library;
@@ -101,6 +102,61 @@ fn reindexing_skips_unchanged_assets_and_redoes_changed_ones() {
     )
     .unwrap();
     assert_eq!(resized.rendered, 4);
+}
+
+#[test]
+fn the_graph_backend_is_chosen_at_build_and_a_damaged_graph_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cat = small_catalog(tmp.path(), &IDS);
+    let out = tmp.path().join("index");
+    build_index(&cat, &out, &options(), &|_, _| {}).unwrap();
+    assert!(out.join("retrieval.hnsw.graph").is_file() && out.join("retrieval.hnsw.data").is_file());
+    let with = |backend| IndexOptions {
+        ann: AnnParams {
+            backend,
+            ..AnnParams::default()
+        },
+        ..options()
+    };
+    // Another backend on the same features: only the graph is rebuilt, the old one's files go.
+    let switched = build_index(&cat, &out, &with(AnnBackend::Usearch), &|_, _| {}).unwrap();
+    assert_eq!((switched.rendered, switched.views_rendered), (0, 0));
+    assert!(out.join("retrieval.usearch").is_file());
+    assert!(!out.join("retrieval.hnsw.graph").exists() && !out.join("retrieval.hnsw.data").exists());
+    let index = AssetIndex::open(&out, None).unwrap();
+    assert_eq!(index.manifest.ann.backend, AnnBackend::Usearch);
+    let graph = index.graph().unwrap();
+    assert_eq!(graph.len(), 4 * 20);
+    for id in IDS {
+        let q = index.retrieval_vectors(id)[3];
+        let best = graph.search(q, 1)[0];
+        assert!((best.similarity - 1.0).abs() < 1e-4, "{id}: {best:?}");
+        assert_eq!(index.retrieval().row(best.row), q);
+    }
+    assert!(
+        build_index(&cat, &out, &with(AnnBackend::Usearch), &|_, _| {})
+            .unwrap()
+            .up_to_date
+    );
+
+    // A damaged graph of either backend is refused by name, before its library reads it (hnsw_rs
+    // would panic, or exit the process, on a truncated file).
+    for (backend, file) in [
+        (AnnBackend::Usearch, "retrieval.usearch"),
+        (AnnBackend::HnswRs, "retrieval.hnsw.data"),
+        (AnnBackend::HnswRs, "retrieval.hnsw.graph"),
+    ] {
+        build_index(&cat, &out, &with(backend), &|_, _| {}).unwrap();
+        let path = out.join(file);
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let err = AssetIndex::open(&out, None).err().expect("damaged graph").to_string();
+        assert!(err.contains(file) && err.contains("damaged"), "{err}");
+        // Indexing again notices the damage and rebuilds the graph, not the features.
+        let again = build_index(&cat, &out, &with(backend), &|_, _| {}).unwrap();
+        assert!(!again.up_to_date && again.rendered == 0, "{again:?}");
+        AssetIndex::open(&out, None).unwrap();
+    }
 }
 
 #[test]

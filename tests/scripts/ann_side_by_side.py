@@ -1,15 +1,16 @@
 #!/usr/bin/env python3
 """Nearest-neighbour search side by side with the anchors, on the same vectors and queries.
 
-The project's exact search and HNSW graph (`imaginarium bench hnsw`, which writes its synthetic set as
-.npy) against NumPy's matrix-vector product and hnswlib (installed from PyPI when missing), with the
-same graph parameters. Queries run one at a time on one thread on both sides; builds use every core.
+The project's exact search and its graph backends, hnsw-rs and usearch (`imaginarium bench hnsw`,
+which writes its synthetic set as .npy), against NumPy's matrix-vector product and hnswlib (installed
+from PyPI when missing), with the same graph parameters. Queries run one at a time on one thread on
+both sides; builds use every core.
 
     cargo build --release -p imaginarium-services
     python3 tests/scripts/ann_side_by_side.py --bin target/release/imaginarium --n 100000 --queries 100
 
 Prints build times, exact-search rates and, per ef, recall@10 (against NumPy's exact answer) and
-queries/s for both libraries, with the ratios.
+queries/s for each backend and hnswlib, with the ratios and the speed-up over exact search.
 """
 
 import argparse
@@ -41,18 +42,22 @@ def run_project(args, out):
     cmd = [
         args.bin, "bench", "hnsw", "--n", str(args.n), "--queries", str(args.queries),
         "--max-connections", str(args.m), "--ef-construction", str(args.ef_construction),
-        "--export", out,
+        "--backends", args.backends, "--export", out,
     ]
     text = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     print(text, end="")
-    build = float(re.search(r"build: .* in ([\d.]+) s", text).group(1))
     exact = float(re.search(r"exact search: ([\d.]+) queries/s \(one query", text).group(1))
     batch = float(re.search(r"in one batch: ([\d.]+) queries/s", text).group(1))
-    curve = {
-        int(m.group(1)): (float(m.group(2)), float(m.group(3)))
-        for m in re.finditer(r"^\s+(\d+)\s+([\d.]+)\s+([\d.]+)\s+[\d.]+×", text, re.M)
-    }
-    return build, exact, batch, curve
+    # One block per backend: its build line, then a row per ef.
+    backends = {}
+    for block in re.finditer(r"^  (\S+) build: .* in ([\d.]+) s.*\n.*\n((?:\s+\d+\s+[\d.]+\s+[\d.]+\s+[\d.]+×\n?)+)",
+                             text, re.M):
+        curve = {
+            int(m.group(1)): (float(m.group(2)), float(m.group(3)))
+            for m in re.finditer(r"^\s+(\d+)\s+([\d.]+)\s+([\d.]+)\s+[\d.]+×", block.group(3), re.M)
+        }
+        backends[block.group(1)] = (float(block.group(2)), curve)
+    return exact, batch, backends
 
 
 def main():
@@ -62,11 +67,12 @@ def main():
     p.add_argument("--queries", type=int, default=100)
     p.add_argument("--m", type=int, default=16)
     p.add_argument("--ef-construction", type=int, default=100)
+    p.add_argument("--backends", default="hnsw-rs,usearch", help="the project's graph backends to run")
     args = p.parse_args()
     hnswlib = ensure_hnswlib()
 
     with tempfile.TemporaryDirectory() as out:
-        build, exact_qps, batch_qps, curve = run_project(args, out)
+        exact_qps, batch_qps, backends = run_project(args, out)
         vectors = np.load(os.path.join(out, "vectors.npy"))
         queries = np.load(os.path.join(out, "queries.npy"))
 
@@ -87,25 +93,29 @@ def main():
     index.add_items(vectors, np.arange(len(vectors)), num_threads=os.cpu_count())
     hnswlib_build = time.perf_counter() - t
     index.set_num_threads(1)
-    rows = []
-    for ef in sorted(curve):
+    efs = sorted({ef for _, curve in backends.values() for ef in curve})
+    theirs = {}
+    for ef in efs:
         index.set_ef(ef)
         t = time.perf_counter()
         found = [index.knn_query(q.reshape(1, -1), k=10)[0][0] for q in queries]
         qps = len(queries) / (time.perf_counter() - t)
         recall = np.mean([len(truth[i] & set(f.tolist())) / 10 for i, f in enumerate(found)])
-        rows.append((ef, curve[ef], (recall, qps)))
+        theirs[ef] = (recall, qps)
 
     print(f"\nside by side: {len(vectors)} × {vectors.shape[1]} vectors, {len(queries)} queries, "
           f"M = {args.m}, ef_construction = {args.ef_construction}")
-    print(f"build: imaginarium {build:.1f} s, hnswlib {hnswlib_build:.1f} s ({build / hnswlib_build:.2f}×)")
     print(f"exact, one query at a time: imaginarium {exact_qps:.1f} q/s, numpy {np_exact:.1f} q/s "
           f"({exact_qps / np_exact:.2f}×)")
     print(f"exact, one batch: imaginarium {batch_qps:.1f} q/s, numpy {np_batch:.1f} q/s "
           f"({batch_qps / np_batch:.2f}×)")
-    print(f"{'ef':>5} {'recall (ours)':>14} {'q/s (ours)':>11} {'recall (hnswlib)':>17} {'q/s (hnswlib)':>14} {'q/s ratio':>10}")
-    for ef, (r, q), (hr, hq) in rows:
-        print(f"{ef:>5} {r:>14.4f} {q:>11.0f} {hr:>17.4f} {hq:>14.0f} {q / hq:>9.2f}×")
+    for name, (build, curve) in backends.items():
+        print(f"\n{name}: build {build:.1f} s, hnswlib {hnswlib_build:.1f} s ({build / hnswlib_build:.2f}×)")
+        print(f"{'ef':>5} {'recall (ours)':>14} {'q/s (ours)':>11} {'recall (hnswlib)':>17} "
+              f"{'q/s (hnswlib)':>14} {'q/s ratio':>10} {'× exact':>8}")
+        for ef in sorted(curve):
+            (r, q), (hr, hq) = curve[ef], theirs[ef]
+            print(f"{ef:>5} {r:>14.4f} {q:>11.0f} {hr:>17.4f} {hq:>14.0f} {q / hq:>9.2f}× {q / exact_qps:>7.0f}×")
 
 
 if __name__ == "__main__":

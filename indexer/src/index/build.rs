@@ -19,11 +19,11 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{self, Checkpoint};
 use super::feature_store::{FeatureRow, features_file};
 use super::feature_stream::{FeatureStoreWriter, SortedStoreReader, store_asset_ids};
-use super::manifest::{MANIFEST_VERSION, Manifest, RENDERER_VERSION};
+use super::manifest::{MANIFEST_VERSION, Manifest, RENDERER_VERSION, file_hash};
 use super::views::{VIEWS_FILE, View, all_views, views_batch, views_schema};
 use super::voxels::{VOXELS_FILE, VoxelRow, read_voxels, voxel_rows, write_voxels};
 use super::{HNSW_BASENAME, Shard};
-use crate::ann::{AnnParams, FlatVectors, HnswIndex};
+use crate::ann::{AnnBackend, AnnParams, FlatVectors};
 use crate::features::{ExtractorSpec, FeatureExtractor, ViewInput};
 use crate::ingest::{ASSETS_FILE, load_canonical_mesh, read_catalog};
 use crate::render::budget::within_budget;
@@ -329,6 +329,7 @@ pub fn build_index(
         global_dim: extractor.global_dim(),
         grid_shape: extractor.grid_shape(),
         triangle_budget: options.triangle_budget,
+        graph_files: BTreeMap::new(),
     };
     // An unreadable old manifest (another version) only means nothing can be reused.
     let previous = Manifest::read(out).unwrap_or_else(|e| {
@@ -346,7 +347,9 @@ pub fn build_index(
     if let Some(p) = reusable
         && p.assets == wanted
         && p.ann == options.ann
-        && (wanted.is_empty() || out.join(format!("{HNSW_BASENAME}.hnsw.graph")).is_file())
+        && (wanted.is_empty()
+            || ((options.ann.backend.files(HNSW_BASENAME).iter()).all(|f| out.join(f).is_file())
+                && p.check_graph_files(out).is_ok()))
         && out.join(VOXELS_FILE).is_file()
     {
         checkpoint::discard(out)?;
@@ -505,9 +508,25 @@ pub(super) fn write_index_files(
         views_schema(),
     )?;
     write_assets(out, records)?;
+    // A graph another backend left behind (the index was rebuilt with another one) goes.
+    for other in AnnBackend::ALL.iter().filter(|&&b| b != options.ann.backend) {
+        for file in other.files(HNSW_BASENAME) {
+            let path = out.join(file);
+            if path.is_file() {
+                std::fs::remove_file(&path).map_err(|e| IndexerError::io(&path, e))?;
+            }
+        }
+    }
     // An empty shard has no graph; readers of an empty index search nothing.
+    let mut manifest = manifest.clone();
+    manifest.graph_files.clear();
     if !retrieval.is_empty() {
-        HnswIndex::build(&FlatVectors::from_rows(retrieval), options.ann).save(out, HNSW_BASENAME)?;
+        let vectors = FlatVectors::from_rows(retrieval);
+        (options.ann.backend.build(&vectors, options.ann)?).save(out, HNSW_BASENAME)?;
+        for file in options.ann.backend.files(HNSW_BASENAME) {
+            let hash = file_hash(&out.join(&file))?;
+            manifest.graph_files.insert(file, hash);
+        }
     }
     manifest.write(out)
 }

@@ -38,6 +38,11 @@ pub struct Manifest {
     /// Triangles an asset was rendered with at most (0: every triangle); see `render::budget`.
     #[serde(default)]
     pub triangle_budget: u32,
+    /// The nearest-neighbour graph's files → their BLAKE3 hashes, checked before the graph is
+    /// loaded: graph libraries trust their files (hnsw_rs panics or exits on a truncated one),
+    /// so a damaged graph must be caught here. Empty in manifests written before the check.
+    #[serde(default)]
+    pub graph_files: BTreeMap<String, String>,
 }
 
 impl Manifest {
@@ -64,8 +69,31 @@ impl Manifest {
             .map_err(|e| IndexerError::metadata(&path, e.to_string()))
     }
 
+    /// Refuses graph files whose content is not what the build wrote.
+    pub fn check_graph_files(&self, dir: &Path) -> Result<()> {
+        for (name, want) in &self.graph_files {
+            let path = dir.join(name);
+            if file_hash(&path)? != *want {
+                return Err(IndexerError::Other(format!(
+                    "{}: the nearest-neighbour graph is damaged (its content differs from what the build wrote); `imaginarium index` on the same catalog rebuilds it (the features are kept)",
+                    path.display()
+                )));
+            }
+        }
+        Ok(())
+    }
+
     pub fn write(&self, dir: &Path) -> Result<()> {
         let json = serde_json::to_vec_pretty(self).map_err(|e| IndexerError::Other(e.to_string()))?;
         write_atomic(&dir.join(MANIFEST_FILE), &json)
     }
+}
+
+/// BLAKE3 of a file's bytes, hex, read in pieces (a graph can be gigabytes).
+pub fn file_hash(path: &Path) -> Result<String> {
+    let mut hasher = blake3::Hasher::new();
+    hasher
+        .update_reader(std::fs::File::open(path).map_err(|e| IndexerError::io(path, e))?)
+        .map_err(|e| IndexerError::io(path, e))?;
+    Ok(hasher.finalize().to_hex().to_string())
 }

@@ -13,7 +13,7 @@ use super::feature_store::{features_file, features_from_batch};
 use super::manifest::Manifest;
 use super::views::{VIEWS_FILE, View, views_from_batch};
 use super::voxels::read_voxels;
-use crate::ann::{FlatVectors, HnswIndex};
+use crate::ann::{AnnIndex, FlatVectors};
 use crate::features::FeatureExtractor;
 use crate::ingest::read_catalog;
 use crate::store::read_parquet;
@@ -43,7 +43,7 @@ pub struct AssetIndex {
     owners: Vec<(usize, u16)>,
     class_rows: HashMap<String, Vec<usize>>,
     /// `None` for an empty index.
-    hnsw: Option<HnswIndex>,
+    graph: Option<Box<dyn AnnIndex>>,
     /// Patch grids of the 162 template views, per asset, in view order.
     templates: Vec<Vec<Vec<f32>>>,
     /// Voxel proxies by asset id (empty for indexes built before proxies existed).
@@ -118,10 +118,11 @@ impl AssetIndex {
                 .or_default()
                 .push(row);
         }
-        let hnsw = if retrieval_rows.is_empty() {
+        let graph = if retrieval_rows.is_empty() {
             None
         } else {
-            Some(HnswIndex::load(dir, HNSW_BASENAME, manifest.ann)?)
+            manifest.check_graph_files(dir)?;
+            Some(manifest.ann.backend.load(dir, HNSW_BASENAME, manifest.ann)?)
         };
         Ok(AssetIndex {
             dir: dir.to_path_buf(),
@@ -133,7 +134,7 @@ impl AssetIndex {
             retrieval: FlatVectors::from_rows(&retrieval_rows),
             owners,
             class_rows,
-            hnsw,
+            graph,
             templates,
             voxels: read_voxels(dir)?
                 .into_iter()
@@ -183,18 +184,18 @@ impl AssetIndex {
     /// retrieval class.
     pub fn search(&self, query: &[f32], k: usize, class: Option<&str>) -> Vec<AssetHit> {
         let views_wanted = (k + 2) * ViewSet::Dodeca20.len();
-        let ef = self.manifest.ann.ef_search.max(views_wanted);
-        let hits = match (class, &self.hnsw) {
+        // The graph searches with the manifest's ef, or `views_wanted` where that is larger.
+        let hits = match (class, &self.graph) {
             (_, None) => Vec::new(),
-            (Some(c), Some(hnsw)) => match self.class_rows.get(c) {
+            (Some(c), Some(graph)) => match self.class_rows.get(c) {
                 None => Vec::new(),
                 Some(rows) if rows.len() < EXACT_BELOW => self.retrieval.exact_search(query, views_wanted, Some(rows)),
-                Some(rows) => hnsw.search_among(query, views_wanted, ef, rows),
+                Some(rows) => graph.search_among(query, views_wanted, rows),
             },
             (None, Some(_)) if self.retrieval.len() < EXACT_BELOW => {
                 self.retrieval.exact_search(query, views_wanted, None)
             }
-            (None, Some(hnsw)) => hnsw.search(query, views_wanted, ef),
+            (None, Some(graph)) => graph.search(query, views_wanted),
         };
         let mut best: HashMap<usize, (f32, u16)> = HashMap::new();
         for h in hits {
@@ -218,9 +219,10 @@ impl AssetIndex {
         out
     }
 
-    /// The HNSW graph alone (for measuring it against exact search); `None` when empty.
-    pub fn hnsw(&self) -> Option<&HnswIndex> {
-        self.hnsw.as_ref()
+    /// The nearest-neighbour graph alone (for measuring it against exact search); `None` when
+    /// empty.
+    pub fn graph(&self) -> Option<&dyn AnnIndex> {
+        self.graph.as_deref()
     }
 
     pub fn retrieval(&self) -> &FlatVectors {

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use imaginarium_indexer::ann::{AnnParams, FlatVectors, HnswIndex, recall};
+use imaginarium_indexer::ann::{AnnBackend, AnnParams, FlatVectors, recall};
 use imaginarium_indexer::index::{AssetIndex, IndexOptions, build_index};
 use imaginarium_indexer::ingest::{IngestOptions, ingest};
 use imaginarium_indexer::quality::{retrieval_quality, template_quality};
@@ -67,7 +67,8 @@ pub enum Command {
         #[arg(long)]
         dataset: PathBuf,
     },
-    /// HNSW against exact search: on an index's retrieval vectors, or on synthetic clustered data.
+    /// Nearest-neighbour graphs against exact search: on an index's retrieval vectors, or on
+    /// synthetic clustered data.
     Hnsw {
         /// Use this index's retrieval vectors instead of synthetic ones.
         #[arg(long)]
@@ -90,6 +91,9 @@ pub enum Command {
         max_connections: usize,
         #[arg(long, default_value_t = 100)]
         ef_construction: usize,
+        /// Graph backends to measure, in this order.
+        #[arg(long, value_delimiter = ',', default_value = "hnsw-rs,usearch")]
+        backends: Vec<AnnBackend>,
         /// Also write the synthetic vectors and queries as `vectors.npy` and `queries.npy` (float32)
         /// into this folder, for the side-by-side run (tests/scripts/ann_side_by_side.py).
         #[arg(long)]
@@ -154,17 +158,12 @@ fn clustered(n: usize, dim: usize, clusters: usize, intrinsic: usize, spread: f3
     FlatVectors { dim, data }
 }
 
-fn hnsw_curve(vectors: &FlatVectors, queries: &FlatVectors, params: AnnParams) {
-    let t = Instant::now();
-    let index = HnswIndex::build(vectors, params);
-    println!(
-        "  build: {} vectors × {} dims in {:.1} s (M = {}, ef_construction = {}, 2 threads)",
-        vectors.len(),
-        vectors.dim,
-        t.elapsed().as_secs_f64(),
-        params.max_connections,
-        params.ef_construction
-    );
+fn hnsw_curve(
+    vectors: &FlatVectors,
+    queries: &FlatVectors,
+    params: AnnParams,
+    backends: &[AnnBackend],
+) -> anyhow::Result<()> {
     let t = Instant::now();
     let exact: Vec<_> = (0..queries.len())
         .map(|q| vectors.exact_search(queries.row(q), 10, None))
@@ -183,24 +182,43 @@ fn hnsw_curve(vectors: &FlatVectors, queries: &FlatVectors, params: AnnParams) {
             "ANSWERS DIFFER"
         }
     );
-    println!(
-        "  {:>5} {:>10} {:>12} {:>9}",
-        "ef", "recall@10", "queries/s", "speed-up"
-    );
-    for ef in [16, 32, 64, 128, 256, 512] {
+    for &backend in backends {
         let t = Instant::now();
-        let found: Vec<_> = (0..queries.len())
-            .map(|q| index.search(queries.row(q), 10, ef))
-            .collect();
-        let qps = queries.len() as f64 / t.elapsed().as_secs_f64();
-        let r = found
-            .iter()
-            .zip(&exact)
-            .map(|(a, e)| f64::from(recall(a, e)))
-            .sum::<f64>()
-            / queries.len() as f64;
-        println!("  {ef:>5} {r:>10.4} {qps:>12.0} {:>8.1}×", qps / exact_qps);
+        let mut index = backend.build(vectors, AnnParams { backend, ..params })?;
+        println!(
+            "  {backend} build: {} vectors × {} dims in {:.1} s (M = {}, ef_construction = {}, {} threads)",
+            vectors.len(),
+            vectors.dim,
+            t.elapsed().as_secs_f64(),
+            params.max_connections,
+            params.ef_construction,
+            std::thread::available_parallelism().map_or(1, usize::from)
+        );
+        println!(
+            "  {:>5} {:>10} {:>12} {:>9}",
+            "ef", "recall@10", "queries/s", "speed-up"
+        );
+        for ef in [10, 12, 16, 20, 24, 32, 48, 64, 128, 256, 512] {
+            index.set_ef(ef);
+            // Median of three passes over the queries (the answers are the same each pass).
+            let mut found = Vec::new();
+            let mut rates = Vec::new();
+            for _ in 0..3 {
+                let t = Instant::now();
+                found = (0..queries.len()).map(|q| index.search(queries.row(q), 10)).collect();
+                rates.push(queries.len() as f64 / t.elapsed().as_secs_f64());
+            }
+            let qps = median(rates);
+            let r = found
+                .iter()
+                .zip(&exact)
+                .map(|(a, e)| f64::from(recall(a, e)))
+                .sum::<f64>()
+                / queries.len() as f64;
+            println!("  {ef:>5} {r:>10.4} {qps:>12.0} {:>8.1}×", qps / exact_qps);
+        }
     }
+    Ok(())
 }
 
 /// Ingest throughput, with the per-asset USD layers and without them (the baseline), the two
@@ -296,6 +314,7 @@ fn bench_hnsw(
     synthetic: &Synthetic,
     queries: usize,
     params: AnnParams,
+    backends: &[AnnBackend],
     export: Option<&Path>,
 ) -> anyhow::Result<()> {
     let Synthetic {
@@ -321,8 +340,13 @@ fn bench_hnsw(
                 unit(&mut v);
                 data.extend(v);
             }
-            println!("hnsw on {} retrieval vectors:", dir.display());
-            hnsw_curve(vectors, &FlatVectors { dim: vectors.dim, data }, AnnParams::default());
+            println!("nearest neighbours on {} retrieval vectors:", dir.display());
+            hnsw_curve(
+                vectors,
+                &FlatVectors { dim: vectors.dim, data },
+                AnnParams::default(),
+                backends,
+            )?;
         }
         None => {
             let t = Instant::now();
@@ -339,10 +363,10 @@ fn bench_hnsw(
                 write_npy(&dir.join("queries.npy"), queries.len(), dim, &queries.data)?;
             }
             println!(
-                "hnsw on {n} synthetic {dim}-d vectors ({clusters} clusters of intrinsic dimension {intrinsic}, spread {spread}), generated in {:.1} s:",
+                "nearest neighbours on {n} synthetic {dim}-d vectors ({clusters} clusters of intrinsic dimension {intrinsic}, spread {spread}), generated in {:.1} s:",
                 t.elapsed().as_secs_f64()
             );
-            hnsw_curve(&vectors, &queries, params);
+            hnsw_curve(&vectors, &queries, params, backends)?;
         }
     }
     Ok(())
@@ -412,6 +436,7 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
             queries,
             max_connections,
             ef_construction,
+            backends,
             export,
         } => {
             let params = AnnParams {
@@ -426,7 +451,14 @@ pub fn run(c: Command) -> anyhow::Result<ExitCode> {
                 intrinsic,
                 spread,
             };
-            bench_hnsw(index.as_deref(), &synthetic, queries, params, export.as_deref())?;
+            bench_hnsw(
+                index.as_deref(),
+                &synthetic,
+                queries,
+                params,
+                &backends,
+                export.as_deref(),
+            )?;
         }
     }
     Ok(ExitCode::SUCCESS)

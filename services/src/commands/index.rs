@@ -2,6 +2,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
+use imaginarium_indexer::ann::{AnnBackend, AnnParams};
 use imaginarium_indexer::features::{ExtractorSpec, OnnxConfig};
 use imaginarium_indexer::index::{IndexOptions, Shard, build_index, merge_shards};
 use imaginarium_indexer::render::Framing;
@@ -45,6 +46,11 @@ pub struct Args {
     /// templates only; the catalog keeps them whole). 0 renders every triangle.
     #[arg(long, default_value_t = imaginarium_indexer::render::budget::DEFAULT_TRIANGLE_BUDGET)]
     triangle_budget: u32,
+    /// Nearest-neighbour graph library over the retrieval vectors: hnsw-rs or usearch (faster;
+    /// docs/benchmarks.md, "Search side by side"). Readers follow what the index was built with;
+    /// changing it on an existing index rebuilds only the graph.
+    #[arg(long, default_value_t = AnnBackend::default())]
+    ann_backend: AnnBackend,
 }
 
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
@@ -66,6 +72,10 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         shard: a.shard,
         force: a.force,
         triangle_budget: a.triangle_budget,
+        ann: AnnParams {
+            backend: a.ann_backend,
+            ..AnnParams::default()
+        },
         ..Default::default()
     };
     let bar = ProgressBar::new(0)

@@ -1,0 +1,265 @@
+//! Exact search: every stored vector scored against the query. The small-library path and the
+//! reference that ANN recall is measured against, so it has to be fast and bit-for-bit
+//! reproducible.
+//!
+//! The scan is memory-bound (one pass over 4 × rows × dim bytes a query), so what matters is
+//! touching nothing else: the best `k` are kept by a running selection ([`TopK`]) that rejects
+//! almost every row with one comparison, instead of a hit per row collected and partially sorted
+//! (a buffer the size of the library, page-faulted in for every query). Scoring four rows at once
+//! against one query load, as BLAS kernels do, was measured slower here (docs/benchmarks.md).
+
+use super::Hit;
+
+/// Vectors stored row-major in one buffer, for exact search.
+pub struct FlatVectors {
+    pub dim: usize,
+    pub data: Vec<f32>,
+}
+
+impl FlatVectors {
+    pub fn from_rows(rows: &[Vec<f32>]) -> FlatVectors {
+        let dim = rows.first().map_or(0, Vec::len);
+        FlatVectors {
+            dim,
+            data: rows.iter().flatten().copied().collect(),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.data.len().checked_div(self.dim).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.data[i * self.dim..(i + 1) * self.dim]
+    }
+
+    /// The `k` most similar rows (by dot product), optionally only among `allowed` rows.
+    pub fn exact_search(&self, query: &[f32], k: usize, allowed: Option<&[usize]>) -> Vec<Hit> {
+        let mut top = TopK::new(k);
+        match allowed {
+            Some(rows) => {
+                for &row in rows {
+                    top.offer(Hit {
+                        row,
+                        similarity: dot(self.row(row), query),
+                    });
+                }
+            }
+            None => self.score_rows(0..self.len(), query, &mut top),
+        }
+        top.into_sorted()
+    }
+
+    /// [`FlatVectors::exact_search`] over the whole set for many queries at once: the rows are
+    /// walked in blocks that stay in cache while every query is scored against them, so the
+    /// vectors are read from memory once per batch instead of once per query. The answers are
+    /// exactly those of one query at a time.
+    pub fn exact_search_batch(&self, queries: &FlatVectors, k: usize) -> Vec<Vec<Hit>> {
+        // 256 rows of 384 floats: 384 KiB, within a core's L2.
+        const BLOCK_BYTES: usize = 384 << 10;
+        let n = self.len();
+        let block = (BLOCK_BYTES / (4 * self.dim.max(1))).clamp(1, n.max(1));
+        let mut best: Vec<TopK> = (0..queries.len()).map(|_| TopK::new(k)).collect();
+        for start in (0..n).step_by(block) {
+            let rows = start..(start + block).min(n);
+            for (q, top) in best.iter_mut().enumerate() {
+                self.score_rows(rows.clone(), queries.row(q), top);
+            }
+        }
+        best.into_iter().map(TopK::into_sorted).collect()
+    }
+
+    /// Offers the rows of a contiguous range to `top`.
+    fn score_rows(&self, rows: std::ops::Range<usize>, query: &[f32], top: &mut TopK) {
+        if self.dim == 0 {
+            return;
+        }
+        let slab = &self.data[rows.start * self.dim..rows.end * self.dim];
+        for (i, r) in slab.chunks_exact(self.dim).enumerate() {
+            top.offer(Hit {
+                row: rows.start + i,
+                similarity: dot(r, query),
+            });
+        }
+    }
+}
+
+/// Better first: higher similarity, then the lower row. A total order, so the best k are one set
+/// however they are found.
+pub(crate) fn better(a: &Hit, b: &Hit) -> std::cmp::Ordering {
+    b.similarity.total_cmp(&a.similarity).then(a.row.cmp(&b.row))
+}
+
+/// The best `k` hits of a stream, in O(k) memory: hits are kept until there are 2k, then cut
+/// back to the best k, whose worst becomes the bar a new hit must beat. Amortised O(1) a hit,
+/// and one comparison for the great majority that do not come near the bar.
+pub(crate) struct TopK {
+    k: usize,
+    hits: Vec<Hit>,
+    bar: Option<Hit>,
+}
+
+impl TopK {
+    pub(crate) fn new(k: usize) -> TopK {
+        TopK {
+            k,
+            hits: Vec::with_capacity(2 * k),
+            bar: None,
+        }
+    }
+
+    #[inline]
+    pub(crate) fn offer(&mut self, hit: Hit) {
+        if let Some(bar) = &self.bar {
+            // Fast reject on the similarity alone; ties are settled by the full order.
+            if hit.similarity < bar.similarity || better(&hit, bar).is_ge() {
+                return;
+            }
+        }
+        if self.k == 0 {
+            return;
+        }
+        self.hits.push(hit);
+        if self.hits.len() >= 2 * self.k {
+            keep_best(&mut self.hits, self.k);
+            self.bar = self.hits.iter().copied().max_by(better);
+        }
+    }
+
+    /// The kept hits, best first.
+    pub(crate) fn into_sorted(mut self) -> Vec<Hit> {
+        keep_best(&mut self.hits, self.k);
+        self.hits.sort_by(better);
+        self.hits
+    }
+}
+
+/// Cuts `hits` to its best `k` (in no particular order).
+fn keep_best(hits: &mut Vec<Hit>, k: usize) {
+    if k == 0 {
+        hits.clear();
+    } else if hits.len() > k {
+        hits.select_nth_unstable_by(k - 1, better);
+        hits.truncate(k);
+    }
+}
+
+/// The dot product in eight lanes, each summed in order, then the lanes in order: what two 4-wide
+/// (or one 8-wide) SIMD registers compute without fast-math, so the compiler vectorises it on
+/// any target and the result is the same bit for bit everywhere. Fixed-size chunks leave no
+/// bounds checks in the loop.
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let (ca, ra) = a.as_chunks::<8>();
+    let (cb, rb) = b.as_chunks::<8>();
+    let mut acc = [0.0f32; 8];
+    for (x, y) in ca.iter().zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s: f32 = acc.iter().sum();
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    pub(crate) fn unit(rng: &mut impl Rng, dim: usize) -> Vec<f32> {
+        let mut v: Vec<f32> = (0..dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        v.iter_mut().for_each(|x| *x /= n);
+        v
+    }
+
+    #[test]
+    fn dot_by_hand_and_as_the_plain_sum_in_eight_lanes() {
+        let a: Vec<f32> = (0..19).map(|i| i as f32 * 0.5).collect();
+        let b: Vec<f32> = (0..19).map(|i| 1.0 - i as f32 * 0.1).collect();
+        let plain: f32 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+        assert!((dot(&a, &b) - plain).abs() < 1e-4, "{} vs {plain}", dot(&a, &b));
+        assert_eq!(dot(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]), 32.0);
+        assert_eq!(dot(&[], &[]), 0.0);
+        // The lane order, written out: lane k sums elements k, k + 8, …; then lanes 0..8; then the tail.
+        let mut lanes = [0.0f32; 8];
+        for i in 0..16 {
+            lanes[i % 8] += a[i] * b[i];
+        }
+        let expected = lanes.iter().sum::<f32>() + a[16] * b[16] + a[17] * b[17] + a[18] * b[18];
+        assert_eq!(dot(&a, &b).to_bits(), expected.to_bits());
+    }
+
+    #[test]
+    fn the_running_selection_keeps_the_best_k_of_any_order() {
+        // Ties on similarity are broken by the lower row, whatever order the hits come in.
+        let sims = [0.5, 0.9, 0.1, 0.9, 0.7, 0.5, 0.3, 0.9, 0.2, 0.6];
+        let hits: Vec<Hit> = sims
+            .iter()
+            .enumerate()
+            .map(|(row, &similarity)| Hit { row, similarity })
+            .collect();
+        for reversed in [false, true] {
+            let mut top = TopK::new(4);
+            let order: Vec<Hit> = if reversed {
+                hits.iter().rev().copied().collect()
+            } else {
+                hits.clone()
+            };
+            order.into_iter().for_each(|h| top.offer(h));
+            let rows: Vec<usize> = top.into_sorted().iter().map(|h| h.row).collect();
+            assert_eq!(rows, [1, 3, 7, 4], "reversed {reversed}");
+        }
+        let mut none = TopK::new(0);
+        none.offer(hits[0]);
+        assert!(none.into_sorted().is_empty());
+    }
+
+    #[test]
+    fn exact_search_scans_every_row_and_every_allowed_row() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let rows: Vec<Vec<f32>> = (0..1003).map(|_| unit(&mut rng, 24)).collect();
+        let flat = FlatVectors::from_rows(&rows);
+        let q = unit(&mut rng, 24);
+        let mut all: Vec<Hit> = (0..rows.len())
+            .map(|row| Hit {
+                row,
+                similarity: dot(&rows[row], &q),
+            })
+            .collect();
+        all.sort_by(better);
+        assert_eq!(flat.exact_search(&q, 7, None), all[..7]);
+        assert_eq!(flat.exact_search(&q, 5000, None).len(), 1003);
+        let allowed: Vec<usize> = (0..1003).filter(|r| r % 3 == 2).collect();
+        let expected: Vec<Hit> = all.iter().filter(|h| h.row % 3 == 2).take(6).copied().collect();
+        assert_eq!(flat.exact_search(&q, 6, Some(&allowed)), expected);
+        assert!(flat.exact_search(&q, 0, None).is_empty());
+    }
+
+    #[test]
+    fn batched_exact_search_answers_as_one_query_at_a_time() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let rows: Vec<Vec<f32>> = (0..3000).map(|_| unit(&mut rng, 48)).collect();
+        let flat = FlatVectors::from_rows(&rows);
+        let queries = FlatVectors::from_rows(&(0..17).map(|_| unit(&mut rng, 48)).collect::<Vec<_>>());
+        let batch = flat.exact_search_batch(&queries, 10);
+        assert_eq!(batch.len(), 17);
+        for (q, hits) in batch.iter().enumerate() {
+            assert_eq!(hits, &flat.exact_search(queries.row(q), 10, None));
+            assert!(hits.windows(2).all(|w| w[0].similarity >= w[1].similarity));
+        }
+        assert!(
+            FlatVectors::from_rows(&[])
+                .exact_search_batch(&queries, 5)
+                .iter()
+                .all(Vec::is_empty)
+        );
+    }
+}
