@@ -76,7 +76,6 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             backend: a.ann_backend,
             ..AnnParams::default()
         },
-        ..Default::default()
     };
     let bar = ProgressBar::new(0)
         .with_style(
