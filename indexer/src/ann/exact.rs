@@ -90,21 +90,21 @@ impl FlatVectors {
 
 /// Better first: higher similarity, then the lower row. A total order, so the best k are one set
 /// however they are found.
-pub(crate) fn better(a: &Hit, b: &Hit) -> std::cmp::Ordering {
+fn better(a: &Hit, b: &Hit) -> std::cmp::Ordering {
     b.similarity.total_cmp(&a.similarity).then(a.row.cmp(&b.row))
 }
 
 /// The best `k` hits of a stream, in O(k) memory: hits are kept until there are 2k, then cut
 /// back to the best k, whose worst becomes the bar a new hit must beat. Amortised O(1) a hit,
 /// and one comparison for the great majority that do not come near the bar.
-pub(crate) struct TopK {
+struct TopK {
     k: usize,
     hits: Vec<Hit>,
     bar: Option<Hit>,
 }
 
 impl TopK {
-    pub(crate) fn new(k: usize) -> TopK {
+    fn new(k: usize) -> TopK {
         TopK {
             k,
             hits: Vec::with_capacity(2 * k),
@@ -113,7 +113,7 @@ impl TopK {
     }
 
     #[inline]
-    pub(crate) fn offer(&mut self, hit: Hit) {
+    fn offer(&mut self, hit: Hit) {
         if let Some(bar) = &self.bar {
             // Fast reject on the similarity alone; ties are settled by the full order.
             if hit.similarity < bar.similarity || better(&hit, bar).is_ge() {
@@ -131,7 +131,7 @@ impl TopK {
     }
 
     /// The kept hits, best first.
-    pub(crate) fn into_sorted(mut self) -> Vec<Hit> {
+    fn into_sorted(mut self) -> Vec<Hit> {
         keep_best(&mut self.hits, self.k);
         self.hits.sort_by(better);
         self.hits
@@ -171,14 +171,8 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
-
-    pub(crate) fn unit(rng: &mut impl Rng, dim: usize) -> Vec<f32> {
-        let mut v: Vec<f32> = (0..dim).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
-        v.iter_mut().for_each(|x| *x /= n);
-        v
-    }
+    use crate::ann::tests::unit;
+    use rand::SeedableRng;
 
     #[test]
     fn dot_by_hand_and_as_the_plain_sum_in_eight_lanes() {

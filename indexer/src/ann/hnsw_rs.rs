@@ -11,8 +11,8 @@ use crate::{IndexerError, Result};
 /// Euclidean distance on unit vectors orders neighbours exactly as cosine similarity does
 /// (‖a − b‖² = 2 − 2 cos). hnsw_rs's dot-product distance would skip a subtraction, but it
 /// asserts that every vector is a unit vector to within 2e-6 and panics otherwise, which a
-/// query from a model's output cannot promise; measured, it bought nothing either
-/// (docs/benchmarks.md, "Search side by side").
+/// query from a model's output cannot promise (not measured; see docs/benchmarks.md, "Search side
+/// by side").
 pub struct HnswRsIndex {
     graph: Hnsw<'static, f32, DistL2>,
     ef: usize,

@@ -149,7 +149,8 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    fn unit(rng: &mut impl Rng, dim: usize) -> Vec<f32> {
+    /// A random unit vector (also the exact search's tests' source of vectors).
+    pub(super) fn unit(rng: &mut impl Rng, dim: usize) -> Vec<f32> {
         let mut v: Vec<f32> = (0..dim).map(|_| rng.random_range(-1.0..1.0)).collect();
         let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
         v.iter_mut().for_each(|x| *x /= n);

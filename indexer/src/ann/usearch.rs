@@ -1,9 +1,9 @@
 //! The `usearch` backend: USearch's HNSW (C++, through its cxx bindings), inner-product metric
 //! on f32 vectors, saved as one file `<basename>.usearch`.
 //!
-//! USearch keeps a search's candidate list in per-thread contexts allocated once, visits through
-//! a bitset and prefetches the next neighbours' vectors: what hnsw_rs's per-query heap of `Arc`s,
-//! hash set and per-list locks cost is why this backend exists (docs/benchmarks.md).
+//! USearch keeps a search's candidate lists in per-thread contexts allocated once, where hnsw_rs
+//! builds a heap of `Arc`s and a hash set per query and locks each neighbour list it reads; that
+//! difference in query cost is why this backend exists (docs/benchmarks.md).
 
 use std::path::Path;
 
