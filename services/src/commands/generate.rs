@@ -428,8 +428,9 @@ fn print_fidelity(r: &FidelityReport) {
         k.groups,
         100.0 * k.consistent as f64 / k.groups.max(1) as f64
     );
+    let [analysis_ms, correction_ms, reconstruct_ms] = r.reconstruction_parts_ms.each_ref().map(|p| median(p));
     println!(
-        "analysis + reconstruction: median {:.0} ms per scene",
+        "analysis + reconstruction: median {:.0} ms per scene (medians of the parts: analysis {analysis_ms:.0}, depth correction {correction_ms:.0}, reconstruction {reconstruct_ms:.0})",
         median(&r.reconstruction_ms)
     );
     let p = r.physical;

@@ -196,6 +196,14 @@ impl SurfaceSamples {
             }
         }
         let [nx, ny, nz] = self.dims;
+        // The 27 cells around a cell (itself included), z outermost as the sweep visits them, as
+        // offsets in the flat grid: inside the border every one exists, so the sweep reads them
+        // without bounds checks (the border's cells take the checked path; both see the same
+        // neighbours in the same order, so the grid is the same).
+        let neighbours: Vec<([i64; 3], isize)> = (-1i64..=1)
+            .flat_map(|dz| (-1i64..=1).flat_map(move |dy| (-1i64..=1).map(move |dx| [dx, dy, dz])))
+            .map(|d| (d, (d[2] * (nx * ny) as i64 + d[1] * nx as i64 + d[0]) as isize))
+            .collect();
         for backward in [false, true, false, true] {
             for step in 0..nx * ny * nz {
                 let k = if backward { nx * ny * nz - 1 - step } else { step };
@@ -207,20 +215,25 @@ impl SurfaceSamples {
                 } else {
                     self.points[best as usize].distance_squared(centre)
                 };
-                for dz in -1i64..=1 {
-                    for dy in -1i64..=1 {
-                        for dx in -1i64..=1 {
-                            let n = [c[0] as i64 + dx, c[1] as i64 + dy, c[2] as i64 + dz];
-                            if n.iter().zip(&self.dims).any(|(&v, &d)| v < 0 || v >= d as i64) {
-                                continue;
-                            }
-                            let j = self.nearest[self.cell_index(n.map(|v| v as usize))];
-                            if j != u32::MAX {
-                                let d = self.points[j as usize].distance_squared(centre);
-                                if d < best_d {
-                                    (best, best_d) = (j, d);
-                                }
-                            }
+                let interior = (0..3).all(|a| c[a] >= 1 && c[a] + 1 < self.dims[a]);
+                // Neighbouring cells mostly hold the same sample: one already weighed cannot win
+                // again (a win needs strictly nearer), so it is not weighed twice in a row.
+                let mut weighed = best;
+                for &(d, offset) in &neighbours {
+                    let j = if interior {
+                        self.nearest[(k as isize + offset) as usize]
+                    } else {
+                        let n = [0, 1, 2].map(|a| c[a] as i64 + d[a]);
+                        if n.iter().zip(&self.dims).any(|(&v, &size)| v < 0 || v >= size as i64) {
+                            continue;
+                        }
+                        self.nearest[self.cell_index(n.map(|v| v as usize))]
+                    };
+                    if j != u32::MAX && j != weighed {
+                        weighed = j;
+                        let d = self.points[j as usize].distance_squared(centre);
+                        if d < best_d {
+                            (best, best_d) = (j, d);
                         }
                     }
                 }
@@ -306,6 +319,76 @@ mod tests {
             let got = s.points[s.nearest(p)].distance(p);
             let exact = s.points.iter().map(|q| q.distance(p)).fold(f32::INFINITY, f32::min);
             assert!(got <= exact + 0.03, "{p}: {got} vs {exact}");
+        }
+    }
+
+    /// The closest-point grid as the sweep makes it with every neighbour bounds-checked: what the
+    /// unchecked interior path must reproduce cell for cell.
+    fn checked_grid(s: &SurfaceSamples) -> Vec<u32> {
+        let mut nearest = vec![u32::MAX; s.nearest.len()];
+        for (i, p) in s.points.iter().enumerate() {
+            let c = s.cell_of(*p);
+            let (k, centre) = (s.cell_index(c), s.cell_center(c));
+            let current = nearest[k];
+            if current == u32::MAX || p.distance_squared(centre) < s.points[current as usize].distance_squared(centre) {
+                nearest[k] = i as u32;
+            }
+        }
+        let [nx, ny, nz] = s.dims;
+        for backward in [false, true, false, true] {
+            for step in 0..nx * ny * nz {
+                let k = if backward { nx * ny * nz - 1 - step } else { step };
+                let c = [k % nx, (k / nx) % ny, k / (nx * ny)];
+                let centre = s.cell_center(c);
+                let mut best = (nearest[k], f32::INFINITY);
+                if best.0 != u32::MAX {
+                    best.1 = s.points[best.0 as usize].distance_squared(centre);
+                }
+                for dz in -1i64..=1 {
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            let n = [c[0] as i64 + dx, c[1] as i64 + dy, c[2] as i64 + dz];
+                            if n.iter().zip(&s.dims).any(|(&v, &d)| v < 0 || v >= d as i64) {
+                                continue;
+                            }
+                            let j = nearest[s.cell_index(n.map(|v| v as usize))];
+                            if j != u32::MAX && s.points[j as usize].distance_squared(centre) < best.1 {
+                                best = (j, s.points[j as usize].distance_squared(centre));
+                            }
+                        }
+                    }
+                }
+                nearest[k] = best.0;
+            }
+        }
+        nearest
+    }
+
+    #[test]
+    fn the_grid_is_the_checked_sweeps_cell_for_cell() {
+        // A cube, a flat slab (a grid only a few cells thick) and two boxes apart (empty cells
+        // between): the unchecked interior path must agree with the checked sweep everywhere.
+        let boxed = |min: [f32; 3], max: [f32; 3]| {
+            Mesh::closed_box(
+                Aabb {
+                    min: Vec3::from(min),
+                    max: Vec3::from(max),
+                },
+                [1.0; 3],
+            )
+        };
+        let mut apart = boxed([0.0, 0.0, 0.0], [0.3, 0.3, 0.3]);
+        apart
+            .primitives
+            .extend(boxed([1.0, 0.2, 0.5], [1.2, 0.6, 0.9]).primitives);
+        for mesh in [
+            boxed([-0.5, -0.5, 0.0], [0.5, 0.5, 1.0]),
+            boxed([0.0, 0.0, 0.0], [2.0, 1.5, 0.01]),
+            apart,
+        ] {
+            let s = SurfaceSamples::from_mesh(&mesh, 3000).unwrap();
+            assert!(s.nearest.iter().all(|&j| j != u32::MAX));
+            assert_eq!(s.nearest, checked_grid(&s));
         }
     }
 

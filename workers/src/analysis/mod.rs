@@ -400,12 +400,19 @@ fn check_depth(o: &Observation) -> Result<()> {
             o.depth.len()
         )));
     }
-    known.sort_by(f32::total_cmp);
-    let (lo, median, hi) = (
-        known[known.len() / 100],
-        known[known.len() / 2],
-        known[known.len() - 1 - known.len() / 100],
-    );
+    // Three order statistics, each selected within the part the one before left on its side.
+    let (lo_at, mid_at, hi_at) = (known.len() / 100, known.len() / 2, known.len() - 1 - known.len() / 100);
+    let (below, &mut median, above) = known.select_nth_unstable_by(mid_at, f32::total_cmp);
+    let lo = if lo_at < mid_at {
+        *below.select_nth_unstable_by(lo_at, f32::total_cmp).1
+    } else {
+        median
+    };
+    let hi = if hi_at > mid_at {
+        *above.select_nth_unstable_by(hi_at - mid_at - 1, f32::total_cmp).1
+    } else {
+        median
+    };
     if hi - lo < 0.01 * median {
         return Err(PipelineError::Input(format!(
             "the depth map is flat: 98 % of its pixels lie within {:.4} of {median:.3} m; a room's depth varies",

@@ -5,6 +5,7 @@ use imaginarium_shared::geometry::Plane;
 use imaginarium_shared::geometry::linalg::tukey_weight;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 /// Best plane through at least 3 points by inlier count within `tolerance` metres, refined by least
 /// squares on its inliers; `accept` filters candidate normals. Deterministic for a seed.
@@ -24,26 +25,17 @@ pub fn ransac_plane(
     } else {
         points.to_vec()
     };
-    let mut best: Option<(usize, Plane)> = None;
-    for _ in 0..iterations {
-        let (a, b, c) = (
-            sample[rng.random_range(0..sample.len())],
-            sample[rng.random_range(0..sample.len())],
-            sample[rng.random_range(0..sample.len())],
-        );
-        let Some(p) = Plane::from_points(a, b, c) else { continue };
-        if !accept(p.normal) {
-            continue;
-        }
-        let inliers = sample
-            .iter()
-            .filter(|q| p.signed_distance(**q).abs() < tolerance)
-            .count();
-        if best.as_ref().is_none_or(|(n, _)| inliers > *n) {
-            best = Some((inliers, p));
-        }
-    }
-    let (_, p) = best?;
+    let hypotheses: Vec<Option<Plane>> = (0..iterations)
+        .map(|_| {
+            let (a, b, c) = (
+                sample[rng.random_range(0..sample.len())],
+                sample[rng.random_range(0..sample.len())],
+                sample[rng.random_range(0..sample.len())],
+            );
+            Plane::from_points(a, b, c).filter(|p| accept(p.normal))
+        })
+        .collect();
+    let (_, p) = most_inliers(&hypotheses, &sample, tolerance)?;
     let inliers: Vec<Vec3> = points
         .iter()
         .copied()
@@ -126,28 +118,43 @@ pub fn ransac_vertical_plane(
         return None;
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let hypotheses: Vec<Option<Plane>> = (0..iterations)
+        .map(|_| {
+            let (a, b) = (
+                points[rng.random_range(0..points.len())],
+                points[rng.random_range(0..points.len())],
+            );
+            let n = (b - a).cross(up).try_normalize().filter(|n| accept(*n))?;
+            Some(Plane::from_point_normal(a, n))
+        })
+        .collect();
+    most_inliers(&hypotheses, points, tolerance).map(|(k, p)| (p, k))
+}
+
+/// The hypothesis with the most points within `tolerance`, and that count; the first of equals
+/// wins. The hypotheses are drawn one after another from the seeded generator and counted in
+/// parallel, so the answer is the one a single thread would give.
+fn most_inliers(hypotheses: &[Option<Plane>], points: &[Vec3], tolerance: f32) -> Option<(usize, Plane)> {
+    let counts: Vec<Option<usize>> = hypotheses
+        .par_iter()
+        .map(|h| {
+            h.map(|p| {
+                points
+                    .iter()
+                    .filter(|q| p.signed_distance(**q).abs() < tolerance)
+                    .count()
+            })
+        })
+        .collect();
     let mut best: Option<(usize, Plane)> = None;
-    for _ in 0..iterations {
-        let (a, b) = (
-            points[rng.random_range(0..points.len())],
-            points[rng.random_range(0..points.len())],
-        );
-        let Some(n) = (b - a).cross(up).try_normalize() else {
-            continue;
-        };
-        if !accept(n) {
-            continue;
-        }
-        let p = Plane::from_point_normal(a, n);
-        let inliers = points
-            .iter()
-            .filter(|q| p.signed_distance(**q).abs() < tolerance)
-            .count();
-        if best.as_ref().is_none_or(|(k, _)| inliers > *k) {
-            best = Some((inliers, p));
+    for (p, inliers) in hypotheses.iter().zip(counts) {
+        if let (Some(p), Some(inliers)) = (p, inliers)
+            && best.as_ref().is_none_or(|(k, _)| inliers > *k)
+        {
+            best = Some((inliers, *p));
         }
     }
-    best.map(|(k, p)| (p, k))
+    best
 }
 
 /// Up to three walls, each perpendicular to the floor and parallel or perpendicular to the first,

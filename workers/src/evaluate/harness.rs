@@ -223,6 +223,9 @@ pub struct FidelityReport {
     /// Per scene, analysis + reconstruction and refinement, in milliseconds, sorted.
     pub reconstruction_ms: Vec<f64>,
     pub refinement_ms: Vec<f64>,
+    /// Per scene, the parts of `reconstruction_ms` (analysis, depth correction, reconstruction),
+    /// each sorted on its own: where the time goes.
+    pub reconstruction_parts_ms: [Vec<f64>; 3],
 }
 
 /// The middle of sorted values (the upper one of an even count), 0 when there are none.
@@ -427,6 +430,7 @@ impl<'a> Evaluation<'a> {
             consistency: Consistency::default(),
             physical: PhysicalTotals::default(),
             reconstruction_ms: Vec::new(),
+            reconstruction_parts_ms: Default::default(),
             refinement_ms: Vec::new(),
         };
         let mut unrefined_scores = Vec::new();
@@ -449,6 +453,13 @@ impl<'a> Evaluation<'a> {
             let timings = &layout.provenance.stage_timings_ms;
             report.refinement_ms.push(timings.refinement_ms());
             report.reconstruction_ms.push(timings.reconstruction_ms());
+            for (part, stage) in report.reconstruction_parts_ms.iter_mut().zip([
+                Stage::Analysis,
+                Stage::DepthScale,
+                Stage::ReconstructTotal,
+            ]) {
+                part.push(timings.ms(stage));
+            }
             unrefined_scores.extend(self.score(&scene, &generated.unrefined)?);
             let scored = self.score(&scene, &layout)?;
             let (same, groups) = consistency(&scored);
@@ -463,6 +474,7 @@ impl<'a> Evaluation<'a> {
         report.unrefined = FidelityTable::of(&unrefined_scores);
         report.reconstruction_ms = sorted(report.reconstruction_ms);
         report.refinement_ms = sorted(report.refinement_ms);
+        report.reconstruction_parts_ms = report.reconstruction_parts_ms.map(sorted);
         Ok(report)
     }
 

@@ -25,6 +25,7 @@ use imaginarium_shared::layout::{
     CameraRecord, GraphEdge, LAYOUT_VERSION, Layout, PlacedObject, Provenance, Relation, SceneGraph,
 };
 use imaginarium_shared::timings::Stage;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::{ObservedObject, SceneAnalysis, wall_behind};
@@ -175,15 +176,11 @@ pub fn reconstruct(
         depth_view: &depth_view,
         templates_views: &templates_views,
     };
-    let mut times = PartTimes::default();
-    let mut scene_objects = Assembly::default();
-    // A ceiling the camera did not see sits on the tops of ceiling-hung objects; fitted whole,
-    // they reach higher than their boxes did.
-    let mut ceiling = analysis.room.ceiling_height;
     provenance.violations.extend(scene_warnings(analysis));
-    // Objects still to place; a mask found to hold two objects comes back as its two parts.
-    let mut work: Vec<ObservedObject> = analysis.objects.iter().rev().cloned().collect();
-    let mut next_instance = o
+    // Objects are placed in parallel, each on its own (what one object's pose needs from the
+    // scene is read-only), and settled in the analysis's order, so the layout is the one a single
+    // thread would make.
+    let first_free = o
         .instances
         .iter()
         .copied()
@@ -191,29 +188,26 @@ pub fn reconstruct(
         .max()
         .unwrap_or(0)
         + 1;
-    while let Some(obs) = work.pop() {
-        match place_object(
-            &scene,
-            &pose_context,
-            &obs,
-            next_instance,
-            &mut provenance.violations,
-            &mut times,
-        )? {
-            Step::Dropped => {}
-            Step::Split(a, b) => {
-                next_instance += 1;
-                work.push(b);
-                work.push(a);
-            }
-            Step::Placed(placed) => {
-                if let Some(top) = placed.reaches {
-                    ceiling = ceiling.max(top);
-                }
-                scene_objects.add(*placed);
-            }
-        }
+    let mut settled = Settled {
+        objects: Assembly::default(),
+        times: PartTimes::default(),
+        // A ceiling the camera did not see sits on the tops of ceiling-hung objects; fitted
+        // whole, they reach higher than their boxes did.
+        ceiling: analysis.room.ceiling_height,
+        next_instance: first_free,
+        violations: std::mem::take(&mut provenance.violations),
+    };
+    for outcome in place_all(&scene, &pose_context, &analysis.objects) {
+        settled.settle(&scene, &pose_context, outcome)?;
     }
+    let Settled {
+        objects: mut scene_objects,
+        times,
+        ceiling,
+        violations,
+        ..
+    } = settled;
+    provenance.violations = violations;
     drop_duplicates(&mut scene_objects, analysis, index, &mut provenance.violations);
     let Assembly {
         mut objects,
@@ -273,13 +267,93 @@ struct Scene<'a> {
     class_of: HashMap<&'a str, &'a str>,
 }
 
-/// Seconds spent per part of reconstruction, over the scene.
+/// Seconds spent per part of reconstruction, summed over the scene's objects (placed in parallel,
+/// so the sum is thread time and may exceed the scene's wall time).
 #[derive(Debug, Default)]
 struct PartTimes {
     features: f64,
     retrieval: f64,
     rotation: f64,
     fit: f64,
+}
+
+impl PartTimes {
+    fn add(&mut self, other: &PartTimes) {
+        self.features += other.features;
+        self.retrieval += other.retrieval;
+        self.rotation += other.rotation;
+        self.fit += other.fit;
+    }
+}
+
+/// The instance id of a split mask's second part until the scene numbers it.
+const UNNUMBERED: u32 = u32::MAX;
+
+/// One object's placement, with the reasons it gave and the time its parts took.
+struct Outcome<'a> {
+    step: Result<Step<'a>>,
+    violations: Vec<String>,
+    times: PartTimes,
+}
+
+/// Each object placed on its own, in parallel; the outcomes in the objects' order.
+fn place_all<'a>(scene: &Scene<'a>, pose_context: &PoseContext<'_>, objects: &[ObservedObject]) -> Vec<Outcome<'a>> {
+    objects
+        .par_iter()
+        .map(|obs| {
+            let (mut violations, mut times) = (Vec::new(), PartTimes::default());
+            let step = place_object(scene, pose_context, obs, &mut violations, &mut times);
+            Outcome {
+                step,
+                violations,
+                times,
+            }
+        })
+        .collect()
+}
+
+/// The scene's placed objects so far, and what settling the next needs: the next free instance
+/// id (a split mask's second part takes it) and the ceiling the fitted objects reach.
+struct Settled<'a> {
+    objects: Assembly<'a>,
+    times: PartTimes,
+    ceiling: f32,
+    next_instance: u32,
+    violations: Vec<String>,
+}
+
+impl<'a> Settled<'a> {
+    /// Adds one object's outcome, in the analysis's order. A mask that held two objects has its
+    /// second part numbered, and both parts are placed and settled in turn — the first and all
+    /// that comes of it before the second, as one thread working down the list would.
+    fn settle(&mut self, scene: &Scene<'a>, pose_context: &PoseContext<'_>, outcome: Outcome<'a>) -> Result<()> {
+        self.violations.extend(outcome.violations);
+        self.times.add(&outcome.times);
+        match outcome.step? {
+            Step::Dropped => {}
+            Step::Split(a, mut b) => {
+                b.instance = self.next_instance;
+                self.next_instance += 1;
+                self.violations.push(format!(
+                    "{}: its mask holds two '{}' side by side; placed as {} and {}",
+                    object_id(a.instance),
+                    a.category,
+                    object_id(a.instance),
+                    object_id(b.instance)
+                ));
+                for part in place_all(scene, pose_context, &[a, b]) {
+                    self.settle(scene, pose_context, part)?;
+                }
+            }
+            Step::Placed(placed) => {
+                if let Some(top) = placed.reaches {
+                    self.ceiling = self.ceiling.max(top);
+                }
+                self.objects.add(*placed);
+            }
+        }
+        Ok(())
+    }
 }
 
 /// What became of one observed object.
@@ -341,14 +415,12 @@ fn scene_warnings(analysis: &SceneAnalysis) -> Vec<String> {
 
 /// One observed object as a library asset: its features, the retrieval candidates, and the pose of
 /// the best few (with the depth fit, the one whose shape explains the object best, less its
-/// retrieval deficit, wins). A mask on a bare room surface is dropped and a mask holding two
-/// objects comes back split (the second part as `next_instance`), each with the reason in
-/// `violations`.
+/// retrieval deficit, wins). A mask on a bare room surface is dropped (the reason in
+/// `violations`) and a mask holding two objects comes back as its two parts.
 fn place_object<'a>(
     scene: &Scene<'a>,
     pose_context: &PoseContext<'_>,
     obs: &ObservedObject,
-    next_instance: u32,
     violations: &mut Vec<String>,
     times: &mut PartTimes,
 ) -> Result<Step<'a>> {
@@ -409,14 +481,8 @@ fn place_object<'a>(
         return Ok(Step::Dropped);
     };
     times.retrieval += t.elapsed().as_secs_f64();
-    if let Some((a, b)) = split_merged(obs, candidates[0].1, index, next_instance) {
-        violations.push(format!(
-            "{}: its mask holds two '{}' side by side; placed as {} and {}",
-            object_id(obs.instance),
-            obs.category,
-            object_id(a.instance),
-            object_id(b.instance)
-        ));
+    // The second part is numbered when the scene settles it (`Settled::settle`).
+    if let Some((a, b)) = split_merged(obs, candidates[0].1, index, UNNUMBERED) {
         return Ok(Step::Split(a, b));
     }
 
