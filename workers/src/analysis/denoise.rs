@@ -5,6 +5,8 @@
 //! are symmetric about the pixel's own), keeps
 //! steps inside a mask (a chair's seat in front of its back), and never mixes depth across masks.
 
+use rayon::prelude::*;
+
 use crate::guide::Observation;
 
 /// Half the window's side.
@@ -17,9 +19,10 @@ const MIN_SUPPORT: usize = 9;
 pub fn denoise_depth(o: &Observation) -> Observation {
     let (w, h) = (o.width as usize, o.height as usize);
     let mut out = o.clone();
-    let mut window = Vec::with_capacity((2 * RADIUS + 1).pow(2));
-    for y in 0..h {
-        for x in 0..w {
+    // Each row's medians read only the input depth: rows in parallel give the same map.
+    out.depth.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let mut window = Vec::with_capacity((2 * RADIUS + 1).pow(2));
+        for (x, value) in row.iter_mut().enumerate() {
             let i = y * w + x;
             let (d, id) = (o.depth[i], o.instances[i]);
             if d <= 0.0 || !d.is_finite() {
@@ -52,10 +55,10 @@ pub fn denoise_depth(o: &Observation) -> Observation {
             }
             if window.len() >= MIN_SUPPORT {
                 let mid = window.len() / 2;
-                out.depth[i] = *window.select_nth_unstable_by(mid, f32::total_cmp).1;
+                *value = *window.select_nth_unstable_by(mid, f32::total_cmp).1;
             }
         }
-    }
+    });
     // Depth that is already smooth (rendered, or a model's smooth output) keeps every value: the
     // median would only round its curved surfaces.
     let mut change: Vec<f32> = o

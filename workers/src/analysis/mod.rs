@@ -13,6 +13,7 @@ use glam::{Mat3, Quat, Vec3};
 use imaginarium_shared::asset::Placement;
 use imaginarium_shared::geometry::{CameraPose, Obb, Plane};
 use imaginarium_shared::layout::{GraphEdge, Relation, Room, SceneGraph, Wall};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::guide::Observation;
@@ -79,7 +80,7 @@ fn lift(o: &Observation, flying: &[bool]) -> Vec<(Vec3, u32)> {
     let k = &o.intrinsics;
     let w = o.width as usize;
     o.depth
-        .iter()
+        .par_iter()
         .enumerate()
         .filter(|(i, d)| **d > 0.0 && d.is_finite() && !flying[*i])
         .map(|(i, &d)| {
@@ -100,8 +101,8 @@ const NEIGHBOUR_AGREES: f32 = 0.03;
 fn flying_pixels(o: &Observation) -> Vec<bool> {
     let (w, h) = (o.width as usize, o.height as usize);
     let mut flying = vec![false; w * h];
-    for y in 0..h {
-        for x in 0..w {
+    flying.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, is_flying) in row.iter_mut().enumerate() {
             let d = o.depth[y * w + x];
             if d <= 0.0 || !d.is_finite() {
                 continue;
@@ -117,9 +118,9 @@ fn flying_pixels(o: &Observation) -> Vec<bool> {
                     agree |= (n - d).abs() <= NEIGHBOUR_AGREES * d;
                 }
             }
-            flying[y * w + x] = known > 0 && !agree;
+            *is_flying = known > 0 && !agree;
         }
-    }
+    });
     flying
 }
 
