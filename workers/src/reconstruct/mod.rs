@@ -126,6 +126,9 @@ pub struct ObjectChoice {
     /// Translation and scale came from the depth fit (not the box).
     #[serde(default)]
     pub fitted: bool,
+    /// Pixels of the object's mask (of its part, for a split mask).
+    #[serde(default)]
+    pub pixels: usize,
 }
 
 pub fn object_id(instance: u32) -> String {
@@ -553,6 +556,7 @@ fn place_object<'a>(
             obb_used: pose.obb_used,
             fit_cost: pose.fit_cost,
             fitted: pose.fitted,
+            pixels: obs.pixels,
         },
         member: groups::Member {
             obs: obs.clone(),

@@ -94,6 +94,20 @@ const PLAUSIBLE_LOG: f32 = 0.2;
 /// rest (weights by inverse variance let one category of identical variants decide the scene).
 const VARIANT_SPREAD: f32 = 0.05;
 
+/// How a vote's weight grows with the object's mask (weight ∝ pixels^this). A segmenter's outline
+/// is off by a pixel or two whatever the object's size, so a small object's fitted size is the
+/// less sure; other errors (the depth's warp, another variant) do not shrink with size, so the
+/// weight grows more slowly than the inverse variance of the outline error alone (exponent 1).
+/// Chosen on seed set 0 (docs/benchmarks.md, session 17: 0, ¼, ½, ¾ and 1 tried).
+const PIXEL_WEIGHT_EXPONENT: f32 = 0.25;
+
+/// A vote's weight: the chance the asset is the object, less where its category's sizes spread
+/// (`spread`, log), shared by the `in_category` voters of its category, more for a larger mask.
+fn vote_weight(same_asset: f32, spread: f32, in_category: f32, pixels: usize) -> f32 {
+    let mask = (pixels.max(1) as f32 / 1000.0).powf(PIXEL_WEIGHT_EXPONENT);
+    mask * same_asset / ((1.0 + (spread / VARIANT_SPREAD).powi(2)) * in_category)
+}
+
 /// One fitted object's vote: the log of its fitted size against the asset's and its weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScaleVote {
@@ -103,8 +117,8 @@ pub struct ScaleVote {
 
 /// The votes of the objects whose translation and scale came from the depth fit: the log of the
 /// geometric mean of their scale factors, weighted by how likely the asset is the object itself
-/// (its retrieval score), by how much its category's sizes vary, and one category one piece of
-/// evidence.
+/// (its retrieval score), by how much its category's sizes vary, by the size of its mask, and one
+/// category one piece of evidence.
 pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> Vec<ScaleVote> {
     let spreads = category_spreads(index);
     let by_id: HashMap<String, &ObjectChoice> = choices
@@ -112,7 +126,7 @@ pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> V
         .filter(|c| c.fitted)
         .map(|c| (super::object_id(c.instance), c))
         .collect();
-    let voting: Vec<(&str, f32, f32)> = layout
+    let voting: Vec<(&str, f32, f32, usize)> = layout
         .objects
         .iter()
         // What sits inside a container was shrunk to fit it.
@@ -120,20 +134,25 @@ pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> V
         .filter_map(|o| {
             let choice = by_id.get(&o.id)?;
             let log_scale = (o.scale.x * o.scale.y * o.scale.z).max(1e-9).ln() / 3.0;
-            (log_scale.abs() < PLAUSIBLE_LOG).then_some((o.category.as_str(), log_scale, choice.retrieval_score))
+            (log_scale.abs() < PLAUSIBLE_LOG).then_some((
+                o.category.as_str(),
+                log_scale,
+                choice.retrieval_score,
+                choice.pixels,
+            ))
         })
         .collect();
     let mut per_category: HashMap<&str, f32> = HashMap::new();
-    for (category, _, _) in &voting {
+    for (category, _, _, _) in &voting {
         *per_category.entry(category).or_default() += 1.0;
     }
     voting
         .iter()
-        .map(|&(category, log_scale, score)| {
+        .map(|&(category, log_scale, score, pixels)| {
             let spread = spreads.get(category).copied().unwrap_or(0.0);
             ScaleVote {
                 log_scale,
-                weight: same_asset(score) / ((1.0 + (spread / VARIANT_SPREAD).powi(2)) * per_category[category]),
+                weight: vote_weight(same_asset(score), spread, per_category[category], pixels),
             }
         })
         .collect()
@@ -217,6 +236,20 @@ mod tests {
         let mut weak = v.clone();
         weak.iter_mut().take(5).for_each(|x| x.weight = 0.0);
         assert_eq!(estimate(&weak, metric), None);
+    }
+
+    #[test]
+    fn larger_masks_weigh_more_and_categories_share_one_vote() {
+        // A mask 16 times larger weighs twice as much (16^¼): its outline error is the smaller part.
+        let small = vote_weight(1.0, 0.0, 1.0, 500);
+        assert!((vote_weight(1.0, 0.0, 1.0, 8000) / small - 2.0).abs() < 1e-5);
+        // Three voters of one category share its weight; a category whose variants spread by
+        // VARIANT_SPREAD counts half; a retrieval unlike the object counts for nothing.
+        assert!((vote_weight(1.0, 0.0, 3.0, 500) * 3.0 - small).abs() < 1e-6);
+        assert!((vote_weight(1.0, VARIANT_SPREAD, 1.0, 500) * 2.0 - small).abs() < 1e-6);
+        assert_eq!(vote_weight(0.0, 0.0, 1.0, 500), 0.0);
+        // A choice without a pixel count (an old record) still votes.
+        assert!(vote_weight(1.0, 0.0, 1.0, 0) > 0.0);
     }
 
     #[test]
