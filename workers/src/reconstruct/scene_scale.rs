@@ -126,7 +126,7 @@ pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> V
         .filter(|c| c.fitted)
         .map(|c| (super::object_id(c.instance), c))
         .collect();
-    let voting: Vec<(&str, f32, f32, usize)> = layout
+    let voting: Vec<(&str, f32, &ObjectChoice)> = layout
         .objects
         .iter()
         // What sits inside a container was shrunk to fit it.
@@ -134,25 +134,25 @@ pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> V
         .filter_map(|o| {
             let choice = by_id.get(&o.id)?;
             let log_scale = (o.scale.x * o.scale.y * o.scale.z).max(1e-9).ln() / 3.0;
-            (log_scale.abs() < PLAUSIBLE_LOG).then_some((
-                o.category.as_str(),
-                log_scale,
-                choice.retrieval_score,
-                choice.pixels,
-            ))
+            (log_scale.abs() < PLAUSIBLE_LOG).then_some((o.category.as_str(), log_scale, *choice))
         })
         .collect();
     let mut per_category: HashMap<&str, f32> = HashMap::new();
-    for (category, _, _, _) in &voting {
+    for (category, _, _) in &voting {
         *per_category.entry(category).or_default() += 1.0;
     }
     voting
         .iter()
-        .map(|&(category, log_scale, score, pixels)| {
+        .map(|&(category, log_scale, choice)| {
             let spread = spreads.get(category).copied().unwrap_or(0.0);
             ScaleVote {
                 log_scale,
-                weight: vote_weight(same_asset(score), spread, per_category[category], pixels),
+                weight: vote_weight(
+                    same_asset(choice.retrieval_score),
+                    spread,
+                    per_category[category],
+                    choice.pixels,
+                ),
             }
         })
         .collect()

@@ -83,29 +83,26 @@ fn triangles(mesh: &Mesh, m: glam::Mat4) -> (Vec<Vector>, Vec<[u32; 3]>) {
 impl ShapeCache {
     /// The convex parts of an asset (canonical frame), by V-HACD at a modest resolution.
     pub(crate) fn hulls(&self, id: &str) -> Option<Hulls> {
-        if let Some(h) = self.hulls.lock().ok()?.get(id) {
-            return h.clone();
-        }
-        let parts = self.mesh(id).and_then(|mesh| {
-            let (vertices, indices) = triangles(&mesh, glam::Mat4::IDENTITY);
-            if indices.is_empty() {
-                return None;
-            }
-            let params = VHACDParameters {
-                resolution: 32,
-                max_convex_hulls: 16,
-                ..Default::default()
-            };
-            let hulls: Vec<Vec<Vec3>> = VHACD::decompose(&params, &vertices, &indices, true)
-                .compute_exact_convex_hulls(&vertices, &indices)
-                .into_iter()
-                .map(|(points, _)| points.iter().map(|p| Vec3::new(p.x, p.y, p.z)).collect())
-                .filter(|p: &Vec<Vec3>| p.len() >= 4)
-                .collect();
-            (!hulls.is_empty()).then(|| Arc::new(hulls))
-        });
-        self.hulls.lock().ok()?.insert(id.to_owned(), parts.clone());
-        parts
+        crate::shapes::derived(&self.hulls, id, || {
+            self.mesh(id).and_then(|mesh| {
+                let (vertices, indices) = triangles(&mesh, glam::Mat4::IDENTITY);
+                if indices.is_empty() {
+                    return None;
+                }
+                let params = VHACDParameters {
+                    resolution: 32,
+                    max_convex_hulls: 16,
+                    ..Default::default()
+                };
+                let hulls: Vec<Vec<Vec3>> = VHACD::decompose(&params, &vertices, &indices, true)
+                    .compute_exact_convex_hulls(&vertices, &indices)
+                    .into_iter()
+                    .map(|(points, _)| points.iter().map(|p| Vec3::new(p.x, p.y, p.z)).collect())
+                    .filter(|p: &Vec<Vec3>| p.len() >= 4)
+                    .collect();
+                (!hulls.is_empty()).then(|| Arc::new(hulls))
+            })
+        })
     }
 }
 
