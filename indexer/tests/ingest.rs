@@ -332,6 +332,109 @@ fn size_m_rescales_and_z_up_files_are_left_upright() {
 }
 
 #[test]
+fn a_model_without_size_m_in_centimetres_is_read_as_centimetres() {
+    let tmp = tempfile::tempdir().unwrap();
+    let lib = tmp.path().join("lib");
+    // A chair-sized box 90 units on a side and no size_m: centimetres. A 1-unit cube: metres.
+    sidecar(&lib, "cm_chair", "m.obj", r#","up_axis":"z","front_axis":"-y""#);
+    write(
+        &lib.join("cm_chair/m.obj"),
+        &boxes_obj(&[([-45.0, -45.0, 0.0], [45.0, 45.0, 90.0])]),
+    );
+    sidecar(&lib, "m_cube", "m.obj", r#","up_axis":"z","front_axis":"-y""#);
+    write(&lib.join("m_cube/m.obj"), &cube_obj());
+    let cat = tmp.path().join("cat");
+    let report = ingest(&lib, &cat, &IngestOptions::default()).unwrap();
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let records = read_catalog(&cat).unwrap();
+    let extent = |id: &str| Vec3::from(records.iter().find(|r| r.meta.id == id).unwrap().extent_m);
+    assert!(
+        (extent("cm_chair") - Vec3::splat(0.9)).length() < 1e-5,
+        "{}",
+        extent("cm_chair")
+    );
+    assert!((extent("m_cube") - Vec3::ONE).length() < 1e-5);
+    let notes: Vec<_> = report.inferred.iter().filter(|n| n.reason.contains("size_m")).collect();
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert_eq!(notes[0].asset.as_deref(), Some("cm_chair"));
+    assert!(notes[0].reason.contains("centimetres"), "{}", notes[0].reason);
+    // The catalog's mesh is in metres too.
+    let mesh = load_canonical_mesh(&cat, records.iter().find(|r| r.meta.id == "cm_chair").unwrap()).unwrap();
+    assert!((mesh.bounds().unwrap().size() - Vec3::splat(0.9)).length() < 1e-5);
+}
+
+/// Closed boxes as OBJ text (Z up).
+fn boxes_obj(parts: &[([f32; 3], [f32; 3])]) -> String {
+    let mut s = String::new();
+    for (k, (lo, hi)) in parts.iter().enumerate() {
+        for x in [lo[0], hi[0]] {
+            for y in [lo[1], hi[1]] {
+                for z in [lo[2], hi[2]] {
+                    s.push_str(&format!("v {x} {y} {z}\n"));
+                }
+            }
+        }
+        let o = 8 * k;
+        for f in [
+            [1, 2, 4, 3],
+            [5, 7, 8, 6],
+            [1, 5, 6, 2],
+            [3, 4, 8, 7],
+            [1, 3, 7, 5],
+            [2, 6, 8, 4],
+        ] {
+            s.push_str(&format!("f {} {} {} {}\n", f[0] + o, f[1] + o, f[2] + o, f[3] + o));
+        }
+    }
+    s
+}
+
+#[test]
+fn shelves_read_from_the_geometry_become_subspaces_where_the_metadata_names_none() {
+    let tmp = tempfile::tempdir().unwrap();
+    let lib = tmp.path().join("lib");
+    // An open bookcase 0.8 × 0.3 × 1.2 m: sides, a back, boards at 0.04, 0.4 and 0.8 m, a top.
+    let board = |z: f32| ([-0.38, -0.15, z], [0.38, 0.13, z + 0.02]);
+    let bookcase = boxes_obj(&[
+        ([-0.4, -0.15, 0.0], [-0.38, 0.15, 1.2]),
+        ([0.38, -0.15, 0.0], [0.4, 0.15, 1.2]),
+        ([-0.4, 0.13, 0.0], [0.4, 0.15, 1.2]),
+        board(0.04),
+        board(0.4),
+        board(0.8),
+        ([-0.4, -0.15, 1.18], [0.4, 0.15, 1.2]),
+    ]);
+    let axes = r#","up_axis":"z","front_axis":"-y","size_m":[0.8,0.3,1.2]"#;
+    sidecar(&lib, "silent", "m.obj", axes);
+    write(&lib.join("silent/m.obj"), &bookcase);
+    let named = format!(r#"{axes},"subspaces":[{{"name":"in","center":[0,0,0.6],"size":[0.7,0.25,1.0]}}]"#);
+    sidecar(&lib, "named", "m.obj", &named);
+    write(&lib.join("named/m.obj"), &bookcase);
+    let cat = tmp.path().join("cat");
+    let report = ingest(&lib, &cat, &IngestOptions::default()).unwrap();
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let records = read_catalog(&cat).unwrap();
+    let by_id = |id: &str| records.iter().find(|r| r.meta.id == id).unwrap();
+    let silent = by_id("silent").subspaces().into_owned();
+    assert_eq!(silent.len(), 3, "{silent:?}");
+    let mut floors: Vec<f32> = silent.iter().map(|s| s.center[2] - 0.5 * s.size[2]).collect();
+    floors.sort_by(f32::total_cmp);
+    for (got, want) in floors.iter().zip([0.06, 0.42, 0.82]) {
+        assert!((got - want).abs() < 1e-3, "{floors:?}");
+    }
+    assert!(silent.iter().all(|s| s.name.starts_with("shelf_")));
+    // Both records keep what the geometry says; the metadata's subspaces win where it names any.
+    assert_eq!(by_id("named").inferred_surfaces, by_id("silent").inferred_surfaces);
+    assert_eq!(
+        by_id("named").subspaces().as_ref(),
+        by_id("named").meta.subspaces.as_slice()
+    );
+    let notes: Vec<_> = report.inferred.iter().filter(|n| n.reason.contains("shel")).collect();
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert_eq!(notes[0].asset.as_deref(), Some("silent"));
+}
+
+#[test]
 fn authors_catalog_shape_parses() {
     let fixture = repo_root().join("tests/fixtures/authors_catalog");
     let tmp = tempfile::tempdir().unwrap();

@@ -123,3 +123,93 @@ fn mismatched_camera_sizes_are_rejected() {
     let err = renderer.render(&ctx, &[], &cams).unwrap_err().to_string();
     assert!(err.contains("share an image size"), "{err}");
 }
+
+/// 30 cameras circling a unit box at 48², as in `many_views_in_one_request_equal_single_renders`.
+fn circle_of_cameras() -> Vec<ViewCamera> {
+    (0..30)
+        .map(|i| {
+            let a = i as f32 * 0.21;
+            camera(
+                Vec3::new(4.0 * a.cos(), 4.0 * a.sin(), 1.5 + 0.1 * i as f32),
+                Vec3::new(0.0, 0.0, 0.5),
+                48,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_single_instance_without_an_id_target_matches_one_drawn_with_ids() {
+    // One instance is drawn without the id target (its ids are where depth was written); adding
+    // a second instance far behind every camera forces the id target. Every output must agree.
+    let ctx = GpuContext::new().expect("a graphics adapter");
+    let mut renderer = Renderer::new(&ctx);
+    let mesh = renderer.upload(&ctx, &unit_box([0.2, 0.4, 0.9]));
+    let box_at_centre = || SceneInstance {
+        mesh: &mesh,
+        transform: Mat4::from_quat(Quat::from_rotation_z(0.4)),
+        instance_id: 5,
+    };
+    let far_away = SceneInstance {
+        mesh: &mesh,
+        transform: Mat4::from_translation(Vec3::new(0.0, 0.0, -500.0)),
+        instance_id: 6,
+    };
+    let cams = circle_of_cameras();
+    let single = renderer.render(&ctx, &[box_at_centre()], &cams).unwrap();
+    let with_ids = renderer.render(&ctx, &[box_at_centre(), far_away], &cams).unwrap();
+    for (k, (a, b)) in single.iter().zip(&with_ids).enumerate() {
+        assert!(a.instance.contains(&5), "view {k} shows the box");
+        assert!(a.instance.iter().all(|&i| i == 0 || i == 5), "view {k}");
+        assert_eq!(a.instance, b.instance, "view {k}");
+        assert_eq!(a.depth, b.depth, "view {k}");
+        assert_eq!(a.rgba, b.rgba, "view {k}");
+        assert_eq!(a.normal, b.normal, "view {k}");
+    }
+}
+
+#[test]
+fn passes_drawn_ahead_of_their_read_back_arrive_in_order_and_equal_each_pass_alone() {
+    let ctx = GpuContext::new().expect("a graphics adapter");
+    let mut renderer = Renderer::new(&ctx);
+    let mesh = renderer.upload(&ctx, &unit_box([0.9, 0.4, 0.2]));
+    let inst = [SceneInstance {
+        mesh: &mesh,
+        transform: Mat4::from_quat(Quat::from_rotation_z(-0.3)),
+        instance_id: 1,
+    }];
+    let cams = circle_of_cameras();
+    // Each pass alone, one request at a time (the same atlas layout as its pass below).
+    let one_at_a_time: Vec<_> = cams
+        .chunks(7)
+        .flat_map(|chunk| renderer.render(&ctx, &inst, chunk).unwrap())
+        .collect();
+    // Passes of 7, 7, 7, 7 and 2 views, so both target sets are used and resized in turn.
+    let mut got: Vec<(usize, Vec<imaginarium_indexer::render::RenderedView>)> = Vec::new();
+    renderer
+        .render_passes(&ctx, &inst, cams.chunks(7), |k, views| {
+            got.push((k, views));
+            true
+        })
+        .unwrap();
+    assert_eq!(
+        got.iter().map(|(k, v)| (*k, v.len())).collect::<Vec<_>>(),
+        [(0, 7), (1, 7), (2, 7), (3, 7), (4, 2)]
+    );
+    let flat: Vec<_> = got.into_iter().flat_map(|(_, v)| v).collect();
+    assert_eq!(flat.len(), one_at_a_time.len());
+    for (k, (a, b)) in flat.iter().zip(&one_at_a_time).enumerate() {
+        assert_eq!(a.rgba, b.rgba, "view {k}");
+        assert_eq!(a.depth, b.depth, "view {k}");
+        assert_eq!(a.instance, b.instance, "view {k}");
+    }
+    // Stopping after the second pass delivers no more.
+    let mut seen = Vec::new();
+    renderer
+        .render_passes(&ctx, &inst, cams.chunks(7), |k, _| {
+            seen.push(k);
+            k < 1
+        })
+        .unwrap();
+    assert_eq!(seen, [0, 1]);
+}

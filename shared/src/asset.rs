@@ -233,6 +233,42 @@ pub struct Subspace {
     pub size: [f32; 3],
 }
 
+/// What a horizontal support surface of an asset is open to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum SurfaceKind {
+    /// Nothing above it: a table's top, a bed's mattress, a sofa's seat.
+    Top,
+    /// Under another part of the asset: a bookcase's or a cabinet's shelf.
+    Shelf,
+}
+
+/// A horizontal surface of an asset that can hold things, read from its geometry at ingestion
+/// (canonical frame, metres).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct SupportSurface {
+    pub kind: SurfaceKind,
+    /// Height of the surface above the asset's bottom.
+    pub height: f32,
+    /// Centre and size of its bounding rectangle in x and y.
+    pub center: [f32; 2],
+    pub size: [f32; 2],
+    /// Room above a shelf up to the part over it; `None` for a top.
+    pub clearance: Option<f32>,
+}
+
+impl SupportSurface {
+    /// A shelf as the placeable space above it (`None` for a top: it has no ceiling).
+    pub fn as_subspace(&self, name: String) -> Option<Subspace> {
+        let room = self.clearance?;
+        Some(Subspace {
+            name,
+            center: [self.center[0], self.center[1], self.height + 0.5 * room],
+            size: [self.size[0], self.size[1], room],
+        })
+    }
+}
+
 /// Metadata of one asset, as written in `asset.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -340,12 +376,29 @@ pub struct AssetRecord {
     pub content_hash: String,
     /// The symmetry ingestion read from the shape and its colours, where the metadata is silent.
     pub inferred_symmetry: Option<Symmetry>,
+    /// The tops and shelves ingestion read from the geometry, largest first.
+    pub inferred_surfaces: Vec<SupportSurface>,
 }
 
 impl AssetRecord {
     /// The asset's symmetry about up: the metadata's where it speaks, else the inferred one.
     pub fn symmetry(&self) -> Symmetry {
         self.meta.symmetry.or(self.inferred_symmetry).unwrap_or_default()
+    }
+
+    /// The asset's placeable internal spaces: the metadata's where it names any, else the shelves
+    /// read from the geometry (`shelf_0` the largest).
+    pub fn subspaces(&self) -> std::borrow::Cow<'_, [Subspace]> {
+        if !self.meta.subspaces.is_empty() {
+            return std::borrow::Cow::Borrowed(&self.meta.subspaces);
+        }
+        let shelves = self.inferred_surfaces.iter().filter(|s| s.kind == SurfaceKind::Shelf);
+        std::borrow::Cow::Owned(
+            shelves
+                .enumerate()
+                .filter_map(|(k, s)| s.as_subspace(format!("shelf_{k}")))
+                .collect(),
+        )
     }
 }
 

@@ -83,6 +83,8 @@ pub fn assets_schema() -> SchemaRef {
         Field::new("vertex_count", DataType::UInt64, false),
         Field::new("content_hash", DataType::Utf8, false),
         Field::new("inferred_symmetry", DataType::Utf8, true),
+        // JSON list of `SupportSurface`; null in catalogs written before ingestion read them.
+        Field::new("inferred_surfaces_json", DataType::Utf8, true),
     ]))
 }
 
@@ -144,6 +146,14 @@ pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
             what: "subspaces".into(),
             source,
         })?;
+    let surfaces: Vec<String> = rows
+        .iter()
+        .map(|r| serde_json::to_string(&r.inferred_surfaces))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|source| Error::Json {
+            what: "inferred surfaces".into(),
+            source,
+        })?;
     let columns: Vec<ArrayRef> = vec![
         strings(rows, |r| &r.meta.id),
         strings(rows, |r| &r.meta.category),
@@ -176,6 +186,7 @@ pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
         Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.vertex_count))),
         strings(rows, |r| &r.content_hash),
         symmetries(rows.iter().map(|r| r.inferred_symmetry)),
+        Arc::new(StringArray::from_iter_values(surfaces)),
     ];
     Ok(RecordBatch::try_new(assets_schema(), columns)?)
 }
@@ -236,6 +247,10 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
         .column_by_name("inferred_symmetry")
         .map(|_| column::<StringArray>(batch, "inferred_symmetry"))
         .transpose()?;
+    let inferred_surfaces = batch
+        .column_by_name("inferred_surfaces_json")
+        .map(|_| column::<StringArray>(batch, "inferred_surfaces_json"))
+        .transpose()?;
     (0..batch.num_rows())
         .map(|i| {
             let placement: Vec<Placement> = string_list_at(Some(placement), "placement", i)?
@@ -274,6 +289,13 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
                 extent_m: vec3_at(extent, i)?.ok_or_else(|| Error::invalid("extent_m", "is null"))?,
                 content_hash: hash.value(i).to_owned(),
                 inferred_symmetry: symmetry_at(inferred_symmetry, i)?,
+                inferred_surfaces: match inferred_surfaces {
+                    Some(c) if !c.is_null(i) => serde_json::from_str(c.value(i)).map_err(|source| Error::Json {
+                        what: format!("inferred surfaces of {}", id.value(i)),
+                        source,
+                    })?,
+                    _ => Vec::new(),
+                },
             })
         })
         .collect()
@@ -282,7 +304,7 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::asset::{Axis, ScalingStrategy, Subspace};
+    use crate::asset::{Axis, ScalingStrategy, Subspace, SupportSurface, SurfaceKind};
 
     #[test]
     fn assets_round_trip_through_arrow() {
@@ -318,6 +340,13 @@ mod tests {
             extent_m: [0.8, 0.3, 1.8],
             content_hash: "abc".into(),
             inferred_symmetry: Some(Symmetry::Z2),
+            inferred_surfaces: vec![SupportSurface {
+                kind: SurfaceKind::Shelf,
+                height: 0.42,
+                center: [0.0, -0.01],
+                size: [0.76, 0.28],
+                clearance: Some(0.36),
+            }],
         };
         let mut no_size = rec.clone();
         no_size.meta.id = "other".into();
@@ -325,6 +354,7 @@ mod tests {
         // Said by the metadata, nothing inferred: both columns round-trip either way.
         no_size.meta.symmetry = Some(Symmetry::Zinf);
         no_size.inferred_symmetry = None;
+        no_size.inferred_surfaces.clear();
         let batch = assets_to_batch(&[rec.clone(), no_size.clone()]).unwrap();
         let back = assets_from_batch(&batch).unwrap();
         assert_eq!(back, vec![rec, no_size]);

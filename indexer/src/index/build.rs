@@ -182,26 +182,46 @@ fn render_passes(
             transform: Mat4::IDENTITY,
             instance_id: 1,
         }];
-        for range in passes(cams.len()) {
-            let rendered = renderer
-                .render(ctx, &instance, &cams[range.clone()])
-                .map_err(|e| format!("render: {e}"));
-            let last = range.end == cams.len() || rendered.is_err();
+        // Passes are drawn one ahead of the one being read back (the renderer's two target sets).
+        let ranges: Vec<Range<usize>> = passes(cams.len()).collect();
+        let (mut stopped, mut sent_last) = (false, false);
+        let rendered = renderer.render_passes(ctx, &instance, ranges.iter().map(|r| &cams[r.clone()]), |k, views| {
+            let range = ranges[k].clone();
+            let last = range.end == cams.len();
             let pass = RenderedPass {
                 asset: rec.meta.id.clone(),
                 range,
-                views: rendered,
+                views: Ok(views),
                 triangles,
                 last,
+                render_s: t.elapsed().as_secs_f64(),
+            };
+            stopped = tx.send(pass).is_err();
+            sent_last = last;
+            t = Instant::now();
+            !stopped
+        });
+        if stopped {
+            return;
+        }
+        // A failed pass, or an asset with no views, still ends with its last pass.
+        let tail = match rendered {
+            Err(e) => Some(Err(format!("render: {e}"))),
+            Ok(()) if !sent_last => Some(Ok(Vec::new())),
+            Ok(()) => None,
+        };
+        if let Some(views) = tail {
+            let pass = RenderedPass {
+                asset: rec.meta.id.clone(),
+                range: 0..0,
+                views,
+                triangles,
+                last: true,
                 render_s: t.elapsed().as_secs_f64(),
             };
             if tx.send(pass).is_err() {
                 return;
             }
-            if last {
-                break;
-            }
-            t = Instant::now();
         }
     }
 }

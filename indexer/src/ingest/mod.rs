@@ -7,7 +7,9 @@ pub mod confine;
 pub mod fbx;
 pub mod load;
 pub mod normalize;
+pub mod surfaces;
 pub mod symmetry;
+pub mod units;
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -90,9 +92,11 @@ pub struct IngestReport {
     /// Assets ingested with a value made usable (see [`catalog::Discovery::warnings`]).
     #[serde(default)]
     pub warnings: Vec<IngestFailure>,
-    /// Rotational symmetry about up read from the geometry: where the metadata says otherwise
-    /// (reported only, the metadata wins), and where the metadata is silent (taken, and recorded
-    /// as the record's `inferred_symmetry`).
+    /// What ingestion read from the geometry: rotational symmetry about up where the metadata
+    /// says otherwise (reported only, the metadata wins) and where it is silent (taken, recorded as
+    /// the record's `inferred_symmetry`); the unit a model without `size_m` was written in, where
+    /// metres are implausible (taken: the catalog is in metres); the shelves a container without
+    /// `subspaces` has (taken, the record's `inferred_surfaces`).
     #[serde(default)]
     pub inferred: Vec<IngestFailure>,
     pub triangles: u64,
@@ -139,7 +143,7 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
         .unwrap_or_else(|_| Err("ingestion of this asset panicked; it is skipped".to_string()));
         match one {
             Ok((record, inferred)) => {
-                if let Some(reason) = inferred {
+                for reason in inferred {
                     report.inferred.push(IngestFailure {
                         asset: Some(id.clone()),
                         file: entry.model_path.clone(),
@@ -175,7 +179,7 @@ fn ingest_one(
     library: &Path,
     out: &Path,
     options: &IngestOptions,
-) -> Result<(AssetRecord, Option<String>), String> {
+) -> Result<(AssetRecord, Vec<String>), String> {
     let meta = &entry.meta;
     meta.validate()
         .map_err(|e| format!("metadata {}: {e}", entry.meta_source))?;
@@ -194,6 +198,21 @@ fn ingest_one(
     }
     loaded.mesh.validate("mesh").map_err(|e| e.to_string())?;
     let normalized = normalize::normalize(loaded.mesh, meta).map_err(|e| e.to_string())?;
+    let mut notes = Vec::new();
+    let longest = normalized.extent.max_element();
+    match normalized.size_reading {
+        Some(units::SizeReading::Unit(unit)) => notes.push(format!(
+            "no size_m, and {:.4} units is implausible in metres for its longest side: read as {} ({longest:.2} m); set \"size_m\" in asset.json to say otherwise",
+            longest / unit.factor(),
+            unit.name()
+        )),
+        Some(units::SizeReading::Implausible) => notes.push(format!(
+            "no size_m, and a longest side of {longest:.4} units is implausible in metres and in every common unit (a room's objects are {}–{} m); kept as it is: set \"size_m\" in asset.json",
+            units::SHORTEST_PLAUSIBLE,
+            units::LONGEST_PLAUSIBLE
+        )),
+        _ => {}
+    }
     // The metadata's symmetry wins, checked against the shape; where it is silent, the shape and
     // its colours decide.
     let (inferred_symmetry, inferred) = match meta.symmetry {
@@ -210,6 +229,24 @@ fn ingest_one(
             (Some(found), note)
         }
     };
+    notes.extend(inferred);
+    let inferred_surfaces = surfaces::support_surfaces(&normalized.mesh);
+    let shelves = inferred_surfaces
+        .iter()
+        .filter(|s| s.kind == imaginarium_shared::asset::SurfaceKind::Shelf)
+        .count();
+    if meta.subspaces.is_empty() && shelves > 0 {
+        notes.push(format!(
+            "{shelves} {} read from the geometry (at {}); taken as its subspaces shelf_0…; set \"subspaces\" in asset.json to say otherwise",
+            if shelves == 1 { "shelf" } else { "shelves" },
+            inferred_surfaces
+                .iter()
+                .filter(|s| s.kind == imaginarium_shared::asset::SurfaceKind::Shelf)
+                .map(|s| format!("{:.2} m", s.height))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
     let mut hasher = blake3::Hasher::new();
     for f in &loaded.files {
         let bytes = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
@@ -238,8 +275,9 @@ fn ingest_one(
         extent_m: normalized.extent.to_array(),
         content_hash: hasher.finalize().to_hex().to_string(),
         inferred_symmetry,
+        inferred_surfaces,
     };
-    Ok((record, inferred))
+    Ok((record, notes))
 }
 
 /// Reads a catalog written by [`ingest`].

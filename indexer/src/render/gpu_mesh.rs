@@ -17,6 +17,8 @@ pub(super) struct GpuPrimitive {
     pub indices: wgpu::Buffer,
     pub index_count: u32,
     pub material: wgpu::BindGroup,
+    /// Whether the material samples a texture (an untextured one is drawn without sampling).
+    pub textured: bool,
 }
 
 pub struct GpuMesh {
@@ -120,6 +122,7 @@ impl GpuMesh {
                 }),
                 index_count: p.indices.len() as u32,
                 material: bind,
+                textured: tex_view.is_some(),
             });
         }
         GpuMesh { primitives }

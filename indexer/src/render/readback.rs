@@ -63,18 +63,22 @@ impl Readback {
     }
 }
 
-/// Maps the buffers, waits once, and hands each one's contents with its row stride in bytes to
-/// `read`; the buffers are unmapped again for the next render.
-pub(super) fn read_mapped<const N: usize, R>(
+/// Maps the buffers, waits for the submission that filled them, and hands each one's contents with
+/// its row stride in bytes to `read`; the buffers are unmapped again for the next render.
+pub(super) fn read_mapped<R>(
     device: &wgpu::Device,
-    buffers: [&Readback; N],
-    read: impl FnOnce([(&[u8], usize); N]) -> R,
+    buffers: &[&Readback],
+    filled_by: wgpu::SubmissionIndex,
+    read: impl FnOnce(&[(&[u8], usize)]) -> R,
 ) -> Result<R, RenderError> {
     for b in buffers {
         b.buffer.slice(..).map_async(wgpu::MapMode::Read, |_| {});
     }
     device
-        .poll(wgpu::PollType::wait_indefinitely())
+        .poll(wgpu::PollType::Wait {
+            submission_index: Some(filled_by),
+            timeout: None,
+        })
         .map_err(|e| RenderError::Readback(e.to_string()))?;
     let views = buffers
         .iter()
@@ -86,8 +90,12 @@ pub(super) fn read_mapped<const N: usize, R>(
         })
         .collect::<Result<Vec<_>, _>>();
     let result = views.map(|views| {
-        let mapped: [(&[u8], usize); N] = std::array::from_fn(|k| (&views[k][..], buffers[k].padded as usize));
-        read(mapped)
+        let mapped: Vec<(&[u8], usize)> = views
+            .iter()
+            .zip(buffers)
+            .map(|(view, b)| (&view[..], b.padded as usize))
+            .collect();
+        read(&mapped)
     });
     for b in buffers {
         b.buffer.unmap();

@@ -118,25 +118,80 @@ struct ObjectUniform {
     id: [u32; 4],
 }
 
+/// One set of render targets with the buffers they are read back into.
 struct Targets {
     width: u32,
     height: u32,
-    color: wgpu::Texture,
-    normal: wgpu::Texture,
-    id: wgpu::Texture,
-    depth: wgpu::Texture,
-    /// Where colour, normals, ids and depth are read back into, in that order.
-    readback: [Readback; 4],
+    color: Target,
+    normal: Target,
+    depth: Target,
+    /// Only passes of several instances draw ids; made the first time one does.
+    id: Option<Target>,
+}
+
+/// A render target and the mappable buffer it is copied into.
+struct Target {
+    texture: wgpu::Texture,
+    readback: Readback,
+}
+
+impl Target {
+    fn new(device: &wgpu::Device, label: &str, width: u32, height: u32, format: wgpu::TextureFormat) -> Target {
+        let texture = target(device, label, width, height, format);
+        let readback = Readback::for_texture(device, &texture, 4);
+        Target { texture, readback }
+    }
+}
+
+/// Render targets are used in turn: while one pass is read back, the next is drawn in the other.
+const TARGET_SETS: usize = 2;
+
+/// A pass submitted and not yet read back.
+struct Submitted<'c> {
+    slot: usize,
+    cameras: &'c [ViewCamera],
+    grid: AtlasGrid,
+    ids: IdSource,
+    index: wgpu::SubmissionIndex,
+}
+
+/// Where a pass's instance ids come from.
+#[derive(Debug, Clone, Copy)]
+enum IdSource {
+    /// The id target (several instances).
+    Target,
+    /// One instance: its id wherever the depth buffer was written, 0 elsewhere.
+    Single(u32),
+}
+
+/// One pipeline per kind of draw: with the id target or without (a pass of one instance), and
+/// sampling the material's texture or not (an untextured material). Same vertex stage, same output.
+struct Pipelines {
+    ids_textured: wgpu::RenderPipeline,
+    ids_plain: wgpu::RenderPipeline,
+    single_textured: wgpu::RenderPipeline,
+    single_plain: wgpu::RenderPipeline,
+}
+
+impl Pipelines {
+    fn get(&self, ids: IdSource, textured: bool) -> &wgpu::RenderPipeline {
+        match (ids, textured) {
+            (IdSource::Target, true) => &self.ids_textured,
+            (IdSource::Target, false) => &self.ids_plain,
+            (IdSource::Single(_), true) => &self.single_textured,
+            (IdSource::Single(_), false) => &self.single_plain,
+        }
+    }
 }
 
 pub struct Renderer {
-    pipeline: wgpu::RenderPipeline,
+    pipelines: Pipelines,
     camera_layout: wgpu::BindGroupLayout,
     object_layout: wgpu::BindGroupLayout,
     material_layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
     white: wgpu::TextureView,
-    targets: Option<Targets>,
+    targets: [Option<Targets>; TARGET_SETS],
     max_side: u32,
     pub settings: RenderSettings,
 }
@@ -228,40 +283,50 @@ impl Renderer {
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2],
         };
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("imaginarium"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout)],
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[
-                    Some(COLOR_FORMAT.into()),
-                    Some(NORMAL_FORMAT.into()),
-                    Some(ID_FORMAT.into()),
-                ],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let pipeline_with = |entry_point: &str, targets: &[Option<wgpu::ColorTargetState>]| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("imaginarium"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(vertex_layout.clone())],
+                },
+                primitive: wgpu::PrimitiveState {
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(entry_point),
+                    compilation_options: Default::default(),
+                    targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let with_ids = [
+            Some(COLOR_FORMAT.into()),
+            Some(NORMAL_FORMAT.into()),
+            Some(ID_FORMAT.into()),
+        ];
+        let single = [Some(COLOR_FORMAT.into()), Some(NORMAL_FORMAT.into())];
+        let pipelines = Pipelines {
+            ids_textured: pipeline_with("fs_main", &with_ids),
+            ids_plain: pipeline_with("fs_main_plain", &with_ids),
+            single_textured: pipeline_with("fs_single", &single),
+            single_plain: pipeline_with("fs_single_plain", &single),
+        };
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             address_mode_u: wgpu::AddressMode::Repeat,
             address_mode_v: wgpu::AddressMode::Repeat,
@@ -280,13 +345,13 @@ impl Renderer {
             },
         );
         Renderer {
-            pipeline,
+            pipelines,
             camera_layout,
             object_layout,
             material_layout,
             sampler,
             white,
-            targets: None,
+            targets: [None, None],
             max_side: ctx.limits.max_texture_dimension_2d.min(8192),
             settings: RenderSettings::default(),
         }
@@ -304,28 +369,28 @@ impl Renderer {
         )
     }
 
-    /// Targets of at least `width × height`: ones as large or larger are kept (a pass draws into
-    /// its corner of them), so passes of a few sizes share one set.
-    fn ensure_targets(&mut self, device: &wgpu::Device, width: u32, height: u32) {
-        let fits = self
-            .targets
+    /// Targets of at least `width × height` in `slot`: ones as large or larger are kept (a pass
+    /// draws into their corner), so passes of a few sizes share one set; the id target only when
+    /// `ids` asks for it.
+    fn ensure_targets(&mut self, device: &wgpu::Device, slot: usize, width: u32, height: u32, ids: IdSource) {
+        let fits = self.targets[slot]
             .as_ref()
             .is_some_and(|t| t.width >= width && t.height >= height);
         if !fits {
-            let color = target(device, "color", width, height, COLOR_FORMAT);
-            let normal = target(device, "normal", width, height, NORMAL_FORMAT);
-            let id = target(device, "id", width, height, ID_FORMAT);
-            let depth = target(device, "depth", width, height, DEPTH_FORMAT);
-            let readback = [&color, &normal, &id, &depth].map(|t| Readback::for_texture(device, t, 4));
-            self.targets = Some(Targets {
+            self.targets[slot] = Some(Targets {
                 width,
                 height,
-                color,
-                normal,
-                id,
-                depth,
-                readback,
+                color: Target::new(device, "color", width, height, COLOR_FORMAT),
+                normal: Target::new(device, "normal", width, height, NORMAL_FORMAT),
+                depth: Target::new(device, "depth", width, height, DEPTH_FORMAT),
+                id: None,
             });
+        }
+        if let Some(targets) = self.targets[slot].as_mut()
+            && matches!(ids, IdSource::Target)
+            && targets.id.is_none()
+        {
+            targets.id = Some(Target::new(device, "id", targets.width, targets.height, ID_FORMAT));
         }
     }
 
@@ -338,6 +403,56 @@ impl Renderer {
     ) -> Result<Vec<RenderedView>, RenderError> {
         let Some(first) = cameras.first() else {
             return Ok(Vec::new());
+        };
+        let (w, h) = (first.intrinsics.width, first.intrinsics.height);
+        self.check_size(cameras)?;
+        let per_row = (self.max_side / w).max(1);
+        let per_col = (self.max_side / h).max(1);
+        let per_atlas = (per_row * per_col) as usize;
+        let mut out = Vec::with_capacity(cameras.len());
+        self.render_passes(ctx, instances, cameras.chunks(per_atlas), |_, views| {
+            out.extend(views);
+            true
+        })?;
+        Ok(out)
+    }
+
+    /// Renders the instances from each pass's cameras, one atlas per pass, and hands each pass's
+    /// views to `deliver` (with the pass's number) in order as soon as they are read back; the
+    /// next pass is drawn while the previous one is read back and cut into views, in the other
+    /// set of targets. `deliver` returning false stops after that pass. A pass must fit one
+    /// atlas ([`Renderer::render`] splits larger requests).
+    pub fn render_passes<'c>(
+        &mut self,
+        ctx: &GpuContext,
+        instances: &[SceneInstance<'_>],
+        passes: impl IntoIterator<Item = &'c [ViewCamera]>,
+        mut deliver: impl FnMut(usize, Vec<RenderedView>) -> bool,
+    ) -> Result<(), RenderError> {
+        let mut in_flight: Option<(usize, Submitted<'c>)> = None;
+        for (k, cameras) in passes.into_iter().enumerate() {
+            if cameras.is_empty() {
+                continue;
+            }
+            self.check_size(cameras)?;
+            let slot = in_flight.as_ref().map_or(0, |(_, s)| (s.slot + 1) % TARGET_SETS);
+            let submitted = self.submit_atlas(ctx, instances, cameras, slot)?;
+            if let Some((number, previous)) = in_flight.replace((k, submitted))
+                && !deliver(number, self.read_atlas(ctx, previous)?)
+            {
+                return Ok(());
+            }
+        }
+        if let Some((number, last)) = in_flight {
+            deliver(number, self.read_atlas(ctx, last)?);
+        }
+        Ok(())
+    }
+
+    /// All cameras of a pass share one image size, within the device's limits and one atlas.
+    fn check_size(&self, cameras: &[ViewCamera]) -> Result<(), RenderError> {
+        let Some(first) = cameras.first() else {
+            return Ok(());
         };
         let (w, h) = (first.intrinsics.width, first.intrinsics.height);
         if cameras
@@ -354,34 +469,37 @@ impl Renderer {
                 self.max_side
             )));
         }
-        let per_row = (self.max_side / w).max(1);
-        let per_col = (self.max_side / h).max(1);
-        let per_atlas = (per_row * per_col) as usize;
-        let mut out = Vec::with_capacity(cameras.len());
-        for chunk in cameras.chunks(per_atlas) {
-            out.extend(self.render_atlas(ctx, instances, chunk, w, h)?);
-        }
-        Ok(out)
+        Ok(())
     }
 
-    fn render_atlas(
+    /// Draws one pass into the targets of `slot` and queues their copies to the read-back buffers.
+    fn submit_atlas<'c>(
         &mut self,
         ctx: &GpuContext,
         instances: &[SceneInstance<'_>],
-        cameras: &[ViewCamera],
-        w: u32,
-        h: u32,
-    ) -> Result<Vec<RenderedView>, RenderError> {
+        cameras: &'c [ViewCamera],
+        slot: usize,
+    ) -> Result<Submitted<'c>, RenderError> {
         let device = &ctx.device;
+        let (w, h) = (cameras[0].intrinsics.width, cameras[0].intrinsics.height);
         let n = cameras.len() as u32;
         let cols = (n as f32).sqrt().ceil() as u32;
         let cols = cols.min(self.max_side / w).max(1);
         let rows = n.div_ceil(cols);
+        if rows * h > self.max_side {
+            return Err(RenderError::Invalid(format!(
+                "{n} views of {w}×{h} do not fit one atlas of at most {0}×{0}",
+                self.max_side
+            )));
+        }
         let grid = AtlasGrid { cols, w, h };
+        let ids = match instances {
+            [only] => IdSource::Single(only.instance_id),
+            _ => IdSource::Target,
+        };
         let (camera_group, object_group) = self.uniform_groups(device, instances, cameras);
-        self.ensure_targets(device, cols * w, rows * h);
-        let targets = self
-            .targets
+        self.ensure_targets(device, slot, cols * w, rows * h, ids);
+        let targets = self.targets[slot]
             .as_ref()
             .ok_or_else(|| RenderError::Invalid("render targets missing".into()))?;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
@@ -390,17 +508,33 @@ impl Renderer {
             targets,
             [&camera_group, &object_group],
             instances,
-            cameras.len(),
-            grid,
+            PassShape {
+                views: cameras.len(),
+                grid,
+                ids,
+            },
         );
-        let [rb_color, rb_normal, rb_id, rb_depth] = &targets.readback;
-        rb_color.record(&mut encoder, &targets.color, wgpu::TextureAspect::All);
-        rb_normal.record(&mut encoder, &targets.normal, wgpu::TextureAspect::All);
-        rb_id.record(&mut encoder, &targets.id, wgpu::TextureAspect::All);
-        rb_depth.record(&mut encoder, &targets.depth, wgpu::TextureAspect::DepthOnly);
-        ctx.queue.submit([encoder.finish()]);
-        read_mapped(device, targets.readback.each_ref(), |mapped| {
-            grid.views(cameras, mapped)
+        for (t, aspect) in targets.read_in_order(ids) {
+            t.readback.record(&mut encoder, &t.texture, aspect);
+        }
+        let index = ctx.queue.submit([encoder.finish()]);
+        Ok(Submitted {
+            slot,
+            cameras,
+            grid,
+            ids,
+            index,
+        })
+    }
+
+    /// Waits for a submitted pass and cuts its views out of the read-back atlas.
+    fn read_atlas(&self, ctx: &GpuContext, pass: Submitted<'_>) -> Result<Vec<RenderedView>, RenderError> {
+        let targets = self.targets[pass.slot]
+            .as_ref()
+            .ok_or_else(|| RenderError::Invalid("render targets missing".into()))?;
+        let buffers: Vec<&Readback> = targets.read_in_order(pass.ids).map(|(t, _)| &t.readback).collect();
+        read_mapped(&ctx.device, &buffers, pass.index, |mapped| {
+            pass.grid.views(pass.cameras, mapped, pass.ids)
         })
     }
 
@@ -489,14 +623,25 @@ impl Renderer {
         targets: &Targets,
         [camera_group, object_group]: [&wgpu::BindGroup; 2],
         instances: &[SceneInstance<'_>],
-        cameras: usize,
-        grid: AtlasGrid,
+        shape: PassShape,
     ) {
+        let PassShape {
+            views: cameras,
+            grid,
+            ids,
+        } = shape;
         let AtlasGrid { cols, w, h } = grid;
         let background = self.settings.background;
-        let views = [&targets.color, &targets.normal, &targets.id]
-            .map(|t| t.create_view(&wgpu::TextureViewDescriptor::default()));
-        let depth_view = targets.depth.create_view(&wgpu::TextureViewDescriptor::default());
+        let view_of = |t: &Target| t.texture.create_view(&wgpu::TextureViewDescriptor::default());
+        let (color_view, normal_view, depth_view) = (
+            view_of(&targets.color),
+            view_of(&targets.normal),
+            view_of(&targets.depth),
+        );
+        let id_view = match ids {
+            IdSource::Target => targets.id.as_ref().map(view_of),
+            IdSource::Single(_) => None,
+        };
         let clear = |c: wgpu::Color| wgpu::Operations {
             load: wgpu::LoadOp::Clear(c),
             store: wgpu::StoreOp::Store,
@@ -507,15 +652,15 @@ impl Renderer {
             b: background[2] as f64,
             a: 1.0,
         };
-        let attachments = [
+        let mut attachments = vec![
             Some(wgpu::RenderPassColorAttachment {
-                view: &views[0],
+                view: &color_view,
                 depth_slice: None,
                 resolve_target: None,
                 ops: clear(bg),
             }),
             Some(wgpu::RenderPassColorAttachment {
-                view: &views[1],
+                view: &normal_view,
                 depth_slice: None,
                 resolve_target: None,
                 ops: clear(wgpu::Color {
@@ -525,13 +670,15 @@ impl Renderer {
                     a: 0.0,
                 }),
             }),
-            Some(wgpu::RenderPassColorAttachment {
-                view: &views[2],
+        ];
+        if let Some(view) = &id_view {
+            attachments.push(Some(wgpu::RenderPassColorAttachment {
+                view,
                 depth_slice: None,
                 resolve_target: None,
                 ops: clear(wgpu::Color::TRANSPARENT),
-            }),
-        ];
+            }));
+        }
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("atlas"),
             color_attachments: &attachments,
@@ -547,7 +694,7 @@ impl Renderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(&self.pipeline);
+        let mut bound: Option<bool> = None;
         for v in 0..cameras {
             let (tx, ty) = (v as u32 % cols, v as u32 / cols);
             pass.set_viewport((tx * w) as f32, (ty * h) as f32, w as f32, h as f32, 0.0, 1.0);
@@ -556,6 +703,10 @@ impl Renderer {
             for (i, inst) in instances.iter().enumerate() {
                 pass.set_bind_group(1, object_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
                 for p in &inst.mesh.primitives {
+                    if bound != Some(p.textured) {
+                        pass.set_pipeline(self.pipelines.get(ids, p.textured));
+                        bound = Some(p.textured);
+                    }
                     pass.set_bind_group(2, &p.material, &[]);
                     pass.set_vertex_buffer(0, p.vertices.slice(..));
                     pass.set_index_buffer(p.indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -566,6 +717,14 @@ impl Renderer {
     }
 }
 
+/// What one pass draws: how many views, how they tile the atlas, and where its ids come from.
+#[derive(Debug, Clone, Copy)]
+struct PassShape {
+    views: usize,
+    grid: AtlasGrid,
+    ids: IdSource,
+}
+
 /// How the cameras of one request tile the atlas: `cols` tiles of `w × h` per row.
 #[derive(Debug, Clone, Copy)]
 struct AtlasGrid {
@@ -574,40 +733,67 @@ struct AtlasGrid {
     h: u32,
 }
 
+impl Targets {
+    /// The targets a pass reads back, in the order [`AtlasGrid::views`] takes them: colour,
+    /// normals, depth, then ids where the pass drew them.
+    fn read_in_order(&self, ids: IdSource) -> impl Iterator<Item = (&Target, wgpu::TextureAspect)> {
+        let id = match ids {
+            IdSource::Target => self.id.as_ref(),
+            IdSource::Single(_) => None,
+        };
+        [
+            (&self.color, wgpu::TextureAspect::All),
+            (&self.normal, wgpu::TextureAspect::All),
+            (&self.depth, wgpu::TextureAspect::DepthOnly),
+        ]
+        .into_iter()
+        .chain(id.map(|t| (t, wgpu::TextureAspect::All)))
+    }
+}
+
 impl AtlasGrid {
-    /// Each camera's view cut out of the read-back atlas buffers (colour, normals, ids, depth),
-    /// each with its row stride in bytes.
-    fn views(self, cameras: &[ViewCamera], [color, normal, id, depth]: [(&[u8], usize); 4]) -> Vec<RenderedView> {
+    /// Each camera's view cut out of the read-back atlas buffers (colour, normals, depth and,
+    /// from the id target, ids), each with its row stride in bytes. A single instance's ids are
+    /// where the depth buffer was written.
+    fn views<'m>(self, cameras: &[ViewCamera], mapped: &[(&'m [u8], usize)], ids: IdSource) -> Vec<RenderedView> {
         let AtlasGrid { cols, w, h } = self;
-        let tile = |(buf, stride): (&[u8], usize), v: u32| -> Vec<u8> {
+        // A view's rows in one read-back buffer, as bytes and as 4-byte words.
+        let rows = |(buf, stride): (&'m [u8], usize), v: u32| {
             let (tx, ty) = (v % cols, v / cols);
-            let mut out = Vec::with_capacity((w * h * 4) as usize);
-            for y in 0..h {
+            (0..h).map(move |y| {
                 let start = (ty * h + y) as usize * stride + (tx * w * 4) as usize;
-                out.extend_from_slice(&buf[start..start + (w * 4) as usize]);
+                &buf[start..start + (w * 4) as usize]
+            })
+        };
+        let bytes = |m: (&'m [u8], usize), v: u32| -> Vec<u8> {
+            let mut out = Vec::with_capacity((w * h * 4) as usize);
+            for row in rows(m, v) {
+                out.extend_from_slice(row);
             }
             out
         };
+        let words = |m: (&'m [u8], usize), v: u32| {
+            rows(m, v).flat_map(|row| row.chunks_exact(4).map(|b| [b[0], b[1], b[2], b[3]]))
+        };
+        let (color, normal, depth) = (mapped[0], mapped[1], mapped[2]);
         cameras
             .iter()
             .enumerate()
             .map(|(v, cam)| {
                 let v = v as u32;
-                let depth_bytes = tile(depth, v);
-                let id_bytes = tile(id, v);
+                let raw_depth: Vec<f32> = words(depth, v).map(f32::from_le_bytes).collect();
+                let instance = match (ids, mapped.get(3)) {
+                    (IdSource::Target, Some(&id)) => words(id, v).map(u32::from_le_bytes).collect(),
+                    (IdSource::Single(only), _) => raw_depth.iter().map(|&d| if d < 1.0 { only } else { 0 }).collect(),
+                    (IdSource::Target, None) => vec![0; raw_depth.len()],
+                };
                 RenderedView {
                     width: w,
                     height: h,
-                    rgba: tile(color, v),
-                    normal: tile(normal, v),
-                    depth: depth_bytes
-                        .chunks_exact(4)
-                        .map(|b| cam.linear_depth(f32::from_le_bytes([b[0], b[1], b[2], b[3]])))
-                        .collect(),
-                    instance: id_bytes
-                        .chunks_exact(4)
-                        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                        .collect(),
+                    rgba: bytes(color, v),
+                    normal: bytes(normal, v),
+                    depth: raw_depth.into_iter().map(|d| cam.linear_depth(d)).collect(),
+                    instance,
                 }
             })
             .collect()

@@ -650,9 +650,8 @@ impl ProceduralGuide {
         let Some(rec) = self.library.record(&c.object.asset_id) else {
             return Proposal::Impossible;
         };
-        let fits: Vec<_> = rec
-            .meta
-            .subspaces
+        let subspaces = rec.subspaces();
+        let fits: Vec<_> = subspaces
             .iter()
             .filter(|s| s.size[0] > extent.x + 0.02 && s.size[1] > extent.y && s.size[2] > extent.z + 0.01)
             .collect();

@@ -52,16 +52,13 @@ pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
         // The shelf it rests on: the highest subspace floor not above its bottom (a little slack
         // for depth noise), else the nearest by d_vertical.
         let floor_of = |s: &imaginarium_shared::asset::Subspace| s.center[2] - 0.5 * s.size[2];
-        let below = container
-            .meta
-            .subspaces
+        let subspaces = container.subspaces();
+        let below = subspaces
             .iter()
             .filter(|s| floor_of(s) <= local.z + 0.03)
             .max_by(|a, b| floor_of(a).total_cmp(&floor_of(b)));
         let nearest = || {
-            container
-                .meta
-                .subspaces
+            subspaces
                 .iter()
                 .min_by(|a, b| (floor_of(a) - local.z).abs().total_cmp(&(floor_of(b) - local.z).abs()))
         };
