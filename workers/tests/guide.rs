@@ -361,3 +361,79 @@ fn prompts_are_read_in_the_librarys_own_words() {
         "the desk stood against a wall in {against_a_wall} of 4 rooms"
     );
 }
+
+/// A library that names the plan's furniture otherwise (`bedside_table`, `bookcase`): rooms are
+/// still composed from their plans — bedside tables beside the bed with lamps on them, bookcases
+/// against the walls with books inside — in the library's own categories.
+#[test]
+fn room_plans_are_composed_from_a_librarys_own_categories() {
+    let tmp = tempfile::tempdir().unwrap();
+    let library = tmp.path().join("lib");
+    imaginarium_indexer::library::write_library(&library).unwrap();
+    for entry in std::fs::read_dir(&library).unwrap().flatten() {
+        let meta = entry.path().join("asset.json");
+        let mut asset: serde_json::Value = serde_json::from_slice(&std::fs::read(&meta).unwrap()).unwrap();
+        match asset["category"].as_str().unwrap() {
+            "nightstand" => asset["category"] = "bedside_table".into(),
+            "bookshelf" => asset["category"] = "bookcase".into(),
+            _ => continue,
+        }
+        std::fs::write(&meta, serde_json::to_vec(&asset).unwrap()).unwrap();
+    }
+    let catalog = tmp.path().join("cat");
+    let report = imaginarium_indexer::ingest::ingest(&library, &catalog, &Default::default()).unwrap();
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let mut source = ProceduralGuide::new(&catalog).unwrap();
+    let (mut lamps_on_bedside_tables, mut books_in_bookcases) = (0, 0);
+    for seed in 0..3 {
+        let compose = |source: &mut ProceduralGuide, prompt: &str| {
+            source
+                .compose(&GuideRequest {
+                    prompt: prompt.into(),
+                    seed,
+                    size: 64,
+                    ..Default::default()
+                })
+                .unwrap()
+        };
+        let bedroom = compose(&mut source, "a bedroom");
+        let of = |layout: &imaginarium_shared::layout::Layout, c: &str| {
+            layout.objects.iter().filter(|o| o.category == c).count()
+        };
+        assert!(of(&bedroom, "bedside_table") >= 1, "seed {seed}: {:?}", bedroom.objects);
+        assert_eq!(of(&bedroom, "nightstand"), 0);
+        let parent_category = |layout: &imaginarium_shared::layout::Layout,
+                               o: &imaginarium_shared::layout::PlacedObject| {
+            let parent = o.parent.as_deref()?;
+            layout
+                .objects
+                .iter()
+                .find(|p| p.id == parent)
+                .map(|p| p.category.clone())
+        };
+        lamps_on_bedside_tables += bedroom
+            .objects
+            .iter()
+            .filter(|o| o.category == "table_lamp" && parent_category(&bedroom, o).as_deref() == Some("bedside_table"))
+            .count();
+        let office = compose(&mut source, "an office");
+        assert!(of(&office, "bookcase") >= 1, "seed {seed}: {:?}", office.objects);
+        books_in_bookcases += office
+            .objects
+            .iter()
+            .filter(|o| {
+                o.category == "book"
+                    && o.relation == imaginarium_shared::layout::Relation::Inside
+                    && parent_category(&office, o).as_deref() == Some("bookcase")
+            })
+            .count();
+    }
+    assert!(
+        lamps_on_bedside_tables >= 2,
+        "{lamps_on_bedside_tables} lamps on bedside tables in 3 bedrooms"
+    );
+    assert!(
+        books_in_bookcases >= 3,
+        "{books_in_bookcases} books in bookcases in 3 offices"
+    );
+}

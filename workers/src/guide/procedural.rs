@@ -159,11 +159,14 @@ pub struct ProceduralGuide {
     vocabulary: Vocabulary,
 }
 
-/// What a placement rule asks for: an asset of a category with its size.
+/// What a placement rule asks for: an asset of a category with its size, and the built-in
+/// category it plays in the room's plan (its `role`, what other rules name it by: a library's
+/// `bedside_table` is the plan's `nightstand` that table lamps stand on).
 #[derive(Clone, Copy)]
 struct Item<'a> {
     asset: &'a str,
     category: &'a str,
+    role: &'a str,
     extent: Vec3,
 }
 
@@ -198,6 +201,8 @@ enum Proposal {
 /// One placed object with what the composer needs to know about it.
 struct Placed {
     object: PlacedObject,
+    /// The plan's name for it ([`Item::role`]).
+    role: String,
     extent: Vec3,
     obb: Obb,
     wall: Option<usize>,
@@ -250,16 +255,25 @@ impl ProceduralGuide {
         let room_type = intent
             .room
             .unwrap_or(RoomType::ALL[rng.random_range(0..RoomType::ALL.len())]);
-        let mut plan: Vec<(String, usize, Rule)> = room_plan(room_type)
+        // (role, the library's category playing it, count, rule): the plan speaks of built-in
+        // categories, a library may call them otherwise.
+        let mut plan: Vec<(String, String, usize, Rule)> = room_plan(room_type)
             .into_iter()
-            .map(|(c, n, rule)| (c.to_owned(), n, rule))
+            .filter_map(|(role, n, rule)| {
+                let category = if self.by_category.contains_key(role) {
+                    role
+                } else {
+                    self.vocabulary.category_for_builtin(role)?
+                };
+                Some((role.to_owned(), category.to_owned(), n, rule))
+            })
             .collect();
         // Objects the prompt asks for that the room would not have: placed anywhere free when the
         // walls are taken rather than left out.
         let mut asked_outside_the_plan: Vec<&str> = Vec::new();
         for (cat, count) in &intent.objects {
-            match plan.iter_mut().find(|(c, _, _)| c == cat) {
-                Some(entry) => entry.1 = *count,
+            match plan.iter_mut().find(|(_, c, _, _)| c == cat) {
+                Some(entry) => entry.2 = *count,
                 None => {
                     let meta = self
                         .by_category
@@ -268,7 +282,7 @@ impl ProceduralGuide {
                         .map(|r| &r.meta);
                     let placement = meta.map(|m| m.placement.clone()).unwrap_or_default();
                     let rule = default_rule(cat, &placement, meta.is_some_and(|m| m.align_to_wall));
-                    plan.push((cat.clone(), *count, rule));
+                    plan.push((cat.clone(), cat.clone(), *count, rule));
                     asked_outside_the_plan.push(cat.as_str());
                 }
             }
@@ -304,8 +318,8 @@ impl ProceduralGuide {
         let mut placed: Vec<Placed> = Vec::new();
         let mut edges = Vec::new();
         let mut against = Vec::new();
-        for (category, count, rule) in &plan {
-            let (category, count, rule) = (category.as_str(), *count, *rule);
+        for (role, category, count, rule) in &plan {
+            let (role, category, count, rule) = (role.as_str(), category.as_str(), *count, *rule);
             let Some(ids) = self.by_category.get(category).cloned() else {
                 continue;
             };
@@ -315,9 +329,10 @@ impl ProceduralGuide {
                 let n = placed.len();
                 let fallback =
                     (matches!(rule, Rule::Wall(_)) && asked_outside_the_plan.contains(&category)).then_some(Rule::Free);
+                let item = (asset.as_str(), category, role);
                 let placement = self
-                    .place(&mut rng, &room, &placed, &asset, category, rule, k)
-                    .or_else(|| fallback.and_then(|r| self.place(&mut rng, &room, &placed, &asset, category, r, k)));
+                    .place(&mut rng, &room, &placed, item, rule, k)
+                    .or_else(|| fallback.and_then(|r| self.place(&mut rng, &room, &placed, item, r, k)));
                 if let Some(p) = placement {
                     let id = format!("obj_{n:02}");
                     let mut p = p;
@@ -383,26 +398,25 @@ impl ProceduralGuide {
         inside
             && placed
                 .iter()
-                .filter(|p| p.object.category != "rug" && Some(&p.object.id) != parent)
+                .filter(|p| p.role != "rug" && Some(&p.object.id) != parent)
                 .all(|p| p.obb.intersection_volume(obb) < 1e-6)
     }
 
     /// One object placed by its rule among those already placed, clear of them and inside the room;
     /// `None` when the rule cannot be met (no anchor, no room) within 80 tries.
-    #[allow(clippy::too_many_arguments)] // one placement decision needs all of these
     fn place(
         &mut self,
         rng: &mut ChaCha8Rng,
         room: &Room,
         placed: &[Placed],
-        asset: &str,
-        category: &str,
+        (asset, category, role): (&str, &str, &str),
         rule: Rule,
         k: usize,
     ) -> Option<Placed> {
         let item = Item {
             asset,
             category,
+            role,
             extent: self.extent(asset),
         };
         for _attempt in 0..80 {
@@ -413,7 +427,7 @@ impl ProceduralGuide {
             };
             let extent = item.extent;
             let obb = object.obb(extent);
-            let clear = if category == "rug" {
+            let clear = if role == "rug" {
                 Self::free(room, &[], &obb, None)
             } else {
                 Self::free(room, placed, &obb, object.parent.as_ref())
@@ -421,6 +435,7 @@ impl ProceduralGuide {
             if clear {
                 return Some(Placed {
                     object,
+                    role: role.to_owned(),
                     extent,
                     obb,
                     wall,
@@ -442,12 +457,12 @@ impl ProceduralGuide {
         rule: Rule,
         k: usize,
     ) -> Proposal {
-        let Item { category, extent, .. } = *item;
+        let Item { role, extent, .. } = *item;
         let (w, d) = (
             room.walls[0].end.x - room.walls[0].start.x,
             room.walls[0].start.y - room.walls[1].start.y,
         );
-        let first = |cat: &str| placed.iter().find(|p| p.object.category == cat);
+        let first = |role: &str| placed.iter().find(|p| p.role == role);
         // Wall i: (middle of the wall on the floor, along-wall direction, length, inward normal).
         let wall_frame = |i: usize| -> (Vec2, Vec2, f32, Vec2) {
             match i {
@@ -540,7 +555,7 @@ impl ProceduralGuide {
                 let Some(a) = first(anchor).or_else(|| {
                     placed
                         .iter()
-                        .find(|p| p.object.relation == Relation::Floor && p.object.category != "rug")
+                        .find(|p| p.object.relation == Relation::Floor && p.role != "rug")
                 }) else {
                     return Proposal::Impossible;
                 };
@@ -559,7 +574,7 @@ impl ProceduralGuide {
                 let s = rng.random_range(-room_left..=room_left);
                 let yaw = yaw_facing(inward);
                 let p = centre + along * s + inward * (0.5 * extent.y + 0.005);
-                let z = if category == "curtain" {
+                let z = if role == "curtain" {
                     room.ceiling_height - extent.z - 0.05
                 } else {
                     rng.random_range(1.35..1.65) - 0.5 * extent.z
@@ -677,12 +692,9 @@ impl ProceduralGuide {
     }
 }
 
-/// One of the placed objects of `categories`, at random; `None` when there is none.
-fn pick_of<'p>(rng: &mut ChaCha8Rng, placed: &'p [Placed], categories: &[&str]) -> Option<&'p Placed> {
-    let options: Vec<&Placed> = placed
-        .iter()
-        .filter(|p| categories.contains(&p.object.category.as_str()))
-        .collect();
+/// One of the placed objects playing one of `roles`, at random; `None` when there is none.
+fn pick_of<'p>(rng: &mut ChaCha8Rng, placed: &'p [Placed], roles: &[&str]) -> Option<&'p Placed> {
+    let options: Vec<&Placed> = placed.iter().filter(|p| roles.contains(&p.role.as_str())).collect();
     (!options.is_empty()).then(|| options[rng.random_range(0..options.len())])
 }
 

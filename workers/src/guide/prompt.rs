@@ -108,6 +108,17 @@ impl Vocabulary {
         })
     }
 
+    /// The library's category that plays the built-in category `builtin` in a room's plan: the one
+    /// its own words or any of its synonyms read as (a library's `bedside_table` plays
+    /// `nightstand`, its `bookcase` plays `bookshelf`, its `chair` plays `dining_chair`).
+    pub fn category_for_builtin(&self, builtin: &str) -> Option<&str> {
+        let own = builtin.replace('_', " ");
+        let synonyms = NAMES.iter().filter(|(_, c)| *c == builtin).map(|(p, _)| *p);
+        std::iter::once(own.as_str())
+            .chain(synonyms)
+            .find_map(|phrase| self.category_of(phrase))
+    }
+
     /// Every category the vocabulary names, sorted.
     pub fn categories(&self) -> Vec<String> {
         let set: std::collections::BTreeSet<&str> = self.phrases.iter().map(|(_, c)| c.as_str()).collect();
