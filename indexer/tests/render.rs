@@ -94,16 +94,7 @@ fn many_views_in_one_request_equal_single_renders() {
         transform: Mat4::from_quat(Quat::from_rotation_z(0.4)),
         instance_id: 1,
     }];
-    let cams: Vec<ViewCamera> = (0..30)
-        .map(|i| {
-            let a = i as f32 * 0.21;
-            camera(
-                Vec3::new(4.0 * a.cos(), 4.0 * a.sin(), 1.5 + 0.1 * i as f32),
-                Vec3::new(0.0, 0.0, 0.5),
-                48,
-            )
-        })
-        .collect();
+    let cams = circle_of_cameras();
     let batch = renderer.render(&ctx, &inst, &cams).unwrap();
     for k in [0usize, 13, 29] {
         let single = renderer.render(&ctx, &inst, &cams[k..k + 1]).unwrap();
@@ -124,7 +115,7 @@ fn mismatched_camera_sizes_are_rejected() {
     assert!(err.contains("share an image size"), "{err}");
 }
 
-/// 30 cameras circling a unit box at 48², as in `many_views_in_one_request_equal_single_renders`.
+/// 30 cameras circling a unit box at 48², rising as they go.
 fn circle_of_cameras() -> Vec<ViewCamera> {
     (0..30)
         .map(|i| {

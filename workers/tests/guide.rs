@@ -317,28 +317,34 @@ fn image_guides_round_trip_and_say_what_is_missing() {
     assert!(noisy.labels.len() <= o.labels.len());
 }
 
+/// The built-in library written under `dir` with each `asset.json` edited by `edit`, ingested, and
+/// a composer over it.
+fn builtin_library_renamed(dir: &std::path::Path, edit: impl Fn(&mut serde_json::Value)) -> ProceduralGuide {
+    let library = dir.join("lib");
+    imaginarium_indexer::library::write_library(&library).unwrap();
+    for entry in std::fs::read_dir(&library).unwrap().flatten() {
+        let meta = entry.path().join("asset.json");
+        let mut asset: serde_json::Value = serde_json::from_slice(&std::fs::read(&meta).unwrap()).unwrap();
+        edit(&mut asset);
+        std::fs::write(&meta, serde_json::to_vec(&asset).unwrap()).unwrap();
+    }
+    let catalog = dir.join("cat");
+    let report = imaginarium_indexer::ingest::ingest(&library, &catalog, &Default::default()).unwrap();
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    ProceduralGuide::new(&catalog).unwrap()
+}
+
 /// A library whose category names are not the built-in ones: the prompt is read in its words
 /// (its `chair` is a chair, its alias `workbench` a desk), and a desk named in a bedroom prompt
 /// stands against a wall, as desks do in the rooms that plan one, where a wall is free.
 #[test]
 fn prompts_are_read_in_the_librarys_own_words() {
     let tmp = tempfile::tempdir().unwrap();
-    let library = tmp.path().join("lib");
-    imaginarium_indexer::library::write_library(&library).unwrap();
-    for entry in std::fs::read_dir(&library).unwrap().flatten() {
-        let meta = entry.path().join("asset.json");
-        let mut asset: serde_json::Value = serde_json::from_slice(&std::fs::read(&meta).unwrap()).unwrap();
-        match asset["category"].as_str().unwrap() {
-            "office_chair" | "dining_chair" => asset["category"] = "chair".into(),
-            "desk" => asset["aliases"] = serde_json::json!(["workbench"]),
-            _ => continue,
-        }
-        std::fs::write(&meta, serde_json::to_vec(&asset).unwrap()).unwrap();
-    }
-    let catalog = tmp.path().join("cat");
-    let report = imaginarium_indexer::ingest::ingest(&library, &catalog, &Default::default()).unwrap();
-    assert!(report.failures.is_empty(), "{:?}", report.failures);
-    let mut source = ProceduralGuide::new(&catalog).unwrap();
+    let mut source = builtin_library_renamed(tmp.path(), |asset| match asset["category"].as_str().unwrap() {
+        "office_chair" | "dining_chair" => asset["category"] = "chair".into(),
+        "desk" => asset["aliases"] = serde_json::json!(["workbench"]),
+        _ => {}
+    });
     let mut against_a_wall = 0;
     for seed in 0..4 {
         let layout = source
@@ -368,22 +374,11 @@ fn prompts_are_read_in_the_librarys_own_words() {
 #[test]
 fn room_plans_are_composed_from_a_librarys_own_categories() {
     let tmp = tempfile::tempdir().unwrap();
-    let library = tmp.path().join("lib");
-    imaginarium_indexer::library::write_library(&library).unwrap();
-    for entry in std::fs::read_dir(&library).unwrap().flatten() {
-        let meta = entry.path().join("asset.json");
-        let mut asset: serde_json::Value = serde_json::from_slice(&std::fs::read(&meta).unwrap()).unwrap();
-        match asset["category"].as_str().unwrap() {
-            "nightstand" => asset["category"] = "bedside_table".into(),
-            "bookshelf" => asset["category"] = "bookcase".into(),
-            _ => continue,
-        }
-        std::fs::write(&meta, serde_json::to_vec(&asset).unwrap()).unwrap();
-    }
-    let catalog = tmp.path().join("cat");
-    let report = imaginarium_indexer::ingest::ingest(&library, &catalog, &Default::default()).unwrap();
-    assert!(report.failures.is_empty(), "{:?}", report.failures);
-    let mut source = ProceduralGuide::new(&catalog).unwrap();
+    let mut source = builtin_library_renamed(tmp.path(), |asset| match asset["category"].as_str().unwrap() {
+        "nightstand" => asset["category"] = "bedside_table".into(),
+        "bookshelf" => asset["category"] = "bookcase".into(),
+        _ => {}
+    });
     let (mut lamps_on_bedside_tables, mut books_in_bookcases) = (0, 0);
     for seed in 0..3 {
         let compose = |source: &mut ProceduralGuide, prompt: &str| {
