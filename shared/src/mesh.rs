@@ -80,6 +80,15 @@ impl Primitive {
         self.indices.len() / 3
     }
 
+    /// The corners of each triangle; a triangle naming a vertex that is not there is left out
+    /// (`validate` reports it).
+    pub fn triangles(&self) -> impl Iterator<Item = [Vec3; 3]> + '_ {
+        self.indices.chunks_exact(3).filter_map(|t| {
+            let at = |i: u32| self.positions.get(i as usize).map(|v| Vec3::from(*v));
+            Some([at(t[0])?, at(t[1])?, at(t[2])?])
+        })
+    }
+
     /// Flat per-corner normals are what a faceted model needs; this fills normals when a file has
     /// none by averaging the face normals around each vertex (area-weighted).
     pub fn compute_normals(&mut self) {
@@ -146,12 +155,8 @@ impl Mesh {
     pub fn surface_area(&self) -> f32 {
         self.primitives
             .iter()
-            .flat_map(|p| {
-                p.indices.chunks_exact(3).filter_map(|t| {
-                    let at = |i: u32| p.positions.get(i as usize).map(|v| Vec3::from(*v));
-                    Some(0.5 * (at(t[1])? - at(t[0])?).cross(at(t[2])? - at(t[0])?).length())
-                })
-            })
+            .flat_map(Primitive::triangles)
+            .map(|[a, b, c]| 0.5 * (b - a).cross(c - a).length())
             .sum()
     }
 

@@ -231,20 +231,17 @@ fn ingest_one(
     };
     notes.extend(inferred);
     let inferred_surfaces = surfaces::support_surfaces(&normalized.mesh);
-    let shelves = inferred_surfaces
+    let shelf_heights: Vec<String> = inferred_surfaces
         .iter()
         .filter(|s| s.kind == imaginarium_shared::asset::SurfaceKind::Shelf)
-        .count();
-    if meta.subspaces.is_empty() && shelves > 0 {
+        .map(|s| format!("{:.2} m", s.height))
+        .collect();
+    if meta.subspaces.is_empty() && !shelf_heights.is_empty() {
         notes.push(format!(
-            "{shelves} {} read from the geometry (at {}); taken as its subspaces shelf_0…; set \"subspaces\" in asset.json to say otherwise",
-            if shelves == 1 { "shelf" } else { "shelves" },
-            inferred_surfaces
-                .iter()
-                .filter(|s| s.kind == imaginarium_shared::asset::SurfaceKind::Shelf)
-                .map(|s| format!("{:.2} m", s.height))
-                .collect::<Vec<_>>()
-                .join(", ")
+            "{} {} read from the geometry (at {}); taken as its subspaces shelf_0…; set \"subspaces\" in asset.json to say otherwise",
+            shelf_heights.len(),
+            if shelf_heights.len() == 1 { "shelf" } else { "shelves" },
+            shelf_heights.join(", ")
         ));
     }
     let mut hasher = blake3::Hasher::new();

@@ -103,11 +103,7 @@ impl Grid {
 fn crossings(mesh: &Mesh, grid: &Grid) -> Vec<Vec<Crossing>> {
     let mut columns = vec![Vec::new(); grid.nx * grid.ny];
     for p in &mesh.primitives {
-        for t in p.indices.chunks_exact(3) {
-            let corner = |i: u32| p.positions.get(i as usize).map(|v| Vec3::from(*v));
-            let (Some(a), Some(b), Some(c)) = (corner(t[0]), corner(t[1]), corner(t[2])) else {
-                continue;
-            };
+        for [a, b, c] in p.triangles() {
             let normal = (b - a).cross(c - a);
             let twice_area = normal.z;
             // Seen from above, a vertical triangle covers no column centre.
@@ -300,11 +296,7 @@ fn open_to_the_front(mesh: &Mesh, shelf: &SupportSurface, front: f32) -> bool {
         .collect();
     let mut blocked = [false; FRONT_RAYS];
     for p in &mesh.primitives {
-        for t in p.indices.chunks_exact(3) {
-            let corner = |i: u32| p.positions.get(i as usize).map(|v| Vec3::from(*v));
-            let (Some(a), Some(b), Some(c)) = (corner(t[0]), corner(t[1]), corner(t[2])) else {
-                continue;
-            };
+        for [a, b, c] in p.triangles() {
             // Only triangles straddling the rays' height and lying in front of their start.
             if a.z.min(b.z).min(c.z) > z || a.z.max(b.z).max(c.z) < z || a.y.min(b.y).min(c.y) > cy {
                 continue;

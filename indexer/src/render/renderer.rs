@@ -638,10 +638,7 @@ impl Renderer {
             view_of(&targets.normal),
             view_of(&targets.depth),
         );
-        let id_view = match ids {
-            IdSource::Target => targets.id.as_ref().map(view_of),
-            IdSource::Single(_) => None,
-        };
+        let id_view = targets.id_target(ids).map(view_of);
         let clear = |c: wgpu::Color| wgpu::Operations {
             load: wgpu::LoadOp::Clear(c),
             store: wgpu::StoreOp::Store,
@@ -734,13 +731,18 @@ struct AtlasGrid {
 }
 
 impl Targets {
+    /// The id target, where the pass draws ids.
+    fn id_target(&self, ids: IdSource) -> Option<&Target> {
+        match ids {
+            IdSource::Target => self.id.as_ref(),
+            IdSource::Single(_) => None,
+        }
+    }
+
     /// The targets a pass reads back, in the order [`AtlasGrid::views`] takes them: colour,
     /// normals, depth, then ids where the pass drew them.
     fn read_in_order(&self, ids: IdSource) -> impl Iterator<Item = (&Target, wgpu::TextureAspect)> {
-        let id = match ids {
-            IdSource::Target => self.id.as_ref(),
-            IdSource::Single(_) => None,
-        };
+        let id = self.id_target(ids);
         [
             (&self.color, wgpu::TextureAspect::All),
             (&self.normal, wgpu::TextureAspect::All),
