@@ -160,6 +160,94 @@ fn the_graph_backend_is_chosen_at_build_and_a_damaged_graph_is_refused() {
 }
 
 #[test]
+fn templates_are_rendered_as_large_as_the_extractor_reads_and_still_find_their_pose() {
+    use imaginarium_indexer::features::ExtractorSpec;
+    use imaginarium_indexer::render::{GpuContext, Renderer};
+    use imaginarium_shared::geometry::ViewSet;
+
+    let tmp = tempfile::tempdir().unwrap();
+    let cat = small_catalog(tmp.path(), &["sofa_01"]);
+    let at = |size_px, template_size| IndexOptions {
+        framing: Framing {
+            size_px,
+            ..Framing::default()
+        },
+        template_size,
+        ..Default::default()
+    };
+    // The classical extractor reads a 64² crop: its templates are rendered at 128², the retrieval
+    // views at the asked 256²; views.parquet records each view's own camera.
+    let out = tmp.path().join("index");
+    build_index(&cat, &out, &at(256, None), &|_, _| {}).unwrap();
+    let index = AssetIndex::open(&out, Some("classical")).unwrap();
+    let framing = index.manifest.framing;
+    assert_eq!(framing.template_size_px, Some(128));
+    assert_eq!(
+        (framing.size_of(ViewSet::Dodeca20), framing.size_of(ViewSet::Pose162)),
+        (256, 128)
+    );
+    let views = std::process::Command::new("python3")
+        .args(["-c", "import pyarrow.parquet as pq, sys; t = pq.read_table(sys.argv[1]).to_pydict(); print(sorted(set(zip(t['view_set'], t['image_size'], [round(f) for f in t['fx']]))))"])
+        .arg(out.join("views.parquet"))
+        .output()
+        .unwrap();
+    let views = String::from_utf8_lossy(&views.stdout);
+    let fx = |side| imaginarium_shared::geometry::Intrinsics::from_fov(side, side, framing.fov).fx;
+    assert_eq!(
+        views.trim(),
+        format!(
+            "[('dodeca20', 256, {}), ('pose162', 128, {})]",
+            fx(256).round(),
+            fx(128).round()
+        ),
+    );
+
+    // A query seen at 256² from a template's direction matches that template (or one as close).
+    let rec = &index.assets[0];
+    let mesh = imaginarium_indexer::ingest::load_canonical_mesh(&cat, rec).unwrap();
+    let extent = mesh.bounds().unwrap().size();
+    let ctx = GpuContext::new().unwrap();
+    let mut renderer = Renderer::new(&ctx);
+    renderer.settings.background = [0.0; 3];
+    let extractor = ExtractorSpec::Classical.build().unwrap();
+    let templates = index.templates("sofa_01").unwrap();
+    let poses = index.views(ViewSet::Pose162);
+    for k in [3, 40, 97, 150] {
+        let cam = framing.camera(extent, poses[k].direction);
+        let view = imaginarium_indexer::index::render_asset(&ctx, &mut renderer, &mesh, &[cam]).unwrap();
+        let grid = imaginarium_indexer::index::view_features(extractor.as_ref(), &view[0], cam.intrinsics.fx)
+            .unwrap()
+            .grid;
+        let (best, _) = imaginarium_indexer::quality::best_template(templates, &grid).unwrap();
+        let angle = poses[best].direction.angle_between(poses[k].direction).to_degrees();
+        assert!(angle < 20.0, "view {k}: best template {best} is {angle:.1}° away");
+    }
+
+    // Asked for explicitly, and never larger than the retrieval views.
+    let other = tmp.path().join("index-64");
+    build_index(&cat, &other, &at(96, Some(64)), &|_, _| {}).unwrap();
+    assert_eq!(
+        AssetIndex::open(&other, None)
+            .unwrap()
+            .manifest
+            .framing
+            .template_size_px,
+        Some(64)
+    );
+    let clamped = tmp.path().join("index-clamped");
+    build_index(&cat, &clamped, &at(96, None), &|_, _| {}).unwrap();
+    assert_eq!(
+        AssetIndex::open(&clamped, None)
+            .unwrap()
+            .manifest
+            .framing
+            .template_size_px,
+        None,
+        "templates as large as the retrieval views leave the field unset, as older indexes did"
+    );
+}
+
+#[test]
 fn index_search_and_templates_work_and_errors_are_clear() {
     let tmp = tempfile::tempdir().unwrap();
     let cat = small_catalog(tmp.path(), &IDS);

@@ -124,6 +124,9 @@ pub trait FeatureExtractor: Send + Sync {
     fn global_dim(&self) -> usize;
     /// `[rows, cols, channels]` of the patch grid.
     fn grid_shape(&self) -> [usize; 3];
+    /// Side in pixels of the rotation templates this extractor wants rendered: past it, it sees
+    /// nothing more (its crop is smaller), and a template costs the renderer its pixels.
+    fn template_side(&self) -> u32;
     fn extract(&self, view: &ViewInput<'_>) -> Result<ViewFeatures, FeatureError>;
 }
 

@@ -211,6 +211,12 @@ impl FeatureExtractor for OnnxExtractor {
         self.dim
     }
 
+    /// The model's input side: the crop is resampled to it, so a template that large loses
+    /// nothing to the resampling.
+    fn template_side(&self) -> u32 {
+        self.config.input_size as u32
+    }
+
     fn grid_shape(&self) -> [usize; 3] {
         [self.config.grid, self.config.grid, self.dim]
     }

@@ -41,6 +41,9 @@ pub struct IndexOptions {
     pub force: bool,
     /// Triangles an asset is rendered with at most (0: all); the catalog keeps the full mesh.
     pub triangle_budget: u32,
+    /// Side of the rotation templates; `None`: what the extractor reads
+    /// ([`FeatureExtractor::template_side`]). Never larger than the retrieval views.
+    pub template_size: Option<u32>,
 }
 
 impl Default for IndexOptions {
@@ -52,6 +55,7 @@ impl Default for IndexOptions {
             shard: None,
             force: false,
             triangle_budget: crate::render::budget::DEFAULT_TRIANGLE_BUDGET,
+            template_size: None,
         }
     }
 }
@@ -108,26 +112,44 @@ pub fn render_asset(
         .map_err(|e| IndexerError::Other(format!("render: {e}")))
 }
 
-/// The camera of each view, framed on the mesh's extent.
+/// The camera of each view, framed on the mesh's extent, at its view set's size.
 fn asset_cameras(mesh: &Mesh, framing: &Framing, views: &[View]) -> Vec<ViewCamera> {
     let extent = mesh.bounds().map(|b| b.size()).unwrap_or(Vec3::ONE);
-    views.iter().map(|v| framing.camera(extent, v.direction)).collect()
+    views
+        .iter()
+        .map(|v| framing.camera_in(v.set, extent, v.direction))
+        .collect()
 }
 
-/// Views an index build renders in one atlas pass. An asset's views travel to the features a pass
-/// at a time, so the atlas, its read-back and the views waiting for their features stay near
-/// 100 MB whatever the number of views (all 182 in one pass: about 600 MB).
-const VIEWS_PER_PASS: usize = 32;
+/// Pixels an index build renders in one atlas pass (32 views of 224²). An asset's views travel to
+/// the features a pass at a time, so the atlas, its read-back and the views waiting for their
+/// features stay near 100 MB whatever the number of views (all 182 in one pass: about 600 MB).
+const PIXELS_PER_PASS: usize = 32 * 224 * 224;
 
-/// `n` views cut into passes of at most [`VIEWS_PER_PASS`], as even as they can be (so that every
-/// pass fits the atlas the first one sized); always at least one pass, so that every asset sends
-/// its last.
-fn passes(n: usize) -> impl Iterator<Item = Range<usize>> {
-    let count = n.div_ceil(VIEWS_PER_PASS).max(1);
-    let size = n.div_ceil(count).max(1);
-    (0..n.max(1))
-        .step_by(size)
-        .map(move |start| start..(start + size).min(n))
+/// `views` cut into passes: each run of one view set (one image size) into passes of at most
+/// [`PIXELS_PER_PASS`], as even as they can be (so that a set's passes fit the atlas its first
+/// one sized); always at least one pass, so that every asset sends its last.
+fn passes(views: &[View], framing: &Framing) -> Vec<Range<usize>> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    while start < views.len() {
+        let set = views[start].set;
+        let run = views[start..].iter().take_while(|v| v.set == set).count();
+        let side = framing.size_of(set).max(1) as usize;
+        let per_pass = (PIXELS_PER_PASS / (side * side)).max(1);
+        let count = run.div_ceil(per_pass);
+        let size = run.div_ceil(count);
+        out.extend(
+            (start..start + run)
+                .step_by(size)
+                .map(|s| s..(s + size).min(start + run)),
+        );
+        start += run;
+    }
+    if out.is_empty() {
+        out.push(0..0);
+    }
+    out
 }
 
 /// One pass's views of an asset, on their way from the render thread to the features.
@@ -183,7 +205,7 @@ fn render_passes(
             instance_id: 1,
         }];
         // Passes are drawn one ahead of the one being read back (the renderer's two target sets).
-        let ranges: Vec<Range<usize>> = passes(cams.len()).collect();
+        let ranges = passes(views, &options.framing);
         let (mut stopped, mut sent_last) = (false, false);
         let rendered = renderer.render_passes(ctx, &instance, ranges.iter().map(|r| &cams[r.clone()]), |k, views| {
             let range = ranges[k].clone();
@@ -231,7 +253,7 @@ fn render_passes(
 fn extract_passes(
     extractor: &dyn FeatureExtractor,
     views: &[View],
-    focal: f32,
+    framing: &Framing,
     passes: mpsc::Receiver<RenderedPass>,
     mut finished: impl FnMut(&mut IndexReport, String, std::result::Result<Vec<FeatureRow>, String>) -> Result<()>,
     report: &mut IndexReport,
@@ -243,7 +265,7 @@ fn extract_passes(
         if let Ok(so_far) = &mut rows {
             let more = pass.views.and_then(|r| {
                 report.views_rendered += r.len();
-                rows_for_asset(extractor, &pass.asset, &views[pass.range.clone()], &r, focal)
+                rows_for_asset(extractor, &pass.asset, &views[pass.range.clone()], &r, framing)
             });
             match more {
                 Ok(more) => so_far.extend(more),
@@ -284,14 +306,14 @@ fn rows_for_asset(
     id: &str,
     views: &[View],
     rendered: &[RenderedView],
-    focal_px: f32,
+    framing: &Framing,
 ) -> Result<Vec<FeatureRow>, String> {
     views
         .par_iter()
         .zip(rendered.par_iter())
         .map(|(v, r)| {
             // A thin asset seen exactly edge-on shows nothing: that view simply has no features.
-            let f = match view_features(extractor, r, focal_px) {
+            let f = match view_features(extractor, r, framing.intrinsics_of(v.set).fx) {
                 Err(crate::features::FeatureError::EmptyMask) => crate::features::ViewFeatures {
                     global: Vec::new(),
                     grid: Vec::new(),
@@ -329,6 +351,12 @@ pub fn build_index(
     let probe = out.join(".write-test");
     std::fs::write(&probe, b"").map_err(|e| IndexerError::io(out, e))?;
     let _ = std::fs::remove_file(&probe);
+    let options = &IndexOptions {
+        framing: options
+            .framing
+            .with_templates(options.template_size.unwrap_or(extractor.template_side())),
+        ..options.clone()
+    };
 
     let mut records = read_catalog(catalog)?;
     if let Some(shard) = options.shard {
@@ -403,12 +431,6 @@ pub fn build_index(
         .filter(|r| !kept.contains(&r.meta.id) && !fresh.contains(&r.meta.id))
         .collect();
     let views = all_views();
-    let focal = imaginarium_shared::geometry::Intrinsics::from_fov(
-        options.framing.size_px,
-        options.framing.size_px,
-        options.framing.fov,
-    )
-    .fx;
     if !todo.is_empty() {
         let ctx = GpuContext::new().map_err(|e| IndexerError::Other(e.to_string()))?;
         let mut renderer = Renderer::new(&ctx);
@@ -423,7 +445,7 @@ pub fn build_index(
             extract_passes(
                 extractor.as_ref(),
                 views,
-                focal,
+                &options.framing,
                 rx,
                 |report, id, rows| {
                     match rows {
@@ -555,20 +577,36 @@ pub(super) fn write_index_files(
 mod tests {
     use super::*;
 
+    fn framing(size: u32, templates: u32) -> Framing {
+        Framing {
+            size_px: size,
+            ..Framing::default()
+        }
+        .with_templates(templates)
+    }
+
     #[test]
-    fn views_are_cut_into_even_passes_of_at_most_the_pass_size() {
-        let cut = |n| passes(n).map(|r| r.len()).collect::<Vec<_>>();
-        assert_eq!(cut(182), [31, 31, 31, 31, 31, 27]);
-        assert_eq!(cut(32), [32]);
-        assert_eq!(cut(33), [17, 16]);
-        assert_eq!(cut(5), [5]);
-        assert_eq!(cut(0), [0], "no views is still one (empty) pass");
-        let ranges: Vec<_> = passes(182).collect();
+    fn views_are_cut_into_even_passes_of_one_size_within_the_pass_pixels() {
+        let views = all_views();
+        let cut = |f: Framing, views: &[View]| passes(views, &f).iter().map(Range::len).collect::<Vec<_>>();
+        // 224² everywhere: 32 views a pass, never mixing the 20 retrieval views with templates.
+        assert_eq!(cut(framing(224, 224), &views), [20, 27, 27, 27, 27, 27, 27]);
+        // 128² templates: 98 fit the pixels of a pass, so two even passes of 81.
+        assert_eq!(cut(framing(224, 128), &views), [20, 81, 81]);
+        assert_eq!(cut(framing(224, 128), &views[..5]), [5]);
+        assert_eq!(cut(framing(224, 128), &[]), [0], "no views is still one (empty) pass");
+        let ranges = passes(&views, &framing(224, 128));
         assert_eq!(ranges.first().map(|r| r.start), Some(0));
         assert_eq!(ranges.last().map(|r| r.end), Some(182));
         assert!(
             ranges.windows(2).all(|w| w[0].end == w[1].start),
             "the passes tile the views"
+        );
+        assert!(
+            ranges
+                .iter()
+                .all(|r| views[r.clone()].iter().all(|v| v.set == views[r.start].set)),
+            "one view set (one image size) a pass"
         );
     }
 }

@@ -64,7 +64,7 @@ pub fn views_schema() -> SchemaRef {
 }
 
 pub fn views_batch(views: &[View], framing: &Framing) -> Result<RecordBatch> {
-    let k = imaginarium_shared::geometry::Intrinsics::from_fov(framing.size_px, framing.size_px, framing.fov);
+    let k: Vec<_> = views.iter().map(|v| framing.intrinsics_of(v.set)).collect();
     let floats =
         |f: &dyn Fn(&View) -> f32| -> ArrayRef { Arc::new(Float32Array::from_iter_values(views.iter().map(f))) };
     let columns: Vec<ArrayRef> = vec![
@@ -77,12 +77,12 @@ pub fn views_batch(views: &[View], framing: &Framing) -> Result<RecordBatch> {
         floats(&|v| v.rotation.x),
         floats(&|v| v.rotation.y),
         floats(&|v| v.rotation.z),
-        floats(&|_| k.fx),
-        floats(&|_| k.fy),
-        floats(&|_| k.cx),
-        floats(&|_| k.cy),
+        Arc::new(Float32Array::from_iter_values(k.iter().map(|k| k.fx))),
+        Arc::new(Float32Array::from_iter_values(k.iter().map(|k| k.fy))),
+        Arc::new(Float32Array::from_iter_values(k.iter().map(|k| k.cx))),
+        Arc::new(Float32Array::from_iter_values(k.iter().map(|k| k.cy))),
         Arc::new(UInt16Array::from_iter_values(
-            views.iter().map(|_| framing.size_px as u16),
+            views.iter().map(|v| framing.size_of(v.set) as u16),
         )),
     ];
     RecordBatch::try_new(views_schema(), columns).map_err(|e| IndexerError::Other(format!("views batch: {e}")))

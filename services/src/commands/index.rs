@@ -39,9 +39,13 @@ pub struct Args {
     /// Re-render every asset even if nothing changed.
     #[arg(long)]
     force: bool,
-    /// Template image side in pixels.
+    /// Image side in pixels of the retrieval views (and of the templates, up to --template-size).
     #[arg(long, default_value_t = Framing::default().size_px)]
     size: u32,
+    /// Image side of the 162 rotation templates; by default what the extractor reads (classical:
+    /// 128, twice its 64² crop; onnx: its input size), never more than --size.
+    #[arg(long)]
+    template_size: Option<u32>,
     /// Render each asset with at most this many triangles (heavier meshes are simplified for the
     /// templates only; the catalog keeps them whole). 0 renders every triangle.
     #[arg(long, default_value_t = imaginarium_indexer::render::budget::DEFAULT_TRIANGLE_BUDGET)]
@@ -72,6 +76,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         shard: a.shard,
         force: a.force,
         triangle_budget: a.triangle_budget,
+        template_size: a.template_size,
         ann: AnnParams {
             backend: a.ann_backend,
             ..AnnParams::default()

@@ -238,6 +238,14 @@ impl FeatureExtractor for Classical {
         [GRID, GRID, GRID_CHANNELS]
     }
 
+    /// Two view pixels per crop pixel: the crop averages up to four a side, so a template twice
+    /// its size gives it about what a larger one would, for a third of the pixels of 224² (on
+    /// Sweet Home 3D: best-of-162 within 15° 90.4 % against 90.0 %, end-to-end rotation AUC
+    /// 0.3–0.5 points lower; docs/benchmarks.md, session 19).
+    fn template_side(&self) -> u32 {
+        2 * CROP as u32
+    }
+
     fn extract(&self, view: &ViewInput<'_>) -> Result<ViewFeatures, FeatureError> {
         let crop = ObjectCrop::new(view, CROP, FILL)?;
         Ok(ViewFeatures {
