@@ -10,10 +10,12 @@ use std::collections::HashMap;
 
 use imaginarium_shared::mesh::{Mesh, Primitive};
 
-/// Triangles an asset is rendered with at most when the index is built (`index --triangle-budget`):
-/// on the Sweet Home 3D library it cost retrieval 0.7 points (same asset, top-1) and templates 1.4
-/// points (within 15°), and the end-to-end eval nothing (docs/benchmarks.md).
-pub const DEFAULT_TRIANGLE_BUDGET: u32 = 10_000;
+/// Triangles an asset is rendered with at most when the index is built (`index --triangle-budget`).
+/// On the Sweet Home 3D library, 10k against every triangle cost retrieval 0.7 points (same asset,
+/// top-1) and templates 1.4 points (within 15°); 5k against 10k (with 128² templates) 0.2 and 0.9
+/// points and the end-to-end eval nothing measurable, for 16 % less index time
+/// (docs/benchmarks.md, sessions 13 and 19).
+pub const DEFAULT_TRIANGLE_BUDGET: u32 = 5_000;
 
 /// Relative error (of the mesh's extent) the edge collapse may reach.
 const TARGET_ERROR: f32 = 0.01;
