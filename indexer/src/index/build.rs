@@ -176,6 +176,9 @@ fn render_passes(
     views: &[View],
     tx: &mpsc::SyncSender<RenderedPass>,
 ) {
+    // Every asset shows the same views, so the same passes; drawn one ahead of the one being read
+    // back (the renderer's two target sets).
+    let ranges = passes(views, &options.framing);
     for rec in todo {
         let mut t = Instant::now();
         let mesh = match load_canonical_mesh(catalog, rec) {
@@ -204,8 +207,6 @@ fn render_passes(
             transform: Mat4::IDENTITY,
             instance_id: 1,
         }];
-        // Passes are drawn one ahead of the one being read back (the renderer's two target sets).
-        let ranges = passes(views, &options.framing);
         let (mut stopped, mut sent_last) = (false, false);
         let rendered = renderer.render_passes(ctx, &instance, ranges.iter().map(|r| &cams[r.clone()]), |k, views| {
             let range = ranges[k].clone();

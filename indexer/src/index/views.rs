@@ -64,7 +64,6 @@ pub fn views_schema() -> SchemaRef {
 }
 
 pub fn views_batch(views: &[View], framing: &Framing) -> Result<RecordBatch> {
-    let k: Vec<_> = views.iter().map(|v| framing.intrinsics_of(v.set)).collect();
     let floats =
         |f: &dyn Fn(&View) -> f32| -> ArrayRef { Arc::new(Float32Array::from_iter_values(views.iter().map(f))) };
     let columns: Vec<ArrayRef> = vec![
@@ -77,10 +76,10 @@ pub fn views_batch(views: &[View], framing: &Framing) -> Result<RecordBatch> {
         floats(&|v| v.rotation.x),
         floats(&|v| v.rotation.y),
         floats(&|v| v.rotation.z),
-        Arc::new(Float32Array::from_iter_values(k.iter().map(|k| k.fx))),
-        Arc::new(Float32Array::from_iter_values(k.iter().map(|k| k.fy))),
-        Arc::new(Float32Array::from_iter_values(k.iter().map(|k| k.cx))),
-        Arc::new(Float32Array::from_iter_values(k.iter().map(|k| k.cy))),
+        floats(&|v| framing.intrinsics_of(v.set).fx),
+        floats(&|v| framing.intrinsics_of(v.set).fy),
+        floats(&|v| framing.intrinsics_of(v.set).cx),
+        floats(&|v| framing.intrinsics_of(v.set).cy),
         Arc::new(UInt16Array::from_iter_values(
             views.iter().map(|v| framing.size_of(v.set) as u16),
         )),
