@@ -1,6 +1,7 @@
 //! The whole generation for one guide: analysis → depth correction → reconstruction → refinement,
 //! timed per stage. Writing the result is [`crate::output::folder`]'s.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -11,7 +12,7 @@ use imaginarium_shared::layout::{DepthCorrection, Layout, Provenance};
 use imaginarium_shared::timings::Stage;
 
 use crate::analysis::{PlacementPriors, analyse};
-use crate::guide::Observation;
+use crate::guide::{DepthSource, Observation};
 use crate::reconstruct::{ObjectChoice, ReconstructOptions, reconstruct};
 use crate::refine::{RefineOptions, RefineReport, refine};
 use crate::scene::AssetLibrary;
@@ -152,6 +153,17 @@ impl Pipeline {
     pub fn generate(&self, observation: &Observation, seed: u64, job_id: &str) -> Result<Generated> {
         let t = Instant::now();
         observation.validate()?;
+        // A relative model's inverse depth is made metric from the room's angles and the objects'
+        // typical heights first; what follows then treats it as a metric model's estimate.
+        let metric;
+        let observation = if observation.provenance.depth_source == DepthSource::Relative {
+            let (made, fit) = crate::analysis::metric_from_relative(observation, &category_heights(&self.index), seed)?;
+            tracing::debug!(seed, ?fit, "relative depth made metric");
+            metric = made;
+            &metric
+        } else {
+            observation
+        };
         // What the pipeline works on: the guide with its depth denoised, then straightened where
         // the floor and walls show a warp, then rescaled where the assets' heights show a scale.
         let mut current = crate::analysis::denoise_depth(observation);
@@ -169,33 +181,38 @@ impl Pipeline {
                 });
             }
             // The depth's scale from the retrieved assets' real heights: a quick pass (retrieval
-            // and templates, no depth fit), then the scene again on corrected depth where it is off.
+            // and templates, no depth fit), then the scene again on corrected depth where it is off
+            // — and once more where the correction was large (a relative model's first guess of
+            // the scale), since the analysis and retrieval it came from saw the scene that far off.
             let quick = ReconstructOptions {
                 depth_fit: false,
                 groups: false,
                 ..self.options
             };
-            let (probe, probe_choices) = reconstruct(
-                &current,
-                &analysis,
-                &self.index,
-                &self.shapes,
-                &quick,
-                Provenance::default(),
-            )?;
-            let evidence =
-                crate::reconstruct::height_evidence(&current, &analysis, &probe, &probe_choices, &self.index);
-            for e in &evidence {
-                tracing::debug!(
-                    seed,
-                    observed_m = e.observed_m,
-                    real_m = e.real_m,
-                    depth_m = e.depth_m,
-                    score = e.retrieval_score,
-                    "depth scale evidence"
-                );
-            }
-            if let Some(c) = crate::reconstruct::depth_scale::estimate(&evidence) {
+            for _ in 0..MAX_DEPTH_SCALE_ROUNDS {
+                let (probe, probe_choices) = reconstruct(
+                    &current,
+                    &analysis,
+                    &self.index,
+                    &self.shapes,
+                    &quick,
+                    Provenance::default(),
+                )?;
+                let evidence =
+                    crate::reconstruct::height_evidence(&current, &analysis, &probe, &probe_choices, &self.index);
+                for e in &evidence {
+                    tracing::debug!(
+                        seed,
+                        observed_m = e.observed_m,
+                        real_m = e.real_m,
+                        depth_m = e.depth_m,
+                        score = e.retrieval_score,
+                        "depth scale evidence"
+                    );
+                }
+                let Some(c) = crate::reconstruct::depth_scale::estimate(&evidence) else {
+                    break;
+                };
                 tracing::debug!(
                     seed,
                     scale = c.scale,
@@ -205,10 +222,17 @@ impl Pipeline {
                 );
                 current = crate::reconstruct::corrected_depth(&current, &c);
                 analysis = analyse(&current, &self.priors, seed)?;
+                // (d − t₁)/s₁ corrected again by (s₂, t₂) is (d − t₁ − s₁·t₂)/(s₁·s₂).
+                let before = depth_correction.unwrap_or(DepthCorrection::IDENTITY);
                 depth_correction = Some(DepthCorrection {
-                    warp: depth_correction.and_then(|d| d.warp),
-                    ..c
+                    scale: before.scale * c.scale,
+                    shift_m: before.shift_m + before.scale * c.shift_m,
+                    objects: c.objects,
+                    warp: before.warp,
                 });
+                if c.scale.ln().abs() < LARGE_DEPTH_SCALE_CORRECTION {
+                    break;
+                }
             }
         }
         let observation = &current;
@@ -267,4 +291,23 @@ impl Pipeline {
             refinement,
         })
     }
+}
+
+/// Most rounds of the depth-scale correction.
+const MAX_DEPTH_SCALE_ROUNDS: usize = 3;
+/// A correction (|ln scale|) beyond which the scene is corrected again: the analysis and retrieval
+/// it came from saw the scene that far off (10 %).
+const LARGE_DEPTH_SCALE_CORRECTION: f32 = 0.1;
+
+/// The median height (m) of each category's assets: what an object of the category is expected to
+/// measure before its asset is retrieved.
+fn category_heights(index: &AssetIndex) -> BTreeMap<String, f32> {
+    let mut heights: BTreeMap<String, Vec<f32>> = BTreeMap::new();
+    for a in index.assets.iter().filter(|a| a.extent_m[2] > 0.0) {
+        heights.entry(a.meta.category.clone()).or_default().push(a.extent_m[2]);
+    }
+    heights
+        .into_iter()
+        .map(|(category, hs)| (category, imaginarium_shared::geometry::linalg::median(hs)))
+        .collect()
 }

@@ -158,6 +158,66 @@ fn the_pipeline_survives_realistic_perception() {
     );
 }
 
+/// A relative model's answer — inverse depth under a scale and shift nobody knows — made metric
+/// from the room's right angles and the objects' heights: the layout lands where the exact
+/// depth's does, up to the scale the heights can tell.
+#[test]
+fn a_relative_depth_answer_gives_the_metric_layout() {
+    let (cat, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
+    let pipeline = Pipeline::open(&cat, &index).unwrap();
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    for (prompt, seed, scale, shift) in [("a living room", 3, 7.0, 0.3), ("a cozy bedroom", 1, 0.8, -0.15)] {
+        let g = source
+            .guide(&GuideRequest {
+                prompt: prompt.into(),
+                seed,
+                size: 384,
+                ..Default::default()
+            })
+            .unwrap();
+        let mut relative = g.observation.clone();
+        let inverse: Vec<f32> = relative.depth.iter().filter(|d| **d > 0.0).map(|d| 1.0 / d).collect();
+        let centre = inverse.iter().sum::<f32>() / inverse.len() as f32;
+        for d in relative.depth.iter_mut().filter(|d| **d > 0.0) {
+            *d = scale / *d + shift * scale * centre;
+        }
+        relative.provenance.depth_source = DepthSource::Relative;
+        let (exact, _) = pipeline.run(&g.observation, seed, "exact").unwrap();
+        let (layout, _) = pipeline.run(&relative, seed, "relative").unwrap();
+        assert!(
+            layout
+                .provenance
+                .violations
+                .iter()
+                .any(|v| v.contains("relative depth made metric") && v.contains("objects' heights")),
+            "{:?}",
+            layout.provenance.violations
+        );
+        let height = layout.camera.pose.position.z / exact.camera.pose.position.z;
+        eprintln!("{prompt}: camera height {height} of the exact layout's");
+        assert!(
+            (height - 1.0).abs() < 0.03,
+            "{prompt}: camera height {height} of the exact layout's"
+        );
+        let mut offsets: Vec<f32> = layout
+            .objects
+            .iter()
+            .filter_map(|o| {
+                let e = exact.objects.iter().find(|e| e.id == o.id)?;
+                Some(o.translation.distance(e.translation))
+            })
+            .collect();
+        assert!(offsets.len() + 1 >= exact.objects.len(), "{prompt}: objects lost");
+        offsets.sort_by(f32::total_cmp);
+        let median = offsets[offsets.len() / 2];
+        eprintln!("{prompt}: objects {median} m from the exact layout's (median)");
+        assert!(
+            median < 0.12,
+            "{prompt}: objects {median} m from the exact layout's (median)"
+        );
+    }
+}
+
 /// Four dining chairs around a table: the truth gives them one asset. Each reconstructed alone
 /// under realistic perception errors they may not agree; as a group they share one asset and
 /// one scale, recorded in the scene graph.

@@ -2,7 +2,8 @@
 //! `tests/fixtures/onnx/make_perception_models.py` writes (no real weights can be had here): a
 //! depth model whose answer is known by hand, a YOLO-seg model that has memorised a mask, and both
 //! memorising one procedural guide — with which the `models` perception, given the picture alone,
-//! must hand the pipeline what the exact files give it.
+//! must hand the pipeline what the exact files give it (and, as a relative model's answer, a
+//! layout near it).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -10,7 +11,7 @@ use std::path::{Path, PathBuf};
 use imaginarium_tests::fixtures;
 use imaginarium_workers::guide::backends::http::HttpEndpoint;
 use imaginarium_workers::guide::backends::http_vlm::HttpVlmConfig;
-use imaginarium_workers::guide::backends::onnx_depth::{OnnxDepth, OnnxDepthConfig};
+use imaginarium_workers::guide::backends::onnx_depth::{DepthOutput, OnnxDepth, OnnxDepthConfig};
 use imaginarium_workers::guide::backends::onnx_model::ExecutionProvider;
 use imaginarium_workers::guide::backends::onnx_segmenter::{OnnxSegmenter, OnnxSegmenterConfig};
 use imaginarium_workers::guide::backends::{
@@ -20,7 +21,7 @@ use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
 use imaginarium_workers::guide::models::{Instances, ModelPerception, PerceptionConfig, categories_of, instances_from};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::prompt::Vocabulary;
-use imaginarium_workers::guide::{GuideRequest, GuideSource, Perception};
+use imaginarium_workers::guide::{DepthSource, GuideRequest, GuideSource, Perception};
 use imaginarium_workers::pipeline::Pipeline;
 
 /// Runs the fixture script; returns nothing, panics with its stderr on failure.
@@ -409,6 +410,54 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
     );
     assert_eq!(backends["labels"], "catalog vocabulary");
     assert_eq!(from_files.provenance.backends["depth"], "files");
+
+    // A relative model's answer for the same picture (inverse depth under a scale and shift):
+    // made metric from the room and the objects, the layout lands near the exact files'.
+    let relative_model = dir.join("depth-relative.onnx");
+    make(&[
+        Path::new("depth-memorised-relative"),
+        &dir.join("guide_depth.png"),
+        &relative_model,
+    ]);
+    let relative_config = PerceptionConfig {
+        depth: Some(DepthBackendConfig::Onnx(OnnxDepthConfig {
+            input_size: [256, 256],
+            output_kind: DepthOutput::Relative,
+            runtime: Some(runtime()),
+            ..OnnxDepthConfig::new(&relative_model)
+        })),
+        ..config.clone()
+    };
+    let relative = ModelPerception::with_vocabulary(&relative_config, Vocabulary::for_records(&records))
+        .unwrap()
+        .perceive(&ImageGuideFiles {
+            image: dir.join("guide.png"),
+            fov_deg: Some(fov),
+            ..Default::default()
+        })
+        .unwrap();
+    assert_eq!(relative.provenance.depth_source, DepthSource::Relative);
+    let (from_relative, _) = pipeline.run(&relative, 5, "relative").unwrap();
+    assert!(
+        from_relative
+            .provenance
+            .violations
+            .iter()
+            .any(|v| v.contains("relative depth made metric")),
+        "{:?}",
+        from_relative.provenance.violations
+    );
+    let mut offsets: Vec<f32> = from_relative
+        .objects
+        .iter()
+        .filter_map(|o| {
+            let e = from_files.objects.iter().find(|e| e.id == o.id)?;
+            Some(o.translation.distance(e.translation))
+        })
+        .collect();
+    assert!(offsets.len() + 1 >= from_files.objects.len(), "objects lost");
+    offsets.sort_by(f32::total_cmp);
+    assert!(offsets[offsets.len() / 2] < 0.15, "{offsets:?}");
 
     // Without a model or a file for a stage, the error says what to add or configure.
     let none = ModelPerception::with_vocabulary(&PerceptionConfig::default(), Vocabulary::builtin()).unwrap();

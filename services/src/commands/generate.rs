@@ -187,6 +187,10 @@ pub struct EvalArgs {
     /// split, false-positive, confusion, out-of-vocabulary).
     #[arg(long, value_enum, value_delimiter = ',')]
     perception_off: Vec<ErrorKind>,
+    /// Hand the depth on as a relative (affine-invariant) model answers it: inverse depth under
+    /// a random scale and shift, which the pipeline recovers from the scene.
+    #[arg(long, conflicts_with = "noise")]
+    relative_depth: bool,
     /// Score only objects with at least this many pixels in the guide.
     #[arg(long, default_value_t = imaginarium_workers::evaluate::MIN_VISIBLE_PIXELS)]
     min_pixels: usize,
@@ -313,9 +317,14 @@ fn perception(a: &EvalArgs) -> anyhow::Result<EvalPerception> {
     }
     let Some(level) = a.perception else {
         anyhow::ensure!(a.perception_off.is_empty(), "--perception-off needs --perception");
-        return Ok(EvalPerception::Exact);
+        return Ok(if a.relative_depth {
+            EvalPerception::Exact.relative()
+        } else {
+            EvalPerception::Exact
+        });
     };
-    Ok(EvalPerception::model(level, a.perception_off.clone()))
+    let model = EvalPerception::model(level, a.perception_off.clone());
+    Ok(if a.relative_depth { model.relative() } else { model })
 }
 
 /// "N scenes (size², seeds a..b)" of a configuration.

@@ -6,6 +6,7 @@
 mod denoise;
 mod planes;
 mod rectify;
+mod relative;
 
 use std::collections::BTreeMap;
 
@@ -21,6 +22,7 @@ use crate::{PipelineError, Result};
 pub use denoise::denoise_depth;
 pub use planes::{ransac_plane, ransac_vertical_plane};
 pub use rectify::{DepthWarp, measure_warp};
+pub use relative::{RelativeFit, metric_from_relative};
 
 /// Support tests (metres): a top and a bottom closer than this touch.
 pub const SUPPORT_EPSILON: f32 = 0.06;

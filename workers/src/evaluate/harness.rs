@@ -108,8 +108,32 @@ impl EvalPerception {
         EvalPerception::Model { level, model, off }
     }
 
-    pub fn describe(&self) -> String {
+    /// The same perception with its depth handed on as a relative model answers it (inverse
+    /// depth under an unknown scale and shift); exact perception becomes exactly that.
+    pub fn relative(self) -> EvalPerception {
         match self {
+            Self::Exact => EvalPerception::Model {
+                level: PerceptionLevel::Exact,
+                model: PerceptionModel {
+                    relative_depth: true,
+                    ..PerceptionModel::level(PerceptionLevel::Exact)
+                },
+                off: Vec::new(),
+            },
+            Self::Model { level, model, off } => EvalPerception::Model {
+                level,
+                model: PerceptionModel {
+                    relative_depth: true,
+                    ..model
+                },
+                off,
+            },
+            noise @ Self::Noise(_) => noise,
+        }
+    }
+
+    pub fn describe(&self) -> String {
+        let text = match self {
             Self::Exact => "exact perception".into(),
             Self::Noise(_) => "default perception noise".into(),
             Self::Model { level, off, .. } if off.is_empty() => format!("{level} perception"),
@@ -117,6 +141,10 @@ impl EvalPerception {
                 "{level} perception without {}",
                 off.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
             ),
+        };
+        match self {
+            Self::Model { model, .. } if model.relative_depth => format!("{text}, relative depth"),
+            _ => text,
         }
     }
 
@@ -436,7 +464,10 @@ impl<'a> Evaluation<'a> {
         let mut unrefined_scores = Vec::new();
         for s in 0..self.config.scenes {
             let scene = self.scene(s)?;
-            if !matches!(self.config.perception, EvalPerception::Exact) {
+            // A relative answer is no depth to score against the truth's.
+            if !matches!(self.config.perception, EvalPerception::Exact)
+                && scene.observation.provenance.depth_source != crate::guide::DepthSource::Relative
+            {
                 report
                     .depth_errors
                     .push(depth_error(&scene.observation.depth, &scene.guide.observation.depth));

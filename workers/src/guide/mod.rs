@@ -60,6 +60,10 @@ pub enum DepthSource {
     /// Estimated from the picture by a monocular model, or perturbed as such a model errs: its
     /// scale is a few per cent off.
     Estimated,
+    /// A relative (affine-invariant) model's answer: `depth` holds inverse depth up to an unknown
+    /// scale and shift (larger is nearer), which the pipeline recovers from the scene first
+    /// ([`crate::analysis::metric_from_relative`]).
+    Relative,
 }
 
 impl Observation {

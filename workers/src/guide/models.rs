@@ -148,17 +148,17 @@ impl ModelPerception {
         let mut backends = std::collections::BTreeMap::new();
         let mut timings = StageTimings::default();
         let mut backend = |stage: &str, what: String| backends.insert(stage.to_owned(), what);
-        let depth = match (&files.depth, &self.depth) {
+        let (depth, depth_source) = match (&files.depth, &self.depth) {
             (Some(path), _) => {
                 backend("depth", "files".into());
-                read_depth(path, width, height, limit)?
+                (read_depth(path, width, height, limit)?, DepthSource::File)
             }
             (None, Some(model)) => {
                 backend("depth", model.describe());
                 let t = Instant::now();
                 let depth = model.estimate(&picture)?;
                 timings.record(Stage::PerceptionDepth, t);
-                depth
+                (depth, model.answers())
             }
             (None, None) => {
                 return Err(missing(
@@ -230,11 +230,6 @@ impl ModelPerception {
                     .into(),
             )
         })?;
-        let depth_source = if files.depth.is_some() {
-            DepthSource::File
-        } else {
-            DepthSource::Estimated
-        };
         let provenance = ObservationProvenance {
             backends,
             depth_source,

@@ -181,6 +181,10 @@ pub struct PerceptionModel {
     pub confusion: f32,
     /// Chance that a label is outside the catalog's vocabulary.
     pub out_of_vocabulary: f32,
+    /// Hand the depth on as a relative model answers it: inverse depth under a random scale and
+    /// shift ([`to_relative`]), after every other depth error.
+    #[serde(default)]
+    pub relative_depth: bool,
 }
 
 /// Instances smaller than this are never split.
@@ -206,6 +210,7 @@ impl PerceptionModel {
             false_positives: 0.0,
             confusion: 0.0,
             out_of_vocabulary: 0.0,
+            relative_depth: false,
         };
         match level {
             PerceptionLevel::Exact => none,
@@ -225,6 +230,7 @@ impl PerceptionModel {
                 false_positives: 0.1,
                 confusion: 0.02,
                 out_of_vocabulary: 0.01,
+                relative_depth: false,
             },
             PerceptionLevel::Realistic => PerceptionModel {
                 depth_scale_sigma: 0.05,
@@ -242,6 +248,7 @@ impl PerceptionModel {
                 false_positives: 0.3,
                 confusion: 0.05,
                 out_of_vocabulary: 0.03,
+                relative_depth: false,
             },
             PerceptionLevel::Severe => PerceptionModel {
                 depth_scale_sigma: 0.10,
@@ -259,6 +266,7 @@ impl PerceptionModel {
                 false_positives: 1.0,
                 confusion: 0.10,
                 out_of_vocabulary: 0.08,
+                relative_depth: false,
             },
         }
     }
@@ -394,7 +402,35 @@ pub fn perturb(o: &Observation, model: &PerceptionModel, vocabulary: &Vocabulary
         // As a depth model's would be, the scale is no longer the scene's own.
         out.provenance.depth_source = super::DepthSource::Estimated;
     }
+    if model.relative_depth {
+        // Its own stream, so the other errors are the same with and without it.
+        to_relative(&mut out, &mut ChaCha8Rng::seed_from_u64(seed ^ 0x7265_6c61_7469_7665));
+    }
     out
+}
+
+/// Range of the relative answer's scale: any positive factor (log-uniform over two decades).
+const RELATIVE_SCALE: (f32, f32) = (0.5, 50.0);
+/// Range of its shift, as a share of the median inverse depth: Depth Anything V2's relative
+/// answers keep the far wall above zero and need not pass through it.
+const RELATIVE_SHIFT: (f32, f32) = (-0.2, 0.6);
+
+/// The depth as a relative (affine-invariant) model answers: `a/d + b·a·median(1/d)`, with `a`
+/// drawn from [`RELATIVE_SCALE`] and `b` from [`RELATIVE_SHIFT`]; unknown depth stays 0.
+pub fn to_relative(o: &mut Observation, rng: &mut ChaCha8Rng) {
+    let inverse: Vec<f32> = o.depth.iter().filter(|d| **d > 0.0).map(|d| 1.0 / d).collect();
+    if inverse.is_empty() {
+        return;
+    }
+    let centre = imaginarium_shared::geometry::linalg::median(inverse);
+    let a = rng.random_range(RELATIVE_SCALE.0.ln()..RELATIVE_SCALE.1.ln()).exp();
+    let b = rng.random_range(RELATIVE_SHIFT.0..RELATIVE_SHIFT.1) * a * centre;
+    tracing::debug!(scale = a, shift = b, "perception: relative depth drawn");
+    for d in o.depth.iter_mut().filter(|d| **d > 0.0) {
+        let p = a / *d + b;
+        *d = if p > 0.0 { p } else { 0.0 };
+    }
+    o.provenance.depth_source = super::DepthSource::Relative;
 }
 
 fn object_ids(o: &Observation) -> Vec<u32> {
@@ -799,6 +835,34 @@ mod tests {
         assert!((s - 1.0).abs() > 1e-3 && s > 0.5 && s < 2.0, "scale {s}");
         let lamp = 15 * 40 + 31;
         assert!((p.depth[lamp] - (s * 3.0 + t)).abs() < 1e-4);
+        assert_eq!(p.instances, o.instances);
+    }
+
+    #[test]
+    fn a_relative_answer_is_affine_in_inverse_depth() {
+        let o = scene();
+        let m = PerceptionModel {
+            relative_depth: true,
+            ..none()
+        };
+        let p = perturb(&o, &m, &vocabulary(), 3);
+        assert_eq!(p.provenance.depth_source, crate::guide::DepthSource::Relative);
+        // p = a/d + b: two pixels fix a and b, a third checks them.
+        let (x, y) = (
+            (p.depth[0], 1.0 / o.depth[0]),
+            (p.depth[15 * 40 + 31], 1.0 / o.depth[15 * 40 + 31]),
+        );
+        let a = (x.0 - y.0) / (x.1 - y.1);
+        let b = x.0 - a * x.1;
+        assert!((RELATIVE_SCALE.0..RELATIVE_SCALE.1).contains(&a), "scale {a}");
+        let centre = imaginarium_shared::geometry::linalg::median(
+            o.depth.iter().filter(|d| **d > 0.0).map(|d| 1.0 / d).collect(),
+        );
+        let share = b / (a * centre);
+        assert!((RELATIVE_SHIFT.0..RELATIVE_SHIFT.1).contains(&share), "shift {share}");
+        let k = 10 * 40 + 6;
+        assert!((p.depth[k] - (a / o.depth[k] + b)).abs() < 1e-3 * p.depth[k]);
+        // The other errors are drawn apart: with relative depth on, masks are the same.
         assert_eq!(p.instances, o.instances);
     }
 

@@ -42,7 +42,7 @@ impl SceneScale {
     pub fn applies_to(self, depth: DepthSource) -> bool {
         match self {
             SceneScale::Off => false,
-            SceneScale::WhereEstimated => depth == DepthSource::Estimated,
+            SceneScale::WhereEstimated => matches!(depth, DepthSource::Estimated | DepthSource::Relative),
             SceneScale::On => true,
         }
     }
@@ -70,7 +70,7 @@ impl Calibration {
             // scenes' common error is 2.5 % under `--perception realistic` and 1.2 % under
             // `--noise`; 1.5 % serves both. A depth model's scale is a few per cent off anyway, so
             // a 1 % correction is still one.
-            DepthSource::Estimated => Calibration {
+            DepthSource::Estimated | DepthSource::Relative => Calibration {
                 fit_shortfall: 0.015,
                 min_correction: 0.01,
             },

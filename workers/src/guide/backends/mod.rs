@@ -20,6 +20,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::Result;
+use crate::guide::DepthSource;
 
 /// The guide picture a backend sees: sRGB, row-major from the top.
 pub struct Picture<'a> {
@@ -52,8 +53,14 @@ impl Picture<'_> {
 pub trait DepthEstimator: Send + Sync {
     /// What `provenance.backends.depth` records: the backend, the model file and its hash.
     fn describe(&self) -> String;
-    /// Metres along the optical axis per pixel of the picture; 0 where the model gave nothing usable.
+    /// Per pixel of the picture, what [`DepthEstimator::answers`] says; 0 where the model gave
+    /// nothing usable.
     fn estimate(&self, picture: &Picture<'_>) -> Result<Vec<f32>>;
+    /// What the answer is: metres along the optical axis ([`DepthSource::Estimated`]) or a
+    /// relative model's inverse depth up to scale and shift ([`DepthSource::Relative`]).
+    fn answers(&self) -> DepthSource {
+        DepthSource::Estimated
+    }
 }
 
 /// One object a segmenter found.

@@ -4,8 +4,10 @@
 //! picture is resized to the model's input (stretched, or keeping its aspect at a multiple of the
 //! patch size for models with dynamic input), and the answer bilinearly back to the picture.
 //!
-//! Only metric output is read: a relative (affine-invariant) model needs its scale and shift from
-//! the scene, which no backend here estimates yet, so such an export is refused by `output_kind`.
+//! `output_kind = "relative"` reads a relative (affine-invariant) export — Depth Anything V2's
+//! relative models, MiDaS — whose answer is inverse depth up to an unknown scale and shift: the
+//! pipeline makes it metric from the room's angles and the objects' heights
+//! (`crate::analysis::metric_from_relative`).
 
 use std::path::{Path, PathBuf};
 
@@ -15,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use super::onnx_model::{ExecutionProvider, OnnxModel, Tensor};
 use super::{DepthEstimator, Picture};
+use crate::guide::DepthSource;
 use crate::{PipelineError, Result};
 
 /// ImageNet normalisation, what DINOv2-based depth models were trained with.
@@ -40,6 +43,9 @@ pub enum DepthOutput {
     /// Depth along the optical axis, `unit_m` metres per unit.
     #[default]
     Metric,
+    /// Inverse depth up to an unknown scale and shift (larger is nearer); `unit_m` and
+    /// `max_depth_m` do not apply.
+    Relative,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -232,7 +238,10 @@ impl OnnxDepth {
         } else {
             resize_bilinear(&out.data, ow, oh, width as usize, height as usize)
         };
-        let (unit, max) = (self.config.unit_m, self.config.max_depth_m);
+        let (unit, max) = match self.config.output_kind {
+            DepthOutput::Metric => (self.config.unit_m, self.config.max_depth_m),
+            DepthOutput::Relative => (1.0, f32::MAX),
+        };
         Ok(map
             .into_iter()
             .map(|v| {
@@ -286,6 +295,13 @@ impl DepthEstimator for OnnxDepth {
         }
         Ok(depth)
     }
+
+    fn answers(&self) -> DepthSource {
+        match self.config.output_kind {
+            DepthOutput::Metric => DepthSource::Estimated,
+            DepthOutput::Relative => DepthSource::Relative,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -324,7 +340,9 @@ mod tests {
         assert!(c.check().is_err());
         let e = toml::from_str::<OnnxDepthConfig>("model = 'm.onnx'\nouput = 'x'").unwrap_err();
         assert!(e.to_string().contains("ouput"), "{e}");
-        let e = toml::from_str::<OnnxDepthConfig>("model = 'm.onnx'\noutput_kind = 'relative'").unwrap_err();
+        let relative = toml::from_str::<OnnxDepthConfig>("model = 'm.onnx'\noutput_kind = 'relative'").unwrap();
+        assert_eq!(relative.output_kind, DepthOutput::Relative);
+        let e = toml::from_str::<OnnxDepthConfig>("model = 'm.onnx'\noutput_kind = 'disparity'").unwrap_err();
         assert!(e.to_string().contains("metric"), "{e}");
     }
 }
