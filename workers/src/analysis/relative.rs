@@ -53,7 +53,7 @@ pub struct RelativeFit {
     pub planes: usize,
     /// Mean angle (degrees) the room's right angles and parallels are off at the chosen shift.
     pub angle_error_deg: f32,
-    /// Objects whose heights fixed the scale; 0: the camera-height prior did.
+    /// Objects whose heights fixed the scale (their weighted median); 0: the camera-height prior did.
     pub objects: usize,
 }
 
@@ -74,7 +74,7 @@ const MAX_DEPTH_M: f32 = 50.0;
 
 /// The observation with the relative model's inverse depth made metric, and what was found. Its
 /// depth source becomes [`DepthSource::Estimated`]: what follows treats it as a metric model's.
-/// `category_heights` is the typical height (m) of each catalog category.
+/// `category_heights` is the typical (median) height in metres of each catalog category's assets.
 pub fn metric_from_relative(
     o: &Observation,
     category_heights: &BTreeMap<String, f32>,
@@ -178,7 +178,7 @@ pub fn metric_from_relative(
             .map(|(x, y, p)| unit_height + up.dot(Vec3::new(x, y, 1.0) / (p + shift)))
     });
     let (metres_per_unit, objects) = if ratios.len() >= MIN_HEIGHT_OBJECTS {
-        (median(ratios.clone()), ratios.len())
+        (weighted_median(&ratios).exp(), ratios.len())
     } else {
         (CAMERA_HEIGHT_PRIOR_M / unit_height, 0)
     };
@@ -263,13 +263,17 @@ fn best_shift(cost: &impl Fn(f32) -> f32, far: f32) -> f32 {
     shift_at(0.5 * (a + b))
 }
 
-/// Each object standing on the floor that the image does not cut off: its category's typical
-/// height over the height its pixels reach (`height_of` a pixel, in the fit's units).
+/// Each object the image does not cut off, as (log of its category's typical height over the
+/// height its pixels show, weight) — `height_of` a pixel is in the fit's units. An object standing
+/// on the floor shows its height as its top and counts fully; any other (on a table, on a wall) as
+/// its top less its bottom, which an edge in front may hide, and counts [`NOT_STANDING_WEIGHT`].
+/// (Weighting by how much a category's assets vary, or letting a category's objects share one
+/// vote, made the scale worse on seed set 0: docs/benchmarks.md.)
 fn object_height_ratios(
     o: &Observation,
     category_heights: &BTreeMap<String, f32>,
     height_of: impl Fn(usize) -> Option<f32>,
-) -> Vec<f32> {
+) -> Vec<(f32, f32)> {
     let (w, h) = (o.width as usize, o.height as usize);
     let mut heights: BTreeMap<u32, Vec<f32>> = BTreeMap::new();
     let mut cut_off = std::collections::BTreeSet::new();
@@ -289,13 +293,36 @@ fn object_height_ratios(
         .into_iter()
         .filter(|(id, hs)| !cut_off.contains(id) && hs.len() >= 50)
         .filter_map(|(id, mut hs)| {
-            let real = *category_heights.get(o.labels.get(&id)?)?;
+            let typical = *category_heights.get(o.labels.get(&id)?)?;
             hs.sort_by(f32::total_cmp);
             let (bottom, top) = (hs[hs.len() / 50], hs[hs.len() - 1 - hs.len() / 50]);
-            // Standing on the floor: its lowest points near the floor, well below its top.
-            (top > 0.0 && bottom < 0.15 * top && real >= 0.1).then(|| real / top)
+            let (shown, weight) = if bottom < 0.15 * top {
+                (top, 1.0)
+            } else {
+                (top - bottom, NOT_STANDING_WEIGHT)
+            };
+            (shown > 0.0 && typical >= 0.1).then(|| ((typical / shown).ln(), weight))
         })
         .collect()
+}
+
+/// The weight of an object that does not stand on the floor, against one that does (chosen on
+/// seed set 0 among 0, ½ and 1).
+const NOT_STANDING_WEIGHT: f32 = 0.5;
+
+/// The value at half the total weight of `(value, weight)` pairs.
+fn weighted_median(pairs: &[(f32, f32)]) -> f32 {
+    let mut sorted = pairs.to_vec();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let half = 0.5 * sorted.iter().map(|p| p.1).sum::<f32>();
+    let mut seen = 0.0;
+    for &(value, weight) in &sorted {
+        seen += weight;
+        if seen >= half {
+            return value;
+        }
+    }
+    sorted.last().map_or(0.0, |p| p.0)
 }
 
 /// The plane of most inliers (relative tolerance [`PLANE_TOLERANCE`]) among `pixels` (x, y, p),
