@@ -423,7 +423,7 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
         depth: Some(DepthBackendConfig::Onnx(OnnxDepthConfig {
             input_size: [256, 256],
             output_kind: DepthOutput::Relative,
-            runtime: Some(runtime()),
+            runtime: Some(self::runtime()),
             ..OnnxDepthConfig::new(&relative_model)
         })),
         ..config.clone()
