@@ -411,8 +411,32 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
     assert_eq!(backends["labels"], "catalog vocabulary");
     assert_eq!(from_files.provenance.backends["depth"], "files");
 
-    // A relative model's answer for the same picture (inverse depth under a scale and shift):
-    // made metric from the room and the objects, the layout lands near the exact files'.
+    a_relative_answer_lands_near_the_exact_layout(dir, &config, &records, fov, &pipeline, &from_files);
+
+    // Without a model or a file for a stage, the error says what to add or configure.
+    let none = ModelPerception::with_vocabulary(&PerceptionConfig::default(), Vocabulary::builtin()).unwrap();
+    let e = none
+        .perceive(&ImageGuideFiles {
+            image: dir.join("guide.png"),
+            fov_deg: Some(60.0),
+            ..Default::default()
+        })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--depth FILE") && e.contains("[perception.depth]"), "{e}");
+}
+
+/// A relative model's answer for the guide in `dir` (inverse depth under a scale and shift),
+/// segmented as `config` does: made metric from the room and the objects, the layout lands near
+/// the exact files' (`from_files`).
+fn a_relative_answer_lands_near_the_exact_layout(
+    dir: &Path,
+    config: &PerceptionConfig,
+    records: &[imaginarium_shared::asset::AssetRecord],
+    fov: f32,
+    pipeline: &Pipeline,
+    from_files: &imaginarium_shared::layout::Layout,
+) {
     let relative_model = dir.join("depth-relative.onnx");
     make(&[
         Path::new("depth-memorised-relative"),
@@ -423,12 +447,12 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
         depth: Some(DepthBackendConfig::Onnx(OnnxDepthConfig {
             input_size: [256, 256],
             output_kind: DepthOutput::Relative,
-            runtime: Some(self::runtime()),
+            runtime: Some(runtime()),
             ..OnnxDepthConfig::new(&relative_model)
         })),
         ..config.clone()
     };
-    let relative = ModelPerception::with_vocabulary(&relative_config, Vocabulary::for_records(&records))
+    let relative = ModelPerception::with_vocabulary(&relative_config, Vocabulary::for_records(records))
         .unwrap()
         .perceive(&ImageGuideFiles {
             image: dir.join("guide.png"),
@@ -458,18 +482,6 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
     assert!(offsets.len() + 1 >= from_files.objects.len(), "objects lost");
     offsets.sort_by(f32::total_cmp);
     assert!(offsets[offsets.len() / 2] < 0.15, "{offsets:?}");
-
-    // Without a model or a file for a stage, the error says what to add or configure.
-    let none = ModelPerception::with_vocabulary(&PerceptionConfig::default(), Vocabulary::builtin()).unwrap();
-    let e = none
-        .perceive(&ImageGuideFiles {
-            image: dir.join("guide.png"),
-            fov_deg: Some(60.0),
-            ..Default::default()
-        })
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("--depth FILE") && e.contains("[perception.depth]"), "{e}");
 }
 
 #[test]
