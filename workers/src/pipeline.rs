@@ -181,38 +181,33 @@ impl Pipeline {
                 });
             }
             // The depth's scale from the retrieved assets' real heights: a quick pass (retrieval
-            // and templates, no depth fit), then the scene again on corrected depth where it is off
-            // — and once more where the correction was large (a relative model's first guess of
-            // the scale), since the analysis and retrieval it came from saw the scene that far off.
+            // and templates, no depth fit), then the scene again on corrected depth where it is off.
             let quick = ReconstructOptions {
                 depth_fit: false,
                 groups: false,
                 ..self.options
             };
-            for _ in 0..MAX_DEPTH_SCALE_ROUNDS {
-                let (probe, probe_choices) = reconstruct(
-                    &current,
-                    &analysis,
-                    &self.index,
-                    &self.shapes,
-                    &quick,
-                    Provenance::default(),
-                )?;
-                let evidence =
-                    crate::reconstruct::height_evidence(&current, &analysis, &probe, &probe_choices, &self.index);
-                for e in &evidence {
-                    tracing::debug!(
-                        seed,
-                        observed_m = e.observed_m,
-                        real_m = e.real_m,
-                        depth_m = e.depth_m,
-                        score = e.retrieval_score,
-                        "depth scale evidence"
-                    );
-                }
-                let Some(c) = crate::reconstruct::depth_scale::estimate(&evidence) else {
-                    break;
-                };
+            let (probe, probe_choices) = reconstruct(
+                &current,
+                &analysis,
+                &self.index,
+                &self.shapes,
+                &quick,
+                Provenance::default(),
+            )?;
+            let evidence =
+                crate::reconstruct::height_evidence(&current, &analysis, &probe, &probe_choices, &self.index);
+            for e in &evidence {
+                tracing::debug!(
+                    seed,
+                    observed_m = e.observed_m,
+                    real_m = e.real_m,
+                    depth_m = e.depth_m,
+                    score = e.retrieval_score,
+                    "depth scale evidence"
+                );
+            }
+            if let Some(c) = crate::reconstruct::depth_scale::estimate(&evidence) {
                 tracing::debug!(
                     seed,
                     scale = c.scale,
@@ -222,17 +217,10 @@ impl Pipeline {
                 );
                 current = crate::reconstruct::corrected_depth(&current, &c);
                 analysis = analyse(&current, &self.priors, seed)?;
-                // (d − t₁)/s₁ corrected again by (s₂, t₂) is (d − t₁ − s₁·t₂)/(s₁·s₂).
-                let before = depth_correction.unwrap_or(DepthCorrection::IDENTITY);
                 depth_correction = Some(DepthCorrection {
-                    scale: before.scale * c.scale,
-                    shift_m: before.shift_m + before.scale * c.shift_m,
-                    objects: c.objects,
-                    warp: before.warp,
+                    warp: depth_correction.and_then(|d| d.warp),
+                    ..c
                 });
-                if c.scale.ln().abs() < LARGE_DEPTH_SCALE_CORRECTION {
-                    break;
-                }
             }
         }
         let observation = &current;
@@ -292,12 +280,6 @@ impl Pipeline {
         })
     }
 }
-
-/// Most rounds of the depth-scale correction.
-const MAX_DEPTH_SCALE_ROUNDS: usize = 3;
-/// A correction (|ln scale|) beyond which the scene is corrected again: the analysis and retrieval
-/// it came from saw the scene that far off (10 %).
-const LARGE_DEPTH_SCALE_CORRECTION: f32 = 0.1;
 
 /// The median height (m) of each category's assets: what an object of the category is expected to
 /// measure before its asset is retrieved.

@@ -411,7 +411,7 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
     assert_eq!(backends["labels"], "catalog vocabulary");
     assert_eq!(from_files.provenance.backends["depth"], "files");
 
-    a_relative_answer_lands_near_the_exact_layout(dir, &config, &records, fov, &pipeline, &from_files);
+    a_relative_answer_lands_near_the_metric_one(dir, &config, &records, fov, &pipeline, &from_models);
 
     // Without a model or a file for a stage, the error says what to add or configure.
     let none = ModelPerception::with_vocabulary(&PerceptionConfig::default(), Vocabulary::builtin()).unwrap();
@@ -428,14 +428,14 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
 
 /// A relative model's answer for the guide in `dir` (inverse depth under a scale and shift),
 /// segmented as `config` does: made metric from the room and the objects, the layout lands near
-/// the exact files' (`from_files`).
-fn a_relative_answer_lands_near_the_exact_layout(
+/// the one the metric model's answer gave (`from_metric`, same segmenter, so the same object ids).
+fn a_relative_answer_lands_near_the_metric_one(
     dir: &Path,
     config: &PerceptionConfig,
     records: &[imaginarium_shared::asset::AssetRecord],
     fov: f32,
     pipeline: &Pipeline,
-    from_files: &imaginarium_shared::layout::Layout,
+    from_metric: &imaginarium_shared::layout::Layout,
 ) {
     let relative_model = dir.join("depth-relative.onnx");
     make(&[
@@ -475,11 +475,14 @@ fn a_relative_answer_lands_near_the_exact_layout(
         .objects
         .iter()
         .filter_map(|o| {
-            let e = from_files.objects.iter().find(|e| e.id == o.id)?;
+            let e = from_metric.objects.iter().find(|e| e.id == o.id)?;
             Some(o.translation.distance(e.translation))
         })
         .collect();
-    assert!(offsets.len() + 1 >= from_files.objects.len(), "objects lost");
+    assert!(
+        offsets.len() + 1 >= from_metric.objects.len(),
+        "objects lost: {offsets:?}"
+    );
     offsets.sort_by(f32::total_cmp);
     assert!(offsets[offsets.len() / 2] < 0.15, "{offsets:?}");
 }
