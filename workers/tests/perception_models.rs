@@ -461,6 +461,11 @@ fn a_relative_answer_lands_near_the_metric_one(
         })
         .unwrap();
     assert_eq!(relative.provenance.depth_source, DepthSource::Relative);
+    // Written out, the answer is no depth in millimetres and is not named as one.
+    let written = tempfile::tempdir().unwrap();
+    imaginarium_workers::output::write_observation(written.path(), &relative).unwrap();
+    assert!(written.path().join("guide_inverse_depth.png").is_file());
+    assert!(!written.path().join("guide_depth.png").exists());
     let (from_relative, _) = pipeline.run(&relative, 5, "relative").unwrap();
     assert!(
         from_relative

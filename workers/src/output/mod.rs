@@ -46,12 +46,24 @@ pub fn write_ids_png(path: &Path, width: u32, height: u32, ids: &[u32]) -> Resul
 
 /// `guide.png` (RGB), `guide_depth.png` (16-bit, millimetres, 0 = unknown), `guide_instances.png`
 /// (16-bit instance ids) and `guide_labels.json` (id → category): the formats `reconstruct` reads.
+/// A relative model's answer holds no millimetres: it is written as `guide_inverse_depth.png`
+/// instead, its largest value at 65535.
 pub fn write_observation(dir: &Path, o: &Observation) -> Result<()> {
     let rgb: Vec<u8> = o.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
     let image = image::RgbImage::from_raw(o.width, o.height, rgb)
         .ok_or_else(|| PipelineError::Other("image size mismatch".into()))?;
     write_atomic(&dir.join("guide.png"), &png(&image.into())?)?;
-    write_depth_png(&dir.join("guide_depth.png"), o.width, o.height, &o.depth)?;
+    if o.provenance.depth_source == crate::guide::DepthSource::Relative {
+        let top = o.depth.iter().copied().filter(|v| v.is_finite()).fold(0.0f32, f32::max);
+        let scaled: Vec<f32> = o
+            .depth
+            .iter()
+            .map(|v| v / top.max(f32::MIN_POSITIVE) * 65.535)
+            .collect();
+        write_depth_png(&dir.join("guide_inverse_depth.png"), o.width, o.height, &scaled)?;
+    } else {
+        write_depth_png(&dir.join("guide_depth.png"), o.width, o.height, &o.depth)?;
+    }
     write_ids_png(&dir.join("guide_instances.png"), o.width, o.height, &o.instances)?;
     let labels = serde_json::json!({
         "labels": o.labels,
