@@ -315,16 +315,14 @@ fn perception(a: &EvalArgs) -> anyhow::Result<EvalPerception> {
     if a.noise {
         return Ok(EvalPerception::Noise(Default::default()));
     }
-    let Some(level) = a.perception else {
-        anyhow::ensure!(a.perception_off.is_empty(), "--perception-off needs --perception");
-        return Ok(if a.relative_depth {
-            EvalPerception::Exact.relative()
-        } else {
+    let seen = match a.perception {
+        Some(level) => EvalPerception::model(level, a.perception_off.clone()),
+        None => {
+            anyhow::ensure!(a.perception_off.is_empty(), "--perception-off needs --perception");
             EvalPerception::Exact
-        });
+        }
     };
-    let model = EvalPerception::model(level, a.perception_off.clone());
-    Ok(if a.relative_depth { model.relative() } else { model })
+    Ok(if a.relative_depth { seen.relative() } else { seen })
 }
 
 /// "N scenes (size², seeds a..b)" of a configuration.

@@ -89,14 +89,19 @@ pub fn metric_from_relative(
             o.height
         )));
     }
-    let known: Vec<f32> = o.depth.iter().copied().filter(|p| *p > 0.0 && p.is_finite()).collect();
+    let mut known: Vec<f32> = o.depth.iter().copied().filter(|p| *p > 0.0 && p.is_finite()).collect();
     if known.len() < n / 100 + 3 {
         return Err(PipelineError::Input(format!(
             "the relative depth has an answer at only {} of {n} pixels",
             known.len()
         )));
     }
+    // The farthest pixels (the 0.5 % of least inverse depth) bound the shift from below: inverse
+    // depth must stay positive.
+    let far_at = known.len() / 200;
+    let farthest = *known.select_nth_unstable_by(far_at, f32::total_cmp).1;
     let centre = median(known);
+    let far = farthest / centre;
     let w = o.width as usize;
     let k = &o.intrinsics;
     let pixel = |i: usize| -> Option<(f32, f32, f32)> {
@@ -151,15 +156,6 @@ pub fn metric_from_relative(
     }
     let ceiling = fit_plane(&of_label("ceiling"), &mut rng, |_| true);
 
-    // The shift is bounded below by the farthest pixels (inverse depth must stay positive).
-    let mut normalised: Vec<f32> = o
-        .depth
-        .iter()
-        .filter(|p| **p > 0.0 && p.is_finite())
-        .map(|p| p / centre)
-        .collect();
-    let far_at = normalised.len() / 200;
-    let far = *normalised.select_nth_unstable_by(far_at, f32::total_cmp).1;
     let cost = |shift: f32| room_angle_cost(&floor, &walls, ceiling.as_ref(), shift);
     let planes = walls.len() + usize::from(ceiling.is_some());
     let shift = if planes == 0 { 0.0 } else { best_shift(&cost, far) };
@@ -274,16 +270,11 @@ fn object_height_ratios(
     category_heights: &BTreeMap<String, f32>,
     height_of: impl Fn(usize) -> Option<f32>,
 ) -> Vec<(f32, f32)> {
-    let (w, h) = (o.width as usize, o.height as usize);
+    let cut_off = o.cut_off_instances();
     let mut heights: BTreeMap<u32, Vec<f32>> = BTreeMap::new();
-    let mut cut_off = std::collections::BTreeSet::new();
     for (i, &id) in o.instances.iter().enumerate() {
         if id == 0 {
             continue;
-        }
-        let (x, y) = (i % w, i / w);
-        if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-            cut_off.insert(id);
         }
         if let Some(z) = height_of(i) {
             heights.entry(id).or_default().push(z);

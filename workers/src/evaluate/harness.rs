@@ -111,24 +111,22 @@ impl EvalPerception {
     /// The same perception with its depth handed on as a relative model answers it (inverse
     /// depth under an unknown scale and shift); exact perception becomes exactly that.
     pub fn relative(self) -> EvalPerception {
-        match self {
-            Self::Exact => EvalPerception::Model {
-                level: PerceptionLevel::Exact,
-                model: PerceptionModel {
-                    relative_depth: true,
-                    ..PerceptionModel::level(PerceptionLevel::Exact)
-                },
-                off: Vec::new(),
+        let (level, model, off) = match self {
+            Self::Exact => (
+                PerceptionLevel::Exact,
+                PerceptionModel::level(PerceptionLevel::Exact),
+                Vec::new(),
+            ),
+            Self::Model { level, model, off } => (level, model, off),
+            noise @ Self::Noise(_) => return noise,
+        };
+        EvalPerception::Model {
+            level,
+            model: PerceptionModel {
+                relative_depth: true,
+                ..model
             },
-            Self::Model { level, model, off } => EvalPerception::Model {
-                level,
-                model: PerceptionModel {
-                    relative_depth: true,
-                    ..model
-                },
-                off,
-            },
-            noise @ Self::Noise(_) => noise,
+            off,
         }
     }
 

@@ -67,6 +67,20 @@ pub enum DepthSource {
 }
 
 impl Observation {
+    /// Instance ids with a pixel on the image's border: objects the image cuts off, whose
+    /// visible size is no measure of their real one.
+    pub fn cut_off_instances(&self) -> std::collections::BTreeSet<u32> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let mut cut_off = std::collections::BTreeSet::new();
+        for (i, &id) in self.instances.iter().enumerate() {
+            let (x, y) = (i % w, i / w);
+            if id != 0 && (x == 0 || y == 0 || x + 1 == w || y + 1 == h) {
+                cut_off.insert(id);
+            }
+        }
+        cut_off
+    }
+
     /// Pixels per instance id, for ids `0..n`.
     pub fn pixel_counts(&self, n: usize) -> Vec<usize> {
         let mut counts = vec![0usize; n];

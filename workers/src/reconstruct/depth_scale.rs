@@ -222,14 +222,7 @@ pub fn height_evidence(
     index: &AssetIndex,
 ) -> Vec<HeightEvidence> {
     let score_of: HashMap<u32, f32> = choices.iter().map(|c| (c.instance, c.retrieval_score)).collect();
-    let (w, h) = (o.width as usize, o.height as usize);
-    let mut cut_off = std::collections::HashSet::new();
-    for (i, &id) in o.instances.iter().enumerate() {
-        let (x, y) = (i % w, i / w);
-        if id != 0 && (x == 0 || y == 0 || x + 1 == w || y + 1 == h) {
-            cut_off.insert(id);
-        }
-    }
+    let cut_off = o.cut_off_instances();
     let placed: HashMap<&str, &PlacedObject> = layout.objects.iter().map(|p| (p.id.as_str(), p)).collect();
     let category_number: HashMap<&str, u32> = {
         let mut names: Vec<&str> = index.assets.iter().map(|a| a.meta.category.as_str()).collect();
