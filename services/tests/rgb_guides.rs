@@ -54,13 +54,19 @@ fn make_model(args: &[&Path]) {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
-/// Writes models that have memorised the guide in `guide` into `dir` (`depth.onnx`, `seg.onnx`)
+/// Writes models that have memorised the guide in `guide` into `dir` (`depth.onnx`, its relative
+/// twin `depth-relative.onnx`, `seg.onnx`)
 /// and returns the guide camera's vertical field of view in degrees.
 fn memorise(guide: &Path, dir: &Path) -> f64 {
     make_model(&[
         Path::new("depth-memorised"),
         &guide.join("guide_depth.png"),
         &dir.join("depth.onnx"),
+    ]);
+    make_model(&[
+        Path::new("depth-memorised-relative"),
+        &guide.join("guide_depth.png"),
+        &dir.join("depth-relative.onnx"),
     ]);
     make_model(&[
         Path::new("yolo-seg-memorised"),
@@ -97,8 +103,136 @@ min_mask_pixels = 1
 
 [perception.camera]
 fov_deg = {fov}
+
+[perception.profiles.relative.depth]
+backend = "onnx"
+model = "depth-relative.onnx"
+input_size = [256, 256]
+output_kind = "relative"
 "#
     )
+}
+
+/// Every object of `reference` but at most one is in `got` (by id, same asset), and their median
+/// offset is under 15 cm: what a relative answer made metric from the scene must give.
+fn lies_near(got: &serde_json::Value, reference: &serde_json::Value, what: &str) {
+    let objects = |l: &serde_json::Value| l["objects"].as_array().unwrap().clone();
+    let reference = objects(reference);
+    let mut offsets: Vec<f64> = objects(got)
+        .iter()
+        .filter_map(|o| {
+            let e = reference.iter().find(|e| e["id"] == o["id"])?;
+            assert_eq!(o["asset_id"], e["asset_id"], "{what}");
+            let d = |i: usize| o["translation"][i].as_f64().unwrap() - e["translation"][i].as_f64().unwrap();
+            Some((d(0).powi(2) + d(1).powi(2) + d(2).powi(2)).sqrt())
+        })
+        .collect();
+    assert!(
+        offsets.len() + 1 >= reference.len(),
+        "{what}: objects lost: {offsets:?}"
+    );
+    offsets.sort_by(f64::total_cmp);
+    assert!(offsets[offsets.len() / 2] < 0.15, "{what}: {offsets:?}");
+    assert!(
+        got["provenance"]["violations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|v| v.as_str().unwrap().contains("relative depth made metric")),
+        "{what}: {}",
+        got["provenance"]["violations"]
+    );
+}
+
+/// A relative depth model picked by a job's `options.perception`, and a relative answer written
+/// by `perturb --relative-depth` and read by `reconstruct --relative-depth`, land near the layouts
+/// of the default models (`from_picture`, same segmenter) and of the guide's own files
+/// (`from_files`, same masks); a procedural job asking for a profile fails for good, saying why.
+fn relative_depth_by_profile_and_by_file(
+    dir: &Path,
+    catalog: &Path,
+    index: &Path,
+    from_picture: &serde_json::Value,
+    from_files: &serde_json::Value,
+) {
+    let mut by_profile = common::generate_job("relative-profile", "unused", 3);
+    by_profile.spec = imaginarium_shared::job::JobSpec::Generate {
+        prompt: None,
+        guide_image: Some("room.png".into()),
+    };
+    by_profile.options.perception = Some("relative".into());
+    std::fs::write(dir.join("profile.jsonl"), serde_json::to_string(&by_profile).unwrap()).unwrap();
+    let args = [
+        "run",
+        "--jsonl",
+        "profile.jsonl",
+        "--dataset",
+        "dataset-profile",
+        "--input-root",
+        ".",
+    ];
+    common::succeeded(args, imaginarium(dir, catalog, index, &args));
+    let picked = layout(&dir.join("dataset-profile/scenes/relative-profile"));
+    assert_eq!(picked["provenance"]["backends"]["profile"], "relative");
+    assert!(
+        picked["provenance"]["backends"]["depth"]
+            .as_str()
+            .unwrap()
+            .starts_with("onnx depth-relative.onnx blake3:")
+    );
+    lies_near(&picked, from_picture, "options.perception = relative");
+
+    let mut composed = common::generate_job("composed-with-profile", "a bedroom", 3);
+    composed.options.perception = Some("relative".into());
+    std::fs::write(dir.join("composed.jsonl"), serde_json::to_string(&composed).unwrap()).unwrap();
+    let out = imaginarium(
+        dir,
+        catalog,
+        index,
+        &["run", "--jsonl", "composed.jsonl", "--dataset", "dataset-composed"],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("profiles apply to image and http-images guides"),
+        "{err}"
+    );
+
+    let perturbed = Command::new(common::exe())
+        .args([
+            "perturb",
+            "procedural",
+            "--out",
+            "relative-guide",
+            "--level",
+            "exact",
+            "--relative-depth",
+        ])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    let said = common::succeeded(["perturb"], perturbed);
+    assert!(said.contains("relative answer"), "{said}");
+    let rel = |f: &str| format!("relative-guide/{f}");
+    let args = [
+        "reconstruct",
+        "--image",
+        &rel("guide.png"),
+        "--depth",
+        &rel("guide_inverse_depth.png"),
+        "--relative-depth",
+        "--instances",
+        &rel("guide_instances.png"),
+        "--labels",
+        &rel("guide_labels.json"),
+        "--seed",
+        "3",
+        "--out",
+        "from_relative_file",
+    ];
+    common::succeeded(args, imaginarium(dir, catalog, index, &args));
+    let from_file = layout(&dir.join("from_relative_file"));
+    assert_eq!(from_file["provenance"]["backends"]["depth"], "files (relative)");
+    lies_near(&from_file, from_files, "reconstruct --relative-depth");
 }
 
 /// Queue jobs choose among the worker's guide sources: the default (procedural) and the image
@@ -184,7 +318,8 @@ fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
         "--out",
         "from_files",
     ]);
-    let expected = placed(&layout(&dir.join("from_files")));
+    let from_files = layout(&dir.join("from_files"));
+    let expected = placed(&from_files);
     assert!(expected.len() >= 3, "{expected:?}");
 
     // The picture alone.
@@ -250,6 +385,7 @@ fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
     }
 
     let drawn_job = queue_jobs_choose_their_guide_source(dir, &catalog, &index, prompt, &drawn);
+    relative_depth_by_profile_and_by_file(dir, &catalog, &index, &from_picture, &from_files);
 
     // Without the models, the same picture is refused with what to configure.
     std::fs::remove_file(dir.join("imaginarium.toml")).unwrap();

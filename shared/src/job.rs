@@ -105,6 +105,33 @@ pub enum PromptGuide {
     HttpImages,
 }
 
+/// What a guide's depth map holds.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, schemars::JsonSchema,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum DepthKind {
+    /// Metres along the optical axis (a 16-bit PNG in millimetres; a metric model's answer).
+    #[default]
+    Metric,
+    /// A relative (affine-invariant) model's inverse depth under an unknown scale and shift: an 8-
+    /// or 16-bit PNG, larger is nearer, 0 where there is no answer. Scale and shift are found from
+    /// the scene.
+    Relative,
+}
+
+/// Longest name of a configured perception profile.
+pub const MAX_PROFILE_NAME: usize = 64;
+
+/// Whether `name` may name a perception profile: 1–64 of `[a-z0-9_-]`.
+pub fn is_profile_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= MAX_PROFILE_NAME
+        && name
+            .chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-' || c == '_')
+}
+
 /// What a job may tune. Unknown keys are refused (a misspelt option must not be silently ignored).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -121,6 +148,9 @@ pub struct JobOptions {
     pub instances: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub labels: Option<String>,
+    /// What `depth` holds (metric millimetres when unset).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_kind: Option<DepthKind>,
     /// A user guide's vertical field of view when its labels file has no intrinsics, within
     /// [`JOB_FOV_RANGE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -130,6 +160,11 @@ pub struct JobOptions {
     /// unset).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub guide: Option<PromptGuide>,
+    /// The perception profile (`[perception.profiles.NAME]` of the worker's configuration) that
+    /// sees an image or http-images guide; the worker's default backends when unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(regex(pattern = r"^[a-z0-9_-]{1,64}$"))]
+    pub perception: Option<String>,
 }
 
 impl JobOptions {
@@ -152,6 +187,20 @@ impl JobOptions {
             return Err(Error::invalid(
                 "options.fov_deg",
                 format!("{fov}° is outside {}..={}°", JOB_FOV_RANGE.start(), JOB_FOV_RANGE.end()),
+            ));
+        }
+        if let Some(profile) = &self.perception
+            && !is_profile_name(profile)
+        {
+            return Err(Error::invalid(
+                "options.perception",
+                format!("'{profile}' must be 1-{MAX_PROFILE_NAME} of [a-z0-9_-]"),
+            ));
+        }
+        if self.depth_kind.is_some() && self.depth.is_none() {
+            return Err(Error::invalid(
+                "options.depth_kind",
+                "says what options.depth holds, which is not given",
             ));
         }
         Ok(())
@@ -244,6 +293,32 @@ mod tests {
         )
         .unwrap();
         assert!(shard.validate().is_err());
+    }
+
+    #[test]
+    fn depth_kind_and_perception_profile_are_checked() {
+        let job = |options: &str| -> Job {
+            serde_json::from_str(&format!(
+                r#"{{"version":1,"job_id":"x","kind":"generate","guide_image":"g.png","seed":0,"output":"o","options":{options}}}"#
+            ))
+            .unwrap()
+        };
+        let ok = job(r#"{"depth":"d.png","depth_kind":"relative","perception":"small-gpu_2"}"#);
+        ok.validate().unwrap();
+        assert_eq!(ok.options.depth_kind, Some(DepthKind::Relative));
+        let e = job(r#"{"depth_kind":"metric"}"#).validate().unwrap_err().to_string();
+        assert!(e.contains("options.depth_kind"), "{e}");
+        for bad in ["", "Fast", "a b", "../x"] {
+            let e = job(&format!(r#"{{"perception":"{bad}"}}"#))
+                .validate()
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("options.perception"), "{bad}: {e}");
+        }
+        assert!(
+            serde_json::from_str::<JobOptions>(r#"{"depth":"d.png","depth_kind":"inverse"}"#).is_err(),
+            "an unknown depth kind is refused"
+        );
     }
 
     #[test]

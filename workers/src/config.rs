@@ -52,6 +52,10 @@ impl Config {
         let p = &mut config.perception;
         p.depth = p.depth.take().map(|d| d.resolved(base));
         p.segmentation = p.segmentation.take().map(|s| s.resolved(base));
+        for profile in p.profiles.values_mut() {
+            profile.depth = profile.depth.take().map(|d| d.resolved(base));
+            profile.segmentation = profile.segmentation.take().map(|s| s.resolved(base));
+        }
         Ok(config)
     }
 
@@ -112,6 +116,20 @@ mod tests {
         };
         assert_eq!(s.model, Path::new("/opt/models/seg.onnx"));
         assert_eq!(s.classes.as_deref(), Some(Path::new("/etc/imaginarium/names.txt")));
+        let profiled = Config::parse(
+            r#"
+            [perception.profiles.small.depth]
+            backend = "onnx"
+            model = "small.onnx"
+            output_kind = "relative"
+        "#,
+            Path::new("/etc/imaginarium"),
+        )
+        .unwrap();
+        let Some(DepthBackendConfig::Onnx(d)) = &profiled.perception.profiles["small"].depth else {
+            panic!()
+        };
+        assert_eq!(d.model, Path::new("/etc/imaginarium/small.onnx"));
         assert!(
             Config::parse("[perceptoin]", Path::new("."))
                 .unwrap_err()

@@ -193,6 +193,8 @@ impl JobRunner {
             depth: self.path_option(job, "depth", job.options.depth.as_deref())?,
             instances: self.path_option(job, "instances", job.options.instances.as_deref())?,
             labels: self.path_option(job, "labels", job.options.labels.as_deref())?,
+            depth_kind: job.options.depth_kind.unwrap_or_default(),
+            profile: job.options.perception.clone(),
             fov_deg: job.options.fov_deg,
             max_pixels: self.max_guide_pixels,
         })
@@ -240,6 +242,7 @@ impl JobRunner {
                         prompt: prompt.to_owned(),
                         seed: job.seed,
                         size,
+                        perception: job.options.perception.clone(),
                         ..Default::default()
                     })
                     .map_err(retryable(job))?

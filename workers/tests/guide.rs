@@ -183,7 +183,8 @@ fn observation_holds_only_what_perception_could_give() {
 
 #[test]
 fn image_guides_round_trip_and_say_what_is_missing() {
-    use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
+    use imaginarium_workers::guide::DepthSource;
+    use imaginarium_workers::guide::image::{DepthKind, ImageGuideFiles, load_observation};
     use imaginarium_workers::guide::noise::{PerceptionNoise, apply};
     let (tmp, cat) = catalog();
     let mut source = ProceduralGuide::new(&cat).unwrap();
@@ -206,6 +207,7 @@ fn image_guides_round_trip_and_say_what_is_missing() {
         labels: Some(dir.join("guide_labels.json")),
         fov_deg: None,
         max_pixels: 0,
+        ..Default::default()
     };
     let back = load_observation(&files).unwrap();
     assert_eq!(back.instances, o.instances);
@@ -289,6 +291,24 @@ fn image_guides_round_trip_and_say_what_is_missing() {
     .unwrap_err()
     .to_string();
     assert!(err.contains("holds no object"), "{err}");
+    // A relative depth file: an 8-bit one is read as stored (larger is nearer), and an empty or
+    // colour one is refused with what it must be.
+    let inverse = image::GrayImage::from_fn(96, 96, |x, _| image::Luma([(x + 1) as u8]));
+    inverse.save(dir.join("inverse8.png")).unwrap();
+    let relative = |depth: &str| {
+        load_observation(&ImageGuideFiles {
+            depth: Some(dir.join(depth)),
+            depth_kind: DepthKind::Relative,
+            ..files.clone()
+        })
+    };
+    let back = relative("inverse8.png").unwrap();
+    assert_eq!(back.provenance.depth_source, DepthSource::Relative);
+    assert_eq!((back.depth[0], back.depth[95], back.depth[96]), (1.0, 96.0, 1.0));
+    let err = relative("empty.png").unwrap_err().to_string();
+    assert!(err.contains("holds no answer"), "{err}");
+    let err = relative("guide.png").unwrap_err().to_string();
+    assert!(err.contains("8- or 16-bit grey PNG of inverse depth"), "{err}");
     // A guide over the pixel cap is refused from its header.
     let err = load_observation(&ImageGuideFiles {
         max_pixels: 96 * 95,

@@ -17,8 +17,10 @@ use imaginarium_workers::guide::backends::onnx_segmenter::{OnnxSegmenter, OnnxSe
 use imaginarium_workers::guide::backends::{
     DepthBackendConfig, DepthEstimator, LabelsBackendConfig, Picture, SegmentationBackendConfig, Segmenter,
 };
-use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
-use imaginarium_workers::guide::models::{Instances, ModelPerception, PerceptionConfig, categories_of, instances_from};
+use imaginarium_workers::guide::image::{DepthKind, ImageGuideFiles, load_observation};
+use imaginarium_workers::guide::models::{
+    Instances, ModelPerception, PerceptionConfig, PerceptionProfile, categories_of, instances_from,
+};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::prompt::Vocabulary;
 use imaginarium_workers::guide::{DepthSource, GuideRequest, GuideSource, Perception};
@@ -443,39 +445,94 @@ fn a_relative_answer_lands_near_the_metric_one(
         &dir.join("guide_depth.png"),
         &relative_model,
     ]);
-    let relative_config = PerceptionConfig {
-        depth: Some(DepthBackendConfig::Onnx(OnnxDepthConfig {
-            input_size: [256, 256],
-            output_kind: DepthOutput::Relative,
-            runtime: Some(runtime()),
-            ..OnnxDepthConfig::new(&relative_model)
-        })),
+    // The relative model is a profile beside the metric default: a job picks it by name, and the
+    // stages it does not name (the segmenter) stay the default's.
+    let profiled = PerceptionConfig {
+        profiles: BTreeMap::from([(
+            "relative".to_owned(),
+            PerceptionProfile {
+                depth: Some(DepthBackendConfig::Onnx(OnnxDepthConfig {
+                    input_size: [256, 256],
+                    output_kind: DepthOutput::Relative,
+                    runtime: Some(runtime()),
+                    ..OnnxDepthConfig::new(&relative_model)
+                })),
+                ..Default::default()
+            },
+        )]),
         ..config.clone()
     };
-    let relative = ModelPerception::with_vocabulary(&relative_config, Vocabulary::for_records(records))
-        .unwrap()
-        .perceive(&ImageGuideFiles {
-            image: dir.join("guide.png"),
-            fov_deg: Some(fov),
-            ..Default::default()
-        })
-        .unwrap();
+    let perception = ModelPerception::with_vocabulary(&profiled, Vocabulary::for_records(records)).unwrap();
+    assert_eq!(perception.profiles().collect::<Vec<_>>(), ["relative"]);
+    let files = |profile: Option<&str>| ImageGuideFiles {
+        image: dir.join("guide.png"),
+        fov_deg: Some(fov),
+        profile: profile.map(str::to_owned),
+        ..Default::default()
+    };
+    let by_default = perception.perceive(&files(None)).unwrap();
+    assert_eq!(by_default.provenance.depth_source, DepthSource::Estimated);
+    assert!(!by_default.provenance.backends.contains_key("profile"));
+    let relative = perception.perceive(&files(Some("relative"))).unwrap();
     assert_eq!(relative.provenance.depth_source, DepthSource::Relative);
-    // Written out, the answer is no depth in millimetres and is not named as one.
+    let backends = &relative.provenance.backends;
+    assert_eq!(backends["profile"], "relative");
+    assert!(
+        backends["depth"].starts_with("onnx depth-relative.onnx blake3:"),
+        "{backends:?}"
+    );
+    assert_eq!(backends["segmentation"], by_default.provenance.backends["segmentation"]);
+    let e = perception.perceive(&files(Some("huge"))).unwrap_err().to_string();
+    assert!(
+        e.contains("'huge' is not configured") && e.contains("configured: relative"),
+        "{e}"
+    );
+    // Written out, the answer is no depth in millimetres and is not named as one; read back as a
+    // relative file it is the same answer, to the file's 16 bits.
     let written = tempfile::tempdir().unwrap();
     imaginarium_workers::output::write_observation(written.path(), &relative).unwrap();
-    assert!(written.path().join("guide_inverse_depth.png").is_file());
+    let inverse_file = written.path().join("guide_inverse_depth.png");
+    assert!(inverse_file.is_file());
     assert!(!written.path().join("guide_depth.png").exists());
-    let (from_relative, _) = pipeline.run(&relative, 5, "relative").unwrap();
-    assert!(
-        from_relative
-            .provenance
-            .violations
-            .iter()
-            .any(|v| v.contains("relative depth made metric")),
-        "{:?}",
-        from_relative.provenance.violations
-    );
+    let read_back = load_observation(&ImageGuideFiles {
+        image: written.path().join("guide.png"),
+        depth: Some(inverse_file),
+        depth_kind: DepthKind::Relative,
+        instances: Some(written.path().join("guide_instances.png")),
+        labels: Some(written.path().join("guide_labels.json")),
+        ..Default::default()
+    })
+    .unwrap();
+    assert_eq!(read_back.provenance.depth_source, DepthSource::Relative);
+    assert_eq!(read_back.provenance.backends["depth"], "files (relative)");
+    let top = relative.depth.iter().copied().fold(0.0f32, f32::max);
+    let ratio = 65535.0 / top;
+    for (file, model) in read_back.depth.iter().zip(&relative.depth) {
+        assert!((file - model * ratio).abs() <= 0.51, "{file} vs {model} × {ratio}");
+    }
+    for (name, observation) in [("relative", &relative), ("relative-file", &read_back)] {
+        let (from_relative, _) = pipeline.run(observation, 5, name).unwrap();
+        assert!(
+            from_relative
+                .provenance
+                .violations
+                .iter()
+                .any(|v| v.contains("relative depth made metric")),
+            "{name}: {:?}",
+            from_relative.provenance.violations
+        );
+        the_objects_lie_near(&from_relative, from_metric, name);
+    }
+}
+
+/// Every object of `from_metric` but at most one is in `layout`, and their median offset is
+/// under 15 cm.
+fn the_objects_lie_near(
+    layout: &imaginarium_shared::layout::Layout,
+    from_metric: &imaginarium_shared::layout::Layout,
+    name: &str,
+) {
+    let from_relative = layout;
     let mut offsets: Vec<f32> = from_relative
         .objects
         .iter()
@@ -486,10 +543,10 @@ fn a_relative_answer_lands_near_the_metric_one(
         .collect();
     assert!(
         offsets.len() + 1 >= from_metric.objects.len(),
-        "objects lost: {offsets:?}"
+        "{name}: objects lost: {offsets:?}"
     );
     offsets.sort_by(f32::total_cmp);
-    assert!(offsets[offsets.len() / 2] < 0.15, "{offsets:?}");
+    assert!(offsets[offsets.len() / 2] < 0.15, "{name}: {offsets:?}");
 }
 
 #[test]

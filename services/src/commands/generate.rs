@@ -56,6 +56,10 @@ pub struct Args {
     /// whose picture the configured perception models read (docs/backends.md).
     #[arg(long, value_enum, env = "IMAGINARIUM_GUIDE_SOURCE")]
     guide_source: Option<GuideSourceKind>,
+    /// The perception profile (`[perception.profiles.NAME]`) that reads an http-images guide;
+    /// the default backends when unset.
+    #[arg(long)]
+    perception_profile: Option<String>,
     #[command(flatten)]
     backends: super::perception_args::PerceptionArgs,
 }
@@ -92,6 +96,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
         prompt: a.prompt.clone(),
         seed: a.seed,
         size: a.size,
+        perception: a.perception_profile.clone(),
         ..Default::default()
     })?;
     let job_id = format!("local-{}", a.seed);
@@ -488,9 +493,18 @@ pub struct ReconstructArgs {
     /// The guide image (PNG or JPEG).
     #[arg(long)]
     image: PathBuf,
-    /// Metric depth, 16-bit grey PNG in millimetres.
+    /// Metric depth, 16-bit grey PNG in millimetres (or, with --relative-depth, inverse depth).
     #[arg(long)]
     depth: Option<PathBuf>,
+    /// The --depth file is a relative model's inverse depth (8- or 16-bit grey PNG, larger is
+    /// nearer, 0 = no answer, such as guide_inverse_depth.png): scale and shift are found from
+    /// the scene.
+    #[arg(long, requires = "depth")]
+    relative_depth: bool,
+    /// The perception profile (`[perception.profiles.NAME]` of imaginarium.toml) for the stages
+    /// no file gives; the default backends when unset.
+    #[arg(long)]
+    perception_profile: Option<String>,
     /// Instance ids, 8- or 16-bit grey PNG.
     #[arg(long)]
     instances: Option<PathBuf>,
@@ -532,6 +546,12 @@ pub fn reconstruct(a: ReconstructArgs) -> anyhow::Result<ExitCode> {
         depth: a.depth,
         instances: a.instances,
         labels: a.labels,
+        depth_kind: if a.relative_depth {
+            imaginarium_workers::guide::image::DepthKind::Relative
+        } else {
+            imaginarium_workers::guide::image::DepthKind::Metric
+        },
+        profile: a.perception_profile,
         fov_deg: a.fov,
         max_pixels: a.max_pixels,
     };

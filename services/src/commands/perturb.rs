@@ -30,11 +30,16 @@ pub struct Args {
     /// guide's own labels.
     #[arg(long)]
     catalog: Option<PathBuf>,
+    /// Hand the depth on as a relative model would: inverse depth under a random scale and
+    /// shift, written as guide_inverse_depth.png (read back with `reconstruct --relative-depth`).
+    #[arg(long)]
+    relative_depth: bool,
 }
 
 pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let level = a.level;
-    let model = a.off.iter().fold(PerceptionModel::level(level), |m, &k| m.without(k));
+    let mut model = a.off.iter().fold(PerceptionModel::level(level), |m, &k| m.without(k));
+    model.relative_depth = a.relative_depth;
     let files = ImageGuideFiles {
         image: a.guide.join("guide.png"),
         depth: Some(a.guide.join("guide_depth.png")),
@@ -56,7 +61,17 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let perturbed = perturb(&observation, &model, &vocabulary, a.seed);
     std::fs::create_dir_all(&a.out)?;
     write_observation(&a.out, &perturbed)?;
-    let e = depth_error(&perturbed.depth, &observation.depth);
+    let depth = if a.relative_depth {
+        "depth as a relative answer (guide_inverse_depth.png, not scored)".to_owned()
+    } else {
+        let e = depth_error(&perturbed.depth, &observation.depth);
+        format!(
+            "depth AbsRel {:.3}, δ1 {:.3}, {:.2} % without depth",
+            e.abs_rel,
+            e.delta1,
+            100.0 * e.missing
+        )
+    };
     let objects = |o: &imaginarium_workers::guide::Observation| {
         o.labels
             .values()
@@ -64,11 +79,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             .count()
     };
     println!(
-        "{level} perception → {}: depth AbsRel {:.3}, δ1 {:.3}, {:.2} % without depth; {} → {} object masks",
+        "{level} perception → {}: {depth}; {} → {} object masks",
         a.out.display(),
-        e.abs_rel,
-        e.delta1,
-        100.0 * e.missing,
         objects(&observation),
         objects(&perturbed)
     );

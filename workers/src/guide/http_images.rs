@@ -106,7 +106,13 @@ impl GuideSource for HttpImageGuide {
         let t = std::time::Instant::now();
         let picture = self.picture(&request.prompt, request.size, request.seed)?;
         let drawn_ms = t.elapsed().as_secs_f64() * 1e3;
-        let mut observation = self.perception.perceive_picture(picture, &ImageGuideFiles::default())?;
+        let mut observation = self.perception.perceive_picture(
+            picture,
+            &ImageGuideFiles {
+                profile: request.perception.clone(),
+                ..Default::default()
+            },
+        )?;
         observation
             .provenance
             .timings

@@ -2,7 +2,9 @@
 //! with intrinsics, in the formats `imaginarium guide` and `generate` write:
 //!
 //! - image: PNG or JPEG, RGB or RGBA;
-//! - depth: 16-bit grey PNG in millimetres (0 = unknown), same size as the image;
+//! - depth: 16-bit grey PNG in millimetres (0 = unknown), same size as the image; or, with
+//!   [`DepthKind::Relative`], a relative model's inverse depth as an 8- or 16-bit grey PNG in
+//!   its own units (larger is nearer, 0 = unknown), such as `guide_inverse_depth.png`;
 //! - instances: 8- or 16-bit grey PNG of instance ids (0 = no object), same size; the ids are the
 //!   pixel values as stored (an 8-bit mask's 51 is id 51);
 //! - labels: JSON `{"labels": {"1": "bed", ...}, "intrinsics": {"fx":…, "fy":…, "cx":…, "cy":…}}`;
@@ -17,6 +19,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use imaginarium_shared::geometry::Intrinsics;
+pub use imaginarium_shared::job::DepthKind;
 use serde::Deserialize;
 
 use super::{Guide, GuideRequest, GuideSource, Observation, Perception};
@@ -28,6 +31,11 @@ pub struct ImageGuideFiles {
     pub depth: Option<PathBuf>,
     pub instances: Option<PathBuf>,
     pub labels: Option<PathBuf>,
+    /// What `depth` holds.
+    pub depth_kind: DepthKind,
+    /// The configured perception profile to see the picture through (`[perception.profiles.NAME]`);
+    /// the default backends when `None`.
+    pub profile: Option<String>,
     /// Vertical field of view in degrees, when the labels file has no intrinsics.
     pub fov_deg: Option<f32>,
     /// Largest image (width × height) read; 0 means [`DEFAULT_MAX_GUIDE_PIXELS`].
@@ -148,6 +156,38 @@ pub fn read_depth(path: &Path, width: u32, height: u32, max_pixels: u64) -> Resu
         )));
     }
     Ok(depth)
+}
+
+/// A relative model's inverse depth (8- or 16-bit grey PNG, larger is nearer, 0 = no answer) for
+/// a `width`×`height` picture, in the file's own units.
+pub fn read_relative_depth(path: &Path, width: u32, height: u32, max_pixels: u64) -> Result<Vec<f32>> {
+    let img = open_image(path, "relative depth map", max_pixels)?;
+    if img.width() != width || img.height() != height {
+        return Err(PipelineError::Input(format!(
+            "relative depth map {} is {}×{} but the image is {width}×{height}",
+            path.display(),
+            img.width(),
+            img.height()
+        )));
+    }
+    let inverse: Vec<f32> = match &img {
+        image::DynamicImage::ImageLuma8(d) => d.pixels().map(|p| f32::from(p[0])).collect(),
+        image::DynamicImage::ImageLuma16(d) => d.pixels().map(|p| f32::from(p[0])).collect(),
+        other => {
+            return Err(PipelineError::Input(format!(
+                "relative depth map {} is {:?}; it must be an 8- or 16-bit grey PNG of inverse depth",
+                path.display(),
+                other.color()
+            )));
+        }
+    };
+    if inverse.iter().all(|&v| v == 0.0) {
+        return Err(PipelineError::Input(format!(
+            "relative depth map {} holds no answer (every pixel is 0)",
+            path.display()
+        )));
+    }
+    Ok(inverse)
 }
 
 /// An instance mask (8- or 16-bit grey PNG of ids) for a `width`×`height` picture.

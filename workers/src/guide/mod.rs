@@ -151,6 +151,9 @@ pub struct GuideRequest {
     pub size: u32,
     /// A user's image and the files beside it, for the `image` source.
     pub image: Option<image::ImageGuideFiles>,
+    /// The perception profile of a source that perceives its picture (`http-images`); the
+    /// `image` source reads its own from [`image::ImageGuideFiles::profile`].
+    pub perception: Option<String>,
 }
 
 /// Where guides come from. Implementations are registered in [`registry`].

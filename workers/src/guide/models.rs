@@ -9,6 +9,7 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 use imaginarium_shared::timings::{Stage, StageTimings};
@@ -19,12 +20,16 @@ use super::backends::http_vlm::{HttpVlm, Unnamed};
 use super::backends::{
     DepthBackendConfig, DepthEstimator, Detection, LabelsBackendConfig, Picture, SegmentationBackendConfig, Segmenter,
 };
-use super::image::{ImageGuideFiles, Labels, camera, read_depth, read_instances, read_labels, read_picture};
+use super::image::{
+    DepthKind, ImageGuideFiles, Labels, camera, read_depth, read_instances, read_labels, read_picture,
+    read_relative_depth,
+};
 use super::prompt::Vocabulary;
 use super::{DepthSource, Observation, ObservationProvenance, Perception};
 use crate::{PipelineError, Result};
 
-/// The `[perception]` section: a backend per stage, and the camera to assume.
+/// The `[perception]` section: a backend per stage, the camera to assume, and named profiles a
+/// job may pick instead.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PerceptionConfig {
@@ -40,6 +45,27 @@ pub struct PerceptionConfig {
     /// Fewest pixels a segmenter's mask keeps after nearer, better-scored masks took theirs.
     #[serde(default = "default_min_mask_pixels")]
     pub min_mask_pixels: usize,
+    /// `[perception.profiles.NAME]`: alternatives a job picks with `options.perception` (and a
+    /// command with `--perception-profile`). A profile replaces the stages it names and keeps the
+    /// default's others — the same loaded model, not a second copy.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub profiles: BTreeMap<String, PerceptionProfile>,
+}
+
+/// One named profile: whatever it names replaces the default's.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerceptionProfile {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<DepthBackendConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub segmentation: Option<SegmentationBackendConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels: Option<LabelsBackendConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_mask_pixels: Option<usize>,
 }
 
 /// The camera of guides that say nothing of theirs (a generated picture has no intrinsics).
@@ -55,13 +81,66 @@ fn default_min_mask_pixels() -> usize {
     64
 }
 
-pub struct ModelPerception {
-    depth: Option<Box<dyn DepthEstimator>>,
-    segmenter: Option<Box<dyn Segmenter>>,
-    labeller: Option<HttpVlm>,
-    vocabulary: Vocabulary,
+/// The loaded backends of one profile.
+#[derive(Clone)]
+struct Stages {
+    depth: Option<Arc<dyn DepthEstimator>>,
+    segmenter: Option<Arc<dyn Segmenter>>,
+    labeller: Option<Arc<HttpVlm>>,
     fov_deg: Option<f32>,
     min_mask_pixels: usize,
+}
+
+impl Stages {
+    fn none() -> Stages {
+        Stages {
+            depth: None,
+            segmenter: None,
+            labeller: None,
+            fov_deg: None,
+            min_mask_pixels: default_min_mask_pixels(),
+        }
+    }
+
+    /// `base` with the stages `profile` names opened in place of its own.
+    fn with(base: &Stages, profile: &PerceptionProfile, name: &str) -> Result<Stages> {
+        let fov_deg = match profile.camera {
+            Some(camera) => checked_fov(camera.fov_deg, &format!("[perception.profiles.{name}.camera]"))?,
+            None => base.fov_deg,
+        };
+        Ok(Stages {
+            depth: match &profile.depth {
+                Some(d) => Some(Arc::from(d.open()?)),
+                None => base.depth.clone(),
+            },
+            segmenter: match &profile.segmentation {
+                Some(s) => Some(Arc::from(s.open()?)),
+                None => base.segmenter.clone(),
+            },
+            labeller: match &profile.labels {
+                Some(l) => Some(Arc::new(l.open()?)),
+                None => base.labeller.clone(),
+            },
+            fov_deg,
+            min_mask_pixels: profile.min_mask_pixels.unwrap_or(base.min_mask_pixels),
+        })
+    }
+}
+
+/// `fov`, refused with `section` named when it is no field of view.
+fn checked_fov(fov: Option<f32>, section: &str) -> Result<Option<f32>> {
+    match fov {
+        Some(f) if !(f.is_finite() && f > 1.0 && f < 179.0) => Err(PipelineError::Backend(format!(
+            "{section} fov_deg = {f} is no field of view (1 … 179 degrees)"
+        ))),
+        _ => Ok(fov),
+    }
+}
+
+pub struct ModelPerception {
+    default: Stages,
+    profiles: BTreeMap<String, Stages>,
+    vocabulary: Vocabulary,
 }
 
 impl ModelPerception {
@@ -74,34 +153,71 @@ impl ModelPerception {
     /// No model: every stage from the user's files (the `exact-files` perception).
     pub fn files_only() -> ModelPerception {
         ModelPerception {
-            depth: None,
-            segmenter: None,
-            labeller: None,
+            default: Stages::none(),
+            profiles: BTreeMap::new(),
             vocabulary: Vocabulary::for_library(std::iter::empty()),
-            fov_deg: None,
-            min_mask_pixels: default_min_mask_pixels(),
         }
     }
 
     pub fn with_vocabulary(config: &PerceptionConfig, vocabulary: Vocabulary) -> Result<ModelPerception> {
-        if let Some(fov) = config.camera.fov_deg
-            && !(fov.is_finite() && fov > 1.0 && fov < 179.0)
-        {
-            return Err(PipelineError::Backend(format!(
-                "[perception.camera] fov_deg = {fov} is no field of view (1 … 179 degrees)"
-            )));
-        }
-        Ok(ModelPerception {
-            depth: config.depth.as_ref().map(DepthBackendConfig::open).transpose()?,
+        let default = Stages {
+            depth: config
+                .depth
+                .as_ref()
+                .map(DepthBackendConfig::open)
+                .transpose()?
+                .map(Arc::from),
             segmenter: config
                 .segmentation
                 .as_ref()
                 .map(SegmentationBackendConfig::open)
-                .transpose()?,
-            labeller: config.labels.as_ref().map(LabelsBackendConfig::open).transpose()?,
-            vocabulary,
-            fov_deg: config.camera.fov_deg,
+                .transpose()?
+                .map(Arc::from),
+            labeller: config
+                .labels
+                .as_ref()
+                .map(LabelsBackendConfig::open)
+                .transpose()?
+                .map(Arc::new),
+            fov_deg: checked_fov(config.camera.fov_deg, "[perception.camera]")?,
             min_mask_pixels: config.min_mask_pixels,
+        };
+        let mut profiles = BTreeMap::new();
+        for (name, profile) in &config.profiles {
+            if !imaginarium_shared::job::is_profile_name(name) {
+                return Err(PipelineError::Backend(format!(
+                    "[perception.profiles.{name}]: a profile's name must be 1-64 of [a-z0-9_-]"
+                )));
+            }
+            profiles.insert(name.clone(), Stages::with(&default, profile, name)?);
+        }
+        Ok(ModelPerception {
+            default,
+            profiles,
+            vocabulary,
+        })
+    }
+
+    /// The configured profiles' names.
+    pub fn profiles(&self) -> impl Iterator<Item = &str> {
+        self.profiles.keys().map(String::as_str)
+    }
+
+    /// The backends of the named profile (the default's when `None`).
+    fn stages(&self, profile: Option<&str>) -> Result<&Stages> {
+        let Some(name) = profile else {
+            return Ok(&self.default);
+        };
+        self.profiles.get(name).ok_or_else(|| {
+            let known: Vec<&str> = self.profiles().collect();
+            PipelineError::Input(format!(
+                "perception profile '{name}' is not configured ({}; add [perception.profiles.{name}] to imaginarium.toml)",
+                if known.is_empty() {
+                    "none is".to_owned()
+                } else {
+                    format!("configured: {}", known.join(", "))
+                }
+            ))
         })
     }
 }
@@ -138,6 +254,7 @@ impl ModelPerception {
     /// The observation of a picture already in memory (a generated one), with whatever files
     /// beside it `files` names.
     pub fn perceive_picture(&self, img: image::RgbaImage, files: &ImageGuideFiles) -> Result<Observation> {
+        let stages = self.stages(files.profile.as_deref())?;
         let limit = files.pixel_limit();
         let (width, height) = img.dimensions();
         let picture = Picture {
@@ -148,11 +265,20 @@ impl ModelPerception {
         let mut backends = std::collections::BTreeMap::new();
         let mut timings = StageTimings::default();
         let mut backend = |stage: &str, what: String| backends.insert(stage.to_owned(), what);
-        let (depth, depth_source) = match (&files.depth, &self.depth) {
-            (Some(path), _) => {
-                backend("depth", "files".into());
-                (read_depth(path, width, height, limit)?, DepthSource::File)
-            }
+        if let Some(profile) = &files.profile {
+            backend("profile", profile.clone());
+        }
+        let (depth, depth_source) = match (&files.depth, &stages.depth) {
+            (Some(path), _) => match files.depth_kind {
+                DepthKind::Metric => {
+                    backend("depth", "files".into());
+                    (read_depth(path, width, height, limit)?, DepthSource::File)
+                }
+                DepthKind::Relative => {
+                    backend("depth", "files (relative)".into());
+                    (read_relative_depth(path, width, height, limit)?, DepthSource::Relative)
+                }
+            },
             (None, Some(model)) => {
                 backend("depth", model.describe());
                 let t = Instant::now();
@@ -171,7 +297,7 @@ impl ModelPerception {
         // A labels file gives the camera too, with or without a mask of its own.
         let labels_file = files.labels.as_deref().map(read_labels).transpose()?;
         let given_intrinsics = labels_file.as_ref().and_then(|l| l.intrinsics);
-        let (instances, labels, notes) = match (&files.instances, &self.segmenter, labels_file) {
+        let (instances, labels, notes) = match (&files.instances, &stages.segmenter, labels_file) {
             (Some(path), _, Some(Labels { labels, .. })) => {
                 backend("segmentation", "files".into());
                 backend("labels", "files".into());
@@ -188,7 +314,7 @@ impl ModelPerception {
                 let detections = segmenter.segment(&picture)?;
                 timings.record(Stage::PerceptionSegmentation, t);
                 let mut categories = categories_of(&detections, &self.vocabulary);
-                let mut notes = match &self.labeller {
+                let mut notes = match &stages.labeller {
                     Some(labeller) => {
                         backend("labels", format!("catalog vocabulary, then {}", labeller.describe()));
                         let t = Instant::now();
@@ -201,7 +327,7 @@ impl ModelPerception {
                         Vec::new()
                     }
                 };
-                let found = instances_from(&detections, &categories, width, height, self.min_mask_pixels);
+                let found = instances_from(&detections, &categories, width, height, stages.min_mask_pixels);
                 notes.extend(found.notes);
                 if found.labels.is_empty() {
                     return Err(PipelineError::Input(format!(
@@ -224,7 +350,7 @@ impl ModelPerception {
                 ));
             }
         };
-        let intrinsics = camera(given_intrinsics, files.fov_deg.or(self.fov_deg), width, height).ok_or_else(|| {
+        let intrinsics = camera(given_intrinsics, files.fov_deg.or(stages.fov_deg), width, height).ok_or_else(|| {
             PipelineError::Input(
                 "no camera intrinsics: give --fov DEGREES, \"intrinsics\" in a labels file, or fov_deg in [perception.camera] of imaginarium.toml"
                     .into(),

@@ -704,6 +704,11 @@ impl GuideSource for ProceduralGuide {
     }
 
     fn guide(&mut self, request: &GuideRequest) -> Result<Guide> {
+        if let Some(profile) = &request.perception {
+            return Err(PipelineError::Input(format!(
+                "perception profile '{profile}' was asked of the procedural guide source, whose guides come with exact depth and masks; profiles apply to image and http-images guides"
+            )));
+        }
         let mut layout = self.compose(request)?;
         let cam = ViewCamera {
             intrinsics: layout.camera.intrinsics,
