@@ -18,6 +18,8 @@ pub enum Stage {
     PerceptionSegmentation,
     /// Labels for the masks the segmenter named in no catalog word, from a vision-language model.
     PerceptionLabels,
+    /// How the objects rest (scene-graph hints), from a vision-language model.
+    PerceptionRelations,
     /// Points, boxes, planes and the scene graph from the observation.
     Analysis,
     /// The depth's warp and scale corrected from the room and the assets' heights.
@@ -37,11 +39,12 @@ pub enum Stage {
 }
 
 impl Stage {
-    pub const ALL: [Stage; 16] = [
+    pub const ALL: [Stage; 17] = [
         Stage::Guide,
         Stage::PerceptionDepth,
         Stage::PerceptionSegmentation,
         Stage::PerceptionLabels,
+        Stage::PerceptionRelations,
         Stage::Analysis,
         Stage::DepthScale,
         Stage::ReconstructTotal,
@@ -63,6 +66,7 @@ impl Stage {
             Stage::PerceptionDepth => "perception_depth",
             Stage::PerceptionSegmentation => "perception_segmentation",
             Stage::PerceptionLabels => "perception_labels",
+            Stage::PerceptionRelations => "perception_relations",
             Stage::Analysis => "analysis",
             Stage::DepthScale => "depth_scale",
             Stage::ReconstructTotal => "reconstruct_total",

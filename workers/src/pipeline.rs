@@ -239,6 +239,7 @@ impl Pipeline {
         if self.options.depth_scale {
             provenance.stage_timings_ms.insert_ms(Stage::DepthScale, depth_scale_ms);
         }
+        provenance.violations.extend(analysis.notes.iter().cloned());
         provenance
             .versions
             .insert("imaginarium".into(), env!("CARGO_PKG_VERSION").into());

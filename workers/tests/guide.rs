@@ -165,8 +165,13 @@ fn observation_holds_only_what_perception_could_give() {
         depth: _,
         instances: _,
         labels: _,
+        relation_hints,
         provenance: _,
     } = o.clone();
+    assert!(
+        relation_hints.is_empty(),
+        "a procedural guide has no perception to hint with"
+    );
     // Bad inputs are named.
     let mut bad = o.clone();
     bad.depth.pop();

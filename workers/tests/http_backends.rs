@@ -174,6 +174,7 @@ fn the_vision_language_model_names_boxes_from_the_catalogs_list_only() {
     let vlm = HttpVlm::open(&HttpVlmConfig {
         endpoint: fast(&server.url),
         max_boxes: 32,
+        relations: false,
     })
     .unwrap();
     let rgba = vec![200u8; 16 * 8 * 4];
@@ -220,4 +221,78 @@ fn the_vision_language_model_names_boxes_from_the_catalogs_list_only() {
     );
     let e = vlm.name(&picture, &boxes, &categories).unwrap_err().to_string();
     assert!(e.contains("no choices[0].message.content"), "{e}");
+}
+
+#[test]
+fn the_vision_language_model_says_how_objects_rest_in_the_closed_set_only() {
+    use imaginarium_shared::layout::Relation;
+    use imaginarium_workers::guide::RelationHint;
+    use imaginarium_workers::guide::backends::Picture;
+    use imaginarium_workers::guide::backends::http_vlm::{HttpVlm, HttpVlmConfig, Seen};
+    let reply = r#"{"relations": [
+        {"id": 2, "relation": "On", "parent": 1},
+        {"id": 3, "relation": "wall"},
+        {"id": 1, "relation": "floor"},
+        {"id": 4, "relation": "levitating"},
+        {"id": 4, "relation": "on", "parent": 4},
+        {"id": 2, "relation": "floor"},
+        {"id": 8, "relation": "floor"}
+    ]}"#;
+    let server = serve(vec![
+        json(200, serde_json::json!({"choices": [{"message": {"content": reply}}]})),
+        json(
+            200,
+            serde_json::json!({"choices": [{"message": {"content": "{\"objects\": []}"}}]}),
+        ),
+    ]);
+    let vlm = HttpVlm::open(&HttpVlmConfig {
+        endpoint: fast(&server.url),
+        max_boxes: 32,
+        relations: true,
+    })
+    .unwrap();
+    assert!(vlm.asks_relations());
+    let rgba = vec![90u8; 16 * 8 * 4];
+    let picture = Picture {
+        width: 16,
+        height: 8,
+        rgba: &rgba,
+    };
+    let seen: Vec<Seen> = ["nightstand", "table_lamp", "picture_frame", "vase"]
+        .iter()
+        .zip(1..)
+        .map(|(category, id)| Seen {
+            id,
+            category: (*category).into(),
+            bounds: [id as f32, 0.0, id as f32 + 2.0, 8.0],
+        })
+        .collect();
+    let (hints, notes) = vlm.relations(&picture, &seen).unwrap();
+    let hint = |instance, relation, parent| RelationHint {
+        instance,
+        relation,
+        parent,
+    };
+    assert_eq!(
+        hints,
+        [
+            hint(2, Relation::On, Some(1)),
+            hint(3, Relation::Wall, None),
+            hint(1, Relation::Floor, None),
+        ]
+    );
+    let joined = notes.join(" | ");
+    assert!(joined.contains("instance 4 rests 'levitating'"), "{joined}");
+    assert!(
+        joined.contains("put instance 4 on instance 4, not another asked object"),
+        "{joined}"
+    );
+    assert!(joined.contains("said instance 2 twice"), "{joined}");
+    assert!(joined.contains("instance 8, which was not asked"), "{joined}");
+    let body: serde_json::Value = serde_json::from_str(&server.requests()[0].body).unwrap();
+    let text = body["messages"][1]["content"][0]["text"].as_str().unwrap();
+    assert!(text.contains("2: table lamp in box [2, 0, 4, 8]"), "{text}");
+    // An answer of the wrong shape is named, not read as no relations.
+    let e = vlm.relations(&picture, &seen).unwrap_err().to_string();
+    assert!(e.contains("is not {\"relations\""), "{e}");
 }

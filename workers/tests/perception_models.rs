@@ -239,10 +239,17 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
     // A class no catalog word matches goes to the vision-language model, which names it.
     let unknown = tmp.path().join("unknown.json");
     std::fs::write(&unknown, r#"["chair", "couch", "thingamajig", "person"]"#).unwrap();
-    let server = imaginarium_tests::http_server::serve(vec![imaginarium_tests::http_server::json(
-        200,
-        serde_json::json!({"choices": [{"message": {"content": "{\"objects\": [{\"id\": 3, \"category\": \"vase\"}]}"}}]}),
-    )]);
+    let server = imaginarium_tests::http_server::serve(vec![
+        imaginarium_tests::http_server::json(
+            200,
+            serde_json::json!({"choices": [{"message": {"content": "{\"objects\": [{\"id\": 3, \"category\": \"vase\"}]}"}}]}),
+        ),
+        // And, asked how the objects rest: the vase is on the sofa.
+        imaginarium_tests::http_server::json(
+            200,
+            serde_json::json!({"choices": [{"message": {"content": "{\"relations\": [{\"id\": 3, \"relation\": \"on\", \"parent\": 1}, {\"id\": 1, \"relation\": \"floor\"}]}"}}]}),
+        ),
+    ]);
     let with_vlm = PerceptionConfig {
         segmentation: Some(SegmentationBackendConfig::Onnx(OnnxSegmenterConfig {
             classes: Some(unknown),
@@ -251,6 +258,7 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
         labels: Some(LabelsBackendConfig::HttpVlm(HttpVlmConfig {
             endpoint: HttpEndpoint::new(&server.url, "test-vlm"),
             max_boxes: 8,
+            relations: true,
         })),
         min_mask_pixels: 16,
         ..Default::default()
@@ -285,6 +293,29 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
     let asked: serde_json::Value = serde_json::from_str(&server.requests()[0].body).unwrap();
     let text = asked["messages"][1]["content"][0]["text"].as_str().unwrap();
     assert!(text.contains("'thingamajig'") && !text.contains("'couch'"), "{text}");
+    // The scene-graph question goes out once the masks have their names, and its answer comes
+    // back as hints, with its time and backend recorded.
+    use imaginarium_shared::layout::Relation;
+    let relations: serde_json::Value = serde_json::from_str(&server.requests()[1].body).unwrap();
+    let text = relations["messages"][1]["content"][0]["text"].as_str().unwrap();
+    assert!(
+        text.contains("3: vase in box [") && text.contains("1: sofa in box ["),
+        "{text}"
+    );
+    assert_eq!(
+        seen.relation_hints
+            .iter()
+            .map(|h| (h.instance, h.relation, h.parent))
+            .collect::<Vec<_>>(),
+        [(3, Relation::On, Some(1)), (1, Relation::Floor, None)]
+    );
+    assert!(seen.provenance.backends["relations"].contains("http-vlm test-vlm"));
+    assert!(
+        seen.provenance
+            .timings
+            .get(imaginarium_shared::timings::Stage::PerceptionRelations)
+            .is_some()
+    );
 
     // A wrong class list is named against the model's outputs.
     let three = tmp.path().join("three.txt");

@@ -94,6 +94,7 @@ mod tests {
             depth,
             instances,
             labels: BTreeMap::new(),
+            relation_hints: Vec::new(),
             provenance: Default::default(),
         }
     }

@@ -17,7 +17,7 @@ use imaginarium_shared::layout::{GraphEdge, Relation, Room, SceneGraph, Wall};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::guide::Observation;
+use crate::guide::{Observation, RelationHint};
 use crate::{PipelineError, Result};
 pub use denoise::denoise_depth;
 pub use planes::{ransac_plane, ransac_vertical_plane};
@@ -62,6 +62,8 @@ pub struct SceneAnalysis {
     pub camera: CameraPose,
     pub room: Room,
     pub objects: Vec<ObservedObject>,
+    /// Perception's relation hints the geometry did not allow, in words.
+    pub notes: Vec<String>,
 }
 
 /// What the analysis may know about categories: where each can stand (from the library's
@@ -367,20 +369,8 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
                 .collect(),
         });
     }
-    build_graph(&mut objects, &walls, ceiling_height, priors);
-    // Unseen ceiling: the tops of ceiling-hung objects say where it is; without any, a typical
-    // room height above everything seen.
-    let ceiling_height = if ceiling_height > 0.0 {
-        ceiling_height
-    } else if objects.iter().any(|o| o.relation == Relation::Ceiling) {
-        objects
-            .iter()
-            .filter(|o| o.relation == Relation::Ceiling)
-            .map(|o| o.obb.z_range().1)
-            .fold(0.0f32, f32::max)
-    } else {
-        objects.iter().map(|o| o.obb.z_range().1).fold(2.5f32, f32::max)
-    };
+    let notes = build_graph(&mut objects, &walls, ceiling_height, priors, &o.relation_hints);
+    let ceiling_height = ceiling_or_guess(ceiling_height, &objects);
     Ok(SceneAnalysis {
         camera,
         room: Room {
@@ -389,7 +379,24 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
             ceiling_height,
         },
         objects,
+        notes,
     })
+}
+
+/// The ceiling's height: the seen one (`seen` > 0), else the tops of ceiling-hung objects, else a
+/// typical room height above everything seen.
+fn ceiling_or_guess(seen: f32, objects: &[ObservedObject]) -> f32 {
+    if seen > 0.0 {
+        seen
+    } else if objects.iter().any(|o| o.relation == Relation::Ceiling) {
+        objects
+            .iter()
+            .filter(|o| o.relation == Relation::Ceiling)
+            .map(|o| o.obb.z_range().1)
+            .fold(0.0f32, f32::max)
+    } else {
+        objects.iter().map(|o| o.obb.z_range().1).fold(2.5f32, f32::max)
+    }
 }
 
 /// Refuses depth no scene can come from: almost no pixel with depth, or one value everywhere (a
@@ -443,16 +450,55 @@ fn trim_outliers(pts: &[Vec3]) -> Vec<Vec3> {
         .collect()
 }
 
+/// How far a hinted support may stray from the geometric rule and still be taken: the child's
+/// bottom within this of the parent's top, its centre within this of the parent's footprint. A
+/// depth model's few centimetres of error break the strict rule ([`SUPPORT_EPSILON`]); a hint
+/// whose objects lie further apart than this is not one the depth allows.
+pub const HINT_SLACK_M: f32 = 0.15;
+
 /// The scene graph: floor support tree first (objects the priors allow on the floor whose bottom
 /// is near it), then, breadth-first down the tree, objects resting on (|z_max(a) − z_min(b)| < ε
 /// within a's footprint) or inside (centre within a's box) those already placed; ceiling-hung and
 /// wall-hung objects by prior and distance; boxes of floor objects extended to the floor.
-fn build_graph(objects: &mut [ObservedObject], walls: &[Wall], ceiling: f32, priors: &PlacementPriors) {
+///
+/// Perception's relation `hints` (a vision-language model's) come first where the priors and the
+/// geometry allow them, within [`HINT_SLACK_M`]: a lamp the depth shows 10 cm above its
+/// nightstand is still on it, a frame whose foot reaches the floor still hangs on the wall. A hint
+/// the geometry does not allow is left, and said in the returned notes.
+fn build_graph(
+    objects: &mut [ObservedObject],
+    walls: &[Wall],
+    ceiling: f32,
+    priors: &PlacementPriors,
+    hints: &[RelationHint],
+) -> Vec<String> {
     let allows = |cat: &str, p: Placement| priors.get(cat).is_none_or(|v| v.contains(&p));
     let only = |cat: &str, p: Placement| priors.get(cat).is_some_and(|v| v.len() == 1 && v[0] == p);
     let n = objects.len();
     let mut assigned = vec![false; n];
+    let (hinted, notes) = taken_hints(objects, walls, hints, &allows);
     for (i, o) in objects.iter_mut().enumerate() {
+        match hinted[i] {
+            Some(Taken::Wall(w)) => {
+                o.relation = Relation::Wall;
+                o.wall = Some(w);
+                assigned[i] = true;
+                continue;
+            }
+            Some(Taken::Ceiling) => {
+                o.relation = Relation::Ceiling;
+                assigned[i] = true;
+                continue;
+            }
+            Some(Taken::Floor) => {
+                o.relation = Relation::Floor;
+                assigned[i] = true;
+                continue;
+            }
+            // Placed under its parent by the breadth-first pass.
+            Some(Taken::Under(..)) => continue,
+            None => {}
+        }
         let (lo, hi) = o.obb.z_range();
         if only(&o.category, Placement::Ceiling)
             || (ceiling > 0.0 && (ceiling - hi) < SUPPORT_EPSILON && allows(&o.category, Placement::Ceiling))
@@ -483,7 +529,9 @@ fn build_graph(objects: &mut [ObservedObject], walls: &[Wall], ceiling: f32, pri
                 let (alo, ahi) = pa.z_range();
                 let (blo, bhi) = pb.z_range();
                 let centre_inside_xy = pa.contains(pb.center.with_z(pa.center.z), 0.02);
-                let relation = if centre_inside_xy && (ahi - blo).abs() < SUPPORT_EPSILON {
+                let relation = if let Some(Taken::Under(parent, rel)) = hinted[b] {
+                    (parent == a).then_some(rel)
+                } else if centre_inside_xy && (ahi - blo).abs() < SUPPORT_EPSILON {
                     Some(Relation::On)
                 } else if pa.contains(pb.center, 0.0) && blo >= alo - 0.01 && bhi <= ahi + 0.01 {
                     Some(Relation::Inside)
@@ -537,6 +585,105 @@ fn build_graph(objects: &mut [ObservedObject], walls: &[Wall], ceiling: f32, pri
             o.wall = Some(w);
         }
     }
+    notes
+}
+
+/// A relation hint the geometry allows, by object index.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Taken {
+    Floor,
+    Ceiling,
+    /// On the wall of this index.
+    Wall(usize),
+    /// `On` or `Inside` the object of this index.
+    Under(usize, Relation),
+}
+
+/// Which `hints` the priors and the geometry allow, per object, and notes on the rest.
+fn taken_hints(
+    objects: &[ObservedObject],
+    walls: &[Wall],
+    hints: &[RelationHint],
+    allows: &dyn Fn(&str, Placement) -> bool,
+) -> (Vec<Option<Taken>>, Vec<String>) {
+    let mut taken = vec![None; objects.len()];
+    let mut notes = Vec::new();
+    let index = |id: u32| objects.iter().position(|o| o.instance == id);
+    for hint in hints {
+        let Some(b) = index(hint.instance) else {
+            continue;
+        };
+        let o = &objects[b];
+        let (lo, _) = o.obb.z_range();
+        let what = format!("{} {}", o.category, hint.instance);
+        let verdict: std::result::Result<Taken, String> = match hint.relation {
+            Relation::Floor if !allows(&o.category, Placement::Floor) => {
+                Err("a floor placement the library does not allow".into())
+            }
+            Relation::Floor if lo > HINT_SLACK_M + 0.25 => {
+                Err(format!("on the floor, but its bottom is {lo:.2} m above it"))
+            }
+            Relation::Floor => Ok(Taken::Floor),
+            Relation::Ceiling if !allows(&o.category, Placement::Ceiling) => {
+                Err("a ceiling placement the library does not allow".into())
+            }
+            Relation::Ceiling => Ok(Taken::Ceiling),
+            Relation::Wall if !allows(&o.category, Placement::Wall) => {
+                Err("a wall placement the library does not allow".into())
+            }
+            Relation::Wall => match nearest_wall(&o.obb, walls) {
+                Some((w, d)) if d < WALL_EPSILON + HINT_SLACK_M => Ok(Taken::Wall(w)),
+                Some((_, d)) => Err(format!("on a wall, but the nearest is {d:.2} m away")),
+                None => Err("on a wall, but the guide shows none".into()),
+            },
+            Relation::On | Relation::Inside => match hint.parent.and_then(index) {
+                Some(a) if a != b => {
+                    let pa = &objects[a].obb;
+                    let (alo, ahi) = pa.z_range();
+                    let (blo, bhi) = o.obb.z_range();
+                    let over = pa.contains(o.obb.center.with_z(pa.center.z), HINT_SLACK_M);
+                    let fits = match hint.relation {
+                        Relation::On => over && (ahi - blo).abs() < HINT_SLACK_M,
+                        _ => over && blo >= alo - HINT_SLACK_M && bhi <= ahi + HINT_SLACK_M,
+                    };
+                    if fits {
+                        Ok(Taken::Under(a, hint.relation))
+                    } else {
+                        Err(format!(
+                            "{} {} {}, which the depth puts apart",
+                            hint.relation.name(),
+                            objects[a].category,
+                            objects[a].instance
+                        ))
+                    }
+                }
+                _ => Err(format!("{} an object the guide does not have", hint.relation.name())),
+            },
+        };
+        match verdict {
+            Ok(t) => taken[b] = Some(t),
+            Err(why) => notes.push(format!("scene graph: the hint for {what} was not taken ({why})")),
+        }
+    }
+    // Hints that go round in a circle support nothing: the first of each circle is left.
+    for b in 0..objects.len() {
+        let mut p = b;
+        for _ in 0..objects.len() {
+            let Some(Taken::Under(next, _)) = taken[p] else {
+                break;
+            };
+            p = next;
+            if p == b {
+                taken[b] = None;
+                notes.push(format!(
+                    "scene graph: the hint for {} {} was not taken (its supports go round in a circle)",
+                    objects[b].category, objects[b].instance
+                ));
+                break;
+            }
+        }
+    }
+    (taken, notes)
 }
 
 /// The wall a floor object's box stands against: the nearest, if within [`WALL_EPSILON`].
@@ -602,5 +749,94 @@ mod tests {
         // In the corner, the closer wall wins: 0.05 m from the side wall, 0.15 m from the back.
         let corner = Obb::new(Vec3::new(-2.45, 1.55, 0.5), Vec3::new(0.5, 0.3, 0.5), Quat::IDENTITY);
         assert_eq!(wall_behind(&corner, &walls), Some(1));
+    }
+
+    fn object(instance: u32, category: &str, center: Vec3, half: Vec3) -> ObservedObject {
+        ObservedObject {
+            instance,
+            mask: instance,
+            category: category.into(),
+            obb: Obb::new(center, half, Quat::IDENTITY),
+            pixels: 1000,
+            relation: Relation::Floor,
+            parent: None,
+            wall: None,
+            d_vertical: None,
+            points: Vec::new(),
+        }
+    }
+
+    /// A nightstand (top at 0.6 m), a lamp the depth sinks 10 cm into it, a vase 1 m from it, and
+    /// a frame whose foot reaches 0.2 m off the floor, 0.1 m from the back wall. By geometry alone
+    /// the lamp and the vase rest on nothing (so on the floor) and the frame stands on the floor.
+    fn room() -> (Vec<ObservedObject>, Vec<Wall>) {
+        let objects = vec![
+            object(1, "nightstand", Vec3::new(0.0, 1.5, 0.3), Vec3::new(0.25, 0.2, 0.3)),
+            object(2, "lamp", Vec3::new(0.0, 1.5, 0.7), Vec3::new(0.1, 0.1, 0.2)),
+            object(3, "vase", Vec3::new(1.0, 0.0, 0.9), Vec3::new(0.1, 0.1, 0.2)),
+            object(
+                4,
+                "picture_frame",
+                Vec3::new(-1.0, 1.85, 0.8),
+                Vec3::new(0.3, 0.05, 0.6),
+            ),
+        ];
+        (objects, vec![wall(Vec3::new(0.0, 2.0, 0.0), Vec3::NEG_Y)])
+    }
+
+    #[test]
+    fn hints_the_geometry_allows_set_the_graph_and_the_rest_are_named() {
+        let priors = PlacementPriors::new();
+        let (mut plain, walls) = room();
+        assert!(build_graph(&mut plain, &walls, 0.0, &priors, &[]).is_empty());
+        // 10 cm into the nightstand's top is beyond the strict 6 cm rule.
+        assert_eq!((plain[1].relation, plain[1].parent), (Relation::Floor, None));
+        assert_eq!(plain[3].relation, Relation::Floor);
+
+        let hint = |instance, relation, parent| RelationHint {
+            instance,
+            relation,
+            parent,
+        };
+        let hints = [
+            hint(2, Relation::On, Some(1)),
+            // The vase is 1 m from the nightstand: not a support the depth allows.
+            hint(3, Relation::On, Some(1)),
+            hint(4, Relation::Wall, None),
+            // Unknown objects are ignored; a hint about a missing parent is named.
+            hint(9, Relation::Floor, None),
+        ];
+        let (mut hinted, walls) = room();
+        let notes = build_graph(&mut hinted, &walls, 0.0, &priors, &hints);
+        assert_eq!((hinted[1].relation, hinted[1].parent), (Relation::On, Some(1)));
+        assert!(hinted[1].d_vertical.is_some());
+        assert_eq!((hinted[3].relation, hinted[3].wall), (Relation::Wall, Some(0)));
+        assert_eq!((hinted[2].relation, hinted[2].parent), (Relation::Floor, None));
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(
+            notes[0].contains("vase 3") && notes[0].contains("on nightstand 1, which the depth puts apart"),
+            "{notes:?}"
+        );
+
+        // The library's priors win over a hint: a nightstand cannot hang on a wall.
+        let floor_only: PlacementPriors = [("nightstand".to_owned(), vec![Placement::Floor])].into();
+        let (mut objects, walls) = room();
+        let notes = build_graph(&mut objects, &walls, 0.0, &floor_only, &[hint(1, Relation::Wall, None)]);
+        assert_eq!(objects[0].relation, Relation::Floor);
+        assert!(notes[0].contains("the library does not allow"), "{notes:?}");
+
+        // Supports in a circle are not taken: two boxes in one place, each said to be inside the
+        // other, which the geometry allows both ways.
+        let (mut objects, walls) = room();
+        objects.push(object(5, "book", Vec3::new(2.0, 0.0, 0.5), Vec3::splat(0.1)));
+        objects.push(object(6, "book", Vec3::new(2.0, 0.0, 0.52), Vec3::splat(0.1)));
+        let circle = [hint(5, Relation::Inside, Some(6)), hint(6, Relation::Inside, Some(5))];
+        let notes = build_graph(&mut objects, &walls, 0.0, &priors, &circle);
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(
+            notes[0].contains("book 5") && notes[0].contains("round in a circle"),
+            "{notes:?}"
+        );
+        assert_ne!((objects[4].parent, objects[5].parent), (Some(6), Some(5)));
     }
 }

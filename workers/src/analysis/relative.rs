@@ -436,6 +436,7 @@ mod tests {
                 .into_iter()
                 .map(|(i, s)| (i, s.to_owned()))
                 .collect(),
+            relation_hints: Vec::new(),
             provenance: Default::default(),
         }
     }

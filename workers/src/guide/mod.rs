@@ -31,8 +31,21 @@ pub struct Observation {
     pub instances: Vec<u32>,
     /// Category of each instance id (`floor` and `wall` for the room's surfaces).
     pub labels: BTreeMap<u32, String>,
+    /// How objects rest, as a vision-language model saw them (empty without one). The scene
+    /// graph takes a hint where the geometry allows it; the depth still decides.
+    pub relation_hints: Vec<RelationHint>,
     /// Where the depth, masks and labels came from, and what perception left out.
     pub provenance: ObservationProvenance,
+}
+
+/// One object's support as perception reported it: on the floor, on or inside another object,
+/// hung on a wall or from the ceiling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RelationHint {
+    pub instance: u32,
+    pub relation: imaginarium_shared::layout::Relation,
+    /// The supporting object's instance id, for `On` and `Inside`.
+    pub parent: Option<u32>,
 }
 
 /// What made an observation: the backend of each perception stage (`depth`, `segmentation`,

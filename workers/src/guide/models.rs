@@ -16,7 +16,7 @@ use imaginarium_shared::timings::{Stage, StageTimings};
 
 use serde::{Deserialize, Serialize};
 
-use super::backends::http_vlm::{HttpVlm, Unnamed};
+use super::backends::http_vlm::{HttpVlm, Seen, Unnamed};
 use super::backends::{
     DepthBackendConfig, DepthEstimator, Detection, LabelsBackendConfig, Picture, SegmentationBackendConfig, Segmenter,
 };
@@ -350,6 +350,18 @@ impl ModelPerception {
                 ));
             }
         };
+        let mut notes = notes;
+        let relation_hints = match &stages.labeller {
+            Some(labeller) if labeller.asks_relations() => {
+                backend("relations", labeller.describe());
+                let t = Instant::now();
+                let (hints, said) = labeller.relations(&picture, &seen_objects(&instances, &labels, width))?;
+                timings.record(Stage::PerceptionRelations, t);
+                notes.extend(said);
+                hints
+            }
+            _ => Vec::new(),
+        };
         let intrinsics = camera(given_intrinsics, files.fov_deg.or(stages.fov_deg), width, height).ok_or_else(|| {
             PipelineError::Input(
                 "no camera intrinsics: give --fov DEGREES, \"intrinsics\" in a labels file, or fov_deg in [perception.camera] of imaginarium.toml"
@@ -370,6 +382,7 @@ impl ModelPerception {
             depth,
             instances,
             labels,
+            relation_hints,
             provenance,
         };
         o.validate()?;
@@ -406,6 +419,31 @@ impl ModelPerception {
         }
         Ok(notes)
     }
+}
+
+/// The objects of an instance mask (room surfaces left out) with their boxes, for the
+/// scene-graph question.
+fn seen_objects(instances: &[u32], labels: &BTreeMap<u32, String>, width: u32) -> Vec<Seen> {
+    let mut boxes: BTreeMap<u32, [f32; 4]> = BTreeMap::new();
+    for (i, &id) in instances.iter().enumerate() {
+        if id == 0 {
+            continue;
+        }
+        let (x, y) = ((i % width as usize) as f32, (i / width as usize) as f32);
+        let b = boxes.entry(id).or_insert([x, y, x + 1.0, y + 1.0]);
+        *b = [b[0].min(x), b[1].min(y), b[2].max(x + 1.0), b[3].max(y + 1.0)];
+    }
+    boxes
+        .into_iter()
+        .filter_map(|(id, bounds)| {
+            let category = labels.get(&id)?;
+            (!matches!(category.as_str(), "floor" | "wall" | "ceiling")).then(|| Seen {
+                id,
+                category: category.clone(),
+                bounds,
+            })
+        })
+        .collect()
 }
 
 /// Each detection's catalog category by its class name: the vocabulary's reading, the room

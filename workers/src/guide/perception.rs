@@ -790,6 +790,7 @@ mod tests {
             depth,
             instances,
             labels: BTreeMap::from([(1, "chair".into()), (2, "chair".into()), (3, "lamp".into())]),
+            relation_hints: Vec::new(),
             provenance: Default::default(),
         }
     }

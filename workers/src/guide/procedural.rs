@@ -743,6 +743,7 @@ impl GuideSource for ProceduralGuide {
             depth: view.depth,
             instances: view.instance,
             labels,
+            relation_hints: Vec::new(),
             provenance: super::ObservationProvenance {
                 backends: [
                     ("guide", "procedural"),
