@@ -103,3 +103,45 @@ fn category_level_holds_one_variant_of_every_category_out() {
     assert_eq!("category".parse::<EvalLevel>().unwrap(), EvalLevel::Category);
     assert!("room".parse::<EvalLevel>().unwrap_err().contains("instance, category"));
 }
+
+#[test]
+fn true_scene_graph_hints_are_the_guides_own_relations_and_cost_no_graph_score() {
+    use imaginarium_workers::evaluate::harness::truth_hints;
+    use imaginarium_workers::guide::{GuideRequest, GuideSource};
+    let (catalog, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
+    let mut guides = ProceduralGuide::new(&catalog).unwrap();
+    let guide = guides
+        .guide(&GuideRequest {
+            prompt: "a living room with a sofa, a coffee table with a vase and a picture on the wall".into(),
+            seed: 4,
+            size: 256,
+            ..Default::default()
+        })
+        .unwrap();
+    let truth = guide.truth.unwrap();
+    let hints = truth_hints(&truth);
+    assert_eq!(hints.len(), truth.objects.len());
+    for h in &hints {
+        let o = &truth.objects[h.instance as usize - 1];
+        assert_eq!(guide.observation.labels[&h.instance], o.category);
+        assert_eq!(h.relation, o.relation);
+        let parent = h.parent.map(|p| truth.objects[p as usize - 1].id.clone());
+        assert_eq!(parent, o.parent, "{}", o.id);
+    }
+
+    let mut pipeline = Pipeline::open(&catalog, &index).unwrap();
+    let mut graph = |truth_hints| {
+        let config = EvalConfig {
+            scenes: 2,
+            seed: 7,
+            size: 256,
+            truth_hints,
+            ..Default::default()
+        };
+        let report = Evaluation::new(&mut pipeline, &mut guides, config).fidelity().unwrap();
+        assert_eq!(report.to_json().unwrap()["truth_hints"], truth_hints);
+        report.table.all.scene_graph
+    };
+    let (plain, hinted) = (graph(false), graph(true));
+    assert!(hinted >= plain, "{hinted} < {plain}");
+}

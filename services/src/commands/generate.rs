@@ -196,6 +196,10 @@ pub struct EvalArgs {
     /// a random scale and shift, which the pipeline recovers from the scene.
     #[arg(long, conflicts_with = "noise")]
     relative_depth: bool,
+    /// Give the pipeline scene-graph hints from the true layout, as a vision-language model that
+    /// is always right would (`[perception.labels] relations`): what such hints can buy.
+    #[arg(long)]
+    truth_hints: bool,
     /// Score only objects with at least this many pixels in the guide.
     #[arg(long, default_value_t = imaginarium_workers::evaluate::MIN_VISIBLE_PIXELS)]
     min_pixels: usize,
@@ -265,6 +269,7 @@ pub fn eval(mut a: EvalArgs) -> anyhow::Result<ExitCode> {
         min_pixels: a.min_pixels,
         prompt: a.prompt.clone(),
         perception: perception(&a)?,
+        truth_hints: a.truth_hints,
     };
     let mut evaluation = Evaluation::new(&mut pipeline, &mut guides, config.clone());
     if a.refine_ablation {
@@ -392,9 +397,10 @@ fn print_fidelity(r: &FidelityReport) {
         format!("refinement: {}", r.refinement.join(" + "))
     };
     println!(
-        "{} level, {}, {refinement}: {}, {} visible objects (≥ {} px)",
+        "{} level, {}{}, {refinement}: {}, {} visible objects (≥ {} px)",
         c.level,
         c.perception.describe(),
+        if c.truth_hints { ", true scene-graph hints" } else { "" },
         scenes_line(c),
         r.objects.len(),
         c.min_pixels

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use imaginarium_shared::layout::{DepthCorrection, Layout};
+use imaginarium_shared::layout::{DepthCorrection, Layout, Relation};
 use imaginarium_shared::timings::Stage;
 use serde::Serialize;
 
@@ -15,7 +15,7 @@ use crate::guide::perception::{
     DepthError, ErrorKind, PerceptionLevel, PerceptionModel, Vocabulary, depth_error, perturb,
 };
 use crate::guide::procedural::ProceduralGuide;
-use crate::guide::{Guide, GuideRequest, GuideSource, Observation};
+use crate::guide::{Guide, GuideRequest, GuideSource, Observation, RelationHint};
 use crate::pipeline::Pipeline;
 use crate::reconstruct::ReconstructOptions;
 use crate::refine::{RefineOptions, refine};
@@ -156,6 +156,27 @@ impl EvalPerception {
     }
 }
 
+/// The hints a vision-language model that is always right gives: each true object's relation
+/// and parent, by the guide's instance ids (true object `i` is instance `i + 1`). Objects
+/// perception lost or merged have no mask to match, and their hints go unused.
+pub fn truth_hints(truth: &Layout) -> Vec<RelationHint> {
+    let instance = |id: &str| truth.objects.iter().position(|o| o.id == id).map(|i| i as u32 + 1);
+    truth
+        .objects
+        .iter()
+        .zip(1..)
+        .filter_map(|(o, id)| {
+            let parent = o.parent.as_deref().and_then(instance);
+            let needs_parent = matches!(o.relation, Relation::On | Relation::Inside);
+            (parent.is_some() == needs_parent).then_some(RelationHint {
+                instance: id,
+                relation: o.relation,
+                parent,
+            })
+        })
+        .collect()
+}
+
 /// Which scenes an evaluation runs and how they are seen and scored.
 #[derive(Debug, Clone)]
 pub struct EvalConfig {
@@ -170,6 +191,9 @@ pub struct EvalConfig {
     /// One prompt for every scene instead of [`PROMPTS`].
     pub prompt: Option<String>,
     pub perception: EvalPerception,
+    /// Hand the pipeline scene-graph hints from the true layout, as a vision-language model that
+    /// is always right would give them: the most `[perception.labels] relations` can buy.
+    pub truth_hints: bool,
 }
 
 impl Default for EvalConfig {
@@ -182,6 +206,7 @@ impl Default for EvalConfig {
             min_pixels: super::MIN_VISIBLE_PIXELS,
             prompt: None,
             perception: EvalPerception::Exact,
+            truth_hints: false,
         }
     }
 }
@@ -289,6 +314,7 @@ impl FidelityReport {
         Ok(serde_json::json!({
             "level": c.level,
             "perception": c.perception.describe(),
+            "truth_hints": c.truth_hints,
             "min_pixels": c.min_pixels,
             "seed": c.seed,
             "scenes": c.scenes,
@@ -419,10 +445,13 @@ impl<'a> Evaluation<'a> {
             size: self.config.size,
             ..Default::default()
         })?;
-        let observation = self
+        let mut observation = self
             .config
             .perception
             .observe(&guide.observation, &self.vocabulary, seed);
+        if self.config.truth_hints {
+            observation.relation_hints = guide.truth.as_ref().map(truth_hints).unwrap_or_default();
+        }
         let objects = guide.truth.as_ref().map_or(0, |t| t.objects.len());
         let pixels = guide.observation.pixel_counts(objects + 1);
         Ok(EvalScene {
