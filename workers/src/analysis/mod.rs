@@ -463,8 +463,9 @@ pub const HINT_SLACK_M: f32 = 0.15;
 ///
 /// Perception's relation `hints` (a vision-language model's) come first where the priors and the
 /// geometry allow them, within [`HINT_SLACK_M`]: a lamp the depth shows 10 cm above its
-/// nightstand is still on it, a frame whose foot reaches the floor still hangs on the wall. A hint
-/// the geometry does not allow is left, and said in the returned notes.
+/// nightstand is still on it, a frame whose foot reaches the floor still hangs on the wall, a
+/// table whose legs the picture hides stands on the floor (its box is extended to it), not on the
+/// rug below its top. A hint the geometry does not allow is left, and said in the returned notes.
 fn build_graph(
     objects: &mut [ObservedObject],
     walls: &[Wall],
@@ -614,14 +615,10 @@ fn taken_hints(
             continue;
         };
         let o = &objects[b];
-        let (lo, _) = o.obb.z_range();
         let what = format!("{} {}", o.category, hint.instance);
         let verdict: std::result::Result<Taken, String> = match hint.relation {
             Relation::Floor if !allows(&o.category, Placement::Floor) => {
                 Err("a floor placement the library does not allow".into())
-            }
-            Relation::Floor if lo > HINT_SLACK_M + 0.25 => {
-                Err(format!("on the floor, but its bottom is {lo:.2} m above it"))
             }
             Relation::Floor => Ok(Taken::Floor),
             Relation::Ceiling if !allows(&o.category, Placement::Ceiling) => {
@@ -824,6 +821,24 @@ mod tests {
         let notes = build_graph(&mut objects, &walls, 0.0, &floor_only, &[hint(1, Relation::Wall, None)]);
         assert_eq!(objects[0].relation, Relation::Floor);
         assert!(notes[0].contains("the library does not allow"), "{notes:?}");
+
+        // A table whose legs the picture hides (only its top seen, 0.42 m up) over a rug: by
+        // geometry it rests on the rug; said to stand on the floor, it does, its box down to it.
+        let (mut objects, walls) = room();
+        objects.push(object(
+            7,
+            "coffee_table",
+            Vec3::new(2.5, 0.0, 0.45),
+            Vec3::new(0.4, 0.3, 0.03),
+        ));
+        objects.push(object(8, "rug", Vec3::new(2.5, 0.0, 0.005), Vec3::new(1.0, 0.8, 0.005)));
+        let mut plain = objects.clone();
+        build_graph(&mut plain, &walls, 0.0, &priors, &[]);
+        assert_eq!((plain[4].relation, plain[4].parent), (Relation::On, Some(8)));
+        let notes = build_graph(&mut objects, &walls, 0.0, &priors, &[hint(7, Relation::Floor, None)]);
+        assert!(notes.is_empty(), "{notes:?}");
+        assert_eq!((objects[4].relation, objects[4].parent), (Relation::Floor, None));
+        assert!((objects[4].obb.z_range().0).abs() < 1e-6);
 
         // Supports in a circle are not taken: two boxes in one place, each said to be inside the
         // other, which the geometry allows both ways.
