@@ -133,6 +133,7 @@ fn compose_and_kubernetes_manifests_parse_and_match_the_binary() {
     let example = std::fs::read_to_string(deploy().join("imaginarium.toml")).unwrap();
     let example = imaginarium_workers::config::Config::parse(&example, std::path::Path::new("/models")).unwrap();
     assert!(example.perception.depth.is_some() && example.perception.segmentation.is_some());
+    assert!(example.perception.profiles["relative"].depth.is_some());
     let gpu_image = std::fs::read_to_string(deploy().join("Containerfile.gpu")).unwrap();
     assert!(gpu_image.contains("NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility"));
     assert!(gpu_image.contains("libonnxruntime") && gpu_image.contains("USER 10001"));
