@@ -1,5 +1,5 @@
-//! Prometheus metrics of a worker (or of the job API): jobs by queue and outcome, time per job and
-//! per pipeline stage. Exposed as text by whoever serves `/metrics`.
+//! Prometheus metrics of a worker (or of the job API): jobs by queue and outcome, time per job,
+//! per pipeline stage and per perception backend. Exposed as text by whoever serves `/metrics`.
 
 use std::time::Duration;
 
@@ -11,7 +11,7 @@ use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
 use prometheus_client::registry::Registry;
 
 use imaginarium_shared::job::JobState;
-use imaginarium_shared::timings::StageTimings;
+use imaginarium_shared::timings::{Stage, StageTimings};
 
 use crate::queue::Outcome;
 
@@ -27,6 +27,7 @@ pub struct Metrics {
     jobs: Family<Labels, Counter>,
     job_seconds: Family<Labels, Histogram, fn() -> Histogram>,
     stage_seconds: Family<Labels, Histogram, fn() -> Histogram>,
+    backend_seconds: Family<Labels, Histogram, fn() -> Histogram>,
     pub in_flight: Gauge,
     pub connected: Gauge,
     /// 1 while the worker's catalog and index are usable (0: it fails every job with the reason).
@@ -101,6 +102,7 @@ impl Metrics {
         let jobs = Family::<Labels, Counter>::default();
         let job_seconds = Family::<Labels, Histogram, fn() -> Histogram>::new_with_constructor(latency_histogram);
         let stage_seconds = Family::<Labels, Histogram, fn() -> Histogram>::new_with_constructor(latency_histogram);
+        let backend_seconds = Family::<Labels, Histogram, fn() -> Histogram>::new_with_constructor(latency_histogram);
         let (in_flight, connected) = (Gauge::default(), Gauge::default());
         let mut registry = Registry::with_prefix("imaginarium");
         registry.register(
@@ -117,6 +119,11 @@ impl Metrics {
             "stage_seconds",
             "Pipeline stage latencies, from each layout's provenance",
             stage_seconds.clone(),
+        );
+        registry.register(
+            "backend_seconds",
+            "Guide and perception backend latencies, by stage and backend (model file and hash, as provenance.backends names it)",
+            backend_seconds.clone(),
         );
         registry.register("jobs_in_flight", "Messages being handled now", in_flight.clone());
         registry.register("broker_connected", "1 while connected to the broker", connected.clone());
@@ -142,6 +149,7 @@ impl Metrics {
             jobs,
             job_seconds,
             stage_seconds,
+            backend_seconds,
             in_flight,
             connected,
             usable,
@@ -169,6 +177,22 @@ impl Metrics {
         }
     }
 
+    /// The guide and perception stages' times by the backend that ran them (`backends`: a
+    /// layout's `provenance.backends`), so two profiles' models of one stage are told apart.
+    pub fn observe_backends(&self, timings: &StageTimings, backends: &std::collections::BTreeMap<String, String>) {
+        for (stage, ms) in timings.iter() {
+            let Some(backend) = backend_key(stage).and_then(|k| backends.get(k)) else {
+                continue;
+            };
+            self.backend_seconds
+                .get_or_create(&vec![
+                    ("stage".to_string(), stage.name().to_string()),
+                    ("backend".to_string(), backend.clone()),
+                ])
+                .observe(ms / 1e3);
+        }
+    }
+
     /// How many messages of `queue` left their job in `state`.
     pub fn count(&self, queue: &str, state: JobState) -> u64 {
         let labels = vec![
@@ -185,6 +209,18 @@ impl Metrics {
         // Writing into a String cannot fail.
         let _ = encode(&mut out, &self.registry);
         out
+    }
+}
+
+/// The key in `provenance.backends` of the backend a stage's time belongs to.
+fn backend_key(stage: Stage) -> Option<&'static str> {
+    match stage {
+        Stage::Guide => Some("guide"),
+        Stage::PerceptionDepth => Some("depth"),
+        Stage::PerceptionSegmentation => Some("segmentation"),
+        Stage::PerceptionLabels => Some("labels"),
+        Stage::PerceptionRelations => Some("relations"),
+        _ => None,
     }
 }
 
@@ -209,8 +245,16 @@ mod tests {
             Duration::from_millis(1),
         );
         let mut timings = StageTimings::default();
-        timings.insert_ms(imaginarium_shared::timings::Stage::Analysis, 12.0);
+        timings.insert_ms(Stage::Analysis, 12.0);
+        timings.insert_ms(Stage::PerceptionDepth, 30.0);
         m.observe_stages(&timings);
+        let backends = [
+            ("depth", "onnx small.onnx blake3:ab12 on cpu"),
+            ("segmentation", "files"),
+        ]
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .into();
+        m.observe_backends(&timings, &backends);
         let text = m.encode();
         assert!(text.contains("imaginarium_build_info{version="), "{text}");
         let rss_line = text
@@ -229,6 +273,14 @@ mod tests {
             text.contains(r#"imaginarium_stage_seconds_count{stage="analysis"} 1"#),
             "{text}"
         );
+        assert!(
+            text.contains(
+                r#"imaginarium_backend_seconds_count{stage="perception_depth",backend="onnx small.onnx blake3:ab12 on cpu"} 1"#
+            ),
+            "{text}"
+        );
+        // A stage with no backend of its own (analysis), or no time (segmentation), is not there.
+        assert_eq!(text.matches("imaginarium_backend_seconds_count").count(), 1, "{text}");
         assert_eq!(m.count("generate", JobState::Failed), 1);
         assert_eq!(m.count("index", JobState::Done), 0);
     }

@@ -282,6 +282,7 @@ impl JobRunner {
             .map_err(retryable(job))?;
         if let Some(m) = &self.metrics {
             m.observe_stages(&layout.provenance.stage_timings_ms);
+            m.observe_backends(&layout.provenance.stage_timings_ms, &layout.provenance.backends);
         }
         if written {
             let dir = self.dataset.job_dir(job).map_err(permanent(job))?;

@@ -134,92 +134,97 @@ pub fn read_picture(files: &ImageGuideFiles) -> Result<image::RgbaImage> {
     Ok(open_image(&files.image, "image", files.pixel_limit())?.to_rgba8())
 }
 
-/// A metric depth map (16-bit grey PNG in millimetres) for a `width`×`height` picture, in metres.
-pub fn read_depth(path: &Path, width: u32, height: u32, max_pixels: u64) -> Result<Vec<f32>> {
-    let depth_img = open_image(path, "depth map", max_pixels)?;
-    let depth: Vec<f32> = match &depth_img {
-        image::DynamicImage::ImageLuma16(d) => d.pixels().map(|p| p[0] as f32 / 1000.0).collect(),
-        other => {
-            return Err(PipelineError::Input(format!(
-                "depth map {} is {:?}; it must be a 16-bit grey PNG in millimetres",
-                path.display(),
-                other.color()
-            )));
-        }
-    };
-    if depth_img.width() != width || depth_img.height() != height {
-        return Err(PipelineError::Input(format!(
-            "depth map {} is {}×{} but the image is {width}×{height}",
-            path.display(),
-            depth_img.width(),
-            depth_img.height()
-        )));
-    }
-    Ok(depth)
+/// Which grey PNGs a reader takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GreyBits {
+    Sixteen,
+    EightOrSixteen,
 }
 
-/// A relative model's inverse depth (8- or 16-bit grey PNG, larger is nearer, 0 = no answer) for
-/// a `width`×`height` picture, in the file's own units.
-pub fn read_relative_depth(path: &Path, width: u32, height: u32, max_pixels: u64) -> Result<Vec<f32>> {
-    let img = open_image(path, "relative depth map", max_pixels)?;
+/// The stored values of a grey PNG the size of the `width`×`height` picture. `what` names the
+/// file in errors, `must` says what it must be. Values are as stored: widening an 8-bit file to
+/// 16 bits would multiply them by 257.
+fn read_grey(
+    path: &Path,
+    what: &str,
+    must: &str,
+    bits: GreyBits,
+    (width, height): (u32, u32),
+    max_pixels: u64,
+) -> Result<Vec<u16>> {
+    let img = open_image(path, what, max_pixels)?;
     if img.width() != width || img.height() != height {
         return Err(PipelineError::Input(format!(
-            "relative depth map {} is {}×{} but the image is {width}×{height}",
+            "{what} {} is {}×{} but the image is {width}×{height}",
             path.display(),
             img.width(),
             img.height()
         )));
     }
-    let inverse: Vec<f32> = match &img {
-        image::DynamicImage::ImageLuma8(d) => d.pixels().map(|p| f32::from(p[0])).collect(),
-        image::DynamicImage::ImageLuma16(d) => d.pixels().map(|p| f32::from(p[0])).collect(),
-        other => {
-            return Err(PipelineError::Input(format!(
-                "relative depth map {} is {:?}; it must be an 8- or 16-bit grey PNG of inverse depth",
-                path.display(),
-                other.color()
-            )));
+    match (&img, bits) {
+        (image::DynamicImage::ImageLuma16(d), _) => Ok(d.pixels().map(|p| p[0]).collect()),
+        (image::DynamicImage::ImageLuma8(d), GreyBits::EightOrSixteen) => {
+            Ok(d.pixels().map(|p| u16::from(p[0])).collect())
         }
-    };
-    if inverse.iter().all(|&v| v == 0.0) {
+        (other, _) => Err(PipelineError::Input(format!(
+            "{what} {} is {:?}; it must be {must}",
+            path.display(),
+            other.color()
+        ))),
+    }
+}
+
+/// A metric depth map (16-bit grey PNG in millimetres) for a `width`×`height` picture, in metres.
+pub fn read_depth(path: &Path, width: u32, height: u32, max_pixels: u64) -> Result<Vec<f32>> {
+    let mm = read_grey(
+        path,
+        "depth map",
+        "a 16-bit grey PNG in millimetres",
+        GreyBits::Sixteen,
+        (width, height),
+        max_pixels,
+    )?;
+    Ok(mm.into_iter().map(|v| f32::from(v) / 1000.0).collect())
+}
+
+/// A relative model's inverse depth (8- or 16-bit grey PNG, larger is nearer, 0 = no answer) for
+/// a `width`×`height` picture, in the file's own units.
+pub fn read_relative_depth(path: &Path, width: u32, height: u32, max_pixels: u64) -> Result<Vec<f32>> {
+    let inverse = read_grey(
+        path,
+        "relative depth map",
+        "an 8- or 16-bit grey PNG of inverse depth",
+        GreyBits::EightOrSixteen,
+        (width, height),
+        max_pixels,
+    )?;
+    if inverse.iter().all(|&v| v == 0) {
         return Err(PipelineError::Input(format!(
             "relative depth map {} holds no answer (every pixel is 0)",
             path.display()
         )));
     }
-    Ok(inverse)
+    Ok(inverse.into_iter().map(f32::from).collect())
 }
 
-/// An instance mask (8- or 16-bit grey PNG of ids) for a `width`×`height` picture.
+/// An instance mask (8- or 16-bit grey PNG of ids) for a `width`×`height` picture; an 8-bit
+/// mask's 51 is id 51.
 pub fn read_instances(path: &Path, width: u32, height: u32, max_pixels: u64) -> Result<Vec<u32>> {
-    let mask_img = open_image(path, "instance mask", max_pixels)?;
-    if mask_img.width() != width || mask_img.height() != height {
-        return Err(PipelineError::Input(format!(
-            "instance mask {} is {}×{} but the image is {width}×{height}",
-            path.display(),
-            mask_img.width(),
-            mask_img.height()
-        )));
-    }
-    // Ids are the stored values: widening an 8-bit mask to 16 bits would multiply them by 257.
-    let instances: Vec<u32> = match &mask_img {
-        image::DynamicImage::ImageLuma8(m) => m.pixels().map(|p| u32::from(p[0])).collect(),
-        image::DynamicImage::ImageLuma16(m) => m.pixels().map(|p| u32::from(p[0])).collect(),
-        other => {
-            return Err(PipelineError::Input(format!(
-                "instance mask {} is {:?}; it must be an 8- or 16-bit grey PNG of ids",
-                path.display(),
-                other.color()
-            )));
-        }
-    };
-    if instances.iter().all(|&i| i == 0) {
+    let ids = read_grey(
+        path,
+        "instance mask",
+        "an 8- or 16-bit grey PNG of ids",
+        GreyBits::EightOrSixteen,
+        (width, height),
+        max_pixels,
+    )?;
+    if ids.iter().all(|&i| i == 0) {
         return Err(PipelineError::Input(format!(
             "instance mask {} holds no object (every pixel is 0)",
             path.display()
         )));
     }
-    Ok(instances)
+    Ok(ids.into_iter().map(u32::from).collect())
 }
 
 /// A labels file, read under [`MAX_LABELS_BYTES`].
