@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use imaginarium_workers::guide::image::{ImageGuideFiles, load_observation};
+use imaginarium_workers::guide::is_room_surface;
 use imaginarium_workers::guide::perception::{
     ErrorKind, PerceptionLevel, PerceptionModel, Vocabulary, depth_error, perturb,
 };
@@ -54,7 +55,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             observation
                 .labels
                 .values()
-                .filter(|l| !matches!(l.as_str(), "floor" | "wall" | "ceiling"))
+                .filter(|l| !is_room_surface(l))
                 .map(|l| (l.as_str(), l.as_str())),
         ),
     };
@@ -72,12 +73,8 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
             100.0 * e.missing
         )
     };
-    let objects = |o: &imaginarium_workers::guide::Observation| {
-        o.labels
-            .values()
-            .filter(|l| !matches!(l.as_str(), "floor" | "wall" | "ceiling"))
-            .count()
-    };
+    let objects =
+        |o: &imaginarium_workers::guide::Observation| o.labels.values().filter(|l| !is_room_surface(l)).count();
     println!(
         "{level} perception → {}: {depth}; {} → {} object masks",
         a.out.display(),

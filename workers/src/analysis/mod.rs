@@ -17,7 +17,7 @@ use imaginarium_shared::layout::{GraphEdge, Relation, Room, SceneGraph, Wall};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::guide::{Observation, RelationHint};
+use crate::guide::{Observation, RelationHint, is_room_surface};
 use crate::{PipelineError, Result};
 pub use denoise::denoise_depth;
 pub use planes::{ransac_plane, ransac_vertical_plane};
@@ -74,10 +74,6 @@ pub type PlacementPriors = BTreeMap<String, Vec<Placement>>;
 const MIN_WALL_POINTS: usize = 200;
 /// Height above the floor from which unmasked points may be wall.
 const OFF_FLOOR_M: f32 = 0.15;
-
-fn is_surface(label: &str) -> bool {
-    label == "floor" || label == "wall" || label == "ceiling"
-}
 
 /// Camera-space points of every usable pixel (depth known, no flying pixel), with instance ids.
 fn lift(o: &Observation, flying: &[bool]) -> Vec<(Vec3, u32)> {
@@ -244,7 +240,7 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
         // No floor mask: take the pixels that belong to no object.
         points
             .iter()
-            .filter(|(_, id)| *id == 0 || is_surface(label(*id)))
+            .filter(|(_, id)| *id == 0 || is_room_surface(label(*id)))
             .map(|(p, _)| *p)
             .collect()
     };
@@ -318,7 +314,7 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
     let mut per_instance: BTreeMap<u32, (Vec<Vec3>, Vec<Vec3>)> = BTreeMap::new();
     let mut pixels: BTreeMap<u32, usize> = BTreeMap::new();
     for (i, &id) in o.instances.iter().enumerate() {
-        if id == 0 || is_surface(label(id)) {
+        if id == 0 || is_room_surface(label(id)) {
             continue;
         }
         *pixels.entry(id).or_default() += 1;
@@ -479,26 +475,16 @@ fn build_graph(
     let mut assigned = vec![false; n];
     let (hinted, notes) = taken_hints(objects, walls, hints, &allows);
     for (i, o) in objects.iter_mut().enumerate() {
-        match hinted[i] {
-            Some(Taken::Wall(w)) => {
-                o.relation = Relation::Wall;
-                o.wall = Some(w);
-                assigned[i] = true;
-                continue;
+        if let Some(taken) = hinted[i] {
+            match taken {
+                Taken::Wall(w) => (o.relation, o.wall) = (Relation::Wall, Some(w)),
+                Taken::Ceiling => o.relation = Relation::Ceiling,
+                Taken::Floor => o.relation = Relation::Floor,
+                // Placed under its parent by the breadth-first pass.
+                Taken::Under(..) => continue,
             }
-            Some(Taken::Ceiling) => {
-                o.relation = Relation::Ceiling;
-                assigned[i] = true;
-                continue;
-            }
-            Some(Taken::Floor) => {
-                o.relation = Relation::Floor;
-                assigned[i] = true;
-                continue;
-            }
-            // Placed under its parent by the breadth-first pass.
-            Some(Taken::Under(..)) => continue,
-            None => {}
+            assigned[i] = true;
+            continue;
         }
         let (lo, hi) = o.obb.z_range();
         if only(&o.category, Placement::Ceiling)
@@ -800,7 +786,7 @@ mod tests {
             // The vase is 1 m from the nightstand: not a support the depth allows.
             hint(3, Relation::On, Some(1)),
             hint(4, Relation::Wall, None),
-            // Unknown objects are ignored; a hint about a missing parent is named.
+            // A hint about an object the guide does not have is ignored.
             hint(9, Relation::Floor, None),
         ];
         let (mut hinted, walls) = room();

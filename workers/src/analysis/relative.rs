@@ -123,7 +123,7 @@ pub fn metric_from_relative(
     let labelled_floor = floor_pixels.len() >= MIN_PLANE_PIXELS;
     if !labelled_floor {
         floor_pixels = (0..n)
-            .filter(|&i| o.instances[i] == 0 || matches!(label(o.instances[i]), "floor" | "wall" | "ceiling"))
+            .filter(|&i| o.instances[i] == 0 || crate::guide::is_room_surface(label(o.instances[i])))
             .filter_map(pixel)
             .collect();
     }

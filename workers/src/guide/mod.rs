@@ -38,6 +38,12 @@ pub struct Observation {
     pub provenance: ObservationProvenance,
 }
 
+/// Whether a label names one of the room's surfaces (`floor`, `wall`, `ceiling`) rather than an
+/// object.
+pub fn is_room_surface(label: &str) -> bool {
+    matches!(label, "floor" | "wall" | "ceiling")
+}
+
 /// One object's support as perception reported it: on the floor, on or inside another object,
 /// hung on a wall or from the ceiling.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

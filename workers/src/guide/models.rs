@@ -25,7 +25,7 @@ use super::image::{
     read_relative_depth,
 };
 use super::prompt::Vocabulary;
-use super::{DepthSource, Observation, ObservationProvenance, Perception};
+use super::{DepthSource, Observation, ObservationProvenance, Perception, is_room_surface};
 use crate::{PipelineError, Result};
 
 /// The `[perception]` section: a backend per stage, the camera to assume, and named profiles a
@@ -297,7 +297,7 @@ impl ModelPerception {
         // A labels file gives the camera too, with or without a mask of its own.
         let labels_file = files.labels.as_deref().map(read_labels).transpose()?;
         let given_intrinsics = labels_file.as_ref().and_then(|l| l.intrinsics);
-        let (instances, labels, notes) = match (&files.instances, &stages.segmenter, labels_file) {
+        let (instances, labels, mut notes) = match (&files.instances, &stages.segmenter, labels_file) {
             (Some(path), _, Some(Labels { labels, .. })) => {
                 backend("segmentation", "files".into());
                 backend("labels", "files".into());
@@ -350,7 +350,6 @@ impl ModelPerception {
                 ));
             }
         };
-        let mut notes = notes;
         let relation_hints = match &stages.labeller {
             Some(labeller) if labeller.asks_relations() => {
                 backend("relations", labeller.describe());
@@ -437,7 +436,7 @@ fn seen_objects(instances: &[u32], labels: &BTreeMap<u32, String>, width: u32) -
         .into_iter()
         .filter_map(|(id, bounds)| {
             let category = labels.get(&id)?;
-            (!matches!(category.as_str(), "floor" | "wall" | "ceiling")).then(|| Seen {
+            (!is_room_surface(category)).then(|| Seen {
                 id,
                 category: category.clone(),
                 bounds,
@@ -452,7 +451,7 @@ pub fn categories_of(detections: &[Detection], vocabulary: &Vocabulary) -> Vec<O
     detections
         .iter()
         .map(|d| match d.class.as_str() {
-            surface @ ("floor" | "wall" | "ceiling") => Some(surface.to_owned()),
+            surface if is_room_surface(surface) => Some(surface.to_owned()),
             class => vocabulary.category_of(class).map(str::to_owned),
         })
         .collect()

@@ -57,7 +57,7 @@ pub fn apply(
     let objects: Vec<u32> = o
         .labels
         .iter()
-        .filter(|(_, c)| !matches!(c.as_str(), "floor" | "wall" | "ceiling"))
+        .filter(|(_, c)| !super::is_room_surface(c))
         .map(|(id, _)| *id)
         .collect();
     for &id in &objects {

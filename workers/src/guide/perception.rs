@@ -21,7 +21,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::Observation;
+use super::{Observation, is_room_surface};
 
 /// How bad perception is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -343,10 +343,6 @@ impl Vocabulary {
     }
 }
 
-fn is_surface(label: &str) -> bool {
-    matches!(label, "floor" | "wall" | "ceiling")
-}
-
 /// A standard normal sample (Box–Muller).
 pub(super) fn gauss(rng: &mut ChaCha8Rng) -> f32 {
     let (u, v): (f32, f32) = (rng.random_range(1e-7..1.0), rng.random_range(0.0..1.0));
@@ -395,7 +391,8 @@ pub fn perturb(o: &Observation, model: &PerceptionModel, vocabulary: &Vocabulary
         }
     }
     let present: BTreeSet<u32> = out.instances.iter().copied().collect();
-    out.labels.retain(|id, label| present.contains(id) || is_surface(label));
+    out.labels
+        .retain(|id, label| present.contains(id) || is_room_surface(label));
 
     perturb_depth(&mut out, model, &mut rng);
     if model.depth_scale_sigma > 0.0 || model.depth_shift_sigma_m > 0.0 || model.depth_warp > 0.0 {
@@ -436,7 +433,7 @@ pub fn to_relative(o: &mut Observation, rng: &mut ChaCha8Rng) {
 fn object_ids(o: &Observation) -> Vec<u32> {
     o.labels
         .iter()
-        .filter(|(_, c)| !is_surface(c))
+        .filter(|(_, c)| !is_room_surface(c))
         .map(|(id, _)| *id)
         .collect()
 }
@@ -509,7 +506,7 @@ fn merge_touching(o: &mut Observation, p: f32, rng: &mut ChaCha8Rng) {
     };
     for (a, b) in pairs {
         let (la, lb) = (o.labels.get(&a), o.labels.get(&b));
-        if la.is_none() || la != lb || la.is_some_and(|l| is_surface(l)) {
+        if la.is_none() || la != lb || la.is_some_and(|l| is_room_surface(l)) {
             continue;
         }
         if rng.random::<f32>() < p {
@@ -585,7 +582,7 @@ fn add_false_positives(o: &mut Observation, expected: f32, vocabulary: &Vocabula
     let (w, h) = (o.width as usize, o.height as usize);
     let background = |o: &Observation, i: usize| {
         let id = o.instances[i];
-        id == 0 || o.labels.get(&id).is_some_and(|l| is_surface(l))
+        id == 0 || o.labels.get(&id).is_some_and(|l| is_room_surface(l))
     };
     let mut next = next_free_id(o);
     for _ in 0..count {
