@@ -31,6 +31,9 @@ spec:
               - { name: NVIDIA_DRIVER_CAPABILITIES, value: "graphics,compute,utility" }
               - { name: WGPU_BACKEND, value: vulkan }
               - { name: IMAGINARIUM_CONFIG, value: /models/imaginarium.toml }
+              # Four jobs at once: their pictures go through the depth model as one batch
+              # (max_batch in imaginarium.toml) while the CPU optimises the others' layouts.
+              - { name: IMAGINARIUM_CONCURRENCY, value: "4" }
             ports: [{ name: metrics, containerPort: 9464 }]
             livenessProbe: { httpGet: { path: /healthz, port: metrics }, periodSeconds: 10 }
             readinessProbe: { httpGet: { path: /readyz, port: metrics }, periodSeconds: 5 }

@@ -134,6 +134,17 @@ fn compose_and_kubernetes_manifests_parse_and_match_the_binary() {
     let example = imaginarium_workers::config::Config::parse(&example, std::path::Path::new("/models")).unwrap();
     assert!(example.perception.depth.is_some() && example.perception.segmentation.is_some());
     assert!(example.perception.profiles["relative"].depth.is_some());
+    // The GPU workers run jobs at once, and the depth model batches their pictures.
+    let concurrency = gpu["env"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["name"] == "IMAGINARIUM_CONCURRENCY");
+    assert_eq!(concurrency.unwrap()["value"], "4");
+    let Some(imaginarium_workers::guide::backends::DepthBackendConfig::Onnx(depth)) = &example.perception.depth else {
+        panic!("an ONNX depth model")
+    };
+    assert_eq!(depth.max_batch, 4);
     let gpu_image = std::fs::read_to_string(deploy().join("Containerfile.gpu")).unwrap();
     assert!(gpu_image.contains("NVIDIA_DRIVER_CAPABILITIES=graphics,compute,utility"));
     assert!(gpu_image.contains("libonnxruntime") && gpu_image.contains("USER 10001"));

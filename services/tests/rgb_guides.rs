@@ -92,6 +92,8 @@ sizes = [256]
 backend = "onnx"
 model = "depth.onnx"
 input_size = [256, 256]
+max_batch = 4
+batch_wait_ms = 100
 
 [perception.segmentation]
 backend = "onnx"
@@ -182,14 +184,22 @@ fn relative_depth_by_profile_and_by_file(
     );
     lies_near(&picked, from_picture, "options.perception = relative");
 
-    let mut composed = common::generate_job("composed-with-profile", "a bedroom", 3);
-    composed.options.perception = Some("relative".into());
-    std::fs::write(dir.join("composed.jsonl"), serde_json::to_string(&composed).unwrap()).unwrap();
+    // `run --perception-profile` asks it of every job it makes: refused for composed guides.
     let out = imaginarium(
         dir,
         catalog,
         index,
-        &["run", "--jsonl", "composed.jsonl", "--dataset", "dataset-composed"],
+        &[
+            "run",
+            "--prompt",
+            "a bedroom",
+            "--count",
+            "1",
+            "--perception-profile",
+            "relative",
+            "--dataset",
+            "dataset-composed",
+        ],
     );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -233,6 +243,44 @@ fn relative_depth_by_profile_and_by_file(
     let from_file = layout(&dir.join("from_relative_file"));
     assert_eq!(from_file["provenance"]["backends"]["depth"], "files (relative)");
     lies_near(&from_file, from_files, "reconstruct --relative-depth");
+}
+
+/// Image jobs run three at once (`run --concurrency 3`) through the batched depth model: each
+/// layout is the one the picture gives alone.
+fn image_jobs_at_once_through_a_batched_model(
+    dir: &Path,
+    catalog: &Path,
+    index: &Path,
+    expected: &[(String, String, [i64; 3])],
+) {
+    let jobs: Vec<String> = (0..3)
+        .map(|k| {
+            let mut job = common::generate_job(&format!("at-once-{k}"), "unused", 3);
+            job.spec = imaginarium_shared::job::JobSpec::Generate {
+                prompt: None,
+                guide_image: Some("room.png".into()),
+            };
+            serde_json::to_string(&job).unwrap()
+        })
+        .collect();
+    std::fs::write(dir.join("at-once.jsonl"), jobs.join("\n")).unwrap();
+    let args = [
+        "run",
+        "--jsonl",
+        "at-once.jsonl",
+        "--dataset",
+        "dataset-at-once",
+        "--input-root",
+        ".",
+        "--concurrency",
+        "3",
+    ];
+    let said = common::succeeded(args, imaginarium(dir, catalog, index, &args));
+    assert!(said.contains("3 jobs done, 0 failed"), "{said}");
+    for k in 0..3 {
+        let got = layout(&dir.join(format!("dataset-at-once/scenes/at-once-{k}")));
+        assert_eq!(placed(&got), expected, "job {k}");
+    }
 }
 
 /// Queue jobs choose among the worker's guide sources: the default (procedural) and the image
@@ -384,6 +432,7 @@ fn rgb_guides_reconstruct_through_configured_models_and_an_image_server() {
         }
     }
 
+    image_jobs_at_once_through_a_batched_model(dir, &catalog, &index, &expected);
     let drawn_job = queue_jobs_choose_their_guide_source(dir, &catalog, &index, prompt, &drawn);
     relative_depth_by_profile_and_by_file(dir, &catalog, &index, &from_picture, &from_files);
 

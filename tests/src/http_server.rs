@@ -1,9 +1,11 @@
 //! A small HTTP/1.1 server on 127.0.0.1 for the HTTP backends' tests: it answers each request
 //! with the next canned answer (the last again when they run out), or never answers at all, as a
-//! busy, broken or hung inference server would, and records what it was sent.
+//! busy, broken or hung inference server would, and records what it was sent. [`serve_tls`] is
+//! the same server behind TLS, with the certificate of `tests/fixtures/tls` (a private test CA).
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpListener;
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 /// One canned answer: status, extra headers, body.
@@ -41,15 +43,58 @@ pub fn json(status: u16, body: serde_json::Value) -> Answer {
 
 /// Serves `answers` (an empty list: reads each request and never answers).
 pub fn serve(answers: Vec<Answer>) -> Server {
+    start(answers, None)
+}
+
+/// The test CA's certificate (PEM), which the TLS server's certificate chains to.
+pub fn test_ca() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/tls/ca.pem")
+}
+
+/// [`serve`] over TLS: the API root is `https://127.0.0.1:PORT/v1`, its certificate (for
+/// 127.0.0.1 and localhost) signed by [`test_ca`].
+pub fn serve_tls(answers: Vec<Answer>) -> Server {
+    use rustls::pki_types::pem::PemObject;
+    use rustls::pki_types::{CertificateDer, PrivateKeyDer};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/tls");
+    let chain: Vec<CertificateDer<'static>> = CertificateDer::pem_file_iter(dir.join("server.pem"))
+        .and_then(|certs| certs.collect())
+        .expect("tests/fixtures/tls/server.pem");
+    let key = PrivateKeyDer::from_pem_file(dir.join("server.key")).expect("tests/fixtures/tls/server.key");
+    let provider = imaginarium_workers::guide::backends::http::ring_provider();
+    let config = rustls::ServerConfig::builder_with_provider(Arc::new(provider))
+        .with_safe_default_protocol_versions()
+        .expect("TLS 1.2 and 1.3 with ring")
+        .with_no_client_auth()
+        .with_single_cert(chain, key)
+        .expect("the test certificate and its key");
+    start(answers, Some(Arc::new(config)))
+}
+
+fn start(answers: Vec<Answer>, tls: Option<Arc<rustls::ServerConfig>>) -> Server {
     let listener = TcpListener::bind("127.0.0.1:0").expect("a free port on 127.0.0.1");
-    let url = format!("http://{}/v1", listener.local_addr().expect("bound"));
+    let port = listener.local_addr().expect("bound").port();
+    let url = match tls {
+        Some(_) => format!("https://127.0.0.1:{port}/v1"),
+        None => format!("http://127.0.0.1:{port}/v1"),
+    };
     let requests = Arc::new(Mutex::new(Vec::new()));
     let seen = requests.clone();
     std::thread::spawn(move || {
         let mut next = 0;
-        let mut hung = Vec::new();
+        let mut hung: Vec<Box<dyn ReadWrite>> = Vec::new();
         for stream in listener.incoming() {
-            let Ok(mut stream) = stream else { continue };
+            let Ok(tcp) = stream else { continue };
+            let mut stream: Box<dyn ReadWrite> = match &tls {
+                Some(config) => {
+                    let Ok(connection) = rustls::ServerConnection::new(Arc::clone(config)) else {
+                        continue;
+                    };
+                    Box::new(rustls::StreamOwned::new(connection, tcp))
+                }
+                None => Box::new(tcp),
+            };
+            // A client that refused the certificate ends here, with nothing read.
             let Some(request) = read_request(&mut stream) else {
                 continue;
             };
@@ -69,13 +114,18 @@ pub fn serve(answers: Vec<Answer>) -> Server {
             head.push_str("\r\n");
             let _ = stream.write_all(head.as_bytes());
             let _ = stream.write_all(body);
+            let _ = stream.flush();
         }
     });
     Server { url, requests }
 }
 
-fn read_request(stream: &mut std::net::TcpStream) -> Option<Request> {
-    let mut reader = BufReader::new(stream.try_clone().ok()?);
+trait ReadWrite: Read + Write + Send {}
+impl<T: Read + Write + Send> ReadWrite for T {}
+
+fn read_request(stream: &mut impl Read) -> Option<Request> {
+    // The request ends where its body does and the client then waits, so nothing is read past it.
+    let mut reader = BufReader::new(stream);
     let mut line = String::new();
     reader.read_line(&mut line).ok()?;
     let path = line.split_whitespace().nth(1).unwrap_or("").to_owned();

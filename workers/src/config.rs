@@ -52,9 +52,14 @@ impl Config {
         let p = &mut config.perception;
         p.depth = p.depth.take().map(|d| d.resolved(base));
         p.segmentation = p.segmentation.take().map(|s| s.resolved(base));
+        p.labels = p.labels.take().map(|l| l.resolved(base));
         for profile in p.profiles.values_mut() {
             profile.depth = profile.depth.take().map(|d| d.resolved(base));
             profile.segmentation = profile.segmentation.take().map(|s| s.resolved(base));
+            profile.labels = profile.labels.take().map(|l| l.resolved(base));
+        }
+        if let Some(images) = &mut config.guide.http_images {
+            images.endpoint = images.endpoint.clone().resolved(base);
         }
         Ok(config)
     }

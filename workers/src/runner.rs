@@ -30,12 +30,10 @@ use crate::pipeline::Pipeline;
 use crate::queue::{Handler, JobFailure};
 use crate::roots::Roots;
 
+/// What one job at a time uses: the pipeline (its asset library loads meshes as scenes need them)
+/// and the renderer of the scene's pictures.
 struct State {
     pipeline: Pipeline,
-    /// Guides of prompt jobs, by source: the default opened at start, others when a job asks.
-    prompted: BTreeMap<GuideSourceKind, Box<dyn GuideSource>>,
-    /// Guides of image jobs.
-    images: Box<dyn GuideSource>,
     ctx: GpuContext,
     renderer: Renderer,
 }
@@ -84,6 +82,12 @@ impl Sources {
 
 pub struct JobRunner {
     state: Mutex<State>,
+    /// Guides of prompt jobs, by source: the default opened at start, others when a job asks.
+    /// Guides are made outside `state`, so that jobs running at once perceive their pictures
+    /// together (a batched model runs them as one) while another job's layout is optimised.
+    prompted: Mutex<BTreeMap<GuideSourceKind, Arc<dyn GuideSource>>>,
+    /// Guides of image jobs.
+    images: Box<dyn GuideSource>,
     /// What opens another guide source when a job asks for one.
     sources: Sources,
     pub dataset: DatasetWriter,
@@ -125,7 +129,7 @@ impl JobRunner {
             http_images: guides.http_images,
             default_prompts: guides.prompts,
         };
-        let prompted = BTreeMap::from([(guides.prompts, guides.prompts.open(&sources.config())?)]);
+        let prompted = BTreeMap::from([(guides.prompts, Arc::from(guides.prompts.open(&sources.config())?))]);
         let images = GuideSourceKind::Image.open(&sources.config())?;
         let ctx = GpuContext::new()?;
         let mut renderer = Renderer::new(&ctx);
@@ -140,11 +144,11 @@ impl JobRunner {
             sources,
             state: Mutex::new(State {
                 pipeline,
-                prompted,
-                images,
                 ctx,
                 renderer,
             }),
+            prompted: Mutex::new(prompted),
+            images,
             dataset: DatasetWriter::new(dataset),
             parts: Arc::new(PartWriter::new(dataset, worker_name())),
             roots: Roots::new(inputs, dataset.to_path_buf()),
@@ -202,21 +206,11 @@ impl JobRunner {
 
     fn generate(&self, job: &Job, prompt: Option<&str>, image: Option<&str>) -> std::result::Result<(), JobFailure> {
         let size = job.options.size.unwrap_or(self.size);
-        let mut state = self
-            .state
-            .lock()
-            .map_err(|_| JobFailure::retryable("worker state poisoned"))?;
-        let State {
-            pipeline,
-            prompted,
-            images,
-            ctx,
-            renderer,
-        } = &mut *state;
         let guide = match (prompt, image) {
             // What is wrong with a user's files stays wrong (permanent); a model that failed to
             // run may run on another try.
-            (_, Some(image)) => images
+            (_, Some(image)) => self
+                .images
                 .guide(&GuideRequest {
                     seed: job.seed,
                     size,
@@ -229,15 +223,7 @@ impl JobRunner {
                     .options
                     .guide
                     .map_or(self.sources.default_prompts, GuideSourceKind::from);
-                let source = match prompted.entry(kind) {
-                    std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
-                    // A source this worker cannot open (one it has no configuration for) fails
-                    // the job for good, with the reason.
-                    std::collections::btree_map::Entry::Vacant(e) => {
-                        e.insert(kind.open(&self.sources.config()).map_err(permanent(job))?)
-                    }
-                };
-                source
+                self.prompt_source(job, kind)?
                     .guide(&GuideRequest {
                         prompt: prompt.to_owned(),
                         seed: job.seed,
@@ -255,6 +241,15 @@ impl JobRunner {
             }
         };
         let (observation, truth) = (guide.observation, guide.truth);
+        let mut state = self
+            .state
+            .lock()
+            .map_err(|_| JobFailure::retryable("worker state poisoned"))?;
+        let State {
+            pipeline,
+            ctx,
+            renderer,
+        } = &mut *state;
         let generated = pipeline
             .generate(&observation, job.seed, &job.job_id)
             .map_err(retryable(job))?;
@@ -301,6 +296,21 @@ impl JobRunner {
             }
         }
         Ok(())
+    }
+
+    /// The guide source of prompt jobs of `kind`, opened when a job first asks for it; one this
+    /// worker cannot open (it has no configuration for it) fails the job for good, with the reason.
+    fn prompt_source(&self, job: &Job, kind: GuideSourceKind) -> std::result::Result<Arc<dyn GuideSource>, JobFailure> {
+        let mut prompted = self
+            .prompted
+            .lock()
+            .map_err(|_| JobFailure::retryable("worker guide sources poisoned"))?;
+        if let Some(source) = prompted.get(&kind) {
+            return Ok(Arc::clone(source));
+        }
+        let source: Arc<dyn GuideSource> = Arc::from(kind.open(&self.sources.config()).map_err(permanent(job))?);
+        prompted.insert(kind, Arc::clone(&source));
+        Ok(source)
     }
 
     /// Indexes one shard of a catalog into the job's folder (merge shards with `index-merge`).

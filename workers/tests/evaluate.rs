@@ -107,11 +107,11 @@ fn category_level_holds_one_variant_of_every_category_out() {
 #[test]
 fn true_scene_graph_hints_are_the_guides_own_relations_and_cost_no_graph_score() {
     use imaginarium_workers::evaluate::harness::truth_hints;
-    use imaginarium_workers::guide::{GuideRequest, GuideSource};
+    use imaginarium_workers::guide::GuideRequest;
     let (catalog, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
     let mut guides = ProceduralGuide::new(&catalog).unwrap();
     let guide = guides
-        .guide(&GuideRequest {
+        .draw(&GuideRequest {
             prompt: "a living room with a sofa, a coffee table with a vase and a picture on the wall".into(),
             seed: 4,
             size: 256,

@@ -6,8 +6,8 @@ use imaginarium_tests::fixtures;
 use std::path::PathBuf;
 
 use imaginarium_shared::layout::Relation;
+use imaginarium_workers::guide::GuideRequest;
 use imaginarium_workers::guide::procedural::ProceduralGuide;
-use imaginarium_workers::guide::{GuideRequest, GuideSource};
 
 fn catalog() -> (tempfile::TempDir, PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
@@ -133,7 +133,7 @@ fn observation_holds_only_what_perception_could_give() {
     let (_tmp, cat) = catalog();
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let guide = source
-        .guide(&GuideRequest {
+        .draw(&GuideRequest {
             prompt: "a living room".into(),
             seed: 4,
             size: 128,
@@ -194,7 +194,7 @@ fn image_guides_round_trip_and_say_what_is_missing() {
     let (tmp, cat) = catalog();
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let o = source
-        .guide(&GuideRequest {
+        .draw(&GuideRequest {
             prompt: "a dining room".into(),
             seed: 2,
             size: 96,

@@ -1,11 +1,11 @@
 //! The OpenAI-compatible HTTP client and the `http-images` guide source against a real HTTP
 //! server on 127.0.0.1 (a small one in this file, answering what it is told to, as a busy, broken
 //! or hostile server would): retries on 503 and 429, errors that name what came back, a picture
-//! decoded from `b64_json`.
+//! decoded from `b64_json`, and https with the server's certificate checked.
 
 use std::net::TcpListener;
 
-use imaginarium_tests::http_server::{json, serve};
+use imaginarium_tests::http_server::{json, serve, serve_tls, test_ca};
 use imaginarium_workers::guide::backends::http::{HttpClient, HttpEndpoint};
 use imaginarium_workers::guide::http_images::{HttpImageGuide, HttpImagesConfig};
 use imaginarium_workers::guide::models::{ModelPerception, PerceptionConfig};
@@ -98,8 +98,59 @@ fn busy_servers_are_retried_and_broken_answers_are_named() {
         ..fast(&hung.url)
     });
     assert!(e.contains("no answer") && e.to_lowercase().contains("timeout"), "{e}");
-    // Only http:// endpoints.
-    assert!(HttpClient::new(fast("https://api.example.com/v1")).is_err());
+    // Only http:// and https:// endpoints.
+    let e = HttpClient::new(fast("ftp://api.example.com/v1"))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("must be an http:// or https:// URL"), "{e}");
+}
+
+#[test]
+fn https_servers_are_reached_and_their_certificates_checked() {
+    let server = serve_tls(vec![json(200, serde_json::json!({"ok": true}))]);
+    assert!(server.url.starts_with("https://"));
+    // Trusting the server's private CA: the answer.
+    let trusting = HttpEndpoint {
+        ca_file: Some(test_ca()),
+        ..fast(&server.url)
+    };
+    let answer = HttpClient::new(trusting.clone())
+        .unwrap()
+        .post_json("chat/completions", &serde_json::json!({"q": 1}))
+        .unwrap();
+    assert_eq!(answer["ok"], true);
+    let requests = server.requests();
+    assert_eq!((requests.len(), requests[0].path.as_str()), (1, "/v1/chat/completions"));
+    assert_eq!(requests[0].body, r#"{"q":1}"#);
+    // With Mozilla's roots, a private CA is no one's: the handshake is refused and nothing sent.
+    let e = refusal(HttpEndpoint {
+        retries: 0,
+        ..fast(&server.url)
+    });
+    assert!(e.to_lowercase().contains("certificate"), "{e}");
+    assert_eq!(server.requests().len(), 1);
+    // A CA file that is missing, not PEM, or holds a key, and one given for http://: named.
+    let tmp = tempfile::tempdir().unwrap();
+    let opened = |ca: std::path::PathBuf, url: &str| {
+        HttpClient::new(HttpEndpoint {
+            ca_file: Some(ca),
+            ..fast(url)
+        })
+        .err()
+        .unwrap()
+        .to_string()
+    };
+    let e = opened(tmp.path().join("missing.pem"), &server.url);
+    assert!(e.contains("missing.pem"), "{e}");
+    std::fs::write(tmp.path().join("junk.pem"), "not a certificate").unwrap();
+    let e = opened(tmp.path().join("junk.pem"), &server.url);
+    assert!(e.contains("junk.pem") && e.contains("no PEM certificate"), "{e}");
+    let key = test_ca().with_file_name("server.key");
+    let e = opened(key, &server.url);
+    assert!(e.contains("other than certificates"), "{e}");
+    let e = opened(test_ca(), "http://127.0.0.1:1/v1");
+    assert!(e.contains("not https://"), "{e}");
 }
 
 #[test]
@@ -124,7 +175,7 @@ fn the_image_generator_answers_a_picture_and_wrong_answers_are_named() {
     // No perception models: a picture can still be fetched; making a guide of it names what is
     // missing.
     let perception = ModelPerception::with_vocabulary(&PerceptionConfig::default(), Vocabulary::builtin()).unwrap();
-    let mut guide = HttpImageGuide::open(&config, std::sync::Arc::new(perception)).unwrap();
+    let guide = HttpImageGuide::open(&config, std::sync::Arc::new(perception)).unwrap();
     let picture = guide.picture("a cozy bedroom", 32, 7).unwrap();
     assert_eq!(picture.dimensions(), (32, 32));
     assert_eq!(picture.get_pixel(3, 2).0, [24, 16, 77, 255]);

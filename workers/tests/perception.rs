@@ -7,9 +7,9 @@ use imaginarium_tests::fixtures;
 
 use imaginarium_workers::evaluate::{MIN_VISIBLE_PIXELS, ObjectScore, auc, score_layout};
 use imaginarium_workers::guide::DepthSource;
+use imaginarium_workers::guide::GuideRequest;
 use imaginarium_workers::guide::perception::{PerceptionLevel, PerceptionModel, Vocabulary, perturb};
 use imaginarium_workers::guide::procedural::ProceduralGuide;
-use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::pipeline::Pipeline;
 use imaginarium_workers::reconstruct::{ReconstructOptions, SceneScale, scene_scale};
 
@@ -20,7 +20,7 @@ fn the_pipeline_survives_realistic_perception() {
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let guide = |source: &mut ProceduralGuide, prompt: &str, seed: u64| {
         source
-            .guide(&GuideRequest {
+            .draw(&GuideRequest {
                 prompt: prompt.into(),
                 seed,
                 size: 384,
@@ -168,7 +168,7 @@ fn a_relative_depth_answer_gives_the_metric_layout() {
     let mut source = ProceduralGuide::new(&cat).unwrap();
     for (prompt, seed, scale, shift) in [("a living room", 3, 7.0, 0.3), ("a cozy bedroom", 1, 0.8, -0.15)] {
         let g = source
-            .guide(&GuideRequest {
+            .draw(&GuideRequest {
                 prompt: prompt.into(),
                 seed,
                 size: 384,
@@ -232,7 +232,7 @@ fn four_chairs_around_a_table_share_one_asset_and_scale() {
     let (seed, g) = (0..40u64)
         .map(|seed| {
             let g = source
-                .guide(&GuideRequest {
+                .draw(&GuideRequest {
                     prompt: "a dining room".into(),
                     seed,
                     size: 384,

@@ -23,7 +23,7 @@ use imaginarium_workers::guide::models::{
 };
 use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::prompt::Vocabulary;
-use imaginarium_workers::guide::{DepthSource, GuideRequest, GuideSource, Perception};
+use imaginarium_workers::guide::{DepthSource, GuideRequest, Perception};
 use imaginarium_workers::pipeline::Pipeline;
 
 /// Runs the fixture script; returns nothing, panics with its stderr on failure.
@@ -161,6 +161,95 @@ fn the_depth_backend_reads_a_depth_anything_layout_and_resizes_its_answer_back()
 
 /// A grey `width`×`height` picture through the segmenter: the detections' classes, best first,
 /// and their instance mask in the built-in library's words.
+/// Pictures that jobs send at once to a model with a dynamic batch axis run as one batch, and
+/// each caller gets exactly its own picture's answer, bit for bit what it gets alone.
+#[test]
+fn pictures_sent_at_once_run_as_one_batch_each_with_its_own_answer() {
+    let tmp = tempfile::tempdir().unwrap();
+    let model = tmp.path().join("depth_rg.onnx");
+    make(&[Path::new("depth-rg"), &model]);
+    let alone = OnnxDepthConfig {
+        input_size: [8, 6],
+        max_depth_m: 100.0,
+        runtime: Some(runtime()),
+        ..OnnxDepthConfig::new(&model)
+    };
+    // The first picture waits up to a second for the other three, so the four make one batch.
+    let batched = std::sync::Arc::new(
+        OnnxDepth::open(OnnxDepthConfig {
+            max_batch: 4,
+            batch_wait_ms: 1000,
+            ..alone.clone()
+        })
+        .unwrap(),
+    );
+    let alone = OnnxDepth::open(alone).unwrap();
+    let byte = |v: u32| (v % 251) as u8;
+    let pictures: Vec<Vec<u8>> = (0..4u32)
+        .map(|k| {
+            (0..6u32)
+                .flat_map(|y| {
+                    (0..8u32).map(move |x| [byte(10 * x + y + k), byte(37 * y + 3 * x + 50 * k), byte(7 * k), 255])
+                })
+                .flatten()
+                .collect()
+        })
+        .collect();
+    let picture = |rgba: &[u8]| -> Vec<f32> {
+        alone
+            .estimate(&Picture {
+                width: 8,
+                height: 6,
+                rgba,
+            })
+            .unwrap()
+    };
+    let expected: Vec<Vec<f32>> = pictures.iter().map(|p| picture(p)).collect();
+    let start = std::sync::Arc::new(std::sync::Barrier::new(pictures.len()));
+    let answers: Vec<Vec<f32>> = std::thread::scope(|scope| {
+        let threads: Vec<_> = pictures
+            .iter()
+            .map(|rgba| {
+                let (batched, start) = (std::sync::Arc::clone(&batched), std::sync::Arc::clone(&start));
+                scope.spawn(move || {
+                    start.wait();
+                    batched
+                        .estimate(&Picture {
+                            width: 8,
+                            height: 6,
+                            rgba,
+                        })
+                        .unwrap()
+                })
+            })
+            .collect();
+        threads.into_iter().map(|t| t.join().unwrap()).collect()
+    });
+    for (k, (got, want)) in answers.iter().zip(&expected).enumerate() {
+        assert!(
+            got.iter().map(|v| v.to_bits()).eq(want.iter().map(|v| v.to_bits())),
+            "picture {k}: its batched answer differs from its own"
+        );
+    }
+    assert_ne!(
+        expected[0], expected[1],
+        "the pictures' answers differ, so a mix-up would show"
+    );
+    let counts = batched.batch_counts();
+    assert_eq!((counts.runs, counts.pictures, counts.largest), (1, 4, 4), "{counts:?}");
+    assert!(batched.batches() && !alone.batches());
+    // Alone, a picture waits out the window and runs by itself.
+    let one = batched
+        .estimate(&Picture {
+            width: 8,
+            height: 6,
+            rgba: &pictures[2],
+        })
+        .unwrap();
+    assert_eq!(one, expected[2]);
+    assert_eq!(batched.batch_counts().runs, 2);
+}
+
 fn segment_and_paint(segmenter: &OnnxSegmenter, width: u32, height: u32) -> (Vec<String>, Instances) {
     let grey = vec![128u8; (width * height * 4) as usize];
     let found = segmenter
@@ -341,7 +430,7 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
     let (cat, index) = fixtures::shared_builtin_index(Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let g = source
-        .guide(&GuideRequest {
+        .draw(&GuideRequest {
             prompt: "a living room".into(),
             seed: 5,
             size: 256,
@@ -587,7 +676,7 @@ fn a_guide_whose_segmenter_names_no_room_surfaces_still_has_its_floor_and_walls(
     let mut source = ProceduralGuide::new(&cat).unwrap();
     for (prompt, seed) in [("a bedroom", 2), ("an office with a desk and a bookshelf", 7)] {
         let g = source
-            .guide(&GuideRequest {
+            .draw(&GuideRequest {
                 prompt: prompt.into(),
                 seed,
                 size: 256,

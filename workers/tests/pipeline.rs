@@ -7,8 +7,8 @@ use std::path::PathBuf;
 
 use imaginarium_shared::timings::Stage;
 use imaginarium_workers::evaluate::score_layout;
+use imaginarium_workers::guide::GuideRequest;
 use imaginarium_workers::guide::procedural::ProceduralGuide;
-use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::pipeline::Pipeline;
 use imaginarium_workers::reconstruct::ReconstructOptions;
 
@@ -25,7 +25,7 @@ fn procedural_scenes_are_reconstructed_close_to_the_truth() {
     let mut wall_furniture = (0usize, 0usize);
     for (prompt, seed) in [("a cozy bedroom", 1), ("a dining room", 2), ("a living room", 3)] {
         let guide = source
-            .guide(&GuideRequest {
+            .draw(&GuideRequest {
                 prompt: prompt.into(),
                 seed,
                 size: 384,
@@ -165,7 +165,7 @@ fn bad_observations_get_clear_errors() {
     let cat = fixtures::builtin_catalog(tmp.path());
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let o = source
-        .guide(&GuideRequest {
+        .draw(&GuideRequest {
             prompt: "an office".into(),
             seed: 5,
             size: 96,

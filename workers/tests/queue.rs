@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
-use imaginarium_workers::queue::amqp::{Broker, ERROR_HEADER};
+use imaginarium_workers::queue::amqp::{Broker, ERROR_HEADER, WorkLimits};
 use imaginarium_workers::queue::memory::MemoryQueue;
 use imaginarium_workers::queue::{JobFailure, QueueConfig};
 use lapin::options::BasicGetOptions;
@@ -227,7 +227,8 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     assert_eq!(q.done.len(), 3, "{:?}", q.dead);
     run_parts.flush().unwrap();
 
-    // Through the broker, each job delivered twice: the second delivery finds its scene and skips.
+    // Through the broker, each job delivered twice: the second delivery finds its scene and skips,
+    // or, running beside the first, loses the race to it and keeps its folder.
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos())
@@ -247,12 +248,21 @@ async fn in_process_run_and_broker_worker_write_identical_datasets() {
     let worker_parts = Arc::clone(&runner.parts);
     let handler = runner.into_handler();
     let (stop, stopped) = tokio::sync::watch::channel(false);
-    let consumer = Broker::connect(BROKER, config.clone()).await.unwrap();
-    let work = tokio::spawn(async move {
-        consumer
-            .work("ds-worker", handler, stopped, None, Default::default())
-            .await
-    });
+    // Three jobs at once, so both deliveries of a job may run side by side in one process.
+    let consumer = Broker::connect(
+        BROKER,
+        QueueConfig {
+            prefetch: 3,
+            ..config.clone()
+        },
+    )
+    .await
+    .unwrap();
+    let limits = WorkLimits {
+        concurrency: 3,
+        ..Default::default()
+    };
+    let work = tokio::spawn(async move { consumer.work("ds-worker", handler, stopped, None, limits).await });
     let scenes = tmp.path().join("worker/scenes");
     let writer = imaginarium_workers::dataset::DatasetWriter::new(tmp.path().join("worker"));
     let deadline = Instant::now() + Duration::from_secs(120);

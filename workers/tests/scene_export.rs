@@ -10,8 +10,8 @@ use std::process::Command;
 
 use imaginarium_shared::layout::Layout;
 use imaginarium_tests::fixtures;
+use imaginarium_workers::guide::GuideRequest;
 use imaginarium_workers::guide::procedural::ProceduralGuide;
-use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::output::scene_glb::{MeshStorage, SceneContext, scene_glb};
 use imaginarium_workers::pipeline::Pipeline;
 use imaginarium_workers::scene::AssetLibrary;
@@ -53,7 +53,7 @@ fn scene_glb_is_valid_nested_and_loads_in_three_js() {
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let prompt = "a living room with a coffee table, two vases, a sofa and books on a bookshelf";
     let guide = source
-        .guide(&GuideRequest {
+        .draw(&GuideRequest {
             prompt: prompt.into(),
             seed: 4,
             size: 256,

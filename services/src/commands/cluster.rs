@@ -39,6 +39,10 @@ pub struct JobsArgs {
     /// Folder inside the dataset the scenes go to.
     #[arg(long, default_value = "scenes")]
     output: String,
+    /// The perception profile (`[perception.profiles.NAME]` of the workers' imaginarium.toml)
+    /// the jobs ask for; for prompt jobs whose guides are perceived (`http-images`).
+    #[arg(long, conflicts_with = "jsonl")]
+    perception_profile: Option<String>,
 }
 
 impl JobsArgs {
@@ -67,6 +71,16 @@ impl JobsArgs {
             None => vec![self.prompt.clone()],
         };
         anyhow::ensure!(!prompts.is_empty(), "no prompts");
+        if let Some(name) = &self.perception_profile {
+            anyhow::ensure!(
+                imaginarium_shared::job::is_profile_name(name),
+                "--perception-profile '{name}': a profile name is 1 to 64 of a-z, 0-9, '_' and '-'"
+            );
+        }
+        let options = imaginarium_shared::job::JobOptions {
+            perception: self.perception_profile.clone(),
+            ..Default::default()
+        };
         Ok((0..self.count)
             .map(|k| {
                 let seed = self.seed + k;
@@ -80,7 +94,7 @@ impl JobsArgs {
                         guide_image: None,
                     },
                     seed,
-                    options: Default::default(),
+                    options: options.clone(),
                     output: self.output.clone(),
                 }
             })
@@ -150,6 +164,9 @@ pub struct RunArgs {
     /// Folders jobs may read guide images and catalogs from (the catalog's parent always).
     #[arg(long = "input-root")]
     input_roots: Vec<PathBuf>,
+    /// Jobs run at once (as `worker --concurrency`).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+    concurrency: u16,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
@@ -162,7 +179,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         queue.push(serde_json::to_vec(j)?);
     }
     let start = Instant::now();
-    queue.drain(&QueueConfig::default(), handler.as_ref());
+    queue.drain_at_once(&QueueConfig::default(), handler.as_ref(), usize::from(a.concurrency));
     parts.flush()?;
     for d in &queue.dead {
         eprintln!("dead-lettered after {} attempts: {}", d.attempt, d.error);
@@ -242,6 +259,10 @@ pub struct WorkerArgs {
     broker: BrokerArgs,
     #[arg(long, default_value_t = 1, env = "IMAGINARIUM_PREFETCH")]
     prefetch: u16,
+    /// Jobs run at once: one's picture is perceived (several go through a batched model
+    /// together) while another's layout is optimised. The prefetch is raised to at least this.
+    #[arg(long, default_value_t = 1, env = "IMAGINARIUM_CONCURRENCY", value_parser = clap::value_parser!(u16).range(1..=64))]
+    concurrency: u16,
     #[arg(long, default_value_t = QueueConfig::default().max_attempts)]
     max_attempts: u32,
     #[arg(long, default_value_t = QueueConfig::default().backoff_ms)]
@@ -308,7 +329,7 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async {
         let config = QueueConfig {
-            prefetch: a.prefetch,
+            prefetch: a.prefetch.max(a.concurrency),
             max_attempts: a.max_attempts,
             backoff_ms: a.backoff_ms,
             ..a.broker.config()
@@ -334,7 +355,7 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
         let (stop, stopped) = tokio::sync::watch::channel(false);
         tokio::spawn(async move {
             terminated().await;
-            tracing::info!("stopping after the job in flight");
+            tracing::info!("stopping after the jobs in flight");
             let _ = stop.send(true);
         });
         let tag = format!("worker-{}", std::process::id());
@@ -348,14 +369,16 @@ pub fn worker(a: WorkerArgs) -> anyhow::Result<ExitCode> {
                     backoff = std::time::Duration::from_millis(500);
                     tracing::info!(
                         worker = %tag,
-                        "consuming {} and {} (prefetch {})",
+                        "consuming {} and {} (prefetch {}, {} at once)",
                         config.generate_queue(),
                         config.index_queue(),
-                        config.prefetch
+                        config.prefetch,
+                        a.concurrency
                     );
                     let limits = WorkLimits {
                         max_messages: a.max_jobs.map(|n| n.saturating_sub(handled)),
                         exit_when_idle,
+                        concurrency: usize::from(a.concurrency),
                     };
                     match broker
                         .work(

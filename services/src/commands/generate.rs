@@ -86,7 +86,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     let config = a.backends.load()?;
     let kind = config.guide.source_or(a.guide_source);
     let models = imaginarium_workers::guide::models::ModelPerception::open(&config.perception, &a.catalog)?;
-    let mut source = kind.open(&SourceConfig {
+    let source = kind.open(&SourceConfig {
         catalog: a.guide_catalog.as_ref().unwrap_or(&a.catalog),
         perception: PerceptionKind::Models,
         models: std::sync::Arc::new(models),

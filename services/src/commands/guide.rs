@@ -3,8 +3,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use imaginarium_indexer::ingest::{ASSETS_FILE, IngestOptions, ingest};
+use imaginarium_workers::guide::GuideRequest;
 use imaginarium_workers::guide::procedural::ProceduralGuide;
-use imaginarium_workers::guide::{GuideRequest, GuideSource};
 use imaginarium_workers::output::{write_layout, write_observation, write_scene_glb};
 
 #[derive(clap::Args)]
@@ -48,7 +48,7 @@ pub fn run(a: Args) -> anyhow::Result<ExitCode> {
     ensure_catalog(&a.catalog)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut source = ProceduralGuide::new(&a.catalog)?;
-    let guide = source.guide(&GuideRequest {
+    let guide = source.draw(&GuideRequest {
         prompt: a.prompt.clone(),
         seed: a.seed,
         size: a.size,

@@ -116,8 +116,16 @@ impl DatasetWriter {
                 job.job_id
             )));
         }
-        let tmp = parent.join(format!("{TEMP_PREFIX}{}{TEMP_INFIX}{}", job.job_id, std::process::id()));
-        // Our own temporary folder from an earlier attempt in this process id.
+        // Each attempt its own folder, even two of one job at once in one process (a message
+        // delivered twice to a worker running jobs concurrently); the first to finish is kept.
+        static ATTEMPTS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let attempt = ATTEMPTS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let tmp = parent.join(format!(
+            "{TEMP_PREFIX}{}{TEMP_INFIX}{}-{attempt}",
+            job.job_id,
+            std::process::id()
+        ));
+        // A leftover of an earlier process with this id and count.
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir(&tmp).map_err(|e| io(&tmp, e))?;
         let filled = (|| {

@@ -15,7 +15,7 @@ use crate::guide::perception::{
     DepthError, ErrorKind, PerceptionLevel, PerceptionModel, Vocabulary, depth_error, perturb,
 };
 use crate::guide::procedural::ProceduralGuide;
-use crate::guide::{Guide, GuideRequest, GuideSource, Observation, RelationHint};
+use crate::guide::{Guide, GuideRequest, Observation, RelationHint};
 use crate::pipeline::Pipeline;
 use crate::reconstruct::ReconstructOptions;
 use crate::refine::{RefineOptions, refine};
@@ -439,7 +439,7 @@ impl<'a> Evaluation<'a> {
     fn scene(&mut self, s: usize) -> Result<EvalScene> {
         let seed = self.config.seed + s as u64;
         let prompt = (self.config.prompt.clone()).unwrap_or_else(|| PROMPTS[s % PROMPTS.len()].into());
-        let guide = self.guides.guide(&GuideRequest {
+        let guide = self.guides.draw(&GuideRequest {
             prompt,
             seed,
             size: self.config.size,

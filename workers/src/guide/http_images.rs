@@ -97,7 +97,7 @@ impl GuideSource for HttpImageGuide {
         "http-images"
     }
 
-    fn guide(&mut self, request: &GuideRequest) -> Result<Guide> {
+    fn guide(&self, request: &GuideRequest) -> Result<Guide> {
         if request.prompt.trim().is_empty() {
             return Err(PipelineError::Input(
                 "the http-images guide source needs a prompt".into(),

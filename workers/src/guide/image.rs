@@ -291,7 +291,7 @@ impl GuideSource for ImageGuide {
         "image"
     }
 
-    fn guide(&mut self, request: &GuideRequest) -> Result<Guide> {
+    fn guide(&self, request: &GuideRequest) -> Result<Guide> {
         let files = request
             .image
             .as_ref()

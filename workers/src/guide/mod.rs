@@ -176,15 +176,16 @@ pub struct GuideRequest {
 }
 
 /// Where guides come from. Implementations are registered in [`registry`].
-pub trait GuideSource: Send {
+pub trait GuideSource: Send + Sync {
     fn name(&self) -> &'static str;
-    fn guide(&mut self, request: &GuideRequest) -> crate::Result<Guide>;
+    /// Called by jobs running at once; a source that cannot serve two at a time locks inside.
+    fn guide(&self, request: &GuideRequest) -> crate::Result<Guide>;
 }
 
 /// Perception: a guide picture (and whatever the user supplied beside it) in, the observation the
 /// pipeline works on out — depth, instance masks, labels and intrinsics. Implementations are
 /// registered in [`registry`]; a depth model or a segmenter plugs in here.
-pub trait Perception: Send {
+pub trait Perception: Send + Sync {
     fn name(&self) -> &'static str;
     fn perceive(&self, files: &image::ImageGuideFiles) -> crate::Result<Observation>;
 }

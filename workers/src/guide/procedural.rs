@@ -698,12 +698,23 @@ fn pick_of<'p>(rng: &mut ChaCha8Rng, placed: &'p [Placed], roles: &[&str]) -> Op
     (!options.is_empty()).then(|| options[rng.random_range(0..options.len())])
 }
 
-impl GuideSource for ProceduralGuide {
+/// Jobs running at once take turns at the composer and its renderer.
+impl GuideSource for std::sync::Mutex<ProceduralGuide> {
     fn name(&self) -> &'static str {
         "procedural"
     }
 
-    fn guide(&mut self, request: &GuideRequest) -> Result<Guide> {
+    fn guide(&self, request: &GuideRequest) -> Result<Guide> {
+        self.lock()
+            .map_err(|_| PipelineError::Other("the procedural guide source is poisoned".into()))?
+            .draw(request)
+    }
+}
+
+impl ProceduralGuide {
+    /// A room composed for the prompt, rendered, with its exact depth, masks and labels, and the
+    /// layout it was drawn from as the truth.
+    pub fn draw(&mut self, request: &GuideRequest) -> Result<Guide> {
         if let Some(profile) = &request.perception {
             return Err(PipelineError::Input(format!(
                 "perception profile '{profile}' was asked of the procedural guide source, whose guides come with exact depth and masks; profiles apply to image and http-images guides"

@@ -67,7 +67,7 @@ crate::names::named_enum!(PerceptionKind, "a perception backend", [ExactFiles =>
 impl GuideSourceKind {
     pub fn open(self, config: &SourceConfig<'_>) -> Result<Box<dyn GuideSource>> {
         Ok(match self {
-            GuideSourceKind::Procedural => Box::new(ProceduralGuide::new(config.catalog)?),
+            GuideSourceKind::Procedural => Box::new(std::sync::Mutex::new(ProceduralGuide::new(config.catalog)?)),
             GuideSourceKind::Image => Box::new(ImageGuide {
                 perception: config.perception.open(config)?,
             }),
@@ -125,7 +125,7 @@ mod tests {
             models: Arc::new(ModelPerception::files_only()),
             http_images: None,
         };
-        let mut source = GuideSourceKind::Image.open(&config).unwrap();
+        let source = GuideSourceKind::Image.open(&config).unwrap();
         assert_eq!(source.name(), "image");
         let e = source.guide(&Default::default()).err().unwrap().to_string();
         assert!(e.contains("needs a guide image"), "{e}");

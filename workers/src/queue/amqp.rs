@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use futures_lite::StreamExt;
+use lapin::message::Delivery;
 use lapin::options::{
     BasicAckOptions, BasicConsumeOptions, BasicPublishOptions, BasicQosOptions, ConfirmSelectOptions,
     QueueDeclareOptions, QueueDeleteOptions,
@@ -14,6 +15,7 @@ use lapin::options::{
 use lapin::types::{AMQPValue, FieldTable, LongString};
 use lapin::{BasicProperties, Channel, Connection, ConnectionProperties};
 use tokio::sync::watch;
+use tokio::task::JoinSet;
 
 use super::{Handler, JobEvent, Outcome, QueueConfig, decide};
 use crate::metrics::Metrics;
@@ -40,6 +42,10 @@ pub struct WorkSummary {
 pub struct WorkLimits {
     pub max_messages: Option<usize>,
     pub exit_when_idle: Option<std::time::Duration>,
+    /// Jobs run at once (0 and 1: one at a time). While one job's layout is optimised, another's
+    /// picture is perceived, and the pictures of several go through a batched model together.
+    /// The broker hands out no more than the prefetch, so that must be at least this.
+    pub concurrency: usize,
 }
 
 /// Why [`Broker::work`] returned.
@@ -81,6 +87,26 @@ pub enum QueueError {
     Amqp(#[from] lapin::Error),
     #[error("publish of {what} was not confirmed by the broker")]
     NotConfirmed { what: String },
+    /// A job's task ended without an outcome; its message, never acknowledged, comes back.
+    #[error("a job's task was lost: {0}")]
+    TaskLost(String),
+}
+
+/// The attempt a delivery is (0 for a first delivery), from its header.
+fn attempt_of(delivery: &Delivery) -> u32 {
+    delivery
+        .properties
+        .headers()
+        .as_ref()
+        .and_then(|h| h.inner().get(ATTEMPT_HEADER).cloned())
+        .and_then(|v| {
+            if let AMQPValue::LongLongInt(n) = v {
+                u32::try_from(n).ok()
+            } else {
+                None
+            }
+        })
+        .unwrap_or(0)
 }
 
 /// The broker URL without its password, for messages and logs.
@@ -307,67 +333,76 @@ impl Broker {
         }
         let mut summary = WorkSummary::default();
         let idle = limits.exit_when_idle.unwrap_or(std::time::Duration::MAX);
+        let at_once = limits.concurrency.max(1);
+        let mut running: JoinSet<(String, Delivery, Outcome, Instant)> = JoinSet::new();
+        // Whether new deliveries are taken; once not, the jobs in flight finish and the loop ends.
+        let mut taking = true;
         loop {
-            if limits.max_messages.is_some_and(|n| summary.total() >= n) {
+            if taking
+                && limits
+                    .max_messages
+                    .is_some_and(|n| summary.total() + running.len() >= n)
+            {
                 summary.end = Some(WorkEnd::MaxMessages);
+                taking = false;
+            }
+            if !taking && running.is_empty() {
                 break;
             }
-            let next = tokio::select! {
-                d = deliveries.next() => d,
-                _ = shutdown.changed() => {
-                    summary.end = Some(WorkEnd::Shutdown);
-                    None
-                }
-                _ = tokio::time::sleep(idle) => {
-                    summary.end = Some(WorkEnd::Idle);
-                    None
-                }
-            };
-            let Some((queue, delivery)) = next else {
-                summary.end.get_or_insert(WorkEnd::Cancelled);
-                break;
-            };
-            let delivery = delivery?;
-            let attempt = delivery
-                .properties
-                .headers()
-                .as_ref()
-                .and_then(|h| h.inner().get(ATTEMPT_HEADER).cloned())
-                .and_then(|v| {
-                    if let AMQPValue::LongLongInt(n) = v {
-                        u32::try_from(n).ok()
-                    } else {
-                        None
+            tokio::select! {
+                next = deliveries.next(), if taking && running.len() < at_once => {
+                    let Some((queue, delivery)) = next else {
+                        summary.end.get_or_insert(WorkEnd::Cancelled);
+                        taking = false;
+                        continue;
+                    };
+                    let delivery = delivery?;
+                    if let Some(m) = &metrics {
+                        m.in_flight.inc();
                     }
-                })
-                .unwrap_or(0);
-            let body = delivery.data.clone();
-            let config = self.config.clone();
-            let h = Arc::clone(&handle);
-            let start = Instant::now();
-            if let Some(m) = &metrics {
-                m.in_flight.inc();
+                    let (config, h) = (self.config.clone(), Arc::clone(&handle));
+                    running.spawn(async move {
+                        let start = Instant::now();
+                        let attempt = attempt_of(&delivery);
+                        let body = delivery.data.clone();
+                        let backoff = config.backoff(attempt + 1);
+                        let outcome = tokio::task::spawn_blocking(move || decide(&body, attempt, &config, h.as_ref()))
+                            .await
+                            .unwrap_or_else(|e| Outcome::Retry {
+                                attempt: attempt + 1,
+                                delay_ms: backoff,
+                                error: format!("worker task failed: {e}"),
+                            });
+                        (queue, delivery, outcome, start)
+                    });
+                }
+                finished = running.join_next(), if !running.is_empty() => {
+                    let Some(finished) = finished else { continue };
+                    let (queue, delivery, outcome, start) =
+                        finished.map_err(|e| QueueError::TaskLost(e.to_string()))?;
+                    if let Some(m) = &metrics {
+                        m.in_flight.dec();
+                        m.observe_outcome(queue.rsplit('.').next().unwrap_or(&queue), &outcome, start.elapsed());
+                    }
+                    self.settle(&queue, &delivery.data, &outcome).await?;
+                    if let Some(event) = JobEvent::from_outcome(&delivery.data, &outcome) {
+                        self.publish_event(&event).await?;
+                    }
+                    delivery.ack(BasicAckOptions::default()).await?;
+                    summary.count(&outcome);
+                }
+                _ = shutdown.changed(), if taking => {
+                    summary.end = Some(WorkEnd::Shutdown);
+                    taking = false;
+                }
+                _ = tokio::time::sleep(idle), if taking && running.is_empty() => {
+                    summary.end = Some(WorkEnd::Idle);
+                    taking = false;
+                }
             }
-            let outcome = tokio::task::spawn_blocking(move || decide(&body, attempt, &config, h.as_ref()))
-                .await
-                .unwrap_or_else(|e| Outcome::Retry {
-                    attempt: attempt + 1,
-                    delay_ms: self.config.backoff(attempt + 1),
-                    error: format!("worker task failed: {e}"),
-                });
-            if let Some(m) = &metrics {
-                m.in_flight.dec();
-                m.observe_outcome(queue.rsplit('.').next().unwrap_or(&queue), &outcome, start.elapsed());
-            }
-            self.settle(&queue, &delivery.data, &outcome).await?;
-            if let Some(event) = JobEvent::from_outcome(&delivery.data, &outcome) {
-                self.publish_event(&event).await?;
-            }
-            delivery.ack(BasicAckOptions::default()).await?;
-            summary.count(&outcome);
-            if *shutdown.borrow() {
+            if taking && *shutdown.borrow() {
                 summary.end = Some(WorkEnd::Shutdown);
-                break;
+                taking = false;
             }
         }
         if let Some(m) = &metrics {

@@ -3,10 +3,13 @@
 //! environment, the answer read under a size cap, retries with exponential back-off on 429 and
 //! 5xx (honouring `Retry-After`), and errors that say which server answered what.
 //!
-//! Plain `http://` only: the project builds no TLS stack, so a cloud endpoint is reached through
-//! a local proxy or gateway (docs/backends.md).
+//! `http://` for servers on the machine or its private network; `https://` through rustls, checked
+//! against Mozilla's roots (webpki-roots) or, for a server with a private CA, only against the
+//! certificates of `ca_file`.
 
 use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
@@ -35,7 +38,14 @@ pub struct HttpEndpoint {
     pub backoff_s: f32,
     #[serde(default = "default_max_response")]
     pub max_response_bytes: u64,
+    /// PEM certificates an `https://` server's chain must end in, instead of Mozilla's roots (a
+    /// private inference server's own CA); relative to the config file's folder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ca_file: Option<PathBuf>,
 }
+
+/// Largest CA file read.
+const MAX_CA_FILE_BYTES: u64 = 1 << 20;
 
 fn default_key_env() -> String {
     "OPENAI_API_KEY".into()
@@ -63,13 +73,29 @@ impl HttpEndpoint {
             retries: default_retries(),
             backoff_s: default_backoff(),
             max_response_bytes: default_max_response(),
+            ca_file: None,
         }
     }
 
+    /// The same endpoint with a relative `ca_file` taken from `base` (the config file's folder).
+    pub fn resolved(mut self, base: &Path) -> Self {
+        if let Some(path) = &mut self.ca_file {
+            super::resolve_path(path, base);
+        }
+        self
+    }
+
     fn check(&self) -> std::result::Result<(), String> {
-        if !self.base_url.starts_with("http://") {
+        let https = self.base_url.starts_with("https://");
+        if !https && !self.base_url.starts_with("http://") {
             return Err(format!(
-                "base_url '{}' must be an http:// URL (no TLS is built in; reach https endpoints through a local proxy)",
+                "base_url '{}' must be an http:// or https:// URL",
+                self.base_url
+            ));
+        }
+        if self.ca_file.is_some() && !https {
+            return Err(format!(
+                "ca_file is set but base_url '{}' is not https://",
                 self.base_url
             ));
         }
@@ -96,9 +122,11 @@ impl HttpClient {
         endpoint
             .check()
             .map_err(|e| PipelineError::Backend(format!("HTTP endpoint: {e}")))?;
+        let tls = tls_config(endpoint.ca_file.as_deref())?;
         let agent: ureq::Agent = ureq::Agent::config_builder()
             .timeout_global(Some(Duration::from_secs_f32(endpoint.timeout_s)))
             .http_status_as_error(false)
+            .tls_config(tls)
             .build()
             .into();
         let key = std::env::var(&endpoint.api_key_env).ok().filter(|k| !k.is_empty());
@@ -191,6 +219,46 @@ impl HttpClient {
             )),
         }
     }
+}
+
+/// rustls on ring, trusting Mozilla's roots or only `ca_file`'s certificates.
+fn tls_config(ca_file: Option<&Path>) -> Result<ureq::tls::TlsConfig> {
+    let builder = ureq::tls::TlsConfig::builder()
+        .provider(ureq::tls::TlsProvider::Rustls)
+        .unversioned_rustls_crypto_provider(Arc::new(ring_provider()));
+    let Some(path) = ca_file else {
+        return Ok(builder.root_certs(ureq::tls::RootCerts::WebPki).build());
+    };
+    let bad = |e: String| PipelineError::Backend(format!("HTTP endpoint: ca_file {}: {e}", path.display()));
+    let size = std::fs::metadata(path).map_err(|e| bad(e.to_string()))?.len();
+    if size > MAX_CA_FILE_BYTES {
+        return Err(bad(format!(
+            "{size} bytes is more than the limit of {MAX_CA_FILE_BYTES}"
+        )));
+    }
+    let pem = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+    let mut certificates = Vec::new();
+    for item in ureq::tls::parse_pem(&pem) {
+        match item.map_err(|e| bad(format!("not PEM: {e}")))? {
+            ureq::tls::PemItem::Certificate(c) => certificates.push(c),
+            _ => return Err(bad("holds something other than certificates (a private key?)".into())),
+        }
+    }
+    if certificates.is_empty() {
+        return Err(bad("holds no PEM certificate".into()));
+    }
+    Ok(builder
+        .root_certs(ureq::tls::RootCerts::Specific(Arc::new(certificates)))
+        .build())
+}
+
+/// rustls 0.23.48 deprecated its ring provider for lacking post-quantum key exchange, steering to
+/// aws-lc-rs. Ring is kept: the broker client builds it already, where aws-lc-rs would add a C
+/// library's build to every CI run, and X25519 / P-256 key exchange is what inference servers on a
+/// private network are reached with today. Revisit when ring or rustls offers ML-KEM on ring.
+#[allow(deprecated)]
+pub fn ring_provider() -> rustls::crypto::CryptoProvider {
+    rustls::crypto::ring::default_provider()
 }
 
 enum Attempt {

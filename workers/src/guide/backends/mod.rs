@@ -7,6 +7,7 @@
 //! No model weights ship with the project. The tests run small models in the real export layouts
 //! that `tests/fixtures/onnx/make_perception_models.py` writes.
 
+pub mod batching;
 pub mod http;
 pub mod http_vlm;
 pub mod onnx_depth;
@@ -174,6 +175,16 @@ impl LabelsBackendConfig {
     pub fn open(&self) -> Result<http_vlm::HttpVlm> {
         match self {
             LabelsBackendConfig::HttpVlm(c) => http_vlm::HttpVlm::open(c),
+        }
+    }
+
+    /// The same settings with relative paths taken from `base` (the config file's folder).
+    pub fn resolved(self, base: &Path) -> Self {
+        match self {
+            LabelsBackendConfig::HttpVlm(mut c) => {
+                c.endpoint = c.endpoint.resolved(base);
+                LabelsBackendConfig::HttpVlm(c)
+            }
         }
     }
 }

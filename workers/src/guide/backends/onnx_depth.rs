@@ -15,6 +15,7 @@ use image::imageops::FilterType;
 use ndarray::Array4;
 use serde::{Deserialize, Serialize};
 
+use super::batching::Batching;
 use super::onnx_model::{ExecutionProvider, OnnxModel, Tensor};
 use super::{DepthEstimator, Picture};
 use crate::guide::DepthSource;
@@ -79,11 +80,22 @@ pub struct OnnxDepthConfig {
     /// Where the model runs (`cpu`, `cuda`).
     #[serde(default)]
     pub execution_provider: ExecutionProvider,
+    /// Pictures of jobs running at once run together, up to this many (1: each alone); only for
+    /// models whose input has a dynamic batch axis.
+    #[serde(default = "default_max_batch")]
+    pub max_batch: u32,
+    /// How long a first picture waits for others before running (0: it runs with whatever is
+    /// already waiting).
+    #[serde(default)]
+    pub batch_wait_ms: u32,
     /// `libonnxruntime.so` to load; `ORT_DYLIB_PATH` when unset.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub runtime: Option<PathBuf>,
 }
 
+fn default_max_batch() -> u32 {
+    1
+}
 fn default_input() -> String {
     "pixel_values".into()
 }
@@ -125,6 +137,8 @@ impl OnnxDepthConfig {
             unit_m: default_unit(),
             max_depth_m: default_max_depth(),
             execution_provider: ExecutionProvider::default(),
+            max_batch: default_max_batch(),
+            batch_wait_ms: 0,
             runtime: None,
         }
     }
@@ -177,17 +191,29 @@ pub struct OnnxDepth {
 
 impl OnnxDepth {
     pub fn open(config: OnnxDepthConfig) -> Result<OnnxDepth> {
-        config
-            .check()
-            .map_err(|e| PipelineError::Backend(format!("depth model {}: {e}", config.model.display())))?;
+        let bad = |e: String| PipelineError::Backend(format!("depth model {}: {e}", config.model.display()));
+        config.check().map_err(bad)?;
+        let batching = Batching::new(config.max_batch, config.batch_wait_ms).map_err(bad)?;
         let model = OnnxModel::open(
             &config.model,
             config.runtime.as_deref(),
             config.execution_provider,
             &config.input,
             &[&config.output],
+            batching,
         )?;
         Ok(OnnxDepth { config, model })
+    }
+
+    /// Whether pictures sent at once run together (asked for, and the model's batch axis is
+    /// dynamic).
+    pub fn batches(&self) -> bool {
+        self.model.batches()
+    }
+
+    /// What batching has gathered so far (all zero when it is off).
+    pub fn batch_counts(&self) -> super::batching::BatchCounts {
+        self.model.batch_counts()
     }
 
     /// The picture as the model's input: resized, normalised, NCHW.

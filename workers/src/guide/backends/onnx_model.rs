@@ -1,13 +1,15 @@
 //! One ONNX model file run by ONNX Runtime (loaded at run time from the user's `libonnxruntime`,
 //! the process's one environment, shared with the indexer's extractors): read and hashed once, its
-//! tensor names checked when it is opened, run on one NCHW input.
+//! tensor names checked when it is opened, run on one NCHW input. A model whose batch axis is
+//! dynamic can gather the pictures of jobs running at once into one run ([`super::batching`]).
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use ndarray::Array4;
 use serde::{Deserialize, Serialize};
 
+use super::batching::{BatchCounts, Batcher, Batching};
 use crate::{PipelineError, Result};
 
 /// Largest model file read: a ViT-L depth model is ≈ 1.3 GB.
@@ -42,10 +44,12 @@ pub struct Tensor {
 
 pub struct OnnxModel {
     path: PathBuf,
-    session: Mutex<ort::session::Session>,
+    session: Arc<Mutex<ort::session::Session>>,
     /// The first 16 hex digits of the file's BLAKE3 hash.
     pub hash: String,
     provider: ExecutionProvider,
+    /// Present when batching was asked for and the model's batch axis is dynamic.
+    batcher: Option<Batcher>,
 }
 
 impl OnnxModel {
@@ -56,6 +60,7 @@ impl OnnxModel {
         provider: ExecutionProvider,
         input: &str,
         outputs: &[&str],
+        batching: Batching,
     ) -> Result<OnnxModel> {
         let bad = |e: String| PipelineError::Backend(format!("{}: {e}", path.display()));
         let size = std::fs::metadata(path)
@@ -85,12 +90,43 @@ impl OnnxModel {
                 return Err(bad(format!("no output '{output}' (outputs: {names:?})")));
             }
         }
+        let batch_axis = session
+            .inputs()
+            .iter()
+            .find(|i| i.name() == input)
+            .and_then(|i| i.dtype().tensor_shape().and_then(|s| s.first().copied()));
+        let session = Arc::new(Mutex::new(session));
+        let batcher = match (batching.max_batch, batch_axis) {
+            (0 | 1, _) => None,
+            // A dynamic first axis (-1) takes any batch; a fixed one (an export with `batch=1`)
+            // only its own, and batching is off for it.
+            (_, Some(-1)) => Some(Batcher::start(Arc::clone(&session), path, batching)?),
+            (_, axis) => {
+                tracing::warn!(
+                    model = %path.display(),
+                    "max_batch = {} asked, but input '{input}' has a fixed batch axis ({axis:?}); running one picture at a time",
+                    batching.max_batch
+                );
+                None
+            }
+        };
         Ok(OnnxModel {
             path: path.to_path_buf(),
-            session: Mutex::new(session),
+            session,
             hash: blake3::hash(&bytes).to_hex()[..16].to_string(),
             provider,
+            batcher,
         })
+    }
+
+    /// Whether pictures of concurrent calls are run together.
+    pub fn batches(&self) -> bool {
+        self.batcher.is_some()
+    }
+
+    /// Runs so far and the pictures they held (their ratio is the mean batch).
+    pub fn batch_counts(&self) -> BatchCounts {
+        self.batcher.as_ref().map(Batcher::counts).unwrap_or_default()
     }
 
     /// The model file and its hash, as provenance records it.
@@ -112,28 +148,41 @@ impl OnnxModel {
         session.metadata().ok()?.custom(key)
     }
 
-    /// Runs the model on `tensor` as `input` and returns the named outputs, in order.
+    /// Runs the model on `tensor` as `input` and returns the named outputs, in order. With
+    /// batching on, a one-picture `tensor` may run together with other callers' pictures; the
+    /// answer is this picture's alone, with a batch axis of 1, as without batching.
     pub fn run(&self, input: &str, tensor: &Array4<f32>, outputs: &[&str]) -> Result<Vec<Tensor>> {
-        let bad = |e: String| PipelineError::Backend(format!("{}: {e}", self.path.display()));
-        let mut session = self
-            .session
-            .lock()
-            .map_err(|_| bad("the ONNX session is poisoned".into()))?;
-        let value = ort::value::TensorRef::from_array_view(tensor.view()).map_err(|e| bad(e.to_string()))?;
-        let results = session
-            .run(ort::inputs![input => value])
-            .map_err(|e| bad(format!("inference failed: {e}")))?;
-        outputs
-            .iter()
-            .map(|name| {
-                let array = results[*name]
-                    .try_extract_array::<f32>()
-                    .map_err(|e| bad(format!("output '{name}': {e}")))?;
-                Ok(Tensor {
-                    shape: array.shape().to_vec(),
-                    data: array.iter().copied().collect(),
-                })
-            })
-            .collect()
+        match &self.batcher {
+            Some(batcher) if tensor.shape()[0] == 1 => batcher.run(input, tensor, outputs),
+            _ => run_session(&self.session, &self.path, input, tensor, outputs),
+        }
     }
+}
+
+/// One run of the session on `tensor`.
+pub(super) fn run_session(
+    session: &Mutex<ort::session::Session>,
+    path: &Path,
+    input: &str,
+    tensor: &Array4<f32>,
+    outputs: &[&str],
+) -> Result<Vec<Tensor>> {
+    let bad = |e: String| PipelineError::Backend(format!("{}: {e}", path.display()));
+    let mut session = session.lock().map_err(|_| bad("the ONNX session is poisoned".into()))?;
+    let value = ort::value::TensorRef::from_array_view(tensor.view()).map_err(|e| bad(e.to_string()))?;
+    let results = session
+        .run(ort::inputs![input => value])
+        .map_err(|e| bad(format!("inference failed: {e}")))?;
+    outputs
+        .iter()
+        .map(|name| {
+            let array = results[*name]
+                .try_extract_array::<f32>()
+                .map_err(|e| bad(format!("output '{name}': {e}")))?;
+            Ok(Tensor {
+                shape: array.shape().to_vec(),
+                data: array.iter().copied().collect(),
+            })
+        })
+        .collect()
 }

@@ -9,6 +9,7 @@ use image::imageops::FilterType;
 use ndarray::Array4;
 use serde::{Deserialize, Serialize};
 
+use super::batching::Batching;
 use super::onnx_model::{ExecutionProvider, OnnxModel};
 use super::yolo_seg::{DecodeParams, Letterbox};
 use super::{Detection, Picture, Segmenter, parse_class_names};
@@ -57,10 +58,21 @@ pub struct OnnxSegmenterConfig {
     /// Where the model runs (`cpu`, `cuda`).
     #[serde(default)]
     pub execution_provider: ExecutionProvider,
+    /// Pictures of jobs running at once run together, up to this many (1: each alone); only for
+    /// models whose input has a dynamic batch axis.
+    #[serde(default = "default_max_batch")]
+    pub max_batch: u32,
+    /// How long a first picture waits for others before running (0: it runs with whatever is
+    /// already waiting).
+    #[serde(default)]
+    pub batch_wait_ms: u32,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub runtime: Option<PathBuf>,
 }
 
+fn default_max_batch() -> u32 {
+    1
+}
 fn default_input() -> String {
     "images".into()
 }
@@ -102,6 +114,8 @@ impl OnnxSegmenterConfig {
             max_detections: default_max_detections(),
             class_agnostic_nms: false,
             execution_provider: ExecutionProvider::default(),
+            max_batch: default_max_batch(),
+            batch_wait_ms: 0,
             runtime: None,
         }
     }
@@ -138,12 +152,14 @@ impl OnnxSegmenter {
     pub fn open(config: OnnxSegmenterConfig) -> Result<OnnxSegmenter> {
         let bad = |e: String| PipelineError::Backend(format!("segmentation model {}: {e}", config.model.display()));
         config.check().map_err(bad)?;
+        let batching = Batching::new(config.max_batch, config.batch_wait_ms).map_err(bad)?;
         let model = OnnxModel::open(
             &config.model,
             config.runtime.as_deref(),
             config.execution_provider,
             &config.input,
             &[&config.detections, &config.prototypes],
+            batching,
         )?;
         let class_names = match &config.classes {
             Some(path) => {
