@@ -1,7 +1,8 @@
 //! `bench queue`: what the queue and the dataset writer cost per job, measured on trivial jobs
 //! (each writes one small scene folder atomically through the real dataset writer) so that the
-//! pipeline's own time is out of the figure. Consumers run in this process (1 and 2 connections)
-//! and as separate worker processes (1 and 2), all against the same local broker.
+//! pipeline's own time is out of the figure. Consumers run in this process (1 and 2 connections,
+//! and 1 running 4 jobs at once) and as separate worker processes (1 and 2), all against the same
+//! local broker.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
@@ -13,7 +14,7 @@ use std::time::{Duration, Instant};
 use imaginarium_shared::job::{JOB_SCHEMA_VERSION, Job, JobSpec};
 use imaginarium_workers::PipelineError;
 use imaginarium_workers::dataset::DatasetWriter;
-use imaginarium_workers::queue::amqp::Broker;
+use imaginarium_workers::queue::amqp::{Broker, WorkLimits};
 use imaginarium_workers::queue::{Handler, JobFailure, QueueConfig};
 
 fn config(prefix: &str) -> QueueConfig {
@@ -60,8 +61,8 @@ struct Figure {
     ms_per_job: f64,
 }
 
-async fn in_process(amqp: &str, jobs: usize, consumers: usize) -> anyhow::Result<Figure> {
-    let prefix = format!("imaginarium-bench-{}-{consumers}t", std::process::id());
+async fn in_process(amqp: &str, jobs: usize, consumers: usize, at_once: usize) -> anyhow::Result<Figure> {
+    let prefix = format!("imaginarium-bench-{}-{consumers}t{at_once}", std::process::id());
     let broker = Broker::connect(amqp, config(&prefix)).await?;
     broker.submit_many(&trivial_jobs(jobs), 1000, &|_| {}).await?;
     let out = tempfile::tempdir()?;
@@ -76,8 +77,12 @@ async fn in_process(amqp: &str, jobs: usize, consumers: usize) -> anyhow::Result
     for c in 0..consumers {
         let b = Broker::connect(amqp, config(&prefix)).await?;
         let (h, s) = (handler.clone(), stopped.clone());
+        let limits = WorkLimits {
+            concurrency: at_once,
+            ..Default::default()
+        };
         tasks.push(tokio::spawn(async move {
-            b.work(&format!("bench-{c}"), h, s, None, Default::default()).await
+            b.work(&format!("bench-{c}"), h, s, None, limits).await
         }));
     }
     while written.load(Ordering::Relaxed) < jobs {
@@ -164,10 +169,10 @@ pub fn run(amqp: &str, jobs: usize) -> anyhow::Result<()> {
         println!(
             "queue: {jobs} trivial jobs (each writes one small scene folder atomically), local RabbitMQ, prefetch 16"
         );
-        for consumers in [1usize, 2] {
-            let f = in_process(amqp, jobs, consumers).await?;
+        for (consumers, at_once) in [(1usize, 1usize), (2, 1), (1, 4)] {
+            let f = in_process(amqp, jobs, consumers, at_once).await?;
             println!(
-                "  {consumers} consumer(s) in one process: {:.0} jobs/s, {:.2} ms per job per consumer",
+                "  {consumers} consumer(s) in one process, {at_once} job(s) at once each: {:.0} jobs/s, {:.2} ms per job per consumer",
                 f.jobs_per_s, f.ms_per_job
             );
         }
