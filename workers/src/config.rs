@@ -53,6 +53,7 @@ impl Config {
         p.depth = p.depth.take().map(|d| d.resolved(base));
         p.segmentation = p.segmentation.take().map(|s| s.resolved(base));
         p.labels = p.labels.take().map(|l| l.resolved(base));
+        p.text_encoder = p.text_encoder.take().map(|t| t.resolved(base));
         for profile in p.profiles.values_mut() {
             profile.depth = profile.depth.take().map(|d| d.resolved(base));
             profile.segmentation = profile.segmentation.take().map(|s| s.resolved(base));

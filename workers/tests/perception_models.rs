@@ -14,8 +14,10 @@ use imaginarium_workers::guide::backends::http_vlm::HttpVlmConfig;
 use imaginarium_workers::guide::backends::onnx_depth::{DepthOutput, OnnxDepth, OnnxDepthConfig};
 use imaginarium_workers::guide::backends::onnx_model::ExecutionProvider;
 use imaginarium_workers::guide::backends::onnx_segmenter::{OnnxSegmenter, OnnxSegmenterConfig};
+use imaginarium_workers::guide::backends::onnx_text::{OnnxTextConfig, TextEncoder};
 use imaginarium_workers::guide::backends::{
     DepthBackendConfig, DepthEstimator, LabelsBackendConfig, Picture, SegmentationBackendConfig, Segmenter,
+    TextEncoderBackendConfig,
 };
 use imaginarium_workers::guide::image::{DepthKind, ImageGuideFiles, load_observation};
 use imaginarium_workers::guide::models::{
@@ -272,6 +274,65 @@ fn segment_and_paint(segmenter: &OnnxSegmenter, width: u32, height: u32) -> (Vec
     )
 }
 
+/// With a text encoder, a class no catalog word reads is taken as the nearest catalog name
+/// ("loveseat" is "sofa" in its space), before any labeller is asked; one near nothing
+/// ("spaceship") is skipped, saying how near it came. `dir` holds the grey 64² picture and depth.
+fn names_read_by_a_text_encoder(dir: &Path, config: &OnnxSegmenterConfig) {
+    let encoder = dir.join("text.onnx");
+    let tokenizer = dir.join("tokenizer.json");
+    make(&[Path::new("text-encoder"), &encoder, &tokenizer]);
+    let strange = dir.join("strange.json");
+    std::fs::write(&strange, r#"["chair", "loveseat", "spaceship", "person"]"#).unwrap();
+    let with_encoder = PerceptionConfig {
+        segmentation: Some(SegmentationBackendConfig::Onnx(OnnxSegmenterConfig {
+            classes: Some(strange),
+            ..config.clone()
+        })),
+        text_encoder: Some(TextEncoderBackendConfig::Onnx(OnnxTextConfig {
+            runtime: Some(runtime()),
+            ..OnnxTextConfig::new(&encoder, &tokenizer)
+        })),
+        min_mask_pixels: 16,
+        ..Default::default()
+    };
+    let perception = ModelPerception::with_vocabulary(&with_encoder, Vocabulary::builtin()).unwrap();
+    let grey_guide = ImageGuideFiles {
+        image: dir.join("grey.png"),
+        depth: Some(dir.join("depth.png")),
+        fov_deg: Some(60.0),
+        ..Default::default()
+    };
+    let seen = perception.perceive(&grey_guide).unwrap();
+    assert_eq!(
+        seen.labels,
+        BTreeMap::from([(1, "sofa".into()), (2, "dining_chair".into())])
+    );
+    let labels_by = &seen.provenance.backends["labels"];
+    assert!(
+        labels_by.starts_with("catalog vocabulary, then onnx text encoder text.onnx blake3:"),
+        "{labels_by}"
+    );
+    let notes = seen.provenance.notes.join("\n");
+    assert!(
+        notes.contains("'loveseat' read as 'sofa' by the text encoder (nearest to 'sofa', cosine 1.00)"),
+        "{notes}"
+    );
+    assert!(notes.contains("'spaceship' is near no catalog name"), "{notes}");
+    // A tokenizer file that is not one is named.
+    std::fs::write(dir.join("junk.json"), "{}").unwrap();
+    let e = TextEncoder::open(OnnxTextConfig {
+        runtime: Some(runtime()),
+        ..OnnxTextConfig::new(&encoder, dir.join("junk.json"))
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(
+        e.contains("junk.json") && e.contains("not a Hugging Face tokenizer.json"),
+        "{e}"
+    );
+}
+
 #[test]
 fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
     let tmp = tempfile::tempdir().unwrap();
@@ -405,6 +466,8 @@ fn the_segmenter_decodes_a_yolo_seg_export_through_its_letterbox() {
             .get(imaginarium_shared::timings::Stage::PerceptionRelations)
             .is_some()
     );
+
+    names_read_by_a_text_encoder(tmp.path(), &config);
 
     // A wrong class list is named against the model's outputs.
     let three = tmp.path().join("three.txt");

@@ -17,8 +17,10 @@ use imaginarium_shared::timings::{Stage, StageTimings};
 use serde::{Deserialize, Serialize};
 
 use super::backends::http_vlm::{HttpVlm, Seen, Unnamed};
+use super::backends::onnx_text::NearestCategory;
 use super::backends::{
     DepthBackendConfig, DepthEstimator, Detection, LabelsBackendConfig, Picture, SegmentationBackendConfig, Segmenter,
+    TextEncoderBackendConfig,
 };
 use super::image::{
     DepthKind, ImageGuideFiles, Labels, camera, read_depth, read_instances, read_labels, read_picture,
@@ -40,6 +42,10 @@ pub struct PerceptionConfig {
     /// Names for the masks whose class no catalog word matches (else they are skipped).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub labels: Option<LabelsBackendConfig>,
+    /// Reads the class names no catalog word does as the nearest category, before `labels` is
+    /// asked; shared by every profile.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub text_encoder: Option<TextEncoderBackendConfig>,
     #[serde(default)]
     pub camera: CameraConfig,
     /// Fewest pixels a segmenter's mask keeps after nearer, better-scored masks took theirs.
@@ -141,6 +147,8 @@ pub struct ModelPerception {
     default: Stages,
     profiles: BTreeMap<String, Stages>,
     vocabulary: Vocabulary,
+    /// The catalog's phrases in a text encoder's space, when one is configured.
+    nearest: Option<NearestCategory>,
 }
 
 impl ModelPerception {
@@ -156,6 +164,7 @@ impl ModelPerception {
             default: Stages::none(),
             profiles: BTreeMap::new(),
             vocabulary: Vocabulary::for_library(std::iter::empty()),
+            nearest: None,
         }
     }
 
@@ -191,10 +200,16 @@ impl ModelPerception {
             }
             profiles.insert(name.clone(), Stages::with(&default, profile, name)?);
         }
+        let nearest = config
+            .text_encoder
+            .as_ref()
+            .map(|t| NearestCategory::new(t.open()?, &vocabulary))
+            .transpose()?;
         Ok(ModelPerception {
             default,
             profiles,
             vocabulary,
+            nearest,
         })
     }
 
@@ -314,19 +329,23 @@ impl ModelPerception {
                 let detections = segmenter.segment(&picture)?;
                 timings.record(Stage::PerceptionSegmentation, t);
                 let mut categories = categories_of(&detections, &self.vocabulary);
-                let mut notes = match &stages.labeller {
-                    Some(labeller) => {
-                        backend("labels", format!("catalog vocabulary, then {}", labeller.describe()));
-                        let t = Instant::now();
-                        let asked = self.ask(labeller, &picture, &detections, &mut categories)?;
-                        timings.record(Stage::PerceptionLabels, t);
-                        asked
-                    }
-                    None => {
-                        backend("labels", "catalog vocabulary".into());
-                        Vec::new()
-                    }
-                };
+                // Names the catalog's words do not read: the text encoder's nearest category,
+                // then the vision-language model for what is still unnamed.
+                let t = Instant::now();
+                let mut notes = Vec::new();
+                let mut labels_by = "catalog vocabulary".to_owned();
+                if let Some(nearest) = &self.nearest {
+                    notes.extend(read_nearest(nearest, &detections, &mut categories)?);
+                    labels_by = format!("{labels_by}, then {}", nearest.describe());
+                }
+                if let Some(labeller) = &stages.labeller {
+                    notes.extend(self.ask(labeller, &picture, &detections, &mut categories)?);
+                    labels_by = format!("{labels_by}, then {}", labeller.describe());
+                }
+                if self.nearest.is_some() || stages.labeller.is_some() {
+                    timings.record(Stage::PerceptionLabels, t);
+                }
+                backend("labels", labels_by);
                 let found = instances_from(&detections, &categories, width, height, stages.min_mask_pixels);
                 notes.extend(found.notes);
                 if found.labels.is_empty() {
@@ -455,6 +474,42 @@ pub fn categories_of(detections: &[Detection], vocabulary: &Vocabulary) -> Vec<O
             class => vocabulary.category_of(class).map(str::to_owned),
         })
         .collect()
+}
+
+/// The categories the text encoder finds for the detections no catalog word named (room
+/// surfaces aside), filled into `categories`; a note for each reading, and for each name it
+/// found nothing near enough for.
+fn read_nearest(
+    nearest: &NearestCategory,
+    detections: &[Detection],
+    categories: &mut [Option<String>],
+) -> Result<Vec<String>> {
+    let unread: Vec<usize> = (0..detections.len()).filter(|&i| categories[i].is_none()).collect();
+    let mut names: Vec<String> = unread.iter().map(|&i| detections[i].class.replace('_', " ")).collect();
+    names.sort();
+    names.dedup();
+    let readings = nearest.read(&names)?;
+    let mut notes = Vec::new();
+    for (name, (reading, similarity)) in names.iter().zip(&readings) {
+        notes.push(match reading {
+            Some(r) => format!(
+                "labels: '{name}' read as '{}' by the text encoder (nearest to '{}', cosine {:.2})",
+                r.category, r.phrase, r.similarity
+            ),
+            None => {
+                format!("labels: '{name}' is near no catalog name for the text encoder (best cosine {similarity:.2})")
+            }
+        });
+    }
+    for i in unread {
+        let name = detections[i].class.replace('_', " ");
+        let k = names.binary_search(&name).unwrap_or(usize::MAX);
+        categories[i] = readings
+            .get(k)
+            .and_then(|(r, _)| r.as_ref())
+            .map(|r| r.category.clone());
+    }
+    Ok(notes)
 }
 
 /// Detections as the pipeline's instance mask.

@@ -119,6 +119,14 @@ impl Vocabulary {
             .find_map(|phrase| self.category_of(phrase))
     }
 
+    /// Every phrase and the category it names ("coffee table" → `coffee_table`), in the
+    /// vocabulary's order.
+    pub fn phrases(&self) -> impl Iterator<Item = (String, &str)> + '_ {
+        self.phrases
+            .iter()
+            .map(|(words, category)| (words.join(" "), category.as_str()))
+    }
+
     /// Every category the vocabulary names, sorted.
     pub fn categories(&self) -> Vec<String> {
         let set: std::collections::BTreeSet<&str> = self.phrases.iter().map(|(_, c)| c.as_str()).collect();

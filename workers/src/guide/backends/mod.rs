@@ -13,6 +13,7 @@ pub mod http_vlm;
 pub mod onnx_depth;
 pub mod onnx_model;
 pub mod onnx_segmenter;
+pub mod onnx_text;
 pub mod yolo_seg;
 
 use std::collections::BTreeMap;
@@ -158,6 +159,29 @@ impl SegmentationBackendConfig {
                     ..c
                 })
             }
+        }
+    }
+}
+
+/// A text encoder, by `backend = "…"` in `[perception.text_encoder]`: it reads the class names no
+/// catalog word does as the nearest catalog category.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "backend", rename_all = "kebab-case")]
+pub enum TextEncoderBackendConfig {
+    /// A sentence encoder exported to ONNX, with its Hugging Face `tokenizer.json`.
+    Onnx(onnx_text::OnnxTextConfig),
+}
+
+impl TextEncoderBackendConfig {
+    pub fn open(&self) -> Result<onnx_text::TextEncoder> {
+        match self {
+            TextEncoderBackendConfig::Onnx(c) => onnx_text::TextEncoder::open(c.clone()),
+        }
+    }
+
+    pub fn resolved(self, base: &Path) -> Self {
+        match self {
+            TextEncoderBackendConfig::Onnx(c) => TextEncoderBackendConfig::Onnx(c.resolved(base)),
         }
     }
 }

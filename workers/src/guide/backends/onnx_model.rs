@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use ndarray::Array4;
+use ndarray::{Array2, Array4};
 use serde::{Deserialize, Serialize};
 
 use super::batching::{BatchCounts, Batcher, Batching};
@@ -148,6 +148,33 @@ impl OnnxModel {
         session.metadata().ok()?.custom(key)
     }
 
+    /// Whether the model has an input of this name (text encoders differ in `token_type_ids`).
+    pub fn has_input(&self, name: &str) -> bool {
+        self.session
+            .lock()
+            .is_ok_and(|s| s.inputs().iter().any(|i| i.name() == name))
+    }
+
+    /// Runs the model on named integer tensors (a tokenizer's ids and masks) and returns the named
+    /// outputs, in order.
+    pub fn run_i64(&self, inputs: Vec<(&str, Array2<i64>)>, outputs: &[&str]) -> Result<Vec<Tensor>> {
+        let bad = |e: String| PipelineError::Backend(format!("{}: {e}", self.path.display()));
+        let mut session = self
+            .session
+            .lock()
+            .map_err(|_| bad("the ONNX session is poisoned".into()))?;
+        let values = inputs
+            .iter()
+            .map(|(name, array)| {
+                ort::value::TensorRef::from_array_view(array.view())
+                    .map(|v| (*name, v))
+                    .map_err(|e| bad(format!("input '{name}': {e}")))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let results = session.run(values).map_err(|e| bad(format!("inference failed: {e}")))?;
+        extract(&results, outputs, &bad)
+    }
+
     /// Runs the model on `tensor` as `input` and returns the named outputs, in order. With
     /// batching on, a one-picture `tensor` may run together with other callers' pictures; the
     /// answer is this picture's alone, with a batch axis of 1, as without batching.
@@ -173,6 +200,15 @@ pub(super) fn run_session(
     let results = session
         .run(ort::inputs![input => value])
         .map_err(|e| bad(format!("inference failed: {e}")))?;
+    extract(&results, outputs, &bad)
+}
+
+/// The named f32 outputs of a run.
+fn extract(
+    results: &ort::session::SessionOutputs<'_>,
+    outputs: &[&str],
+    bad: &dyn Fn(String) -> PipelineError,
+) -> Result<Vec<Tensor>> {
     outputs
         .iter()
         .map(|name| {
