@@ -138,6 +138,27 @@ fn the_graph_backend_is_chosen_at_build_and_a_damaged_graph_is_refused() {
             .unwrap()
             .up_to_date
     );
+    // Many queries at once, over every thread: each its own answer, in order.
+    let queries = imaginarium_indexer::ann::FlatVectors::from_rows(
+        &IDS.iter()
+            .map(|id| index.retrieval_vectors(id)[5].to_vec())
+            .collect::<Vec<_>>(),
+    );
+    let one_by_one: Vec<_> = (0..queries.len()).map(|q| graph.search(queries.row(q), 3)).collect();
+    assert_eq!(graph.search_batch(&queries, 3), one_by_one);
+    // Half floats: the graph is rebuilt (the manifest names the storage), the same rows are found,
+    // with similarities good to about three decimals.
+    let half = build_index(&cat, &out, &with(AnnBackend::UsearchF16), &|_, _| {}).unwrap();
+    assert!(!half.up_to_date && half.rendered == 0, "{half:?}");
+    let index = AssetIndex::open(&out, None).unwrap();
+    assert_eq!(index.manifest.ann.backend, AnnBackend::UsearchF16);
+    let graph = index.graph().unwrap();
+    for id in IDS {
+        let q = index.retrieval_vectors(id)[3];
+        let best = graph.search(q, 1)[0];
+        assert!((best.similarity - 1.0).abs() < 3e-3, "{id}: {best:?}");
+        assert_eq!(index.retrieval().row(best.row), q);
+    }
 
     // A damaged graph of either backend is refused by name, before its library reads it (hnsw_rs
     // would panic, or exit the process, on a truncated file).

@@ -50,7 +50,7 @@ def run_project(args, out):
     batch = float(re.search(r"in one batch: ([\d.]+) queries/s", text).group(1))
     # One block per backend: its build line, then a row per ef.
     backends = {}
-    for block in re.finditer(r"^  (\S+) build: .* in ([\d.]+) s.*\n.*\n((?:\s+\d+\s+[\d.]+\s+[\d.]+\s+[\d.]+×\n?)+)",
+    for block in re.finditer(r"^  (\S+) build: .* in ([\d.]+) s.*\n.*\n((?:\s+\d+\s+[\d.]+\s+[\d.]+\s+[\d.]+×[^\n]*\n?)+)",
                              text, re.M):
         curve = {
             int(m.group(1)): (float(m.group(2)), float(m.group(3)))

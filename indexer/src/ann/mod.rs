@@ -16,7 +16,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 pub use self::hnsw_rs::HnswRsIndex;
-pub use self::usearch::UsearchIndex;
+pub use self::usearch::{Storage, UsearchIndex};
 pub use exact::{FlatVectors, dot};
 
 use crate::{IndexerError, Result};
@@ -50,15 +50,19 @@ pub enum AnnBackend {
     #[default]
     HnswRs,
     Usearch,
+    /// USearch's graph over vectors stored as half floats: half the memory and the bandwidth of
+    /// every distance, for similarities good to about three decimals.
+    UsearchF16,
 }
 
 impl AnnBackend {
-    pub const ALL: &'static [AnnBackend] = &[AnnBackend::HnswRs, AnnBackend::Usearch];
+    pub const ALL: &'static [AnnBackend] = &[AnnBackend::HnswRs, AnnBackend::Usearch, AnnBackend::UsearchF16];
 
     pub fn name(self) -> &'static str {
         match self {
             AnnBackend::HnswRs => "hnsw-rs",
             AnnBackend::Usearch => "usearch",
+            AnnBackend::UsearchF16 => "usearch-f16",
         }
     }
 
@@ -66,7 +70,8 @@ impl AnnBackend {
     pub fn build(self, vectors: &FlatVectors, params: AnnParams) -> Result<Box<dyn AnnIndex>> {
         Ok(match self {
             AnnBackend::HnswRs => Box::new(HnswRsIndex::build(vectors, params)),
-            AnnBackend::Usearch => Box::new(UsearchIndex::build(vectors, params)?),
+            AnnBackend::Usearch => Box::new(UsearchIndex::build(vectors, params, Storage::F32)?),
+            AnnBackend::UsearchF16 => Box::new(UsearchIndex::build(vectors, params, Storage::F16)?),
         })
     }
 
@@ -74,7 +79,8 @@ impl AnnBackend {
     pub fn load(self, dir: &Path, basename: &str, params: AnnParams) -> Result<Box<dyn AnnIndex>> {
         Ok(match self {
             AnnBackend::HnswRs => Box::new(HnswRsIndex::load(dir, basename, params)?),
-            AnnBackend::Usearch => Box::new(UsearchIndex::load(dir, basename, params)?),
+            AnnBackend::Usearch => Box::new(UsearchIndex::load(dir, basename, params, Storage::F32)?),
+            AnnBackend::UsearchF16 => Box::new(UsearchIndex::load(dir, basename, params, Storage::F16)?),
         })
     }
 
@@ -82,7 +88,7 @@ impl AnnBackend {
     pub fn files(self, basename: &str) -> Vec<String> {
         match self {
             AnnBackend::HnswRs => self::hnsw_rs::files(basename),
-            AnnBackend::Usearch => self::usearch::files(basename),
+            AnnBackend::Usearch | AnnBackend::UsearchF16 => self::usearch::files(basename),
         }
     }
 }
@@ -123,6 +129,16 @@ pub trait AnnIndex: Send + Sync {
 
     /// [`AnnIndex::search`] among `allowed` rows only (sorted ascending).
     fn search_among(&self, query: &[f32], k: usize, allowed: &[usize]) -> Vec<Hit>;
+
+    /// [`AnnIndex::search`] for every row of `queries`, spread over rayon's threads; the answers
+    /// are each query's own, in order.
+    fn search_batch(&self, queries: &FlatVectors, k: usize) -> Vec<Vec<Hit>> {
+        use rayon::prelude::*;
+        (0..queries.len())
+            .into_par_iter()
+            .map(|q| self.search(queries.row(q), k))
+            .collect()
+    }
 
     /// Writes the graph into `dir` as the files [`AnnBackend::files`] names.
     fn save(&self, dir: &Path, basename: &str) -> Result<()>;

@@ -1,5 +1,6 @@
-//! The `usearch` backend: USearch's HNSW (C++, through its cxx bindings), inner-product metric
-//! on f32 vectors, saved as one file `<basename>.usearch`.
+//! The `usearch` and `usearch-f16` backends: USearch's HNSW (C++, through its cxx bindings),
+//! inner-product metric on vectors stored as f32 or as half floats, saved as one file
+//! `<basename>.usearch`.
 //!
 //! USearch keeps a search's candidate lists in per-thread contexts allocated once, where hnsw_rs
 //! builds a heap of `Arc`s and a hash set per query and locks each neighbour list it reads; that
@@ -15,6 +16,22 @@ use crate::{IndexerError, Result};
 
 pub struct UsearchIndex {
     index: Index,
+}
+
+/// How the graph stores its vectors (queries are f32 either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Storage {
+    F32,
+    F16,
+}
+
+impl Storage {
+    fn scalar(self) -> ScalarKind {
+        match self {
+            Storage::F32 => ScalarKind::F32,
+            Storage::F16 => ScalarKind::F16,
+        }
+    }
 }
 
 pub(super) fn files(basename: &str) -> Vec<String> {
@@ -35,11 +52,11 @@ fn graph_path(dir: &Path, basename: &str) -> Result<String> {
 impl UsearchIndex {
     /// Builds the graph with every rayon thread (each add takes one of the index's thread
     /// contexts; the graph may differ run to run, search results agree up to ANN error).
-    pub fn build(vectors: &FlatVectors, params: AnnParams) -> Result<UsearchIndex> {
+    pub fn build(vectors: &FlatVectors, params: AnnParams, storage: Storage) -> Result<UsearchIndex> {
         let options = IndexOptions {
             dimensions: vectors.dim,
             metric: MetricKind::IP,
-            quantization: ScalarKind::F32,
+            quantization: storage.scalar(),
             connectivity: params.max_connections,
             expansion_add: params.ef_construction,
             expansion_search: params.ef_search,
@@ -56,14 +73,17 @@ impl UsearchIndex {
         Ok(UsearchIndex { index })
     }
 
-    pub fn load(dir: &Path, basename: &str, params: AnnParams) -> Result<UsearchIndex> {
+    pub fn load(dir: &Path, basename: &str, params: AnnParams, storage: Storage) -> Result<UsearchIndex> {
         let path = graph_path(dir, basename)?;
         if !Path::new(&path).is_file() {
             return Err(error(&path, "the graph file is missing"));
         }
         let index = Index::restore(&path).map_err(|e| error(&path, e))?;
-        if index.metric_kind() != MetricKind::IP || index.scalar_kind() != ScalarKind::F32 {
-            return Err(error(&path, "not an inner-product graph of f32 vectors"));
+        if index.metric_kind() != MetricKind::IP || index.scalar_kind() != storage.scalar() {
+            return Err(error(
+                &path,
+                format!("not an inner-product graph of {storage:?} vectors, as the manifest says"),
+            ));
         }
         index.change_expansion_search(params.ef_search);
         Ok(UsearchIndex { index })

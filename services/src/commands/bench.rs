@@ -194,9 +194,14 @@ fn hnsw_curve(
             params.ef_construction,
             std::thread::available_parallelism().map_or(1, usize::from)
         );
+        let threads = std::thread::available_parallelism().map_or(1, usize::from);
         println!(
-            "  {:>5} {:>10} {:>12} {:>9}",
-            "ef", "recall@10", "queries/s", "speed-up"
+            "  {:>5} {:>10} {:>12} {:>9} {:>14}",
+            "ef",
+            "recall@10",
+            "queries/s",
+            "speed-up",
+            format!("batch q/s ({threads}t)")
         );
         for ef in [10, 12, 16, 20, 24, 32, 48, 64, 128, 256, 512] {
             index.set_ef(ef);
@@ -209,13 +214,25 @@ fn hnsw_curve(
                 rates.push(queries.len() as f64 / t.elapsed().as_secs_f64());
             }
             let qps = median(rates);
+            // All the queries as one batch over every thread (median of three passes too).
+            let mut batch_rates = Vec::new();
+            for _ in 0..3 {
+                let t = Instant::now();
+                let answers = index.search_batch(queries, 10);
+                batch_rates.push(queries.len() as f64 / t.elapsed().as_secs_f64());
+                anyhow::ensure!(answers == found, "{backend}: a batched search answered otherwise");
+            }
             let r = found
                 .iter()
                 .zip(&exact)
                 .map(|(a, e)| f64::from(recall(a, e)))
                 .sum::<f64>()
                 / queries.len() as f64;
-            println!("  {ef:>5} {r:>10.4} {qps:>12.0} {:>8.1}×", qps / exact_qps);
+            println!(
+                "  {ef:>5} {r:>10.4} {qps:>12.0} {:>8.1}× {:>14.0}",
+                qps / exact_qps,
+                median(batch_rates)
+            );
         }
     }
     Ok(())
