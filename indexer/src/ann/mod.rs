@@ -200,6 +200,11 @@ mod tests {
             };
             let index = backend.build(&flat, params).unwrap();
             assert_eq!(index.len(), 4000, "{backend}");
+            // Half floats round each similarity to about three decimals.
+            let tolerance = match backend {
+                AnnBackend::UsearchF16 => 3e-3,
+                AnnBackend::HnswRs | AnnBackend::Usearch => 1e-4,
+            };
             let mut total = 0.0;
             for q in 0..50 {
                 let query = &rows[q * 13];
@@ -210,7 +215,12 @@ mod tests {
                     found.windows(2).all(|w| w[0].similarity >= w[1].similarity),
                     "{backend}"
                 );
-                assert!((found[0].similarity - exact[0].similarity).abs() < 1e-4, "{backend}");
+                assert!(
+                    (found[0].similarity - exact[0].similarity).abs() < tolerance,
+                    "{backend}: {} vs {}",
+                    found[0].similarity,
+                    exact[0].similarity
+                );
                 total += recall(&found, &exact);
             }
             assert!(total / 50.0 > 0.95, "{backend}: recall {}", total / 50.0);
