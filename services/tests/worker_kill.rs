@@ -38,14 +38,15 @@ async fn a_killed_worker_loses_nothing_and_duplicates_nothing() {
 
     // Worker A is killed while it writes a scene: its temporary scene folder exists.
     let mut a = spawn_worker(&prefix, &dataset, &tmp.path().join("a.log"), &[]);
-    let marker = format!(".tmp-{}", a.id());
+    // `.JOB.tmp-PID-ATTEMPT`: each attempt's own temporary folder.
+    let marker = format!(".tmp-{}-", a.id());
     let scenes = dataset.join("scenes");
     let deadline = std::time::Instant::now() + Duration::from_secs(300);
     let in_flight = loop {
         let found = std::fs::read_dir(&scenes).ok().and_then(|it| {
             it.flatten()
                 .map(|e| e.file_name().to_string_lossy().to_string())
-                .find(|n| n.ends_with(&marker))
+                .find(|n| n.contains(&marker))
         });
         if let Some(name) = found {
             a.kill(); // SIGKILL
