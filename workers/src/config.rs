@@ -68,13 +68,7 @@ impl Config {
     /// The file at `path`.
     pub fn read(path: &Path) -> Result<Config> {
         let bad = |e: String| PipelineError::Input(format!("configuration {}: {e}", path.display()));
-        let size = std::fs::metadata(path).map_err(|e| bad(e.to_string()))?.len();
-        if size > MAX_CONFIG_BYTES {
-            return Err(bad(format!(
-                "{size} bytes is more than the limit of {MAX_CONFIG_BYTES}"
-            )));
-        }
-        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+        let text = crate::files::read_capped_text(path, MAX_CONFIG_BYTES).map_err(bad)?;
         let base = path
             .parent()
             .filter(|p| !p.as_os_str().is_empty())

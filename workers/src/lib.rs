@@ -15,6 +15,7 @@ pub mod config;
 pub mod dataset;
 pub mod error;
 pub mod evaluate;
+pub mod files;
 pub mod guide;
 pub mod metrics;
 pub mod output;

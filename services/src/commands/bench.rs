@@ -185,16 +185,15 @@ fn hnsw_curve(
     for &backend in backends {
         let t = Instant::now();
         let mut index = backend.build(vectors, AnnParams { backend, ..params })?;
+        let threads = std::thread::available_parallelism().map_or(1, usize::from);
         println!(
-            "  {backend} build: {} vectors × {} dims in {:.1} s (M = {}, ef_construction = {}, {} threads)",
+            "  {backend} build: {} vectors × {} dims in {:.1} s (M = {}, ef_construction = {}, {threads} threads)",
             vectors.len(),
             vectors.dim,
             t.elapsed().as_secs_f64(),
             params.max_connections,
             params.ef_construction,
-            std::thread::available_parallelism().map_or(1, usize::from)
         );
-        let threads = std::thread::available_parallelism().map_or(1, usize::from);
         println!(
             "  {:>5} {:>10} {:>12} {:>9} {:>14}",
             "ef",

@@ -229,18 +229,9 @@ pub fn read_instances(path: &Path, width: u32, height: u32, max_pixels: u64) -> 
 
 /// A labels file, read under [`MAX_LABELS_BYTES`].
 pub fn read_labels(path: &Path) -> Result<Labels> {
-    let size = std::fs::metadata(path)
-        .map_err(|e| PipelineError::Input(format!("labels {}: {e}", path.display())))?
-        .len();
-    if size > MAX_LABELS_BYTES {
-        return Err(PipelineError::Input(format!(
-            "labels {}: {size} bytes is more than the limit of {MAX_LABELS_BYTES}",
-            path.display()
-        )));
-    }
-    let text =
-        std::fs::read_to_string(path).map_err(|e| PipelineError::Input(format!("labels {}: {e}", path.display())))?;
-    parse_labels(&text).map_err(|e| PipelineError::Input(format!("labels {}: {e}", path.display())))
+    let bad = |e: String| PipelineError::Input(format!("labels {}: {e}", path.display()));
+    let text = crate::files::read_capped_text(path, MAX_LABELS_BYTES).map_err(bad)?;
+    parse_labels(&text).map_err(bad)
 }
 
 /// The camera of a `width`×`height` guide: the labels file's intrinsics, else a vertical field of

@@ -230,13 +230,7 @@ fn tls_config(ca_file: Option<&Path>) -> Result<ureq::tls::TlsConfig> {
         return Ok(builder.root_certs(ureq::tls::RootCerts::WebPki).build());
     };
     let bad = |e: String| PipelineError::Backend(format!("HTTP endpoint: ca_file {}: {e}", path.display()));
-    let size = std::fs::metadata(path).map_err(|e| bad(e.to_string()))?.len();
-    if size > MAX_CA_FILE_BYTES {
-        return Err(bad(format!(
-            "{size} bytes is more than the limit of {MAX_CA_FILE_BYTES}"
-        )));
-    }
-    let pem = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+    let pem = crate::files::read_capped(path, MAX_CA_FILE_BYTES).map_err(bad)?;
     let mut certificates = Vec::new();
     for item in ureq::tls::parse_pem(&pem) {
         match item.map_err(|e| bad(format!("not PEM: {e}")))? {

@@ -63,13 +63,8 @@ impl OnnxModel {
         batching: Batching,
     ) -> Result<OnnxModel> {
         let bad = |e: String| PipelineError::Backend(format!("{}: {e}", path.display()));
-        let size = std::fs::metadata(path)
-            .map_err(|e| bad(format!("cannot read the ONNX model: {e}")))?
-            .len();
-        if size > MAX_MODEL_BYTES {
-            return Err(bad(format!("{size} bytes is more than the limit of {MAX_MODEL_BYTES}")));
-        }
-        let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read the ONNX model: {e}")))?;
+        let bytes = crate::files::read_capped(path, MAX_MODEL_BYTES)
+            .map_err(|e| bad(format!("cannot read the ONNX model: {e}")))?;
         let env = imaginarium_indexer::features::onnx::environment(runtime).map_err(|e| bad(e.to_string()))?;
         let mut builder = ort::session::Session::builder(env).map_err(|e| bad(e.to_string()))?;
         if provider == ExecutionProvider::Cuda {
@@ -158,21 +153,15 @@ impl OnnxModel {
     /// Runs the model on named integer tensors (a tokenizer's ids and masks) and returns the named
     /// outputs, in order.
     pub fn run_i64(&self, inputs: Vec<(&str, Array2<i64>)>, outputs: &[&str]) -> Result<Vec<Tensor>> {
-        let bad = |e: String| PipelineError::Backend(format!("{}: {e}", self.path.display()));
-        let mut session = self
-            .session
-            .lock()
-            .map_err(|_| bad("the ONNX session is poisoned".into()))?;
         let values = inputs
             .iter()
             .map(|(name, array)| {
                 ort::value::TensorRef::from_array_view(array.view())
-                    .map(|v| (*name, v))
-                    .map_err(|e| bad(format!("input '{name}': {e}")))
+                    .map(|v| (*name, v.into()))
+                    .map_err(|e| PipelineError::Backend(format!("{}: input '{name}': {e}", self.path.display())))
             })
             .collect::<Result<Vec<_>>>()?;
-        let results = session.run(values).map_err(|e| bad(format!("inference failed: {e}")))?;
-        extract(&results, outputs, &bad)
+        run_values(&self.session, &self.path, values, outputs)
     }
 
     /// Runs the model on `tensor` as `input` and returns the named outputs, in order. With
@@ -194,21 +183,21 @@ pub(super) fn run_session(
     tensor: &Array4<f32>,
     outputs: &[&str],
 ) -> Result<Vec<Tensor>> {
-    let bad = |e: String| PipelineError::Backend(format!("{}: {e}", path.display()));
-    let mut session = session.lock().map_err(|_| bad("the ONNX session is poisoned".into()))?;
-    let value = ort::value::TensorRef::from_array_view(tensor.view()).map_err(|e| bad(e.to_string()))?;
-    let results = session
-        .run(ort::inputs![input => value])
-        .map_err(|e| bad(format!("inference failed: {e}")))?;
-    extract(&results, outputs, &bad)
+    let value = ort::value::TensorRef::from_array_view(tensor.view())
+        .map_err(|e| PipelineError::Backend(format!("{}: {e}", path.display())))?;
+    run_values(session, path, vec![(input, value.into())], outputs)
 }
 
-/// The named f32 outputs of a run.
-fn extract(
-    results: &ort::session::SessionOutputs<'_>,
+/// One run of the session on named inputs, and its named f32 outputs.
+fn run_values(
+    session: &Mutex<ort::session::Session>,
+    path: &Path,
+    inputs: Vec<(&str, ort::session::SessionInputValue<'_>)>,
     outputs: &[&str],
-    bad: &dyn Fn(String) -> PipelineError,
 ) -> Result<Vec<Tensor>> {
+    let bad = |e: String| PipelineError::Backend(format!("{}: {e}", path.display()));
+    let mut session = session.lock().map_err(|_| bad("the ONNX session is poisoned".into()))?;
+    let results = session.run(inputs).map_err(|e| bad(format!("inference failed: {e}")))?;
     outputs
         .iter()
         .map(|name| {

@@ -18,6 +18,9 @@ use crate::{PipelineError, Result};
 /// Ultralytics' letterbox padding grey, 114 of 255.
 const PAD_GREY: u8 = 114;
 
+/// Largest class-name list read.
+const MAX_CLASSES_BYTES: u64 = 1 << 20;
+
 /// How a model's outputs are laid out; each has its decoder.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -163,7 +166,8 @@ impl OnnxSegmenter {
         )?;
         let class_names = match &config.classes {
             Some(path) => {
-                let text = read_small(path).map_err(|e| bad(format!("classes {}: {e}", path.display())))?;
+                let text = crate::files::read_capped_text(path, MAX_CLASSES_BYTES)
+                    .map_err(|e| bad(format!("classes {}: {e}", path.display())))?;
                 parse_class_names(&text).map_err(|e| bad(format!("classes {}: {e}", path.display())))?
             }
             None => {
@@ -211,15 +215,6 @@ impl OnnxSegmenter {
 }
 
 /// A class-name file, read under a small cap.
-fn read_small(path: &Path) -> std::result::Result<String, String> {
-    const MAX: u64 = 1 << 20;
-    let size = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
-    if size > MAX {
-        return Err(format!("{size} bytes is more than the limit of {MAX}"));
-    }
-    std::fs::read_to_string(path).map_err(|e| e.to_string())
-}
-
 impl Segmenter for OnnxSegmenter {
     fn describe(&self) -> String {
         let format = match self.config.format {

@@ -100,15 +100,8 @@ impl TextEncoder {
                 config.min_similarity
             )));
         }
-        let size = std::fs::metadata(&config.tokenizer)
-            .map_err(|e| bad(format!("cannot read the tokenizer: {e}")))?
-            .len();
-        if size > MAX_TOKENIZER_BYTES {
-            return Err(bad(format!(
-                "{size} bytes is more than the limit of {MAX_TOKENIZER_BYTES}"
-            )));
-        }
-        let text = std::fs::read(&config.tokenizer).map_err(|e| bad(format!("cannot read the tokenizer: {e}")))?;
+        let text = crate::files::read_capped(&config.tokenizer, MAX_TOKENIZER_BYTES)
+            .map_err(|e| bad(format!("cannot read the tokenizer: {e}")))?;
         let tokenizer = tokenizers::Tokenizer::from_bytes(&text)
             .map_err(|e| bad(format!("not a Hugging Face tokenizer.json: {e}")))?;
         let model = OnnxModel::open(
