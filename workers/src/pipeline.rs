@@ -257,7 +257,25 @@ impl Pipeline {
         )?;
         if self.options.scene_scale.applies_to(observation.provenance.depth_source) {
             // What is left of the depth's scale error, from the fitted assets' own sizes.
-            let votes = crate::reconstruct::scene_scale::votes(&layout, &choices, &self.index);
+            let is_room = |id: u32| {
+                observation
+                    .labels
+                    .get(&id)
+                    .is_some_and(|l| crate::guide::is_room_surface(l))
+            };
+            let view = crate::reconstruct::silhouette::MaskView {
+                instances: &observation.instances,
+                depth: &observation.depth,
+                width: observation.width,
+                height: observation.height,
+                is_room: &is_room,
+            };
+            let camera = layout.camera.clone();
+            let outline = |o: &imaginarium_shared::layout::PlacedObject, c: &crate::reconstruct::ObjectChoice| {
+                let samples = self.shapes.surface(&o.asset_id)?;
+                crate::reconstruct::silhouette::log_mask_over_outline(o, &samples, &camera, &view, c.instance)
+            };
+            let votes = crate::reconstruct::scene_scale::votes(&layout, &choices, &self.index, outline);
             tracing::debug!(seed, ?votes, "scene scale votes");
             let calibration =
                 crate::reconstruct::scene_scale::Calibration::for_depth(observation.provenance.depth_source);

@@ -16,7 +16,9 @@ use imaginarium_shared::layout::{
 };
 use imaginarium_shared::timings::Stage;
 use imaginarium_workers::refine::proxies::layout_proxies;
-use imaginarium_workers::refine::{GlobalOptions, GlobalReport, RefineOptions, refine, refine_global, settle};
+use imaginarium_workers::refine::{
+    GlobalOptions, GlobalReport, RefineOptions, TrustRegion, refine, refine_global, settle,
+};
 use imaginarium_workers::shapes::ShapeCache;
 use imaginarium_workers::validity::validity;
 
@@ -142,7 +144,13 @@ fn floating_and_overlapping_objects_are_supported_and_separated() {
     );
     assert_eq!(before.supported, 1, "only the nightstand stands: {before:?}");
 
-    let report = global(&mut l, &GlobalOptions::default());
+    // The paper's annealing, free to move objects anywhere: this overlap lies across the camera
+    // ray, which the default trust region does not let it clear (the next test).
+    let unbounded = GlobalOptions {
+        trust: None,
+        ..Default::default()
+    };
+    let report = global(&mut l, &unbounded);
     let after = validity(&l, &shapes);
     assert_eq!(after.intersecting_pairs, 0, "{after:?} {report:?}");
     assert_eq!(after.supported, 3, "{after:?}");
@@ -168,8 +176,105 @@ fn floating_and_overlapping_objects_are_supported_and_separated() {
 
     // Determinism: the same layout refines to the same result.
     let mut again = scene();
-    global(&mut again, &GlobalOptions::default());
+    global(&mut again, &unbounded);
     assert_eq!(again.objects, l.objects);
+}
+
+#[test]
+fn annealing_moves_objects_only_as_far_as_the_guide_vouches() {
+    let shapes = shapes();
+    let bed = extent("bed_01");
+    let stand = extent("nightstand_01");
+    let trust = TrustRegion::GUIDE;
+    let scene = |stand_at: Vec3| {
+        layout(
+            room(6.0, 6.0),
+            vec![
+                object("bed", "bed_01", Vec3::ZERO, Relation::Floor, None),
+                object("stand", "nightstand_01", stand_at, Relation::Floor, None),
+            ],
+        )
+    };
+    let eye = scene(Vec3::ZERO).camera.pose.position;
+    let moved = |l: &Layout, i: usize, from: Vec3| {
+        let d = (l.objects[i].translation - from).with_z(0.0);
+        let ray = (from - eye).with_z(0.0).normalize();
+        (d.dot(ray).abs(), (d - ray * d.dot(ray)).length())
+    };
+
+    // 6 cm of overlap along the camera ray (the stand just behind the bed's foot, as a depth
+    // error puts it): cleared, by moves along the ray within the depth's error.
+    let behind = Vec3::new(0.0, 0.5 * (bed.y + stand.y) - 0.06, 0.0);
+    let mut l = scene(behind);
+    assert!(validity(&l, &shapes).intersecting_pairs > 0);
+    let report = global(&mut l, &GlobalOptions::default());
+    assert_eq!(validity(&l, &shapes).intersecting_pairs, 0, "{report:?}");
+    for (i, from) in [(0, Vec3::ZERO), (1, behind)] {
+        let (along, across) = moved(&l, i, from);
+        let distance = (from - eye).length();
+        assert!(across <= trust.across_m + 1e-4, "{i}: {across} m across the ray");
+        assert!(
+            along <= trust.along_m + trust.along_share * distance + 1e-4,
+            "{i}: {along} m along"
+        );
+    }
+
+    // Half the stand's width into the bed's side, across the ray: clearing it would push the
+    // stand or the bed off their masks, so both stay within the region and the overlap is named.
+    let beside = Vec3::new(0.5 * bed.x, 0.0, 0.0);
+    let mut l = scene(beside);
+    let report = global(&mut l, &GlobalOptions::default());
+    for (i, from) in [(0, Vec3::ZERO), (1, beside)] {
+        assert!(
+            moved(&l, i, from).1 <= trust.across_m + 1e-4,
+            "{i} moved {:?}",
+            moved(&l, i, from)
+        );
+    }
+    assert!(
+        report
+            .violations
+            .iter()
+            .any(|v| v.contains("bed and stand still intersect")),
+        "{:?}",
+        report.violations
+    );
+}
+
+#[test]
+fn a_support_far_from_where_the_depth_puts_an_object_is_not_snapped_to() {
+    // A lamp whose support is a nightstand a metre below it (a wrong parent, or a pendant lamp
+    // read as standing on something): it stays where it is, and the report says so; 10 cm above
+    // the same nightstand, it is put on it.
+    let stand = extent("nightstand_01");
+    for (gap, snapped) in [(1.0, false), (0.1, true)] {
+        let mut l = layout(
+            room(5.0, 5.0),
+            vec![
+                object("stand", "nightstand_01", Vec3::ZERO, Relation::Floor, None),
+                object(
+                    "lamp",
+                    "table_lamp_01",
+                    Vec3::new(0.0, 0.0, stand.z + gap),
+                    Relation::On,
+                    Some("stand"),
+                ),
+            ],
+        );
+        let report = global(&mut l, &GlobalOptions::default());
+        let z = l.objects[1].translation.z;
+        let left = report
+            .violations
+            .iter()
+            .any(|v| v.starts_with("lamp left 1.00 m above its support"));
+        if snapped {
+            assert!((z - stand.z).abs() < 0.01, "on the nightstand: {z}");
+            assert!(!left, "{:?}", report.violations);
+        } else {
+            assert!((z - stand.z - gap).abs() < 1e-4, "where it was: {z}");
+            assert!(left, "{:?}", report.violations);
+        }
+    }
 }
 
 #[test]

@@ -12,6 +12,7 @@ mod pose;
 mod retrieval;
 mod scale;
 pub mod scene_scale;
+pub mod silhouette;
 
 use std::collections::HashMap;
 use std::time::Instant;

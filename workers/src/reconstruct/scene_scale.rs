@@ -16,7 +16,7 @@
 use std::collections::HashMap;
 
 use imaginarium_indexer::index::AssetIndex;
-use imaginarium_shared::layout::{Layout, Relation};
+use imaginarium_shared::layout::{Layout, PlacedObject, Relation};
 
 use serde::{Deserialize, Serialize};
 
@@ -101,6 +101,13 @@ const VARIANT_SPREAD: f32 = 0.05;
 /// Chosen on seed set 0 (docs/benchmarks.md, session 17: 0, ¼, ½, ¾ and 1 tried).
 const PIXEL_WEIGHT_EXPONENT: f32 = 0.25;
 
+/// Share of the mask's evidence ([`super::silhouette`]) in a vote: a fitted size follows the
+/// depth's scale error only part of the way (its pull to the asset's own size), and the mask
+/// says how far the outline falls short; but an outline a pixel or two off per side moves the
+/// mask's extent by several per cent. Chosen on seed set 0 under `--perception realistic`
+/// (docs/benchmarks.md, session 25: 0, ¼, ½, ¾ and 1 tried, and larger minimum extents).
+const SILHOUETTE_WEIGHT: f32 = 0.5;
+
 /// A vote's weight: the chance the asset is the object, less where its category's sizes spread
 /// (`spread`, log), shared by the `in_category` voters of its category, more for a larger mask.
 fn vote_weight(same_asset: f32, spread: f32, in_category: f32, pixels: usize) -> f32 {
@@ -116,10 +123,17 @@ pub struct ScaleVote {
 }
 
 /// The votes of the objects whose translation and scale came from the depth fit: the log of the
-/// geometric mean of their scale factors, weighted by how likely the asset is the object itself
-/// (its retrieval score), by how much its category's sizes vary, by the size of its mask, and one
-/// category one piece of evidence.
-pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> Vec<ScaleVote> {
+/// geometric mean of their scale factors plus [`SILHOUETTE_WEIGHT`] of how much larger the mask is
+/// than the fitted outline (`mask_over_outline`, log; `None` where the picture does not show it
+/// whole), weighted by how likely the asset is the object itself (its retrieval score), by how
+/// much its category's sizes vary, by the size of its mask, and one category one piece of
+/// evidence.
+pub fn votes(
+    layout: &Layout,
+    choices: &[ObjectChoice],
+    index: &AssetIndex,
+    mask_over_outline: impl Fn(&PlacedObject, &ObjectChoice) -> Option<f32>,
+) -> Vec<ScaleVote> {
     let spreads = category_spreads(index);
     let by_id: HashMap<String, &ObjectChoice> = choices
         .iter()
@@ -133,7 +147,8 @@ pub fn votes(layout: &Layout, choices: &[ObjectChoice], index: &AssetIndex) -> V
         .filter(|o| o.relation != Relation::Inside)
         .filter_map(|o| {
             let choice = by_id.get(&o.id)?;
-            let log_scale = (o.scale.x * o.scale.y * o.scale.z).max(1e-9).ln() / 3.0;
+            let log_scale = (o.scale.x * o.scale.y * o.scale.z).max(1e-9).ln() / 3.0
+                + SILHOUETTE_WEIGHT * mask_over_outline(o, choice).unwrap_or(0.0);
             (log_scale.abs() < PLAUSIBLE_LOG).then_some((o.category.as_str(), log_scale, *choice))
         })
         .collect();

@@ -10,6 +10,7 @@
 //! object pokes through a wall, and the mask term is the image-plane displacement of the object's
 //! projected centre (normalised by the image width) — how far it drifts off its mask. T₀ = 100,
 //! α = 0.99, up to 5,000 iterations within a time budget, steps shrinking from 0.4 m to 2 cm.
+//! Each object moves only within the [`TrustRegion`] its mask and depth vouch for.
 
 use std::time::Instant;
 
@@ -46,6 +47,48 @@ pub struct GlobalOptions {
     /// Move objects against a wall along its normal into contact before they slide (off by
     /// default: on the 50-scene eval it lowered translation AUC@0.5 m from 88.8 % to 86.8 %).
     pub wall_contact: bool,
+    /// How far annealing may move an object from where reconstruction put it; `None`: anywhere.
+    pub trust: Option<TrustRegion>,
+    /// Largest vertical move that puts an object onto its support or up to the ceiling (m). The
+    /// depth shows how high an object is to a few centimetres; a support or a ceiling much further
+    /// off is a wrong relation, a wrong parent or a guessed ceiling, and the object stays (reported).
+    pub max_snap_m: f32,
+}
+
+/// The region about an object's reconstructed position that the guide vouches for (ours, beyond
+/// the paper). Its mask fixes where it is seen to a few centimetres; its depth fixes how far along
+/// the camera ray only to a depth model's error, a few per cent of the distance. An overlap that
+/// can only be removed by moving an object further than that is a wrong size, pose or retrieval,
+/// not a wrong position: pushing its neighbours off their masks for it costs their accuracy
+/// (measured: under `--perception realistic` annealing moved whole groups of correctly placed
+/// objects by 0.5–1.2 m sideways), so it stays and is reported.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrustRegion {
+    /// Horizontal movement across the camera ray (m).
+    pub across_m: f32,
+    /// Horizontal movement along the ray: this (m) plus `along_share` of the camera distance.
+    pub along_m: f32,
+    pub along_share: f32,
+}
+
+impl TrustRegion {
+    /// Chosen on seed set 0 under `--perception realistic` (docs/benchmarks.md, session 25).
+    pub const GUIDE: TrustRegion = TrustRegion {
+        across_m: 0.05,
+        along_m: 0.05,
+        along_share: 0.05,
+    };
+
+    /// Whether a total horizontal move `moved` of an object first placed at `start` stays inside
+    /// the region, for a camera at `eye`.
+    pub fn allows(&self, eye: Vec3, start: Vec3, moved: Vec3) -> bool {
+        let ray = start - eye;
+        let dir = ray.with_z(0.0).normalize_or_zero();
+        let moved = moved.with_z(0.0);
+        let along = moved.dot(dir);
+        let across = (moved - dir * along).length();
+        across <= self.across_m && along.abs() <= self.along_m + self.along_share * ray.length()
+    }
 }
 
 impl Default for GlobalOptions {
@@ -63,6 +106,8 @@ impl Default for GlobalOptions {
             tolerated_overlap: 0.02,
             tolerated_out_of_room_m: 0.02,
             wall_contact: false,
+            trust: Some(TrustRegion::GUIDE),
+            max_snap_m: 0.3,
         }
     }
 }
@@ -318,14 +363,18 @@ impl State<'_> {
 pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], options: &GlobalOptions) -> GlobalReport {
     let mut report = GlobalReport::default();
     let n = layout.objects.len();
-    let (order, parent) = tree_order(layout, &mut report.violations);
+    let (order, mut parent) = tree_order(layout, &mut report.violations);
     let mut children = vec![Vec::new(); n];
     for (i, p) in parent.iter().enumerate() {
         if let Some(p) = p {
             children[*p].push(i);
         }
     }
-    let slide = apply_hard_constraints(layout, proxies, options, &order, &parent, &children, &mut report);
+    let (slide, unsnapped) = apply_hard_constraints(layout, proxies, options, &order, &parent, &children, &mut report);
+    // What stays off its support does not follow the support's surface while annealing.
+    for i in unsnapped {
+        parent[i] = None;
+    }
 
     // Annealing over what is left in conflict.
     let placed = placements(layout, proxies, false);
@@ -406,7 +455,7 @@ fn apply_hard_constraints(
     parent: &[Option<usize>],
     children: &[Vec<usize>],
     report: &mut GlobalReport,
-) -> Vec<Option<Vec3>> {
+) -> (Vec<Option<Vec3>>, Vec<usize>) {
     let n = layout.objects.len();
     let wall_of = layout.scene_graph.wall_of();
     let floor_z = |p: Vec3, layout: &Layout| {
@@ -418,6 +467,7 @@ fn apply_hard_constraints(
         }
     };
     let mut slide: Vec<Option<Vec3>> = vec![None; n];
+    let mut unsnapped = Vec::new();
     for &i in order {
         let Some(proxy) = proxies[i].as_ref() else { continue };
         let extent = proxy.extent;
@@ -438,6 +488,23 @@ fn apply_hard_constraints(
             },
             Relation::Ceiling => layout.room.ceiling_height - (o.translation.z + extent.z * o.scale.z),
             Relation::Wall | Relation::Inside => 0.0,
+        };
+        let dz = if matches!(o.relation, Relation::On | Relation::Ceiling) && dz.abs() > options.max_snap_m {
+            report.violations.push(format!(
+                "{} left {:.2} m {} its {}: the depth puts it there",
+                o.id,
+                dz.abs(),
+                if dz > 0.0 { "below" } else { "above" },
+                if o.relation == Relation::On {
+                    "support"
+                } else {
+                    "ceiling"
+                }
+            ));
+            unsnapped.push(i);
+            0.0
+        } else {
+            dz
         };
         let mut d = Vec3::new(0.0, 0.0, dz);
         // Against a wall: from here on the object only slides along it. By default its distance
@@ -472,7 +539,7 @@ fn apply_hard_constraints(
             layout.objects[k].translation += d;
         }
     }
-    slide
+    (slide, unsnapped)
 }
 
 /// Simulated annealing over the translations of the movable objects (mostly those in conflict),
@@ -522,6 +589,12 @@ fn anneal(
         let mut d = Vec3::new(rng.random::<f32>() * 2.0 - 1.0, rng.random::<f32>() * 2.0 - 1.0, 0.0) * step;
         if let Some(t) = slide[i] {
             d = t * d.dot(t);
+        }
+        if let Some(trust) = options.trust {
+            let eye = s.layout.camera.pose.position;
+            if !trust.allows(eye, s.t0[i], s.layout.objects[i].translation + d - s.t0[i]) {
+                continue;
+            }
         }
         let moved = descendants(children, i);
         let before_hard = s.hard_of(&moved);

@@ -16,7 +16,7 @@ use imaginarium_shared::timings::Stage;
 
 use crate::shapes::ShapeCache;
 
-pub use global::{GlobalOptions, GlobalReport, refine_global};
+pub use global::{GlobalOptions, GlobalReport, TrustRegion, refine_global};
 pub use local::refine_local;
 pub use physics::{PhysicsOptions, PhysicsReport, settle};
 
