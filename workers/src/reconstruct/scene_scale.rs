@@ -66,12 +66,13 @@ pub struct Calibration {
 impl Calibration {
     pub fn for_depth(depth: DepthSource) -> Calibration {
         match depth {
-            // Chosen on seed set 0 (docs/benchmarks.md, session 15): the shortfall that centres the
-            // scenes' common error is 2.5 % under `--perception realistic` and 1.2 % under
-            // `--noise`; 1.5 % serves both. A depth model's scale is a few per cent off anyway, so
-            // a 1 % correction is still one.
+            // Chosen on seed set 0 (docs/benchmarks.md, sessions 15 and 25): the fitted sizes run
+            // 1–2.5 % short, the masks' evidence takes part of that out; 0.75 % is the most that
+            // keeps `--noise` at 85 % while `--perception realistic` gains (1.5 %: realistic
+            // 66.5 %, `--noise` 80.8 %; 0.75 %: 65.9 and 85.0 %; 0.5 %: 65.3 and 85.6 %). A
+            // depth model's scale is a few per cent off anyway, so a 1 % correction is still one.
             DepthSource::Estimated | DepthSource::Relative => Calibration {
-                fit_shortfall: 0.015,
+                fit_shortfall: 0.0075,
                 min_correction: 0.01,
             },
             // Fits of exact depth scatter by up to 2–3 % (their median 0.5–1 % under 1 on the eval
@@ -270,16 +271,17 @@ mod tests {
     #[test]
     fn estimated_depth_counts_what_the_fits_run_short_by() {
         let estimated = Calibration::for_depth(DepthSource::Estimated);
-        // Fits 1.5 % small are what a correct scale looks like on a depth model's depth...
-        let short = [-0.016, -0.014, -0.015, -0.017, -0.013].map(vote);
+        // Fits 0.75 % small are what a correct scale looks like on a depth model's depth...
+        let short = [-0.0085, -0.0065, -0.0075, -0.0095, -0.0055].map(vote);
         assert_eq!(estimate(&short, estimated), None);
-        // ...so fits of exactly the asset's size say the depth is 1.5 % too deep, beyond the band.
-        let f = estimate(&[0.001, -0.001, 0.0, 0.002, -0.002].map(vote), estimated).expect("a correction");
-        assert!((f.ln() - 0.015).abs() < 0.002, "{f}");
+        // ...so fits 0.5 % larger than the asset say the depth is 1.25 % too deep, beyond the band
+        // (on metric depth, within it).
+        let f = estimate(&[0.006, 0.004, 0.005, 0.007, 0.003].map(vote), estimated).expect("a correction");
+        assert!((f.ln() - 0.0125).abs() < 0.001, "{f}");
         // On metric depth the same fits are left alone.
         assert_eq!(
             estimate(
-                &[0.001, -0.001, 0.0, 0.002, -0.002].map(vote),
+                &[0.006, 0.004, 0.005, 0.007, 0.003].map(vote),
                 Calibration::for_depth(DepthSource::File)
             ),
             None
