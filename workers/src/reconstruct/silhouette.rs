@@ -74,8 +74,10 @@ impl MaskView<'_> {
         // A side is free where every mask pixel on its extreme row or column has a free pixel
         // beyond it (two pixels out: the outline itself is the least sure part of a mask).
         let mut free = [true; 4];
-        for (i, _) in self.instances.iter().enumerate().filter(|(_, id)| **id == own) {
-            let (u, v) = ((i % w) as u32, (i / w) as u32);
+        let inside = (min[1]..=max[1])
+            .flat_map(|v| (min[0]..=max[0]).map(move |u| (u, v)))
+            .filter(|&(u, v)| self.instances[v as usize * w + u as usize] == own);
+        for (u, v) in inside {
             let sides = [
                 (u == min[0], -2, 0),
                 (u == max[0], 2, 0),
