@@ -45,7 +45,10 @@ fn the_pipeline_survives_realistic_perception() {
     // back to where it was.
     let mut blown = exact.clone();
     scene_scale::rescale(&mut blown, 1.0 / 1.06);
-    let votes = scene_scale::votes(&blown, &choices, pipeline.index());
+    // Blown up whole, it projects as the exact layout does, so the masks' evidence would add
+    // nothing (`reconstruct::silhouette` has its own tests): the fitted sizes alone vote.
+    let no_masks = |_: &_, _: &_| None;
+    let votes = scene_scale::votes(&blown, &choices, pipeline.index(), no_masks);
     assert!(votes.len() >= scene_scale::MIN_OBJECTS, "{votes:?}");
     let metric = scene_scale::Calibration::for_depth(DepthSource::File);
     let factor = scene_scale::estimate(&votes, metric).expect("a factor");
@@ -56,7 +59,10 @@ fn the_pipeline_survives_realistic_perception() {
     }
     // The exact layout itself is left as it is, also by the pipeline with the option on.
     assert_eq!(
-        scene_scale::estimate(&scene_scale::votes(&exact, &choices, pipeline.index()), metric),
+        scene_scale::estimate(
+            &scene_scale::votes(&exact, &choices, pipeline.index(), no_masks),
+            metric
+        ),
         None
     );
     let defaults = *pipeline.options();
