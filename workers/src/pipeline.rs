@@ -263,17 +263,16 @@ impl Pipeline {
                     .get(&id)
                     .is_some_and(|l| crate::guide::is_room_surface(l))
             };
-            let view = crate::reconstruct::silhouette::MaskView {
-                instances: &observation.instances,
-                depth: &observation.depth,
-                width: observation.width,
-                height: observation.height,
-                is_room: &is_room,
-            };
-            let camera = layout.camera.clone();
+            let view = crate::reconstruct::silhouette::MaskView::new(
+                &observation.instances,
+                &observation.depth,
+                observation.width,
+                observation.height,
+                &is_room,
+            );
             let outline = |o: &imaginarium_shared::layout::PlacedObject, c: &crate::reconstruct::ObjectChoice| {
                 let samples = self.shapes.surface(&o.asset_id)?;
-                crate::reconstruct::silhouette::log_mask_over_outline(o, &samples, &camera, &view, c.instance)
+                crate::reconstruct::silhouette::log_mask_over_outline(o, &samples, &layout.camera, &view, c.instance)
             };
             let votes = crate::reconstruct::scene_scale::votes(&layout, &choices, &self.index, outline);
             tracing::debug!(seed, ?votes, "scene scale votes");

@@ -274,8 +274,7 @@ mod tests {
         // Fits 0.75 % small are what a correct scale looks like on a depth model's depth...
         let short = [-0.0085, -0.0065, -0.0075, -0.0095, -0.0055].map(vote);
         assert_eq!(estimate(&short, estimated), None);
-        // ...so fits 0.5 % larger than the asset say the depth is 1.25 % too deep, beyond the band
-        // (on metric depth, within it).
+        // ...so fits 0.5 % larger than the asset say the depth is 1.25 % too deep, beyond the band.
         let f = estimate(&[0.006, 0.004, 0.005, 0.007, 0.003].map(vote), estimated).expect("a correction");
         assert!((f.ln() - 0.0125).abs() < 0.001, "{f}");
         // On metric depth the same fits are left alone.

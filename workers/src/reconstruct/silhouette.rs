@@ -10,6 +10,8 @@
 //! or a nearer object may be cut short, so a width counts only where its left and right side are
 //! both free, a height where its top and bottom are.
 
+use std::collections::HashMap;
+
 use imaginarium_shared::geometry::surface::SurfaceSamples;
 use imaginarium_shared::layout::{CameraRecord, PlacedObject};
 
@@ -20,14 +22,17 @@ pub const MIN_EXTENT_PX: f32 = 24.0;
 /// object's side behind it.
 const OCCLUDER_MARGIN: f32 = 0.03;
 
-/// The guide's masks and depth, for the sides' occlusion test.
+/// The guide's masks and depth, for the sides' occlusion test, with every mask's pixel box found in
+/// one pass over the image (each object's vote then reads only its own box).
 pub struct MaskView<'a> {
-    pub instances: &'a [u32],
-    pub depth: &'a [f32],
-    pub width: u32,
-    pub height: u32,
+    instances: &'a [u32],
+    depth: &'a [f32],
+    width: u32,
+    height: u32,
     /// Whether a mask id is one of the room's surfaces (floor, walls, ceiling), which hide nothing.
-    pub is_room: &'a dyn Fn(u32) -> bool,
+    is_room: &'a dyn Fn(u32) -> bool,
+    /// Smallest and largest pixel `[u, v]` of each mask id.
+    boxes: HashMap<u32, ([u32; 2], [u32; 2])>,
 }
 
 /// The mask's pixel bounds and whether each side shows whole: `[left, right, top, bottom]`.
@@ -38,7 +43,32 @@ struct MaskBounds {
     free: [bool; 4],
 }
 
-impl MaskView<'_> {
+impl<'a> MaskView<'a> {
+    pub fn new(
+        instances: &'a [u32],
+        depth: &'a [f32],
+        width: u32,
+        height: u32,
+        is_room: &'a dyn Fn(u32) -> bool,
+    ) -> MaskView<'a> {
+        let w = width.max(1) as usize;
+        let mut boxes: HashMap<u32, ([u32; 2], [u32; 2])> = HashMap::new();
+        for (i, &id) in instances.iter().enumerate() {
+            let (u, v) = ((i % w) as u32, (i / w) as u32);
+            let (min, max) = boxes.entry(id).or_insert(([u, v], [u, v]));
+            *min = [min[0].min(u), min[1].min(v)];
+            *max = [max[0].max(u), max[1].max(v)];
+        }
+        MaskView {
+            instances,
+            depth,
+            width,
+            height,
+            is_room,
+            boxes,
+        }
+    }
+
     fn at(&self, u: i64, v: i64) -> Option<usize> {
         (u >= 0 && v >= 0 && u < i64::from(self.width) && v < i64::from(self.height))
             .then(|| v as usize * self.width as usize + u as usize)
@@ -62,15 +92,7 @@ impl MaskView<'_> {
 
     fn bounds(&self, own: u32) -> Option<MaskBounds> {
         let w = self.width as usize;
-        let (mut min, mut max) = ([u32::MAX; 2], [0u32; 2]);
-        for (i, _) in self.instances.iter().enumerate().filter(|(_, id)| **id == own) {
-            let (u, v) = ((i % w) as u32, (i / w) as u32);
-            min = [min[0].min(u), min[1].min(v)];
-            max = [max[0].max(u), max[1].max(v)];
-        }
-        if min[0] == u32::MAX {
-            return None;
-        }
+        let &(min, max) = self.boxes.get(&own)?;
         // A side is free where every mask pixel on its extreme row or column has a free pixel
         // beyond it (two pixels out: the outline itself is the least sure part of a mask).
         let mut free = [true; 4];
@@ -107,9 +129,9 @@ pub fn log_mask_over_outline(
     let bounds = view.bounds(own)?;
     // Every sample: the outline's extremes are where a sparser set falls short of the edges.
     let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    let to_world = crate::scene::object_transform(object);
     for q in &samples.points {
-        let world = object.translation + object.rotation * (*q * object.scale);
-        let c = camera.pose.world_to_camera(world);
+        let c = camera.pose.world_to_camera(to_world.transform_point3(*q));
         // An outline that reaches behind the camera has no extent to compare.
         let px = camera.intrinsics.project(c).filter(|_| c.z > 0.05)?;
         lo = [lo[0].min(px.x), lo[1].min(px.y)];
@@ -198,13 +220,7 @@ mod tests {
 
     fn ratio(ids: &[u32], depth: &[f32], object: &PlacedObject) -> Option<f32> {
         let is_room = |id: u32| id == WALL;
-        let view = MaskView {
-            instances: ids,
-            depth,
-            width: SIZE,
-            height: SIZE,
-            is_room: &is_room,
-        };
+        let view = MaskView::new(ids, depth, SIZE, SIZE, &is_room);
         log_mask_over_outline(object, &cube(), &camera(), &view, OWN)
     }
 
