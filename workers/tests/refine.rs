@@ -278,6 +278,91 @@ fn a_support_far_from_where_the_depth_puts_an_object_is_not_snapped_to() {
 }
 
 #[test]
+fn a_wall_hung_object_far_from_its_wall_stays_where_the_depth_puts_it() {
+    // A picture recorded as hanging on the right wall (x = 2.5) but 1 m in front of it — the wrong
+    // wall under noisy depth: it is neither moved nor turned, and the layout says so; 10 cm in
+    // front of the same wall it is put against it.
+    let depth = extent("picture_01").y;
+    let only_local = RefineOptions {
+        global: false,
+        physics: false,
+        ..Default::default()
+    };
+    for (gap, snapped) in [(1.0, false), (0.1, true)] {
+        let x = 2.5 - gap - 0.5 * depth;
+        let mut l = layout(
+            room(5.0, 5.0),
+            vec![object(
+                "pic",
+                "picture_01",
+                Vec3::new(x, 0.5, 1.4),
+                Relation::Wall,
+                None,
+            )],
+        );
+        l.scene_graph.against_wall.push(("pic".into(), 1));
+        refine(&mut l, &fixture().index, &shapes(), &only_local);
+        let o = &l.objects[0];
+        let left = l
+            .provenance
+            .violations
+            .iter()
+            .any(|v| v.starts_with("pic left 1.00 m in front of its wall"));
+        if snapped {
+            assert!(
+                (o.translation.x - (2.5 - 0.5 * depth)).abs() < 1e-4,
+                "against the wall: {o:?}"
+            );
+            assert!(
+                o.rotation.angle_between(Quat::IDENTITY) > 0.1,
+                "turned to face the room"
+            );
+            assert!(!left, "{:?}", l.provenance.violations);
+        } else {
+            assert!(
+                (o.translation.x - x).abs() < 1e-6 && o.rotation == Quat::IDENTITY,
+                "{o:?}"
+            );
+            assert!(left, "{:?}", l.provenance.violations);
+        }
+    }
+}
+
+#[test]
+fn an_object_through_a_wall_comes_out_only_as_far_as_the_guide_vouches() {
+    // A bed 0.3 m through the right wall, seen obliquely: most of the way out is across the camera
+    // ray, which its mask fixes. With the trust region, the push out of the wall and annealing
+    // together keep it inside the region about where it was reconstructed, and the wall it is
+    // still in is named; the paper's unbounded refinement takes it all the way out.
+    let bed = extent("bed_01");
+    let start = Vec3::new(2.5 - 0.5 * bed.x + 0.3, 0.0, 0.0);
+    for trust in [Some(TrustRegion::GUIDE), None] {
+        let mut l = layout(
+            room(5.0, 5.0),
+            vec![object("bed", "bed_01", start, Relation::Floor, None)],
+        );
+        let eye = l.camera.pose.position;
+        let report = global(
+            &mut l,
+            &GlobalOptions {
+                trust,
+                ..Default::default()
+            },
+        );
+        let end = l.objects[0].translation;
+        let named = report.violations.iter().any(|v| v.starts_with("bed extends"));
+        if let Some(trust) = trust {
+            assert!(start.x - end.x > 0.03, "it came out by some: {end}");
+            assert!(trust.allows(eye, start, end - start), "{start} → {end}");
+            assert!(named, "{:?}", report.violations);
+        } else {
+            assert!(start.x - end.x > 0.25, "all the way out: {end}");
+            assert!(!named, "{:?}", report.violations);
+        }
+    }
+}
+
+#[test]
 fn an_impossible_scene_ends_with_its_violations_named() {
     // Three double beds in a 2 × 2 m room.
     let mut l = layout(

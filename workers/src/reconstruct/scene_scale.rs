@@ -54,11 +54,15 @@ pub const MIN_OBJECTS: usize = 4;
 /// What the fitted sizes are known to run short by on a depth map of one kind, and the smallest
 /// common factor acted on. The fit counts surface in front of the observed depth against a pose
 /// but not surface behind it, and a mask's outline pixels are no points: so its sizes come out a
-/// little small, more so where the depth is noisy.
+/// little small, more so where the depth is noisy, and by about as many pixels of the mask's
+/// extent whatever the object's size — a larger share of a small object.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Calibration {
-    /// Log of how much smaller than the object the fitted assets come out.
+    /// Log of how much smaller than the object the fitted assets come out, whatever their size.
     pub fit_shortfall: f32,
+    /// Pixels of the mask's extent the fitted outline comes out short by: a vote of a mask of
+    /// `p` pixels (extent about `√p`) adds `fit_shortfall_px / √p` to its log scale.
+    pub fit_shortfall_px: f32,
     /// Common factors (log, after the shortfall) smaller than this are left alone.
     pub min_correction: f32,
 }
@@ -66,19 +70,23 @@ pub struct Calibration {
 impl Calibration {
     pub fn for_depth(depth: DepthSource) -> Calibration {
         match depth {
-            // Chosen on seed set 0 (docs/benchmarks.md, sessions 15 and 25): the fitted sizes run
-            // 1–2.5 % short, the masks' evidence takes part of that out; 0.75 % is the most that
-            // keeps `--noise` at 85 % while `--perception realistic` gains (1.5 %: realistic
-            // 66.5 %, `--noise` 80.8 %; 0.75 %: 65.9 and 85.0 %; 0.5 %: 65.3 and 85.6 %). A
-            // depth model's scale is a few per cent off anyway, so a 1 % correction is still one.
+            // Chosen on seed set 0 (docs/benchmarks.md, sessions 15, 25 and 26): the fitted sizes
+            // run short by 3.6–6.3 % under 1,000 mask pixels, 1–3.6 % at 1,000–2,000 and about
+            // 1 % above (`--noise` and `--perception realistic`), as a fixed loss of pixels at the
+            // outline makes them; half a pixel of the extent, with no share common to all sizes,
+            // served both error models better than any one share (0.75 %: realistic 67.5 % and
+            // `--noise` 85.4 % before refinement; half a pixel: 68.1 and 85.8 %). A depth model's
+            // scale is a few per cent off anyway, so a 1 % correction is still one.
             DepthSource::Estimated | DepthSource::Relative => Calibration {
-                fit_shortfall: 0.0075,
+                fit_shortfall: 0.0,
+                fit_shortfall_px: 0.5,
                 min_correction: 0.01,
             },
             // Fits of exact depth scatter by up to 2–3 % (their median 0.5–1 % under 1 on the eval
             // scenes), and with a 2 % band two of 50 exact scenes were rescaled, wrongly.
             DepthSource::Rendered | DepthSource::File => Calibration {
                 fit_shortfall: 0.0,
+                fit_shortfall_px: 0.0,
                 min_correction: 0.03,
             },
         }
@@ -116,11 +124,20 @@ fn vote_weight(same_asset: f32, spread: f32, in_category: f32, pixels: usize) ->
     mask * same_asset / ((1.0 + (spread / VARIANT_SPREAD).powi(2)) * in_category)
 }
 
-/// One fitted object's vote: the log of its fitted size against the asset's and its weight.
+/// One fitted object's vote: the log of its fitted size against the asset's, its weight, and the
+/// pixels of its mask (what its fit's shortfall depends on).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScaleVote {
     pub log_scale: f32,
     pub weight: f32,
+    pub pixels: usize,
+}
+
+impl ScaleVote {
+    /// The log scale with what a fit of this mask's size runs short by added back.
+    fn calibrated(&self, calibration: Calibration) -> f32 {
+        self.log_scale + calibration.fit_shortfall_px / (self.pixels.max(1) as f32).sqrt()
+    }
 }
 
 /// The votes of the objects whose translation and scale came from the depth fit: the log of the
@@ -163,6 +180,7 @@ pub fn votes(
             let spread = spreads.get(category).copied().unwrap_or(0.0);
             ScaleVote {
                 log_scale,
+                pixels: choice.pixels,
                 weight: vote_weight(
                     same_asset(choice.retrieval_score),
                     spread,
@@ -178,23 +196,23 @@ pub fn votes(
 /// weight), which neither one heavy vote nor a few stray fits move far, less what the fits run
 /// short by — where enough objects vote and it is beyond what the fits scatter by.
 pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
-    let mut usable: Vec<ScaleVote> = votes
+    let mut usable: Vec<(f32, f32)> = votes
         .iter()
-        .copied()
         .filter(|v| v.weight > 0.0 && v.log_scale.is_finite())
+        .map(|v| (v.calibrated(calibration), v.weight))
         .collect();
     if usable.len() < MIN_OBJECTS {
         return None;
     }
-    usable.sort_by(|a, b| a.log_scale.total_cmp(&b.log_scale));
-    let total: f32 = usable.iter().map(|v| v.weight).sum();
+    usable.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f32 = usable.iter().map(|v| v.1).sum();
     // Each vote's share of the weight between the first and the third quartile.
     let (mut below, mut sum, mut weight) = (0.0f32, 0.0f32, 0.0f32);
-    for v in &usable {
-        let (from, to) = (below, below + v.weight);
+    for &(log_scale, vote_weight) in &usable {
+        let (from, to) = (below, below + vote_weight);
         below = to;
         let kept = (to.min(0.75 * total) - from.max(0.25 * total)).max(0.0);
-        sum += kept * v.log_scale;
+        sum += kept * log_scale;
         weight += kept;
     }
     let centre = if weight > 0.0 { sum / weight } else { 0.0 };
@@ -235,7 +253,11 @@ mod tests {
     use imaginarium_shared::layout::{CameraRecord, PlacedObject, Room, Wall};
 
     fn vote(log_scale: f32) -> ScaleVote {
-        ScaleVote { log_scale, weight: 1.0 }
+        ScaleVote {
+            log_scale,
+            weight: 1.0,
+            pixels: 2500,
+        }
     }
 
     #[test]
@@ -271,12 +293,17 @@ mod tests {
     #[test]
     fn estimated_depth_counts_what_the_fits_run_short_by() {
         let estimated = Calibration::for_depth(DepthSource::Estimated);
-        // Fits 0.75 % small are what a correct scale looks like on a depth model's depth...
-        let short = [-0.0085, -0.0065, -0.0075, -0.0095, -0.0055].map(vote);
+        // Masks of 2,500 pixels (50 across): half a pixel short is 1 %, what a correct scale looks
+        // like on a depth model's depth...
+        let short = [-0.011, -0.009, -0.010, -0.012, -0.008].map(vote);
         assert_eq!(estimate(&short, estimated), None);
-        // ...so fits 0.5 % larger than the asset say the depth is 1.25 % too deep, beyond the band.
+        // ...so fits 0.5 % larger than the asset say the depth is 1.5 % too deep, beyond the band.
         let f = estimate(&[0.006, 0.004, 0.005, 0.007, 0.003].map(vote), estimated).expect("a correction");
-        assert!((f.ln() - 0.0125).abs() < 0.001, "{f}");
+        assert!((f.ln() - 0.015).abs() < 0.001, "{f}");
+        // The same fits 1 % short on masks of 400 pixels (20 across, 2.5 % short): 1.5 % too deep.
+        let small = short.map(|v| ScaleVote { pixels: 400, ..v });
+        let f = estimate(&small, estimated).expect("a correction");
+        assert!((f.ln() - 0.015).abs() < 0.001, "{f}");
         // On metric depth the same fits are left alone.
         assert_eq!(
             estimate(

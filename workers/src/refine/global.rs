@@ -49,9 +49,11 @@ pub struct GlobalOptions {
     pub wall_contact: bool,
     /// How far annealing may move an object from where reconstruction put it; `None`: anywhere.
     pub trust: Option<TrustRegion>,
-    /// Largest vertical move that puts an object onto its support or up to the ceiling (m). The
-    /// depth shows how high an object is to a few centimetres; a support or a ceiling much further
-    /// off is a wrong relation, a wrong parent or a guessed ceiling, and the object stays (reported).
+    /// Largest vertical move that puts an object onto its support or up to the ceiling, and
+    /// (in the local stage, which reads it here) the largest move of a wall-hung object onto its
+    /// wall (m). The depth shows where an object is to a few centimetres; a support, ceiling or
+    /// wall much further off is a wrong relation, a wrong parent, a wrong wall or a guessed
+    /// ceiling, and the object stays (reported).
     pub max_snap_m: f32,
 }
 
@@ -82,12 +84,19 @@ impl TrustRegion {
     /// Whether a total horizontal move `moved` of an object first placed at `start` stays inside
     /// the region, for a camera at `eye`.
     pub fn allows(&self, eye: Vec3, start: Vec3, moved: Vec3) -> bool {
+        self.reach(eye, start, moved) >= 1.0
+    }
+
+    /// The largest share (0–1) of a horizontal move `moved` from `start` that stays inside the
+    /// region, for a camera at `eye`.
+    pub fn reach(&self, eye: Vec3, start: Vec3, moved: Vec3) -> f32 {
         let ray = start - eye;
         let dir = ray.with_z(0.0).normalize_or_zero();
         let moved = moved.with_z(0.0);
-        let along = moved.dot(dir);
-        let across = (moved - dir * along).length();
-        across <= self.across_m && along.abs() <= self.along_m + self.along_share * ray.length()
+        let along = moved.dot(dir).abs();
+        let across = (moved - dir * moved.dot(dir)).length();
+        let limit = |moved: f32, allowed: f32| if moved > allowed { allowed / moved } else { 1.0 };
+        limit(across, self.across_m).min(limit(along, self.along_m + self.along_share * ray.length()))
     }
 }
 
@@ -221,6 +230,9 @@ struct State<'a> {
     pair: Vec<Vec<f32>>,
     room: Vec<f32>,
     t0: Vec<Vec3>,
+    /// Where reconstruction put each object, before the hard constraints: the trust region's
+    /// centre, so that a push out of a wall and annealing together stay inside one region.
+    reconstructed: Vec<Vec3>,
     px0: Vec<Option<Vec2>>,
     exempt: std::collections::HashSet<(usize, usize)>,
 }
@@ -370,6 +382,7 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
             children[*p].push(i);
         }
     }
+    let reconstructed: Vec<Vec3> = layout.objects.iter().map(|o| o.translation).collect();
     let (slide, unsnapped) = apply_hard_constraints(layout, proxies, options, &order, &parent, &children, &mut report);
     // What stays off its support does not follow the support's surface while annealing.
     for i in unsnapped {
@@ -387,6 +400,7 @@ pub fn refine_global(layout: &mut Layout, proxies: &[Option<ObjectProxy>], optio
         pair: vec![vec![0.0; n]; n],
         room: vec![0.0; n],
         t0,
+        reconstructed,
         px0: vec![None; n],
         exempt,
     };
@@ -525,15 +539,22 @@ fn apply_hard_constraints(
         }
         // Through a wall, it comes out: a fitted asset's hidden depth can reach past the
         // estimated wall, and a rug (which collides with nothing, so annealing leaves it) too.
-        // Only what goes past the tolerance: the estimated walls are off by about that.
+        // Only what goes past the tolerance: the estimated walls are off by about that. And only
+        // as far as the trust region reaches: an object deep in a wall under noisy depth is a
+        // wrong wall or a wrong fit as often as a wrong position (what is left is reported).
         if matches!(o.relation, Relation::Floor | Relation::Wall) {
             let tolerance = options.tolerated_out_of_room_m;
+            let mut out = Vec3::ZERO;
             for wall in &layout.room.walls {
-                let nearest = nearest_corner(&corners, d, wall);
+                let nearest = nearest_corner(&corners, d + out, wall);
                 if nearest < -tolerance {
-                    d -= horizontal_normal(wall) * (nearest + tolerance);
+                    out -= horizontal_normal(wall) * (nearest + tolerance);
                 }
             }
+            d += match options.trust {
+                Some(trust) => out * trust.reach(layout.camera.pose.position, o.translation, out),
+                None => out,
+            };
         }
         for k in descendants(children, i) {
             layout.objects[k].translation += d;
@@ -592,7 +613,8 @@ fn anneal(
         }
         if let Some(trust) = options.trust {
             let eye = s.layout.camera.pose.position;
-            if !trust.allows(eye, s.t0[i], s.layout.objects[i].translation + d - s.t0[i]) {
+            let origin = s.reconstructed[i];
+            if !trust.allows(eye, origin, s.layout.objects[i].translation + d - origin) {
                 continue;
             }
         }

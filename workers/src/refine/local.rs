@@ -1,17 +1,22 @@
 //! Local refinement along the scene graph: objects flagged `align_to_wall` turn to face away from
-//! their wall (and wall-hung ones move into contact with it); objects inside a container take its
-//! orientation and sit on the nearest internal subspace by d_vertical, shrunk to fit it.
+//! their wall (and wall-hung ones move into contact with it, where it is near); objects inside a
+//! container take its orientation and sit on the nearest internal subspace by d_vertical, shrunk
+//! to fit it.
 
 use glam::{Quat, Vec3};
 use imaginarium_indexer::index::AssetIndex;
 use imaginarium_shared::geometry::rotation::yaw_facing;
 use imaginarium_shared::layout::{Layout, Relation};
 
-/// Applies the local rules in place; returns how many objects changed.
-pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
+/// Applies the local rules in place; returns how many objects changed. A wall-hung object whose
+/// wall lies more than `max_snap_m` from its back stays where the depth put it, unturned, and the
+/// layout's violations say so: under depth and mask errors such a wall is the wrong one (measured
+/// under `--perception realistic`: pictures and curtains moved 0.7–2.8 m onto a side wall).
+pub fn refine_local(layout: &mut Layout, index: &AssetIndex, max_snap_m: f32) -> usize {
     let mut changed = 0;
     let walls = layout.room.walls.clone();
     let wall_of = layout.scene_graph.wall_of();
+    let mut far_from_wall = Vec::new();
     for o in layout.objects.iter_mut() {
         let Some(asset) = index.asset(&o.asset_id) else {
             continue;
@@ -26,15 +31,25 @@ pub fn refine_local(layout: &mut Layout, index: &AssetIndex) -> usize {
         if n == glam::Vec2::ZERO {
             continue;
         }
-        o.rotation = Quat::from_rotation_z(yaw_facing(n));
         if o.relation == Relation::Wall {
             // Back (+Y in the asset frame) against the wall: centre half a depth in front of it.
             let depth = asset.extent_m[1] * o.scale.y;
-            let along = o.translation - wall.plane.signed_distance(o.translation) * wall.plane.normal;
-            o.translation = along + wall.plane.normal * (0.5 * depth);
+            let gap = wall.plane.signed_distance(o.translation) - 0.5 * depth;
+            if gap.abs() > max_snap_m {
+                far_from_wall.push(format!(
+                    "{} left {:.2} m {} its wall: the depth puts it there",
+                    o.id,
+                    gap.abs(),
+                    if gap > 0.0 { "in front of" } else { "behind" }
+                ));
+                continue;
+            }
+            o.translation -= wall.plane.normal * gap;
         }
+        o.rotation = Quat::from_rotation_z(yaw_facing(n));
         changed += 1;
     }
+    layout.provenance.violations.extend(far_from_wall);
     // Inside containers: the container's yaw, on the nearest subspace floor.
     let parents: Vec<(String, Quat, Vec3, Vec3, String)> = layout
         .objects

@@ -82,7 +82,7 @@ pub fn refine(layout: &mut Layout, index: &AssetIndex, shapes: &ShapeCache, opti
     let mut report = RefineReport::default();
     if options.local {
         let t = Instant::now();
-        report.local_changed = refine_local(layout, index);
+        report.local_changed = refine_local(layout, index, options.global_options.max_snap_m);
         time(layout, Stage::RefineLocal, t);
     }
     if !(options.global || options.physics) {
