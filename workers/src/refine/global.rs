@@ -540,10 +540,8 @@ fn apply_hard_constraints(
         // Through a wall, it comes out: a fitted asset's hidden depth can reach past the
         // estimated wall, and a rug (which collides with nothing, so annealing leaves it) too.
         // Only what goes past the tolerance: the estimated walls are off by about that. And only
-        // as far as the trust region reaches without its share of the distance: the wall and the
-        // object are read off the same depth, whose scale error moves both alike, so an object
-        // deep in a wall under noisy depth is a wrong wall or a wrong fit as often as a wrong
-        // position (what is left is reported).
+        // as far as the trust region reaches: an object deep in a wall under noisy depth is a
+        // wrong wall or a wrong fit as often as a wrong position (what is left is reported).
         if matches!(o.relation, Relation::Floor | Relation::Wall) {
             let tolerance = options.tolerated_out_of_room_m;
             let mut out = Vec3::ZERO;
@@ -554,13 +552,7 @@ fn apply_hard_constraints(
                 }
             }
             d += match options.trust {
-                Some(trust) => {
-                    let region = TrustRegion {
-                        along_share: 0.0,
-                        ..trust
-                    };
-                    out * region.reach(layout.camera.pose.position, o.translation, out)
-                }
+                Some(trust) => out * trust.reach(layout.camera.pose.position, o.translation, out),
                 None => out,
             };
         }
