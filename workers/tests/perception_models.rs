@@ -27,6 +27,7 @@ use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::guide::prompt::Vocabulary;
 use imaginarium_workers::guide::{DepthSource, GuideRequest, Perception};
 use imaginarium_workers::pipeline::Pipeline;
+use imaginarium_workers::reconstruct::{ReconstructOptions, SceneScale};
 
 /// Runs the fixture script; returns nothing, panics with its stderr on failure.
 fn make(args: &[&Path]) {
@@ -565,8 +566,18 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
     assert!((seen.intrinsics.fx - exact.intrinsics.fx).abs() < 1e-3);
 
     let pipeline = Pipeline::open(&cat, &index).unwrap();
-    let (from_files, _) = pipeline.run(&exact, 5, "files").unwrap();
-    let (from_models, _) = pipeline.run(&seen, 5, "models").unwrap();
+    // The scene scale is calibrated per depth source by design: a model's estimate is taken to run
+    // short as noisy depth does (half a pixel of each mask), depth files to be metric — so on this
+    // exact depth the two paths differ by it (1.5 %), and they are compared without it.
+    let same_scale = Pipeline::builder(&cat, &index)
+        .options(ReconstructOptions {
+            scene_scale: SceneScale::Off,
+            ..Default::default()
+        })
+        .open()
+        .unwrap();
+    let (from_files, _) = same_scale.run(&exact, 5, "files").unwrap();
+    let (from_models, _) = same_scale.run(&seen, 5, "models").unwrap();
     let placed = |l: &imaginarium_shared::layout::Layout| {
         let mut v: Vec<(String, String, [i64; 3])> = l
             .objects
@@ -596,6 +607,7 @@ fn the_picture_alone_through_memorising_models_gives_the_layout_the_exact_files_
     assert_eq!(backends["labels"], "catalog vocabulary");
     assert_eq!(from_files.provenance.backends["depth"], "files");
 
+    let (from_models, _) = pipeline.run(&seen, 5, "models").unwrap();
     a_relative_answer_lands_near_the_metric_one(dir, &config, &records, fov, &pipeline, &from_models);
 
     // Without a model or a file for a stage, the error says what to add or configure.
