@@ -55,11 +55,10 @@ pub const MIN_OBJECTS: usize = 4;
 /// common factor acted on. The fit counts surface in front of the observed depth against a pose
 /// but not surface behind it, and a mask's outline pixels are no points: so its sizes come out a
 /// little small, more so where the depth is noisy, and by about as many pixels of the mask's
-/// extent whatever the object's size — a larger share of a small object.
+/// extent whatever the object's size — a larger share of a small object (a flat share, tried
+/// through session 25, served noisy depth worse).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Calibration {
-    /// Log of how much smaller than the object the fitted assets come out, whatever their size.
-    pub fit_shortfall: f32,
     /// Pixels of the mask's extent the fitted outline comes out short by: a vote of a mask of
     /// `p` pixels (extent about `√p`) adds `fit_shortfall_px / √p` to its log scale.
     pub fit_shortfall_px: f32,
@@ -78,14 +77,12 @@ impl Calibration {
             // `--noise` 85.4 % before refinement; half a pixel: 68.1 and 85.8 %). A depth model's
             // scale is a few per cent off anyway, so a 1 % correction is still one.
             DepthSource::Estimated | DepthSource::Relative => Calibration {
-                fit_shortfall: 0.0,
                 fit_shortfall_px: 0.5,
                 min_correction: 0.01,
             },
             // Fits of exact depth scatter by up to 2–3 % (their median 0.5–1 % under 1 on the eval
             // scenes), and with a 2 % band two of 50 exact scenes were rescaled, wrongly.
             DepthSource::Rendered | DepthSource::File => Calibration {
-                fit_shortfall: 0.0,
                 fit_shortfall_px: 0.0,
                 min_correction: 0.03,
             },
@@ -193,8 +190,8 @@ pub fn votes(
 }
 
 /// The factor the scene is too large by — the weighted mean of the middle half of the votes (by
-/// weight), which neither one heavy vote nor a few stray fits move far, less what the fits run
-/// short by — where enough objects vote and it is beyond what the fits scatter by.
+/// weight), each with what its fit runs short by added back, which neither one heavy vote nor a
+/// few stray fits move far — where enough objects vote and it is beyond what the fits scatter by.
 pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
     let mut usable: Vec<(f32, f32)> = votes
         .iter()
@@ -216,7 +213,6 @@ pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
         weight += kept;
     }
     let centre = if weight > 0.0 { sum / weight } else { 0.0 };
-    let centre = centre + calibration.fit_shortfall;
     (centre.abs() > calibration.min_correction).then(|| centre.exp())
 }
 

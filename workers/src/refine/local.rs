@@ -16,7 +16,6 @@ pub fn refine_local(layout: &mut Layout, index: &AssetIndex, max_snap_m: f32) ->
     let mut changed = 0;
     let walls = layout.room.walls.clone();
     let wall_of = layout.scene_graph.wall_of();
-    let mut far_from_wall = Vec::new();
     for o in layout.objects.iter_mut() {
         let Some(asset) = index.asset(&o.asset_id) else {
             continue;
@@ -36,7 +35,7 @@ pub fn refine_local(layout: &mut Layout, index: &AssetIndex, max_snap_m: f32) ->
             let depth = asset.extent_m[1] * o.scale.y;
             let gap = wall.plane.signed_distance(o.translation) - 0.5 * depth;
             if gap.abs() > max_snap_m {
-                far_from_wall.push(format!(
+                layout.provenance.violations.push(format!(
                     "{} left {:.2} m {} its wall: the depth puts it there",
                     o.id,
                     gap.abs(),
@@ -49,7 +48,6 @@ pub fn refine_local(layout: &mut Layout, index: &AssetIndex, max_snap_m: f32) ->
         o.rotation = Quat::from_rotation_z(yaw_facing(n));
         changed += 1;
     }
-    layout.provenance.violations.extend(far_from_wall);
     // Inside containers: the container's yaw, on the nearest subspace floor.
     let parents: Vec<(String, Quat, Vec3, Vec3, String)> = layout
         .objects
