@@ -164,16 +164,83 @@ impl Provenance {
 
 /// A correction of the guide's depth found from the scene itself: the true depth is
 /// `(d / warp(u, v) − shift_m) / scale` for a guide depth `d` at pixel (u, v) (both in −1..1).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DepthCorrection {
     /// From the real heights of the retrieved assets (1 where none was made).
     pub scale: f32,
     pub shift_m: f32,
     /// Objects whose heights agreed on the scale.
     pub objects: usize,
-    /// The smooth warp the floor and walls showed: `1 + c·[1, u, v, u², uv, v²]`.
+    /// The smooth warp the floor, walls and ceiling showed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub warp: Option<[f32; 6]>,
+    pub warp: Option<WarpField>,
+}
+
+/// A smooth factor over the image, `1 + f(u, v)` with `f` a uniform bicubic B-spline on
+/// `intervals × intervals` cells over u, v in −1..1: (intervals + 3)² control values, row by row
+/// (v outer, u inner), control value `(j, i)` centred at `u = −1 + (i − 1)·2/intervals` (and
+/// likewise v). B-splines, not a polynomial: a warp that turns within a part of the image stays
+/// local, and nothing blows up at the image's corners.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct WarpField {
+    pub intervals: usize,
+    pub values: Vec<f32>,
+}
+
+impl WarpField {
+    /// No warp: every factor 1.
+    pub fn flat(intervals: usize) -> WarpField {
+        let intervals = intervals.max(1);
+        WarpField {
+            intervals,
+            values: vec![0.0; (intervals + 3) * (intervals + 3)],
+        }
+    }
+
+    /// Control values per row (and rows).
+    pub fn size(&self) -> usize {
+        self.intervals + 3
+    }
+
+    /// The factor at image coordinates (u, v) in −1..1 (clamped there); 1 for a malformed field.
+    pub fn factor(&self, u: f32, v: f32) -> f32 {
+        let mut f = 0.0;
+        self.for_each_weight(u, v, |g, b| f += b * self.values[g]);
+        1.0 + f
+    }
+
+    /// Each control value's index and weight at (u, v): the 16 that are not zero there.
+    pub fn for_each_weight(&self, u: f32, v: f32, mut visit: impl FnMut(usize, f32)) {
+        let size = self.size();
+        if self.intervals == 0 || self.values.len() != size * size {
+            return;
+        }
+        let (iu, wu) = cubic_bspline(u, self.intervals);
+        let (iv, wv) = cubic_bspline(v, self.intervals);
+        for (b, wvb) in wv.iter().enumerate() {
+            for (a, wua) in wu.iter().enumerate() {
+                visit((iv + b) * size + iu + a, wvb * wua);
+            }
+        }
+    }
+}
+
+/// The first of the four control values a uniform cubic B-spline on `intervals` cells over
+/// −1..1 weighs at `x`, and their weights (summing to 1).
+fn cubic_bspline(x: f32, intervals: usize) -> (usize, [f32; 4]) {
+    let s = ((x.clamp(-1.0, 1.0) + 1.0) * 0.5 * intervals as f32).clamp(0.0, intervals as f32);
+    let cell = (s.floor() as usize).min(intervals - 1);
+    let t = s - cell as f32;
+    let (t2, t3) = (t * t, t * t * t);
+    (
+        cell,
+        [
+            (1.0 - t).powi(3) / 6.0,
+            (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
+            (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
+            t3 / 6.0,
+        ],
+    )
 }
 
 impl DepthCorrection {

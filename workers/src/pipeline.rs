@@ -176,7 +176,7 @@ impl Pipeline {
                 current = warp.apply(&current);
                 analysis = analyse(&current, &self.priors, seed)?;
                 depth_correction = Some(DepthCorrection {
-                    warp: Some(warp.coefficients),
+                    warp: Some(warp.field),
                     ..DepthCorrection::IDENTITY
                 });
             }
@@ -218,7 +218,7 @@ impl Pipeline {
                 current = crate::reconstruct::corrected_depth(&current, &c);
                 analysis = analyse(&current, &self.priors, seed)?;
                 depth_correction = Some(DepthCorrection {
-                    warp: depth_correction.and_then(|d| d.warp),
+                    warp: depth_correction.take().and_then(|d| d.warp),
                     ..c
                 });
             }

@@ -155,6 +155,7 @@ fn the_pipeline_survives_realistic_perception() {
     let corrected = layout
         .provenance
         .depth_correction
+        .as_ref()
         .is_some_and(|c| (c.scale / 1000.0 - 1.0).abs() < 0.05);
     assert!(
         noted || corrected,
@@ -221,6 +222,61 @@ fn a_relative_depth_answer_gives_the_metric_layout() {
             median < 0.12,
             "{prompt}: objects {median} m from the exact layout's (median)"
         );
+    }
+}
+
+/// A depth map bent by a smooth factor (3 % at most, turning about once across the image, as a
+/// depth model's low-frequency error does): the room's floor, walls and ceiling show the warp, and
+/// dividing it out leaves the objects' pixels at their true depth up to one constant factor (the
+/// depth's scale, which the assets' heights tell next). Exact depth shows no warp.
+#[test]
+fn a_smooth_depth_warp_is_measured_on_the_room_and_taken_out() {
+    use imaginarium_workers::analysis::{PlacementPriors, analyse, measure_warp};
+    let (cat, _) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
+    let mut source = ProceduralGuide::new(&cat).unwrap();
+    let priors = PlacementPriors::new();
+    for (prompt, seed) in [("a living room", 3), ("a cozy bedroom", 1)] {
+        let g = source
+            .draw(&GuideRequest {
+                prompt: prompt.into(),
+                seed,
+                size: 384,
+                ..Default::default()
+            })
+            .unwrap();
+        let exact = &g.observation;
+        let (w, h) = (exact.width as usize, exact.height as usize);
+        let truth = |i: usize| {
+            let (u, v) = ((i % w) as f32 / w as f32, (i / w) as f32 / h as f32);
+            1.0 + 0.03 * (std::f32::consts::TAU * (0.6 * u - 0.5 * v) + 0.7).cos()
+        };
+        assert!(
+            measure_warp(exact, &analyse(exact, &priors, seed).unwrap()).is_none(),
+            "{prompt}"
+        );
+        let mut warped = exact.clone();
+        for (i, d) in warped.depth.iter_mut().enumerate() {
+            *d *= truth(i);
+        }
+        let warp = measure_warp(&warped, &analyse(&warped, &priors, seed).unwrap()).expect("a warp");
+        let straightened = warp.apply(&warped);
+        // The depth left over at object pixels, relative to the truth, before and after.
+        let spread = |o: &imaginarium_workers::guide::Observation| {
+            let mut r: Vec<f32> = (0..w * h)
+                .filter(|&i| {
+                    exact.depth[i] > 0.0
+                        && exact.instances[i] != 0
+                        && !imaginarium_workers::guide::is_room_surface(&exact.labels[&exact.instances[i]])
+                })
+                .map(|i| (o.depth[i] / exact.depth[i]).ln())
+                .collect();
+            r.sort_by(f32::total_cmp);
+            let at = |q: f32| r[((r.len() - 1) as f32 * q) as usize];
+            at(0.95) - at(0.05)
+        };
+        let (before, after) = (spread(&warped), spread(&straightened));
+        eprintln!("{prompt}: object depth spread {before:.4} warped, {after:.4} straightened");
+        assert!(after < 0.35 * before, "{prompt}: {before} → {after}");
     }
 }
 

@@ -503,7 +503,9 @@ impl<'a> Evaluation<'a> {
                 .pipeline
                 .generate(&scene.observation, scene.seed, &format!("eval-{}", scene.seed))?;
             let layout = generated.layout;
-            report.depth_corrections.push(layout.provenance.depth_correction);
+            report
+                .depth_corrections
+                .push(layout.provenance.depth_correction.clone());
             let v = validity(&layout, self.pipeline.shapes());
             report.physical.objects += v.objects;
             report.physical.supported += v.supported;
