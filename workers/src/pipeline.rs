@@ -173,6 +173,7 @@ impl Pipeline {
         let mut depth_correction: Option<DepthCorrection> = None;
         if self.options.depth_scale {
             if let Some(warp) = crate::analysis::measure_warp(&current, &analysis) {
+                tracing::debug!(seed, largest = warp.largest_deviation(), "depth warp measured");
                 current = warp.apply(&current);
                 analysis = analyse(&current, &self.priors, seed)?;
                 depth_correction = Some(DepthCorrection {

@@ -59,6 +59,14 @@ impl DepthWarp {
         self.field.factor(u, v)
     }
 
+    /// How far the factor departs from 1 anywhere on a 9 × 9 grid over the image.
+    pub fn largest_deviation(&self) -> f32 {
+        (0..=8)
+            .flat_map(|gy| (0..=8).map(move |gx| (gx, gy)))
+            .map(|(gx, gy)| (self.field.factor(gx as f32 / 4.0 - 1.0, gy as f32 / 4.0 - 1.0) - 1.0).abs())
+            .fold(0.0f32, f32::max)
+    }
+
     /// The observation with its depth divided by the warp.
     pub fn apply(&self, o: &Observation) -> Observation {
         let (w, h) = (o.width as usize, o.height as usize);
@@ -177,12 +185,7 @@ pub fn measure_warp(o: &Observation, analysis: &SceneAnalysis) -> Option<DepthWa
         return None;
     }
     let warp = DepthWarp { field: fit.field };
-    // How far the warp departs from 1 anywhere on a coarse grid of the image.
-    let largest = (0..=8)
-        .flat_map(|gy| (0..=8).map(move |gx| (gx, gy)))
-        .map(|(gx, gy)| (warp.at(gx * (w - 1) / 8, gy * (h - 1) / 8, w, h) - 1.0).abs())
-        .fold(0.0f32, f32::max);
-    (largest >= MIN_WARP).then_some(warp)
+    (warp.largest_deviation() >= MIN_WARP).then_some(warp)
 }
 
 /// The typical sample's relative distance from its plane.
