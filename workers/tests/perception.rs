@@ -13,21 +13,23 @@ use imaginarium_workers::guide::procedural::ProceduralGuide;
 use imaginarium_workers::pipeline::Pipeline;
 use imaginarium_workers::reconstruct::{ReconstructOptions, SceneScale, scene_scale};
 
+/// The procedural guide of `prompt` and `seed` at 384², the size every test here reads.
+fn guide(source: &mut ProceduralGuide, prompt: &str, seed: u64) -> imaginarium_workers::guide::Guide {
+    source
+        .draw(&GuideRequest {
+            prompt: prompt.into(),
+            seed,
+            size: 384,
+            ..Default::default()
+        })
+        .unwrap()
+}
+
 #[test]
 fn the_pipeline_survives_realistic_perception() {
     let (cat, index) = fixtures::shared_builtin_index(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")), 96);
     let mut pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
-    let guide = |source: &mut ProceduralGuide, prompt: &str, seed: u64| {
-        source
-            .draw(&GuideRequest {
-                prompt: prompt.into(),
-                seed,
-                size: 384,
-                ..Default::default()
-            })
-            .unwrap()
-    };
 
     // A depth map 8 % too deep everywhere: the assets' real heights say by how much.
     let g = guide(&mut source, "a living room", 3);
@@ -174,14 +176,7 @@ fn a_relative_depth_answer_gives_the_metric_layout() {
     let pipeline = Pipeline::open(&cat, &index).unwrap();
     let mut source = ProceduralGuide::new(&cat).unwrap();
     for (prompt, seed, scale, shift) in [("a living room", 3, 7.0, 0.3), ("a cozy bedroom", 1, 0.8, -0.15)] {
-        let g = source
-            .draw(&GuideRequest {
-                prompt: prompt.into(),
-                seed,
-                size: 384,
-                ..Default::default()
-            })
-            .unwrap();
+        let g = guide(&mut source, prompt, seed);
         let mut relative = g.observation.clone();
         let inverse: Vec<f32> = relative.depth.iter().filter(|d| **d > 0.0).map(|d| 1.0 / d).collect();
         let centre = inverse.iter().sum::<f32>() / inverse.len() as f32;
@@ -236,14 +231,7 @@ fn a_smooth_depth_warp_is_measured_on_the_room_and_taken_out() {
     let mut source = ProceduralGuide::new(&cat).unwrap();
     let priors = PlacementPriors::new();
     for (prompt, seed) in [("a living room", 3), ("a cozy bedroom", 1)] {
-        let g = source
-            .draw(&GuideRequest {
-                prompt: prompt.into(),
-                seed,
-                size: 384,
-                ..Default::default()
-            })
-            .unwrap();
+        let g = guide(&mut source, prompt, seed);
         let exact = &g.observation;
         let (w, h) = (exact.width as usize, exact.height as usize);
         let truth = |i: usize| {
@@ -292,17 +280,7 @@ fn four_chairs_around_a_table_share_one_asset_and_scale() {
     let model = PerceptionModel::level(PerceptionLevel::Realistic);
     // The first dining room (by seed) whose four chairs all show.
     let (seed, g) = (0..40u64)
-        .map(|seed| {
-            let g = source
-                .draw(&GuideRequest {
-                    prompt: "a dining room".into(),
-                    seed,
-                    size: 384,
-                    ..Default::default()
-                })
-                .unwrap();
-            (seed, g)
-        })
+        .map(|seed| (seed, guide(&mut source, "a dining room", seed)))
         .find(|(_, g)| {
             let truth = g.truth.as_ref().unwrap();
             let pixels = g.observation.pixel_counts(truth.objects.len() + 1);

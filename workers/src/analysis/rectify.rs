@@ -35,7 +35,7 @@ const STRAIGHTENED: f32 = 0.95;
 const SAMPLES: usize = 20_000;
 /// Spline intervals per image axis: a warp that changes direction within a third of the image
 /// still bends within one interval.
-pub const INTERVALS: usize = 4;
+const INTERVALS: usize = 4;
 /// Weight (per used sample) of the field's squared second differences: how stiff the warp is.
 const SMOOTHNESS: f64 = 1e-5;
 /// Weight (per used sample) pulling every control value to zero: keeps the field where no surface
@@ -43,7 +43,7 @@ const SMOOTHNESS: f64 = 1e-5;
 const RIDGE: f64 = 1e-5;
 /// Planes nearer the camera than this (m) tell nothing about the warp.
 const MIN_PLANE_DISTANCE_M: f32 = 0.3;
-/// The correction never divides the depth by less than this or more than its inverse's mirror.
+/// The factor the correction divides the depth by stays within 1 ± this.
 const MAX_FACTOR_DEVIATION: f32 = 0.3;
 
 /// The warp `m(u, v)` the room's surfaces showed: a [`WarpField`] and how to take it out.
@@ -110,7 +110,7 @@ struct Fit {
 }
 
 impl Fit {
-    /// Sample's point under the current turn and warp, its factor and its plane.
+    /// The sample's point under the current turn and warp, and the warp's factor there.
     fn point(&self, s: &Sample, camera: Vec3) -> (Vec3, f32) {
         let m = self.field.factor(s.u, s.v);
         (camera + self.turn * (s.ray * (s.depth / m)), m)
