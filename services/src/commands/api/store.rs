@@ -375,4 +375,149 @@ mod tests {
             (JobState::Done, JobState::Queued)
         );
     }
+
+    /// The cases the two property tests below run: `IMAGINARIUM_FUZZ_SECS` of them per test (half
+    /// a second unless told), seeded by `IMAGINARIUM_FUZZ_SEED` so a failure reproduces.
+    fn fuzz_budget() -> (std::time::Duration, rand_chacha::ChaCha8Rng) {
+        use rand::SeedableRng;
+        let var = |name: &str| std::env::var(name).ok();
+        let secs: f64 = var("IMAGINARIUM_FUZZ_SECS").and_then(|v| v.parse().ok()).unwrap_or(0.5);
+        let seed: u64 = var("IMAGINARIUM_FUZZ_SEED").and_then(|v| v.parse().ok()).unwrap_or(1);
+        (
+            std::time::Duration::from_secs_f64(secs),
+            rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+        )
+    }
+
+    /// A record from a small set of jobs, so that jobs repeat and the last record must win, with
+    /// errors in several scripts, so that cuts land inside multi-byte characters.
+    fn random_record(rng: &mut impl rand::Rng, serial: u64) -> JobRecord {
+        const ERRORS: [&str; 4] = ["boom", "scène « manquante »", "深度图尺寸错误", "🙃 torn"];
+        const KINDS: [Option<JobKind>; 3] = [None, Some(JobKind::Generate), Some(JobKind::IndexShard)];
+        JobRecord {
+            job_id: format!("job-{}", rng.random_range(0..12)),
+            kind: KINDS[rng.random_range(0..KINDS.len())],
+            state: JobState::ALL[rng.random_range(0..JobState::ALL.len())],
+            attempt: rng.random_range(0..5),
+            error: rng
+                .random_bool(0.5)
+                .then(|| ERRORS[rng.random_range(0..ERRORS.len())].to_string()),
+            output: format!("out/{}", rng.random_range(0..3)),
+            updated_unix_ms: serial,
+        }
+    }
+
+    fn table(store: &JobStore) -> HashMap<String, JobRecord> {
+        store.jobs.lock().unwrap().clone()
+    }
+
+    /// A crash can cut the log at any byte. Property: the store opens, holds exactly the last
+    /// whole record of each job before the cut, and a record written after reopening survives the
+    /// next restart next to them — with logs long enough to be compacted now and then.
+    #[test]
+    fn a_log_cut_at_any_byte_keeps_every_whole_record() {
+        use rand::Rng;
+        let (budget, mut rng) = fuzz_budget();
+        let start = std::time::Instant::now();
+        let mut cases = 0u32;
+        while cases < 20 || start.elapsed() < budget {
+            cases += 1;
+            let count = if rng.random_ratio(1, 20) {
+                rng.random_range(COMPACT_MIN_LINES..COMPACT_MIN_LINES + 300)
+            } else {
+                rng.random_range(1..40)
+            };
+            let mut bytes = Vec::new();
+            let mut lines = Vec::new();
+            for serial in 0..count as u64 {
+                let record = random_record(&mut rng, serial);
+                bytes.extend_from_slice(serde_json::to_string(&record).unwrap().as_bytes());
+                lines.push((bytes.len(), record));
+                bytes.push(b'\n');
+            }
+            let cut = rng.random_range(0..=bytes.len());
+            let mut expected = HashMap::new();
+            for (_, record) in lines.into_iter().filter(|(end, _)| *end <= cut) {
+                expected.insert(record.job_id.clone(), record);
+            }
+            let tmp = tempfile::tempdir().unwrap();
+            std::fs::write(tmp.path().join(STATE_FILE), &bytes[..cut]).unwrap();
+            let store = JobStore::open(tmp.path()).unwrap();
+            assert_eq!(
+                table(&store),
+                expected,
+                "case {cases}: log cut at byte {cut} of {}",
+                bytes.len()
+            );
+            let after = JobRecord {
+                job_id: "written-after-the-cut".into(),
+                ..random_record(&mut rng, u64::MAX)
+            };
+            store.put(vec![after.clone()]).unwrap();
+            drop(store);
+            expected.insert(after.job_id.clone(), after);
+            let store = JobStore::open(tmp.path()).unwrap();
+            assert_eq!(table(&store), expected, "case {cases}: after a restart");
+        }
+        println!("state log cut: {cases} cases");
+    }
+
+    /// Any damage to the log — flipped bits, stray bytes, bytes that are not UTF-8, lost or extra
+    /// line breaks, repeated or missing stretches. Property: the store still opens, a compaction
+    /// keeps the table it replayed, and what is written next survives a restart unchanged.
+    #[test]
+    fn a_damaged_log_still_opens_and_keeps_what_is_written_next() {
+        use rand::Rng;
+        let (budget, mut rng) = fuzz_budget();
+        let start = std::time::Instant::now();
+        let mut cases = 0u32;
+        while cases < 20 || start.elapsed() < budget {
+            cases += 1;
+            let count = if rng.random_ratio(1, 20) {
+                COMPACT_MIN_LINES + 50
+            } else {
+                rng.random_range(0..30)
+            };
+            let mut bytes = Vec::new();
+            for serial in 0..count as u64 {
+                bytes.extend_from_slice(
+                    serde_json::to_string(&random_record(&mut rng, serial))
+                        .unwrap()
+                        .as_bytes(),
+                );
+                bytes.push(b'\n');
+            }
+            for _ in 0..rng.random_range(1..8) {
+                let at = rng.random_range(0..=bytes.len());
+                match rng.random_range(0..6) {
+                    0 if at < bytes.len() => bytes[at] ^= 1 << rng.random_range(0..8),
+                    1 => bytes.insert(at, rng.random()),
+                    2 => bytes.insert(at, b'\n'),
+                    3 => bytes.splice(at..at, [0xFF, 0xC3, 0x00]).for_each(drop),
+                    4 => {
+                        let end = (at + rng.random_range(1..64)).min(bytes.len());
+                        bytes.drain(at..end);
+                    }
+                    _ => {
+                        let end = (at + rng.random_range(1..64)).min(bytes.len());
+                        let stretch = bytes[at..end].to_vec();
+                        bytes.splice(at..at, stretch);
+                    }
+                }
+            }
+            let tmp = tempfile::tempdir().unwrap();
+            std::fs::write(tmp.path().join(STATE_FILE), &bytes).unwrap();
+            let mut expected = table(&JobStore::open(tmp.path()).unwrap());
+            // Opened twice: the first open may have compacted the log; the second reads that.
+            let store = JobStore::open(tmp.path()).unwrap();
+            assert_eq!(table(&store), expected, "case {cases}: a compaction changed the table");
+            let next = random_record(&mut rng, u64::MAX);
+            store.put(vec![next.clone()]).unwrap();
+            drop(store);
+            expected.insert(next.job_id.clone(), next);
+            let store = JobStore::open(tmp.path()).unwrap();
+            assert_eq!(table(&store), expected, "case {cases}: after a restart");
+        }
+        println!("state log damage: {cases} cases");
+    }
 }
