@@ -51,6 +51,13 @@ impl SceneScale {
 /// Fewest fitted objects that must vote.
 pub const MIN_OBJECTS: usize = 4;
 
+/// Least total weight of the votes for a correction: half of what one fit of a 1,000-pixel mask
+/// whose asset is surely the object weighs. Where no retrieved asset is surely its object (a
+/// library of other variants), four faint votes — or one, the others fainter still — would
+/// otherwise decide the scene's scale. Chosen on seed set 0 (docs/benchmarks.md, session 28): the
+/// instance-level scenes rescaled there had 0.52 or more, the category-level ones mostly far less.
+const MIN_EVIDENCE: f32 = 0.5;
+
 /// What the fitted sizes are known to run short by on a depth map of one kind, and the smallest
 /// common factor acted on. The fit counts surface in front of the observed depth against a pose
 /// but not surface behind it, and a mask's outline pixels are no points: so its sizes come out a
@@ -114,11 +121,33 @@ const PIXEL_WEIGHT_EXPONENT: f32 = 0.25;
 /// (docs/benchmarks.md, session 25: 0, ¼, ½, ¾ and 1 tried, and larger minimum extents).
 const SILHOUETTE_WEIGHT: f32 = 0.5;
 
+/// Spread (log) of a fit's factors across the asset's axes at which its vote counts half. Where
+/// the retrieved asset is the object, a depth off by one factor makes all three agree (their
+/// spread is a few per cent); another variant has to be stretched more along some axes than along
+/// others (a 1.9 m table fitted with a 1.4 m one of the same height), so its size says little.
+const ANISOTROPY_SPREAD: f32 = 0.1;
+
+/// Asset extent (m) below which an axis's factor is left out of its anisotropy: the depth does not
+/// resolve a rug's or a picture's thickness.
+const MIN_AXIS_EXTENT_M: f32 = 0.1;
+
+/// How unequal a fit's factors are along the asset's axes it resolves (log of the largest over the
+/// smallest; 0 where fewer than two axes count).
+fn anisotropy(scale: [f32; 3], extent_m: [f32; 3]) -> f32 {
+    let logs = (0..3)
+        .filter(|&axis| extent_m[axis] >= MIN_AXIS_EXTENT_M)
+        .map(|axis| scale[axis].max(1e-9).ln());
+    let (lo, hi) = logs.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), l| (lo.min(l), hi.max(l)));
+    if hi >= lo { hi - lo } else { 0.0 }
+}
+
 /// A vote's weight: the chance the asset is the object, less where its category's sizes spread
-/// (`spread`, log), shared by the `in_category` voters of its category, more for a larger mask.
-fn vote_weight(same_asset: f32, spread: f32, in_category: f32, pixels: usize) -> f32 {
+/// (`spread`, log) or its fit had to stretch it unequally (`anisotropy`, log), shared by the
+/// `in_category` voters of its category, more for a larger mask.
+fn vote_weight(same_asset: f32, spread: f32, anisotropy: f32, in_category: f32, pixels: usize) -> f32 {
     let mask = (pixels.max(1) as f32 / 1000.0).powf(PIXEL_WEIGHT_EXPONENT);
-    mask * same_asset / ((1.0 + (spread / VARIANT_SPREAD).powi(2)) * in_category)
+    let variant = (1.0 + (spread / VARIANT_SPREAD).powi(2)) * (1.0 + (anisotropy / ANISOTROPY_SPREAD).powi(2));
+    mask * same_asset / (variant * in_category)
 }
 
 /// One fitted object's vote: the log of its fitted size against the asset's, its weight, and the
@@ -128,6 +157,9 @@ pub struct ScaleVote {
     pub log_scale: f32,
     pub weight: f32,
     pub pixels: usize,
+    /// What went into the weight, for the logs: the retrieval's score and the fit's anisotropy.
+    pub retrieval_score: f32,
+    pub anisotropy: f32,
 }
 
 impl ScaleVote {
@@ -155,7 +187,7 @@ pub fn votes(
         .filter(|c| c.fitted)
         .map(|c| (super::object_id(c.instance), c))
         .collect();
-    let voting: Vec<(&str, f32, &ObjectChoice)> = layout
+    let voting: Vec<(&str, f32, f32, &ObjectChoice)> = layout
         .objects
         .iter()
         // What sits inside a container was shrunk to fit it.
@@ -164,16 +196,18 @@ pub fn votes(
             let choice = by_id.get(&o.id)?;
             let log_scale = (o.scale.x * o.scale.y * o.scale.z).max(1e-9).ln() / 3.0
                 + SILHOUETTE_WEIGHT * mask_over_outline(o, choice).unwrap_or(0.0);
-            (log_scale.abs() < PLAUSIBLE_LOG).then_some((o.category.as_str(), log_scale, *choice))
+            let extent_m = index.asset(&o.asset_id).map(|a| a.extent_m).unwrap_or([1.0; 3]);
+            let anisotropy = anisotropy(o.scale.to_array(), extent_m);
+            (log_scale.abs() < PLAUSIBLE_LOG).then_some((o.category.as_str(), log_scale, anisotropy, *choice))
         })
         .collect();
     let mut per_category: HashMap<&str, f32> = HashMap::new();
-    for (category, _, _) in &voting {
+    for (category, ..) in &voting {
         *per_category.entry(category).or_default() += 1.0;
     }
     voting
         .iter()
-        .map(|&(category, log_scale, choice)| {
+        .map(|&(category, log_scale, anisotropy, choice)| {
             let spread = spreads.get(category).copied().unwrap_or(0.0);
             ScaleVote {
                 log_scale,
@@ -181,9 +215,12 @@ pub fn votes(
                 weight: vote_weight(
                     same_asset(choice.retrieval_score),
                     spread,
+                    anisotropy,
                     per_category[category],
                     choice.pixels,
                 ),
+                retrieval_score: choice.retrieval_score,
+                anisotropy,
             }
         })
         .collect()
@@ -191,7 +228,8 @@ pub fn votes(
 
 /// The factor the scene is too large by — the weighted mean of the middle half of the votes (by
 /// weight), each with what its fit runs short by added back, which neither one heavy vote nor a
-/// few stray fits move far — where enough objects vote and it is beyond what the fits scatter by.
+/// few stray fits move far — where enough objects vote, with enough weight between them
+/// ([`MIN_EVIDENCE`]), and it is beyond what the fits scatter by.
 pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
     let mut usable: Vec<(f32, f32)> = votes
         .iter()
@@ -203,6 +241,9 @@ pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
     }
     usable.sort_by(|a, b| a.0.total_cmp(&b.0));
     let total: f32 = usable.iter().map(|v| v.1).sum();
+    if total < MIN_EVIDENCE {
+        return None;
+    }
     // Each vote's share of the weight between the first and the third quartile.
     let (mut below, mut sum, mut weight) = (0.0f32, 0.0f32, 0.0f32);
     for &(log_scale, vote_weight) in &usable {
@@ -253,6 +294,8 @@ mod tests {
             log_scale,
             weight: 1.0,
             pixels: 2500,
+            retrieval_score: 1.0,
+            anisotropy: 0.0,
         }
     }
 
@@ -270,20 +313,39 @@ mod tests {
         let mut weak = v.clone();
         weak.iter_mut().take(5).for_each(|x| x.weight = 0.0);
         assert_eq!(estimate(&weak, metric), None);
+        // Nor do faint ones, however well they agree: the same six votes at a tenth of a certain
+        // vote's weight each (0.6 in all) decide, at a twentieth (0.3) they do not.
+        let faint = |w: f32| v.iter().map(|x| ScaleVote { weight: w, ..*x }).collect::<Vec<_>>();
+        assert!(estimate(&faint(0.1), metric).is_some());
+        assert_eq!(estimate(&faint(0.05), metric), None);
+    }
+
+    #[test]
+    fn a_fit_stretched_unequally_is_another_variant() {
+        // One factor on every axis: what a depth's scale error does to the very asset.
+        assert_eq!(anisotropy([1.1, 1.1, 1.1], [1.6, 0.9, 0.76]), 0.0);
+        // A 1.9 x 1.0 m table fitted with a 1.4 x 0.8 m one of the same height.
+        let table = anisotropy([1.9 / 1.4, 1.0 / 0.8, 1.0], [1.4, 0.8, 0.76]);
+        assert!((table - (1.9f32 / 1.4).ln()).abs() < 1e-5, "{table}");
+        // A rug's thickness is not resolved, so its factor there does not count.
+        assert!(anisotropy([1.05, 1.02, 3.0], [2.0, 1.4, 0.01]) < 0.04);
+        // At ANISOTROPY_SPREAD a vote counts half.
+        let even = vote_weight(1.0, 0.0, 0.0, 1.0, 1000);
+        assert!((vote_weight(1.0, 0.0, ANISOTROPY_SPREAD, 1.0, 1000) * 2.0 - even).abs() < 1e-6);
     }
 
     #[test]
     fn larger_masks_weigh_more_and_categories_share_one_vote() {
         // A mask 16 times larger weighs twice as much (16^¼): its outline error is the smaller part.
-        let small = vote_weight(1.0, 0.0, 1.0, 500);
-        assert!((vote_weight(1.0, 0.0, 1.0, 8000) / small - 2.0).abs() < 1e-5);
+        let small = vote_weight(1.0, 0.0, 0.0, 1.0, 500);
+        assert!((vote_weight(1.0, 0.0, 0.0, 1.0, 8000) / small - 2.0).abs() < 1e-5);
         // Three voters of one category share its weight; a category whose variants spread by
         // VARIANT_SPREAD counts half; a retrieval unlike the object counts for nothing.
-        assert!((vote_weight(1.0, 0.0, 3.0, 500) * 3.0 - small).abs() < 1e-6);
-        assert!((vote_weight(1.0, VARIANT_SPREAD, 1.0, 500) * 2.0 - small).abs() < 1e-6);
-        assert_eq!(vote_weight(0.0, 0.0, 1.0, 500), 0.0);
+        assert!((vote_weight(1.0, 0.0, 0.0, 3.0, 500) * 3.0 - small).abs() < 1e-6);
+        assert!((vote_weight(1.0, VARIANT_SPREAD, 0.0, 1.0, 500) * 2.0 - small).abs() < 1e-6);
+        assert_eq!(vote_weight(0.0, 0.0, 0.0, 1.0, 500), 0.0);
         // A choice without a pixel count (an old record) still votes.
-        assert!(vote_weight(1.0, 0.0, 1.0, 0) > 0.0);
+        assert!(vote_weight(1.0, 0.0, 0.0, 1.0, 0) > 0.0);
     }
 
     #[test]
