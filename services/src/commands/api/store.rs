@@ -376,17 +376,39 @@ mod tests {
         );
     }
 
-    /// The cases the two property tests below run: `IMAGINARIUM_FUZZ_SECS` of them per test (half
-    /// a second unless told), seeded by `IMAGINARIUM_FUZZ_SEED` so a failure reproduces.
-    fn fuzz_budget() -> (std::time::Duration, rand_chacha::ChaCha8Rng) {
+    /// Runs `case` with one seeded generator for at least 20 cases and `IMAGINARIUM_FUZZ_SECS`
+    /// (half a second unless told); `IMAGINARIUM_FUZZ_SEED` reproduces a failure.
+    fn run_cases(label: &str, mut case: impl FnMut(&mut rand_chacha::ChaCha8Rng, u32)) {
         use rand::SeedableRng;
         let var = |name: &str| std::env::var(name).ok();
         let secs: f64 = var("IMAGINARIUM_FUZZ_SECS").and_then(|v| v.parse().ok()).unwrap_or(0.5);
         let seed: u64 = var("IMAGINARIUM_FUZZ_SEED").and_then(|v| v.parse().ok()).unwrap_or(1);
-        (
+        let (budget, mut rng) = (
             std::time::Duration::from_secs_f64(secs),
             rand_chacha::ChaCha8Rng::seed_from_u64(seed),
-        )
+        );
+        let start = std::time::Instant::now();
+        let mut cases = 0u32;
+        while cases < 20 || start.elapsed() < budget {
+            cases += 1;
+            case(&mut rng, cases);
+        }
+        println!("{label}: {cases} cases");
+    }
+
+    /// Writes `next` to the open store, restarts it, and checks it holds `expected` and `next`.
+    fn assert_next_record_survives(
+        dir: &Path,
+        store: JobStore,
+        mut expected: HashMap<String, JobRecord>,
+        next: JobRecord,
+        case: u32,
+    ) {
+        store.put(vec![next.clone()]).unwrap();
+        drop(store);
+        expected.insert(next.job_id.clone(), next);
+        let store = JobStore::open(dir).unwrap();
+        assert_eq!(table(&store), expected, "case {case}: after a restart");
     }
 
     /// A record from a small set of jobs, so that jobs repeat and the last record must win, with
@@ -417,11 +439,7 @@ mod tests {
     #[test]
     fn a_log_cut_at_any_byte_keeps_every_whole_record() {
         use rand::Rng;
-        let (budget, mut rng) = fuzz_budget();
-        let start = std::time::Instant::now();
-        let mut cases = 0u32;
-        while cases < 20 || start.elapsed() < budget {
-            cases += 1;
+        run_cases("state log cut", |rng, case| {
             let count = if rng.random_ratio(1, 20) {
                 rng.random_range(COMPACT_MIN_LINES..COMPACT_MIN_LINES + 300)
             } else {
@@ -430,7 +448,7 @@ mod tests {
             let mut bytes = Vec::new();
             let mut lines = Vec::new();
             for serial in 0..count as u64 {
-                let record = random_record(&mut rng, serial);
+                let record = random_record(rng, serial);
                 bytes.extend_from_slice(serde_json::to_string(&record).unwrap().as_bytes());
                 lines.push((bytes.len(), record));
                 bytes.push(b'\n');
@@ -446,20 +464,15 @@ mod tests {
             assert_eq!(
                 table(&store),
                 expected,
-                "case {cases}: log cut at byte {cut} of {}",
+                "case {case}: log cut at byte {cut} of {}",
                 bytes.len()
             );
             let after = JobRecord {
                 job_id: "written-after-the-cut".into(),
-                ..random_record(&mut rng, u64::MAX)
+                ..random_record(rng, u64::MAX)
             };
-            store.put(vec![after.clone()]).unwrap();
-            drop(store);
-            expected.insert(after.job_id.clone(), after);
-            let store = JobStore::open(tmp.path()).unwrap();
-            assert_eq!(table(&store), expected, "case {cases}: after a restart");
-        }
-        println!("state log cut: {cases} cases");
+            assert_next_record_survives(tmp.path(), store, expected, after, case);
+        });
     }
 
     /// Any damage to the log — flipped bits, stray bytes, bytes that are not UTF-8, lost or extra
@@ -468,11 +481,7 @@ mod tests {
     #[test]
     fn a_damaged_log_still_opens_and_keeps_what_is_written_next() {
         use rand::Rng;
-        let (budget, mut rng) = fuzz_budget();
-        let start = std::time::Instant::now();
-        let mut cases = 0u32;
-        while cases < 20 || start.elapsed() < budget {
-            cases += 1;
+        run_cases("state log damage", |rng, case| {
             let count = if rng.random_ratio(1, 20) {
                 COMPACT_MIN_LINES + 50
             } else {
@@ -480,11 +489,7 @@ mod tests {
             };
             let mut bytes = Vec::new();
             for serial in 0..count as u64 {
-                bytes.extend_from_slice(
-                    serde_json::to_string(&random_record(&mut rng, serial))
-                        .unwrap()
-                        .as_bytes(),
-                );
+                bytes.extend_from_slice(serde_json::to_string(&random_record(rng, serial)).unwrap().as_bytes());
                 bytes.push(b'\n');
             }
             for _ in 0..rng.random_range(1..8) {
@@ -507,17 +512,11 @@ mod tests {
             }
             let tmp = tempfile::tempdir().unwrap();
             std::fs::write(tmp.path().join(STATE_FILE), &bytes).unwrap();
-            let mut expected = table(&JobStore::open(tmp.path()).unwrap());
+            let expected = table(&JobStore::open(tmp.path()).unwrap());
             // Opened twice: the first open may have compacted the log; the second reads that.
             let store = JobStore::open(tmp.path()).unwrap();
-            assert_eq!(table(&store), expected, "case {cases}: a compaction changed the table");
-            let next = random_record(&mut rng, u64::MAX);
-            store.put(vec![next.clone()]).unwrap();
-            drop(store);
-            expected.insert(next.job_id.clone(), next);
-            let store = JobStore::open(tmp.path()).unwrap();
-            assert_eq!(table(&store), expected, "case {cases}: after a restart");
-        }
-        println!("state log damage: {cases} cases");
+            assert_eq!(table(&store), expected, "case {case}: a compaction changed the table");
+            assert_next_record_survives(tmp.path(), store, expected, random_record(rng, u64::MAX), case);
+        });
     }
 }
