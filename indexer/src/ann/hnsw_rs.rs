@@ -60,6 +60,11 @@ impl HnswRsIndex {
         })
     }
 
+    /// The graph itself, for [`super::PackedHnsw::pack`].
+    pub(super) fn graph(&self) -> &Hnsw<'static, f32, DistL2> {
+        &self.graph
+    }
+
     fn to_hits(found: Vec<Neighbour>) -> Vec<Hit> {
         found
             .into_iter()

@@ -4,11 +4,13 @@
 //! [`AnnIndex`] is what a graph backend does; [`AnnBackend`] is the registry — one variant per
 //! backend, and [`AnnBackend::build`] / [`AnnBackend::load`] the one place a name becomes an
 //! index. Adding a backend is a file implementing [`AnnIndex`] and a variant with its arms here.
-//! `hnsw-rs` (the hnsw_rs crate) is the default; `usearch` (USearch's HNSW, C++ through cxx) is
-//! the faster one where its build is available (docs/benchmarks.md, "Search side by side").
+//! `hnsw-rs` (the hnsw_rs crate) is the default; `hnsw-rs-packed` searches the graph hnsw_rs
+//! builds from hnswlib's memory layout; `usearch` (USearch's HNSW, C++ through cxx) builds
+//! faster (docs/benchmarks.md, "Search side by side").
 
 mod exact;
 mod hnsw_rs;
+mod packed;
 mod usearch;
 
 use std::path::Path;
@@ -16,6 +18,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 pub use self::hnsw_rs::HnswRsIndex;
+pub use self::packed::PackedHnsw;
 pub use self::usearch::{Storage, UsearchIndex};
 pub use exact::{FlatVectors, dot};
 
@@ -49,6 +52,8 @@ impl Default for AnnParams {
 pub enum AnnBackend {
     #[default]
     HnswRs,
+    /// hnsw_rs's graph, searched from one buffer where each node's links precede its vector.
+    HnswRsPacked,
     Usearch,
     /// USearch's graph over vectors stored as half floats: half the memory and the bandwidth of
     /// every distance, for similarities good to about three decimals.
@@ -56,11 +61,17 @@ pub enum AnnBackend {
 }
 
 impl AnnBackend {
-    pub const ALL: &'static [AnnBackend] = &[AnnBackend::HnswRs, AnnBackend::Usearch, AnnBackend::UsearchF16];
+    pub const ALL: &'static [AnnBackend] = &[
+        AnnBackend::HnswRs,
+        AnnBackend::HnswRsPacked,
+        AnnBackend::Usearch,
+        AnnBackend::UsearchF16,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             AnnBackend::HnswRs => "hnsw-rs",
+            AnnBackend::HnswRsPacked => "hnsw-rs-packed",
             AnnBackend::Usearch => "usearch",
             AnnBackend::UsearchF16 => "usearch-f16",
         }
@@ -70,6 +81,7 @@ impl AnnBackend {
     pub fn build(self, vectors: &FlatVectors, params: AnnParams) -> Result<Box<dyn AnnIndex>> {
         Ok(match self {
             AnnBackend::HnswRs => Box::new(HnswRsIndex::build(vectors, params)),
+            AnnBackend::HnswRsPacked => Box::new(PackedHnsw::build(vectors, params)?),
             AnnBackend::Usearch => Box::new(UsearchIndex::build(vectors, params, Storage::F32)?),
             AnnBackend::UsearchF16 => Box::new(UsearchIndex::build(vectors, params, Storage::F16)?),
         })
@@ -79,6 +91,10 @@ impl AnnBackend {
     pub fn load(self, dir: &Path, basename: &str, params: AnnParams) -> Result<Box<dyn AnnIndex>> {
         Ok(match self {
             AnnBackend::HnswRs => Box::new(HnswRsIndex::load(dir, basename, params)?),
+            AnnBackend::HnswRsPacked => Box::new(PackedHnsw::load_file(
+                &dir.join(format!("{basename}.hnswpack")),
+                params.ef_search,
+            )?),
             AnnBackend::Usearch => Box::new(UsearchIndex::load(dir, basename, params, Storage::F32)?),
             AnnBackend::UsearchF16 => Box::new(UsearchIndex::load(dir, basename, params, Storage::F16)?),
         })
@@ -88,6 +104,7 @@ impl AnnBackend {
     pub fn files(self, basename: &str) -> Vec<String> {
         match self {
             AnnBackend::HnswRs => self::hnsw_rs::files(basename),
+            AnnBackend::HnswRsPacked => self::packed::files(basename),
             AnnBackend::Usearch | AnnBackend::UsearchF16 => self::usearch::files(basename),
         }
     }
@@ -203,7 +220,7 @@ mod tests {
             // Half floats round each similarity to about three decimals.
             let tolerance = match backend {
                 AnnBackend::UsearchF16 => 3e-3,
-                AnnBackend::HnswRs | AnnBackend::Usearch => 1e-4,
+                AnnBackend::HnswRs | AnnBackend::HnswRsPacked | AnnBackend::Usearch => 1e-4,
             };
             // The graphs are built by every thread at once, so which rows a search misses differs
             // from run to run: the exact nearest is asked of nearly every query, not of each one.
@@ -291,7 +308,10 @@ mod tests {
             assert_eq!(serde_json::to_value(b).unwrap(), b.name());
         }
         let err = "faiss".parse::<AnnBackend>().unwrap_err().to_string();
-        assert!(err.contains("faiss") && err.contains("hnsw-rs, usearch"), "{err}");
+        assert!(
+            err.contains("faiss") && err.contains("hnsw-rs, hnsw-rs-packed, usearch"),
+            "{err}"
+        );
         // A manifest from before the choice existed reads as hnsw-rs.
         let old: AnnParams =
             serde_json::from_str(r#"{"max_connections": 24, "ef_construction": 200, "ef_search": 64}"#).unwrap();
