@@ -10,6 +10,7 @@
 
 mod exact;
 mod hnsw_rs;
+mod kernel;
 mod packed;
 mod usearch;
 

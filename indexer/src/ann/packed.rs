@@ -6,8 +6,9 @@
 //! behind a lock and whose vector is a separate allocation, and each query builds a hash set and
 //! heaps of `Arc`s. Here, once built, the base layer is one buffer in which each node's links
 //! sit right before its vector, so a hop costs one cache miss, not three; the visited set is an
-//! array of epoch tags and the heaps are reused from query to query; the distance is the negated
-//! inner product summed in sixteen lanes. Upper layers (a few percent of the nodes) keep lists of
+//! array of epoch tags and the heaps are reused from query to query; while one neighbour's distance
+//! is computed the next one's vector is prefetched, and the distance is the negated inner product
+//! in wide lanes (`kernel.rs`). Upper layers (a few percent of the nodes) keep lists of
 //! their own. Saved as `<basename>.hnswpack` (the format is [`PackedHnsw::save`]'s), which is
 //! checked in full before it is used.
 
@@ -19,6 +20,7 @@ use std::sync::Mutex;
 
 use hnsw_rs::prelude::{DistL2, Hnsw};
 
+use super::kernel::{inner_product, prefetch};
 use super::{AnnIndex, AnnParams, FlatVectors, Hit, HnswRsIndex};
 use crate::{IndexerError, Result};
 
@@ -93,6 +95,8 @@ struct Scratch {
     frontier: BinaryHeap<Reverse<Candidate>>,
     /// The best `ef` found, farthest on top.
     best: BinaryHeap<Candidate>,
+    /// The neighbours of the node being expanded that were not visited before.
+    fresh: Vec<u32>,
 }
 
 impl Scratch {
@@ -102,6 +106,7 @@ impl Scratch {
             epoch: 0,
             frontier: BinaryHeap::new(),
             best: BinaryHeap::new(),
+            fresh: Vec::new(),
         }
     }
 
@@ -123,25 +128,6 @@ impl Scratch {
         *tag = self.epoch;
         fresh
     }
-}
-
-/// The inner product in sixteen independent lanes: four SSE registers (two AVX ones) whose
-/// additions do not wait on each other, where one accumulator would wait on every addition.
-#[inline]
-fn inner_product(a: &[f32], b: &[f32]) -> f32 {
-    let (ca, ra) = a.as_chunks::<16>();
-    let (cb, rb) = b.as_chunks::<16>();
-    let mut acc = [0.0f32; 16];
-    for (x, y) in ca.iter().zip(cb) {
-        for k in 0..16 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut s: f32 = acc.iter().sum();
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
 }
 
 fn corrupt(path: &Path, reason: impl std::fmt::Display) -> IndexerError {
@@ -266,6 +252,15 @@ impl PackedHnsw {
         &self.upper[start + 1..start + 1 + self.upper[start] as usize]
     }
 
+    /// Starts fetching `node`'s vector, every cache line of it.
+    #[inline]
+    fn prefetch_vector(&self, node: u32) {
+        let start = node as usize * self.stride + 1 + self.base_links;
+        for line in self.base[start..start + self.dim].chunks(16) {
+            prefetch(line);
+        }
+    }
+
     #[inline]
     fn distance(&self, query: &[f32], node: u32) -> f32 {
         -inner_product(query, self.vector(node))
@@ -312,10 +307,19 @@ impl PackedHnsw {
             if current.distance > bound && scratch.best.len() >= ef {
                 break;
             }
+            // The unvisited neighbours first, their vectors all asked of memory at once, then
+            // scored: the fetches overlap instead of each waiting for the one before.
+            scratch.fresh.clear();
             for &n in self.base_neighbours(current.node) {
-                if !scratch.visit(n) {
-                    continue;
+                if scratch.visit(n) {
+                    scratch.fresh.push(n);
                 }
+            }
+            for &n in &scratch.fresh {
+                self.prefetch_vector(n);
+            }
+            for i in 0..scratch.fresh.len() {
+                let n = scratch.fresh[i];
                 let distance = self.distance(query, n);
                 let bound = scratch.best.peek().map_or(f32::INFINITY, |w| w.distance);
                 if scratch.best.len() < ef || distance < bound {
@@ -330,7 +334,8 @@ impl PackedHnsw {
                 }
             }
         }
-        let found = std::mem::take(&mut scratch.best).into_sorted_vec();
+        let mut found: Vec<Candidate> = scratch.best.drain().collect();
+        found.sort_unstable();
         self.scratch
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner())
@@ -602,15 +607,6 @@ mod tests {
         let vectors = FlatVectors::from_rows(&(0..rows).map(|_| unit(&mut rng, dim)).collect::<Vec<_>>());
         let packed = PackedHnsw::build(&vectors, AnnParams::default()).unwrap();
         (vectors, packed)
-    }
-
-    #[test]
-    fn the_inner_product_in_sixteen_lanes_is_the_plain_sum() {
-        let a: Vec<f32> = (0..37).map(|i| i as f32 * 0.25).collect();
-        let b: Vec<f32> = (0..37).map(|i| 2.0 - i as f32 * 0.125).collect();
-        let plain: f32 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
-        assert!((inner_product(&a, &b) - plain).abs() < 1e-3);
-        assert_eq!(inner_product(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]), 32.0);
     }
 
     #[test]
