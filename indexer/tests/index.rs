@@ -160,10 +160,11 @@ fn the_graph_backend_is_chosen_at_build_and_a_damaged_graph_is_refused() {
         assert_eq!(index.retrieval().row(best.row), q);
     }
 
-    // A damaged graph of either backend is refused by name, before its library reads it (hnsw_rs
+    // A damaged graph of any backend is refused by name, before its library reads it (hnsw_rs
     // would panic, or exit the process, on a truncated file).
     for (backend, file) in [
         (AnnBackend::Usearch, "retrieval.usearch"),
+        (AnnBackend::HnswRsPacked, "retrieval.hnswpack"),
         (AnnBackend::HnswRs, "retrieval.hnsw.data"),
         (AnnBackend::HnswRs, "retrieval.hnsw.graph"),
     ] {

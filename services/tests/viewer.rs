@@ -38,6 +38,19 @@ fn chromium_run(url: &str, extra: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// The page's DOM after its scripts ran. Under a full test run on two cores the page's modules
+/// have been seen not to have run at all within the virtual-time budget (the view still in its
+/// initial "empty" state, no error; on the first page and, on a new machine, on a later one):
+/// one more try then. A page that fails ("error") or loads wrong fails at once.
+fn dump_dom(url: &str) -> std::process::Output {
+    let out = chromium_run(url, &["--dump-dom"]);
+    if String::from_utf8_lossy(&out.stdout).contains("data-state=\"empty\"") {
+        eprintln!("the 3D view of {url} had not started; trying once more");
+        return chromium_run(url, &["--dump-dom"]);
+    }
+    out
+}
+
 #[test]
 fn the_viewer_shows_a_dataset_in_a_real_browser() {
     let tmp = tempfile::tempdir().unwrap();
@@ -111,14 +124,7 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
 
     // The page in Chromium: the DOM after the scripts ran.
     let url = format!("{base}/?scene=scenes/view-0");
-    let mut out = chromium_run(&url, &["--dump-dom"]);
-    // Under a full test run on two cores the page's modules have been seen not to have run at
-    // all within the virtual-time budget (the view still in its initial "empty" state, no error):
-    // one more try then. A page that fails ("error") or loads wrong fails at once.
-    if String::from_utf8_lossy(&out.stdout).contains("data-state=\"empty\"") {
-        eprintln!("the 3D view had not started; trying once more");
-        out = chromium_run(&url, &["--dump-dom"]);
-    }
+    let out = dump_dom(&url);
     let dom = String::from_utf8_lossy(&out.stdout);
     assert!(
         dom.contains("data-state=\"ready\""),
@@ -156,7 +162,7 @@ fn the_viewer_shows_a_dataset_in_a_real_browser() {
     assert_eq!(&buffer[body_at..body_at + 4], b"glTF", "a catalog GLB");
     let (status, _) = get("/scenes/scenes/view-ext/buffers/999");
     assert_eq!(status, 404, "a buffer the scene does not have");
-    let out = chromium_run(&format!("{base}/?scene=scenes/view-ext"), &["--dump-dom"]);
+    let out = dump_dom(&format!("{base}/?scene=scenes/view-ext"));
     let dom = String::from_utf8_lossy(&out.stdout);
     assert!(
         dom.contains("data-state=\"ready\"") && dom.contains("data-nonblank=\"true\""),

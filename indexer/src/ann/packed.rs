@@ -600,7 +600,7 @@ impl AnnIndex for PackedHnsw {
 mod tests {
     use super::*;
     use crate::ann::tests::unit;
-    use rand::SeedableRng;
+    use rand::{Rng, SeedableRng};
 
     fn graph(rows: usize, dim: usize) -> (FlatVectors, PackedHnsw) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
@@ -727,5 +727,40 @@ mod tests {
                 packed.entry
             )
         );
+    }
+
+    #[test]
+    fn any_damage_loads_or_is_refused_and_never_panics() {
+        let (vectors, packed) = graph(200, 8);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("g.hnswpack");
+        packed.save_file(&path).unwrap();
+        let original = std::fs::read(&path).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
+        let (mut loaded, mut refused) = (0, 0);
+        for _ in 0..300 {
+            let mut bytes = original.clone();
+            for _ in 0..rng.random_range(1..8) {
+                let at = rng.random_range(0..bytes.len());
+                match rng.random_range(0..3) {
+                    0 => bytes[at] = rng.random(),
+                    1 => bytes.truncate(at.max(1)),
+                    _ => bytes[at] ^= 1 << rng.random_range(0..8),
+                }
+            }
+            std::fs::write(&path, &bytes).unwrap();
+            match PackedHnsw::load_file(&path, 16) {
+                // Links, counts and layers were checked: a search stays in bounds.
+                Ok(graph) => {
+                    loaded += 1;
+                    graph.search(vectors.row(0), 5);
+                }
+                Err(e) => {
+                    refused += 1;
+                    assert!(e.to_string().contains("g.hnswpack"), "{e}");
+                }
+            }
+        }
+        assert!(loaded > 0 && refused > 0, "{loaded} loaded, {refused} refused");
     }
 }
