@@ -7,7 +7,7 @@ from PyPI when missing), with the same graph parameters. Queries run one at a ti
 both sides; builds use every core.
 
     cargo build --release -p imaginarium-services
-    python3 tests/scripts/ann_side_by_side.py --bin target/release/imaginarium --n 100000 --queries 100
+    python3 tests/scripts/ann_side_by_side.py --bin target/release/imaginarium --n 100000 --queries 100 [--rounds 3]
 
 Prints build times, exact-search rates and, per ef, recall@10 (against NumPy's exact answer) and
 queries/s for each backend and hnswlib, with the ratios and the speed-up over exact search. Exact
@@ -103,26 +103,67 @@ def main():
     p.add_argument("--m", type=int, default=16)
     p.add_argument("--ef-construction", type=int, default=100)
     p.add_argument("--backends", default="hnsw-rs,usearch", help="the project's graph backends to run")
+    p.add_argument("--rounds", type=int, default=1,
+                   help="rounds of graph builds and queries, the project's and hnswlib's back to back")
     p.add_argument("--exact-rounds", type=int, default=7,
                    help="rounds of exact search, the project's and NumPy's in turn")
     args = p.parse_args()
     hnswlib = ensure("hnswlib")
 
+    # Each round builds every graph anew, the project's and hnswlib's, and times them back to back:
+    # the machine drifts from minute to minute more than the sides differ, and graphs built in
+    # parallel differ from build to build. Each ratio is taken within its round.
+    rounds = []
     with tempfile.TemporaryDirectory() as out:
-        _, _, backends = run_project(args, out)
-        vectors = np.load(os.path.join(out, "vectors.npy"))
-        queries = np.load(os.path.join(out, "queries.npy"))
-        truth = [exact_top10(vectors, q) for q in queries]
-        exact = alternate_exact(args, out, vectors, queries)
+        for r in range(args.rounds):
+            _, _, backends = run_project(args, out)
+            if r == 0:
+                # The synthetic set is seeded: every round exports the same vectors and queries.
+                vectors = np.load(os.path.join(out, "vectors.npy"))
+                queries = np.load(os.path.join(out, "queries.npy"))
+                truth = [exact_top10(vectors, q) for q in queries]
+                exact = alternate_exact(args, out, vectors, queries)
+            efs = sorted({ef for _, curve in backends.values() for ef in curve})
+            theirs, hnswlib_build = run_hnswlib(hnswlib, args, vectors, queries, truth, efs)
+            rounds.append((backends, theirs, hnswlib_build))
     exact_qps = exact["ours_one"]
+    med = lambda xs: float(np.median(xs))  # noqa: E731
 
+    print(f"\nside by side: {len(vectors)} × {vectors.shape[1]} vectors, {len(queries)} queries, "
+          f"M = {args.m}, ef_construction = {args.ef_construction}, {args.rounds} round(s) (medians)")
+    print(f"exact, one query at a time ({args.exact_rounds} rounds in turn, medians): "
+          f"imaginarium {exact['ours_one']:.1f} q/s, numpy {exact['numpy_one']:.1f} q/s (BLAS sgemv), "
+          f"{exact['einsum_one']:.1f} q/s (einsum); ratio to the faster {exact['ratio_one']:.2f}× "
+          f"(rounds: {exact['ratios_one']})")
+    print(f"exact, one batch: imaginarium {exact['ours_batch']:.1f} q/s, numpy {exact['numpy_batch']:.1f} q/s; "
+          f"ratio {exact['ratio_batch']:.2f}× (rounds: {exact['ratios_batch']})")
+    hnswlib_build = med([h for _, _, h in rounds])
+    for name in rounds[0][0]:
+        builds = [b[name][0] for b, _, _ in rounds]
+        build_ratios = ", ".join(f"{b[name][0] / h:.2f}" for b, _, h in rounds)
+        print(f"\n{name}: build {med(builds):.1f} s, hnswlib {hnswlib_build:.1f} s "
+              f"({med([b[name][0] / h for b, _, h in rounds]):.2f}×; rounds: {build_ratios})")
+        print(f"{'ef':>5} {'recall (ours)':>14} {'q/s (ours)':>11} {'recall (hnswlib)':>17} "
+              f"{'q/s (hnswlib)':>14} {'q/s ratio':>10} {'× exact':>8}  ratio per round")
+        for ef in sorted(rounds[0][0][name][1]):
+            ours = [b[name][1][ef] for b, _, _ in rounds]
+            hers = [t[ef] for _, t, _ in rounds]
+            ratios = [o[1] / h[1] for o, h in zip(ours, hers)]
+            q = med([o[1] for o in ours])
+            print(f"{ef:>5} {med([o[0] for o in ours]):>14.4f} {q:>11.0f} {med([h[0] for h in hers]):>17.4f} "
+                  f"{med([h[1] for h in hers]):>14.0f} {med(ratios):>9.2f}× {q / exact_qps:>7.0f}×  "
+                  + ", ".join(f"{x:.2f}" for x in ratios))
+
+
+def run_hnswlib(hnswlib, args, vectors, queries, truth, efs):
+    """hnswlib's graph over the same vectors (built with every core), then recall@10 and queries/s
+    per ef, one query at a time on one thread."""
     index = hnswlib.Index(space="l2", dim=vectors.shape[1])
     t = time.perf_counter()
     index.init_index(max_elements=len(vectors), ef_construction=args.ef_construction, M=args.m)
     index.add_items(vectors, np.arange(len(vectors)), num_threads=os.cpu_count())
-    hnswlib_build = time.perf_counter() - t
+    build = time.perf_counter() - t
     index.set_num_threads(1)
-    efs = sorted({ef for _, curve in backends.values() for ef in curve})
     theirs = {}
     for ef in efs:
         index.set_ef(ef)
@@ -131,23 +172,7 @@ def main():
         qps = len(queries) / (time.perf_counter() - t)
         recall = np.mean([len(truth[i] & set(f.tolist())) / 10 for i, f in enumerate(found)])
         theirs[ef] = (recall, qps)
-
-    print(f"\nside by side: {len(vectors)} × {vectors.shape[1]} vectors, {len(queries)} queries, "
-          f"M = {args.m}, ef_construction = {args.ef_construction}")
-    print(f"exact, one query at a time ({args.exact_rounds} rounds in turn, medians): "
-          f"imaginarium {exact['ours_one']:.1f} q/s, numpy {exact['numpy_one']:.1f} q/s (BLAS sgemv), "
-          f"{exact['einsum_one']:.1f} q/s (einsum); ratio to the faster {exact['ratio_one']:.2f}× "
-          f"(rounds: {exact['ratios_one']})")
-    print(f"exact, one batch: imaginarium {exact['ours_batch']:.1f} q/s, numpy {exact['numpy_batch']:.1f} q/s; "
-          f"ratio {exact['ratio_batch']:.2f}× (rounds: {exact['ratios_batch']})")
-    for name, (build, curve) in backends.items():
-        print(f"\n{name}: build {build:.1f} s, hnswlib {hnswlib_build:.1f} s ({build / hnswlib_build:.2f}×)")
-        print(f"{'ef':>5} {'recall (ours)':>14} {'q/s (ours)':>11} {'recall (hnswlib)':>17} "
-              f"{'q/s (hnswlib)':>14} {'q/s ratio':>10} {'× exact':>8}")
-        for ef in sorted(curve):
-            (r, q), (hr, hq) = curve[ef], theirs[ef]
-            print(f"{ef:>5} {r:>14.4f} {q:>11.0f} {hr:>17.4f} {hq:>14.0f} {q / hq:>9.2f}× {q / exact_qps:>7.0f}×")
-
+    return theirs, build
 
 if __name__ == "__main__":
     main()
