@@ -86,6 +86,15 @@ impl PartialOrd for Candidate {
     }
 }
 
+impl From<Candidate> for Hit {
+    fn from(c: Candidate) -> Hit {
+        Hit {
+            row: c.node as usize,
+            similarity: -c.distance,
+        }
+    }
+}
+
 /// The visited set as a tag per node: a node is visited when its tag is the current epoch, so
 /// starting a query is one increment, not clearing `len` entries.
 struct Scratch {
@@ -365,13 +374,7 @@ impl PackedHnsw {
         }
         let mut found = self.search_graph(query, self.ef.max(k), allowed);
         found.truncate(k);
-        found
-            .into_iter()
-            .map(|c| Hit {
-                row: c.node as usize,
-                similarity: -c.distance,
-            })
-            .collect()
+        found.into_iter().map(Hit::from).collect()
     }
 
     /// Writes the graph as one little-endian file:
@@ -583,12 +586,7 @@ impl AnnIndex for PackedHnsw {
         hits.sort_unstable();
         hits.dedup();
         hits.truncate(k);
-        hits.into_iter()
-            .map(|c| Hit {
-                row: c.node as usize,
-                similarity: -c.distance,
-            })
-            .collect()
+        hits.into_iter().map(Hit::from).collect()
     }
 
     fn save(&self, dir: &Path, basename: &str) -> Result<()> {
