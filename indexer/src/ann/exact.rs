@@ -150,14 +150,21 @@ fn keep_best(hits: &mut Vec<Hit>, k: usize) {
 
 /// The dot product in eight lanes, each summed in order, then the lanes in order: what two 4-wide
 /// (or one 8-wide) SIMD registers compute without fast-math, so the compiler vectorises it on
-/// any target and the result is the same bit for bit everywhere. Fixed-size chunks leave no
-/// bounds checks in the loop.
+/// any target and the result is the same bit for bit everywhere.
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let (ca, ra) = a.as_chunks::<8>();
-    let (cb, rb) = b.as_chunks::<8>();
-    let mut acc = [0.0f32; 8];
+    lane_sum::<8>(a, b)
+}
+
+/// The dot product in `N` lanes, each summed in order, then the lanes in order, then the tail.
+/// Fixed-size chunks leave no bounds checks in the loop, and the lanes no addition waiting on the
+/// one before.
+#[inline(always)]
+pub(super) fn lane_sum<const N: usize>(a: &[f32], b: &[f32]) -> f32 {
+    let (ca, ra) = a.as_chunks::<N>();
+    let (cb, rb) = b.as_chunks::<N>();
+    let mut acc = [0.0f32; N];
     for (x, y) in ca.iter().zip(cb) {
-        for k in 0..8 {
+        for k in 0..N {
             acc[k] += x[k] * y[k];
         }
     }

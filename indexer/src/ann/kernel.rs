@@ -52,19 +52,7 @@ fn inner_product_avx2_fma(a: &[f32], b: &[f32]) -> f32 {
 /// Sixteen independent lanes (four SSE registers), so that no addition waits on the one before.
 #[inline(always)]
 fn portable(a: &[f32], b: &[f32]) -> f32 {
-    let (ca, ra) = a.as_chunks::<16>();
-    let (cb, rb) = b.as_chunks::<16>();
-    let mut acc = [0.0f32; 16];
-    for (x, y) in ca.iter().zip(cb) {
-        for k in 0..16 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut sum: f32 = acc.iter().sum();
-    for (x, y) in ra.iter().zip(rb) {
-        sum += x * y;
-    }
-    sum
+    super::exact::lane_sum::<16>(a, b)
 }
 
 /// Asks the cache for the line holding the start of `words`, to be read soon.

@@ -62,6 +62,14 @@ pub struct PackedHnsw {
     scratch: Mutex<Vec<Scratch>>,
 }
 
+/// The sizes a graph's buffers are laid out by.
+#[derive(Debug, Clone, Copy)]
+struct Shape {
+    dim: usize,
+    base_links: usize,
+    upper_links: usize,
+}
+
 /// A node reached by a search; ordered by distance, then by node, so that ties resolve the same
 /// way every run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -201,7 +209,6 @@ impl PackedHnsw {
         let stride = 1 + base_links + dim;
         let mut base = vec![0u32; len * stride];
         let mut levels = Vec::with_capacity(len);
-        let mut upper_start = Vec::with_capacity(len);
         let mut upper = Vec::new();
         for (row, (level, layers)) in lists.iter().enumerate() {
             let block = &mut base[row * stride..(row + 1) * stride];
@@ -212,7 +219,6 @@ impl PackedHnsw {
                 *word = x.to_bits();
             }
             levels.push(*level);
-            upper_start.push(upper.len());
             for l in 1..=*level as usize {
                 let links = layers.get(l).map_or(&[][..], Vec::as_slice);
                 upper.push(links.len() as u32);
@@ -220,12 +226,42 @@ impl PackedHnsw {
                 upper.resize(upper.len() + upper_links - links.len(), 0);
             }
         }
-        PackedHnsw {
+        let shape = Shape {
             dim,
-            len,
             base_links,
             upper_links,
-            stride,
+        };
+        Self::assemble(shape, base, levels, upper, entry, max_level, ef).map_err(fail)
+    }
+
+    /// The graph from its buffers, with what follows from them (the node count, the base-layer
+    /// stride, where each node's upper lists start), checked by [`PackedHnsw::validated`].
+    fn assemble(
+        shape: Shape,
+        base: Vec<u32>,
+        levels: Vec<u8>,
+        upper: Vec<u32>,
+        entry: u32,
+        max_level: u8,
+        ef: usize,
+    ) -> std::result::Result<PackedHnsw, String> {
+        let Shape {
+            dim,
+            base_links,
+            upper_links,
+        } = shape;
+        let mut upper_start = Vec::with_capacity(levels.len());
+        let mut at = 0;
+        for &level in &levels {
+            upper_start.push(at);
+            at += level as usize * (1 + upper_links);
+        }
+        PackedHnsw {
+            dim,
+            len: levels.len(),
+            base_links,
+            upper_links,
+            stride: 1 + base_links + dim,
             base,
             levels,
             upper_start,
@@ -236,7 +272,6 @@ impl PackedHnsw {
             scratch: Mutex::new(Vec::new()),
         }
         .validated()
-        .map_err(fail)
     }
 
     #[inline]
@@ -257,8 +292,13 @@ impl PackedHnsw {
         if self.levels[node as usize] < level {
             return &[];
         }
-        let start = self.upper_start[node as usize] + (level as usize - 1) * (1 + self.upper_links);
+        let start = self.upper_list(node, level);
         &self.upper[start + 1..start + 1 + self.upper[start] as usize]
+    }
+
+    /// Where `node`'s list on `level` ≥ 1 (its count, then its slots) starts in `upper`.
+    fn upper_list(&self, node: u32, level: u8) -> usize {
+        self.upper_start[node as usize] + (level as usize - 1) * (1 + self.upper_links)
     }
 
     /// Starts fetching `node`'s vector, every cache line of it.
@@ -476,29 +516,12 @@ impl PackedHnsw {
         }
         let base = read_words(&mut input, len * stride).map_err(io)?;
         let upper = read_words(&mut input, upper_lists as usize * (1 + upper_links)).map_err(io)?;
-        let mut upper_start = Vec::with_capacity(len);
-        let mut at = 0;
-        for &level in &levels {
-            upper_start.push(at);
-            at += level as usize * (1 + upper_links);
-        }
-        PackedHnsw {
+        let shape = Shape {
             dim,
-            len,
             base_links,
             upper_links,
-            stride,
-            base,
-            levels,
-            upper_start,
-            upper,
-            entry,
-            max_level: max_level as u8,
-            ef,
-            scratch: Mutex::new(Vec::new()),
-        }
-        .validated()
-        .map_err(|reason| corrupt(path, reason))
+        };
+        Self::assemble(shape, base, levels, upper, entry, max_level as u8, ef).map_err(|reason| corrupt(path, reason))
     }
 
     /// Itself, if every link list fits its slots and names nodes, and every vector is finite:
@@ -511,7 +534,7 @@ impl PackedHnsw {
                 return Err(format!("node {node}'s vector is not finite"));
             }
             for layer in 1..=self.levels[node as usize] {
-                let start = self.upper_start[node as usize] + (layer as usize - 1) * (1 + self.upper_links);
+                let start = self.upper_list(node, layer);
                 self.check_list(&self.upper[start..start + 1 + self.upper_links], node, layer)?;
             }
         }
