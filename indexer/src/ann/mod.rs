@@ -5,8 +5,9 @@
 //! backend, and [`AnnBackend::build`] / [`AnnBackend::load`] the one place a name becomes an
 //! index. Adding a backend is a file implementing [`AnnIndex`] and a variant with its arms here.
 //! `hnsw-rs` (the hnsw_rs crate) is the default; `hnsw-rs-packed` searches the graph hnsw_rs
-//! builds from hnswlib's memory layout; `usearch` (USearch's HNSW, C++ through cxx) builds
-//! faster (docs/benchmarks.md, "Search side by side").
+//! builds from hnswlib's memory layout; `packed` builds that layout itself by hnswlib's algorithm;
+//! `usearch` (USearch's HNSW, C++ through cxx) builds faster than hnsw_rs (docs/benchmarks.md,
+//! "Search side by side").
 
 mod exact;
 mod hnsw_rs;
@@ -55,6 +56,8 @@ pub enum AnnBackend {
     HnswRs,
     /// hnsw_rs's graph, searched from one buffer where each node's links precede its vector.
     HnswRsPacked,
+    /// hnswlib's algorithm, built and searched here in the same layout as `HnswRsPacked`.
+    Packed,
     Usearch,
     /// USearch's graph over vectors stored as half floats: half the memory and the bandwidth of
     /// every distance, for similarities good to about three decimals.
@@ -65,6 +68,7 @@ impl AnnBackend {
     pub const ALL: &'static [AnnBackend] = &[
         AnnBackend::HnswRs,
         AnnBackend::HnswRsPacked,
+        AnnBackend::Packed,
         AnnBackend::Usearch,
         AnnBackend::UsearchF16,
     ];
@@ -73,6 +77,7 @@ impl AnnBackend {
         match self {
             AnnBackend::HnswRs => "hnsw-rs",
             AnnBackend::HnswRsPacked => "hnsw-rs-packed",
+            AnnBackend::Packed => "packed",
             AnnBackend::Usearch => "usearch",
             AnnBackend::UsearchF16 => "usearch-f16",
         }
@@ -83,6 +88,7 @@ impl AnnBackend {
         Ok(match self {
             AnnBackend::HnswRs => Box::new(HnswRsIndex::build(vectors, params)),
             AnnBackend::HnswRsPacked => Box::new(PackedHnsw::build(vectors, params)?),
+            AnnBackend::Packed => Box::new(PackedHnsw::build_native(vectors, params)?),
             AnnBackend::Usearch => Box::new(UsearchIndex::build(vectors, params, Storage::F32)?),
             AnnBackend::UsearchF16 => Box::new(UsearchIndex::build(vectors, params, Storage::F16)?),
         })
@@ -92,7 +98,7 @@ impl AnnBackend {
     pub fn load(self, dir: &Path, basename: &str, params: AnnParams) -> Result<Box<dyn AnnIndex>> {
         Ok(match self {
             AnnBackend::HnswRs => Box::new(HnswRsIndex::load(dir, basename, params)?),
-            AnnBackend::HnswRsPacked => Box::new(PackedHnsw::load_file(
+            AnnBackend::HnswRsPacked | AnnBackend::Packed => Box::new(PackedHnsw::load_file(
                 &dir.join(format!("{basename}.hnswpack")),
                 params.ef_search,
             )?),
@@ -105,7 +111,7 @@ impl AnnBackend {
     pub fn files(self, basename: &str) -> Vec<String> {
         match self {
             AnnBackend::HnswRs => self::hnsw_rs::files(basename),
-            AnnBackend::HnswRsPacked => self::packed::files(basename),
+            AnnBackend::HnswRsPacked | AnnBackend::Packed => self::packed::files(basename),
             AnnBackend::Usearch | AnnBackend::UsearchF16 => self::usearch::files(basename),
         }
     }
@@ -221,7 +227,7 @@ mod tests {
             // Half floats round each similarity to about three decimals.
             let tolerance = match backend {
                 AnnBackend::UsearchF16 => 3e-3,
-                AnnBackend::HnswRs | AnnBackend::HnswRsPacked | AnnBackend::Usearch => 1e-4,
+                AnnBackend::HnswRs | AnnBackend::HnswRsPacked | AnnBackend::Packed | AnnBackend::Usearch => 1e-4,
             };
             // The graphs are built by every thread at once, so which rows a search misses differs
             // from run to run: the exact nearest is asked of nearly every query, not of each one.
@@ -310,7 +316,7 @@ mod tests {
         }
         let err = "faiss".parse::<AnnBackend>().unwrap_err().to_string();
         assert!(
-            err.contains("faiss") && err.contains("hnsw-rs, hnsw-rs-packed, usearch"),
+            err.contains("faiss") && err.contains("hnsw-rs, hnsw-rs-packed, packed, usearch"),
             "{err}"
         );
         // A manifest from before the choice existed reads as hnsw-rs.

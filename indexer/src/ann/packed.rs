@@ -1,5 +1,6 @@
-//! The `hnsw-rs-packed` backend: the graph hnsw_rs builds, frozen into hnswlib's memory layout
-//! and searched by the code here.
+//! The packed graph: an HNSW graph in hnswlib's memory layout, searched by the code here. Two
+//! backends share it: `hnsw-rs-packed` freezes the graph hnsw_rs builds into it, `packed` builds
+//! it here by hnswlib's algorithm (`packed/build.rs`); both save the same file.
 //!
 //! On the same graph quality hnsw_rs answers queries at a third of hnswlib's rate
 //! (docs/benchmarks.md, "Search side by side"): every node is an `Arc` whose neighbour lists sit
@@ -19,6 +20,8 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use hnsw_rs::prelude::{DistL2, Hnsw};
+
+mod build;
 
 use super::kernel::{inner_product, prefetch};
 use super::{AnnIndex, AnnParams, FlatVectors, Hit, HnswRsIndex};
@@ -156,6 +159,11 @@ impl PackedHnsw {
     pub fn build(vectors: &FlatVectors, params: AnnParams) -> Result<PackedHnsw> {
         let built = HnswRsIndex::build(vectors, params);
         Self::pack(built.graph(), vectors, params.ef_search)
+    }
+
+    /// Builds the graph in this layout by hnswlib's algorithm (the `packed` backend; `build.rs`).
+    pub fn build_native(vectors: &FlatVectors, params: AnnParams) -> Result<PackedHnsw> {
+        build::build(vectors, params)
     }
 
     /// Freezes hnsw_rs's graph over `vectors` (its data ids being their rows).
