@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Nearest-neighbour search side by side with the anchors, on the same vectors and queries.
 
-The project's exact search and its graph backends, hnsw-rs and usearch (`imaginarium bench hnsw`,
-which writes its synthetic set as .npy), against NumPy's matrix-vector product and hnswlib (installed
+The project's exact search and its graph backends (`--backends`: hnsw-rs, hnsw-rs-packed, packed,
+usearch; `imaginarium bench hnsw`, which writes its synthetic set as .npy), against NumPy's matrix-vector product and hnswlib (installed
 from PyPI when missing), with the same graph parameters. Queries run one at a time on one thread on
 both sides; builds use every core.
 

@@ -50,9 +50,9 @@ pub struct Args {
     /// templates only; the catalog keeps them whole). 0 renders every triangle.
     #[arg(long, default_value_t = imaginarium_indexer::render::budget::DEFAULT_TRIANGLE_BUDGET)]
     triangle_budget: u32,
-    /// Nearest-neighbour graph library over the retrieval vectors: hnsw-rs or usearch (faster;
-    /// docs/benchmarks.md, "Search side by side"). Readers follow what the index was built with;
-    /// changing it on an existing index rebuilds only the graph.
+    /// Nearest-neighbour graph over the retrieval vectors: hnsw-rs, hnsw-rs-packed, packed,
+    /// usearch or usearch-f16 (docs/benchmarks.md, "Search side by side"). Readers follow what
+    /// the index was built with; changing it on an existing index rebuilds only the graph.
     #[arg(long, default_value_t = AnnBackend::default())]
     ann_backend: AnnBackend,
 }

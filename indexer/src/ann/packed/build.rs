@@ -392,7 +392,10 @@ mod tests {
                 builder.read_links(node, level, &mut links);
                 let capacity = if level == 0 { 16 } else { 8 };
                 assert!(links.len() <= capacity, "node {node} layer {level}");
-                assert!(!links.is_empty() || on(level) == 1, "node {node} alone on layer {level}");
+                assert!(
+                    !links.is_empty() || on(level) == 1,
+                    "node {node} alone on layer {level}"
+                );
                 assert!(!links.contains(&node), "node {node} links to itself");
                 for &n in &links {
                     assert!(builder.levels[n as usize] >= level, "{node} → {n} on layer {level}");
@@ -427,7 +430,11 @@ mod tests {
         let rows = vec![
             vec![1.0, 0.0, 0.0],
             vec![c, s, 0.0],
-            vec![c * 0.99, s * 1.01, (1.0 - (c * 0.99).powi(2) - (s * 1.01).powi(2)).sqrt()],
+            vec![
+                c * 0.99,
+                s * 1.01,
+                (1.0 - (c * 0.99).powi(2) - (s * 1.01).powi(2)).sqrt(),
+            ],
             vec![0.7, 0.0, 0.51f32.sqrt()],
         ];
         let flat = FlatVectors::from_rows(&rows);
