@@ -344,6 +344,7 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
         if pts.len() < 8 {
             continue;
         }
+        let pts = one_surface(pts, camera.position);
         let trimmed = trim_outliers(&pts);
         let Some(obb) = Obb::fit_upright(&trimmed) else {
             continue;
@@ -429,6 +430,46 @@ fn check_depth(o: &Observation) -> Result<()> {
 }
 
 /// Drops the 1 % extremes along each world axis (stray depth at silhouettes).
+/// Smallest gap in distance from the camera, in metres and as a share of the distance, that
+/// parts a mask's points from a surface further back.
+const SURFACE_GAP_M: f32 = 0.2;
+const SURFACE_GAP_SHARE: f32 = 0.05;
+/// Largest share of a mask's points that may lie on such a surface and be dropped.
+const SPILL_SHARE: f32 = 0.45;
+
+/// A mask's points without those on a surface well behind it: sorted by distance from the
+/// camera, the points past the first gap beyond the median one wider than [`SURFACE_GAP_M`],
+/// [`SURFACE_GAP_SHARE`] of the distance and the nearer half's width, if they are at most
+/// [`SPILL_SHARE`] of the points. A
+/// mask a segmenter drew a pixel or two too wide around a thin object (a pendant lamp's shade
+/// and cord) holds the wall or ceiling far behind it; the object's own visible surface has no
+/// such gap. Points in front are kept: an object seen in pieces between occluders (a rug under
+/// a sofa and a table) has them at any depth.
+fn one_surface(pts: Vec<Vec3>, eye: Vec3) -> Vec<Vec3> {
+    if pts.len() < 16 {
+        return pts;
+    }
+    let mut by_range: Vec<(f32, Vec3)> = pts.iter().map(|&p| (p.distance(eye), p)).collect();
+    by_range.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mid = by_range.len() / 2;
+    // No wider than the nearer half of the points spans across: the inside of a lampshade lies
+    // a shade's width behind its rim.
+    let (lo, hi) = by_range[..=mid]
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &(_, p)| {
+            (lo.min(p), hi.max(p))
+        });
+    let span = (hi - lo).truncate().max_element();
+    let gap = SURFACE_GAP_M.max(SURFACE_GAP_SHARE * by_range[mid].0).max(span);
+    let end = (mid..by_range.len() - 1)
+        .find(|&i| by_range[i + 1].0 - by_range[i].0 > gap)
+        .map_or(by_range.len(), |i| i + 1);
+    if end == by_range.len() || ((by_range.len() - end) as f32) > SPILL_SHARE * by_range.len() as f32 {
+        return pts;
+    }
+    by_range[..end].iter().map(|&(_, p)| p).collect()
+}
+
 fn trim_outliers(pts: &[Vec3]) -> Vec<Vec3> {
     if pts.len() < 50 {
         return pts.to_vec();
@@ -714,6 +755,33 @@ mod tests {
             start: point,
             end: point,
         }
+    }
+
+    #[test]
+    fn a_mask_spilled_onto_the_wall_behind_keeps_only_the_object_s_surface() {
+        let eye = Vec3::new(0.0, 0.0, 1.5);
+        // A lamp shade 3 m away (a 30 cm block of points), its mask spilled onto a wall 2.5 m
+        // further back (a quarter of the points) and onto the edge of a sofa 1 m in front.
+        let at = |range: f32, i: usize| eye + Vec3::new((i % 10) as f32 * 0.03, range, (i / 10) as f32 * 0.03);
+        let mut pts: Vec<Vec3> = (0..100).map(|i| at(3.0 + (i % 7) as f32 * 0.04, i)).collect();
+        pts.extend((0..40).map(|i| at(5.5 + (i % 3) as f32 * 0.01, i)));
+        pts.extend((0..10).map(|i| at(2.0, i)));
+        let kept = one_surface(pts, eye);
+        assert_eq!(kept.len(), 110, "the wall dropped, the sofa's edge in front kept");
+        assert!(kept.iter().all(|p| p.distance(eye) < 3.5));
+        // A rug seen at a grazing angle runs 3 m away from the camera without a gap: kept whole.
+        let rug: Vec<Vec3> = (0..300)
+            .map(|i| eye + Vec3::new(0.0, 3.0 + i as f32 * 0.01, -1.5))
+            .collect();
+        assert_eq!(one_surface(rug.clone(), eye), rug);
+        // A far piece too large to be spill (half the points): nothing is dropped.
+        let pieces: Vec<Vec3> = (0..100).map(|i| at(if i < 50 { 3.0 } else { 4.0 }, i)).collect();
+        assert_eq!(one_surface(pieces.clone(), eye), pieces);
+        // A gap no wider than the object itself (the far inside of a 1 m lampshade): kept.
+        let shade: Vec<Vec3> = (0..100)
+            .map(|i| eye + Vec3::new((i % 10) as f32 * 0.11, if i < 70 { 3.0 } else { 3.8 }, 0.0))
+            .collect();
+        assert_eq!(one_surface(shade.clone(), eye).len(), 100);
     }
 
     #[test]
