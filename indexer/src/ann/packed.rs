@@ -148,6 +148,22 @@ impl Scratch {
         *tag = self.epoch;
         fresh
     }
+
+    /// A node the walk reached: expanded later if it is among the best `ef` so far, and counted
+    /// among them if it may be an answer (`answer`; a filtered search walks through the rest).
+    #[inline]
+    fn offer(&mut self, reached: Candidate, ef: usize, answer: bool) {
+        let bound = self.best.peek().map_or(f32::INFINITY, |w| w.distance);
+        if self.best.len() < ef || reached.distance < bound {
+            self.frontier.push(Reverse(reached));
+            if answer {
+                self.best.push(reached);
+                if self.best.len() > ef {
+                    self.best.pop();
+                }
+            }
+        }
+    }
 }
 
 fn corrupt(path: &Path, reason: impl std::fmt::Display) -> IndexerError {
@@ -378,17 +394,7 @@ impl PackedHnsw {
             for i in 0..scratch.fresh.len() {
                 let n = scratch.fresh[i];
                 let distance = self.distance(query, n);
-                let bound = scratch.best.peek().map_or(f32::INFINITY, |w| w.distance);
-                if scratch.best.len() < ef || distance < bound {
-                    let reached = Candidate { distance, node: n };
-                    scratch.frontier.push(Reverse(reached));
-                    if keep(n) {
-                        scratch.best.push(reached);
-                        if scratch.best.len() > ef {
-                            scratch.best.pop();
-                        }
-                    }
-                }
+                scratch.offer(Candidate { distance, node: n }, ef, keep(n));
             }
         }
         let mut found: Vec<Candidate> = scratch.best.drain().collect();

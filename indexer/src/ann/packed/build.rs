@@ -261,15 +261,7 @@ impl<'a> Builder<'a> {
             for i in 0..scratch.fresh.len() {
                 let n = scratch.fresh[i];
                 let distance = self.distance(query, n);
-                let bound = scratch.best.peek().map_or(f32::INFINITY, |w| w.distance);
-                if scratch.best.len() < ef || distance < bound {
-                    let reached = Candidate { distance, node: n };
-                    scratch.frontier.push(Reverse(reached));
-                    scratch.best.push(reached);
-                    if scratch.best.len() > ef {
-                        scratch.best.pop();
-                    }
-                }
+                scratch.offer(Candidate { distance, node: n }, ef, true);
             }
         }
         let mut found: Vec<Candidate> = scratch.best.drain().collect();
