@@ -71,12 +71,7 @@ impl PipelineBuilder<'_> {
         }
         let mut priors = PlacementPriors::new();
         for a in &index.assets {
-            let e = priors.entry(a.meta.category.clone()).or_default();
-            for p in &a.meta.placement {
-                if !e.contains(p) {
-                    e.push(*p);
-                }
-            }
+            priors.add(&a.meta.category, &a.meta.retrieval_class, &a.meta.placement);
         }
         Ok(Pipeline {
             index,

@@ -62,13 +62,61 @@ pub struct SceneAnalysis {
     pub camera: CameraPose,
     pub room: Room,
     pub objects: Vec<ObservedObject>,
-    /// Perception's relation hints the geometry did not allow, in words.
+    /// Labels the geometry corrected and perception's relation hints it did not allow, in words.
     pub notes: Vec<String>,
 }
 
-/// What the analysis may know about categories: where each can stand (from the library's
-/// metadata), the stand-in for the paper's VLM question "is this supported by the floor?".
-pub type PlacementPriors = BTreeMap<String, Vec<Placement>>;
+/// What the analysis may know about categories from the library's metadata: where each can stand
+/// (the stand-in for the paper's VLM question "is this supported by the floor?") and its retrieval
+/// class (which categories a segmenter may take for one another).
+#[derive(Debug, Clone, Default)]
+pub struct PlacementPriors {
+    placements: BTreeMap<String, Vec<Placement>>,
+    classes: BTreeMap<String, String>,
+}
+
+impl PlacementPriors {
+    /// No priors: every category may stand anywhere.
+    pub fn new() -> PlacementPriors {
+        PlacementPriors::default()
+    }
+
+    /// Adds what one asset's metadata says of its category: its placements join the category's,
+    /// and the first asset's retrieval class is the category's.
+    pub fn add(&mut self, category: &str, class: &str, placements: &[Placement]) {
+        let known = self.placements.entry(category.to_owned()).or_default();
+        for p in placements {
+            if !known.contains(p) {
+                known.push(*p);
+            }
+        }
+        self.classes
+            .entry(category.to_owned())
+            .or_insert_with(|| class.to_owned());
+    }
+
+    /// Where the category may stand; `None` for a category the library does not have.
+    pub fn get(&self, category: &str) -> Option<&Vec<Placement>> {
+        self.placements.get(category)
+    }
+
+    fn allows(&self, category: &str, p: Placement) -> bool {
+        self.get(category).is_none_or(|v| v.contains(&p))
+    }
+
+    /// The one other category of `category`'s retrieval class that may stand at `p`, where
+    /// exactly one does.
+    fn sibling_at(&self, category: &str, p: Placement) -> Option<&str> {
+        let class = self.classes.get(category)?;
+        let mut siblings = self
+            .classes
+            .iter()
+            .filter(|(c, k)| *k == class && c.as_str() != category && self.allows(c, p))
+            .map(|(c, _)| c.as_str());
+        let first = siblings.next()?;
+        siblings.next().is_none().then_some(first)
+    }
+}
 
 /// Fewest wall-labelled points taken as the guide's wall mask.
 const MIN_WALL_POINTS: usize = 200;
@@ -366,7 +414,14 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
                 .collect(),
         });
     }
-    let notes = build_graph(&mut objects, &walls, ceiling_height, priors, &o.relation_hints);
+    let mut notes = relabel_by_height(&mut objects, ceiling_height, priors);
+    notes.extend(build_graph(
+        &mut objects,
+        &walls,
+        ceiling_height,
+        priors,
+        &o.relation_hints,
+    ));
     let ceiling_height = ceiling_or_guess(ceiling_height, &objects);
     Ok(SceneAnalysis {
         camera,
@@ -378,6 +433,54 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
         objects,
         notes,
     })
+}
+
+/// How near the seen ceiling an object's top must come, and how far above the floor its bottom
+/// must stay, for it to hang from the ceiling whatever its label says (metres). Looser than the
+/// support test: a depth model's few per cent at the ceiling's distance.
+const HANGS_TOP_M: f32 = 0.15;
+const HANGS_BOTTOM_M: f32 = 1.0;
+/// Where the ceiling is not in the picture (a camera looking down into the room): a bottom this
+/// far above the floor, which nothing standing on the floor shows unless something as tall hides
+/// all of it below.
+const HANGS_ALONE_M: f32 = 1.6;
+/// How near the floor the bottom of an object that stands must come, and how far below the
+/// ceiling its top must stay (metres).
+const STANDS_BOTTOM_M: f32 = 0.15;
+const STANDS_TOP_M: f32 = 0.5;
+
+/// Labels the geometry contradicts, corrected within the label's retrieval class: a segmenter
+/// that takes a pendant lamp for a floor lamp names a lamp whose top touches the ceiling and whose
+/// bottom is far off the floor, which a floor lamp cannot be (placed as one, it would be stretched
+/// or dropped to the floor). Where the label's category may not be where the object is and exactly
+/// one other category of its class may, the object takes that category; each change is named in
+/// the returned notes. `ceiling` is the seen ceiling's height, 0 where it is not seen.
+fn relabel_by_height(objects: &mut [ObservedObject], ceiling: f32, priors: &PlacementPriors) -> Vec<String> {
+    let mut notes = Vec::new();
+    let seen = ceiling > 0.0;
+    for o in objects.iter_mut() {
+        let (lo, hi) = o.obb.z_range();
+        let hangs = (seen && ceiling - hi < HANGS_TOP_M && lo > HANGS_BOTTOM_M) || lo > HANGS_ALONE_M;
+        let stands = seen && lo < STANDS_BOTTOM_M && ceiling - hi > STANDS_TOP_M;
+        let wanted = if hangs {
+            Placement::Ceiling
+        } else if stands {
+            Placement::Floor
+        } else {
+            continue;
+        };
+        if priors.allows(&o.category, wanted) {
+            continue;
+        }
+        if let Some(sibling) = priors.sibling_at(&o.category, wanted) {
+            notes.push(format!(
+                "{} {}: relabelled {sibling}, its top {:.2} m and bottom {:.2} m above the floor",
+                o.category, o.instance, hi, lo
+            ));
+            o.category = sibling.to_owned();
+        }
+    }
+    notes
 }
 
 /// The ceiling's height: the seen one (`seen` > 0), else the tops of ceiling-hung objects, else a
@@ -510,7 +613,7 @@ fn build_graph(
     priors: &PlacementPriors,
     hints: &[RelationHint],
 ) -> Vec<String> {
-    let allows = |cat: &str, p: Placement| priors.get(cat).is_none_or(|v| v.contains(&p));
+    let allows = |cat: &str, p: Placement| priors.allows(cat, p);
     let only = |cat: &str, p: Placement| priors.get(cat).is_some_and(|v| v.len() == 1 && v[0] == p);
     let n = objects.len();
     let mut assigned = vec![false; n];
@@ -870,7 +973,8 @@ mod tests {
         );
 
         // The library's priors win over a hint: a nightstand cannot hang on a wall.
-        let floor_only: PlacementPriors = [("nightstand".to_owned(), vec![Placement::Floor])].into();
+        let mut floor_only = PlacementPriors::new();
+        floor_only.add("nightstand", "cabinet", &[Placement::Floor]);
         let (mut objects, walls) = room();
         let notes = build_graph(&mut objects, &walls, 0.0, &floor_only, &[hint(1, Relation::Wall, None)]);
         assert_eq!(objects[0].relation, Relation::Floor);
@@ -907,5 +1011,60 @@ mod tests {
             "{notes:?}"
         );
         assert_ne!((objects[4].parent, objects[5].parent), (Some(6), Some(5)));
+    }
+
+    /// The built-in library's three lamps: one class, one placement each.
+    fn lamp_priors() -> PlacementPriors {
+        let mut priors = PlacementPriors::new();
+        priors.add("floor_lamp", "lamp", &[Placement::Floor]);
+        priors.add("table_lamp", "lamp", &[Placement::On]);
+        priors.add("pendant_lamp", "lamp", &[Placement::Ceiling]);
+        priors.add("nightstand", "cabinet", &[Placement::Floor]);
+        priors
+    }
+
+    #[test]
+    fn a_label_the_height_contradicts_takes_the_one_category_of_its_class_that_fits() {
+        let priors = lamp_priors();
+        let mut objects = vec![
+            // Called a floor lamp, but hanging 1.9–2.4 m up: the pendant lamp.
+            object(1, "floor_lamp", Vec3::new(0.0, 1.0, 2.15), Vec3::new(0.2, 0.2, 0.25)),
+            // A floor lamp that is one (0–1.6 m).
+            object(2, "floor_lamp", Vec3::new(1.0, 1.0, 0.8), Vec3::new(0.2, 0.2, 0.8)),
+            // Called a pendant lamp, standing on the floor 2 m under the ceiling: the floor lamp.
+            object(3, "pendant_lamp", Vec3::new(-1.0, 1.0, 0.75), Vec3::new(0.2, 0.2, 0.75)),
+            // A nightstand seen only above 1.7 m has no other category of its class to be.
+            object(4, "nightstand", Vec3::new(0.0, 0.0, 1.9), Vec3::new(0.25, 0.2, 0.2)),
+        ];
+        let notes = relabel_by_height(&mut objects, 0.0, &priors);
+        // Without a seen ceiling only the object hanging far above the floor is relabelled.
+        let categories = |o: &[ObservedObject]| o.iter().map(|o| o.category.clone()).collect::<Vec<_>>();
+        assert_eq!(
+            categories(&objects),
+            ["pendant_lamp", "floor_lamp", "pendant_lamp", "nightstand"]
+        );
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(
+            notes[0].starts_with("floor_lamp 1: relabelled pendant_lamp"),
+            "{notes:?}"
+        );
+        // With the ceiling seen at 2.7 m the standing "pendant lamp" is the floor lamp too.
+        let notes = relabel_by_height(&mut objects, 2.7, &priors);
+        assert_eq!(
+            categories(&objects),
+            ["pendant_lamp", "floor_lamp", "floor_lamp", "nightstand"]
+        );
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        // Two categories of the class that may hang: no guess between them.
+        let mut two = lamp_priors();
+        two.add("chandelier", "lamp", &[Placement::Ceiling]);
+        let mut hanging = vec![object(
+            1,
+            "floor_lamp",
+            Vec3::new(0.0, 1.0, 2.15),
+            Vec3::new(0.2, 0.2, 0.25),
+        )];
+        assert!(relabel_by_height(&mut hanging, 0.0, &two).is_empty());
+        assert_eq!(hanging[0].category, "floor_lamp");
     }
 }
