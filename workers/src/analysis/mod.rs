@@ -440,9 +440,9 @@ pub fn analyse(o: &Observation, priors: &PlacementPriors, seed: u64) -> Result<S
 /// support test: a depth model's few per cent at the ceiling's distance.
 const HANGS_TOP_M: f32 = 0.15;
 const HANGS_BOTTOM_M: f32 = 1.0;
-/// Where the ceiling is not in the picture (a camera looking down into the room): a bottom this
-/// far above the floor, which nothing standing on the floor shows unless something as tall hides
-/// all of it below.
+/// A bottom this far above the floor hangs whether the ceiling is seen or not (the guides'
+/// cameras look down into the room and seldom see it): nothing standing on the floor shows one
+/// unless something as tall hides all of it below.
 const HANGS_ALONE_M: f32 = 1.6;
 /// How near the floor the bottom of an object that stands must come, and how far below the
 /// ceiling its top must stay (metres).
@@ -532,7 +532,6 @@ fn check_depth(o: &Observation) -> Result<()> {
     Ok(())
 }
 
-/// Drops the 1 % extremes along each world axis (stray depth at silhouettes).
 /// Smallest gap in distance from the camera, in metres and as a share of the distance, that
 /// parts a mask's points from a surface further back.
 const SURFACE_GAP_M: f32 = 0.2;
@@ -573,6 +572,7 @@ fn one_surface(pts: Vec<Vec3>, eye: Vec3) -> Vec<Vec3> {
     by_range[..end].iter().map(|&(_, p)| p).collect()
 }
 
+/// Drops the 1 % extremes along each world axis (stray depth at silhouettes).
 fn trim_outliers(pts: &[Vec3]) -> Vec<Vec3> {
     if pts.len() < 50 {
         return pts.to_vec();
