@@ -410,8 +410,11 @@ mod tests {
                 }
             }
         }
+        // Pruned links are one-way, so a few nodes may be left only reachable from above, as in
+        // hnswlib; two threads insert in a different order each run: 1,490–1,500 of 1,500 reached
+        // over 41 runs (a bound of 1,495 failed one run in eight).
         let reached = seen.iter().filter(|&&s| s).count();
-        assert!(reached >= 1495, "{reached} of 1500 reachable");
+        assert!(reached >= 1485, "{reached} of 1500 reachable");
     }
 
     #[test]
