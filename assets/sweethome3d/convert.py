@@ -96,6 +96,20 @@ CATEGORIES = {
         cat("mirror", "wall_decor", "wall", scaling="SORTED_ANISOTROPIC", wall=True),
         cat("rug", "rug", "floor", scaling="SORTED_ANISOTROPIC"),
         cat("curtain", "curtain", "wall", scaling="SORTED_ANISOTROPIC", wall=True),
+        # Categories no built-in word names, of classes the rooms' plans hold (a photo frame is
+        # decor that stands on a foot, a bench a seat): the composer has to find them a place
+        # from their class and placement, as it would a user's.
+        cat("photo_frame", "decor", "on"),
+        cat("bowl", "tableware", "on|inside", scaling="RADIAL"),
+        cat("coffee_maker", "appliance", "on"),
+        cat("microwave", "appliance", "on"),
+        cat("desktop_computer", "electronics", "on"),
+        cat("printer", "electronics", "on"),
+        cat("stereo", "electronics", "on"),
+        cat("bench", "chair", "floor"),
+        cat("pouf", "chair", "floor", scaling="RADIAL"),
+        # Of a class no plan holds: composed only where a prompt names it.
+        cat("piano", "instrument", "floor"),
     ]
 }
 
@@ -104,7 +118,8 @@ CATEGORIES = {
 RULES = [
     # Look like one of the categories by name, but are not furniture of that kind.
     (r"pool table|football table|technical table|changing table|table tennis|cup cake|remote control"
-     r"|street lamp|outdoor lamp|camping lamp|wall lamp|\bframe\b|upper (shelves )?cabinet", None),
+     r"|street lamp|outdoor lamp|camping lamp|wall lamp|upper (shelves )?cabinet|abdominal bench", None),
+    (r"^frame\b|photo frame", "photo_frame"),
     (r"bedside|nightstand|night table", "nightstand"),
     (r"\b(tv|television) (cabinet|stand|unit)", "tv_stand"),
     (r"sofa bed|convertible sofa|\bsofa\b|couch", "sofa"),
@@ -131,6 +146,15 @@ RULES = [
     (r"^book$", "book"),
     (r"\bvase\b", "vase"),
     (r"\bmug\b|coffee cup|\bcup\b", "mug"),
+    (r"^bowl\b", "bowl"),
+    (r"coffee (maker|machine)", "coffee_maker"),
+    (r"microwave", "microwave"),
+    (r"\bimac\b|desktop computer", "desktop_computer"),
+    (r"printer", "printer"),
+    (r"^radio$|stereo", "stereo"),
+    (r"\bpiano\b(?! bench)", "piano"),
+    (r"\bbench\b", "bench"),
+    (r"^puff$|\bpouf", "pouf"),
     (r"\bframe\b|picture|painting|poster", "picture"),
     (r"mirror", "mirror"),
     (r"\brug\b|carpet|bathmat|doormat", "rug"),

@@ -1,5 +1,5 @@
 //! A library nobody on the project made (issue 16): the committed subset of Sweet Home 3D's
-//! furniture (`assets/sweethome3d/subset`, 24 OBJ models of 24 categories from Debian's
+//! furniture (`assets/sweethome3d/subset`, 32 OBJ models of 32 categories from Debian's
 //! `sweethome3d-furniture`) through the binary — ingest, index, eval — and the conversion script
 //! that made it, on a hand-made catalog with known answers.
 
@@ -31,7 +31,7 @@ fn the_sweet_home_subset_ingests_indexes_and_reconstructs() {
         catalog.as_os_str(),
     ]);
     let records = imaginarium_indexer::ingest::read_catalog(&catalog).unwrap();
-    assert_eq!(records.len(), 24, "every model of the subset ingests");
+    assert_eq!(records.len(), 32, "every model of the subset ingests");
     // The catalog says nothing about symmetry: the shape decides, and round things come out round.
     assert!(records.iter().all(|r| r.meta.symmetry.is_none()));
     let round: Vec<&str> = records

@@ -5,7 +5,7 @@
 #
 #   tests/scripts/index_memory.sh [--library DIR] [--copies "1 4"] [--bin target/release/imaginarium]
 #
-# The default library is the Sweet Home 3D subset in the repository (24 models); the full library
+# The default library is the Sweet Home 3D subset in the repository (32 models; 24 before session 32); the full library
 # (`python3 assets/sweethome3d/convert.py --fetch --out out/libraries/sweethome3d`) is what
 # docs/benchmarks.md reports. Work goes to out/index-memory/.
 set -euo pipefail

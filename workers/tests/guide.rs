@@ -514,3 +514,79 @@ fn rooms_are_cast_from_categories_no_builtin_word_names() {
         "{lamps_on_side_cabinets} lamps on side cabinets in 3 bedrooms"
     );
 }
+
+/// A library with pieces no part of any room's plan casts: its `bowl` (tableware, as mugs are)
+/// joins the rooms that plan a mug, now and then, on the surfaces mugs stand on there; its
+/// `trophy`, of a class no plan holds, only the rooms a prompt puts it in.
+#[test]
+fn pieces_no_plan_casts_join_the_rooms_with_a_part_like_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut source = builtin_library_renamed(tmp.path(), |asset| match asset["id"].as_str().unwrap() {
+        "mug_03" => asset["category"] = "bowl".into(),
+        "vase_03" => {
+            asset["category"] = "trophy".into();
+            asset["retrieval_class"] = "trophy".into();
+        }
+        _ => {}
+    });
+    // Where mugs go in each room's plan.
+    let rooms = [
+        ("a living room", &["coffee_table"][..]),
+        ("a dining room", &["dining_table"][..]),
+        ("an office", &["desk"][..]),
+        ("a kitchen", &["kitchen_cabinet", "round_table"][..]),
+    ];
+    let (mut with_a_bowl, mut composed) = (0, 0);
+    for seed in 0..6 {
+        let mut compose = |prompt: &str| {
+            source
+                .compose(&GuideRequest {
+                    prompt: prompt.into(),
+                    seed,
+                    size: 64,
+                    ..Default::default()
+                })
+                .unwrap()
+        };
+        for (prompt, surfaces) in rooms {
+            let layout = compose(prompt);
+            composed += 1;
+            let bowls: Vec<_> = layout.objects.iter().filter(|o| o.category == "bowl").collect();
+            assert!(bowls.len() <= 1, "seed {seed}, {prompt}: {bowls:?}");
+            for bowl in &bowls {
+                let parent = bowl
+                    .parent
+                    .as_deref()
+                    .and_then(|p| layout.objects.iter().find(|o| o.id == p));
+                let on = parent.map(|p| p.category.as_str());
+                assert!(
+                    bowl.relation == imaginarium_shared::layout::Relation::On
+                        && on.is_some_and(|c| surfaces.contains(&c)),
+                    "seed {seed}, {prompt}: a bowl on {on:?}"
+                );
+            }
+            with_a_bowl += bowls.len();
+            assert!(
+                layout.objects.iter().all(|o| o.category != "trophy"),
+                "seed {seed}, {prompt}"
+            );
+        }
+        let bedroom = compose("a bedroom");
+        assert!(
+            bedroom.objects.iter().all(|o| o.category != "bowl"),
+            "seed {seed}: a bowl in a bedroom, which plans no mug"
+        );
+        let asked = compose("a living room with a trophy");
+        assert_eq!(
+            asked.objects.iter().filter(|o| o.category == "trophy").count(),
+            1,
+            "seed {seed}: {:?}",
+            asked.objects
+        );
+    }
+    // Now and then: in some rooms that plan a mug, not in all.
+    assert!(
+        (3..composed - 3).contains(&with_a_bowl),
+        "a bowl in {with_a_bowl} of {composed} rooms"
+    );
+}

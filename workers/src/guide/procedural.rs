@@ -160,7 +160,14 @@ pub struct ProceduralGuide {
     vocabulary: Vocabulary,
     /// Which of the library's categories plays each part of a room's plan.
     casting: Casting,
+    /// The library's categories that play no part of any room's plan, in name order: each joins
+    /// the rooms with a part of its class and placement, by that part's rule.
+    extras: Vec<String>,
 }
+
+/// How often a room with a part like an extra category holds one: a user's library should show
+/// its pieces without each of them crowding every room.
+const EXTRA_CHANCE: f64 = 0.5;
 
 /// What a placement rule asks for: an asset of a category with its size, and the built-in
 /// category it plays in the room's plan (its `role`, what other rules name it by: a library's
@@ -230,6 +237,18 @@ impl ProceduralGuide {
         }
         let vocabulary = Vocabulary::for_records(&library.records);
         let casting = Casting::new(&library.records, &vocabulary);
+        let cast_somewhere: std::collections::BTreeSet<String> = RoomType::ALL
+            .iter()
+            .flat_map(|&room| {
+                let parts: Vec<&'static str> = room_plan(room).into_iter().map(|(part, _, _)| part).collect();
+                casting.cast(&parts).into_values()
+            })
+            .collect();
+        let extras = casting
+            .unnamed()
+            .filter(|c| !cast_somewhere.contains(*c))
+            .map(str::to_owned)
+            .collect();
         let ctx = GpuContext::new()?;
         let mut renderer = Renderer::new(&ctx);
         renderer.settings.background = [0.75, 0.78, 0.82];
@@ -240,6 +259,7 @@ impl ProceduralGuide {
             by_category,
             vocabulary,
             casting,
+            extras,
         })
     }
 
@@ -263,13 +283,28 @@ impl ProceduralGuide {
         // (role, the library's category playing it, count, rule): the plan speaks of built-in
         // categories, a library may call them otherwise.
         let parts = room_plan(room_type);
-        let cast = self
-            .casting
-            .cast(&parts.iter().map(|(role, _, _)| *role).collect::<Vec<_>>());
+        let roles: Vec<&'static str> = parts.iter().map(|(role, _, _)| *role).collect();
+        let cast = self.casting.cast(&roles);
         let mut plan: Vec<(String, String, usize, Rule)> = parts
-            .into_iter()
-            .filter_map(|(role, n, rule)| Some((role.to_owned(), cast.get(role)?.clone(), n, rule)))
+            .iter()
+            .filter_map(|&(role, n, rule)| Some((role.to_owned(), cast.get(role)?.clone(), n, rule)))
             .collect();
+        // The library's pieces no part casts: one of each, now and then, where the part of the
+        // room like it goes (drawn only for libraries that have such pieces, so the built-in
+        // library's rooms are what they were).
+        for extra in &self.extras {
+            let Some(part) = self.casting.part_like(extra, &roles) else {
+                continue;
+            };
+            // Asked for by the prompt: always, and as many as it says (below).
+            let asked = intent.objects.iter().any(|(c, _)| c == extra);
+            if asked || rng.random_bool(EXTRA_CHANCE) {
+                let rule = parts.iter().find(|(role, _, _)| *role == part).map(|p| p.2);
+                if let Some(rule) = rule {
+                    plan.push((part.to_owned(), extra.clone(), 1, rule));
+                }
+            }
+        }
         // Objects the prompt asks for that the room would not have: placed anywhere free when the
         // walls are taken rather than left out.
         let mut asked_outside_the_plan: Vec<&str> = Vec::new();

@@ -10,6 +10,12 @@
 //!    nightstands and a `clothes_closet` the wardrobe. Each such category plays one part of a
 //!    room, and none plays a part whose size is far from its own.
 //!
+//! A category that plays no part of any room (a library's `photo_frame`, `bench`, `stereo`) is
+//! still composed where it fits: [`Casting::part_like`] finds the part of a room's plan of its
+//! retrieval class and placement, whose rule it follows (a stereo stands on the TV stand as the
+//! television does, a bench around the dining table as the chairs do). A category of a class no
+//! plan holds (a `piano`) joins a room only when a prompt names it.
+//!
 //! The built-in parts' classes, placements and sizes come from the built-in library's own table
 //! and generators, so the casting follows them wherever they change.
 
@@ -172,6 +178,23 @@ impl Casting {
         }
         cast
     }
+
+    /// The library's categories that no built-in word names, in name order.
+    pub fn unnamed(&self) -> impl Iterator<Item = &str> {
+        self.unnamed.keys().map(String::as_str)
+    }
+
+    /// The first of `parts` of the retrieval class and placement of the library's `category` (one
+    /// no built-in word names): the part whose rule places it in a room of those parts.
+    pub fn part_like(&self, category: &str, parts: &[&'static str]) -> Option<&'static str> {
+        let profile = self.unnamed.get(category)?;
+        let profiles = builtin_profiles();
+        parts.iter().copied().find(|part| {
+            profiles
+                .get(part)
+                .is_some_and(|p| p.class == profile.class && p.placement == profile.placement)
+        })
+    }
 }
 
 #[cfg(test)]
@@ -235,6 +258,39 @@ mod tests {
         let cast = casting.cast(&["nightstand", "wardrobe"]);
         assert_eq!(cast.get("nightstand").map(String::as_str), Some("side_cabinet"));
         assert_eq!(cast.get("wardrobe"), None);
+    }
+
+    #[test]
+    fn a_category_that_plays_no_part_follows_the_part_of_its_class_and_placement() {
+        let records = vec![
+            record("a", "mug", "tableware", Placement::On, [0.1, 0.1, 0.1]),
+            record("b", "bowl", "tableware", Placement::On, [0.3, 0.3, 0.12]),
+            // Not the only chair: a class of one category is a word for it (it would play the
+            // dining chairs).
+            record("c", "bench", "chair", Placement::Floor, [1.2, 0.4, 0.45]),
+            record("g", "dining_chair", "chair", Placement::Floor, [0.45, 0.5, 0.9]),
+            record("h", "armchair", "chair", Placement::Floor, [0.8, 0.8, 0.9]),
+            record("d", "stereo", "electronics", Placement::On, [0.5, 0.2, 0.2]),
+            record("e", "piano", "instrument", Placement::Floor, [1.4, 0.55, 1.3]),
+            // Decor, but hung: no plan hangs decor.
+            record("f", "wall_clock", "decor", Placement::Wall, [0.3, 0.1, 0.3]),
+        ];
+        let casting = Casting::new(&records, &Vocabulary::for_records(&records));
+        let unnamed: Vec<&str> = casting.unnamed().collect();
+        assert_eq!(unnamed, ["bench", "bowl", "piano", "stereo", "wall_clock"]);
+        let dining = ["dining_table", "dining_chair", "tv_stand", "vase", "mug"];
+        assert_eq!(casting.part_like("bowl", &dining), Some("mug"));
+        assert_eq!(casting.part_like("bench", &dining), Some("dining_chair"));
+        let living = ["sofa", "armchair", "television", "vase"];
+        assert_eq!(casting.part_like("bench", &living), Some("armchair"));
+        assert_eq!(casting.part_like("stereo", &living), Some("television"));
+        assert_eq!(casting.part_like("bowl", &living), None);
+        for room in [&dining[..], &living[..]] {
+            assert_eq!(casting.part_like("piano", room), None);
+            assert_eq!(casting.part_like("wall_clock", room), None);
+        }
+        // A named category is no extra: it plays its own part.
+        assert_eq!(casting.part_like("mug", &dining), None);
     }
 
     #[test]
