@@ -121,10 +121,13 @@ fn asset_cameras(mesh: &Mesh, framing: &Framing, views: &[View]) -> Vec<ViewCame
         .collect()
 }
 
-/// Pixels an index build renders in one atlas pass (32 views of 224²). An asset's views travel to
-/// the features a pass at a time, so the atlas, its read-back and the views waiting for their
-/// features stay near 100 MB whatever the number of views (all 182 in one pass: about 600 MB).
-const PIXELS_PER_PASS: usize = 32 * 224 * 224;
+/// Pixels an index build renders in one atlas pass (8 views of 224², 24 of 128²). An asset's views
+/// travel to the features a pass at a time, so the atlas, its read-back and the views waiting for
+/// their features stay small whatever the number of views; and llvmpipe bins the triangles of
+/// every view of a pass at once, so a heavy mesh's pass costs memory by views × triangles: on
+/// Sweet Home 3D's models, 32 views of 224² a pass peaked at 725–794 MB, 16 at 491, 8 at 420, at
+/// the same speed (docs/benchmarks.md, "Session 32").
+const PIXELS_PER_PASS: usize = 8 * 224 * 224;
 
 /// `views` cut into passes: each run of one view set (one image size) into passes of at most
 /// [`PIXELS_PER_PASS`], as even as they can be (so that a set's passes fit the atlas its first
@@ -590,10 +593,12 @@ mod tests {
     fn views_are_cut_into_even_passes_of_one_size_within_the_pass_pixels() {
         let views = all_views();
         let cut = |f: Framing, views: &[View]| passes(views, &f).iter().map(Range::len).collect::<Vec<_>>();
-        // 224² everywhere: 32 views a pass, never mixing the 20 retrieval views with templates.
-        assert_eq!(cut(framing(224, 224), &views), [20, 27, 27, 27, 27, 27, 27]);
-        // 128² templates: 98 fit the pixels of a pass, so two even passes of 81.
-        assert_eq!(cut(framing(224, 128), &views), [20, 81, 81]);
+        // 224² everywhere: 8 views a pass, never mixing the 20 retrieval views with templates.
+        let mut all_224 = vec![7, 7, 6];
+        all_224.extend([8; 20].into_iter().chain([2]));
+        assert_eq!(cut(framing(224, 224), &views), all_224);
+        // 128² templates: 24 fit the pixels of a pass, so seven passes, as even as the count allows.
+        assert_eq!(cut(framing(224, 128), &views), [7, 7, 6, 24, 24, 24, 24, 24, 24, 18]);
         assert_eq!(cut(framing(224, 128), &views[..5]), [5]);
         assert_eq!(cut(framing(224, 128), &[]), [0], "no views is still one (empty) pass");
         let ranges = passes(&views, &framing(224, 128));

@@ -15,8 +15,8 @@ pub const MANIFEST_FILE: &str = "manifest.json";
 pub const MANIFEST_VERSION: u32 = 1;
 /// Bump when the renderer's output changes (shading, framing rule, how views share an atlas), to
 /// invalidate templates. v2: an index draws 32 views to a pass, not all 182; float rounding of the
-/// tile offsets moves a few edge pixels.
-pub const RENDERER_VERSION: &str = "atlas-lambert-v2";
+/// tile offsets moves a few edge pixels. v3: 8 views of 224² (24 of 128²) a pass, for the same reason.
+pub const RENDERER_VERSION: &str = "atlas-lambert-v3";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
