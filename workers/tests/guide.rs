@@ -106,22 +106,8 @@ fn composed_rooms_are_valid_and_deterministic() {
             );
         }
     }
-    let a = source
-        .compose(&GuideRequest {
-            prompt: "a bedroom".into(),
-            seed: 1,
-            size: 64,
-            ..Default::default()
-        })
-        .unwrap();
-    let b = source
-        .compose(&GuideRequest {
-            prompt: "a bedroom".into(),
-            seed: 2,
-            size: 64,
-            ..Default::default()
-        })
-        .unwrap();
+    let a = composed(&mut source, "a bedroom", 1);
+    let b = composed(&mut source, "a bedroom", 2);
     assert_ne!(
         serde_json::to_string(&a.objects).unwrap(),
         serde_json::to_string(&b.objects).unwrap()
@@ -359,6 +345,31 @@ fn builtin_library_renamed(dir: &std::path::Path, edit: impl Fn(&mut serde_json:
     ProceduralGuide::new(&catalog).unwrap()
 }
 
+/// The layout `source` composes for `prompt` and `seed`, at the small size these tests render.
+fn composed(source: &mut ProceduralGuide, prompt: &str, seed: u64) -> imaginarium_shared::layout::Layout {
+    source
+        .compose(&GuideRequest {
+            prompt: prompt.into(),
+            seed,
+            size: 64,
+            ..Default::default()
+        })
+        .unwrap()
+}
+
+/// The category of the object `o` stands on or in, if any.
+fn parent_category(
+    layout: &imaginarium_shared::layout::Layout,
+    o: &imaginarium_shared::layout::PlacedObject,
+) -> Option<String> {
+    let parent = o.parent.as_deref()?;
+    layout
+        .objects
+        .iter()
+        .find(|p| p.id == parent)
+        .map(|p| p.category.clone())
+}
+
 /// A library whose category names are not the built-in ones: the prompt is read in its words
 /// (its `chair` is a chair, its alias `workbench` a desk), and a desk named in a bedroom prompt
 /// stands against a wall, as desks do in the rooms that plan one, where a wall is free.
@@ -372,14 +383,11 @@ fn prompts_are_read_in_the_librarys_own_words() {
     });
     let mut against_a_wall = 0;
     for seed in 0..4 {
-        let layout = source
-            .compose(&GuideRequest {
-                prompt: "a bedroom with a bed, a wardrobe, a workbench and two chairs".into(),
-                seed,
-                size: 64,
-                ..Default::default()
-            })
-            .unwrap();
+        let layout = composed(
+            &mut source,
+            "a bedroom with a bed, a wardrobe, a workbench and two chairs",
+            seed,
+        );
         let of = |category: &str| layout.objects.iter().filter(|o| o.category == category).count();
         assert_eq!(of("chair"), 2, "seed {seed}: {:?}", layout.objects);
         assert_eq!(of("desk"), 1, "seed {seed}");
@@ -406,37 +414,18 @@ fn room_plans_are_composed_from_a_librarys_own_categories() {
     });
     let (mut lamps_on_bedside_tables, mut books_in_bookcases) = (0, 0);
     for seed in 0..3 {
-        let compose = |source: &mut ProceduralGuide, prompt: &str| {
-            source
-                .compose(&GuideRequest {
-                    prompt: prompt.into(),
-                    seed,
-                    size: 64,
-                    ..Default::default()
-                })
-                .unwrap()
-        };
-        let bedroom = compose(&mut source, "a bedroom");
+        let bedroom = composed(&mut source, "a bedroom", seed);
         let of = |layout: &imaginarium_shared::layout::Layout, c: &str| {
             layout.objects.iter().filter(|o| o.category == c).count()
         };
         assert!(of(&bedroom, "bedside_table") >= 1, "seed {seed}: {:?}", bedroom.objects);
         assert_eq!(of(&bedroom, "nightstand"), 0);
-        let parent_category = |layout: &imaginarium_shared::layout::Layout,
-                               o: &imaginarium_shared::layout::PlacedObject| {
-            let parent = o.parent.as_deref()?;
-            layout
-                .objects
-                .iter()
-                .find(|p| p.id == parent)
-                .map(|p| p.category.clone())
-        };
         lamps_on_bedside_tables += bedroom
             .objects
             .iter()
             .filter(|o| o.category == "table_lamp" && parent_category(&bedroom, o).as_deref() == Some("bedside_table"))
             .count();
-        let office = compose(&mut source, "an office");
+        let office = composed(&mut source, "an office", seed);
         assert!(of(&office, "bookcase") >= 1, "seed {seed}: {:?}", office.objects);
         books_in_bookcases += office
             .objects
@@ -476,14 +465,7 @@ fn rooms_are_cast_from_categories_no_builtin_word_names() {
     });
     let (mut lamps_on_side_cabinets, mut closets_against_a_wall) = (0, 0);
     for seed in 0..3 {
-        let bedroom = source
-            .compose(&GuideRequest {
-                prompt: "a bedroom with a bed".into(),
-                seed,
-                size: 64,
-                ..Default::default()
-            })
-            .unwrap();
+        let bedroom = composed(&mut source, "a bedroom with a bed", seed);
         let of = |c: &str| bedroom.objects.iter().filter(|o| o.category == c).count();
         assert_eq!(of("king_bed"), 1, "seed {seed}: {:?}", bedroom.objects);
         assert!(of("side_cabinet") >= 1, "seed {seed}: {:?}", bedroom.objects);
@@ -536,32 +518,18 @@ fn pieces_no_plan_casts_join_the_rooms_with_a_part_like_them() {
         ("an office", &["desk"][..]),
         ("a kitchen", &["kitchen_cabinet", "round_table"][..]),
     ];
-    let (mut with_a_bowl, mut composed) = (0, 0);
+    let (mut with_a_bowl, mut rooms_with_a_mug) = (0, 0);
     for seed in 0..6 {
-        let mut compose = |prompt: &str| {
-            source
-                .compose(&GuideRequest {
-                    prompt: prompt.into(),
-                    seed,
-                    size: 64,
-                    ..Default::default()
-                })
-                .unwrap()
-        };
         for (prompt, surfaces) in rooms {
-            let layout = compose(prompt);
-            composed += 1;
+            let layout = composed(&mut source, prompt, seed);
+            rooms_with_a_mug += 1;
             let bowls: Vec<_> = layout.objects.iter().filter(|o| o.category == "bowl").collect();
             assert!(bowls.len() <= 1, "seed {seed}, {prompt}: {bowls:?}");
             for bowl in &bowls {
-                let parent = bowl
-                    .parent
-                    .as_deref()
-                    .and_then(|p| layout.objects.iter().find(|o| o.id == p));
-                let on = parent.map(|p| p.category.as_str());
+                let on = parent_category(&layout, bowl);
                 assert!(
                     bowl.relation == imaginarium_shared::layout::Relation::On
-                        && on.is_some_and(|c| surfaces.contains(&c)),
+                        && on.as_deref().is_some_and(|c| surfaces.contains(&c)),
                     "seed {seed}, {prompt}: a bowl on {on:?}"
                 );
             }
@@ -571,12 +539,12 @@ fn pieces_no_plan_casts_join_the_rooms_with_a_part_like_them() {
                 "seed {seed}, {prompt}"
             );
         }
-        let bedroom = compose("a bedroom");
+        let bedroom = composed(&mut source, "a bedroom", seed);
         assert!(
             bedroom.objects.iter().all(|o| o.category != "bowl"),
             "seed {seed}: a bowl in a bedroom, which plans no mug"
         );
-        let asked = compose("a living room with a trophy");
+        let asked = composed(&mut source, "a living room with a trophy", seed);
         assert_eq!(
             asked.objects.iter().filter(|o| o.category == "trophy").count(),
             1,
@@ -586,7 +554,7 @@ fn pieces_no_plan_casts_join_the_rooms_with_a_part_like_them() {
     }
     // Now and then: in some rooms that plan a mug, not in all.
     assert!(
-        (3..composed - 3).contains(&with_a_bowl),
-        "a bowl in {with_a_bowl} of {composed} rooms"
+        (3..rooms_with_a_mug - 3).contains(&with_a_bowl),
+        "a bowl in {with_a_bowl} of {rooms_with_a_mug} rooms"
     );
 }

@@ -293,16 +293,14 @@ impl ProceduralGuide {
         // room like it goes (drawn only for libraries that have such pieces, so the built-in
         // library's rooms are what they were).
         for extra in &self.extras {
-            let Some(part) = self.casting.part_like(extra, &roles) else {
+            let like = self.casting.part_like(extra, &roles);
+            let Some(&(part, _, rule)) = parts.iter().find(|(role, _, _)| Some(*role) == like) else {
                 continue;
             };
             // Asked for by the prompt: always, and as many as it says (below).
             let asked = intent.objects.iter().any(|(c, _)| c == extra);
             if asked || rng.random_bool(EXTRA_CHANCE) {
-                let rule = parts.iter().find(|(role, _, _)| *role == part).map(|p| p.2);
-                if let Some(rule) = rule {
-                    plan.push((part.to_owned(), extra.clone(), 1, rule));
-                }
+                plan.push((part.to_owned(), extra.clone(), 1, rule));
             }
         }
         // Objects the prompt asks for that the room would not have: placed anywhere free when the
