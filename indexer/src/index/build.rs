@@ -60,6 +60,22 @@ impl Default for IndexOptions {
     }
 }
 
+impl IndexOptions {
+    /// The options `manifest`'s index was built with, so that bringing it up to date (a newer
+    /// renderer, changed assets) keeps its extractor, framing, graph and triangle budget.
+    pub fn of_manifest(manifest: &Manifest) -> IndexOptions {
+        IndexOptions {
+            extractor: manifest.extractor_spec.clone(),
+            framing: manifest.framing,
+            ann: manifest.ann,
+            shard: manifest.shard.map(|[index, count]| Shard { index, count }),
+            force: false,
+            triangle_budget: manifest.triangle_budget,
+            template_size: Some(manifest.framing.size_of(ViewSet::Pose162)),
+        }
+    }
+}
+
 /// One asset that could not be indexed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct IndexFailure {

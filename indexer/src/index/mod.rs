@@ -16,7 +16,7 @@ use std::str::FromStr;
 
 pub use build::{IndexFailure, IndexOptions, IndexReport, build_index, render_asset, view_features};
 pub use checkpoint::PARTIAL_DIR;
-pub use manifest::Manifest;
+pub use manifest::{Manifest, RENDERER_VERSION};
 pub use merge::merge_shards;
 pub use reader::{AssetHit, AssetIndex};
 

@@ -2,7 +2,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use imaginarium_indexer::index::{IndexOptions, build_index};
+use imaginarium_indexer::index::{IndexOptions, Manifest, RENDERER_VERSION, build_index};
 use imaginarium_indexer::render::{GpuContext, Renderer};
 use imaginarium_shared::timings::Stage;
 use imaginarium_workers::evaluate::harness::{
@@ -64,17 +64,31 @@ pub struct Args {
     backends: super::perception_args::PerceptionArgs,
 }
 
-/// The catalog's index, built on first use.
+/// The catalog's index, built on first use, and rendered again (with the settings it was built
+/// with) where a newer renderer than its own would draw the guides' assets.
 pub fn ensure_index(catalog: &Path, index: &Path) -> anyhow::Result<()> {
-    if index.join("manifest.json").is_file() {
-        return Ok(());
-    }
-    eprintln!(
-        "building the index of {} in {} (once)",
-        catalog.display(),
-        index.display()
-    );
-    let report = build_index(catalog, index, &IndexOptions::default(), &|_, _| {})?;
+    let options = match Manifest::read(index) {
+        Ok(Some(manifest)) if manifest.renderer == RENDERER_VERSION => return Ok(()),
+        Ok(Some(manifest)) => {
+            eprintln!(
+                "the index in {} was rendered by {}; rendering it again with {} (once)",
+                index.display(),
+                manifest.renderer,
+                RENDERER_VERSION
+            );
+            IndexOptions::of_manifest(&manifest)
+        }
+        // No index, or a manifest this version cannot read: built afresh.
+        Ok(None) | Err(_) => {
+            eprintln!(
+                "building the index of {} in {} (once)",
+                catalog.display(),
+                index.display()
+            );
+            IndexOptions::default()
+        }
+    };
+    let report = build_index(catalog, index, &options, &|_, _| {})?;
     eprintln!("indexed {} assets in {:.1} s", report.indexed, report.total_s);
     Ok(())
 }
