@@ -6,7 +6,11 @@
 //! touching nothing else: the best `k` are kept by a running selection ([`TopK`]) that rejects
 //! almost every row with one comparison, instead of a hit per row collected and partially sorted
 //! (a buffer the size of the library, page-faulted in for every query). Scoring four rows at once
-//! against one query load, as BLAS kernels do, was measured slower here (docs/benchmarks.md).
+//! against one query load, as BLAS kernels do, was measured slower here (docs/benchmarks.md); a
+//! batch of queries is a matrix product, where BLAS's tiling does pay.
+
+use ndarray::linalg::general_mat_mul;
+use ndarray::{Array2, ArrayView2, s};
 
 use super::Hit;
 
@@ -54,20 +58,41 @@ impl FlatVectors {
         top.into_sorted()
     }
 
-    /// [`FlatVectors::exact_search`] over the whole set for many queries at once: the rows are
-    /// walked in blocks that stay in cache while every query is scored against them, so the
-    /// vectors are read from memory once per batch instead of once per query. The answers are
-    /// exactly those of one query at a time.
+    /// [`FlatVectors::exact_search`] over the whole set for many queries at once, as blocks of
+    /// queries against blocks of rows in one matrix product each (ndarray's, which is
+    /// matrixmultiply's packed SIMD sgemm on one thread): the vectors are read once per block of
+    /// queries instead of once per query, and every load feeds many multiply-adds. `queries` has
+    /// the vectors' dimension. The hits are one query at a time's up to rounding: the product sums
+    /// in its own order, so a similarity may differ in its last bits and two rows tied to those
+    /// bits may swap.
     pub fn exact_search_batch(&self, queries: &FlatVectors, k: usize) -> Vec<Vec<Hit>> {
-        // 256 rows of 384 floats: 384 KiB, within a core's L2.
-        const BLOCK_BYTES: usize = 384 << 10;
-        let n = self.len();
-        let block = (BLOCK_BYTES / (4 * self.dim.max(1))).clamp(1, n.max(1));
+        // 64 queries × 2048 rows of scores: 512 KiB, written and read back while in cache.
+        const QUERY_BLOCK: usize = 64;
+        const ROW_BLOCK: usize = 2048;
+        let (n, dim) = (self.len(), self.dim);
         let mut best: Vec<TopK> = (0..queries.len()).map(|_| TopK::new(k)).collect();
-        for start in (0..n).step_by(block) {
-            let rows = start..(start + block).min(n);
-            for (q, top) in best.iter_mut().enumerate() {
-                self.score_rows(rows.clone(), queries.row(q), top);
+        if n == 0 || dim == 0 || queries.dim != dim {
+            return best.into_iter().map(TopK::into_sorted).collect();
+        }
+        let mut scores = Array2::<f32>::zeros((QUERY_BLOCK.min(queries.len()), ROW_BLOCK.min(n)));
+        for (block, tops) in best.chunks_mut(QUERY_BLOCK).enumerate() {
+            let first = block * QUERY_BLOCK;
+            let query_rows = &queries.data[first * dim..(first + tops.len()) * dim];
+            let q = ArrayView2::from_shape((tops.len(), dim), query_rows).expect("a whole number of query rows");
+            for start in (0..n).step_by(ROW_BLOCK) {
+                let end = (start + ROW_BLOCK).min(n);
+                let r = ArrayView2::from_shape((end - start, dim), &self.data[start * dim..end * dim])
+                    .expect("a whole number of stored rows");
+                let mut s = scores.slice_mut(s![..tops.len(), ..end - start]);
+                general_mat_mul(1.0, &q, &r.t(), 0.0, &mut s);
+                for (top, sims) in tops.iter_mut().zip(s.rows()) {
+                    for (i, &similarity) in sims.iter().enumerate() {
+                        top.offer(Hit {
+                            row: start + i,
+                            similarity,
+                        });
+                    }
+                }
             }
         }
         best.into_iter().map(TopK::into_sorted).collect()
@@ -247,13 +272,19 @@ mod tests {
     #[test]
     fn batched_exact_search_answers_as_one_query_at_a_time() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let rows: Vec<Vec<f32>> = (0..3000).map(|_| unit(&mut rng, 48)).collect();
+        // Past one block of rows and one of queries, with ragged last blocks of both.
+        let rows: Vec<Vec<f32>> = (0..5000).map(|_| unit(&mut rng, 48)).collect();
         let flat = FlatVectors::from_rows(&rows);
-        let queries = FlatVectors::from_rows(&(0..17).map(|_| unit(&mut rng, 48)).collect::<Vec<_>>());
+        let queries = FlatVectors::from_rows(&(0..70).map(|_| unit(&mut rng, 48)).collect::<Vec<_>>());
         let batch = flat.exact_search_batch(&queries, 10);
-        assert_eq!(batch.len(), 17);
+        assert_eq!(batch.len(), 70);
         for (q, hits) in batch.iter().enumerate() {
-            assert_eq!(hits, &flat.exact_search(queries.row(q), 10, None));
+            let one = flat.exact_search(queries.row(q), 10, None);
+            let rows = |h: &[Hit]| h.iter().map(|h| h.row).collect::<Vec<_>>();
+            assert_eq!(rows(hits), rows(&one), "query {q}");
+            for (b, o) in hits.iter().zip(&one) {
+                assert!((b.similarity - o.similarity).abs() < 1e-5, "query {q}: {b:?} vs {o:?}");
+            }
             assert!(hits.windows(2).all(|w| w[0].similarity >= w[1].similarity));
         }
         assert!(
@@ -262,5 +293,6 @@ mod tests {
                 .iter()
                 .all(Vec::is_empty)
         );
+        assert!(flat.exact_search_batch(&queries, 0).iter().all(Vec::is_empty));
     }
 }

@@ -168,7 +168,7 @@ fn hnsw_curve(
         "  exact search, all {} queries in one batch: {batch_qps:.1} queries/s ({})",
         queries.len(),
         if batch_agrees {
-            "the same answers"
+            "the same answers, to rounding"
         } else {
             "ANSWERS DIFFER"
         }
@@ -234,7 +234,8 @@ struct ExactPass {
     answers: Vec<Vec<imaginarium_indexer::ann::Hit>>,
     one_qps: f64,
     batch_qps: f64,
-    /// Whether the batch answered exactly as one query at a time.
+    /// Whether the batch answered as one query at a time: at every rank of every query, a
+    /// similarity equal to rounding (a row tied to rounding may stand in for another).
     batch_agrees: bool,
 }
 
@@ -248,7 +249,13 @@ fn exact_pass(vectors: &FlatVectors, queries: &FlatVectors) -> ExactPass {
     let batched = vectors.exact_search_batch(queries, 10);
     let batch_qps = queries.len() as f64 / t.elapsed().as_secs_f64();
     ExactPass {
-        batch_agrees: batched == answers,
+        batch_agrees: batched.len() == answers.len()
+            && batched.iter().zip(&answers).all(|(b, a)| {
+                b.len() == a.len()
+                    && b.iter()
+                        .zip(a)
+                        .all(|(b, a)| (b.similarity - a.similarity).abs() <= 1e-5)
+            }),
         answers,
         one_qps,
         batch_qps,
