@@ -520,6 +520,65 @@ fn unannotated_assets_get_a_scaling_strategy_from_their_shape() {
     );
 }
 
+#[test]
+fn unannotated_assets_are_placed_by_their_geometry_and_stated_placements_win() {
+    let tmp = tempfile::tempdir().unwrap();
+    let lib = tmp.path().join("lib");
+    let bare = |id: &str, extra: &str, obj: &str| {
+        write(&lib.join(id).join("m.obj"), obj);
+        write(
+            &lib.join(id).join("asset.json"),
+            &format!(r#"{{"id":"{id}","model":"m.obj","category":"{id}","retrieval_class":"{id}"{extra}}}"#),
+        );
+    };
+    bare("picture", r#","size_m":[0.6,0.03,0.4]"#, &cube_obj());
+    bare("vase", r#","size_m":[0.15,0.15,0.25]"#, &cube_obj());
+    bare("cabinet", r#","size_m":[0.8,0.5,0.9]"#, &cube_obj());
+    // A shade 0.4 m wide under a 1 cm cord, 0.8 m in all (Z up, metres).
+    let pendant = boxes_obj(&[
+        ([-0.2, -0.2, 0.0], [0.2, 0.2, 0.25]),
+        ([-0.005, -0.005, 0.25], [0.005, 0.005, 0.8]),
+    ]);
+    bare("pendant", r#","up_axis":"z","front_axis":"-y""#, &pendant);
+    bare(
+        "floor_vase",
+        r#","size_m":[0.15,0.15,0.25],"placement":["floor"]"#,
+        &cube_obj(),
+    );
+    let cat = tmp.path().join("cat");
+    let report = ingest(&lib, &cat, &IngestOptions::default()).unwrap();
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let records = read_catalog(&cat).unwrap();
+    let of = |id: &str| records.iter().find(|r| r.meta.id == id).unwrap();
+    for (id, placement) in [
+        ("picture", vec![Placement::Wall]),
+        ("vase", vec![Placement::On, Placement::Inside]),
+        ("cabinet", vec![Placement::Floor]),
+        ("pendant", vec![Placement::Ceiling]),
+    ] {
+        let r = of(id);
+        assert!(r.meta.placement.is_empty(), "{id}");
+        assert_eq!(r.inferred_placement, placement, "{id}");
+        assert_eq!(r.placement(), placement.as_slice(), "{id}");
+        let said = placement.iter().map(|p| p.name()).collect::<Vec<_>>().join(", ");
+        assert!(
+            report.inferred.iter().any(|n| n.asset.as_deref() == Some(id)
+                && n.reason.contains(&format!("placement {said} read from the geometry"))),
+            "{id}: {:#?}",
+            report.inferred
+        );
+    }
+    let stated = of("floor_vase");
+    assert!(stated.inferred_placement.is_empty());
+    assert_eq!(stated.placement(), [Placement::Floor]);
+    assert!(
+        !report
+            .inferred
+            .iter()
+            .any(|n| n.asset.as_deref() == Some("floor_vase") && n.reason.contains("placement"))
+    );
+}
+
 /// An `asset.json` of `id`, `model` and `category` is enough: a silent asset takes the retrieval
 /// class other assets of its category name, else its category, and the report says which; our
 /// catalog CSV may leave the column out.

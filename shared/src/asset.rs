@@ -246,6 +246,19 @@ pub enum Placement {
     Inside,
 }
 
+impl Placement {
+    /// The name asset.json uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Placement::Floor => "floor",
+            Placement::Wall => "wall",
+            Placement::Ceiling => "ceiling",
+            Placement::On => "on",
+            Placement::Inside => "inside",
+        }
+    }
+}
+
 impl FromStr for Placement {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
@@ -331,7 +344,9 @@ pub struct AssetMeta {
     /// it from the shape and its colours (the catalog's `inferred_symmetry`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub symmetry: Option<Symmetry>,
-    #[serde(default = "default_placement")]
+    /// Where the asset may go; left out or empty, ingestion reads it from the geometry (the
+    /// catalog's `inferred_placement`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub placement: Vec<Placement>,
     #[serde(default)]
     pub align_to_wall: bool,
@@ -358,9 +373,6 @@ fn default_up() -> Axis {
 fn default_front() -> Axis {
     Axis::PosZ
 }
-fn default_placement() -> Vec<Placement> {
-    vec![Placement::Floor]
-}
 
 impl AssetMeta {
     /// Checks what serde cannot: id alphabet, sizes, axes and subspaces (and that ingestion gave a
@@ -385,9 +397,6 @@ impl AssetMeta {
             ));
         }
         canonical_rotation(self.up_axis, self.front_axis)?;
-        if self.placement.is_empty() {
-            return Err(Error::invalid("placement", "at least one placement is needed"));
-        }
         for s in &self.subspaces {
             if s.center.iter().chain(&s.size).any(|v| !v.is_finite()) || s.size.iter().any(|v| *v <= 0.0) {
                 return Err(Error::invalid(
@@ -420,12 +429,27 @@ pub struct AssetRecord {
     pub inferred_surfaces: Vec<SupportSurface>,
     /// The scaling strategy ingestion read from the shape, where the metadata is silent.
     pub inferred_scaling: Option<ScalingStrategy>,
+    /// The placements ingestion read from the geometry, where the metadata is silent (empty where
+    /// it speaks, and in catalogs written before ingestion read them).
+    pub inferred_placement: Vec<Placement>,
 }
 
 impl AssetRecord {
     /// The asset's symmetry about up: the metadata's where it speaks, else the inferred one.
     pub fn symmetry(&self) -> Symmetry {
         self.meta.symmetry.or(self.inferred_symmetry).unwrap_or_default()
+    }
+
+    /// Where the asset may go: the metadata's where it speaks, else the placements read from the
+    /// geometry, else the floor.
+    pub fn placement(&self) -> &[Placement] {
+        if !self.meta.placement.is_empty() {
+            &self.meta.placement
+        } else if !self.inferred_placement.is_empty() {
+            &self.inferred_placement
+        } else {
+            &[Placement::Floor]
+        }
     }
 
     /// How the asset may be resized: the metadata's where it speaks, else the inferred one, else
@@ -552,6 +576,45 @@ mod tests {
             serde_json::from_str(r#"{ "id": "a", "model": "m.glb", "category": "c", "retrieval_class": "r" }"#)
                 .unwrap();
         assert_eq!(meta.scaling_strategy, None);
+    }
+
+    #[test]
+    fn a_silent_placement_is_empty_and_the_record_falls_back_to_what_was_read() {
+        let silent: AssetMeta =
+            serde_json::from_str(r#"{ "id": "a", "model": "m.glb", "category": "vase", "retrieval_class": "decor" }"#)
+                .unwrap();
+        assert!(silent.placement.is_empty());
+        silent.validate().unwrap();
+        // Not written back: the sidecar stays silent.
+        assert!(!serde_json::to_string(&silent).unwrap().contains("placement"));
+        let mut record = AssetRecord {
+            meta: silent,
+            mesh_path: String::new(),
+            source_model: String::new(),
+            triangle_count: 0,
+            vertex_count: 0,
+            extent_m: [0.2, 0.2, 0.3],
+            content_hash: String::new(),
+            inferred_symmetry: None,
+            inferred_surfaces: Vec::new(),
+            inferred_scaling: None,
+            inferred_placement: Vec::new(),
+        };
+        assert_eq!(record.placement(), [Placement::Floor]);
+        record.inferred_placement = vec![Placement::On, Placement::Inside];
+        assert_eq!(record.placement(), [Placement::On, Placement::Inside]);
+        // The metadata wins.
+        record.meta.placement = vec![Placement::Floor];
+        assert_eq!(record.placement(), [Placement::Floor]);
+        for p in [
+            Placement::Floor,
+            Placement::Wall,
+            Placement::Ceiling,
+            Placement::On,
+            Placement::Inside,
+        ] {
+            assert_eq!(p.name().parse::<Placement>().unwrap(), p);
+        }
     }
 
     #[test]

@@ -87,6 +87,12 @@ pub fn assets_schema() -> SchemaRef {
         // JSON list of `SupportSurface`; null in catalogs written before ingestion read them.
         Field::new("inferred_surfaces_json", DataType::Utf8, true),
         Field::new("inferred_scaling", DataType::Utf8, true),
+        // Empty where the metadata names placements; absent in catalogs written before.
+        Field::new(
+            "inferred_placement",
+            DataType::List(Arc::new(Field::new("item", DataType::Utf8, true))),
+            true,
+        ),
     ]))
 }
 
@@ -128,19 +134,19 @@ fn vec3s(values: impl Iterator<Item = Option<[f32; 3]>>) -> ArrayRef {
     Arc::new(b.finish())
 }
 
-pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
-    let mut placement = ListBuilder::new(StringBuilder::new());
-    for r in rows {
-        for p in &r.meta.placement {
-            placement.values().append_value(
-                serde_json::to_value(p)
-                    .ok()
-                    .and_then(|v| v.as_str().map(str::to_owned))
-                    .unwrap_or_default(),
-            );
+/// A list column of placements, one list a row.
+fn placement_lists<'a>(lists: impl Iterator<Item = &'a [Placement]>) -> ArrayRef {
+    let mut column = ListBuilder::new(StringBuilder::new());
+    for list in lists {
+        for p in list {
+            column.values().append_value(p.name());
         }
-        placement.append(true);
+        column.append(true);
     }
+    Arc::new(column.finish())
+}
+
+pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
     let subspaces: Vec<String> = rows
         .iter()
         .map(|r| serde_json::to_string(&r.meta.subspaces))
@@ -178,7 +184,7 @@ pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
                 .map(|r| r.meta.scaling_strategy.map(ScalingStrategy::as_str)),
         ),
         optional_names(rows.iter().map(|r| r.meta.symmetry.map(Symmetry::name))),
-        Arc::new(placement.finish()),
+        placement_lists(rows.iter().map(|r| r.meta.placement.as_slice())),
         Arc::new(BooleanArray::from_iter(rows.iter().map(|r| Some(r.meta.align_to_wall)))),
         Arc::new(StringArray::from_iter_values(subspaces)),
         strings(rows, |r| &r.meta.license),
@@ -192,6 +198,7 @@ pub fn assets_to_batch(rows: &[AssetRecord]) -> Result<RecordBatch> {
         optional_names(rows.iter().map(|r| r.inferred_symmetry.map(Symmetry::name))),
         Arc::new(StringArray::from_iter_values(surfaces)),
         optional_names(rows.iter().map(|r| r.inferred_scaling.map(ScalingStrategy::as_str))),
+        placement_lists(rows.iter().map(|r| r.inferred_placement.as_slice())),
     ];
     Ok(RecordBatch::try_new(assets_schema(), columns)?)
 }
@@ -251,12 +258,13 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
     let inferred_symmetry = optional_column::<StringArray>(batch, "inferred_symmetry")?;
     let inferred_scaling = optional_column::<StringArray>(batch, "inferred_scaling")?;
     let inferred_surfaces = optional_column::<StringArray>(batch, "inferred_surfaces_json")?;
+    let inferred_placement = optional_column::<ListArray>(batch, "inferred_placement")?;
+    let placements_at = |column: Option<&ListArray>, name: &str, i: usize| -> Result<Vec<Placement>> {
+        string_list_at(column, name, i)?.iter().map(|p| p.parse()).collect()
+    };
     (0..batch.num_rows())
         .map(|i| {
-            let placement: Vec<Placement> = string_list_at(Some(placement), "placement", i)?
-                .iter()
-                .map(|p| p.parse())
-                .collect::<Result<_>>()?;
+            let placement = placements_at(Some(placement), "placement", i)?;
             let meta = AssetMeta {
                 id: id.value(i).to_owned(),
                 model: model.value(i).to_owned(),
@@ -290,6 +298,7 @@ pub fn assets_from_batch(batch: &RecordBatch) -> Result<Vec<AssetRecord>> {
                 content_hash: hash.value(i).to_owned(),
                 inferred_symmetry: parsed_at(inferred_symmetry, i)?,
                 inferred_scaling: parsed_at(inferred_scaling, i)?,
+                inferred_placement: placements_at(inferred_placement, "inferred_placement", i)?,
                 inferred_surfaces: match inferred_surfaces {
                     Some(c) if !c.is_null(i) => serde_json::from_str(c.value(i)).map_err(|source| Error::Json {
                         what: format!("inferred surfaces of {}", id.value(i)),
@@ -349,6 +358,7 @@ mod tests {
                 clearance: Some(0.36),
             }],
             inferred_scaling: None,
+            inferred_placement: Vec::new(),
         };
         let mut no_size = rec.clone();
         no_size.meta.id = "other".into();
@@ -360,6 +370,10 @@ mod tests {
         // Silent on scaling: the inferred strategy round-trips in its own column.
         no_size.meta.scaling_strategy = None;
         no_size.inferred_scaling = Some(ScalingStrategy::Radial);
+        // Silent on placement: what the geometry said round-trips, and is what the record gives.
+        no_size.meta.placement.clear();
+        no_size.inferred_placement = vec![Placement::On, Placement::Inside];
+        assert_eq!(no_size.placement(), [Placement::On, Placement::Inside]);
         let batch = assets_to_batch(&[rec.clone(), no_size.clone()]).unwrap();
         let back = assets_from_batch(&batch).unwrap();
         assert_eq!(back, vec![rec, no_size]);

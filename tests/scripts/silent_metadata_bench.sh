@@ -4,10 +4,10 @@
 # category table) against the same library with the field removed from every asset.json, so
 # ingestion infers it — `scaling_strategy` from the shape (ScalingStrategy::infer), or
 # `retrieval_class` from the category (indexer/src/ingest/classes.rs; with every asset silent, each
-# category is its own class). Prints how often the inferred value equals the stated one, per
+# category is its own class), or `placement` from the geometry (indexer/src/ingest/placement.rs). Prints how often the inferred value equals the stated one, per
 # category, then the fidelity table of both (instance level, exact perception) on the seed sets.
 #
-#   tests/scripts/silent_metadata_bench.sh [--field scaling_strategy|retrieval_class] [--scenes 50] [--seeds "0 100 1000"] [--bin target/release/imaginarium]
+#   tests/scripts/silent_metadata_bench.sh [--field scaling_strategy|retrieval_class|placement] [--scenes 50] [--seeds "0 100 1000"] [--bin target/release/imaginarium]
 #
 # Work goes to out/silent-FIELD-bench/.
 set -euo pipefail
@@ -30,7 +30,8 @@ done
 case "$field" in
   scaling_strategy) inferred_column=inferred_scaling ;;
   retrieval_class) inferred_column=retrieval_class ;;
-  *) echo "--field is scaling_strategy or retrieval_class, not $field" >&2; exit 2 ;;
+  placement) inferred_column=inferred_placement ;;
+  *) echo "--field is scaling_strategy, retrieval_class or placement, not $field" >&2; exit 2 ;;
 esac
 [ -x "$bin" ] || { echo "no $bin: cargo build --release -p imaginarium-services" >&2; exit 1; }
 work="out/silent-$field-bench"
@@ -58,12 +59,20 @@ import pyarrow.parquet as pq
 work, field, inferred_column = sys.argv[1:]
 stated = {r["id"]: r for r in pq.read_table(f"{work}/stated-catalog/assets.parquet").to_pylist()}
 silent = {r["id"]: r for r in pq.read_table(f"{work}/silent-catalog/assets.parquet").to_pylist()}
+# A list (placement) reads as its items joined by "|".
+name = lambda v: "|".join(v) if isinstance(v, list) else v
 per = collections.defaultdict(collections.Counter)
+first_agree = 0
 for id, r in stated.items():
-    per[r["category"]][(r[field], silent[id][inferred_column])] += 1
+    said, found = r[field], silent[id][inferred_column]
+    per[r["category"]][(name(said), name(found))] += 1
+    if isinstance(said, list) and said[:1] == (found or [])[:1]:
+        first_agree += 1
 agree = sum(n for c in per.values() for (a, b), n in c.items() if a == b)
 total = sum(sum(c.values()) for c in per.values())
 print(f"inferred {field} = stated: {agree} of {total} assets ({100 * agree / max(total, 1):.1f} %)")
+if first_agree:
+    print(f"first inferred {field} = first stated: {first_agree} of {total} assets ({100 * first_agree / max(total, 1):.1f} %)")
 print("| category | stated | inferred (assets) |")
 print("| --- | --- | --- |")
 for category, c in sorted(per.items()):

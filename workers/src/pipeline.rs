@@ -71,7 +71,7 @@ impl PipelineBuilder<'_> {
         }
         let mut priors = PlacementPriors::new();
         for a in &index.assets {
-            priors.add(&a.meta.category, &a.meta.retrieval_class, &a.meta.placement);
+            priors.add(&a.meta.category, &a.meta.retrieval_class, a.placement());
         }
         Ok(Pipeline {
             index,

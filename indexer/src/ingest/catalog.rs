@@ -200,10 +200,11 @@ fn optional_cell<T: std::str::FromStr<Err = imaginarium_shared::Error>>(cell: &s
         .map_err(|e: imaginarium_shared::Error| e.to_string())
 }
 
+/// An empty cell says nothing: ingestion reads the placement from the geometry.
 fn parse_placement(s: &str) -> Result<Vec<Placement>, String> {
     let s = s.trim();
     if s.is_empty() {
-        return Ok(vec![Placement::Floor]);
+        return Ok(Vec::new());
     }
     if s.starts_with('[') {
         return serde_json::from_str(s).map_err(|e| format!("placement '{s}': {e}"));
@@ -499,7 +500,8 @@ fn authors_row(row: &Row) -> Result<AssetMeta, String> {
         scaling_strategy: optional_cell(get("scaling_strategy"))?,
         // The authors' file has no symmetry column: silent, so ingestion infers it.
         symmetry: None,
-        placement: vec![Placement::Floor],
+        // Nor a placement column: read from the geometry.
+        placement: Vec::new(),
         align_to_wall: parse_bool(get("alignToWallNormal")).map_err(|e| format!("alignToWallNormal: {e}"))?,
         subspaces: parse_subspaces(get("inner_placement"), size_m)?,
         license: get("license").to_owned(),

@@ -8,6 +8,7 @@ pub mod confine;
 pub mod fbx;
 pub mod load;
 pub mod normalize;
+pub mod placement;
 pub mod surfaces;
 pub mod symmetry;
 pub mod units;
@@ -165,6 +166,17 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
             }),
         }
     }
+    for (id, reason) in placement::settle_by_category(&mut records) {
+        let file = records
+            .iter()
+            .find(|r| r.meta.id == id)
+            .map_or_else(PathBuf::new, |r| library.join(&r.source_model));
+        report.inferred.push(IngestFailure {
+            asset: Some(id),
+            file,
+            reason,
+        });
+    }
     let batch = assets_to_batch(&records).map_err(|source| IndexerError::Arrow {
         path: out.join(ASSETS_FILE),
         source,
@@ -251,6 +263,18 @@ fn ingest_one(
         ));
         strategy
     });
+    // Where the metadata names no placement, the geometry says whether it hangs or stands, and
+    // on what.
+    let inferred_placement = match meta.placement.is_empty() {
+        true => placement::infer_placement(&normalized.mesh).map_or_else(Vec::new, |(found, why)| {
+            notes.push(format!(
+                "placement {} read from the geometry ({why}); set \"placement\" in asset.json to say otherwise",
+                placement::names(&found)
+            ));
+            found
+        }),
+        false => Vec::new(),
+    };
     let inferred_surfaces = surfaces::support_surfaces(&normalized.mesh);
     let shelf_heights: Vec<String> = inferred_surfaces
         .iter()
@@ -295,6 +319,7 @@ fn ingest_one(
         inferred_symmetry,
         inferred_surfaces,
         inferred_scaling,
+        inferred_placement,
     };
     Ok((record, notes))
 }

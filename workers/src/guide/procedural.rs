@@ -310,13 +310,9 @@ impl ProceduralGuide {
             match plan.iter_mut().find(|(_, c, _, _)| c == cat) {
                 Some(entry) => entry.2 = *count,
                 None => {
-                    let meta = self
-                        .by_category
-                        .get(cat)
-                        .and_then(|ids| self.library.record(&ids[0]))
-                        .map(|r| &r.meta);
-                    let placement = meta.map(|m| m.placement.clone()).unwrap_or_default();
-                    let rule = default_rule(cat, &placement, meta.is_some_and(|m| m.align_to_wall));
+                    let record = self.by_category.get(cat).and_then(|ids| self.library.record(&ids[0]));
+                    let placement = record.map(|r| r.placement().to_vec()).unwrap_or_default();
+                    let rule = default_rule(cat, &placement, record.is_some_and(|r| r.meta.align_to_wall));
                     plan.push((cat.clone(), cat.clone(), *count, rule));
                     asked_outside_the_plan.push(cat.as_str());
                 }

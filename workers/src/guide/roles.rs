@@ -133,7 +133,7 @@ impl Casting {
                     .map_or("", |(c, _)| c);
                 let profile = Profile {
                     class: class.to_owned(),
-                    placement: records[0].meta.placement.first().copied(),
+                    placement: records[0].placement().first().copied(),
                     height: median(records.iter().map(|r| r.extent_m[2]).collect()),
                     footprint: median(records.iter().map(|r| r.extent_m[0].hypot(r.extent_m[1])).collect()),
                 };
@@ -219,6 +219,7 @@ mod tests {
             inferred_symmetry: None,
             inferred_surfaces: Vec::new(),
             inferred_scaling: None,
+            inferred_placement: Vec::new(),
         }
     }
 
