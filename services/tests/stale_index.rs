@@ -23,6 +23,21 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
+/// `generate` on the fixture's catalog with `index`, a small picture and only the GLB.
+fn generate(catalog: &Path, index: &Path, out: &Path) -> std::process::Output {
+    Command::new(common::exe())
+        .arg("generate")
+        .arg("--catalog")
+        .arg(catalog)
+        .arg("--index")
+        .arg(index)
+        .arg("--out")
+        .arg(out)
+        .args(["--size", "128", "--formats", "glb"])
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn generate_renders_an_index_of_an_older_renderer_again_with_its_own_settings() {
     let (catalog, fixture_index) = common::fixture();
@@ -34,17 +49,7 @@ fn generate_renders_an_index_of_an_older_renderer_again_with_its_own_settings() 
     old["renderer"] = "atlas-lambert-v0".into();
     std::fs::write(index.join("manifest.json"), old.to_string()).unwrap();
 
-    let out = Command::new(common::exe())
-        .arg("generate")
-        .arg("--catalog")
-        .arg(&catalog)
-        .arg("--index")
-        .arg(&index)
-        .arg("--out")
-        .arg(dir.path().join("scene"))
-        .args(["--size", "128", "--formats", "glb"])
-        .output()
-        .unwrap();
+    let out = generate(&catalog, &index, &dir.path().join("scene"));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     assert!(
@@ -58,17 +63,7 @@ fn generate_renders_an_index_of_an_older_renderer_again_with_its_own_settings() 
     assert_eq!(now["assets"], manifest(&fixture_index)["assets"]);
 
     // A second run finds it current and says nothing about the index.
-    let again = Command::new(common::exe())
-        .arg("generate")
-        .arg("--catalog")
-        .arg(&catalog)
-        .arg("--index")
-        .arg(&index)
-        .arg("--out")
-        .arg(dir.path().join("scene2"))
-        .args(["--size", "128", "--formats", "glb"])
-        .output()
-        .unwrap();
+    let again = generate(&catalog, &index, &dir.path().join("scene2"));
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{stderr}");
     assert!(

@@ -435,6 +435,24 @@ pub struct AssetRecord {
 }
 
 impl AssetRecord {
+    /// A record of metadata and a size alone, with nothing measured or inferred: what a catalog
+    /// built by hand (a test, a tool) starts from.
+    pub fn unmeasured(meta: AssetMeta, extent_m: [f32; 3]) -> AssetRecord {
+        AssetRecord {
+            meta,
+            mesh_path: String::new(),
+            source_model: String::new(),
+            triangle_count: 0,
+            vertex_count: 0,
+            extent_m,
+            content_hash: String::new(),
+            inferred_symmetry: None,
+            inferred_surfaces: Vec::new(),
+            inferred_scaling: None,
+            inferred_placement: Vec::new(),
+        }
+    }
+
     /// The asset's symmetry about up: the metadata's where it speaks, else the inferred one.
     pub fn symmetry(&self) -> Symmetry {
         self.meta.symmetry.or(self.inferred_symmetry).unwrap_or_default()
@@ -587,19 +605,7 @@ mod tests {
         silent.validate().unwrap();
         // Not written back: the sidecar stays silent.
         assert!(!serde_json::to_string(&silent).unwrap().contains("placement"));
-        let mut record = AssetRecord {
-            meta: silent,
-            mesh_path: String::new(),
-            source_model: String::new(),
-            triangle_count: 0,
-            vertex_count: 0,
-            extent_m: [0.2, 0.2, 0.3],
-            content_hash: String::new(),
-            inferred_symmetry: None,
-            inferred_surfaces: Vec::new(),
-            inferred_scaling: None,
-            inferred_placement: Vec::new(),
-        };
+        let mut record = AssetRecord::unmeasured(silent, [0.2, 0.2, 0.3]);
         assert_eq!(record.placement(), [Placement::Floor]);
         record.inferred_placement = vec![Placement::On, Placement::Inside];
         assert_eq!(record.placement(), [Placement::On, Placement::Inside]);

@@ -298,17 +298,8 @@ mod tests {
         .unwrap();
         meta.placement = stated.to_vec();
         AssetRecord {
-            meta,
-            mesh_path: String::new(),
-            source_model: String::new(),
-            triangle_count: 0,
-            vertex_count: 0,
-            extent_m: [0.3; 3],
-            content_hash: String::new(),
-            inferred_symmetry: None,
-            inferred_surfaces: Vec::new(),
-            inferred_scaling: None,
             inferred_placement: read.to_vec(),
+            ..AssetRecord::unmeasured(meta, [0.3; 3])
         }
     }
 

@@ -208,19 +208,7 @@ mod tests {
             "up_axis": "z", "front_axis": "-y", "license": "CC0-1.0", "source": "test", "author": "test",
         }))
         .unwrap();
-        AssetRecord {
-            meta,
-            mesh_path: String::new(),
-            source_model: String::new(),
-            triangle_count: 0,
-            vertex_count: 0,
-            extent_m: extent,
-            content_hash: String::new(),
-            inferred_symmetry: None,
-            inferred_surfaces: Vec::new(),
-            inferred_scaling: None,
-            inferred_placement: Vec::new(),
-        }
+        AssetRecord::unmeasured(meta, extent)
     }
 
     #[test]
