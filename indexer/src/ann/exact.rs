@@ -83,9 +83,9 @@ impl FlatVectors {
                 let end = (start + ROW_BLOCK).min(n);
                 let r = ArrayView2::from_shape((end - start, dim), &self.data[start * dim..end * dim])
                     .expect("a whole number of stored rows");
-                let mut s = scores.slice_mut(s![..tops.len(), ..end - start]);
-                general_mat_mul(1.0, &q, &r.t(), 0.0, &mut s);
-                for (top, sims) in tops.iter_mut().zip(s.rows()) {
+                let mut block_scores = scores.slice_mut(s![..tops.len(), ..end - start]);
+                general_mat_mul(1.0, &q, &r.t(), 0.0, &mut block_scores);
+                for (top, sims) in tops.iter_mut().zip(block_scores.rows()) {
                     for (i, &similarity) in sims.iter().enumerate() {
                         top.offer(Hit {
                             row: start + i,

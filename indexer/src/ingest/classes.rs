@@ -10,6 +10,18 @@ use std::collections::{BTreeMap, HashMap};
 
 use imaginarium_shared::asset::AssetMeta;
 
+/// The key named most often; ties go to the first in key order, so that the answer does not
+/// depend on the order the library was walked in. `None` where nothing was named.
+pub(crate) fn most_named<K: Copy + Ord>(counts: &BTreeMap<K, usize>) -> Option<K> {
+    counts
+        .iter()
+        .fold(None, |best: Option<(K, usize)>, (&k, &n)| match best {
+            Some((_, most)) if most >= n => best,
+            _ => Some((k, n)),
+        })
+        .map(|(k, _)| k)
+}
+
 /// For each category, the retrieval class most of its annotated assets name (ties: the first in
 /// name order, so the answer does not depend on the order the library was walked in).
 #[derive(Debug, Default)]
@@ -31,12 +43,7 @@ impl StatedClasses {
         StatedClasses(
             counts
                 .into_iter()
-                .map(|(category, classes)| {
-                    let (class, _) = classes
-                        .iter()
-                        .fold(("", 0), |best, (&c, &n)| if n > best.1 { (c, n) } else { best });
-                    (category.to_owned(), class.to_owned())
-                })
+                .filter_map(|(category, classes)| Some((category.to_owned(), most_named(&classes)?.to_owned())))
                 .collect(),
         )
     }

@@ -166,14 +166,10 @@ pub fn ingest(library: &Path, out: &Path, options: &IngestOptions) -> Result<Ing
             }),
         }
     }
-    for (id, reason) in placement::settle_by_category(&mut records) {
-        let file = records
-            .iter()
-            .find(|r| r.meta.id == id)
-            .map_or_else(PathBuf::new, |r| library.join(&r.source_model));
+    for (i, reason) in placement::settle_by_category(&mut records) {
         report.inferred.push(IngestFailure {
-            asset: Some(id),
-            file,
+            asset: Some(records[i].meta.id.clone()),
+            file: library.join(&records[i].source_model),
             reason,
         });
     }
@@ -265,15 +261,16 @@ fn ingest_one(
     });
     // Where the metadata names no placement, the geometry says whether it hangs or stands, and
     // on what.
-    let inferred_placement = match meta.placement.is_empty() {
-        true => placement::infer_placement(&normalized.mesh).map_or_else(Vec::new, |(found, why)| {
+    let inferred_placement = if meta.placement.is_empty() {
+        placement::infer_placement(&normalized.mesh).map_or_else(Vec::new, |(found, why)| {
             notes.push(format!(
                 "placement {} read from the geometry ({why}); set \"placement\" in asset.json to say otherwise",
                 placement::names(&found)
             ));
             found
-        }),
-        false => Vec::new(),
+        })
+    } else {
+        Vec::new()
     };
     let inferred_surfaces = surfaces::support_surfaces(&normalized.mesh);
     let shelf_heights: Vec<String> = inferred_surfaces

@@ -115,8 +115,8 @@ pub fn infer_placement(mesh: &Mesh) -> Option<(Vec<Placement>, String)> {
 /// the first list in order), else, where more than half of the category's silent assets read the
 /// same first placement, that one and the others those assets read — a flush ceiling light read
 /// as a plate hangs with the category's pendants, a tall table lamp stands with the others on
-/// tables. Returns a note for each asset changed: its id and what was done.
-pub fn settle_by_category(records: &mut [AssetRecord]) -> Vec<(String, String)> {
+/// tables. Returns a note for each asset changed: its index in `records` and what was done.
+pub fn settle_by_category(records: &mut [AssetRecord]) -> Vec<(usize, String)> {
     let mut stated: HashMap<&str, BTreeMap<&[Placement], usize>> = HashMap::new();
     // Per category: per first placement read, how many assets read it and all they read.
     let mut read: HashMap<&str, BTreeMap<Placement, (usize, BTreeSet<Placement>)>> = HashMap::new();
@@ -138,10 +138,7 @@ pub fn settle_by_category(records: &mut [AssetRecord]) -> Vec<(String, String)> 
     let settled: HashMap<String, (Vec<Placement>, String)> = read
         .iter()
         .filter_map(|(&category, readings)| {
-            if let Some(lists) = stated.get(category) {
-                let (list, _) = lists
-                    .iter()
-                    .fold((&[][..], 0), |best, (&l, &n)| if n > best.1 { (l, n) } else { best });
+            if let Some(list) = stated.get(category).and_then(super::classes::most_named) {
                 let why = format!("what the other '{category}' assets state");
                 return Some((category.to_owned(), (list.to_vec(), why)));
             }
@@ -157,13 +154,17 @@ pub fn settle_by_category(records: &mut [AssetRecord]) -> Vec<(String, String)> 
         })
         .collect();
     let mut notes = Vec::new();
-    for r in records.iter_mut().filter(|r| r.meta.placement.is_empty()) {
+    for (i, r) in records
+        .iter_mut()
+        .enumerate()
+        .filter(|(_, r)| r.meta.placement.is_empty())
+    {
         let Some((list, why)) = settled.get(&r.meta.category) else {
             continue;
         };
         if *list != r.inferred_placement {
             notes.push((
-                r.meta.id.clone(),
+                i,
                 format!(
                     "placement {} from its category ({why}), not its own geometry's {}; set \"placement\" in asset.json to say otherwise",
                     names(list),
@@ -327,10 +328,10 @@ mod tests {
         assert_eq!(of("vase_said"), [On, Inside]);
         // One of two is no majority: each keeps its own reading.
         assert_eq!((of("table_a"), of("table_b")), (vec![Floor], vec![On]));
-        let ids: Vec<&str> = notes.iter().map(|(id, _)| id.as_str()).collect();
+        let ids: Vec<&str> = notes.iter().map(|&(i, _)| records[i].meta.id.as_str()).collect();
         assert_eq!(ids.len(), 2, "{notes:?}");
         assert!(ids.contains(&"flush") && ids.contains(&"floor_vase"), "{notes:?}");
-        let flush = &notes.iter().find(|(id, _)| id == "flush").unwrap().1;
+        let flush = &notes.iter().find(|&&(i, _)| records[i].meta.id == "flush").unwrap().1;
         assert!(
             flush.contains("3 of the 4 'pendant_lamp'") && flush.contains("not its own geometry's on, inside"),
             "{flush}"
