@@ -51,8 +51,8 @@ fn the_pipeline_survives_realistic_perception() {
     // nothing (`reconstruct::silhouette` has its own tests): the fitted sizes alone vote.
     let no_masks = |_: &_, _: &_| None;
     let votes = scene_scale::votes(&blown, &choices, pipeline.index(), no_masks);
-    assert!(votes.len() >= scene_scale::MIN_OBJECTS, "{votes:?}");
     let metric = scene_scale::Calibration::for_depth(DepthSource::File);
+    assert!(votes.len() >= metric.min_votes, "{votes:?}");
     let factor = scene_scale::estimate(&votes, metric).expect("a factor");
     assert!((factor / 1.06 - 1.0).abs() < 0.015, "{factor}");
     scene_scale::rescale(&mut blown, factor);

@@ -48,8 +48,12 @@ impl SceneScale {
     }
 }
 
-/// Fewest fitted objects that must vote.
-pub const MIN_OBJECTS: usize = 4;
+/// Largest share of a scene's vote weight one object carries in the estimate. A vote's weight
+/// says how precise its fit is when the fit is right, not whether it is: a floor lamp fitted 11 %
+/// too small with half of a scene's weight, or a refrigerator 7 % off with a third, decided their
+/// scenes alone. Bounded, the others are heard. Chosen on seed set 0 under `realistic` errors
+/// (docs/benchmarks.md, session 34: no bound, ½, 0.4 and 0.3 replayed from the logged votes).
+const MAX_VOTE_SHARE: f32 = 0.4;
 
 /// Least total weight of the votes for a correction: half of what one fit of a 1,000-pixel mask
 /// whose asset is surely the object weighs. Where no retrieved asset is surely its object (a
@@ -71,6 +75,8 @@ pub struct Calibration {
     pub fit_shortfall_px: f32,
     /// Common factors (log, after the shortfall) smaller than this are left alone.
     pub min_correction: f32,
+    /// Fewest fitted objects that must vote.
+    pub min_votes: usize,
 }
 
 impl Calibration {
@@ -82,16 +88,20 @@ impl Calibration {
             // outline makes them; half a pixel of the extent, with no share common to all sizes,
             // served both error models better than any one share (0.75 %: realistic 67.5 % and
             // `--noise` 85.4 % before refinement; half a pixel: 68.1 and 85.8 %). A depth model's
-            // scale is a few per cent off anyway, so a 1 % correction is still one.
+            // scale is a few per cent off anyway, so whatever the votes say is nearer than the
+            // depth: no dead band, and two votes with enough weight between them decide (a band of
+            // 1 % and four votes cost 0.5 point of translation on seed set 0, session 34).
             DepthSource::Estimated | DepthSource::Relative => Calibration {
                 fit_shortfall_px: 0.5,
-                min_correction: 0.01,
+                min_correction: 0.0,
+                min_votes: 2,
             },
             // Fits of exact depth scatter by up to 2–3 % (their median 0.5–1 % under 1 on the eval
             // scenes), and with a 2 % band two of 50 exact scenes were rescaled, wrongly.
             DepthSource::Rendered | DepthSource::File => Calibration {
                 fit_shortfall_px: 0.0,
                 min_correction: 0.03,
+                min_votes: 4,
             },
         }
     }
@@ -198,6 +208,7 @@ pub fn votes(
                 + SILHOUETTE_WEIGHT * mask_over_outline(o, choice).unwrap_or(0.0);
             let extent_m = index.asset(&o.asset_id).map(|a| a.extent_m).unwrap_or([1.0; 3]);
             let anisotropy = anisotropy(o.scale.to_array(), extent_m);
+            tracing::trace!(object = %o.id, log_scale, anisotropy, pixels = choice.pixels, "scale vote");
             (log_scale.abs() < PLAUSIBLE_LOG).then_some((o.category.as_str(), log_scale, anisotropy, *choice))
         })
         .collect();
@@ -227,23 +238,24 @@ pub fn votes(
 }
 
 /// The factor the scene is too large by — the weighted mean of the middle half of the votes (by
-/// weight), each with what its fit runs short by added back, which neither one heavy vote nor a
-/// few stray fits move far — where enough objects vote, with enough weight between them
-/// ([`MIN_EVIDENCE`]), and it is beyond what the fits scatter by.
+/// weight, none above [`MAX_VOTE_SHARE`] of it), each with what its fit runs short by added back,
+/// which neither one heavy vote nor a few stray fits move far — where enough objects vote, with
+/// enough weight between them ([`MIN_EVIDENCE`]), and it is beyond what the fits scatter by.
 pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
     let mut usable: Vec<(f32, f32)> = votes
         .iter()
         .filter(|v| v.weight > 0.0 && v.log_scale.is_finite())
         .map(|v| (v.calibrated(calibration), v.weight))
         .collect();
-    if usable.len() < MIN_OBJECTS {
+    if usable.len() < calibration.min_votes {
         return None;
     }
     usable.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let total: f32 = usable.iter().map(|v| v.1).sum();
-    if total < MIN_EVIDENCE {
+    if usable.iter().map(|v| v.1).sum::<f32>() < MIN_EVIDENCE {
         return None;
     }
+    bound_shares(&mut usable, MAX_VOTE_SHARE);
+    let total: f32 = usable.iter().map(|v| v.1).sum();
     // Each vote's share of the weight between the first and the third quartile.
     let (mut below, mut sum, mut weight) = (0.0f32, 0.0f32, 0.0f32);
     for &(log_scale, vote_weight) in &usable {
@@ -255,6 +267,22 @@ pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
     }
     let centre = if weight > 0.0 { sum / weight } else { 0.0 };
     (centre.abs() > calibration.min_correction).then(|| centre.exp())
+}
+
+/// Lowers the heaviest weights until none is above `share` of the total (or every weight is
+/// equal, where `share` is below one over their number). A few rounds settle it: each lowers the
+/// total, so a weight at the bound may rise above it again, by less each time.
+fn bound_shares(votes: &mut [(f32, f32)], share: f32) {
+    for _ in 0..10 {
+        let total: f32 = votes.iter().map(|v| v.1).sum();
+        let bound = (share * total).max(total / votes.len().max(1) as f32);
+        if votes.iter().all(|v| v.1 <= bound * (1.0 + 1e-4)) {
+            return;
+        }
+        for v in votes.iter_mut() {
+            v.1 = v.1.min(bound);
+        }
+    }
 }
 
 /// Shrinks the whole layout by `factor` about the world origin (on the floor): object positions
@@ -321,6 +349,35 @@ mod tests {
     }
 
     #[test]
+    fn no_one_vote_decides_a_scene_alone() {
+        let plain = Calibration {
+            fit_shortfall_px: 0.0,
+            min_correction: 0.0,
+            min_votes: 2,
+        };
+        // A fit 11 % small with three times the weight of four that say 5 % large together:
+        // unbounded, the middle half of the weight (4 to 12 of 16) is all the heavy vote.
+        let mut v: Vec<ScaleVote> = [0.05, 0.05, 0.05, 0.05, -0.11].map(vote).to_vec();
+        v[4].weight = 12.0;
+        let mut weights: Vec<(f32, f32)> = v.iter().map(|x| (x.log_scale, x.weight)).collect();
+        bound_shares(&mut weights, MAX_VOTE_SHARE);
+        // Bounded to 40 % of the total: w = 0.4 (4 + w), so w = 8/3 of 20/3.
+        assert!((weights[4].1 - 8.0 / 3.0).abs() < 0.01, "{weights:?}");
+        // The middle half (5/3 to 5) holds 1 of the heavy vote and 7/3 of the others.
+        let expected = (-0.11 + 7.0 / 3.0 * 0.05) / (10.0 / 3.0);
+        let f = estimate(&v, plain).expect("a correction");
+        assert!((f.ln() - expected).abs() < 1e-3, "{f} vs {}", expected.exp());
+        // Bounding changes nothing where no vote is above the share.
+        let mut even = [(0.1, 1.0), (0.2, 1.0), (0.3, 1.0)];
+        bound_shares(&mut even, MAX_VOTE_SHARE);
+        assert_eq!(even, [(0.1, 1.0), (0.2, 1.0), (0.3, 1.0)]);
+        // Two votes cannot be bounded below half each: they come out equal.
+        let mut two = [(0.1, 3.0), (0.2, 1.0)];
+        bound_shares(&mut two, MAX_VOTE_SHARE);
+        assert!((two[0].1 - two[1].1).abs() < 1e-3, "{two:?}");
+    }
+
+    #[test]
     fn a_fit_stretched_unequally_is_another_variant() {
         // One factor on every axis: what a depth's scale error does to the very asset.
         assert_eq!(anisotropy([1.1, 1.1, 1.1], [1.6, 0.9, 0.76]), 0.0);
@@ -352,16 +409,20 @@ mod tests {
     fn estimated_depth_counts_what_the_fits_run_short_by() {
         let estimated = Calibration::for_depth(DepthSource::Estimated);
         // Masks of 2,500 pixels (50 across): half a pixel short is 1 %, what a correct scale looks
-        // like on a depth model's depth...
+        // like on a depth model's depth: a factor of 1 (to rounding)...
         let short = [-0.011, -0.009, -0.010, -0.012, -0.008].map(vote);
-        assert_eq!(estimate(&short, estimated), None);
-        // ...so fits 0.5 % larger than the asset say the depth is 1.5 % too deep, beyond the band.
+        let f = estimate(&short, estimated).expect("no dead band on a model's depth");
+        assert!(f.ln().abs() < 1e-4, "{f}");
+        // ...so fits 0.5 % larger than the asset say the depth is 1.5 % too deep.
         let f = estimate(&[0.006, 0.004, 0.005, 0.007, 0.003].map(vote), estimated).expect("a correction");
         assert!((f.ln() - 0.015).abs() < 0.001, "{f}");
         // The same fits 1 % short on masks of 400 pixels (20 across, 2.5 % short): 1.5 % too deep.
         let small = short.map(|v| ScaleVote { pixels: 400, ..v });
         let f = estimate(&small, estimated).expect("a correction");
         assert!((f.ln() - 0.015).abs() < 0.001, "{f}");
+        // Two votes with enough weight decide on a model's depth; one does not.
+        assert!(estimate(&[0.03, 0.03].map(vote), estimated).is_some());
+        assert_eq!(estimate(&[0.03].map(vote), estimated), None);
         // On metric depth the same fits are left alone.
         assert_eq!(
             estimate(
