@@ -88,12 +88,14 @@ impl Calibration {
             // outline makes them; half a pixel of the extent, with no share common to all sizes,
             // served both error models better than any one share (0.75 %: realistic 67.5 % and
             // `--noise` 85.4 % before refinement; half a pixel: 68.1 and 85.8 %). A depth model's
-            // scale is a few per cent off anyway, so whatever the votes say is nearer than the
-            // depth: no dead band, and two votes with enough weight between them decide (a band of
-            // 1 % and four votes cost 0.5 point of translation on seed set 0, session 34).
+            // scale is a few per cent off anyway, so the votes are nearer than the depth even
+            // where they agree on little: a band of half a per cent (1 % and four votes cost 0.5
+            // point of translation on seed set 0, session 34; none at all 0.1 point more, but then
+            // exact depth handed on by a depth model moved by the 0.4 % its fits scatter by), and
+            // two votes with enough weight between them decide.
             DepthSource::Estimated | DepthSource::Relative => Calibration {
                 fit_shortfall_px: 0.5,
-                min_correction: 0.0,
+                min_correction: 0.005,
                 min_votes: 2,
             },
             // Fits of exact depth scatter by up to 2–3 % (their median 0.5–1 % under 1 on the eval
@@ -128,8 +130,10 @@ const PIXEL_WEIGHT_EXPONENT: f32 = 0.25;
 /// depth's scale error only part of the way (its pull to the asset's own size), and the mask
 /// says how far the outline falls short; but an outline a pixel or two off per side moves the
 /// mask's extent by several per cent. Chosen on seed set 0 under `--perception realistic`
-/// (docs/benchmarks.md, session 25: 0, ¼, ½, ¾ and 1 tried, and larger minimum extents).
-const SILHOUETTE_WEIGHT: f32 = 0.5;
+/// (docs/benchmarks.md, session 25: 0, ¼, ½, ¾ and 1 tried, and larger minimum extents: ½), and
+/// again once the warp was fitted with the room and no vote could decide a scene alone (session
+/// 34, replayed from the logged votes: 0.1 to 0.4 in steps of 0.05 and ½; 0.3).
+const SILHOUETTE_WEIGHT: f32 = 0.3;
 
 /// Spread (log) of a fit's factors across the asset's axes at which its vote counts half. Where
 /// the retrieved asset is the object, a depth off by one factor makes all three agree (their
@@ -204,11 +208,12 @@ pub fn votes(
         .filter(|o| o.relation != Relation::Inside)
         .filter_map(|o| {
             let choice = by_id.get(&o.id)?;
+            let silhouette = mask_over_outline(o, choice);
             let log_scale = (o.scale.x * o.scale.y * o.scale.z).max(1e-9).ln() / 3.0
-                + SILHOUETTE_WEIGHT * mask_over_outline(o, choice).unwrap_or(0.0);
+                + SILHOUETTE_WEIGHT * silhouette.unwrap_or(0.0);
             let extent_m = index.asset(&o.asset_id).map(|a| a.extent_m).unwrap_or([1.0; 3]);
             let anisotropy = anisotropy(o.scale.to_array(), extent_m);
-            tracing::trace!(object = %o.id, log_scale, anisotropy, pixels = choice.pixels, "scale vote");
+            tracing::trace!(object = %o.id, log_scale, ?silhouette, anisotropy, pixels = choice.pixels, "scale vote");
             (log_scale.abs() < PLAUSIBLE_LOG).then_some((o.category.as_str(), log_scale, anisotropy, *choice))
         })
         .collect();
@@ -269,19 +274,31 @@ pub fn estimate(votes: &[ScaleVote], calibration: Calibration) -> Option<f32> {
     (centre.abs() > calibration.min_correction).then(|| centre.exp())
 }
 
-/// Lowers the heaviest weights until none is above `share` of the total (or every weight is
-/// equal, where `share` is below one over their number). A few rounds settle it: each lowers the
-/// total, so a weight at the bound may rise above it again, by less each time.
+/// Lowers the heaviest weights to one bound `c` such that none is above `share` of the new total:
+/// with the `k` heaviest at `c` and the rest summing to `R`, `c = share · (k·c + R)`, so
+/// `c = share · R / (1 − share · k)` for the smallest `k` it leaves no other weight above. Where
+/// no bound can (fewer than `1 / share` votes), every weight is lowered to the smallest: equal
+/// shares are the least any vote can have.
 fn bound_shares(votes: &mut [(f32, f32)], share: f32) {
-    for _ in 0..10 {
-        let total: f32 = votes.iter().map(|v| v.1).sum();
-        let bound = (share * total).max(total / votes.len().max(1) as f32);
-        if votes.iter().all(|v| v.1 <= bound * (1.0 + 1e-4)) {
-            return;
-        }
-        for v in votes.iter_mut() {
-            v.1 = v.1.min(bound);
-        }
+    let mut heaviest: Vec<f32> = votes.iter().map(|v| v.1).collect();
+    heaviest.sort_by(|a, b| b.total_cmp(a));
+    let total: f32 = heaviest.iter().sum();
+    let Some(&lightest) = heaviest.last() else {
+        return;
+    };
+    if heaviest[0] <= share * total {
+        return;
+    }
+    let bound = (1..heaviest.len())
+        .take_while(|&k| share * (k as f32) < 1.0)
+        .find_map(|k| {
+            let rest: f32 = heaviest[k..].iter().sum();
+            let c = share * rest / (1.0 - share * k as f32);
+            (c >= heaviest[k] && c <= heaviest[k - 1]).then_some(c)
+        })
+        .unwrap_or(lightest);
+    for v in votes.iter_mut() {
+        v.1 = v.1.min(bound);
     }
 }
 
@@ -362,7 +379,7 @@ mod tests {
         let mut weights: Vec<(f32, f32)> = v.iter().map(|x| (x.log_scale, x.weight)).collect();
         bound_shares(&mut weights, MAX_VOTE_SHARE);
         // Bounded to 40 % of the total: w = 0.4 (4 + w), so w = 8/3 of 20/3.
-        assert!((weights[4].1 - 8.0 / 3.0).abs() < 0.01, "{weights:?}");
+        assert!((weights[4].1 - 8.0 / 3.0).abs() < 1e-5, "{weights:?}");
         // The middle half (5/3 to 5) holds 1 of the heavy vote and 7/3 of the others.
         let expected = (-0.11 + 7.0 / 3.0 * 0.05) / (10.0 / 3.0);
         let f = estimate(&v, plain).expect("a correction");
@@ -374,7 +391,23 @@ mod tests {
         // Two votes cannot be bounded below half each: they come out equal.
         let mut two = [(0.1, 3.0), (0.2, 1.0)];
         bound_shares(&mut two, MAX_VOTE_SHARE);
-        assert!((two[0].1 - two[1].1).abs() < 1e-3, "{two:?}");
+        assert_eq!(two, [(0.1, 1.0), (0.2, 1.0)]);
+        // Two heavy votes of seven: both at the bound, c = 0.4 · (2c + 5), so c = 10.
+        let mut pair = [
+            (0.0, 30.0),
+            (0.1, 20.0),
+            (0.2, 1.0),
+            (0.3, 1.0),
+            (0.4, 1.0),
+            (0.5, 1.0),
+            (0.6, 1.0),
+        ];
+        bound_shares(&mut pair, MAX_VOTE_SHARE);
+        assert!(
+            (pair[0].1 - 10.0).abs() < 1e-4 && (pair[1].1 - 10.0).abs() < 1e-4,
+            "{pair:?}"
+        );
+        assert!(pair[2..].iter().all(|v| v.1 == 1.0), "{pair:?}");
     }
 
     #[test]
@@ -409,11 +442,10 @@ mod tests {
     fn estimated_depth_counts_what_the_fits_run_short_by() {
         let estimated = Calibration::for_depth(DepthSource::Estimated);
         // Masks of 2,500 pixels (50 across): half a pixel short is 1 %, what a correct scale looks
-        // like on a depth model's depth: a factor of 1 (to rounding)...
+        // like on a depth model's depth...
         let short = [-0.011, -0.009, -0.010, -0.012, -0.008].map(vote);
-        let f = estimate(&short, estimated).expect("no dead band on a model's depth");
-        assert!(f.ln().abs() < 1e-4, "{f}");
-        // ...so fits 0.5 % larger than the asset say the depth is 1.5 % too deep.
+        assert_eq!(estimate(&short, estimated), None);
+        // ...so fits 0.5 % larger than the asset say the depth is 1.5 % too deep, beyond the band.
         let f = estimate(&[0.006, 0.004, 0.005, 0.007, 0.003].map(vote), estimated).expect("a correction");
         assert!((f.ln() - 0.015).abs() < 0.001, "{f}");
         // The same fits 1 % short on masks of 400 pixels (20 across, 2.5 % short): 1.5 % too deep.
