@@ -159,8 +159,19 @@ impl Pipeline {
         } else {
             observation
         };
-        // What the pipeline works on: the guide with its depth denoised, then straightened where
-        // the floor and walls show a warp, then rescaled where the assets' heights show a scale.
+        // What the pipeline works on: the guide with its masks grown over the rim a segmenter left
+        // unlabelled (on the depth as it came: the denoising then reads the grown masks), its
+        // depth denoised, then straightened where the floor and walls show a warp, then rescaled
+        // where the assets' heights show a scale.
+        let reclaimed;
+        let observation = if self.options.reclaim_mask_gaps {
+            let (grown, pixels) = crate::analysis::reclaim_gaps(observation);
+            tracing::debug!(seed, pixels, "mask gaps reclaimed");
+            reclaimed = grown;
+            &reclaimed
+        } else {
+            observation
+        };
         let mut current = crate::analysis::denoise_depth(observation);
         let mut analysis = analyse(&current, &self.priors, seed)?;
         let analysis_ms = t.elapsed().as_secs_f64() * 1e3;

@@ -220,6 +220,9 @@ pub struct EvalArgs {
     /// Trust the guide's depth scale (no correction from the assets' real heights).
     #[arg(long)]
     no_depth_scale: bool,
+    /// Leave the masks as perception gave them (no growing over the unlabelled rim beside them).
+    #[arg(long)]
+    no_mask_gaps: bool,
     #[command(flatten)]
     scene_scale: SceneScaleArg,
     /// Decide every object alone: no groups of repeated objects sharing one asset and scale.
@@ -311,6 +314,7 @@ fn options(a: &EvalArgs) -> (ReconstructOptions, RefineOptions) {
         fit_appearance: a.fit_appearance.unwrap_or(defaults.fit_appearance),
         wall_furniture_back: a.wall_furniture_back.unwrap_or(defaults.wall_furniture_back),
         depth_scale: !a.no_depth_scale,
+        reclaim_mask_gaps: !a.no_mask_gaps,
         scene_scale: a.scene_scale.value,
         groups: !a.no_groups,
         ..defaults

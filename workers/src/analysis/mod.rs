@@ -4,6 +4,7 @@
 //! against-wall), with floor-supported boxes extended down to the floor.
 
 mod denoise;
+pub mod mask_gaps;
 mod planes;
 mod rectify;
 mod relative;
@@ -20,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::guide::{Observation, RelationHint, is_room_surface};
 use crate::{PipelineError, Result};
 pub use denoise::denoise_depth;
+pub use mask_gaps::reclaim_gaps;
 pub use planes::{ransac_plane, ransac_vertical_plane};
 pub use rectify::{DepthWarp, measure_warp};
 pub use relative::{RelativeFit, metric_from_relative};

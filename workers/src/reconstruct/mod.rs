@@ -78,6 +78,10 @@ pub struct ReconstructOptions {
     /// Correct the depth map's scale (and shift) from the real heights of the retrieved assets
     /// before the pose estimate (see [`depth_scale`]).
     pub depth_scale: bool,
+    /// Grow object masks over the unlabelled rim a segmenter left where its depth continues the
+    /// mask's, before anything else reads them (see [`crate::analysis::mask_gaps`]).
+    #[serde(default = "yes")]
+    pub reclaim_mask_gaps: bool,
     /// After the fit, rescale the whole layout where the depth-fitted assets agree on a common
     /// size factor (see [`scene_scale`]): by default only where the depth is a model's estimate.
     #[serde(default)]
@@ -86,6 +90,10 @@ pub struct ReconstructOptions {
     /// their scales (see [`groups`]).
     pub groups: bool,
     pub group: GroupOptions,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for ReconstructOptions {
@@ -106,6 +114,7 @@ impl Default for ReconstructOptions {
             fit_candidate_gap: 0.1,
             wall_furniture_back: 0.5,
             depth_scale: true,
+            reclaim_mask_gaps: true,
             scene_scale: SceneScale::WhereEstimated,
             groups: true,
             group: GroupOptions::default(),
