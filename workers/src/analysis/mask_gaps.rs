@@ -8,11 +8,11 @@
 //!
 //! So an unlabelled pixel with depth is given to the mask beside it whose depth it continues
 //! (within [`CONTINUITY`]), a few rounds outward ([`ROUNDS`]), and left alone where a room surface
-//! beside it continues its depth as well or better (a gap at the floor below an object is floor as
-//! likely as object), or where another object's mask is within two pixels of it: the gap between
-//! two objects stays open, so that neither grows into the other (a desk's rim
-//! given to the laptop on it moved the laptop's box off the desk). Each round reads the masks as
-//! the round before left them, so the result does not depend on the order pixels are visited in.
+//! beside it continues its depth too (a gap at the floor below an object is floor as likely as
+//! object, and a rug is one surface with the floor: grown over such gaps, rugs turned by 45–90°)
+//! or where another object's mask is within two pixels of it (the gap between two objects stays
+//! open, so that neither grows into the other). Each round reads the masks as the round before
+//! left them, so the result does not depend on the order pixels are visited in.
 
 use crate::guide::{Observation, is_room_surface};
 
@@ -23,8 +23,10 @@ pub const ROUNDS: usize = 3;
 /// Largest depth difference (relative) between a gap pixel and the mask pixel beside it for the
 /// two to count as one surface: about a depth model's per-pixel noise (1 %) between two pixels,
 /// below the step to the background behind an object and most of the pixels a depth model blends
-/// across that step. Chosen on seed set 0 under `realistic` errors (docs/benchmarks.md, session
-/// 35: 1, 1.5, 2 and 3 %).
+/// across that step. Tried on seed set 0 under `realistic` errors at 1, 1.5, 2 and 3 %
+/// (docs/benchmarks.md, session 35): 1 % scored 0.4 point above 1.5 % there and 0.6 below it on
+/// seed set 500; 1.5 % is kept because under a 1 % per-pixel noise two pixels of one surface
+/// differ by more than 1 % about half the time (by more than 1.5 %, three times in ten).
 pub const CONTINUITY: f32 = 0.015;
 
 /// The observation with every object mask grown over the unlabelled pixels beside it that continue
@@ -51,8 +53,8 @@ pub fn reclaim_gaps(o: &Observation) -> (Observation, usize) {
                 if before[i] != 0 || !known(d) {
                     continue;
                 }
-                // The object mask whose depth the pixel continues and how closely (the closest of
-                // its 4-neighbours), and how closely a room surface beside it does.
+                // The object mask whose depth the pixel continues (the closest of its 4-neighbours),
+                // and how closely a room surface beside it does.
                 let mut continued: Option<(f32, u32)> = None;
                 let mut best_room = f32::INFINITY;
                 let neighbours = [
@@ -73,9 +75,10 @@ pub fn reclaim_gaps(o: &Observation) -> (Observation, usize) {
                         best_room = best_room.min(step);
                     }
                 }
-                let Some((step, id)) = continued else {
+                let Some((_, id)) = continued else {
                     continue;
                 };
+                let room_continues = best_room <= CONTINUITY;
                 // Two pixels out: both sides of a two-pixel gap would otherwise be given in one round.
                 let beside_another = (y.saturating_sub(2)..(y + 3).min(h)).any(|ny| {
                     (x.saturating_sub(2)..(x + 3).min(w)).any(|nx| {
@@ -83,7 +86,7 @@ pub fn reclaim_gaps(o: &Observation) -> (Observation, usize) {
                         other != id && is_object(other)
                     })
                 });
-                if step < best_room && !beside_another {
+                if !room_continues && !beside_another {
                     out.instances[i] = id;
                     grown += 1;
                 }
@@ -166,14 +169,17 @@ mod tests {
     }
 
     #[test]
-    fn a_gap_the_floor_continues_as_well_is_left_to_the_floor() {
-        let mut o = guide(1);
-        // One rim pixel sits between the object and the floor at the same depth as both.
-        let i = 6 * W + 10; // top rim row, beside the floor above it at row 5
-        o.depth[i] = 2.01;
-        o.depth[i - W] = 2.01;
-        let (out, _) = reclaim_gaps(&o);
-        assert_eq!(out.instances[i], 0);
+    fn a_gap_the_floor_continues_too_is_left_to_the_floor() {
+        // One rim pixel between the object and the floor continues both: the floor beside it as
+        // closely as the object, then less closely but still within the band.
+        for floor_depth in [2.01, 2.01 * (1.0 + 0.8 * CONTINUITY)] {
+            let mut o = guide(1);
+            let i = 6 * W + 10; // top rim row, beside the floor above it at row 5
+            o.depth[i] = 2.01;
+            o.depth[i - W] = floor_depth;
+            let (out, _) = reclaim_gaps(&o);
+            assert_eq!(out.instances[i], 0, "floor at {floor_depth}");
+        }
     }
 
     #[test]
