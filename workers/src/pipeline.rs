@@ -165,8 +165,10 @@ impl Pipeline {
         // where the assets' heights show a scale.
         let reclaimed;
         let observation = if self.options.reclaim_mask_gaps {
+            let started = Instant::now();
             let (grown, pixels) = crate::analysis::reclaim_gaps(observation);
-            tracing::debug!(seed, pixels, "mask gaps reclaimed");
+            let ms = started.elapsed().as_secs_f64() * 1e3;
+            tracing::debug!(seed, pixels, ms, "mask gaps reclaimed");
             reclaimed = grown;
             &reclaimed
         } else {

@@ -39,12 +39,13 @@ pub fn reclaim_gaps(o: &Observation) -> (Observation, usize) {
     if w == 0 || h == 0 || o.instances.len() != w * h || o.depth.len() != w * h {
         return (out, 0);
     }
-    let is_object = |id: u32| id != 0 && o.labels.get(&id).is_some_and(|l| !is_room_surface(l));
-    let is_room = |id: u32| o.labels.get(&id).is_some_and(|l| is_room_surface(l));
+    // Who owns each pixel, read once (a label lookup per pixel would cost more than the growth).
+    let mut owner = owners(&o.instances, o);
     let known = |d: f32| d > 0.0 && d.is_finite();
     let mut reclaimed = 0;
     for _ in 0..ROUNDS {
         let before = out.instances.clone();
+        let owner_before = owner.clone();
         let mut grown = 0;
         for y in 0..h {
             for x in 0..w {
@@ -64,15 +65,17 @@ pub fn reclaim_gaps(o: &Observation) -> (Observation, usize) {
                     (y + 1 < h).then(|| i + w),
                 ];
                 for j in neighbours.into_iter().flatten() {
-                    let (id, n) = (before[j], o.depth[j]);
+                    let n = o.depth[j];
                     if !known(n) {
                         continue;
                     }
                     let step = (d - n).abs() / n;
-                    if is_object(id) && step <= CONTINUITY && continued.is_none_or(|(closest, _)| step < closest) {
-                        continued = Some((step, id));
-                    } else if is_room(id) {
-                        best_room = best_room.min(step);
+                    match owner_before[j] {
+                        Owner::Object if step <= CONTINUITY && continued.is_none_or(|(closest, _)| step < closest) => {
+                            continued = Some((step, before[j]));
+                        }
+                        Owner::Room => best_room = best_room.min(step),
+                        _ => {}
                     }
                 }
                 let Some((_, id)) = continued else {
@@ -82,12 +85,13 @@ pub fn reclaim_gaps(o: &Observation) -> (Observation, usize) {
                 // Two pixels out: both sides of a two-pixel gap would otherwise be given in one round.
                 let beside_another = (y.saturating_sub(2)..(y + 3).min(h)).any(|ny| {
                     (x.saturating_sub(2)..(x + 3).min(w)).any(|nx| {
-                        let other = before[ny * w + nx];
-                        other != id && is_object(other)
+                        let j = ny * w + nx;
+                        owner_before[j] == Owner::Object && before[j] != id
                     })
                 });
                 if !room_continues && !beside_another {
                     out.instances[i] = id;
+                    owner[i] = Owner::Object;
                     grown += 1;
                 }
             }
@@ -98,6 +102,36 @@ pub fn reclaim_gaps(o: &Observation) -> (Observation, usize) {
         }
     }
     (out, reclaimed)
+}
+
+/// What a pixel's instance is, as far as the growth is concerned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Owner {
+    /// No mask, or an id the labels do not name.
+    Nothing,
+    Object,
+    /// Floor, wall or ceiling.
+    Room,
+}
+
+/// Each pixel's owner; neighbouring pixels mostly share an id, so the label is looked up once a run.
+fn owners(instances: &[u32], o: &Observation) -> Vec<Owner> {
+    let owner_of = |id: u32| match o.labels.get(&id) {
+        _ if id == 0 => Owner::Nothing,
+        Some(label) if is_room_surface(label) => Owner::Room,
+        Some(_) => Owner::Object,
+        None => Owner::Nothing,
+    };
+    let mut last = (0, Owner::Nothing);
+    instances
+        .iter()
+        .map(|&id| {
+            if id != last.0 {
+                last = (id, owner_of(id));
+            }
+            last.1
+        })
+        .collect()
 }
 
 #[cfg(test)]
