@@ -701,6 +701,20 @@ fn build_graph(
             })
             .max_by(|&x, &y| objects[x].obb.z_range().1.total_cmp(&objects[y].obb.z_range().1));
         let parent = below.map(|a| objects[a].instance);
+        if parent.is_none() && blo > 0.25 {
+            // Why a raised object ends on the floor: the object under its centre, if any, and how
+            // far its top is above the object's bottom (more than SUPPORT_EPSILON rules it out).
+            let under = (0..n)
+                .filter(|&a| {
+                    a != b
+                        && objects[a]
+                            .obb
+                            .contains(objects[b].obb.center.with_z(objects[a].obb.center.z), 0.05)
+                })
+                .map(|a| (objects[a].category.as_str(), objects[a].obb.z_range().1 - blo))
+                .collect::<Vec<_>>();
+            tracing::debug!(category = %objects[b].category, bottom = blo, ?under, "no support below a raised object: on the floor");
+        }
         let o = &mut objects[b];
         o.relation = if parent.is_some() {
             Relation::On
