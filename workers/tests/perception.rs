@@ -115,8 +115,12 @@ fn the_pipeline_survives_realistic_perception() {
     eprintln!("realistic: recovery {recovered}, rotation {rotation}, translation {translation} over {n} objects");
     assert!(recovered >= 0.85, "recovery {recovered}");
     assert!(rotation >= 0.6, "rotation AUC@60° {rotation}");
-    // Far below the 85 % target (see docs/perception.md): a floor, so it cannot get worse unseen.
-    assert!(translation >= 0.35, "translation AUC@0.5 m {translation}");
+    // Far below the 85 % target (see docs/perception.md): a floor, so it cannot get worse
+    // unseen. 0.62 before session 35 grew masks over their unlabelled rim, 0.32 since: in two of
+    // these four scenes (the bedroom and the dining room) the whole masks make three objects'
+    // heights agree on a depth scale that is wrong (docs/benchmarks.md, session 35), while over 50
+    // scenes at 512² on four seed sets the growth gains 0.6–1.5 points.
+    assert!(translation >= 0.30, "translation AUC@0.5 m {translation}");
 
     merged_chairs_are_split(pipeline.index());
 

@@ -16,8 +16,10 @@
 
 use crate::guide::{Observation, is_room_surface};
 
-/// Rounds of growth: pixels of rim reclaimed at most. A segmenter's outline is off by up to two
-/// pixels at the `realistic` level and three at `severe` (docs/perception.md).
+/// Rounds of growth: how many steps along the grid's 4-neighbours a rim pixel may lie from its
+/// mask and be reclaimed (an outline eroded by one pixel comes back whole, by two all but the
+/// outermost corner pixels). A segmenter's outline is off by up to two pixels at the `realistic`
+/// level and three at `severe` (docs/perception.md).
 pub const ROUNDS: usize = 3;
 
 /// Largest depth difference (relative) between a gap pixel and the mask pixel beside it for the
@@ -177,14 +179,17 @@ mod tests {
     }
 
     #[test]
-    fn an_eroded_rim_that_continues_the_depth_is_given_back_and_no_more() {
-        for eroded in 1..=ROUNDS {
+    fn an_eroded_rim_that_continues_the_depth_is_given_back_as_far_as_three_steps_reach() {
+        // Growth runs along the grid's 4-neighbours, so in three rounds it reaches the rim's pixels
+        // within three steps of the inner square (counted by hand on the 8 × 8 square): a rim of one
+        // pixel whole, of two all but the four outermost corners, of three 40 of the 64 pixels.
+        for (eroded, whole) in [(1, 64), (2, 60), (3, 40)] {
             let (out, reclaimed) = reclaim_gaps(&guide(eroded));
-            // The whole 8 × 8 square again; the floor around it keeps every pixel.
-            assert_eq!(count(&out, OBJECT), 64, "eroded by {eroded}");
-            assert_eq!(reclaimed, 64 - (8 - 2 * eroded).pow(2));
+            assert_eq!(count(&out, OBJECT), whole, "eroded by {eroded}");
+            assert_eq!(reclaimed, whole - (8 - 2 * eroded).pow(2));
+            // The floor around it keeps every pixel; what three steps do not reach stays unlabelled.
             assert_eq!(count(&out, FLOOR), W * H - 64);
-            assert_eq!(count(&out, 0), 0);
+            assert_eq!(count(&out, 0), 64 - whole);
         }
     }
 
