@@ -42,7 +42,7 @@ pub fn reclaim_gaps(o: &Observation) -> (Observation, usize) {
         return (out, 0);
     }
     // Who owns each pixel, read once (a label lookup per pixel would cost more than the growth).
-    let mut owner = owners(&o.instances, o);
+    let mut owner = owners(o);
     let known = |d: f32| d > 0.0 && d.is_finite();
     let mut reclaimed = 0;
     for _ in 0..ROUNDS {
@@ -117,7 +117,7 @@ enum Owner {
 }
 
 /// Each pixel's owner; neighbouring pixels mostly share an id, so the label is looked up once a run.
-fn owners(instances: &[u32], o: &Observation) -> Vec<Owner> {
+fn owners(o: &Observation) -> Vec<Owner> {
     let owner_of = |id: u32| match o.labels.get(&id) {
         _ if id == 0 => Owner::Nothing,
         Some(label) if is_room_surface(label) => Owner::Room,
@@ -125,7 +125,7 @@ fn owners(instances: &[u32], o: &Observation) -> Vec<Owner> {
         None => Owner::Nothing,
     };
     let mut last = (0, Owner::Nothing);
-    instances
+    o.instances
         .iter()
         .map(|&id| {
             if id != last.0 {

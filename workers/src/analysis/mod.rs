@@ -28,6 +28,9 @@ pub use relative::{RelativeFit, metric_from_relative};
 
 /// Support tests (metres): a top and a bottom closer than this touch.
 pub const SUPPORT_EPSILON: f32 = 0.06;
+/// Highest bottom (m) of a box that may stand on the floor: below it an object that allows the
+/// floor is put there; above it, an object left without support is a raised one.
+const FLOOR_CONTACT_M: f32 = 0.25;
 /// How close a box face must be to a wall to stand against it.
 pub const WALL_EPSILON: f32 = 0.2;
 
@@ -642,7 +645,7 @@ fn build_graph(
             o.relation = Relation::Wall;
             o.wall = nearest_wall(&o.obb, walls).map(|(w, _)| w);
             assigned[i] = true;
-        } else if allows(&o.category, Placement::Floor) && lo < 0.25 {
+        } else if allows(&o.category, Placement::Floor) && lo < FLOOR_CONTACT_M {
             o.relation = Relation::Floor;
             assigned[i] = true;
         }
@@ -691,29 +694,29 @@ fn build_graph(
             continue;
         }
         let (blo, _) = objects[b].obb.z_range();
-        let below = (0..n)
+        // The objects under its centre, and of those the highest whose top it can rest on.
+        let under: Vec<usize> = (0..n)
             .filter(|&a| {
                 a != b
                     && objects[a]
                         .obb
                         .contains(objects[b].obb.center.with_z(objects[a].obb.center.z), 0.05)
-                    && objects[a].obb.z_range().1 <= blo + SUPPORT_EPSILON
             })
+            .collect();
+        let below = under
+            .iter()
+            .copied()
+            .filter(|&a| objects[a].obb.z_range().1 <= blo + SUPPORT_EPSILON)
             .max_by(|&x, &y| objects[x].obb.z_range().1.total_cmp(&objects[y].obb.z_range().1));
         let parent = below.map(|a| objects[a].instance);
-        if parent.is_none() && blo > 0.25 {
-            // Why a raised object ends on the floor: the object under its centre, if any, and how
-            // far its top is above the object's bottom (more than SUPPORT_EPSILON rules it out).
-            let under = (0..n)
-                .filter(|&a| {
-                    a != b
-                        && objects[a]
-                            .obb
-                            .contains(objects[b].obb.center.with_z(objects[a].obb.center.z), 0.05)
-                })
-                .map(|a| (objects[a].category.as_str(), objects[a].obb.z_range().1 - blo))
-                .collect::<Vec<_>>();
-            tracing::debug!(category = %objects[b].category, bottom = blo, ?under, "no support below a raised object: on the floor");
+        if parent.is_none() && blo > FLOOR_CONTACT_M {
+            // Why a raised object ends on the floor: what lies under its centre, and how far each
+            // top is above the object's bottom (more than SUPPORT_EPSILON rules it out).
+            let tops: Vec<(&str, f32)> = under
+                .iter()
+                .map(|&a| (objects[a].category.as_str(), objects[a].obb.z_range().1 - blo))
+                .collect();
+            tracing::debug!(category = %objects[b].category, bottom = blo, under = ?tops, "no support below a raised object: on the floor");
         }
         let o = &mut objects[b];
         o.relation = if parent.is_some() {
